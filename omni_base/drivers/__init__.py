@@ -1,0 +1,1 @@
+"""Hardware backends: serial board protocol, DA card, and a board emulator."""

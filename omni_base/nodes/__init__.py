@@ -1,0 +1,1 @@
+"""rclpy adapters: each module is one thin node around the pure core."""

@@ -1,0 +1,42 @@
+"""ament_python package setup; also installable with plain ``pip install``."""
+
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = "omni_base"
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(include=[PACKAGE, f"{PACKAGE}.*"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+        (f"share/{PACKAGE}/launch", glob("launch/*.launch.py")),
+        (f"share/{PACKAGE}/config", glob("config/*.yaml")),
+    ],
+    python_requires=">=3.10",
+    install_requires=["setuptools", "numpy>=1.26", "pyserial>=3.5"],
+    extras_require={
+        "test": ["pytest", "hypothesis", "rosbags", "ruff"],
+        "plot": ["matplotlib"],
+    },
+    zip_safe=True,
+    maintainer="omni_base maintainers",
+    maintainer_email="maintainers@omni-base.invalid",
+    description="Kinematics, control, odometry, simulation and drivers for a kiwi-drive base.",
+    license="Apache-2.0",
+    tests_require=["pytest"],
+    entry_points={
+        "console_scripts": [
+            "omni-base-sim = omni_base.sim:main",
+            "controller = omni_base.nodes.controller:main",
+            "sim_driver = omni_base.nodes.sim_driver:main",
+            "driver = omni_base.nodes.driver:main",
+            "board_emulator = omni_base.nodes.board_emulator:main",
+            "send_goal = omni_base.nodes.send_goal:main",
+            "send_trajectory = omni_base.nodes.send_trajectory:main",
+        ],
+    },
+)
