@@ -6,8 +6,8 @@ counter-clockwise from its radius (errata 2). Its rim speed is
     V_i = R·ω_i = −sin(θ+α_i)·ẋ + cos(θ+α_i)·ẏ + L·θ̇            (eq. 6, one row of P(θ))
 
 which for the paper's layout α = (0°, 120°, 240°) is exactly the matrix P(θ) of eq. (6), with the
-minus sign of errata 1 in row 3. The world-frame inverse is eq. (12); for the paper's layout it is the
-printed closed form P⁻¹(θ), otherwise the least-squares (pseudo-) inverse.
+minus sign of errata 1 in row 3. The world-frame inverse is eq. (12); for the paper's layout it is
+the printed closed form P⁻¹(θ), otherwise the least-squares (pseudo-) inverse.
 """
 
 from __future__ import annotations
@@ -99,7 +99,8 @@ class BaseGeometry:
         # Per-wheel coefficients folded with sign/R once, so the hot path is plain float math.
         r, L = float(self.wheel_radius_m), float(self.base_radius_m)
         motor_rows = tuple(
-            (-math.sin(a) * sg / r, math.cos(a) * sg / r, L * sg / r) for a, sg in zip(angles, signs)
+            (-math.sin(a) * sg / r, math.cos(a) * sg / r, L * sg / r)
+            for a, sg in zip(angles, signs)
         )
         inverse = np.linalg.pinv(body) * (np.array(signs, dtype=float) * r)
         object.__setattr__(self, "_motor_rows", motor_rows)
