@@ -157,6 +157,10 @@ class BaseGeometry:
         """Motor speeds (rad/s) for a body twist (m/s, m/s, rad/s): P(0)·[vx vy ωz] / R."""
         return tuple(a * vx + b * vy + c * wz for a, b, c in self._motor_rows)
 
+    def wheel_speeds_from_body_coefficients(self) -> tuple[tuple[float, float, float], ...]:
+        """Per wheel (a, b, c) with ω_i = a·vx + b·vy + c·ωz: sign_i·[−sin α_i, cos α_i, L]/R."""
+        return self._motor_rows
+
     def body_twist_from_wheels(self, wheel_speeds_rad_s: Sequence[float]) -> Velocity2D:
         """Body twist (vx, vy, ωz) from motor speeds: least-squares inverse of P(0)."""
         if len(wheel_speeds_rad_s) != self.n_wheels:
