@@ -1,0 +1,134 @@
+"""Protocol v1: framing, CRC, message round trips, and the streaming parser's robustness."""
+
+from __future__ import annotations
+
+import struct
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from omni_base.drivers import protocol as p
+
+
+def test_crc_is_ccitt_false_check_value() -> None:
+    # The catalogue check value of CRC-16/CCITT-FALSE ("123456789" → 0x29B1).
+    assert p.crc16(b"123456789") == 0x29B1
+
+
+def test_worked_example_from_the_spec() -> None:
+    # The exact bytes printed in docs/serial-protocol.md.
+    frame = p.encode_message(p.SetWheelVelocities.from_rad_s([1.5, -2.0, 0.25]), seq=7)
+    assert frame.hex(" ") == "a5 5a 01 0c 02 07 dc 05 00 00 30 f8 ff ff fa 00 00 00 cf 9e"
+    hello = p.encode_message(p.Hello(1, 200, 10), seq=0)
+    assert hello.hex(" ") == "a5 5a 01 05 01 00 01 c8 00 0a 00 73 70"
+
+
+@pytest.mark.parametrize(
+    "message",
+    [
+        p.Hello(1, 150, 5),
+        p.HelloAck(1, 1, 0, 3, 16, 1, 200, 10, 300, 0xDEADBEEF),
+        p.SetWheelVelocities((1000, -2000, 0)),
+        p.Stop(),
+        p.Heartbeat(123456),
+        p.EncoderReport(7, 4_000_000_000, (0, 65535, 0xFFFFFFFF)),
+        p.Status(7, 10, int(p.Fault.STALL | p.Fault.WATCHDOG), 1, 255, 3, (-5, 0, 5)),
+    ],
+)
+def test_every_message_round_trips(message: p.Message) -> None:
+    frames = p.FrameParser().feed(p.encode_message(message, seq=200))
+    assert len(frames) == 1 and frames[0].seq == 200
+    assert p.decode_message(frames[0]) == message
+
+
+def test_speed_encoding_rounds_and_saturates() -> None:
+    assert p.rad_s_to_mrad_s(1.0004) == 1000
+    assert p.rad_s_to_mrad_s(-1.0006) == -1001
+    assert p.rad_s_to_mrad_s(1e12) == 2**31 - 1
+    assert p.rad_s_to_mrad_s(float("-inf")) == -(2**31)
+    with pytest.raises(p.ProtocolError):
+        p.rad_s_to_mrad_s(float("nan"))
+
+
+def test_wrong_payload_length_and_unknown_type_are_protocol_errors() -> None:
+    with pytest.raises(p.ProtocolError, match="expected 12"):
+        p.decode_message(p.Frame(p.MessageType.SET_WHEEL_VELOCITIES, 0, b"\x00" * 11))
+    with pytest.raises(p.ProtocolError, match="unknown message type 0x7f"):
+        p.decode_message(p.Frame(0x7F, 0, b""))
+
+
+def test_parser_resynchronizes_after_garbage_partial_and_corrupt_frames() -> None:
+    good = [p.encode_message(p.Heartbeat(i), seq=i) for i in range(4)]
+    corrupt = bytearray(good[1])
+    corrupt[8] ^= 0x40
+    stream = (
+        b"\x00\xa5\xa5\x5a\xff garbage"
+        + good[0][:7]  # a partial frame, then a complete one begins inside its "payload"
+        + good[0]
+        + bytes(corrupt)
+        + b"\xa5\x5a\x02\x00"  # a sync with a wrong version
+        + good[2]
+        + good[3]
+    )
+    parser = p.FrameParser()
+    frames = []
+    for i in range(0, len(stream), 3):  # dribble the bytes in, 3 at a time
+        frames.extend(parser.feed(stream[i : i + 3]))
+    assert [f.seq for f in frames] == [0, 2, 3]
+    assert parser.stats.frames == 3
+    assert parser.stats.crc_errors >= 2  # the corrupt frame and the truncated one
+    assert parser.stats.bad_headers >= 1
+
+
+def test_parser_keeps_a_trailing_sync_half() -> None:
+    frame = p.encode_message(p.Stop(), seq=9)
+    parser = p.FrameParser()
+    assert parser.feed(b"\x11\x22" + frame[:1]) == []
+    assert [f.seq for f in parser.feed(frame[1:])] == [9]
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(st.binary(max_size=120), max_size=8))
+def test_parser_never_raises_and_never_yields_a_crc_failing_frame(chunks: list[bytes]) -> None:
+    parser = p.FrameParser()
+    for chunk in chunks:
+        for frame in parser.feed(chunk):
+            body = struct.pack(
+                "<BBBB", p.PROTOCOL_VERSION, len(frame.payload), frame.msg_type, frame.seq
+            )
+            body += frame.payload
+            assert len(frame.payload) <= p.MAX_PAYLOAD
+            # Re-encoding reproduces the frame, so the CRC it arrived with was the right one.
+            assert (
+                p.crc16(body)
+                == struct.unpack(
+                    "<H", p.encode_frame(frame.msg_type, frame.seq, frame.payload)[-2:]
+                )[0]
+            )
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    st.lists(
+        st.tuples(st.integers(0, 255), st.binary(max_size=p.MAX_PAYLOAD)), min_size=1, max_size=6
+    ),
+    st.binary(max_size=40),
+    st.integers(1, 17),
+)
+def test_valid_frames_survive_leading_garbage_and_any_chunking(
+    frames: list[tuple[int, bytes]], garbage: bytes, chunk: int
+) -> None:
+    # Garbage may contain a false sync whose length swallows real frames until its CRC fails;
+    # the parser must then rescan from inside and still find every real frame. A trailing
+    # frame-sized flush of zeros completes any false header that is still pending.
+    encoded = [p.encode_frame(t, i, payload) for i, (t, payload) in enumerate(frames)]
+    stream = garbage + b"".join(encoded) + bytes(p.HEADER_SIZE + p.MAX_PAYLOAD + p.CRC_SIZE)
+    parser = p.FrameParser()
+    got = []
+    for i in range(0, len(stream), chunk):
+        got.extend(parser.feed(stream[i : i + chunk]))
+    real = [p.Frame(t, i, payload) for i, (t, payload) in enumerate(frames)]
+    # Every real frame appears, in order (garbage could, astronomically rarely, add a frame).
+    it = iter(got)
+    assert all(any(g == r for g in it) for r in real)
