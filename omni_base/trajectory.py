@@ -17,6 +17,8 @@ from omni_base.angles import angle_difference
 from omni_base.kinematics import Pose2D, Velocity2D
 
 _ZERO_VELOCITY = Velocity2D(0.0, 0.0, 0.0)
+# sample() runs every control step; tuple.__new__ skips NamedTuple's Python-level __new__.
+_new = tuple.__new__
 
 
 class Reference(NamedTuple):
@@ -62,10 +64,8 @@ class LineTrajectory:
         return cls(x_do, y_do, v * math.cos(direction_rad), v * math.sin(direction_rad), theta_d)
 
     def sample(self, t_s: float) -> Reference:
-        return Reference(
-            Pose2D(self.x_do + self.v_x * t_s, self.y_do + self.v_y * t_s, self.theta_d),
-            Velocity2D(self.v_x, self.v_y, 0.0),
-        )
+        pose = _new(Pose2D, (self.x_do + self.v_x * t_s, self.y_do + self.v_y * t_s, self.theta_d))
+        return _new(Reference, (pose, _new(Velocity2D, (self.v_x, self.v_y, 0.0))))
 
 
 @dataclass(frozen=True)
@@ -103,10 +103,10 @@ class EllipseTrajectory:
             theta_d, theta_dot = phase, self.omega_r
         else:
             theta_d, theta_dot = self.heading_rad, 0.0
-        return Reference(
-            Pose2D(self.x_do + self.r1 * c, self.y_do + self.r2 * s, theta_d),
-            Velocity2D(-self.r1 * self.omega_r * s, self.r2 * self.omega_r * c, theta_dot),
-        )
+        r1, r2, omega_r = self.r1, self.r2, self.omega_r
+        pose = _new(Pose2D, (self.x_do + r1 * c, self.y_do + r2 * s, theta_d))
+        velocity = _new(Velocity2D, (-r1 * omega_r * s, r2 * omega_r * c, theta_dot))
+        return _new(Reference, (pose, velocity))
 
 
 def CircleTrajectory(  # noqa: N802 - reads as the class it builds

@@ -1,0 +1,157 @@
+"""Controller, reference and plant wired in-process: one closed-loop run per scenario case.
+
+With the ideal plant the controller sees the true pose (the paper's assumption that the pose is
+measured). With the realistic plant it sees odometry computed by the core from the plant's
+encoder counts, as the real base would, and the true pose is kept for evaluation.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from omni_base.angles import wrap_angle
+from omni_base.control import ControllerConfig, PoseController
+from omni_base.kinematics import BaseGeometry, Pose2D
+from omni_base.odometry import WheelOdometry
+from omni_base.scenarios import Scenario
+from omni_base.simulation import PlantConfig, make_plant
+from omni_base.trajectory import Trajectory
+
+BAND_FRACTION = 0.01  # "time to enter the 1 % band" of the initial error
+
+
+@dataclass(frozen=True)
+class CaseResult:
+    """Samples of one case, one row per control step (arrays of equal length)."""
+
+    case: int
+    t_s: np.ndarray
+    pose: np.ndarray  # true pose, N×3
+    measured: np.ndarray  # pose the controller saw, N×3
+    reference: np.ndarray  # desired pose, N×3
+    wheel_speeds_rad_s: np.ndarray  # commands, N×n_wheels
+
+    @property
+    def position_error_m(self) -> np.ndarray:
+        return np.hypot(*(self.pose[:, :2] - self.reference[:, :2]).T)
+
+    @property
+    def heading_error_rad(self) -> np.ndarray:
+        raw = self.pose[:, 2] - self.reference[:, 2]
+        return np.arctan2(np.sin(raw), np.cos(raw))
+
+    def summary(self, is_trajectory: bool) -> CaseSummary:
+        pos, head = self.position_error_m, np.abs(self.heading_error_rad)
+        band_pos = BAND_FRACTION * max(pos[0], 1e-9)
+        band_head = BAND_FRACTION * max(head[0], 1e-9)
+        outside = np.nonzero((pos > band_pos) | (head > band_head))[0]
+        if outside.size == 0:
+            t_band = float(self.t_s[0])
+        elif outside[-1] == len(pos) - 1:
+            t_band = math.nan
+        else:
+            t_band = float(self.t_s[outside[-1] + 1])
+        half = len(pos) // 2
+        rms = float(np.sqrt(np.mean(pos[half:] ** 2))) if is_trajectory else math.nan
+        drift = float(np.hypot(*(self.pose[-1, :2] - self.measured[-1, :2])))
+        return CaseSummary(
+            self.case, float(pos[-1]), float(head[-1]), float(pos[0]), t_band, rms, drift
+        )
+
+
+@dataclass(frozen=True)
+class CaseSummary:
+    case: int
+    final_position_error_m: float
+    final_heading_error_rad: float
+    initial_position_error_m: float
+    time_to_band_s: float  # NaN when the run never stays inside the 1 % band
+    tracking_rms_m: float  # RMS position error over the second half (trajectories), else NaN
+    odometry_drift_m: float  # |true − measured| position at the end (0 for the ideal plant)
+
+
+def run_case(
+    geometry: BaseGeometry,
+    controller_config: ControllerConfig,
+    start: Pose2D,
+    *,
+    goal: Pose2D | None = None,
+    trajectory: Trajectory | None = None,
+    plant: str = "ideal",
+    plant_config: PlantConfig | None = None,
+    rate_hz: float = 1000.0,
+    duration_s: float = 10.0,
+    case: int = 0,
+) -> CaseResult:
+    """Run one closed loop from ``start`` towards ``goal`` or along ``trajectory``."""
+    if (goal is None) == (trajectory is None):
+        raise ValueError("give exactly one of goal or trajectory")
+    if not (math.isfinite(rate_hz) and rate_hz > 0.0):
+        raise ValueError(f"rate must be a positive number of Hz, got {rate_hz!r}")
+    if not (math.isfinite(duration_s) and duration_s > 0.0):
+        raise ValueError(f"duration must be a positive number of seconds, got {duration_s!r}")
+    controller = PoseController(geometry, controller_config)
+    if goal is not None:
+        controller.set_goal(goal)
+    else:
+        controller.set_trajectory(trajectory)
+    sim = make_plant(plant, geometry, start, plant_config)
+    odometry = None
+    if plant != "ideal":
+        odometry = WheelOdometry(geometry, sim.config.encoder, pose=start)
+
+    dt = 1.0 / rate_hz
+    n_steps = round(duration_s * rate_hz) + 1
+    rows_t, rows_pose, rows_meas, rows_ref, rows_cmd = [], [], [], [], []
+    step, plant_step = controller.step, sim.step
+    for k in range(n_steps):
+        t = k * dt
+        true_pose = sim.pose
+        measured = true_pose if odometry is None else odometry.update(t, sim.encoder_counts).pose
+        out = step(measured, t, dt)
+        plant_step(out.wheel_speeds_rad_s, dt)
+        rows_t.append(t)
+        rows_pose.append(true_pose)
+        rows_meas.append(measured)
+        rows_ref.append(out.reference)
+        rows_cmd.append(out.wheel_speeds_rad_s)
+    pose = np.array(rows_pose, dtype=float)
+    pose[:, 2] = [wrap_angle(a) for a in pose[:, 2]]
+    return CaseResult(
+        case,
+        np.array(rows_t),
+        pose,
+        np.array(rows_meas, dtype=float),
+        np.array(rows_ref, dtype=float),
+        np.array(rows_cmd, dtype=float),
+    )
+
+
+def run_scenario(
+    scenario: Scenario,
+    geometry: BaseGeometry | None = None,
+    controller_config: ControllerConfig | None = None,
+    *,
+    plant: str = "ideal",
+    plant_config: PlantConfig | None = None,
+    rate_hz: float = 1000.0,
+    duration_s: float | None = None,
+) -> list[CaseResult]:
+    """Every case of ``scenario`` (one per goal, or the one trajectory)."""
+    geometry = geometry or BaseGeometry(base_radius_m=0.23)
+    controller_config = controller_config or ControllerConfig()
+    duration = scenario.duration_s if duration_s is None else duration_s
+    common = dict(plant=plant, plant_config=plant_config, rate_hz=rate_hz, duration_s=duration)
+    if scenario.goals:
+        return [
+            run_case(geometry, controller_config, scenario.start, goal=g, case=i, **common)
+            for i, g in enumerate(scenario.goals)
+        ]
+    return [
+        run_case(
+            geometry, controller_config, scenario.start, trajectory=scenario.trajectory, **common
+        )
+    ]

@@ -1,0 +1,192 @@
+"""``omni-base-sim``: run the paper's scenarios, or any goal, in the in-process simulator.
+
+    omni-base-sim list
+    omni-base-sim run sim-5.1 [--plant ideal|realistic] [--rate HZ] [--duration S]
+                              [--law pi|saturated] [--csv FILE] [--plot FILE.png]
+    omni-base-sim goal X Y THETA [--start X Y THETA] [same options]
+
+Everything is SI (metres, radians, seconds). Bad arguments end with one line on stderr and exit
+code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+import sys
+from collections.abc import Sequence
+from typing import NoReturn
+
+from omni_base.closed_loop import CaseResult, CaseSummary, run_case, run_scenario
+from omni_base.control import LAWS, ControllerConfig
+from omni_base.kinematics import BaseGeometry, Pose2D
+from omni_base.scenarios import PAPER_BASE_RADIUS_M, SCENARIOS, Scenario
+from omni_base.simulation import PlantConfig
+
+CSV_HEADER = (
+    "case",
+    "t",
+    "x",
+    "y",
+    "theta",
+    "x_d",
+    "y_d",
+    "theta_d",
+    "omega_1",
+    "omega_2",
+    "omega_3",
+)
+EXIT_USAGE = 2
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> NoReturn:
+        # One line, not argparse's usage block: scripts read the last line.
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {message}\n")
+
+
+def _finite(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"must be finite, got {text!r}")
+    return value
+
+
+def _positive(text: str) -> float:
+    value = _finite(text)
+    if value <= 0.0:
+        raise argparse.ArgumentTypeError(f"must be > 0, got {text!r}")
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="omni-base-sim", description=__doc__.split("\n\n")[0])
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    sub.add_parser("list", help="name the paper's scenarios")
+    run = sub.add_parser("run", help="run one of the paper's scenarios")
+    run.add_argument("scenario", help="a name from `omni-base-sim list`")
+    goal = sub.add_parser("goal", help="drive from --start to the pose X Y THETA (m, m, rad)")
+    goal.add_argument("x", type=_finite)
+    goal.add_argument("y", type=_finite)
+    goal.add_argument("theta", type=_finite)
+    goal.add_argument(
+        "--start",
+        nargs=3,
+        type=_finite,
+        default=(0.0, 0.0, 0.0),
+        metavar=("X", "Y", "THETA"),
+        help="start pose (default 0 0 0)",
+    )
+    for p in (run, goal):
+        p.add_argument("--plant", choices=("ideal", "realistic"), default="ideal")
+        p.add_argument("--rate", type=_positive, default=1000.0, help="control rate in Hz")
+        p.add_argument("--duration", type=_positive, help="seconds per case (default: paper's)")
+        p.add_argument("--law", choices=LAWS, default="pi", help="point-stabilization law")
+        p.add_argument("--csv", metavar="FILE", help="write one row per control step")
+        p.add_argument("--plot", metavar="FILE.png", help="draw paths and errors to a PNG")
+    return parser
+
+
+def write_csv(path: str, results: Sequence[CaseResult]) -> None:
+    """One row per control step, SI units, header ``CSV_HEADER``."""
+    with open(path, "w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(CSV_HEADER)
+        for r in results:
+            for i in range(len(r.t_s)):
+                writer.writerow(
+                    [
+                        r.case,
+                        f"{r.t_s[i]:.6f}",
+                        *(f"{v:.9g}" for v in r.pose[i]),
+                        *(f"{v:.9g}" for v in r.reference[i]),
+                        *(f"{v:.9g}" for v in r.wheel_speeds_rad_s[i][:3]),
+                    ]
+                )
+
+
+def format_summary(title: str, summaries: Sequence[CaseSummary]) -> str:
+    lines = [
+        title,
+        f"{'case':>4}  {'final pos err [m]':>17}  {'final head err [deg]':>20}  "
+        f"{'1% band [s]':>11}  {'track RMS [m]':>13}  {'odom drift [m]':>14}",
+    ]
+    for s in summaries:
+        band = "never" if math.isnan(s.time_to_band_s) else f"{s.time_to_band_s:.3f}"
+        rms = "-" if math.isnan(s.tracking_rms_m) else f"{s.tracking_rms_m:.3g}"
+        lines.append(
+            f"{s.case:>4}  {s.final_position_error_m:>17.3g}  "
+            f"{math.degrees(s.final_heading_error_rad):>20.3g}  {band:>11}  {rms:>13}  "
+            f"{s.odometry_drift_m:>14.3g}"
+        )
+    return "\n".join(lines)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.command == "list":
+        for s in SCENARIOS.values():
+            print(f"{s.name:8}  {s.n_cases:>2} case(s), {s.duration_s:>4.0f} s  {s.title}")
+        return 0
+    if args.plot:
+        try:
+            import matplotlib  # noqa: F401
+        except ImportError:
+            parser.error("--plot needs matplotlib: pip install 'omni_base[plot]'")
+    geometry = BaseGeometry(base_radius_m=PAPER_BASE_RADIUS_M)
+    # The controller limits wheels by one common factor; tell it the motors' limit so the
+    # realistic plant never clips one wheel alone (which would bend the path).
+    max_wheel = PlantConfig().max_wheel_speed_rad_s if args.plant == "realistic" else math.inf
+    config = ControllerConfig(law=args.law, max_wheel_speed_rad_s=max_wheel)
+    common = dict(plant=args.plant, rate_hz=args.rate)
+    if args.command == "run":
+        scenario = SCENARIOS.get(args.scenario)
+        if scenario is None:
+            parser.error(f"unknown scenario {args.scenario!r}; choose from {', '.join(SCENARIOS)}")
+        results = run_scenario(scenario, geometry, config, duration_s=args.duration, **common)
+    else:
+        goal = Pose2D(args.x, args.y, args.theta)
+        scenario = Scenario(
+            "goal",
+            f"goal {tuple(goal)} from {tuple(args.start)}",
+            Pose2D(*args.start),
+            args.duration or 10.0,
+            goals=(goal,),
+        )
+        results = [
+            run_case(
+                geometry,
+                config,
+                scenario.start,
+                goal=goal,
+                duration_s=scenario.duration_s,
+                **common,
+            )
+        ]
+    is_trajectory = scenario.trajectory is not None
+    summaries = [r.summary(is_trajectory) for r in results]
+    print(
+        format_summary(
+            f"{scenario.name}: {scenario.title} ({args.plant} plant, "
+            f"{args.rate:g} Hz, law {'18' if is_trajectory else args.law})",
+            summaries,
+        )
+    )
+    if args.csv:
+        write_csv(args.csv, results)
+        print(f"wrote {args.csv}")
+    if args.plot:
+        from omni_base.plotting import plot_results
+
+        plot_results(args.plot, scenario, results)
+        print(f"wrote {args.plot}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
