@@ -1,0 +1,64 @@
+"""The interface every motor backend (serial board, DA card) offers to ``BaseDriver``.
+
+A backend is polled, never waited on: ``poll`` returns whatever encoder readings arrived since the
+last call and ``write_wheel_speeds`` queues an output. Both return at once, so the node's timer
+callback never blocks.
+"""
+
+from __future__ import annotations
+
+import enum
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import NamedTuple, Protocol
+
+
+class LinkState(enum.Enum):
+    """Connection to the motor hardware."""
+
+    DISCONNECTED = "disconnected"  # no device: motors are considered stopped
+    CONNECTING = "connecting"  # device open, handshake not finished
+    CONNECTED = "connected"  # commands reach the motors
+
+
+class EncoderSample(NamedTuple):
+    """Raw counters latched at host time ``t_s``.
+
+    ``epoch`` increases whenever the counters restarted from an unknown origin (board reboot):
+    the consumer must then take the next reading as a new origin instead of a difference.
+    """
+
+    t_s: float
+    raw_counts: tuple[int, ...]
+    epoch: int
+
+
+@dataclass
+class BackendStatus:
+    """Plain-data health of a backend, for diagnostics."""
+
+    state: LinkState
+    message: str
+    frames_ok: int = 0
+    frame_errors: int = 0
+    frames_lost: int = 0
+    board_faults: tuple[str, ...] = ()  # faults the hardware reports right now
+    last_board_fault: str = ""  # most recent non-empty fault set, kept after it clears
+    reconnects: int = 0
+    reboots: int = 0
+    details: dict[str, str] = field(default_factory=dict)
+
+
+class MotorBackend(Protocol):
+    """What ``BaseDriver`` needs from the hardware."""
+
+    name: str
+    counter_bits: int
+
+    def poll(self, now_s: float) -> list[EncoderSample]: ...
+
+    def write_wheel_speeds(self, wheel_speeds_rad_s: Sequence[float], now_s: float) -> None: ...
+
+    def status(self) -> BackendStatus: ...
+
+    def close(self) -> None: ...
