@@ -1,0 +1,92 @@
+"""What every driver publishes from an OdometryEstimate: odom, /tf and joint_states.
+
+The simulated driver and the hardware driver both publish through this class, so their topics,
+frames, covariances and QoS are identical and a controller cannot tell them apart.
+
+Usage in a driver node::
+
+    self._params = LiveParameters(self, SIM_DRIVER_NODE_PARAMS, validate, apply)
+    self._output = OdometryOutput(self, self._params.values)
+    ...                                       # in apply(values, changed):
+    self._output.configure(values)            # covariance, joint names, enable_odom_tf are live
+    ...                                       # in the timer, after WheelOdometry.update():
+    self._output.publish(estimate)
+
+Parameters it reads (declare them: ``SHARED_PARAMS + ODOMETRY_OUTPUT_PARAMS``):
+odom_frame_id, base_frame_id, enable_odom_tf, pose_/twist_covariance_diagonal, wheel_joint_names.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+from nav_msgs.msg import Odometry
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from tf2_ros import TransformBroadcaster
+
+from omni_base.nodes import topics
+from omni_base.nodes.conversions import build_joint_state, build_odometry, build_transform
+from omni_base.nodes.parameter_spec import (
+    covariance_from_values,
+    frames_from_values,
+    joint_names_from_values,
+)
+from omni_base.nodes.qos import overridable, profile
+from omni_base.nodes.ros_messages import rclpy_kit
+from omni_base.odometry import OdometryEstimate
+
+
+class OdometryOutput:
+    """Publishers of a driver: ``odom`` (nav_msgs/Odometry), ``/tf``, ``joint_states``."""
+
+    def __init__(self, node: Node, values: Mapping[str, Any], n_wheels: int = 3) -> None:
+        self._kit = rclpy_kit()
+        self._n_wheels = n_wheels
+        self.configure(values)
+        self._odom_pub = node.create_publisher(
+            Odometry,
+            topics.ODOM,
+            profile(topics.ODOMETRY_QOS),
+            qos_overriding_options=overridable(),
+        )
+        self._joint_pub = node.create_publisher(
+            JointState, topics.JOINT_STATES, profile(topics.STATE_QOS)
+        )
+        # tf2_ros publishes on the absolute "/tf" (geometry2 tf2_ros_py transform_broadcaster.py).
+        self._tf = TransformBroadcaster(node)
+
+    def configure(self, values: Mapping[str, Any]) -> None:
+        """(Re)read the output parameters; raises ValueError on a bad value (validate first)."""
+        self._frames = frames_from_values(values)
+        self._covariance = covariance_from_values(values)
+        self._joint_names = joint_names_from_values(values, self._n_wheels)
+        self._enable_tf = bool(values["enable_odom_tf"])
+
+    @staticmethod
+    def validate(values: Mapping[str, Any], n_wheels: int = 3) -> None:
+        """The checks ``configure`` would fail on, without touching any state."""
+        frames_from_values(values)
+        covariance_from_values(values)
+        joint_names_from_values(values, n_wheels)
+
+    def publish(self, estimate: OdometryEstimate) -> None:
+        """Publish one estimate, stamped with its own time (not the time of publishing)."""
+        kit, t_s = self._kit, estimate.t_s
+        self._odom_pub.publish(
+            build_odometry(
+                kit, t_s, estimate.pose, estimate.body_twist, self._frames, self._covariance
+            )
+        )
+        if self._enable_tf:
+            self._tf.sendTransform([build_transform(kit, t_s, estimate.pose, self._frames)])
+        self._joint_pub.publish(
+            build_joint_state(
+                kit,
+                t_s,
+                self._joint_names,
+                estimate.wheel_angles_rad,
+                estimate.wheel_speeds_rad_s,
+            )
+        )

@@ -1,0 +1,447 @@
+"""Every ROS parameter of the omni_base nodes, in one table, and how values become core configs.
+
+This module is pure Python (no rclpy): ``omni_base.nodes.parameters`` declares from these specs,
+the nodes validate live changes by building the config from the merged values (a bad value raises
+ValueError, whose text becomes the rejection reason), and docs/ros.md's tables are generated from
+the same specs (test/test_ros_docs.py keeps them equal).
+
+Units are in the names (SI inside; degrees only where a person types them, with ``_deg``).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+from omni_base.control import ControllerConfig
+from omni_base.kinematics import BaseGeometry, Pose2D
+from omni_base.nodes.conversions import FrameIds, OdometryCovariance
+from omni_base.odometry import EncoderConfig
+from omni_base.simulation import PLANT_KINDS, PlantConfig
+
+Scalar = bool | int | float | str
+Value = Scalar | tuple[bool, ...] | tuple[int, ...] | tuple[float, ...] | tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """One parameter: name, default (its type is the parameter's type), range and mutability.
+
+    ``minimum``/``maximum`` become a floating_point_range or integer_range that rclpy enforces on
+    declare and on set (scalars only); arrays and cross-field rules are checked by the builders.
+    """
+
+    name: str
+    default: Value
+    description: str
+    minimum: float | int | None = None
+    maximum: float | int | None = None
+    read_only: bool = False
+    constraints: str = ""
+
+    def __post_init__(self) -> None:
+        if (self.minimum is None) != (self.maximum is None):
+            raise ValueError(f"{self.name}: give both minimum and maximum or neither")
+        if isinstance(self.default, list):
+            raise TypeError(f"{self.name}: use a tuple default so the spec stays immutable")
+        if isinstance(self.default, tuple) and not self.default:
+            raise ValueError(f"{self.name}: an empty default has no type for rclpy to infer")
+
+    @property
+    def type_name(self) -> str:
+        """ROS parameter type as `ros2 param describe` prints it."""
+        d = self.default
+        base = type(d[0] if isinstance(d, tuple) else d)
+        name = {bool: "bool", int: "integer", float: "double", str: "string"}[base]
+        return f"{name} array" if isinstance(d, tuple) else name
+
+    @property
+    def ros_default(self) -> Any:
+        """The default as rclpy wants it (lists, not tuples)."""
+        return list(self.default) if isinstance(self.default, tuple) else self.default
+
+
+def specs_by_name(specs: Iterable[ParamSpec]) -> dict[str, ParamSpec]:
+    out: dict[str, ParamSpec] = {}
+    for spec in specs:
+        if spec.name in out:
+            raise ValueError(f"parameter {spec.name} listed twice")
+        out[spec.name] = spec
+    return out
+
+
+def defaults(specs: Iterable[ParamSpec]) -> dict[str, Value]:
+    return {s.name: s.default for s in specs}
+
+
+# --- shared by the controller and every driver (config/omni_base.yaml's `/**:` section) -------
+GEOMETRY_PARAMS: tuple[ParamSpec, ...] = (
+    ParamSpec("wheel_radius_m", 0.05, "Wheel radius R (m).", 0.001, 1.0, read_only=True),
+    ParamSpec(
+        "base_radius_m",
+        0.23,
+        "Centre-to-wheel distance L (m); the paper's 23 cm.",
+        0.01,
+        5.0,
+        read_only=True,
+    ),
+    ParamSpec(
+        "wheel_angles_deg",
+        (0.0, 120.0, 240.0),
+        "Body angle α_i of each wheel (deg), wheel 1 first; the paper's layout is 0, 120, 240.",
+        read_only=True,
+        constraints="at least 3 finite angles, not all parallel",
+    ),
+    ParamSpec(
+        "wheel_signs",
+        (1, 1, 1),
+        "Motor mounting sign per wheel: -1 where positive motor speed drives the rim backwards.",
+        read_only=True,
+        constraints="+1 or -1 each, one per wheel",
+    ),
+)
+
+ENCODER_PARAMS: tuple[ParamSpec, ...] = (
+    ParamSpec(
+        "encoder_ppr", 300, "Encoder pulses per motor revolution.", 1, 1_000_000, read_only=True
+    ),
+    ParamSpec(
+        "encoder_decoding_factor",
+        4,
+        "Counts per pulse: 1, 2 or 4 (x4 quadrature).",
+        1,
+        4,
+        read_only=True,
+        constraints="1, 2 or 4",
+    ),
+    ParamSpec(
+        "encoder_gear_ratio",
+        1.0,
+        "Motor revolutions per wheel revolution.",
+        0.001,
+        1000.0,
+        read_only=True,
+    ),
+    ParamSpec(
+        "encoder_counter_bits",
+        32,
+        "Width of the hardware counter (it wraps).",
+        16,
+        64,
+        read_only=True,
+        constraints="16, 24, 32 or 64",
+    ),
+)
+
+FRAME_PARAMS: tuple[ParamSpec, ...] = (
+    ParamSpec(
+        "odom_frame_id",
+        "odom",
+        "Odometry (world) frame; goals and paths must be in it.",
+        read_only=True,
+    ),
+    ParamSpec(
+        "base_frame_id",
+        "base_link",
+        "Body frame of the base (odometry child frame).",
+        read_only=True,
+    ),
+)
+
+SHARED_PARAMS: tuple[ParamSpec, ...] = GEOMETRY_PARAMS + ENCODER_PARAMS + FRAME_PARAMS
+
+# --- published by every driver through OdometryOutput -------------------------------------------
+ODOMETRY_OUTPUT_PARAMS: tuple[ParamSpec, ...] = (
+    ParamSpec("enable_odom_tf", True, "Broadcast odom → base_link on /tf (off when an EKF does)."),
+    ParamSpec(
+        "pose_covariance_diagonal",
+        (1e-3, 1e-3, 1e6, 1e6, 1e6, 1e-2),
+        "Odometry pose covariance diagonal (x, y, z, roll, pitch, yaw); z/roll/pitch unmeasured.",
+        constraints="6 finite values >= 0",
+    ),
+    ParamSpec(
+        "twist_covariance_diagonal",
+        (1e-3, 1e-3, 1e6, 1e6, 1e6, 1e-2),
+        "Odometry twist covariance diagonal (vx, vy, vz, wx, wy, wz).",
+        constraints="6 finite values >= 0",
+    ),
+    ParamSpec(
+        "wheel_joint_names",
+        ("wheel_1_joint", "wheel_2_joint", "wheel_3_joint"),
+        "joint_states names, wheel 1 first.",
+        constraints="one per wheel",
+    ),
+    ParamSpec(
+        "velocity_window_s",
+        0.1,
+        "Window of the encoder speed estimate (s).",
+        0.0,
+        2.0,
+        read_only=True,
+    ),
+)
+
+# --- controller ---------------------------------------------------------------------------------
+CONTROLLER_PARAMS: tuple[ParamSpec, ...] = (
+    ParamSpec(
+        "kp",
+        (5.0, 5.0, 5.0),
+        "Proportional gains K_p (x, y, θ), 1/s; paper: 5.",
+        constraints="3 values > 0",
+    ),
+    ParamSpec(
+        "ki",
+        (0.2, 0.2, 0.2),
+        "Integral gains K_I (x, y, θ), 1/s²; paper: 0.2; 0 = off.",
+        constraints="3 values >= 0",
+    ),
+    ParamSpec(
+        "law",
+        "pi",
+        "Point-stabilization law: pi (eq. 15) or saturated (eq. 16).",
+        constraints="pi or saturated",
+    ),
+    ParamSpec(
+        "saturation",
+        (0.2, 0.2, 0.4),
+        "|sat(e)| of law (16): m, m, rad.",
+        constraints="3 values > 0",
+    ),
+    ParamSpec(
+        "integral_limit",
+        (5.0, 5.0, 5.0),
+        "Anti-windup clamp on ∫e: m·s, m·s, rad·s.",
+        constraints="3 values > 0",
+    ),
+    ParamSpec(
+        "max_wheel_speed_rad_s",
+        30.0,
+        "Wheel-speed limit (rad/s); all wheels scale by one factor (errata 8).",
+        0.01,
+        1000.0,
+    ),
+    ParamSpec(
+        "position_tolerance_m", 0.01, "goal_reached when |position error| ≤ this (m).", 1e-4, 1.0
+    ),
+    ParamSpec(
+        "heading_tolerance_deg", 1.0, "goal_reached when |heading error| ≤ this (deg).", 0.01, 45.0
+    ),
+    ParamSpec(
+        "odom_timeout_s",
+        0.5,
+        "Zero wheel commands when the last odometry is older than this (s).",
+        0.01,
+        10.0,
+    ),
+    ParamSpec(
+        "cmd_vel_timeout_s",
+        0.5,
+        "Stop a cmd_vel motion when no cmd_vel arrived for this long (s).",
+        0.01,
+        10.0,
+    ),
+    ParamSpec(
+        "watchdog_period_s", 0.05, "Period of the watchdog timer (s).", 0.005, 1.0, read_only=True
+    ),
+    ParamSpec(
+        "cmd_vel_stamped",
+        True,
+        "cmd_vel is geometry_msgs/TwistStamped (true) or Twist (false).",
+        read_only=True,
+    ),
+    ParamSpec(
+        "path_speed_m_s",
+        0.2,
+        "Speed used to time a Path whose stamps are all zero (m/s; rad/s for turns).",
+        0.001,
+        5.0,
+    ),
+)
+
+# --- simulated driver ---------------------------------------------------------------------------
+SIM_DRIVER_PARAMS: tuple[ParamSpec, ...] = (
+    ParamSpec("rate_hz", 50.0, "Simulation and odometry rate (Hz).", 1.0, 1000.0, read_only=True),
+    ParamSpec(
+        "command_timeout_s",
+        0.5,
+        "Stop the wheels when wheel_commands are older than this (s); 0 disables.",
+        0.0,
+        10.0,
+    ),
+    ParamSpec(
+        "plant",
+        "realistic",
+        "Plant model: ideal (eq. 6) or realistic.",
+        read_only=True,
+        constraints=" or ".join(PLANT_KINDS),
+    ),
+    ParamSpec(
+        "motor_time_constant_s", 0.05, "Motor lag τ (s); 0 = none.", 0.0, 5.0, read_only=True
+    ),
+    ParamSpec(
+        "plant_max_wheel_speed_rad_s",
+        30.0,
+        "Motor speed limit of the plant (rad/s).",
+        0.01,
+        1000.0,
+        read_only=True,
+    ),
+    ParamSpec(
+        "wheel_speed_noise_std", 0.02, "Wheel speed ripple std (rad/s).", 0.0, 10.0, read_only=True
+    ),
+    ParamSpec(
+        "slip_std", 0.01, "Wheel slip scale (fraction of motion lost).", 0.0, 1.0, read_only=True
+    ),
+    ParamSpec("seed", 0, "Noise seed (same seed, same run).", 0, 2**31 - 1, read_only=True),
+    ParamSpec(
+        "initial_x_m", 0.0, "Initial x of the simulated base (m).", -1e6, 1e6, read_only=True
+    ),
+    ParamSpec(
+        "initial_y_m", 0.0, "Initial y of the simulated base (m).", -1e6, 1e6, read_only=True
+    ),
+    ParamSpec(
+        "initial_theta_deg",
+        0.0,
+        "Initial heading of the simulated base (deg).",
+        -360.0,
+        360.0,
+        read_only=True,
+    ),
+)
+
+CONTROLLER_NODE_PARAMS: tuple[ParamSpec, ...] = SHARED_PARAMS + CONTROLLER_PARAMS
+SIM_DRIVER_NODE_PARAMS: tuple[ParamSpec, ...] = (
+    SHARED_PARAMS + ODOMETRY_OUTPUT_PARAMS + SIM_DRIVER_PARAMS
+)
+
+
+# --- values → core configs (each raises ValueError with a one-line reason) -------------------
+def _floats(values: Mapping[str, Any], name: str) -> tuple[float, ...]:
+    return tuple(float(v) for v in values[name])
+
+
+def _finite(name: str, value: float) -> float:
+    if not math.isfinite(value):
+        raise ValueError(f"{name} must be finite, got {value!r}")
+    return value
+
+
+def geometry_from_values(values: Mapping[str, Any]) -> BaseGeometry:
+    angles = _floats(values, "wheel_angles_deg")
+    if not all(math.isfinite(a) for a in angles):
+        raise ValueError(f"wheel_angles_deg must be finite, got {angles}")
+    return BaseGeometry(
+        wheel_radius_m=float(values["wheel_radius_m"]),
+        base_radius_m=float(values["base_radius_m"]),
+        wheel_angles_rad=tuple(math.radians(a) for a in angles),
+        wheel_signs=tuple(int(s) for s in values["wheel_signs"]),
+    )
+
+
+def encoder_from_values(values: Mapping[str, Any]) -> EncoderConfig:
+    return EncoderConfig(
+        ppr=int(values["encoder_ppr"]),
+        decoding_factor=int(values["encoder_decoding_factor"]),
+        gear_ratio=float(values["encoder_gear_ratio"]),
+        counter_bits=int(values["encoder_counter_bits"]),
+    )
+
+
+def frames_from_values(values: Mapping[str, Any]) -> FrameIds:
+    frames = FrameIds(odom=str(values["odom_frame_id"]), base=str(values["base_frame_id"]))
+    if not frames.odom or not frames.base or frames.odom == frames.base:
+        raise ValueError(f"frame ids must be non-empty and distinct, got {frames}")
+    return frames
+
+
+def covariance_from_values(values: Mapping[str, Any]) -> OdometryCovariance:
+    return OdometryCovariance(
+        _floats(values, "pose_covariance_diagonal"), _floats(values, "twist_covariance_diagonal")
+    )
+
+
+def joint_names_from_values(values: Mapping[str, Any], n_wheels: int) -> tuple[str, ...]:
+    names = tuple(str(n) for n in values["wheel_joint_names"])
+    if len(names) != n_wheels or len(set(names)) != len(names) or "" in names:
+        raise ValueError(f"wheel_joint_names needs {n_wheels} distinct names, got {names}")
+    return names
+
+
+def controller_config_from_values(values: Mapping[str, Any]) -> ControllerConfig:
+    for name in ("kp", "ki", "saturation", "integral_limit"):
+        if not all(math.isfinite(v) for v in _floats(values, name)):
+            raise ValueError(f"{name} must be finite, got {_floats(values, name)}")
+    return ControllerConfig(
+        kp=_floats(values, "kp"),
+        ki=_floats(values, "ki"),
+        law=str(values["law"]),
+        saturation=_floats(values, "saturation"),
+        integral_limit=_floats(values, "integral_limit"),
+        max_wheel_speed_rad_s=_finite(
+            "max_wheel_speed_rad_s", float(values["max_wheel_speed_rad_s"])
+        ),
+        position_tolerance_m=float(values["position_tolerance_m"]),
+        heading_tolerance_rad=math.radians(float(values["heading_tolerance_deg"])),
+    )
+
+
+def plant_config_from_values(values: Mapping[str, Any]) -> PlantConfig:
+    if values["plant"] not in PLANT_KINDS:
+        raise ValueError(f"plant must be one of {PLANT_KINDS}, got {values['plant']!r}")
+    return PlantConfig(
+        motor_time_constant_s=float(values["motor_time_constant_s"]),
+        max_wheel_speed_rad_s=float(values["plant_max_wheel_speed_rad_s"]),
+        encoder=encoder_from_values(values),
+        wheel_speed_noise_std=float(values["wheel_speed_noise_std"]),
+        slip_std=float(values["slip_std"]),
+        seed=int(values["seed"]),
+    )
+
+
+def initial_pose_from_values(values: Mapping[str, Any]) -> Pose2D:
+    return Pose2D(
+        float(values["initial_x_m"]),
+        float(values["initial_y_m"]),
+        math.radians(float(values["initial_theta_deg"])),
+    )
+
+
+def check_scalar_ranges(specs: Sequence[ParamSpec], values: Mapping[str, Any]) -> None:
+    """The range checks rclpy applies, for callers that build configs without rclpy."""
+    for spec in specs:
+        if spec.minimum is None or spec.name not in values:
+            continue
+        value = values[spec.name]
+        if not spec.minimum <= value <= spec.maximum:
+            raise ValueError(f"{spec.name}={value!r} is outside [{spec.minimum}, {spec.maximum}]")
+
+
+# --- documentation ------------------------------------------------------------------------------
+def _format_default(value: Value) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, tuple):
+        return "[" + ", ".join(_format_default(v) for v in value) + "]"
+    if isinstance(value, str):
+        return f'"{value}"'
+    return repr(value)
+
+
+def markdown_table(specs: Iterable[ParamSpec]) -> str:
+    """The parameter table docs/ros.md shows (generated: a test compares it with the file)."""
+    rows = [
+        "| parameter | type | default | range | live | description |",
+        "|---|---|---|---|---|---|",
+    ]
+    for s in specs:
+        rng = f"[{s.minimum}, {s.maximum}]" if s.minimum is not None else ""
+        if s.constraints:
+            rng = f"{rng}; {s.constraints}" if rng else s.constraints
+        live = "no" if s.read_only else "yes"
+        rows.append(
+            f"| `{s.name}` | {s.type_name} | `{_format_default(s.default)}` | {rng} | {live} "
+            f"| {s.description} |"
+        )
+    return "\n".join(rows)

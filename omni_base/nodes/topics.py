@@ -1,0 +1,182 @@
+"""Every topic and service of the omni_base nodes with its type and QoS, in one table (no rclpy).
+
+Nodes create their endpoints from these specs (``omni_base.nodes.qos.profile``), and docs/ros.md's
+table is generated from them, so names, types and QoS cannot drift apart. Names are relative (or
+``~/`` private) so ``--ros-args -r __ns:=/robot1`` moves a whole base; only /tf is absolute.
+
+QoS on purpose: commands and odometry reliable with small depth (the newest one matters, a stale
+queue does not); goal_reached transient-local depth 1 so a late ``send_goal --wait`` still sees the
+latched state. Subscriptions are volatile so they match volatile and transient-local publishers.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class QosSpec:
+    reliable: bool = True
+    transient_local: bool = False
+    depth: int = 10
+
+    def describe(self) -> str:
+        return (
+            f"{'reliable' if self.reliable else 'best effort'}, "
+            f"{'transient local' if self.transient_local else 'volatile'}, depth {self.depth}"
+        )
+
+
+COMMAND_QOS = QosSpec(depth=1)
+ODOMETRY_QOS = QosSpec(depth=10)
+STATE_QOS = QosSpec(depth=10)
+LATCHED_QOS = QosSpec(transient_local=True, depth=1)
+TARGET_QOS = QosSpec(depth=1)
+
+
+@dataclass(frozen=True)
+class TopicSpec:
+    node: str  # which executable owns the endpoint
+    role: str  # "sub", "pub" or "srv"
+    name: str
+    msg_type: str  # pkg/msg/Name or pkg/srv/Name
+    qos: QosSpec | None
+    description: str
+
+
+CONTROLLER = "controller"
+SIM_DRIVER = "sim_driver"
+ODOMETRY_PUBLISHERS = (SIM_DRIVER, "driver")
+
+ODOM = "odom"
+GOAL_POSE = "goal_pose"
+TRAJECTORY = "trajectory"
+CMD_VEL = "cmd_vel"
+WHEEL_COMMANDS = "wheel_commands"
+GOAL_REACHED = "~/goal_reached"
+TRACKING_ERROR = "~/tracking_error"
+CANCEL = "~/cancel"
+JOINT_STATES = "joint_states"
+TF = "/tf"
+GROUND_TRUTH = "~/ground_truth"
+
+TOPICS: tuple[TopicSpec, ...] = (
+    TopicSpec(
+        CONTROLLER,
+        "sub",
+        ODOM,
+        "nav_msgs/msg/Odometry",
+        ODOMETRY_QOS,
+        "Pose of the base; each message runs the control law once.",
+    ),
+    TopicSpec(
+        CONTROLLER,
+        "sub",
+        GOAL_POSE,
+        "geometry_msgs/msg/PoseStamped",
+        TARGET_QOS,
+        "Point goal in `odom` (RViz 2D Goal Pose): law (15) or (16).",
+    ),
+    TopicSpec(
+        CONTROLLER,
+        "sub",
+        TRAJECTORY,
+        "nav_msgs/msg/Path",
+        TARGET_QOS,
+        "Time-stamped path in `odom`, tracked with law (18); all-zero stamps: timed by "
+        "arc length at `path_speed_m_s`.",
+    ),
+    TopicSpec(
+        CONTROLLER,
+        "sub",
+        CMD_VEL,
+        "geometry_msgs/msg/TwistStamped",
+        COMMAND_QOS,
+        "Body velocity (Twist when `cmd_vel_stamped` is false); needs no odometry.",
+    ),
+    TopicSpec(
+        CONTROLLER,
+        "pub",
+        WHEEL_COMMANDS,
+        "std_msgs/msg/Float64MultiArray",
+        COMMAND_QOS,
+        "Motor speeds (rad/s), wheel 1..3 in the paper's order.",
+    ),
+    TopicSpec(
+        CONTROLLER,
+        "pub",
+        GOAL_REACHED,
+        "std_msgs/msg/Bool",
+        LATCHED_QOS,
+        "True once the goal is inside both tolerances; false on a new target.",
+    ),
+    TopicSpec(
+        CONTROLLER,
+        "pub",
+        TRACKING_ERROR,
+        "geometry_msgs/msg/Vector3Stamped",
+        STATE_QOS,
+        "Error q − q_d in `odom`: x, y (m) and z = heading error (rad).",
+    ),
+    TopicSpec(
+        CONTROLLER,
+        "srv",
+        CANCEL,
+        "std_srvs/srv/Trigger",
+        None,
+        "Drop the goal/trajectory/cmd_vel and hold still.",
+    ),
+    TopicSpec(
+        SIM_DRIVER,
+        "sub",
+        WHEEL_COMMANDS,
+        "std_msgs/msg/Float64MultiArray",
+        COMMAND_QOS,
+        "Motor speeds (rad/s); older than `command_timeout_s` → wheels stop.",
+    ),
+    TopicSpec(
+        SIM_DRIVER,
+        "pub",
+        ODOM,
+        "nav_msgs/msg/Odometry",
+        ODOMETRY_QOS,
+        "Encoder odometry: pose, measured twist, covariance from parameters.",
+    ),
+    TopicSpec(
+        SIM_DRIVER,
+        "pub",
+        JOINT_STATES,
+        "sensor_msgs/msg/JointState",
+        STATE_QOS,
+        "Wheel angles (rad) and speeds (rad/s).",
+    ),
+    TopicSpec(
+        SIM_DRIVER,
+        "pub",
+        TF,
+        "tf2_msgs/msg/TFMessage",
+        QosSpec(depth=100),
+        "odom → base_link (when `enable_odom_tf`).",
+    ),
+    TopicSpec(
+        SIM_DRIVER,
+        "pub",
+        GROUND_TRUTH,
+        "nav_msgs/msg/Odometry",
+        STATE_QOS,
+        "True pose and twist of the simulated base, for evaluation.",
+    ),
+)
+
+
+def markdown_table(topics: tuple[TopicSpec, ...] = TOPICS) -> str:
+    """The topic table docs/ros.md shows (generated: a test compares it with the file)."""
+    roles = {"sub": "subscribes", "pub": "publishes", "srv": "service"}
+    rows = ["| node | role | name | type | QoS | description |", "|---|---|---|---|---|---|"]
+    for t in topics:
+        qos = t.qos.describe() if t.qos else ""
+        rows.append(
+            f"| {t.node} | {roles[t.role]} | `{t.name}` | `{t.msg_type}` | {qos} | "
+            f"{t.description} |"
+        )
+    return "\n".join(rows)

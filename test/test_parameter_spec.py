@@ -1,0 +1,87 @@
+"""The parameter table: defaults build valid core configs, bad values are rejected with a reason."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from omni_base.nodes import parameter_spec as ps
+
+
+def all_values() -> dict:
+    values = ps.defaults(ps.SIM_DRIVER_NODE_PARAMS)
+    values.update(ps.defaults(ps.CONTROLLER_PARAMS))
+    return values
+
+
+def test_node_tables_have_unique_names_and_typed_non_empty_defaults():
+    for table in (ps.CONTROLLER_NODE_PARAMS, ps.SIM_DRIVER_NODE_PARAMS):
+        specs = ps.specs_by_name(table)
+        assert all(s.type_name for s in specs.values())
+
+
+def test_defaults_are_the_papers_and_build_core_configs():
+    v = all_values()
+    g = ps.geometry_from_values(v)
+    assert (g.wheel_radius_m, g.base_radius_m) == (0.05, 0.23)
+    assert g.wheel_angles_rad == pytest.approx((0.0, 2 * math.pi / 3, 4 * math.pi / 3), abs=1e-15)
+    c = ps.controller_config_from_values(v)
+    assert c.kp == (5.0, 5.0, 5.0) and c.ki == (0.2, 0.2, 0.2)
+    assert c.heading_tolerance_rad == pytest.approx(math.radians(1.0), abs=1e-15)
+    assert ps.encoder_from_values(v).counts_per_wheel_rev == 1200.0
+    assert ps.plant_config_from_values(v).encoder == ps.encoder_from_values(v)
+    assert ps.frames_from_values(v).odom == "odom"
+    ps.covariance_from_values(v)
+    assert ps.joint_names_from_values(v, 3)[0] == "wheel_1_joint"
+    assert ps.initial_pose_from_values(v) == (0.0, 0.0, 0.0)
+
+
+@pytest.mark.parametrize(
+    ("name", "value", "build"),
+    [
+        ("kp", (5.0, 5.0), ps.controller_config_from_values),
+        ("kp", (5.0, math.nan, 5.0), ps.controller_config_from_values),
+        ("ki", (0.2, -0.1, 0.2), ps.controller_config_from_values),
+        ("law", "bang-bang", ps.controller_config_from_values),
+        ("wheel_signs", (1, 1), ps.geometry_from_values),
+        ("wheel_signs", (1, 0, 1), ps.geometry_from_values),
+        ("wheel_angles_deg", (0.0, 0.0, 0.0), ps.geometry_from_values),
+        ("wheel_angles_deg", (0.0, math.inf, 240.0), ps.geometry_from_values),
+        ("encoder_decoding_factor", 3, ps.encoder_from_values),
+        ("encoder_counter_bits", 20, ps.encoder_from_values),
+        ("pose_covariance_diagonal", (1.0,) * 5, ps.covariance_from_values),
+        ("odom_frame_id", "", ps.frames_from_values),
+        ("base_frame_id", "odom", ps.frames_from_values),
+        ("plant", "quantum", ps.plant_config_from_values),
+    ],
+)
+def test_bad_values_raise_value_error(name, value, build):
+    v = all_values()
+    v[name] = value
+    with pytest.raises(ValueError):
+        build(v)
+
+
+def test_joint_names_must_match_wheels_and_be_distinct():
+    v = all_values()
+    with pytest.raises(ValueError, match="3 distinct names"):
+        ps.joint_names_from_values({**v, "wheel_joint_names": ("a", "a", "b")}, 3)
+    with pytest.raises(ValueError, match="4 distinct names"):
+        ps.joint_names_from_values(v, 4)
+
+
+def test_scalar_ranges_checked_like_rclpy():
+    v = all_values()
+    ps.check_scalar_ranges(ps.CONTROLLER_NODE_PARAMS, v)
+    with pytest.raises(ValueError, match="odom_timeout_s"):
+        ps.check_scalar_ranges(ps.CONTROLLER_NODE_PARAMS, {**v, "odom_timeout_s": 0.0})
+
+
+def test_spec_rejects_mutable_or_empty_defaults():
+    with pytest.raises(TypeError):
+        ps.ParamSpec("x", [1.0], "d")
+    with pytest.raises(ValueError):
+        ps.ParamSpec("x", (), "d")
+    with pytest.raises(ValueError):
+        ps.ParamSpec("x", 1.0, "d", minimum=0.0)
