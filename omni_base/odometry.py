@@ -109,8 +109,6 @@ class EncoderConfig:
 
 
 def _as_raw_count(raw_count: object) -> int:
-    if type(raw_count) is int:  # the common case; the ABC checks below cost microseconds
-        return raw_count
     if isinstance(raw_count, bool):
         raise TypeError(f"raw counter value must be an integer, got {raw_count!r}")
     if isinstance(raw_count, numbers.Integral):
@@ -155,7 +153,7 @@ class CounterUnwrapper:
 
     def check(self, raw_count: object) -> int:
         """Validate a raw reading without using it: the int value, else TypeError/ValueError."""
-        raw = _as_raw_count(raw_count)
+        raw = raw_count if type(raw_count) is int else _as_raw_count(raw_count)
         if not -self._half <= raw < self._modulus:
             raise ValueError(
                 f"raw count {raw} is outside a {self._bits}-bit counter's range "
@@ -282,9 +280,10 @@ class WheelOdometry:
         if len(raw_counts) != self._n:
             raise ValueError(f"expected {self._n} raw counts, got {len(raw_counts)}")
         # Validate every reading before touching any unwrapper, so a bad one corrupts nothing.
-        checked = [u.check(r) for u, r in zip(self._unwrappers, raw_counts)]
+        unwrappers = self._unwrappers
+        checked = [u.check(r) for u, r in zip(unwrappers, raw_counts)]
         k = self._radians_per_count
-        angles = tuple(u._advance(r) * k for u, r in zip(self._unwrappers, checked))
+        angles = tuple([u._advance(r) * k for u, r in zip(unwrappers, checked)])
         return self._integrate(float(t_s), angles)
 
     def update_wheel_angles(
@@ -332,13 +331,18 @@ class WheelOdometry:
         return Velocity2D(vx, vy, wz)
 
     def _integrate(self, t_s: float, angles: tuple[float, ...]) -> OdometryEstimate:
+        # Runs once per control step in closed-loop simulation, so it is flat float arithmetic.
         history = self._history
+        pose = self._pose
         if history:
-            previous = history[-1][1]
-            increments = [a - p for a, p in zip(angles, previous)]
-            dx, dy, dtheta = self._body_twist(increments)
+            dx = dy = dtheta = 0.0
+            for (cx, cy, cw), a, p in zip(self._columns, angles, history[-1][1]):
+                d = a - p
+                dx += cx * d
+                dy += cy * d
+                dtheta += cw * d
             # A displacement is a twist held for 1 s: exact arc, not a chord.
-            self._pose = integrate_body_twist(self._pose, dx, dy, dtheta, 1.0)
+            pose = self._pose = integrate_body_twist(pose, dx, dy, dtheta, 1.0)
         history.append((t_s, angles))
         edge = t_s - self._window_s - _WINDOW_TOLERANCE_S
         while len(history) > 2 and history[0][0] < edge:
@@ -346,10 +350,16 @@ class WheelOdometry:
         if len(history) >= 2:
             t_old, old = history[0]
             span = t_s - t_old
-            speeds = tuple((a - o) / span for a, o in zip(angles, old))
+            speeds = tuple([(a - o) / span for a, o in zip(angles, old)])
         else:
             speeds = (0.0,) * self._n
-        estimate = OdometryEstimate(t_s, self.pose, self._body_twist(speeds), angles, speeds)
+        estimate = OdometryEstimate(
+            t_s,
+            Pose2D(pose.x, pose.y, wrap_angle(pose.theta)),
+            self._body_twist(speeds),
+            angles,
+            speeds,
+        )
         self._estimate = estimate
         return estimate
 

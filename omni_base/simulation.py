@@ -316,6 +316,8 @@ class RealisticPlant:
         self._twist = (0.0, 0.0, 0.0)
         # Raw counter = floor(angle·k) + offset; a board reboot changes the offset only.
         self._count_offsets = [config.initial_encoder_count] * n
+        self._counts_per_rad = config.encoder.counts_per_wheel_rev / (2.0 * math.pi)
+        self._counter_modulus = 1 << config.encoder.counter_bits
 
     @property
     def geometry(self) -> BaseGeometry:
@@ -356,11 +358,11 @@ class RealisticPlant:
     @property
     def encoder_counts(self) -> tuple[int, ...]:
         """Raw hardware counter values (unsigned, wrapped to counter_bits), one per wheel."""
-        enc = self._config.encoder
-        return tuple(
-            enc.wrap_count(enc.counts_from_wheel_angle(a) + offset)
-            for a, offset in zip(self._angles, self._count_offsets)
-        )
+        # Same arithmetic as EncoderConfig.counts_from_wheel_angle / wrap_count, read every step
+        # by the closed loop.
+        k, modulus, floor = self._counts_per_rad, self._counter_modulus, math.floor
+        offsets = self._count_offsets
+        return tuple([(floor(a * k) + off) % modulus for a, off in zip(self._angles, offsets)])
 
     def stall_wheel(self, index: int, stalled: bool = True) -> None:
         """Fault hook: block wheel ``index`` (speed forced to 0) or release it."""
