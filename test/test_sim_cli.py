@@ -1,0 +1,89 @@
+"""The ``omni-base-sim`` command line, run as a real process."""
+
+import csv
+import math
+import subprocess
+import sys
+
+import pytest
+
+from omni_base.sim import CSV_HEADER
+
+
+def sim(*args: str, cwd=None) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "omni_base.sim", *args],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=cwd,
+    )
+
+
+def test_list_names_the_eight_scenarios():
+    out = sim("list")
+    assert out.returncode == 0, out.stderr
+    names = [line.split()[0] for line in out.stdout.splitlines()]
+    assert names == [
+        "sim-5.1",
+        "sim-5.2",
+        "sim-5.3",
+        "sim-5.4",
+        "exp-6.1",
+        "exp-6.2",
+        "exp-6.3",
+        "exp-6.4",
+    ]
+
+
+def test_run_writes_the_csv_and_a_summary(tmp_path):
+    path = tmp_path / "run.csv"
+    out = sim("run", "exp-6.1", "--rate", "100", "--duration", "5", "--csv", str(path))
+    assert out.returncode == 0, out.stderr
+    assert "final pos err" in out.stdout
+    with open(path, newline="") as f:
+        rows = list(csv.reader(f))
+    assert tuple(rows[0]) == CSV_HEADER
+    data = rows[1:]
+    assert len(data) == 8 * 501  # 8 goals × (5 s · 100 Hz + the t = 0 row)
+    assert sorted({int(r[0]) for r in data}) == list(range(8))
+    last = [float(v) for v in data[500]]  # case 0 at t = 5 s: near (1 m, 0, 90°)
+    assert last[1] == pytest.approx(5.0)
+    assert math.hypot(last[2] - 1.0, last[3]) < 0.02
+    assert last[4] == pytest.approx(math.pi / 2, abs=0.02)
+
+
+def test_goal_from_any_start():
+    out = sim("goal", "1", "2", "3", "--start", "-1", "0", "-3", "--rate", "200")
+    assert out.returncode == 0, out.stderr
+    final = out.stdout.splitlines()[-1].split()
+    assert float(final[1]) < 0.02  # final position error, m
+
+
+def test_plot_writes_a_png(tmp_path):
+    pytest.importorskip("matplotlib")
+    path = tmp_path / "fig.png"
+    out = sim("run", "sim-5.3", "--rate", "100", "--plot", str(path))
+    assert out.returncode == 0, out.stderr
+    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ("run", "sim-9.9"),
+        ("run", "sim-5.1", "--rate", "-5"),
+        ("run", "sim-5.1", "--rate", "nan"),
+        ("run", "sim-5.1", "--duration", "inf"),
+        ("goal", "nan", "0", "0"),
+        ("goal", "1", "2"),
+        ("run", "sim-5.1", "--plant", "wobbly"),
+        (),
+    ],
+)
+def test_bad_arguments_give_one_line_and_exit_2(args):
+    out = sim(*args)
+    assert out.returncode == 2
+    assert len(out.stderr.strip().splitlines()) == 1, out.stderr
+    assert "error" in out.stderr
+    assert "Traceback" not in out.stderr
