@@ -17,8 +17,8 @@ Rules (issue 4):
 - cmd_vel mode needs no odometry; its command is repeated by the watchdog until ``cmd_vel`` is older
   than ``cmd_vel_timeout_s``, then the wheels get zeros and the controller goes idle.
 - An odometry stamp older than the previous one is rejected (a duplicate stamp is ignored).
-- ``goal_reached`` is published only when it changes: false on every new target, true once the goal
-  is inside both tolerances (the core latches it).
+- ``goal_reached`` is published when it changes, and false on every new goal (an acknowledgement
+  for ``send_goal --wait``); true once the goal is inside both tolerances (the core latches it).
 """
 
 from __future__ import annotations
@@ -107,8 +107,11 @@ class ControllerSupervisor:
     def on_goal(self, goal: Pose2D, now_s: float) -> Decision:
         self.controller.set_goal(goal)
         self.mode, self._goal, self._trajectory = Mode.GOAL, goal, None
+        # Always false on a new goal, even if it already was: tools waiting for this goal take the
+        # false as "accepted" and only then trust a true.
         return Decision(
-            goal_reached=self._publish_reached(False), warning=self._stale_warning(now_s)
+            goal_reached=self._publish_reached(False, force=True),
+            warning=self._stale_warning(now_s),
         )
 
     def on_trajectory(self, trajectory: Trajectory, now_s: float) -> Decision:
@@ -211,8 +214,8 @@ class ControllerSupervisor:
         speeds = self.controller.geometry.wheel_speeds_from_body(vx, vy, wz)
         return limit_wheel_speeds(speeds, self.controller.config.max_wheel_speed_rad_s)[0]
 
-    def _publish_reached(self, reached: bool) -> bool | None:
-        if reached == self._reached_published:
+    def _publish_reached(self, reached: bool, force: bool = False) -> bool | None:
+        if reached == self._reached_published and not force:
             return None
         self._reached_published = reached
         return reached

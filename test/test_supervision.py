@@ -53,6 +53,8 @@ def test_new_goal_resets_reached_and_cmd_vel_overrides_goal():
     sup.on_goal(Pose2D(0.0, 0.0, 0.0), now_s=1.0)
     assert sup.on_odometry(2 * NS, Pose2D(0, 0, 0), now_s=1.02).goal_reached is True
     assert sup.on_goal(Pose2D(1.0, 0.0, 0.0), now_s=1.03).goal_reached is False
+    # A second goal while not reached is acknowledged with false again.
+    assert sup.on_goal(Pose2D(2.0, 0.0, 0.0), now_s=1.035).goal_reached is False
     d = sup.on_cmd_vel(Velocity2D(0.1, 0.0, 0.0), now_s=1.04)
     assert sup.mode is Mode.VELOCITY
     assert d.wheel_speeds_rad_s == pytest.approx(GEOMETRY.wheel_speeds_from_body(0.1, 0, 0))

@@ -1,0 +1,154 @@
+"""sim_driver node: the core's plant behind the same topics as the hardware driver.
+
+wheel_commands in; at ``rate_hz`` the plant steps, its encoder counts go through the core's
+``WheelOdometry`` and ``OdometryOutput`` publishes odom, /tf and joint_states (exactly what the
+hardware driver publishes). ``~/ground_truth`` carries the plant's true pose for evaluation.
+Commands older than ``command_timeout_s`` stop the wheels (``CommandWatchdog``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import rclpy
+from nav_msgs.msg import Odometry
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from std_msgs.msg import Float64MultiArray
+
+from omni_base.angles import wrap_angle
+from omni_base.kinematics import Pose2D
+from omni_base.nodes import conversions as cv
+from omni_base.nodes import topics
+from omni_base.nodes.odometry_output import OdometryOutput
+from omni_base.nodes.parameter_spec import (
+    SIM_DRIVER_NODE_PARAMS,
+    encoder_from_values,
+    frames_from_values,
+    geometry_from_values,
+    initial_pose_from_values,
+    plant_config_from_values,
+)
+from omni_base.nodes.parameters import LiveParameters
+from omni_base.nodes.qos import overridable, profile
+from omni_base.nodes.ros_messages import rclpy_kit
+from omni_base.odometry import WheelOdometry
+from omni_base.simulation import make_plant
+from omni_base.supervision import CommandWatchdog
+
+
+def validate_sim_driver_values(values: Mapping[str, Any]) -> None:
+    geometry = geometry_from_values(values)
+    encoder_from_values(values)
+    plant_config_from_values(values)
+    initial_pose_from_values(values)
+    OdometryOutput.validate(values, geometry.n_wheels)
+
+
+class SimDriverNode(Node):
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__("sim_driver", **kwargs)
+        self._params = LiveParameters(
+            self, SIM_DRIVER_NODE_PARAMS, validate_sim_driver_values, self._apply_parameters
+        )
+        values = self._params.values
+        geometry = geometry_from_values(values)
+        self._n = geometry.n_wheels
+        pose = initial_pose_from_values(values)
+        self._plant = make_plant(
+            str(values["plant"]), geometry, pose, plant_config_from_values(values)
+        )
+        # Odometry starts at the plant's initial pose, as a real base's odometry starts where
+        # it was switched on.
+        self._odometry = WheelOdometry(
+            geometry, encoder_from_values(values), float(values["velocity_window_s"]), pose
+        )
+        self._watchdog = CommandWatchdog(self._n, float(values["command_timeout_s"]))
+        self._output = OdometryOutput(self, values, self._n)
+        self._frames = frames_from_values(values)
+        self._kit = rclpy_kit()
+        self._period_s = 1.0 / float(values["rate_hz"])
+        self._last_step_s: float | None = None
+
+        self.create_subscription(
+            Float64MultiArray,
+            topics.WHEEL_COMMANDS,
+            self._on_wheel_commands,
+            profile(topics.COMMAND_QOS),
+            qos_overriding_options=overridable(),
+        )
+        self._truth_pub = self.create_publisher(
+            Odometry, topics.GROUND_TRUTH, profile(topics.STATE_QOS)
+        )
+        self.create_timer(self._period_s, self._on_timer)
+        self.get_logger().info(
+            f"sim_driver ready: {values['plant']} plant at {values['rate_hz']:.0f} Hz, "
+            f"command timeout {values['command_timeout_s']:.2f} s"
+        )
+
+    def _now_s(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _on_wheel_commands(self, msg: Float64MultiArray) -> None:
+        try:
+            speeds = cv.wheel_speeds_from_command(msg.data, self._n)
+        except ValueError as exc:
+            self.get_logger().warning(f"wheel_commands rejected: {exc}")
+            return
+        self._watchdog.on_command(speeds, self._now_s())
+
+    def _on_timer(self) -> None:
+        now_s = self._now_s()
+        try:
+            self._step(now_s)
+        except ValueError as exc:  # nothing may raise out of a callback
+            self.get_logger().error(f"simulation step failed: {exc}", throttle_duration_sec=1.0)
+
+    def _step(self, now_s: float) -> None:
+        last = self._last_step_s
+        if last is not None and now_s <= last:
+            return  # the clock did not advance (e.g. paused sim time): nothing to integrate
+        self._last_step_s = now_s
+        speeds, warning = self._watchdog.command(now_s)
+        if warning is not None:
+            self.get_logger().warning(warning)
+        if last is not None:
+            # A late timer integrates the real elapsed time, capped so a long stall is no jump.
+            self._plant.step(speeds, min(now_s - last, 5.0 * self._period_s))
+        estimate = self._odometry.update(now_s, self._plant.encoder_counts)
+        self._output.publish(estimate)
+        truth = self._plant.pose
+        self._truth_pub.publish(
+            cv.build_odometry(
+                self._kit,
+                now_s,
+                Pose2D(truth.x, truth.y, wrap_angle(truth.theta)),
+                self._plant.body_twist,
+                self._frames,
+                cv.OdometryCovariance((0.0,) * 6, (0.0,) * 6),
+            )
+        )
+
+    def _apply_parameters(self, values: Mapping[str, Any], changed: frozenset[str]) -> None:
+        """command_timeout_s and the odometry output (covariance, joint names, tf) apply live."""
+        self._watchdog.set_timeout(float(values["command_timeout_s"]))
+        self._output.configure(values)
+
+
+def main(args: list[str] | None = None) -> None:
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = SimDriverNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()
