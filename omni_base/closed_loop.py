@@ -12,7 +12,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from omni_base.angles import wrap_angle
 from omni_base.control import ControllerConfig, PoseController
 from omni_base.kinematics import BaseGeometry, Pose2D
 from omni_base.odometry import WheelOdometry
@@ -40,8 +39,7 @@ class CaseResult:
 
     @property
     def heading_error_rad(self) -> np.ndarray:
-        raw = self.pose[:, 2] - self.reference[:, 2]
-        return np.arctan2(np.sin(raw), np.cos(raw))
+        return wrap_angles(self.pose[:, 2] - self.reference[:, 2])
 
     def summary(self, is_trajectory: bool) -> CaseSummary:
         pos, head = self.position_error_m, np.abs(self.heading_error_rad)
@@ -105,29 +103,53 @@ def run_case(
 
     dt = 1.0 / rate_hz
     n_steps = round(duration_s * rate_hz) + 1
-    rows_t, rows_pose, rows_meas, rows_ref, rows_cmd = [], [], [], [], []
     step, plant_step = controller.step, sim.step
-    for k in range(n_steps):
-        t = k * dt
-        true_pose = sim.pose
-        measured = true_pose if odometry is None else odometry.update(t, sim.encoder_counts).pose
-        out = step(measured, t, dt)
-        plant_step(out.wheel_speeds_rad_s, dt)
-        rows_t.append(t)
-        rows_pose.append(true_pose)
-        rows_meas.append(measured)
-        rows_ref.append(out.reference)
-        rows_cmd.append(out.wheel_speeds_rad_s)
-    pose = np.array(rows_pose, dtype=float)
-    pose[:, 2] = [wrap_angle(a) for a in pose[:, 2]]
+    rows: list[tuple] = []
+    record = rows.append
+    # The ideal loop is the 430k-step hot path of a full sweep: keep it to one call per part.
+    if odometry is None:
+        for k in range(n_steps):
+            true_pose = sim.pose
+            out = step(true_pose, k * dt, dt)
+            plant_step(out[0], dt)
+            record((true_pose, true_pose, out))
+    else:
+        odometry_update = odometry.update
+        for k in range(n_steps):
+            t = k * dt
+            true_pose = sim.pose
+            measured = odometry_update(t, sim.encoder_counts).pose
+            out = step(measured, t, dt)
+            plant_step(out[0], dt)
+            record((true_pose, measured, out))
+    # One flat float array per run converts far faster than nested tuples row by row.
+    n_wheels = geometry.n_wheels
+    flat = np.fromiter(
+        (
+            v
+            for true_pose, measured, out in rows
+            for v in (*true_pose, *measured, *out.reference, *out.wheel_speeds_rad_s)
+        ),
+        dtype=float,
+        count=n_steps * (9 + n_wheels),
+    ).reshape(n_steps, 9 + n_wheels)
+    pose = flat[:, 0:3].copy()
+    pose[:, 2] = wrap_angles(pose[:, 2])
     return CaseResult(
         case,
-        np.array(rows_t),
+        np.arange(n_steps) * dt,
         pose,
-        np.array(rows_meas, dtype=float),
-        np.array(rows_ref, dtype=float),
-        np.array(rows_cmd, dtype=float),
+        flat[:, 3:6].copy(),
+        flat[:, 6:9].copy(),
+        flat[:, 9:].copy(),
     )
+
+
+def wrap_angles(angles_rad: np.ndarray) -> np.ndarray:
+    """Vectorized ``wrap_angle``: into (−π, π]."""
+    wrapped = np.mod(angles_rad + np.pi, 2 * np.pi) - np.pi
+    wrapped[wrapped == -np.pi] = np.pi
+    return wrapped
 
 
 def run_scenario(

@@ -31,6 +31,8 @@ from omni_base.trajectory import Trajectory
 
 LAWS = ("pi", "saturated")
 _PI = math.pi
+_INF = math.inf
+_cos, _sin = math.cos, math.sin
 # NamedTuple(...) goes through a Python-level __new__; tuple.__new__ builds the same object faster.
 _tuple_new = tuple.__new__
 
@@ -242,8 +244,8 @@ class PoseController:
 
         # World velocity → body frame at the mid-interval heading, then V_i/R per wheel (eq. 6).
         heading = theta + 0.5 * ut * (dt if hold_s is None else hold_s)
-        c = math.cos(heading)
-        s = math.sin(heading)
+        c = _cos(heading)
+        s = _sin(heading)
         vx = c * ux + s * uy
         vy = c * uy - s * ux
         scale = 1.0
@@ -252,12 +254,12 @@ class PoseController:
             w1 = a1 * vx + b1 * vy + c1 * ut
             w2 = a2 * vx + b2 * vy + c2 * ut
             w3 = a3 * vx + b3 * vy + c3 * ut
-            peak = max(abs(w1), abs(w2), abs(w3))
-            if peak > max_speed:
-                scale = max_speed / peak
-                speeds = (w1 * scale, w2 * scale, w3 * scale)
-            else:
-                speeds = (w1, w2, w3)
+            speeds = (w1, w2, w3)
+            if max_speed != _INF:
+                peak = max(abs(w1), abs(w2), abs(w3))
+                if peak > max_speed:
+                    scale = max_speed / peak
+                    speeds = (w1 * scale, w2 * scale, w3 * scale)
         else:
             raw = [a * vx + b * vy + w * ut for a, b, w in self._motor_rows]
             speeds, scale = limit_wheel_speeds(raw, max_speed)
