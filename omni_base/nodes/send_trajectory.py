@@ -1,0 +1,157 @@
+"""send_trajectory line|circle|ellipse [the paper's parameters]: publish a time-stamped Path.
+
+The core trajectory is sampled every ``--dt`` seconds for ``--duration`` seconds and stamped on the
+ROS clock, starting ``--start-delay`` seconds from now (so the first stamp is not already in the
+past when the controller receives it). Lengths in metres, angles in degrees (``--rad`` for
+radians), rates in rad/s. Defaults are the paper's experiments (§6.2-6.4) in SI units.
+
+The argument handling and sampling are plain Python (tested without ROS); rclpy is imported in
+``run``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from omni_base.kinematics import Pose2D
+from omni_base.nodes import topics
+from omni_base.trajectory import CircleTrajectory, EllipseTrajectory, LineTrajectory, Trajectory
+
+EXIT_OK, EXIT_USAGE = 0, 1
+
+
+@dataclass(frozen=True)
+class TrajectoryRequest:
+    trajectory: Trajectory
+    duration_s: float
+    dt_s: float
+    start_delay_s: float
+    frame_id: str
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="send_trajectory", description=__doc__.split("\n")[0])
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("--x-do", type=float, default=0.0, help="X_do, centre/start x (m)")
+    common.add_argument("--y-do", type=float, default=0.0, help="Y_do, centre/start y (m)")
+    common.add_argument("--duration", type=float, default=None, help="length of the path (s)")
+    common.add_argument("--dt", type=float, default=0.05, help="sample spacing (s)")
+    common.add_argument("--start-delay", type=float, default=0.5, help="first stamp from now (s)")
+    common.add_argument("--rad", action="store_true", help="angles in radians, not degrees")
+    common.add_argument("--frame", default="odom", help="frame of the path (default: odom)")
+    sub = parser.add_subparsers(dest="kind", required=True)
+    line = sub.add_parser("line", parents=[common], help="X_do + V_x·t, Y_do + V_y·t, θ_d")
+    line.add_argument("--v-x", type=float, default=0.03, help="V_x (m/s)")
+    line.add_argument("--v-y", type=float, default=0.03, help="V_y (m/s)")
+    line.add_argument("--theta-d", type=float, default=90.0, help="θ_d, fixed heading")
+    for kind, help_text in (("circle", "radius r"), ("ellipse", "radii r1, r2")):
+        p = sub.add_parser(kind, parents=[common], help=f"φ = ω_o + ω_r·t, {help_text}")
+        if kind == "circle":
+            p.add_argument("--r", type=float, default=0.20, help="r (m)")
+        else:
+            p.add_argument("--r1", type=float, default=0.20, help="r1 (m)")
+            p.add_argument("--r2", type=float, default=0.30, help="r2 (m)")
+        p.add_argument("--omega-o", type=float, default=0.0, help="ω_o, initial phase (angle)")
+        p.add_argument("--omega-r", type=float, default=0.3, help="ω_r (rad/s)")
+        p.add_argument(
+            "--heading",
+            type=float,
+            default=90.0,
+            help="fixed θ_d (angle; paper §6: 90°); see --follow-phase",
+        )
+        p.add_argument("--follow-phase", action="store_true", help="θ_d = φ instead (paper §5)")
+    return parser
+
+
+def parse_args(argv: Sequence[str]) -> TrajectoryRequest:
+    parser = _parser()
+    a = parser.parse_args(list(argv))
+    angle = (lambda v: v) if a.rad else math.radians
+    try:
+        if a.kind == "line":
+            trajectory: Trajectory = LineTrajectory(a.x_do, a.y_do, a.v_x, a.v_y, angle(a.theta_d))
+            default_duration = 20.0
+        else:
+            heading = None if a.follow_phase else angle(a.heading)
+            phase0 = angle(a.omega_o)
+            if a.kind == "circle":
+                trajectory = CircleTrajectory(a.x_do, a.y_do, a.r, phase0, a.omega_r, heading)
+            else:
+                trajectory = EllipseTrajectory(
+                    a.x_do, a.y_do, a.r1, a.r2, phase0, a.omega_r, heading
+                )
+            # One full turn by default; a standing phase (ω_r = 0) gets the line's 20 s.
+            default_duration = 2 * math.pi / abs(a.omega_r) if a.omega_r else 20.0
+    except ValueError as exc:
+        parser.error(str(exc))
+    duration = default_duration if a.duration is None else a.duration
+    for name, value in (("--duration", duration), ("--dt", a.dt)):
+        if not (math.isfinite(value) and value > 0):
+            parser.error(f"{name} must be > 0, got {value}")
+    if not (math.isfinite(a.start_delay) and a.start_delay >= 0):
+        parser.error(f"--start-delay must be >= 0, got {a.start_delay}")
+    if duration / a.dt > 100_000:
+        parser.error(f"{duration / a.dt:.0f} samples is too many: raise --dt")
+    return TrajectoryRequest(trajectory, duration, a.dt, a.start_delay, a.frame)
+
+
+def sample(
+    trajectory: Trajectory, duration_s: float, dt_s: float
+) -> tuple[list[float], list[Pose2D]]:
+    """Trajectory time (from 0) and pose every dt_s, both ends included."""
+    n = max(1, math.ceil(duration_s / dt_s - 1e-9))
+    times = [min(k * dt_s, duration_s) for k in range(n + 1)]
+    return times, [trajectory.sample(t).pose for t in times]
+
+
+def run(request: TrajectoryRequest, ros_args: Sequence[str] | None) -> int:
+    import rclpy
+    from nav_msgs.msg import Path
+    from rclpy.executors import ExternalShutdownException
+
+    from omni_base.nodes.conversions import build_path
+    from omni_base.nodes.qos import profile
+    from omni_base.nodes.ros_messages import rclpy_kit
+
+    rclpy.init(args=ros_args)
+    node = rclpy.create_node("send_trajectory")
+    log = node.get_logger()
+    try:
+        publisher = node.create_publisher(Path, topics.TRAJECTORY, profile(topics.TARGET_QOS))
+        deadline = time.monotonic() + 5.0
+        while publisher.get_subscription_count() == 0 and time.monotonic() < deadline:
+            rclpy.spin_once(node, timeout_sec=0.1)
+        if publisher.get_subscription_count() == 0:
+            log.error(f"nobody subscribes to {publisher.topic_name}: is the controller running?")
+            return EXIT_USAGE
+        times, poses = sample(request.trajectory, request.duration_s, request.dt_s)
+        start_s = node.get_clock().now().nanoseconds * 1e-9 + request.start_delay_s
+        msg = build_path(
+            rclpy_kit(), start_s, request.frame_id, [start_s + t for t in times], poses
+        )
+        publisher.publish(msg)
+        log.info(f"trajectory of {len(poses)} poses over {request.duration_s:.1f} s sent")
+        rclpy.spin_once(node, timeout_sec=0.2)  # give the middleware a moment to deliver
+        return EXIT_OK
+    except (KeyboardInterrupt, ExternalShutdownException):
+        return EXIT_USAGE
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+def main(args: list[str] | None = None) -> None:
+    argv = sys.argv if args is None else args
+    from rclpy.utilities import remove_ros_args
+
+    request = parse_args(remove_ros_args(argv)[1:])
+    sys.exit(run(request, argv))
+
+
+if __name__ == "__main__":
+    main()
