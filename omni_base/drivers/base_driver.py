@@ -1,0 +1,228 @@
+"""Backend-neutral driver logic the ``driver`` node runs from its timer.
+
+Wheel commands in (host watchdog, direction-keeping speed limit, latching e-stop), encoder samples
+out of the backend into the core's ``WheelOdometry`` (counter wrap, board reboots), diagnostics as
+plain data. No rclpy: the node converts.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from omni_base.control import limit_wheel_speeds
+from omni_base.drivers.backend import BackendStatus, LinkState, MotorBackend
+from omni_base.kinematics import BaseGeometry, Pose2D, Velocity2D
+from omni_base.odometry import EncoderConfig, OdometryEstimate, WheelOdometry
+
+# diagnostic_msgs/DiagnosticStatus levels, as plain ints.
+OK, WARN, ERROR = 0, 1, 2
+ORIGIN = Pose2D(0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class DriverConfig:
+    """Host-side limits. ``command_timeout_s = 0`` disables the host watchdog."""
+
+    command_timeout_s: float = 0.5
+    max_wheel_speed_rad_s: float = 20.0
+    velocity_window_s: float = 0.1
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.command_timeout_s) and self.command_timeout_s >= 0.0):
+            raise ValueError(f"command_timeout_s must be >= 0, got {self.command_timeout_s!r}")
+        if not (self.max_wheel_speed_rad_s > 0.0):
+            raise ValueError(
+                f"max_wheel_speed_rad_s must be > 0, got {self.max_wheel_speed_rad_s!r}"
+            )
+
+
+@dataclass(frozen=True)
+class DriverDiagnostics:
+    """One diagnostics status as plain data (the node turns it into DiagnosticStatus)."""
+
+    level: int
+    message: str
+    values: dict[str, str]
+
+
+class BaseDriver:
+    """Runs one backend: ``set_wheel_command`` from the subscriber, ``update`` from the timer."""
+
+    def __init__(
+        self,
+        backend: MotorBackend,
+        geometry: BaseGeometry,
+        encoder: EncoderConfig | None = None,
+        config: DriverConfig | None = None,
+        pose: Pose2D = ORIGIN,
+    ) -> None:
+        self.backend = backend
+        self.geometry = geometry
+        self.encoder = EncoderConfig() if encoder is None else encoder
+        self.config = DriverConfig() if config is None else config
+        if self.encoder.counter_bits != backend.counter_bits:
+            raise ValueError(
+                f"encoder.counter_bits is {self.encoder.counter_bits} but the {backend.name} "
+                f"backend's counters are {backend.counter_bits}-bit"
+            )
+        self._n = geometry.n_wheels
+        self.odometry = WheelOdometry(
+            geometry, self.encoder, self.config.velocity_window_s, pose=pose
+        )
+        self._command: tuple[float, ...] = (0.0,) * self._n
+        self._command_t_s: float | None = None
+        self._estop = False
+        self._epoch: int | None = None
+        self._output: tuple[float, ...] = (0.0,) * self._n
+        self._scale = 1.0
+        self._timed_out = True
+        self._rejected = 0
+        self._stale_samples = 0
+        self._updates = 0
+        self._diag_t_s: float | None = None
+        self._diag_updates = 0
+        self._diag_frames = 0
+        self._diag_errors = 0
+
+    # --- inputs --------------------------------------------------------------------------------
+    def set_wheel_command(self, wheel_speeds_rad_s: Sequence[float], now_s: float) -> str | None:
+        """Accept a wheel command; returns a rejection reason (and commands zero) on bad input."""
+        try:
+            speeds = tuple(float(v) for v in wheel_speeds_rad_s)
+        except (TypeError, ValueError):
+            speeds = ()
+        problem = None
+        if len(speeds) != self._n:
+            problem = f"expected {self._n} wheel speeds, got {len(speeds)}"
+        elif not all(math.isfinite(v) for v in speeds):
+            problem = f"wheel speeds must be finite, got {speeds}"
+        if problem is not None:
+            self._rejected += 1
+            self._command = (0.0,) * self._n
+            self._command_t_s = now_s
+            return f"wheel command rejected ({problem}); wheels stopped"
+        if self._estop:
+            return None  # discarded: releasing the e-stop must not resume a stale command
+        self._command = speeds
+        self._command_t_s = now_s
+        return None
+
+    def set_estop(self, engaged: bool) -> None:
+        """Latching e-stop: zero output from now until released, whatever the commands say."""
+        self._estop = bool(engaged)
+        if self._estop:
+            self._command = (0.0,) * self._n  # releasing must not resume an old command
+
+    @property
+    def estop_engaged(self) -> bool:
+        return self._estop
+
+    def reset_odometry(self, pose: Pose2D = ORIGIN) -> None:
+        """Set the odometry pose (default: the origin); wheel-angle history is kept."""
+        self.odometry.reset(pose)
+
+    # --- the timer -----------------------------------------------------------------------------
+    def update(self, now_s: float) -> OdometryEstimate | None:
+        """Poll the backend, integrate odometry, send the wheel output. Returns the new estimate."""
+        self._updates += 1
+        estimate = None
+        for sample in self.backend.poll(now_s):
+            if sample.epoch != self._epoch:
+                if self._epoch is not None:
+                    # Counters restarted (board reboot): the next reading is the new origin.
+                    self.odometry.rebase_counters()
+                self._epoch = sample.epoch
+            last = self.odometry.estimate
+            if last is not None and sample.t_s <= last.t_s:
+                self._stale_samples += 1
+                continue
+            try:
+                estimate = self.odometry.update(sample.t_s, sample.raw_counts)
+            except (TypeError, ValueError):
+                self._stale_samples += 1
+        self._output = self._compute_output(now_s)
+        self.backend.write_wheel_speeds(self._output, now_s)
+        return estimate
+
+    def _compute_output(self, now_s: float) -> tuple[float, ...]:
+        zero = (0.0,) * self._n
+        cfg = self.config
+        self._timed_out = self._command_t_s is None or (
+            cfg.command_timeout_s > 0.0 and now_s - self._command_t_s > cfg.command_timeout_s
+        )
+        if self._estop or self._timed_out:
+            self._scale = 1.0
+            return zero
+        speeds, self._scale = limit_wheel_speeds(self._command, cfg.max_wheel_speed_rad_s)
+        return tuple(speeds)
+
+    # --- outputs -------------------------------------------------------------------------------
+    @property
+    def connected(self) -> bool:
+        return self.backend.status().state is LinkState.CONNECTED
+
+    @property
+    def output_wheel_speeds(self) -> tuple[float, ...]:
+        """What was sent to the motors by the last update (rad/s, motor-side)."""
+        return self._output
+
+    @property
+    def estimate(self) -> OdometryEstimate | None:
+        """The latest odometry; with the link down the wheels are considered stopped."""
+        estimate = self.odometry.estimate
+        if estimate is None:
+            return None
+        if not self.connected:
+            zero = (0.0,) * self._n
+            return estimate._replace(body_twist=Velocity2D(0.0, 0.0, 0.0), wheel_speeds_rad_s=zero)
+        return estimate
+
+    def diagnostics(self, now_s: float) -> DriverDiagnostics:
+        """Connection, loop rate, frame error rate, last board fault (rates since the last call)."""
+        status: BackendStatus = self.backend.status()
+        elapsed = None if self._diag_t_s is None else now_s - self._diag_t_s
+        updates = self._updates - self._diag_updates
+        frames = status.frames_ok - self._diag_frames
+        errors = status.frame_errors - self._diag_errors
+        self._diag_t_s, self._diag_updates = now_s, self._updates
+        self._diag_frames, self._diag_errors = status.frames_ok, status.frame_errors
+        loop_rate = updates / elapsed if elapsed else 0.0
+        error_rate = errors / (frames + errors) if frames + errors else 0.0
+        if status.state is not LinkState.CONNECTED:
+            level, message = ERROR, f"{status.state.value}: {status.message}"
+        elif self._estop:
+            level, message = WARN, "e-stop engaged: wheels held at zero"
+        elif status.board_faults:
+            level, message = WARN, "board fault: " + " ".join(status.board_faults)
+        elif error_rate > 0.01:
+            level, message = WARN, f"frame error rate {error_rate:.1%}"
+        else:
+            level, message = OK, status.message
+        values = {
+            "backend": self.backend.name,
+            "connection": status.state.value,
+            "loop_rate_hz": f"{loop_rate:.1f}",
+            "frame_error_rate": f"{error_rate:.4f}",
+            "frames_ok": str(status.frames_ok),
+            "frame_errors": str(status.frame_errors),
+            "frames_lost": str(status.frames_lost),
+            "last_board_fault": status.last_board_fault or "none",
+            "board_faults_now": " ".join(status.board_faults) or "none",
+            "reconnects": str(status.reconnects),
+            "board_reboots": str(status.reboots),
+            "estop": str(self._estop).lower(),
+            "command_timed_out": str(self._timed_out).lower(),
+            "speed_limit_scale": f"{self._scale:.3f}",
+            "rejected_commands": str(self._rejected),
+            "output_rad_s": " ".join(f"{v:.3f}" for v in self._output),
+        }
+        values.update(status.details)
+        return DriverDiagnostics(level, message, values)
+
+    def close(self) -> None:
+        """Zero the output and release the hardware."""
+        self._output = (0.0,) * self._n
+        self.backend.write_wheel_speeds(self._output, self._diag_t_s or 0.0)
+        self.backend.close()

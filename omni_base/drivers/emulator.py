@@ -1,0 +1,488 @@
+"""Board emulator: plays the motor board of docs/serial-protocol.md on a pseudo-terminal.
+
+Motors are the core's ``RealisticPlant`` (lag, saturation, 300 ppr encoders wrapping at
+``counter_bits``), behind the board's own watchdog. Fault switches: drop or garble bytes, stall a
+wheel, reboot (counters reset, new boot id), vanish (close the port, like a pulled cable) and come
+back (a new pty; ``link_path`` is a symlink kept pointing at the live one, like a udev name).
+
+Drive it with ``step(now_s)`` from any clock (tests run it in lock-step with a fake clock) or
+``start()`` a real-time thread. ``python -m omni_base.drivers.emulator`` runs it from a shell.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import errno
+import math
+import os
+import random
+import sys
+import threading
+import time
+import tty
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+from omni_base.drivers import protocol as p
+from omni_base.kinematics import BaseGeometry
+from omni_base.odometry import EncoderConfig
+from omni_base.simulation import PlantConfig, RealisticPlant
+
+FIRMWARE_VERSION = (1, 0)
+DEFAULT_WATCHDOG_MS = 200
+DEFAULT_REPORT_PERIOD_MS = 10
+STATUS_PERIOD_S = 0.1
+STALL_MIN_COMMAND_RAD_S = 0.5
+STALL_FRACTION = 0.1
+STALL_TIME_S = 0.3
+NOT_CONFIGURED_STATUS_INTERVAL_S = 0.1
+
+
+@dataclass(frozen=True)
+class EmulatorConfig:
+    """The emulated board. ``plant`` holds the motors and encoders (ppr, counter bits)."""
+
+    geometry: BaseGeometry = field(default_factory=BaseGeometry)
+    plant: PlantConfig = field(default_factory=PlantConfig)
+    max_wheel_speed_rad_s: float = 30.0
+    physics_dt_s: float = 0.002
+    seed: int = 0
+
+    @property
+    def counter_bits(self) -> int:
+        return self.plant.encoder.counter_bits
+
+
+@dataclass
+class ByteFaults:
+    """Probabilities per byte; applied independently to each direction."""
+
+    drop_tx: float = 0.0  # board → host byte lost
+    garble_tx: float = 0.0  # board → host byte replaced by a random one
+    drop_rx: float = 0.0  # host → board
+    garble_rx: float = 0.0
+
+
+class BoardEmulator:
+    """One emulated board on a pty. Not thread-safe except through ``start()``/``stop()``."""
+
+    def __init__(self, config: EmulatorConfig | None = None, link_path: str | None = None) -> None:
+        self.config = EmulatorConfig() if config is None else config
+        self.link_path = link_path
+        self.faults = ByteFaults()
+        self._rng = random.Random(self.config.seed)
+        self.plant = RealisticPlant(self.config.geometry, self.config.plant)
+        self._master: int | None = None
+        self._slave_name = ""
+        self._lock = threading.RLock()
+        self._thread: threading.Thread | None = None
+        self._running = False
+        self._now_s: float | None = None
+        self.reboots = 0
+        self.frames_received = 0
+        self._boot(0.0)
+        self._open_pty()
+
+    # --- board state ---------------------------------------------------------------------------
+    def _boot(self, now_s: float) -> None:
+        self.boot_id = self._rng.randrange(1, 1 << 32)
+        self._boot_s = now_s
+        self.configured = False
+        self.watchdog_s = DEFAULT_WATCHDOG_MS / 1000
+        self.report_period_s = DEFAULT_REPORT_PERIOD_MS / 1000
+        self.targets_rad_s: tuple[float, ...] = (0.0, 0.0, 0.0)
+        self._last_command_s = now_s
+        self._last_command_seq = 0
+        self._tx_seq = 0
+        self._parser = p.FrameParser()
+        self._rx_errors_reported = 0
+        self._flags = p.Fault.NOT_CONFIGURED
+        self._last_sent_flags: int | None = None
+        self._next_report_s = now_s
+        self._next_status_s = now_s
+        self._last_not_configured_status_s = -math.inf
+        self._stall_since: list[float | None] = [None, None, None]
+
+    @property
+    def port_path(self) -> str:
+        """The path a host opens: the stable symlink if one was asked for, else the pty."""
+        return self.link_path or self._slave_name
+
+    @property
+    def pty_path(self) -> str:
+        return self._slave_name
+
+    @property
+    def connected(self) -> bool:
+        return self._master is not None
+
+    @property
+    def fault_flags(self) -> p.Fault:
+        return self._flags
+
+    @property
+    def rx_errors(self) -> int:
+        return self._parser.stats.errors
+
+    @property
+    def encoder_counts(self) -> tuple[int, ...]:
+        return self.plant.encoder_counts
+
+    # --- fault switches ------------------------------------------------------------------------
+    def stall_wheel(self, index: int, stalled: bool = True) -> None:
+        with self._lock:
+            self.plant.stall_wheel(index, stalled)
+
+    def reboot(self) -> None:
+        """Reset: counters to 0, motors off, new boot id, waits for HELLO again."""
+        with self._lock:
+            now = self._now_s or 0.0
+            self.plant.reset_encoder_counters()
+            self.reboots += 1
+            self._boot(now)
+
+    def vanish(self) -> None:
+        """Close the port, as if the USB cable were pulled (the board itself keeps running)."""
+        with self._lock:
+            if self._master is not None:
+                os.close(self._master)
+                self._master = None
+            if self.link_path:
+                with contextlib.suppress(FileNotFoundError):
+                    os.unlink(self.link_path)
+
+    def come_back(self) -> None:
+        """Plug the cable back in: a fresh pty behind the same ``link_path``."""
+        with self._lock:
+            if self._master is None:
+                self._open_pty()
+
+    def inject(self, data: bytes) -> None:
+        """Send raw bytes to the host (garbage, partial frames), bypassing the byte faults."""
+        with self._lock:
+            self._write_raw(data)
+
+    # --- pty -----------------------------------------------------------------------------------
+    def _open_pty(self) -> None:
+        master, slave = os.openpty()
+        # Raw mode before anyone opens the slave: no echo of our own frames, no CR/LF mangling.
+        tty.setraw(slave)
+        self._slave_name = os.ttyname(slave)
+        os.close(slave)
+        os.set_blocking(master, False)
+        self._master = master
+        if self.link_path:
+            tmp = f"{self.link_path}.tmp{os.getpid()}"
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(tmp)
+            os.symlink(self._slave_name, tmp)
+            os.replace(tmp, self.link_path)  # atomic: a host never sees a missing link
+
+    def _write_raw(self, data: bytes) -> None:
+        if self._master is None or not data:
+            return
+        try:
+            os.write(self._master, data)
+        except OSError as exc:
+            # EIO: no host has the port open; EAGAIN: host not reading. A UART just drops it.
+            if exc.errno not in (errno.EIO, errno.EAGAIN):
+                raise
+
+    def _send(self, message: p.Message) -> None:
+        frame = p.encode_message(message, self._tx_seq)
+        self._tx_seq = (self._tx_seq + 1) & 0xFF
+        self._write_raw(self._apply_faults(frame, self.faults.drop_tx, self.faults.garble_tx))
+
+    def _apply_faults(self, data: bytes, drop: float, garble: float) -> bytes:
+        if drop <= 0.0 and garble <= 0.0:
+            return data
+        out = bytearray()
+        rng = self._rng
+        for byte in data:
+            if drop > 0.0 and rng.random() < drop:
+                continue
+            out.append(rng.randrange(256) if garble > 0.0 and rng.random() < garble else byte)
+        return bytes(out)
+
+    def _read_input(self) -> bytes:
+        if self._master is None:
+            return b""
+        chunks = []
+        while True:
+            try:
+                data = os.read(self._master, 4096)
+            except BlockingIOError:
+                break
+            except OSError as exc:
+                if exc.errno == errno.EIO:  # no host has the slave open
+                    break
+                raise
+            if not data:
+                break
+            chunks.append(data)
+        return b"".join(chunks)
+
+    # --- the firmware loop ---------------------------------------------------------------------
+    def board_time_us(self, now_s: float) -> int:
+        return round((now_s - self._boot_s) * p.US_PER_S) & 0xFFFFFFFF
+
+    def step(self, now_s: float) -> None:
+        """Run the firmware up to ``now_s``: input, watchdog, motors, reports."""
+        with self._lock:
+            if self._now_s is None:
+                self._now_s = now_s
+                self._boot_s = now_s
+                self._next_report_s = now_s
+                self._next_status_s = now_s
+                self._last_command_s = now_s
+            data = self._read_input()
+            if data:
+                data = self._apply_faults(data, self.faults.drop_rx, self.faults.garble_rx)
+                for frame in self._parser.feed(data):
+                    self._handle(frame, now_s)
+            self._watchdog(now_s)
+            # Advance the motors, latching the counters exactly at each report instant.
+            while self._next_report_s <= now_s:
+                self._advance_plant(self._next_report_s)
+                self._send(
+                    p.EncoderReport(
+                        self.boot_id,
+                        self.board_time_us(self._next_report_s),
+                        tuple(self.plant.encoder_counts),  # type: ignore[arg-type]
+                    )
+                )
+                self._next_report_s += self.report_period_s
+            self._advance_plant(now_s)
+            self._update_faults(now_s)
+            if now_s >= self._next_status_s or int(self._flags) != self._last_sent_flags:
+                self._send_status(now_s)
+
+    def _advance_plant(self, t_s: float) -> None:
+        assert self._now_s is not None
+        dt_max = self.config.physics_dt_s
+        while t_s - self._now_s > 1e-12:
+            dt = min(dt_max, t_s - self._now_s)
+            self.plant.step(self.targets_rad_s, dt)
+            self._now_s += dt
+
+    def _handle(self, frame: p.Frame, now_s: float) -> None:
+        try:
+            message = p.decode_message(frame)
+        except p.ProtocolError:
+            self._parser.stats.bad_headers += 1  # counted as a rejected frame
+            return
+        self.frames_received += 1
+        if isinstance(message, p.Hello):
+            self._on_hello(message, now_s)
+        elif isinstance(message, p.SetWheelVelocities):
+            if not self.configured:
+                if now_s - self._last_not_configured_status_s >= NOT_CONFIGURED_STATUS_INTERVAL_S:
+                    self._last_not_configured_status_s = now_s
+                    self._send_status(now_s)
+                return
+            limit = self.config.max_wheel_speed_rad_s
+            speeds = message.wheel_speeds_rad_s
+            clamped = tuple(max(-limit, min(limit, v)) for v in speeds)
+            self._set_flag(p.Fault.SPEED_CLAMPED, clamped != speeds)
+            self.targets_rad_s = clamped
+            self._last_command_s = now_s
+            self._last_command_seq = frame.seq
+            self._set_flag(p.Fault.WATCHDOG, False)
+        elif isinstance(message, p.Stop):
+            self.targets_rad_s = (0.0, 0.0, 0.0)
+            self._last_command_seq = frame.seq
+            self._send_status(now_s)
+        elif isinstance(message, p.Heartbeat):
+            self._send_status(now_s)
+
+    def _on_hello(self, hello: p.Hello, now_s: float) -> None:
+        accepted = hello.protocol_version == p.PROTOCOL_VERSION
+        if accepted:
+            wd_ms = hello.watchdog_ms or DEFAULT_WATCHDOG_MS
+            rp_ms = hello.report_period_ms or DEFAULT_REPORT_PERIOD_MS
+            self.watchdog_s = min(max(wd_ms, 20), 2000) / 1000
+            self.report_period_s = min(max(rp_ms, 2), 100) / 1000
+            self.targets_rad_s = (0.0, 0.0, 0.0)
+            self.configured = True
+            self._set_flag(p.Fault.NOT_CONFIGURED, False)
+            self._next_report_s = max(self._next_report_s, now_s)
+        self._send(
+            p.HelloAck(
+                p.PROTOCOL_VERSION,
+                *FIRMWARE_VERSION,
+                3,
+                self.config.counter_bits,
+                int(accepted),
+                round(self.watchdog_s * 1000),
+                round(self.report_period_s * 1000),
+                self.config.plant.encoder.ppr,
+                self.boot_id,
+            )
+        )
+
+    def _watchdog(self, now_s: float) -> None:
+        if any(self.targets_rad_s) and now_s - self._last_command_s > self.watchdog_s:
+            self.targets_rad_s = (0.0, 0.0, 0.0)
+            self._set_flag(p.Fault.WATCHDOG, True)
+
+    def _update_faults(self, now_s: float) -> None:
+        stalled = False
+        for i, (target, speed) in enumerate(zip(self.targets_rad_s, self.plant.wheel_speeds_rad_s)):
+            if abs(target) > STALL_MIN_COMMAND_RAD_S and abs(speed) < STALL_FRACTION * abs(target):
+                since = self._stall_since[i]
+                if since is None:
+                    self._stall_since[i] = now_s
+                elif now_s - since >= STALL_TIME_S:
+                    stalled = True
+            else:
+                self._stall_since[i] = None
+        self._set_flag(p.Fault.STALL, stalled)
+        self._set_flag(p.Fault.RX_ERRORS, self._parser.stats.errors > self._rx_errors_reported)
+
+    def _set_flag(self, flag: p.Fault, on: bool) -> None:
+        self._flags = (self._flags | flag) if on else (self._flags & ~flag)
+
+    def _send_status(self, now_s: float) -> None:
+        if not self.configured:
+            state = p.BoardState.BOOTED
+        elif any(self.targets_rad_s):
+            state = p.BoardState.RUNNING
+        else:
+            state = p.BoardState.IDLE
+        self._send(
+            p.Status(
+                self.boot_id,
+                self.board_time_us(now_s),
+                int(self._flags),
+                int(state),
+                self._last_command_seq,
+                self._parser.stats.errors,
+                tuple(p.rad_s_to_mrad_s(v) for v in self.targets_rad_s),  # type: ignore[arg-type]
+            )
+        )
+        self._last_sent_flags = int(self._flags)
+        self._rx_errors_reported = self._parser.stats.errors
+        self._set_flag(p.Fault.RX_ERRORS, False)
+        self._last_sent_flags = int(self._flags)
+        self._next_status_s = now_s + STATUS_PERIOD_S
+
+    # --- real-time thread ----------------------------------------------------------------------
+    def start(self, period_s: float = 0.001) -> None:
+        """Run ``step(time.monotonic())`` every ``period_s`` in a daemon thread."""
+        if self._thread is not None:
+            return
+        self._running = True
+
+        def loop() -> None:
+            while self._running:
+                self.step(time.monotonic())
+                time.sleep(period_s)
+
+        self._thread = threading.Thread(target=loop, name="board-emulator", daemon=True)
+        self._thread.start()
+
+    def stop(self) -> None:
+        self._running = False
+        if self._thread is not None:
+            self._thread.join(timeout=1.0)
+            self._thread = None
+
+    def close(self) -> None:
+        self.stop()
+        self.vanish()
+
+    def __enter__(self) -> BoardEmulator:
+        return self
+
+    def __exit__(self, *_exc: object) -> None:
+        self.close()
+
+
+# --- command line --------------------------------------------------------------------------------
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="python -m omni_base.drivers.emulator",
+        description="Emulate the omni_base motor board (serial protocol v1) on a pseudo-terminal.",
+    )
+    parser.add_argument("--link", help="also create this symlink to the pty (stable across vanish)")
+    parser.add_argument("--counter-bits", type=int, default=32, choices=(16, 32))
+    parser.add_argument("--ppr", type=int, default=300, help="encoder pulses per revolution")
+    parser.add_argument("--decoding-factor", type=int, default=4, choices=(1, 2, 4))
+    parser.add_argument("--gear-ratio", type=float, default=1.0)
+    parser.add_argument("--wheel-radius", type=float, default=0.05, help="m")
+    parser.add_argument("--base-radius", type=float, default=0.23, help="m")
+    parser.add_argument("--time-constant", type=float, default=0.05, help="motor lag, s")
+    parser.add_argument("--max-wheel-speed", type=float, default=30.0, help="rad/s")
+    parser.add_argument("--noise", type=float, default=0.02, help="wheel speed ripple std, rad/s")
+    parser.add_argument("--slip", type=float, default=0.01, help="slip std (fraction)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--drop", type=float, default=0.0, help="probability a sent byte is lost")
+    parser.add_argument("--garble", type=float, default=0.0, help="probability a byte is garbled")
+    parser.add_argument("--stall-wheel", type=int, choices=(0, 1, 2), help="block this wheel")
+    parser.add_argument(
+        "--reboot-every", type=float, default=0.0, help="reboot period, s (0: never)"
+    )
+    parser.add_argument(
+        "--vanish-every", type=float, default=0.0, help="unplug period, s (0: never)"
+    )
+    parser.add_argument("--vanish-for", type=float, default=1.0, help="how long unplugged, s")
+    return parser
+
+
+def config_from_args(args: argparse.Namespace) -> EmulatorConfig:
+    encoder = EncoderConfig(args.ppr, args.decoding_factor, args.gear_ratio, args.counter_bits)
+    plant = PlantConfig(
+        motor_time_constant_s=args.time_constant,
+        max_wheel_speed_rad_s=args.max_wheel_speed,
+        encoder=encoder,
+        wheel_speed_noise_std=args.noise,
+        slip_std=args.slip,
+        seed=args.seed,
+    )
+    geometry = BaseGeometry(wheel_radius_m=args.wheel_radius, base_radius_m=args.base_radius)
+    return EmulatorConfig(geometry, plant, args.max_wheel_speed, seed=args.seed)
+
+
+def run(args: argparse.Namespace, out=sys.stdout, duration_s: float = math.inf) -> None:
+    """Run until Ctrl-C (or ``duration_s``), applying the scheduled faults."""
+    emulator = BoardEmulator(config_from_args(args), link_path=args.link)
+    emulator.faults = ByteFaults(drop_tx=args.drop, garble_tx=args.garble)
+    if args.stall_wheel is not None:
+        emulator.stall_wheel(args.stall_wheel)
+    print(emulator.pty_path, file=out, flush=True)
+    if args.link:
+        print(f"link: {args.link} -> {emulator.pty_path}", file=out, flush=True)
+    start = time.monotonic()
+    next_reboot = start + args.reboot_every if args.reboot_every > 0 else math.inf
+    next_vanish = start + args.vanish_every if args.vanish_every > 0 else math.inf
+    back_at = math.inf
+    emulator.start()
+    try:
+        while (now := time.monotonic()) - start < duration_s:
+            if now >= next_reboot:
+                emulator.reboot()
+                print(f"rebooted (boot id 0x{emulator.boot_id:08x})", file=out, flush=True)
+                next_reboot += args.reboot_every
+            if now >= next_vanish:
+                emulator.vanish()
+                print("vanished", file=out, flush=True)
+                back_at, next_vanish = now + args.vanish_for, next_vanish + args.vanish_every
+            if now >= back_at:
+                emulator.come_back()
+                print(f"back on {emulator.pty_path}", file=out, flush=True)
+                back_at = math.inf
+            time.sleep(0.01)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        emulator.close()
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    run(build_parser().parse_args(argv))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

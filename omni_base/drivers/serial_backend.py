@@ -1,0 +1,403 @@
+"""Serial backend: the host side of protocol v1 (docs/serial-protocol.md) over pyserial.
+
+Everything happens inside ``poll(now_s)`` and ``write_wheel_speeds(...)``, which only ever do
+non-blocking reads and writes (``timeout=0``, ``write_timeout=0``), so a ROS timer can call them.
+A state machine handles connect → handshake → connected → link lost → back-off → reconnect.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import serial
+
+from omni_base.drivers import protocol as p
+from omni_base.drivers.backend import BackendStatus, EncoderSample, LinkState
+from omni_base.odometry import CounterUnwrapper
+
+_READ_CHUNK = 4096
+
+
+def fault_names(flags: int) -> tuple[str, ...]:
+    """Names of the set fault bits (unknown bits as ``BIT<n>``)."""
+    names = []
+    for bit in range(16):
+        if flags & (1 << bit):
+            try:
+                names.append(p.Fault(1 << bit).name or f"BIT{bit}")
+            except ValueError:
+                names.append(f"BIT{bit}")
+    return tuple(names)
+
+
+@dataclass(frozen=True)
+class SerialConfig:
+    """Port and timing (s). ``counter_bits`` must equal the board's (checked at handshake)."""
+
+    port: str = "/dev/ttyUSB0"
+    baudrate: int = 115200
+    counter_bits: int = 32
+    board_watchdog_s: float = 0.2
+    report_period_s: float = 0.01
+    link_timeout_s: float = 0.5
+    hello_interval_s: float = 0.2
+    handshake_timeout_s: float = 1.0
+    heartbeat_period_s: float = 0.2
+    reconnect_initial_s: float = 0.05
+    reconnect_max_s: float = 0.5
+    # Upper bound on host/board clock drift; lets the delay estimate follow a slower board clock.
+    clock_drift_allowance: float = 5e-4
+
+    def __post_init__(self) -> None:
+        if not self.port:
+            raise ValueError("parameter 'serial.port' is empty")
+        for name in (
+            "board_watchdog_s",
+            "report_period_s",
+            "link_timeout_s",
+            "hello_interval_s",
+            "handshake_timeout_s",
+            "heartbeat_period_s",
+            "reconnect_initial_s",
+            "reconnect_max_s",
+        ):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise ValueError(f"parameter 'serial.{name}' must be > 0, got {value!r}")
+        if not 0.02 <= self.board_watchdog_s <= 2.0:
+            raise ValueError("parameter 'serial.board_watchdog_s' must be in [0.02, 2.0]")
+        if not 0.002 <= self.report_period_s <= 0.1:
+            raise ValueError("parameter 'serial.report_period_s' must be in [0.002, 0.1]")
+
+
+class BoardClock:
+    """Board time (u32 µs, wrapping) → host time, using the smallest observed transport delay.
+
+    offset = min over reports of (host receive time − board time): the report that travelled
+    fastest bounds the delay best. The minimum is allowed to creep up by the drift allowance so a
+    board clock slower than the host's is followed.
+    """
+
+    def __init__(self, drift_allowance: float) -> None:
+        self._drift = drift_allowance
+        self._unwrap = CounterUnwrapper(32)
+        self._origin_us = 0
+        self._offset_s: float | None = None
+        self._last_board_s = 0.0
+
+    def host_time(self, board_time_us: int, rx_host_s: float) -> float:
+        first = not self._unwrap.has_origin
+        count = self._unwrap.update(board_time_us)
+        if first:
+            self._origin_us = board_time_us
+        board_s = (self._origin_us + count) * 1e-6
+        candidate = rx_host_s - board_s
+        if self._offset_s is None or candidate < self._offset_s:
+            self._offset_s = candidate
+        else:
+            self._offset_s = min(
+                candidate, self._offset_s + self._drift * (board_s - self._last_board_s)
+            )
+        self._last_board_s = board_s
+        return board_s + self._offset_s
+
+
+class SerialBackend:
+    """Protocol v1 host. Implements ``MotorBackend``; see docs/serial-protocol.md §8."""
+
+    name = "serial"
+
+    def __init__(
+        self,
+        config: SerialConfig | None = None,
+        open_port: Callable[..., Any] | None = None,
+        log: Callable[[str], None] | None = None,
+    ) -> None:
+        self.config = SerialConfig() if config is None else config
+        self.counter_bits = self.config.counter_bits
+        self._open_port = open_port or serial.serial_for_url
+        self._log = log or (lambda _msg: None)
+        self._port: Any = None
+        self._state = LinkState.DISCONNECTED
+        self._message = "not connected yet"
+        self._parser = p.FrameParser()
+        self._tx_seq = 0
+        self._rx_seq: int | None = None
+        self._frames_lost = 0
+        self._decode_errors = 0
+        self._next_attempt_s = -math.inf
+        self._backoff_s = self.config.reconnect_initial_s
+        self._opened_s = 0.0
+        self._last_rx_s = 0.0
+        self._last_hello_s = -math.inf
+        self._last_heartbeat_s = -math.inf
+        self._boot_id: int | None = None
+        self._epoch = 0
+        self._clock = BoardClock(self.config.clock_drift_allowance)
+        self._reconnects = 0
+        self._reboots = 0
+        self._connections = 0
+        self.board_info: p.HelloAck | None = None
+        self.last_status: p.Status | None = None
+        self._last_fault = ""
+
+    # --- public --------------------------------------------------------------------------------
+    @property
+    def state(self) -> LinkState:
+        return self._state
+
+    def poll(self, now_s: float) -> list[EncoderSample]:
+        """Advance the connection state machine and return the encoder reports received."""
+        if self._port is None:
+            if now_s >= self._next_attempt_s:
+                self._try_open(now_s)
+            if self._port is None:
+                return []
+        samples: list[EncoderSample] = []
+        try:
+            data = self._port.read(_READ_CHUNK)
+        except (serial.SerialException, OSError) as exc:
+            self._lose(now_s, f"read failed on {self.config.port}: {exc}")
+            return samples
+        if data:
+            for frame in self._parser.feed(data):
+                self._handle(frame, now_s, samples)
+                if self._port is None:
+                    return samples
+        self._timers(now_s)
+        return samples
+
+    def write_wheel_speeds(self, wheel_speeds_rad_s: Sequence[float], now_s: float) -> None:
+        """Send the speeds when connected; otherwise nothing moves, so nothing is sent."""
+        if self._state is not LinkState.CONNECTED:
+            return
+        try:
+            message = p.SetWheelVelocities.from_rad_s(wheel_speeds_rad_s)
+        except p.ProtocolError as exc:
+            self._log(f"not sending wheel speeds {tuple(wheel_speeds_rad_s)}: {exc}; sending STOP")
+            self._send(p.Stop(), now_s)
+            return
+        self._send(message, now_s)
+
+    def stop(self, now_s: float) -> None:
+        if self._state is LinkState.CONNECTED:
+            self._send(p.Stop(), now_s)
+
+    def close(self) -> None:
+        """STOP the motors (best effort) and release the port."""
+        if self._port is not None:
+            if self._state is LinkState.CONNECTED:
+                self._send(p.Stop(), self._last_rx_s)
+            self._close_port()
+        self._state = LinkState.DISCONNECTED
+        self._message = "closed"
+
+    def status(self) -> BackendStatus:
+        stats = self._parser.stats
+        board = self.last_status
+        faults = (
+            fault_names(board.fault_flags) if board and self._state is LinkState.CONNECTED else ()
+        )
+        details = {"port": self.config.port}
+        if self.board_info is not None:
+            info = self.board_info
+            details.update(
+                firmware=f"{info.firmware_major}.{info.firmware_minor}",
+                boot_id=f"0x{info.boot_id:08x}",
+                board_watchdog_ms=str(info.watchdog_ms),
+                report_period_ms=str(info.report_period_ms),
+                counter_bits=str(info.counter_bits),
+            )
+        details["board_state"] = "unknown" if board is None else _state_name(board.state)
+        if board is not None:
+            details["board_rx_errors"] = str(board.rx_error_count)
+            details["board_applied_mrad_s"] = " ".join(str(v) for v in board.applied_speeds_mrad_s)
+        return BackendStatus(
+            state=self._state,
+            message=self._message,
+            frames_ok=stats.frames,
+            frame_errors=stats.errors + self._decode_errors,
+            frames_lost=self._frames_lost,
+            board_faults=faults,
+            last_board_fault=self._last_fault,
+            reconnects=self._reconnects,
+            reboots=self._reboots,
+            details=details,
+        )
+
+    # --- connection ----------------------------------------------------------------------------
+    def _try_open(self, now_s: float) -> None:
+        cfg = self.config
+        try:
+            port = self._open_port(cfg.port, baudrate=cfg.baudrate, timeout=0, write_timeout=0)
+        except (serial.SerialException, OSError, ValueError) as exc:
+            self._schedule_retry(now_s, f"cannot open {cfg.port} (parameter 'serial.port'): {exc}")
+            return
+        self._port = port
+        with contextlib.suppress(serial.SerialException, OSError):
+            port.reset_input_buffer()  # bytes from before we were listening are stale
+        self._parser.reset()
+        self._tx_seq = 0
+        self._rx_seq = None
+        self._opened_s = now_s
+        self._last_rx_s = now_s
+        self._last_hello_s = -math.inf
+        self._state = LinkState.CONNECTING
+        self._message = f"handshaking on {cfg.port}"
+        if self._connections:
+            self._reconnects += 1
+        self._connections += 1
+        self._timers(now_s)
+
+    def _schedule_retry(self, now_s: float, message: str) -> None:
+        if message != self._message:
+            self._log(message)
+        self._message = message
+        self._state = LinkState.DISCONNECTED
+        self._next_attempt_s = now_s + self._backoff_s
+        self._backoff_s = min(self._backoff_s * 2.0, self.config.reconnect_max_s)
+
+    def _close_port(self) -> None:
+        port, self._port = self._port, None
+        if port is not None:
+            with contextlib.suppress(serial.SerialException, OSError):
+                port.close()
+
+    def _lose(self, now_s: float, reason: str) -> None:
+        """Link gone: the motors are considered stopped; reconnect after a back-off."""
+        self._close_port()
+        self.last_status = None  # whatever the board said last no longer holds
+        self._schedule_retry(now_s, f"link lost: {reason}")
+
+    def _timers(self, now_s: float) -> None:
+        cfg = self.config
+        if self._port is None:
+            return
+        if self._state is LinkState.CONNECTING:
+            if now_s - self._opened_s > cfg.handshake_timeout_s:
+                self._close_port()
+                self._schedule_retry(
+                    now_s,
+                    f"no HELLO_ACK from the board on {cfg.port} in {cfg.handshake_timeout_s} s",
+                )
+                return
+            if now_s - self._last_hello_s >= cfg.hello_interval_s:
+                hello = p.Hello(
+                    p.PROTOCOL_VERSION,
+                    round(cfg.board_watchdog_s * 1000),
+                    round(cfg.report_period_s * 1000),
+                )
+                self._last_hello_s = now_s
+                self._send(hello, now_s)
+            return
+        if now_s - self._last_rx_s > cfg.link_timeout_s:
+            self._lose(now_s, f"no valid frame from the board for {cfg.link_timeout_s} s")
+            return
+        if now_s - self._last_heartbeat_s >= cfg.heartbeat_period_s:
+            self._last_heartbeat_s = now_s
+            self._send(p.Heartbeat(int(now_s * 1000)), now_s)
+
+    def _send(self, message: p.Message, now_s: float) -> None:
+        if self._port is None:
+            return
+        frame = p.encode_message(message, self._tx_seq)
+        self._tx_seq = (self._tx_seq + 1) & 0xFF
+        try:
+            written = self._port.write(frame)
+        except (serial.SerialException, OSError) as exc:
+            self._lose(now_s, f"write failed on {self.config.port}: {exc}")
+            return
+        if written is not None and written < len(frame):
+            # Output buffer full: the board gets a truncated frame and resynchronizes.
+            self._log(f"serial output full: sent {written} of {len(frame)} bytes")
+
+    # --- receiving -----------------------------------------------------------------------------
+    def _handle(self, frame: p.Frame, now_s: float, samples: list[EncoderSample]) -> None:
+        try:
+            message = p.decode_message(frame)
+        except p.ProtocolError:
+            self._decode_errors += 1
+            return
+        self._last_rx_s = now_s
+        if self._rx_seq is not None:
+            self._frames_lost += (frame.seq - self._rx_seq - 1) & 0xFF
+        self._rx_seq = frame.seq
+        if isinstance(message, p.HelloAck):
+            self._on_hello_ack(message, now_s)
+        elif isinstance(message, p.EncoderReport):
+            self._note_boot(message.boot_id, now_s)
+            t_s = self._clock.host_time(message.board_time_us, now_s)
+            mask = (1 << self.counter_bits) - 1
+            counts = tuple(c & mask for c in message.counts)
+            samples.append(EncoderSample(t_s, counts, self._epoch))
+        elif isinstance(message, p.Status):
+            self._note_boot(message.boot_id, now_s)
+            self.last_status = message
+            names = fault_names(message.fault_flags & ~int(p.Fault.RX_ERRORS))
+            if names:
+                self._last_fault = " ".join(names)
+
+    def _note_boot(self, boot_id: int, now_s: float) -> None:
+        """Detect a board reboot from the boot id every report and status carries."""
+        if boot_id == self._boot_id:
+            return
+        if self._boot_id is not None:
+            self._reboots += 1
+            self._log(f"board rebooted (boot id 0x{self._boot_id:08x} → 0x{boot_id:08x})")
+        self._new_boot(boot_id)
+        if self._state is LinkState.CONNECTED:
+            # A rebooted board ignores motion commands until it has been greeted again.
+            self._state = LinkState.CONNECTING
+            self._message = "board rebooted; handshaking again"
+            self._opened_s = now_s
+            self._last_hello_s = -math.inf
+
+    def _new_boot(self, boot_id: int) -> None:
+        self._boot_id = boot_id
+        self._epoch += 1
+        self._clock = BoardClock(self.config.clock_drift_allowance)
+        self.last_status = None
+
+    def _on_hello_ack(self, ack: p.HelloAck, now_s: float) -> None:
+        if self._state is not LinkState.CONNECTING:
+            return
+        cfg = self.config
+        problem = None
+        if not ack.accepted or ack.protocol_version != p.PROTOCOL_VERSION:
+            problem = (
+                f"board speaks protocol v{ack.protocol_version}, host v{p.PROTOCOL_VERSION} "
+                "(update the firmware or the driver)"
+            )
+        elif ack.n_wheels != p.N_WHEELS:
+            problem = f"board drives {ack.n_wheels} wheels, the driver needs {p.N_WHEELS}"
+        elif ack.counter_bits != cfg.counter_bits:
+            problem = (
+                f"board has {ack.counter_bits}-bit counters but parameter "
+                f"'encoder.counter_bits' is {cfg.counter_bits}"
+            )
+        if problem is not None:
+            self._close_port()
+            self._backoff_s = cfg.reconnect_max_s
+            self._schedule_retry(now_s, f"handshake refused: {problem}")
+            return
+        self._note_boot(ack.boot_id, now_s)
+        self.board_info = ack
+        self._state = LinkState.CONNECTED
+        self._backoff_s = cfg.reconnect_initial_s
+        self._last_heartbeat_s = -math.inf
+        self._message = (
+            f"connected on {cfg.port}: firmware {ack.firmware_major}.{ack.firmware_minor}, "
+            f"boot 0x{ack.boot_id:08x}"
+        )
+        self._log(self._message)
+
+
+def _state_name(state: int) -> str:
+    try:
+        return p.BoardState(state).name
+    except ValueError:
+        return f"UNKNOWN({state})"

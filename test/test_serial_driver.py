@@ -1,0 +1,431 @@
+"""Closed loop: BaseDriver + SerialBackend (host) ↔ BoardEmulator, over a real pty and pyserial.
+
+Host and board run in lock-step on one fake clock (5 ms ticks), so a second of robot time costs a
+few milliseconds and the results are deterministic; only the bytes travel through the kernel's pty.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import pytest
+
+from omni_base.drivers import protocol as p
+from omni_base.drivers.backend import LinkState
+from omni_base.drivers.base_driver import ERROR, OK, WARN, BaseDriver, DriverConfig
+from omni_base.drivers.emulator import BoardEmulator, ByteFaults, EmulatorConfig
+from omni_base.drivers.serial_backend import SerialBackend, SerialConfig
+from omni_base.kinematics import BaseGeometry, Pose2D
+from omni_base.odometry import EncoderConfig
+from omni_base.simulation import PlantConfig
+
+DT_S = 0.005
+COUNTS_PER_RAD = 1200 / (2 * math.pi)  # 300 ppr × 4 (quadrature), gear ratio 1
+GEOMETRY = BaseGeometry()
+
+
+@dataclass
+class Loop:
+    emulator: BoardEmulator
+    backend: SerialBackend
+    driver: BaseDriver
+    t_s: float = 0.0
+
+    def run(self, duration_s: float, command=None, check=None) -> None:
+        """Advance both sides; ``command`` (if any) is re-sent every tick like a controller."""
+        for _ in range(round(duration_s / DT_S)):
+            self.t_s += DT_S
+            if command is not None:
+                self.driver.set_wheel_command(command, self.t_s)
+            self.emulator.step(self.t_s)
+            self.driver.update(self.t_s)
+            if check is not None:
+                check(self)
+
+    def run_board_only(self, duration_s: float) -> None:
+        """The host is frozen (no update calls): only the board's clock moves."""
+        for _ in range(round(duration_s / DT_S)):
+            self.t_s += DT_S
+            self.emulator.step(self.t_s)
+
+    def connect(self) -> None:
+        self.run(0.1)
+        assert self.backend.state is LinkState.CONNECTED, self.backend.status().message
+
+
+def make_loop(
+    tmp_path: Path,
+    counter_bits: int = 32,
+    initial_count: int = 0,
+    driver_config: DriverConfig | None = None,
+    host_bits: int | None = None,
+    noise: bool = False,
+) -> Loop:
+    encoder = EncoderConfig(counter_bits=counter_bits)
+    plant = PlantConfig(
+        encoder=encoder,
+        wheel_speed_noise_std=0.02 if noise else 0.0,
+        slip_std=0.0,
+        initial_encoder_count=initial_count,
+    )
+    link = str(tmp_path / "board")
+    emulator = BoardEmulator(EmulatorConfig(GEOMETRY, plant), link_path=link)
+    bits = counter_bits if host_bits is None else host_bits
+    backend = SerialBackend(SerialConfig(port=link, counter_bits=bits))
+    driver = BaseDriver(
+        backend,
+        GEOMETRY,
+        EncoderConfig(counter_bits=bits),
+        driver_config or DriverConfig(max_wheel_speed_rad_s=20.0),
+    )
+    return Loop(emulator, backend, driver)
+
+
+@pytest.fixture
+def loop(tmp_path: Path):
+    lp = make_loop(tmp_path)
+    yield lp
+    lp.driver.close()
+    lp.emulator.close()
+
+
+def pose_error(a: Pose2D, b: Pose2D) -> tuple[float, float]:
+    d_theta = math.remainder(a.theta - b.theta, 2 * math.pi)
+    return math.hypot(a.x - b.x, a.y - b.y), abs(d_theta)
+
+
+def test_commands_produce_the_expected_encoder_counts_and_odometry(loop: Loop) -> None:
+    loop.connect()
+    start_counts = loop.emulator.encoder_counts
+    command = (4.0, -2.0, 1.0)
+    loop.run(1.0, command)
+    # Mid-run the odometry's windowed wheel speeds match the command (lag τ = 50 ms has settled).
+    speeds = loop.driver.estimate.wheel_speeds_rad_s
+    assert speeds == pytest.approx(command, abs=0.05)
+    loop.run(0.5, (0.0, 0.0, 0.0))  # stop and let the motors settle
+    # The board held each command for exactly 1.0 s; a first-order lag conserves the area, so
+    # every wheel turned c·1.0 rad: counts = c · 1200/2π, ±1 for the floor of the counter edges.
+    for c, before, after in zip(command, start_counts, loop.emulator.encoder_counts):
+        delta = (after - before + 2**31) % 2**32 - 2**31
+        assert delta == pytest.approx(c * 1.0 * COUNTS_PER_RAD, abs=1.0)
+    # Odometry from those counts is where the (slip-free) plant really is.
+    distance_err, heading_err = pose_error(loop.driver.estimate.pose, loop.emulator.plant.pose)
+    assert distance_err < 1e-3
+    assert heading_err < math.radians(0.2)
+    assert loop.driver.estimate.wheel_speeds_rad_s == pytest.approx((0, 0, 0), abs=1e-9)
+
+
+def test_host_watchdog_zeroes_the_output_and_the_wheels_stop(loop: Loop) -> None:
+    loop.connect()
+    loop.driver.set_wheel_command((5.0, 5.0, 5.0), loop.t_s)  # once, never refreshed
+    loop.run(0.45)
+    assert loop.driver.output_wheel_speeds == (5.0, 5.0, 5.0)
+    loop.run(0.1)  # past command_timeout_s = 0.5
+    assert loop.driver.output_wheel_speeds == (0.0, 0.0, 0.0)
+    assert loop.driver.diagnostics(loop.t_s).values["command_timed_out"] == "true"
+    loop.run(0.4)
+    assert loop.emulator.targets_rad_s == (0.0, 0.0, 0.0)
+    assert max(map(abs, loop.emulator.plant.wheel_speeds_rad_s)) < 1e-3
+
+
+def test_zero_command_timeout_disables_the_host_watchdog(tmp_path: Path) -> None:
+    lp = make_loop(tmp_path, driver_config=DriverConfig(command_timeout_s=0.0))
+    lp.connect()
+    lp.driver.set_wheel_command((2.0, 0.0, -2.0), lp.t_s)
+    lp.run(2.0)
+    assert lp.driver.output_wheel_speeds == (2.0, 0.0, -2.0)
+    assert lp.emulator.targets_rad_s == (2.0, 0.0, -2.0)
+    lp.emulator.close()
+
+
+def test_board_watchdog_stops_the_wheels_when_the_host_falls_silent(loop: Loop) -> None:
+    loop.connect()
+    loop.run(0.5, (6.0, -6.0, 3.0))
+    assert loop.emulator.targets_rad_s == (6.0, -6.0, 3.0)
+    loop.run_board_only(0.19)  # watchdog 200 ms (asked for in HELLO)
+    assert loop.emulator.targets_rad_s == (6.0, -6.0, 3.0)
+    loop.run_board_only(0.02)
+    assert loop.emulator.targets_rad_s == (0.0, 0.0, 0.0)
+    assert loop.emulator.fault_flags & p.Fault.WATCHDOG
+    loop.run_board_only(0.5)
+    assert max(map(abs, loop.emulator.plant.wheel_speeds_rad_s)) < 1e-3
+    # The host wakes up: it sees the WATCHDOG fault, and its next command clears it.
+    loop.run(0.05, (1.0, 1.0, 1.0))
+    assert "WATCHDOG" in loop.driver.diagnostics(loop.t_s).values["last_board_fault"]
+    assert not loop.emulator.fault_flags & p.Fault.WATCHDOG
+    assert loop.emulator.targets_rad_s == (1.0, 1.0, 1.0)
+
+
+def test_unplug_and_replug_recovers_within_1_s_with_zero_output_meanwhile(loop: Loop) -> None:
+    loop.connect()
+    command = (5.0, -3.0, 2.0)
+    loop.run(0.5, command)
+    loop.emulator.vanish()
+    unplugged_at = loop.t_s
+    pose_at_unplug = loop.driver.estimate.pose
+
+    def zero_meanwhile(lp: Loop) -> None:
+        assert lp.backend.state is not LinkState.CONNECTED
+        twist = lp.driver.estimate.body_twist
+        assert twist == (0.0, 0.0, 0.0)  # motors considered stopped
+        assert lp.driver.estimate.pose == pose_at_unplug  # no reports, no motion, no jump
+        if lp.t_s - unplugged_at > 0.2 + DT_S:  # the board watchdog has cut the motors
+            assert lp.emulator.targets_rad_s == (0.0, 0.0, 0.0)
+
+    loop.run(0.6, command, check=zero_meanwhile)
+    diag = loop.driver.diagnostics(loop.t_s)
+    assert diag.level == ERROR and diag.message.startswith("disconnected: cannot open")
+    assert diag.values["board_state"] == "unknown"
+    assert max(map(abs, loop.emulator.plant.wheel_speeds_rad_s)) < 0.01  # 8 τ after the cut
+
+    loop.emulator.come_back()
+    replugged_at = loop.t_s
+    while loop.backend.state is not LinkState.CONNECTED:
+        loop.run(DT_S, command)
+        assert loop.t_s - replugged_at < 1.0, loop.backend.status().message
+    assert loop.t_s - replugged_at <= 0.5 + 2 * DT_S  # back-off is capped at 0.5 s
+    assert loop.backend.status().reconnects == 1
+    # The board kept counting while unplugged (it coasted to a stop under its watchdog), so the
+    # first report after the handshake brings the pose up to the truth in one step, no jump back.
+    loop.run(0.02, command)
+    distance_err, heading_err = pose_error(loop.driver.estimate.pose, loop.emulator.plant.pose)
+    assert distance_err < 2e-3 and heading_err < math.radians(0.3)
+    loop.run(0.3, command)
+    assert loop.emulator.targets_rad_s == command  # driving again after the handshake
+    distance_err, heading_err = pose_error(loop.driver.estimate.pose, loop.emulator.plant.pose)
+    assert distance_err < 3e-3 and heading_err < math.radians(0.5)
+
+
+def test_garbage_crc_errors_and_partial_frames_cause_no_motion_and_no_jump(loop: Loop) -> None:
+    loop.connect()
+    loop.run(0.2, (0.0, 0.0, 0.0))
+    pose0 = loop.driver.estimate.pose
+    bad_report = bytearray(
+        p.encode_message(p.EncoderReport(loop.emulator.boot_id, 0, (9999,) * 3), 1)
+    )
+    bad_report[10] ^= 0xFF  # CRC no longer matches
+    wrong_boot = p.encode_message(p.EncoderReport(1, 0, (5000, 5000, 5000)), 2)
+    injections = [
+        b"\x00\xff\xa5\x5a\xa5\x13\x37 line noise \xa5",
+        bytes(bad_report),
+        p.encode_message(p.EncoderReport(loop.emulator.boot_id, 0, (777,) * 3), 3)[:15],
+        b"\xa5\x5a\x01\x40",  # a header promising 64 bytes that never come complete
+        wrong_boot[:-1] + bytes([wrong_boot[-1] ^ 1]),
+    ]
+
+    def still(lp: Loop) -> None:
+        assert lp.emulator.targets_rad_s == (0.0, 0.0, 0.0)
+        assert lp.driver.estimate.pose == pose0
+
+    for junk in injections:
+        loop.emulator.inject(junk)
+        loop.run(0.05, (0.0, 0.0, 0.0), check=still)
+    status = loop.backend.status()
+    assert status.state is LinkState.CONNECTED
+    assert status.frame_errors >= 4
+    assert status.reboots == 0  # the CRC-failing wrong-boot report never got through
+    assert float(loop.driver.diagnostics(loop.t_s).values["frame_error_rate"]) > 0.0
+
+
+def test_noisy_link_both_ways_leaves_no_unintended_motion(loop: Loop) -> None:
+    loop.connect()
+    loop.emulator.faults = ByteFaults(
+        drop_tx=0.003, garble_tx=0.003, drop_rx=0.003, garble_rx=0.003
+    )
+    command = (3.0, 3.0, -1.5)
+    allowed = {(0.0, 0.0, 0.0), command}
+
+    def only_commanded(lp: Loop) -> None:
+        # A garbled command never reaches the motors: the board applies exactly what was sent.
+        assert lp.emulator.targets_rad_s in allowed
+
+    loop.run(2.0, command, check=only_commanded)
+    status = loop.backend.status()
+    assert status.frame_errors + status.frames_lost > 0
+    assert loop.emulator.rx_errors > 0
+    assert loop.backend.state is LinkState.CONNECTED
+    distance_err, heading_err = pose_error(loop.driver.estimate.pose, loop.emulator.plant.pose)
+    assert distance_err < 3e-3 and heading_err < math.radians(0.5)  # lost reports, no jumps
+
+
+def test_board_reboot_is_detected_and_odometry_continues_without_a_jump(loop: Loop) -> None:
+    loop.connect()
+    command = (4.0, 4.0, 4.0)  # pure rotation, ≈ 0.87 rad/s
+    loop.run(0.6, command)
+    counts_before = loop.emulator.encoder_counts
+    loop.emulator.reboot()
+    assert loop.emulator.encoder_counts == (0, 0, 0)
+    assert max(counts_before) > 400  # without detection the odometry would jump back by this
+
+    def no_jump(lp: Loop) -> None:
+        # At most one report's worth of motion (10 ms) goes unseen across the reboot.
+        d, h = pose_error(lp.driver.estimate.pose, lp.emulator.plant.pose)
+        assert d < 1e-3 and h < math.radians(1.0)
+
+    def unconfigured_board_stays_still(lp: Loop) -> None:
+        no_jump(lp)
+        if not lp.emulator.configured:  # commands sent before the host noticed are ignored
+            assert lp.emulator.targets_rad_s == (0.0, 0.0, 0.0)
+
+    loop.run(DT_S, command, check=unconfigured_board_stays_still)
+    assert not loop.emulator.configured
+    loop.run(0.3, command, check=unconfigured_board_stays_still)
+    status = loop.backend.status()
+    assert status.reboots == 1
+    assert loop.backend.state is LinkState.CONNECTED
+    assert loop.emulator.targets_rad_s == command
+
+
+def test_reboot_while_standing_still_keeps_the_pose_exactly(loop: Loop) -> None:
+    loop.connect()
+    loop.run(0.3, (2.0, -1.0, 0.5))
+    loop.run(0.5, (0.0, 0.0, 0.0))
+    pose = loop.driver.estimate.pose
+    loop.emulator.reboot()
+    loop.run(0.5, (0.0, 0.0, 0.0))
+    assert loop.backend.status().reboots == 1
+    assert loop.driver.estimate.pose == pose
+
+
+@pytest.mark.parametrize("bits", [16, 32])
+@pytest.mark.parametrize("direction", [1.0, -1.0])
+def test_counter_wraparound_is_continuous(tmp_path: Path, bits: int, direction: float) -> None:
+    # Start 500 counts from the wrap point in the direction of travel; 8 rad/s crosses it in ~0.4 s.
+    start = 2**bits - 500 if direction > 0 else 500
+    lp = make_loop(tmp_path, counter_bits=bits, initial_count=start)
+    lp.connect()
+    command = (8.0 * direction, -4.0 * direction, 4.0 * direction)
+    lp.run(1.0, command)
+    lp.run(0.3, (0.0, 0.0, 0.0))
+    raw = lp.emulator.encoder_counts[0]
+    assert (raw < start) if direction > 0 else (raw > start)  # the counter really wrapped
+    angles = lp.driver.estimate.wheel_angles_rad
+    assert angles[0] == pytest.approx(8.0 * direction * 1.0, abs=2.5 / COUNTS_PER_RAD)
+    d, h = pose_error(lp.driver.estimate.pose, lp.emulator.plant.pose)
+    assert d < 1e-3 and h < math.radians(0.2)
+    lp.emulator.close()
+
+
+def test_speed_limit_keeps_the_direction(loop: Loop) -> None:
+    loop.connect()
+    loop.run(0.1, (40.0, 20.0, -10.0))
+    assert loop.driver.output_wheel_speeds == pytest.approx((20.0, 10.0, -5.0), abs=1e-12)
+    assert loop.emulator.targets_rad_s == (20.0, 10.0, -5.0)
+    assert loop.driver.diagnostics(loop.t_s).values["speed_limit_scale"] == "0.500"
+
+
+def test_estop_latches_zero_until_released(loop: Loop) -> None:
+    loop.connect()
+    loop.run(0.2, (3.0, 3.0, 3.0))
+    loop.driver.set_estop(True)
+    loop.run(0.3, (3.0, 3.0, 3.0))  # the controller keeps commanding
+    assert loop.driver.output_wheel_speeds == (0.0, 0.0, 0.0)
+    assert loop.emulator.targets_rad_s == (0.0, 0.0, 0.0)
+    assert loop.driver.diagnostics(loop.t_s).level == WARN
+    loop.driver.set_estop(False)
+    loop.run(0.01)  # no fresh command after the release: still zero
+    assert loop.driver.output_wheel_speeds == (0.0, 0.0, 0.0)
+    loop.run(0.05, (1.0, 2.0, 3.0))
+    assert loop.emulator.targets_rad_s == (1.0, 2.0, 3.0)
+
+
+def test_bad_commands_are_rejected_with_zero_motion(loop: Loop) -> None:
+    loop.connect()
+    loop.run(0.1, (2.0, 2.0, 2.0))
+    reason = loop.driver.set_wheel_command((1.0, float("nan"), 1.0), loop.t_s)
+    assert reason is not None and "finite" in reason
+    loop.run(0.05)
+    assert loop.emulator.targets_rad_s == (0.0, 0.0, 0.0)
+    reason = loop.driver.set_wheel_command((1.0, 2.0), loop.t_s)
+    assert reason is not None and "expected 3" in reason
+    assert loop.driver.diagnostics(loop.t_s).values["rejected_commands"] == "2"
+
+
+def test_set_and_reset_odometry(loop: Loop) -> None:
+    loop.connect()
+    loop.driver.reset_odometry(Pose2D(1.0, 2.0, 0.5))
+    loop.run(0.3, (0.0, 0.0, 0.0))
+    assert loop.driver.estimate.pose == pytest.approx((1.0, 2.0, 0.5), abs=1e-12)
+    loop.run(0.3, (3.0, 3.0, 3.0))
+    loop.driver.reset_odometry()
+    loop.run(0.01, (0.0, 0.0, 0.0))
+    x, y, _ = loop.driver.estimate.pose
+    assert math.hypot(x, y) < 1e-3
+
+
+def test_diagnostics_report_loop_rate_frame_errors_and_board_faults(loop: Loop) -> None:
+    loop.driver.diagnostics(0.0)
+    loop.connect()
+    loop.run(0.9, (0.0, 0.0, 0.0))
+    diag = loop.driver.diagnostics(loop.t_s)
+    assert diag.level == OK
+    assert float(diag.values["loop_rate_hz"]) == pytest.approx(200.0, rel=0.01)  # 5 ms ticks
+    assert diag.values["connection"] == "connected"
+    assert diag.values["counter_bits"] == "32"
+    loop.emulator.stall_wheel(1)
+    loop.run(0.5, (0.0, 5.0, 0.0))
+    diag = loop.driver.diagnostics(loop.t_s)
+    assert diag.level == WARN and "STALL" in diag.message
+    assert diag.values["last_board_fault"] == "STALL"
+    loop.emulator.stall_wheel(1, False)
+    loop.run(0.3, (0.0, 5.0, 0.0))
+    diag = loop.driver.diagnostics(loop.t_s)
+    assert diag.values["board_faults_now"] == "none"
+    assert diag.values["last_board_fault"] == "STALL"  # kept for the operator
+
+
+def test_counter_width_mismatch_is_refused_with_the_parameter_name(tmp_path: Path) -> None:
+    lp = make_loop(tmp_path, counter_bits=16, host_bits=32)
+    lp.run(0.2)
+    status = lp.backend.status()
+    assert status.state is LinkState.DISCONNECTED
+    assert "16-bit counters but parameter 'encoder.counter_bits' is 32" in status.message
+    assert lp.emulator.targets_rad_s == (0.0, 0.0, 0.0)
+    lp.emulator.close()
+
+
+def test_missing_port_is_retried_with_back_off(tmp_path: Path) -> None:
+    port = str(tmp_path / "nothing-here")
+    backend = SerialBackend(SerialConfig(port=port))
+    attempts = []
+    real_open = backend._open_port
+
+    def counting_open(*args, **kwargs):
+        attempts.append(now)
+        return real_open(*args, **kwargs)
+
+    backend._open_port = counting_open
+    for i in range(300):  # 1.5 s
+        now = i * DT_S
+        assert backend.poll(now) == []
+    assert backend.status().state is LinkState.DISCONNECTED
+    assert "parameter 'serial.port'" in backend.status().message
+    gaps = [round(b - a, 3) for a, b in itertools.pairwise(attempts)]
+    # Doubling from 50 ms, capped at 0.5 s (± one 5 ms poll tick).
+    expected = [0.05, 0.1, 0.2, 0.4] + [0.5] * (len(gaps) - 4)
+    assert gaps == pytest.approx(expected, abs=DT_S + 1e-9)
+
+
+def test_real_time_threaded_emulator_and_polling_host(tmp_path: Path) -> None:
+    """The way the node runs: board in its own thread, host polled from a timer, real clock."""
+    link = str(tmp_path / "board")
+    with BoardEmulator(link_path=link) as emulator:
+        emulator.start()
+        backend = SerialBackend(SerialConfig(port=link))
+        driver = BaseDriver(backend, GEOMETRY)
+        t0 = time.monotonic()
+        worst_update_s = 0.0
+        while time.monotonic() - t0 < 0.4:
+            now = time.monotonic()
+            driver.set_wheel_command((3.0, 3.0, 3.0), now)
+            driver.update(now)
+            worst_update_s = max(worst_update_s, time.monotonic() - now)
+            time.sleep(0.01)
+        assert backend.state is LinkState.CONNECTED
+        assert driver.estimate.wheel_speeds_rad_s[0] == pytest.approx(3.0, abs=0.5)
+        assert worst_update_s < 0.02  # never blocks the timer
+        driver.close()
