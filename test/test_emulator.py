@@ -1,0 +1,227 @@
+"""The board emulator against the spec (docs/serial-protocol.md §5), driven by raw pyserial."""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import serial
+
+from omni_base.drivers import protocol as p
+from omni_base.drivers.emulator import BoardEmulator, EmulatorConfig
+from omni_base.odometry import EncoderConfig
+from omni_base.simulation import PlantConfig
+
+DT_S = 0.005
+
+
+class Host:
+    """A minimal raw host: pyserial on the pty, a parser, a fake clock shared with the board."""
+
+    def __init__(self, emulator: BoardEmulator) -> None:
+        self.emulator = emulator
+        self.port = serial.Serial(port=emulator.port_path, timeout=0, write_timeout=0)
+        self.parser = p.FrameParser()
+        self.seq = 0
+        self.t_s = 0.0
+        self.received: list[p.Message] = []
+
+    def send(self, message: p.Message) -> None:
+        self.port.write(p.encode_message(message, self.seq))
+        self.seq = (self.seq + 1) & 0xFF
+
+    def run(self, duration_s: float, every_tick: p.Message | None = None) -> list[p.Message]:
+        got = []
+        for _ in range(round(duration_s / DT_S)):
+            self.t_s += DT_S
+            if every_tick is not None:
+                self.send(every_tick)
+            self.emulator.step(self.t_s)
+            for frame in self.parser.feed(self.port.read(4096)):
+                got.append(p.decode_message(frame))
+        self.received.extend(got)
+        return got
+
+    def of(self, kind: type, messages: list[p.Message]) -> list:
+        return [m for m in messages if isinstance(m, kind)]
+
+
+@pytest.fixture
+def board(tmp_path: Path):
+    plant = PlantConfig(wheel_speed_noise_std=0.0, slip_std=0.0)
+    emulator = BoardEmulator(EmulatorConfig(plant=plant), link_path=str(tmp_path / "board"))
+    host = Host(emulator)
+    yield host
+    host.port.close()
+    emulator.close()
+
+
+def test_reports_start_at_power_up_and_motion_needs_a_handshake(board: Host) -> None:
+    got = board.run(0.3, p.SetWheelVelocities((3000, 3000, 3000)))
+    reports = board.of(p.EncoderReport, got)
+    assert len(reports) == pytest.approx(30, abs=1)  # default 10 ms
+    statuses = board.of(p.Status, got)
+    assert statuses and all(s.state == p.BoardState.BOOTED for s in statuses)
+    assert all(s.faults & p.Fault.NOT_CONFIGURED for s in statuses)
+    assert board.emulator.targets_rad_s == (0.0, 0.0, 0.0)
+    assert all(r.counts == (0, 0, 0) for r in reports)
+
+
+def test_hello_applies_and_clamps_the_settings(board: Host) -> None:
+    board.send(p.Hello(1, 5, 500))  # 5 ms watchdog → 20 ms; 500 ms reports → 100 ms
+    acks = board.of(p.HelloAck, board.run(0.01))
+    assert len(acks) == 1
+    ack = acks[0]
+    assert (ack.accepted, ack.watchdog_ms, ack.report_period_ms) == (1, 20, 100)
+    assert (ack.n_wheels, ack.counter_bits, ack.encoder_ppr) == (3, 32, 300)
+    assert ack.boot_id == board.emulator.boot_id != 0
+    board.send(p.Hello(2, 0, 0))
+    refused = board.of(p.HelloAck, board.run(0.01))[0]
+    assert (refused.accepted, refused.protocol_version) == (0, 1)
+
+
+def test_velocity_watchdog_stop_and_heartbeat(board: Host) -> None:
+    board.send(p.Hello(1, 100, 10))
+    board.run(0.01)
+    board.run(0.2, p.SetWheelVelocities((2000, -1000, 500)))
+    assert board.emulator.targets_rad_s == (2.0, -1.0, 0.5)
+    # Heartbeats alone do not keep the motors running: the watchdog trips after 100 ms.
+    got = board.run(0.095, p.Heartbeat(0))
+    assert board.emulator.targets_rad_s == (2.0, -1.0, 0.5)
+    assert len(board.of(p.Status, got)) >= 19  # every heartbeat is answered
+    got = board.run(0.01, p.Heartbeat(0))
+    assert board.emulator.targets_rad_s == (0.0, 0.0, 0.0)
+    last = board.of(p.Status, got)[-1]
+    assert last.faults & p.Fault.WATCHDOG and last.state == p.BoardState.IDLE
+    board.run(0.05, p.SetWheelVelocities((1000, 1000, 1000)))
+    board.send(p.Stop())
+    got = board.run(0.005)
+    assert board.emulator.targets_rad_s == (0.0, 0.0, 0.0)
+    status = board.of(p.Status, got)[-1]
+    assert status.last_command_seq == (board.seq - 1) & 0xFF
+    assert status.applied_speeds_mrad_s == (0, 0, 0)
+
+
+def test_encoder_counts_follow_the_motors_at_300_ppr(board: Host) -> None:
+    board.send(p.Hello(1, 200, 10))
+    board.run(0.01)
+    board.run(1.0, p.SetWheelVelocities((2 * 3142, 0, -3142)))  # ≈ 2π, 0, −π rad/s for 1 s
+    board.run(0.5, p.SetWheelVelocities((0, 0, 0)))
+    report = board.of(p.EncoderReport, board.received)[-1]
+    # 1200 counts per turn (300 ppr × 4): 6.284 rad → 1200.2 counts, −3.142 rad → −600.1.
+    assert report.counts[0] == pytest.approx(6.284 / (2 * math.pi) * 1200, abs=1)
+    assert report.counts[1] == 0
+    assert report.counts[2] == pytest.approx(2**32 - 3.142 / (2 * math.pi) * 1200, abs=1)
+
+
+def test_speed_clamp_and_stall_faults(board: Host) -> None:
+    board.send(p.Hello(1, 200, 10))
+    board.run(0.01)
+    board.emulator.stall_wheel(2)
+    got = board.run(0.4, p.SetWheelVelocities((50_000, 1000, 2000)))
+    assert board.emulator.targets_rad_s == (30.0, 1.0, 2.0)  # the board's own 30 rad/s limit
+    flags = board.of(p.Status, got)[-1].faults
+    assert flags & p.Fault.SPEED_CLAMPED and flags & p.Fault.STALL
+    assert board.emulator.plant.wheel_speeds_rad_s[2] == 0.0
+
+
+def test_reboot_resets_counters_boot_id_and_configuration(board: Host) -> None:
+    board.send(p.Hello(1, 200, 10))
+    board.run(0.01)
+    board.run(0.3, p.SetWheelVelocities((5000, 5000, 5000)))
+    old_boot = board.emulator.boot_id
+    board.emulator.reboot()
+    got = board.run(0.05, p.SetWheelVelocities((5000, 5000, 5000)))
+    reports = board.of(p.EncoderReport, got)
+    assert reports[0].boot_id != old_boot and reports[0].board_time_us < 10_000
+    assert reports[0].counts == (0, 0, 0)  # counters restarted; the wheels coast on
+    assert board.emulator.targets_rad_s == (0.0, 0.0, 0.0)
+    assert not board.emulator.configured
+
+
+def test_rx_corruption_is_counted_and_never_applied(board: Host) -> None:
+    board.send(p.Hello(1, 200, 10))
+    board.run(0.01)
+    frame = bytearray(p.encode_message(p.SetWheelVelocities((9000, 9000, 9000)), 0))
+    frame[7] ^= 0x01
+    board.port.write(bytes(frame) + b"\xa5\x5a\x07junk")
+    got = board.run(0.2)
+    assert board.emulator.targets_rad_s == (0.0, 0.0, 0.0)
+    assert board.emulator.rx_errors == 2
+    assert any(s.faults & p.Fault.RX_ERRORS for s in board.of(p.Status, got))
+
+
+def test_vanish_closes_the_port_and_come_back_relinks(board: Host) -> None:
+    link = board.emulator.port_path
+    board.emulator.vanish()
+    assert not os.path.lexists(link)
+    with pytest.raises(serial.SerialException):
+        board.port.read(1)
+    board.emulator.come_back()
+    assert os.readlink(link) == board.emulator.pty_path
+    board.port.close()
+    board.port = serial.Serial(port=link, timeout=0)
+    assert board.of(p.EncoderReport, board.run(0.05))  # the board talks on the new pty
+
+
+def test_counter_bits_16_wrap_in_the_reports(tmp_path: Path) -> None:
+    plant = PlantConfig(
+        encoder=EncoderConfig(counter_bits=16),
+        wheel_speed_noise_std=0.0,
+        slip_std=0.0,
+        initial_encoder_count=65_500,
+    )
+    with BoardEmulator(EmulatorConfig(plant=plant), link_path=str(tmp_path / "b")) as emulator:
+        host = Host(emulator)
+        host.send(p.Hello(1, 200, 10))
+        host.run(0.01)
+        host.run(0.5, p.SetWheelVelocities((3000, 0, 0)))
+        counts = [r.counts[0] for r in host.of(p.EncoderReport, host.received)]
+        assert max(counts) <= 0xFFFF and counts[0] == 65_500
+        assert counts[-1] < 1000  # wrapped through 65535 → 0
+        host.port.close()
+
+
+def test_command_line_prints_the_pty_and_stops_on_ctrl_c(tmp_path: Path) -> None:
+    link = tmp_path / "board"
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "omni_base.drivers.emulator",
+            "--link",
+            str(link),
+            "--counter-bits",
+            "16",
+        ],
+        stdout=subprocess.PIPE,
+        text=True,
+        cwd=Path(__file__).resolve().parents[1],
+    )
+    try:
+        pty_path = proc.stdout.readline().strip()
+        assert pty_path.startswith("/dev/pts/")
+        assert os.readlink(link) == pty_path
+        port = serial.Serial(port=str(link), timeout=0.5)
+        port.write(p.encode_message(p.Hello(), 0))
+        parser = p.FrameParser()
+        deadline = time.monotonic() + 2.0
+        ack = None
+        while ack is None and time.monotonic() < deadline:
+            for frame in parser.feed(port.read(256)):
+                if frame.msg_type == p.MessageType.HELLO_ACK:
+                    ack = p.decode_message(frame)
+        assert ack is not None and ack.counter_bits == 16
+        port.close()
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(timeout=5) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
