@@ -1,0 +1,52 @@
+# omni_base parameters, keyed by node name. Write doubles with a decimal point (5.0, not 5):
+# rclpy rejects an integer for a double parameter.
+# bringup.launch.py merges `/**` into every node's own section, in any namespace.
+
+# Shared by the controller and every driver: one geometry, so they cannot disagree.
+/**:
+  ros__parameters:
+    wheel_radius_m: 0.05            # R (m)
+    base_radius_m: 0.23             # L, centre to wheel (m); the paper's 23 cm
+    wheel_angles_deg: [0.0, 120.0, 240.0]   # body angle of wheels 1, 2, 3 (paper layout)
+    wheel_signs: [1, 1, 1]          # -1 where a motor is mounted reversed
+    encoder_ppr: 300                # pulses per motor revolution (paper §6)
+    encoder_decoding_factor: 4      # 1, 2 or 4 counts per pulse (x4 quadrature)
+    encoder_gear_ratio: 1.0         # motor revolutions per wheel revolution
+    encoder_counter_bits: 32        # hardware counter width: 16, 24, 32 or 64
+    odom_frame_id: odom             # goals and paths must be in this frame
+    base_frame_id: base_link
+
+controller:
+  ros__parameters:
+    kp: [5.0, 5.0, 5.0]             # K_p (x, y, θ) 1/s, paper §5
+    ki: [0.2, 0.2, 0.2]             # K_I (x, y, θ) 1/s²; leaves a ~25 s creep (errata 6)
+    law: pi                         # pi = eq. (15); saturated = eq. (16)
+    saturation: [0.2, 0.2, 0.4]     # |sat(e)| of eq. (16): m, m, rad
+    integral_limit: [5.0, 5.0, 5.0] # anti-windup clamp on ∫e
+    max_wheel_speed_rad_s: 30.0     # one scale factor for all wheels above this (errata 8)
+    position_tolerance_m: 0.01      # goal_reached: within 1 cm ...
+    heading_tolerance_deg: 1.0      # ... and 1°
+    odom_timeout_s: 0.5             # older odometry → zero wheel commands
+    cmd_vel_timeout_s: 0.5          # cmd_vel silent this long → stop
+    watchdog_period_s: 0.05         # watchdog timer period (not the control rate)
+    cmd_vel_stamped: true           # TwistStamped (Jazzy default); false: Twist
+    path_speed_m_s: 0.2             # timing of a Path whose stamps are all zero
+
+sim_driver:
+  ros__parameters:
+    rate_hz: 50.0                   # plant and odometry rate
+    command_timeout_s: 0.5          # wheels stop when commands are older; 0 disables
+    plant: realistic                # ideal (eq. 6 exactly) or realistic
+    motor_time_constant_s: 0.05     # motor lag τ
+    plant_max_wheel_speed_rad_s: 30.0
+    wheel_speed_noise_std: 0.02     # rad/s ripple
+    slip_std: 0.01                  # fraction of wheel motion lost to slip
+    seed: 0
+    initial_x_m: 0.0
+    initial_y_m: 0.0
+    initial_theta_deg: 0.0
+    enable_odom_tf: true            # publish odom → base_link on /tf
+    pose_covariance_diagonal: [0.001, 0.001, 1000000.0, 1000000.0, 1000000.0, 0.01]
+    twist_covariance_diagonal: [0.001, 0.001, 1000000.0, 1000000.0, 1000000.0, 0.01]
+    wheel_joint_names: [wheel_1_joint, wheel_2_joint, wheel_3_joint]
+    velocity_window_s: 0.1          # encoder speed estimate window

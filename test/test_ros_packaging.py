@@ -1,0 +1,106 @@
+"""The ROS packaging around the nodes: installed files, the params file, the launch file."""
+
+from __future__ import annotations
+
+import ast
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from omni_base.nodes import parameter_spec as ps
+from omni_base.nodes.params_file import WILDCARD, node_parameters
+
+ROOT = Path(__file__).resolve().parents[1]
+CONFIG = ROOT / "config" / "omni_base.yaml"
+LAUNCH = ROOT / "launch" / "bringup.launch.py"
+NODE_SPECS = {"controller": ps.CONTROLLER_NODE_PARAMS, "sim_driver": ps.SIM_DRIVER_NODE_PARAMS}
+
+
+def load_yaml(path: Path) -> dict:
+    """PyYAML where present (ROS has it); ruamel (a rosbags dependency) otherwise, both safe."""
+    try:
+        import yaml
+
+        return yaml.safe_load(path.read_text(encoding="utf-8"))
+    except ImportError:
+        ruamel = pytest.importorskip("ruamel.yaml")
+        return ruamel.YAML(typ="safe").load(path.read_text(encoding="utf-8"))
+
+
+def test_setup_data_files_install_launch_and_config(tmp_path):
+    subprocess.run(
+        [sys.executable, "setup.py", "-q", "install_data", "-d", str(tmp_path)],
+        cwd=ROOT,
+        check=True,
+        capture_output=True,
+        timeout=120,
+    )
+    share = tmp_path / "share" / "omni_base"
+    assert (share / "launch" / "bringup.launch.py").is_file()
+    assert (share / "config" / "omni_base.yaml").is_file()
+    assert (share / "package.xml").is_file()
+    assert (tmp_path / "share/ament_index/resource_index/packages/omni_base").is_file()
+
+
+@pytest.mark.parametrize("node", sorted(NODE_SPECS))
+def test_params_file_sections_are_declared_typed_and_valid(node):
+    document = load_yaml(CONFIG)
+    values = node_parameters(document, node)
+    specs = ps.specs_by_name(NODE_SPECS[node])
+    unknown = sorted(set(values) - set(specs))
+    assert not unknown, f"{node}: parameters in the YAML that the node does not declare: {unknown}"
+    for name, value in values.items():
+        default = specs[name].default
+        kind = type(default[0]) if isinstance(default, tuple) else type(default)
+        items = value if isinstance(default, tuple) else [value]
+        assert isinstance(value, list) == isinstance(default, tuple), name
+        # rclpy's type check is exact: 5 is not a double, True is not an integer.
+        assert all(type(v) is kind for v in items), f"{node}.{name}={value!r} is not {kind}"
+    merged = {**ps.defaults(NODE_SPECS[node]), **values}
+    ps.check_scalar_ranges(NODE_SPECS[node], merged)
+    ps.geometry_from_values(merged)
+    ps.encoder_from_values(merged)
+    if node == "controller":
+        ps.controller_config_from_values(merged)
+    else:
+        ps.plant_config_from_values(merged)
+        ps.covariance_from_values(merged)
+
+
+def test_geometry_lives_only_in_the_shared_section():
+    document = load_yaml(CONFIG)
+    shared = {s.name for s in ps.SHARED_PARAMS}
+    assert shared <= set(document[WILDCARD]["ros__parameters"])
+    for key, section in document.items():
+        if key != WILDCARD:
+            assert not shared & set(section["ros__parameters"]), key
+    c = node_parameters(document, "controller")
+    d = node_parameters(document, "sim_driver")
+    assert all(c[name] == d[name] for name in shared)
+
+
+def test_node_section_overrides_wildcard_and_slash_form_accepted():
+    doc = {
+        "/**": {"ros__parameters": {"a": 1.0, "b": 2.0}},
+        "controller": {"ros__parameters": {"b": 3.0}},
+        "/sim_driver": {"ros__parameters": {"a": 4.0}},
+    }
+    assert node_parameters(doc, "controller") == {"a": 1.0, "b": 3.0}
+    assert node_parameters(doc, "sim_driver") == {"a": 4.0, "b": 2.0}
+    with pytest.raises(ValueError, match="ros__parameters"):
+        node_parameters({"controller": {"kp": 1.0}}, "controller")
+
+
+def test_launch_file_declares_driver_params_file_and_namespace():
+    tree = ast.parse(LAUNCH.read_text(encoding="utf-8"))
+    declared = {
+        node.args[0].value: {kw.arg: kw.value for kw in node.keywords}
+        for node in ast.walk(tree)
+        if isinstance(node, ast.Call) and getattr(node.func, "id", None) == "DeclareLaunchArgument"
+    }
+    assert set(declared) == {"driver", "params_file", "namespace"}
+    assert declared["driver"]["default_value"].value == "sim"
+    source = LAUNCH.read_text(encoding="utf-8")
+    assert '"hardware": "driver"' in source and '"sim": "sim_driver"' in source
