@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import struct
-
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -92,20 +90,26 @@ def test_parser_keeps_a_trailing_sync_half() -> None:
 @given(st.lists(st.binary(max_size=120), max_size=8))
 def test_parser_never_raises_and_never_yields_a_crc_failing_frame(chunks: list[bytes]) -> None:
     parser = p.FrameParser()
+    stream = b"".join(chunks)
     for chunk in chunks:
         for frame in parser.feed(chunk):
-            body = struct.pack(
-                "<BBBB", p.PROTOCOL_VERSION, len(frame.payload), frame.msg_type, frame.seq
-            )
-            body += frame.payload
             assert len(frame.payload) <= p.MAX_PAYLOAD
-            # Re-encoding reproduces the frame, so the CRC it arrived with was the right one.
-            assert (
-                p.crc16(body)
-                == struct.unpack(
-                    "<H", p.encode_frame(frame.msg_type, frame.seq, frame.payload)[-2:]
-                )[0]
-            )
+            # The frame with its correct CRC occurred verbatim in the input: the CRC the parser
+            # accepted was the one on the wire, not a corrupted one.
+            assert p.encode_frame(frame.msg_type, frame.seq, frame.payload) in stream
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(st.tuples(st.integers(0, 255), st.binary(max_size=12)), max_size=4), st.data())
+def test_mutated_valid_streams_never_yield_a_crc_failing_frame(frames, data) -> None:
+    stream = bytearray(b"".join(p.encode_frame(t, i, pl) for i, (t, pl) in enumerate(frames)))
+    for _ in range(data.draw(st.integers(0, 4))):
+        if stream:
+            index = data.draw(st.integers(0, len(stream) - 1))
+            stream[index] = data.draw(st.integers(0, 255))
+    parser = p.FrameParser()
+    for frame in parser.feed(bytes(stream)):
+        assert p.encode_frame(frame.msg_type, frame.seq, frame.payload) in stream
 
 
 @settings(max_examples=200, deadline=None)
