@@ -383,7 +383,7 @@ def test_counter_width_mismatch_is_refused_with_the_parameter_name(tmp_path: Pat
     lp.run(0.2)
     status = lp.backend.status()
     assert status.state is LinkState.DISCONNECTED
-    assert "16-bit counters but parameter 'encoder.counter_bits' is 32" in status.message
+    assert "16-bit counters but parameter 'encoder_counter_bits' is 32" in status.message
     assert lp.emulator.targets_rad_s == (0.0, 0.0, 0.0)
     lp.emulator.close()
 

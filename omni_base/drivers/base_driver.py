@@ -15,6 +15,7 @@ from omni_base.control import limit_wheel_speeds
 from omni_base.drivers.backend import BackendStatus, LinkState, MotorBackend
 from omni_base.kinematics import BaseGeometry, Pose2D, Velocity2D
 from omni_base.odometry import EncoderConfig, OdometryEstimate, WheelOdometry
+from omni_base.supervision import CommandWatchdog
 
 # diagnostic_msgs/DiagnosticStatus levels, as plain ints.
 OK, WARN, ERROR = 0, 1, 2
@@ -71,8 +72,9 @@ class BaseDriver:
         self.odometry = WheelOdometry(
             geometry, self.encoder, self.config.velocity_window_s, pose=pose
         )
-        self._command: tuple[float, ...] = (0.0,) * self._n
+        self._watchdog = CommandWatchdog(self._n, self.config.command_timeout_s)
         self._command_t_s: float | None = None
+        self.last_warning: str | None = None  # set when the host watchdog fires; node logs it
         self._estop = False
         self._epoch: int | None = None
         self._output: tuple[float, ...] = (0.0,) * self._n
@@ -100,12 +102,12 @@ class BaseDriver:
             problem = f"wheel speeds must be finite, got {speeds}"
         if problem is not None:
             self._rejected += 1
-            self._command = (0.0,) * self._n
+            self._watchdog.on_command((0.0,) * self._n, now_s)
             self._command_t_s = now_s
             return f"wheel command rejected ({problem}); wheels stopped"
         if self._estop:
             return None  # discarded: releasing the e-stop must not resume a stale command
-        self._command = speeds
+        self._watchdog.on_command(speeds, now_s)
         self._command_t_s = now_s
         return None
 
@@ -113,7 +115,20 @@ class BaseDriver:
         """Latching e-stop: zero output from now until released, whatever the commands say."""
         self._estop = bool(engaged)
         if self._estop:
-            self._command = (0.0,) * self._n  # releasing must not resume an old command
+            # Releasing must not resume an old command: only fresh ones after the release count.
+            self._watchdog.on_command((0.0,) * self._n, self._command_t_s or 0.0)
+
+    def set_command_timeout(self, timeout_s: float) -> None:
+        """Host watchdog timeout (s), 0 disables; applies at once (a live parameter)."""
+        self._watchdog.set_timeout(timeout_s)
+        self.config = DriverConfig(
+            timeout_s, self.config.max_wheel_speed_rad_s, self.config.velocity_window_s
+        )
+
+    def set_max_wheel_speed(self, max_wheel_speed_rad_s: float) -> None:
+        self.config = DriverConfig(
+            self.config.command_timeout_s, max_wheel_speed_rad_s, self.config.velocity_window_s
+        )
 
     @property
     def estop_engaged(self) -> bool:
@@ -152,10 +167,13 @@ class BaseDriver:
         self._timed_out = self._command_t_s is None or (
             cfg.command_timeout_s > 0.0 and now_s - self._command_t_s > cfg.command_timeout_s
         )
+        command, warning = self._watchdog.command(now_s)
+        if warning is not None:
+            self.last_warning = warning
         if self._estop or self._timed_out:
             self._scale = 1.0
             return zero
-        speeds, self._scale = limit_wheel_speeds(self._command, cfg.max_wheel_speed_rad_s)
+        speeds, self._scale = limit_wheel_speeds(command, cfg.max_wheel_speed_rad_s)
         return tuple(speeds)
 
     # --- outputs -------------------------------------------------------------------------------

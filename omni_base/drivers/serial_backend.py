@@ -377,7 +377,7 @@ class SerialBackend:
         elif ack.counter_bits != cfg.counter_bits:
             problem = (
                 f"board has {ack.counter_bits}-bit counters but parameter "
-                f"'encoder.counter_bits' is {cfg.counter_bits}"
+                f"'encoder_counter_bits' is {cfg.counter_bits}"
             )
         if problem is not None:
             self._close_port()
