@@ -8,11 +8,11 @@ ros2 launch omni_base bringup.launch.py params_file:=/path/to/my.yaml
 import os
 
 from ament_index_python.packages import get_package_share_directory
+from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
-from launch import LaunchDescription
 from omni_base.nodes.params_file import load, node_parameters
 
 DRIVERS = {"sim": "sim_driver", "hardware": "driver"}

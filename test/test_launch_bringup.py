@@ -16,6 +16,7 @@ import pytest
 rclpy = pytest.importorskip("rclpy")
 pytest.importorskip("launch_testing")
 
+import launch  # noqa: E402
 import launch_testing.actions  # noqa: E402
 import launch_testing.asserts  # noqa: E402
 from ament_index_python.packages import get_package_share_directory  # noqa: E402
@@ -27,7 +28,6 @@ from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
-import launch  # noqa: E402
 from omni_base.nodes.conversions import orientation_to_yaw  # noqa: E402
 
 GOAL = (1.0, 0.5, math.radians(90.0))

@@ -1,4 +1,4 @@
-"""docs/ros.md's topic and parameter tables are exactly what the code's tables generate."""
+"""The README's topic and parameter tables are exactly what the code's tables generate."""
 
 from __future__ import annotations
 
@@ -7,12 +7,12 @@ from pathlib import Path
 from omni_base.nodes import parameter_spec as ps
 from omni_base.nodes import ros_docs, topics
 
-DOC = Path(__file__).resolve().parents[1] / "docs" / "ros.md"
+DOC = Path(__file__).resolve().parents[1] / "README.md"
 
 
 def test_ros_doc_tables_match_the_code():
     text = DOC.read_text(encoding="utf-8")
-    assert ros_docs.render(text) == text, "run: python -m omni_base.nodes.ros_docs docs/ros.md"
+    assert ros_docs.render(text) == text, "run: python -m omni_base.nodes.ros_docs README.md"
 
 
 def test_every_declared_parameter_and_topic_is_documented():

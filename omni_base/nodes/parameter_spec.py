@@ -2,7 +2,7 @@
 
 This module is pure Python (no rclpy): ``omni_base.nodes.parameters`` declares from these specs,
 the nodes validate live changes by building the config from the merged values (a bad value raises
-ValueError, whose text becomes the rejection reason), and docs/ros.md's tables are generated from
+ValueError, whose text becomes the rejection reason), and the README's tables are generated from
 the same specs (test/test_ros_docs.py keeps them equal).
 
 Units are in the names (SI inside; degrees only where a person types them, with ``_deg``).
@@ -430,7 +430,7 @@ def _format_default(value: Value) -> str:
 
 
 def markdown_table(specs: Iterable[ParamSpec]) -> str:
-    """The parameter table docs/ros.md shows (generated: a test compares it with the file)."""
+    """The parameter table the README shows (generated: a test compares it with the file)."""
     rows = [
         "| parameter | type | default | range | live | description |",
         "|---|---|---|---|---|---|",

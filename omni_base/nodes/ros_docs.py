@@ -1,6 +1,6 @@
-"""The generated parts of docs/ros.md (topic and parameter tables), from the code's own tables.
+"""The generated parts of the README (topic and parameter tables), from the code's own tables.
 
-``python -m omni_base.nodes.ros_docs docs/ros.md`` rewrites the blocks between the markers;
+``python -m omni_base.nodes.ros_docs README.md`` rewrites the blocks between the markers;
 test/test_ros_docs.py fails when the file differs from what this would write.
 """
 
@@ -39,7 +39,7 @@ def render(text: str) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    path = Path((argv or sys.argv[1:] or ["docs/ros.md"])[0])
+    path = Path((argv or sys.argv[1:] or ["README.md"])[0])
     path.write_text(render(path.read_text(encoding="utf-8")), encoding="utf-8")
     return 0
 

@@ -1,6 +1,6 @@
 """Every topic and service of the omni_base nodes with its type and QoS, in one table (no rclpy).
 
-Nodes create their endpoints from these specs (``omni_base.nodes.qos.profile``), and docs/ros.md's
+Nodes create their endpoints from these specs (``omni_base.nodes.qos.profile``), and the README's
 table is generated from them, so names, types and QoS cannot drift apart. Names are relative (or
 ``~/`` private) so ``--ros-args -r __ns:=/robot1`` moves a whole base; only /tf is absolute.
 
@@ -170,7 +170,7 @@ TOPICS: tuple[TopicSpec, ...] = (
 
 
 def markdown_table(topics: tuple[TopicSpec, ...] = TOPICS) -> str:
-    """The topic table docs/ros.md shows (generated: a test compares it with the file)."""
+    """The topic table the README shows (generated: a test compares it with the file)."""
     roles = {"sub": "subscribes", "pub": "publishes", "srv": "service"}
     rows = ["| node | role | name | type | QoS | description |", "|---|---|---|---|---|---|"]
     for t in topics:
