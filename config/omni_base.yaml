@@ -50,3 +50,42 @@ sim_driver:
     twist_covariance_diagonal: [0.001, 0.001, 1000000.0, 1000000.0, 1000000.0, 0.01]
     wheel_joint_names: [wheel_1_joint, wheel_2_joint, wheel_3_joint]
     velocity_window_s: 0.1          # encoder speed estimate window
+
+driver:
+  ros__parameters:
+    backend: serial                 # serial (motor board, docs/serial-protocol.md) or daq (PIO-DA9 + 8255)
+    rate_hz: 50.0                   # control/odometry timer
+    command_timeout_s: 0.5          # host watchdog: zero output when wheel_commands are older; 0 disables
+    max_wheel_speed_rad_s: 20.0     # one scale factor for all wheels above this (errata 8)
+    diagnostics_period_s: 1.0
+    serial.port: /dev/ttyUSB0       # board_emulator: /tmp/omni_base_board
+    serial.baudrate: 115200
+    serial.board_watchdog_s: 0.2    # the board stops its motors after this long without a command
+    serial.report_period_s: 0.01    # encoder reports at 100 Hz
+    serial.link_timeout_s: 0.5      # no valid frame this long → link lost, reconnect
+    serial.reconnect_max_s: 0.5     # back-off cap: a replugged board is back within ~0.5 s
+    daq.port_device: /dev/port      # needs root or CAP_SYS_RAWIO
+    daq.dac_base_address: 53248     # 0xD000: PIO-DA9 I/O base (see lspci -v)
+    daq.dac_bits: 12
+    daq.dac_channel_offsets: [0, 2, 4]
+    daq.volts_per_rad_s: [0.5, 0.5, 0.5]
+    daq.offset_v: [0.0, 0.0, 0.0]
+    daq.deadband_rad_s: 0.05
+    daq.range_v: 10.0
+    daq.dio_base_address: 53504     # 0xD100: 8255 card I/O base
+    daq.counter_byte_offsets: [0, 1, 2, 4, 5, 6]   # per wheel, LSB first; 4 per wheel for 32-bit
+    daq.dio_control_offsets: [3, 7]
+    daq.dio_control_word: 155       # 0x9B: mode 0, all ports input
+    daq.latch_offset: -1            # -1: counters not latched
+    enable_odom_tf: true
+    pose_covariance_diagonal: [0.001, 0.001, 1000000.0, 1000000.0, 1000000.0, 0.01]
+    twist_covariance_diagonal: [0.001, 0.001, 1000000.0, 1000000.0, 1000000.0, 0.01]
+    wheel_joint_names: [wheel_1_joint, wheel_2_joint, wheel_3_joint]
+    velocity_window_s: 0.1
+
+board_emulator:
+  ros__parameters:
+    link_path: /tmp/omni_base_board # point the driver's serial.port here
+    drop_probability: 0.0
+    garble_probability: 0.0
+    stalled_wheel: -1

@@ -1,0 +1,217 @@
+"""driver node: the real base (serial board or DA card) behind the same topics as sim_driver.
+
+wheel_commands in → ``BaseDriver`` (host watchdog, speed limit, e-stop) → backend; encoder samples
+→ ``WheelOdometry`` → ``OdometryOutput`` (odom, /tf, joint_states, exactly as sim_driver).
+``/diagnostics`` at 1 Hz: connection, loop rate, frame error rate, last board fault.
+
+Services: ``~/estop`` (std_srvs/SetBool: true latches zero output, false releases),
+``~/reset_odometry`` (std_srvs/Trigger: pose to the origin); topic ``~/set_pose``
+(geometry_msgs/PoseStamped in the odom frame) sets the odometry pose.
+
+The timer callback only polls (non-blocking reads and writes); nothing in a callback waits.
+While the link is down no odometry is published, so the controller's odom timeout stops it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PoseStamped
+from rclpy.executors import ExternalShutdownException
+from rclpy.logging import get_logger
+from rclpy.node import Node
+from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import SetBool, Trigger
+
+from omni_base.drivers.base_driver import ERROR, OK, WARN, BaseDriver
+from omni_base.drivers.daq_backend import DaqBackend, DaqConfigError, DaqDeviceError
+from omni_base.drivers.serial_backend import SerialBackend
+from omni_base.nodes import conversions as cv
+from omni_base.nodes import topics
+from omni_base.nodes.driver_parameters import (
+    DRIVER_NODE_PARAMS,
+    backend_from_values,
+    daq_config_from_values,
+    driver_config_from_values,
+    serial_config_from_values,
+)
+from omni_base.nodes.odometry_output import OdometryOutput
+from omni_base.nodes.parameter_spec import (
+    encoder_from_values,
+    frames_from_values,
+    geometry_from_values,
+)
+from omni_base.nodes.parameters import LiveParameters
+from omni_base.nodes.qos import overridable, profile
+
+# Absolute like /tf: diagnostic aggregators listen on /diagnostics whatever the namespace.
+DIAGNOSTICS = "/diagnostics"
+ESTOP = "~/estop"
+RESET_ODOMETRY = "~/reset_odometry"
+SET_POSE = "~/set_pose"
+_LEVELS = {OK: DiagnosticStatus.OK, WARN: DiagnosticStatus.WARN, ERROR: DiagnosticStatus.ERROR}
+
+
+def validate_driver_values(values: Mapping[str, Any]) -> None:
+    geometry = geometry_from_values(values)
+    encoder_from_values(values)
+    driver_config_from_values(values)
+    OdometryOutput.validate(values, geometry.n_wheels)
+    if backend_from_values(values) == "serial":
+        serial_config_from_values(values)
+    else:
+        daq_config_from_values(values)
+
+
+class DriverNode(Node):
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__("driver", **kwargs)
+        self._params = LiveParameters(
+            self, DRIVER_NODE_PARAMS, validate_driver_values, self._apply_parameters
+        )
+        values = self._params.values
+        geometry = geometry_from_values(values)
+        self._n = geometry.n_wheels
+        self._frames = frames_from_values(values)
+        log = self.get_logger()
+        if backend_from_values(values) == "serial":
+            backend = SerialBackend(serial_config_from_values(values), log=log.info)
+            hardware_id = str(values["serial.port"])
+        else:
+            daq = DaqBackend(daq_config_from_values(values))
+            daq.open()  # raises DaqDeviceError naming the parameter: the node does not start
+            backend = daq
+            hardware_id = str(values["daq.port_device"])
+        self._hardware_id = hardware_id
+        self._driver = BaseDriver(
+            backend, geometry, encoder_from_values(values), driver_config_from_values(values)
+        )
+        self._output = OdometryOutput(self, values, self._n)
+        self.create_subscription(
+            Float64MultiArray,
+            topics.WHEEL_COMMANDS,
+            self._on_wheel_commands,
+            profile(topics.COMMAND_QOS),
+            qos_overriding_options=overridable(),
+        )
+        self.create_subscription(
+            PoseStamped, SET_POSE, self._on_set_pose, profile(topics.TARGET_QOS)
+        )
+        self._diag_pub = self.create_publisher(
+            DiagnosticArray, DIAGNOSTICS, profile(topics.STATE_QOS)
+        )
+        self.create_service(SetBool, ESTOP, self._on_estop)
+        self.create_service(Trigger, RESET_ODOMETRY, self._on_reset_odometry)
+        self.create_timer(1.0 / float(values["rate_hz"]), self._on_timer)
+        self.create_timer(float(values["diagnostics_period_s"]), self._on_diagnostics)
+        log.info(
+            f"driver ready: {backend.name} backend on {hardware_id} at {values['rate_hz']:.0f} Hz, "
+            f"command timeout {values['command_timeout_s']:.2f} s"
+        )
+
+    def _now_s(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    # --- callbacks -----------------------------------------------------------------------------
+    def _on_wheel_commands(self, msg: Float64MultiArray) -> None:
+        now_s = self._now_s()
+        try:
+            speeds = cv.wheel_speeds_from_command(msg.data, self._n)
+        except ValueError as exc:
+            self._driver.set_wheel_command((0.0,) * self._n, now_s)
+            self.get_logger().warning(
+                f"wheel_commands rejected: {exc}; wheels stopped", throttle_duration_sec=1.0
+            )
+            return
+        reason = self._driver.set_wheel_command(speeds, now_s)
+        if reason is not None:
+            self.get_logger().warning(reason, throttle_duration_sec=1.0)
+
+    def _on_timer(self) -> None:
+        try:
+            estimate = self._driver.update(self._now_s())
+        except Exception as exc:  # nothing may raise out of a callback; the output stays zero
+            self.get_logger().error(f"driver update failed: {exc}", throttle_duration_sec=1.0)
+            return
+        warning, self._driver.last_warning = self._driver.last_warning, None
+        if warning is not None:
+            self.get_logger().warning(warning)
+        if estimate is not None:
+            self._output.publish(self._driver.estimate)
+
+    def _on_diagnostics(self) -> None:
+        now_s = self._now_s()
+        diag = self._driver.diagnostics(now_s)
+        status = DiagnosticStatus(
+            level=_LEVELS[diag.level],
+            name=f"{self.get_name()}: {diag.values['backend']} motor link",
+            message=diag.message,
+            hardware_id=self._hardware_id,
+            values=[KeyValue(key=k, value=v) for k, v in diag.values.items()],
+        )
+        msg = DiagnosticArray(status=[status])
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self._diag_pub.publish(msg)
+
+    def _on_estop(self, request: SetBool.Request, response: SetBool.Response) -> SetBool.Response:
+        self._driver.set_estop(request.data)
+        response.success = True
+        response.message = (
+            "e-stop engaged: output latched at zero"
+            if request.data
+            else ("e-stop released: fresh wheel_commands move the base again")
+        )
+        self.get_logger().warning(response.message)
+        return response
+
+    def _on_reset_odometry(
+        self, request: Trigger.Request, response: Trigger.Response
+    ) -> Trigger.Response:
+        self._driver.reset_odometry()
+        response.success = True
+        response.message = "odometry reset to the origin"
+        return response
+
+    def _on_set_pose(self, msg: PoseStamped) -> None:
+        try:
+            pose = cv.goal_from_pose_stamped(msg, self._frames.odom)
+        except ValueError as exc:
+            self.get_logger().warning(f"set_pose rejected: {exc}")
+            return
+        self._driver.reset_odometry(pose)
+        self.get_logger().info(f"odometry set to {pose}")
+
+    def _apply_parameters(self, values: Mapping[str, Any], changed: frozenset[str]) -> None:
+        """command_timeout_s, max_wheel_speed_rad_s and the odometry output apply live."""
+        self._driver.set_command_timeout(float(values["command_timeout_s"]))
+        self._driver.set_max_wheel_speed(float(values["max_wheel_speed_rad_s"]))
+        self._output.configure(values)
+
+    def destroy_node(self) -> None:
+        self._driver.close()  # zero output, STOP to the board, release the device
+        super().destroy_node()
+
+
+def main(args: list[str] | None = None) -> None:
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = DriverNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (DaqDeviceError, DaqConfigError, ValueError) as exc:
+        # A configuration problem: say which parameter to fix instead of a traceback.
+        get_logger("driver").fatal(str(exc))
+        raise SystemExit(1) from exc
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()

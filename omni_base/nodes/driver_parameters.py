@@ -1,0 +1,232 @@
+"""Parameters of the hardware ``driver`` node and how their values become driver configs (no rclpy).
+
+Built on the shared table (``omni_base.nodes.parameter_spec``): the driver declares
+``SHARED_PARAMS + ODOMETRY_OUTPUT_PARAMS + DRIVER_PARAMS``. Backend parameters are namespaced
+(``serial.port``, ``daq.port_device``; nested under ``serial:``/``daq:`` in YAML), and the
+backends' error messages name them.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+from omni_base.drivers.base_driver import DriverConfig
+from omni_base.drivers.daq_backend import DaqConfig, DaqConfigError
+from omni_base.drivers.serial_backend import SerialConfig
+from omni_base.nodes.parameter_spec import (
+    ODOMETRY_OUTPUT_PARAMS,
+    SHARED_PARAMS,
+    ParamSpec,
+    encoder_from_values,
+)
+
+BACKENDS = ("serial", "daq")
+
+DRIVER_PARAMS: tuple[ParamSpec, ...] = (
+    ParamSpec(
+        "backend",
+        "serial",
+        "Motor hardware: serial (board, protocol v1) or daq (PIO-DA9 + 8255).",
+        read_only=True,
+        constraints="serial or daq",
+    ),
+    ParamSpec("rate_hz", 50.0, "Control/odometry timer rate (Hz).", 1.0, 1000.0, read_only=True),
+    ParamSpec(
+        "command_timeout_s",
+        0.5,
+        "Host watchdog: zero output when wheel_commands are older than this (s); 0 disables.",
+        0.0,
+        10.0,
+    ),
+    ParamSpec(
+        "max_wheel_speed_rad_s",
+        20.0,
+        "Wheel-speed limit (rad/s); all wheels scale by one factor (errata 8).",
+        0.01,
+        1000.0,
+    ),
+    ParamSpec(
+        "diagnostics_period_s", 1.0, "Period of /diagnostics (s).", 0.1, 60.0, read_only=True
+    ),
+    # --- serial backend
+    ParamSpec("serial.port", "/dev/ttyUSB0", "Serial port or pyserial URL.", read_only=True),
+    ParamSpec("serial.baudrate", 115200, "Baud rate (8N1).", 1200, 4_000_000, read_only=True),
+    ParamSpec(
+        "serial.board_watchdog_s",
+        0.2,
+        "Board watchdog asked for in HELLO: motors stop after this long without a command (s).",
+        0.02,
+        2.0,
+        read_only=True,
+    ),
+    ParamSpec(
+        "serial.report_period_s",
+        0.01,
+        "Encoder report period asked for in HELLO (s).",
+        0.002,
+        0.1,
+        read_only=True,
+    ),
+    ParamSpec(
+        "serial.link_timeout_s",
+        0.5,
+        "No valid frame for this long → link lost, reconnect (s).",
+        0.05,
+        10.0,
+        read_only=True,
+    ),
+    ParamSpec(
+        "serial.reconnect_max_s",
+        0.5,
+        "Longest back-off between reconnect attempts (s).",
+        0.05,
+        60.0,
+        read_only=True,
+    ),
+    # --- DA-card backend
+    ParamSpec("daq.port_device", "/dev/port", "Port-I/O device file.", read_only=True),
+    ParamSpec(
+        "daq.dac_base_address",
+        0xD000,
+        "I/O base address of the PIO-DA9.",
+        0,
+        0xFFFF,
+        read_only=True,
+    ),
+    ParamSpec(
+        "daq.dac_bits", 12, "DAC resolution.", 12, 14, read_only=True, constraints="12 or 14"
+    ),
+    ParamSpec(
+        "daq.dac_channel_offsets",
+        (0, 2, 4),
+        "Register offset of each wheel's DAC channel (low byte; high byte at +1).",
+        read_only=True,
+        constraints="one per wheel",
+    ),
+    ParamSpec(
+        "daq.volts_per_rad_s",
+        (0.5, 0.5, 0.5),
+        "Servo-driver gain per wheel (V per rad/s).",
+        read_only=True,
+        constraints="one per wheel",
+    ),
+    ParamSpec(
+        "daq.offset_v",
+        (0.0, 0.0, 0.0),
+        "Voltage at which each driver stands still (V).",
+        read_only=True,
+        constraints="one per wheel",
+    ),
+    ParamSpec(
+        "daq.deadband_rad_s",
+        0.05,
+        "Speeds below this output the offset voltage (rad/s).",
+        0.0,
+        10.0,
+        read_only=True,
+    ),
+    ParamSpec("daq.range_v", 10.0, "Output range ±V (clamp).", 0.1, 10.0, read_only=True),
+    ParamSpec(
+        "daq.dio_base_address",
+        0xD100,
+        "I/O base address of the 8255 card.",
+        0,
+        0xFFFF,
+        read_only=True,
+    ),
+    ParamSpec(
+        "daq.counter_byte_offsets",
+        (0, 1, 2, 4, 5, 6),
+        "8255 port offsets of the counter bytes, wheel by wheel, least significant first "
+        "(encoder_counter_bits/8 per wheel).",
+        read_only=True,
+        constraints="n_wheels × counter_bits/8 offsets",
+    ),
+    ParamSpec(
+        "daq.dio_control_offsets",
+        (3, 7),
+        "8255 control registers written at start-up.",
+        read_only=True,
+    ),
+    ParamSpec(
+        "daq.dio_control_word",
+        0x9B,
+        "8255 control word (0x9B: mode 0, all ports input).",
+        0,
+        255,
+        read_only=True,
+    ),
+    ParamSpec(
+        "daq.latch_offset",
+        -1,
+        "Port that freezes the counters while read; -1: none.",
+        -1,
+        0xFFFF,
+        read_only=True,
+    ),
+    ParamSpec("daq.latch_value", 0, "Value written to latch.", 0, 255, read_only=True),
+    ParamSpec("daq.release_value", 255, "Value written to release.", 0, 255, read_only=True),
+)
+
+DRIVER_NODE_PARAMS: tuple[ParamSpec, ...] = SHARED_PARAMS + ODOMETRY_OUTPUT_PARAMS + DRIVER_PARAMS
+
+
+def backend_from_values(values: Mapping[str, Any]) -> str:
+    backend = str(values["backend"])
+    if backend not in BACKENDS:
+        raise ValueError(f"parameter 'backend' must be one of {BACKENDS}, got {backend!r}")
+    return backend
+
+
+def driver_config_from_values(values: Mapping[str, Any]) -> DriverConfig:
+    return DriverConfig(
+        command_timeout_s=float(values["command_timeout_s"]),
+        max_wheel_speed_rad_s=float(values["max_wheel_speed_rad_s"]),
+        velocity_window_s=float(values["velocity_window_s"]),
+    )
+
+
+def serial_config_from_values(values: Mapping[str, Any]) -> SerialConfig:
+    return SerialConfig(
+        port=str(values["serial.port"]),
+        baudrate=int(values["serial.baudrate"]),
+        counter_bits=encoder_from_values(values).counter_bits,
+        board_watchdog_s=float(values["serial.board_watchdog_s"]),
+        report_period_s=float(values["serial.report_period_s"]),
+        link_timeout_s=float(values["serial.link_timeout_s"]),
+        reconnect_max_s=float(values["serial.reconnect_max_s"]),
+    )
+
+
+def daq_config_from_values(values: Mapping[str, Any]) -> DaqConfig:
+    bits = encoder_from_values(values).counter_bits
+    if bits not in (16, 32):
+        raise DaqConfigError(
+            "the daq backend reads 16- or 32-bit counters: set encoder_counter_bits"
+        )
+    per_wheel = bits // 8
+    offsets = tuple(int(v) for v in values["daq.counter_byte_offsets"])
+    n = len(values["daq.dac_channel_offsets"])
+    if len(offsets) != n * per_wheel:
+        raise DaqConfigError(
+            f"parameter 'daq.counter_byte_offsets' needs {n} wheels × {per_wheel} bytes "
+            f"({bits}-bit counters) = {n * per_wheel} offsets, got {len(offsets)}"
+        )
+    return DaqConfig(
+        port_device=str(values["daq.port_device"]),
+        dac_base_address=int(values["daq.dac_base_address"]),
+        dac_bits=int(values["daq.dac_bits"]),
+        dac_channel_offsets=tuple(int(v) for v in values["daq.dac_channel_offsets"]),
+        volts_per_rad_s=tuple(float(v) for v in values["daq.volts_per_rad_s"]),
+        offset_v=tuple(float(v) for v in values["daq.offset_v"]),
+        deadband_rad_s=float(values["daq.deadband_rad_s"]),
+        range_v=float(values["daq.range_v"]),
+        dio_base_address=int(values["daq.dio_base_address"]),
+        counter_byte_offsets=tuple(offsets[i * per_wheel : (i + 1) * per_wheel] for i in range(n)),
+        dio_control_offsets=tuple(int(v) for v in values["daq.dio_control_offsets"]),
+        dio_control_word=int(values["daq.dio_control_word"]),
+        latch_offset=int(values["daq.latch_offset"]),
+        latch_value=int(values["daq.latch_value"]),
+        release_value=int(values["daq.release_value"]),
+    )

@@ -1,0 +1,68 @@
+"""The driver node's parameter table and builders (pure: no rclpy), and its params-file section."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from omni_base.drivers.daq_backend import DaqConfigError
+from omni_base.nodes import parameter_spec as ps
+from omni_base.nodes.driver_parameters import (
+    DRIVER_NODE_PARAMS,
+    backend_from_values,
+    daq_config_from_values,
+    driver_config_from_values,
+    serial_config_from_values,
+)
+from omni_base.nodes.params_file import node_parameters
+
+CONFIG = Path(__file__).resolve().parents[1] / "config" / "omni_base.yaml"
+
+
+def load_yaml(path: Path) -> dict:
+    try:
+        import yaml
+
+        return yaml.safe_load(path.read_text(encoding="utf-8"))
+    except ImportError:
+        ruamel = pytest.importorskip("ruamel.yaml")
+        return ruamel.YAML(typ="safe").load(path.read_text(encoding="utf-8"))
+
+
+def test_every_parameter_is_described_and_unique() -> None:
+    specs = ps.specs_by_name(DRIVER_NODE_PARAMS)  # raises on duplicates
+    assert all(s.description for s in specs.values())
+    assert specs["backend"].read_only and not specs["command_timeout_s"].read_only
+
+
+def test_defaults_build_every_config() -> None:
+    values = ps.defaults(DRIVER_NODE_PARAMS)
+    assert backend_from_values(values) == "serial"
+    assert driver_config_from_values(values).command_timeout_s == 0.5
+    serial_cfg = serial_config_from_values(values)
+    assert (serial_cfg.port, serial_cfg.counter_bits) == ("/dev/ttyUSB0", 32)
+    with pytest.raises(DaqConfigError, match=r"'daq.counter_byte_offsets' needs 3 wheels × 4"):
+        daq_config_from_values(values)  # 32-bit encoders need 4 byte offsets per wheel
+    daq = daq_config_from_values({**values, "encoder_counter_bits": 16})
+    assert daq.counter_byte_offsets == ((0, 1), (2, 4), (5, 6))
+    with pytest.raises(ValueError, match="'backend' must be one of"):
+        backend_from_values({"backend": "can"})
+
+
+def test_params_file_driver_section_is_declared_typed_and_valid() -> None:
+    document = load_yaml(CONFIG)
+    specs = ps.specs_by_name(DRIVER_NODE_PARAMS)
+    values = node_parameters(document, "driver")
+    unknown = sorted(set(values) - set(specs))
+    assert not unknown, f"parameters in the YAML that the driver does not declare: {unknown}"
+    for name, value in values.items():
+        default = specs[name].default
+        kind = type(default[0]) if isinstance(default, tuple) else type(default)
+        items = value if isinstance(default, tuple) else [value]
+        assert all(type(v) is kind for v in items), f"driver.{name}={value!r} is not {kind}"
+    merged = {**ps.defaults(DRIVER_NODE_PARAMS), **values}
+    ps.check_scalar_ranges(DRIVER_NODE_PARAMS, merged)
+    serial_config_from_values(merged)
+    driver_config_from_values(merged)
+    daq_config_from_values({**merged, "encoder_counter_bits": 16})
