@@ -10,6 +10,7 @@ import pytest
 rclpy = pytest.importorskip("rclpy")
 
 from nav_msgs.msg import Odometry  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
 from std_srvs.srv import SetBool  # noqa: E402
@@ -29,7 +30,7 @@ def test_driver_node_drives_the_emulated_board(tmp_path: Path) -> None:
     probe.create_subscription(Odometry, "odom", odom.append, 10)
     commands = probe.create_publisher(Float64MultiArray, "wheel_commands", 1)
     estop = probe.create_client(SetBool, "driver/estop")
-    executor = rclpy.executors.SingleThreadedExecutor()
+    executor = SingleThreadedExecutor()
     executor.add_node(node)
     executor.add_node(probe)
     try:
