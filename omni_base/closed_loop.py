@@ -7,6 +7,7 @@ encoder counts, as the real base would, and the true pose is kept for evaluation
 
 from __future__ import annotations
 
+import gc
 import math
 from dataclasses import dataclass
 
@@ -16,7 +17,7 @@ from omni_base.control import ControllerConfig, PoseController
 from omni_base.kinematics import BaseGeometry, Pose2D
 from omni_base.odometry import WheelOdometry
 from omni_base.scenarios import Scenario
-from omni_base.simulation import PlantConfig, make_plant
+from omni_base.simulation import Plant, PlantConfig, make_plant
 from omni_base.trajectory import Trajectory
 
 BAND_FRACTION = 0.01  # "time to enter the 1 % band" of the initial error
@@ -103,25 +104,15 @@ def run_case(
 
     dt = 1.0 / rate_hz
     n_steps = round(duration_s * rate_hz) + 1
-    step, plant_step = controller.step, sim.step
-    rows: list[tuple] = []
-    record = rows.append
-    # The ideal loop is the 430k-step hot path of a full sweep: keep it to one call per part.
-    if odometry is None:
-        for k in range(n_steps):
-            true_pose = sim.pose
-            out = step(true_pose, k * dt, dt)
-            plant_step(out[0], dt)
-            record((true_pose, true_pose, out))
-    else:
-        odometry_update = odometry.update
-        for k in range(n_steps):
-            t = k * dt
-            true_pose = sim.pose
-            measured = odometry_update(t, sim.encoder_counts).pose
-            out = step(measured, t, dt)
-            plant_step(out[0], dt)
-            record((true_pose, measured, out))
+    gc_was_enabled = gc.isenabled()
+    # The rows hold no reference cycles, yet the cyclic collector's passes over the growing list
+    # cost about a third of the loop; it is paused for the run.
+    gc.disable()
+    try:
+        rows = _simulate(controller, sim, odometry, n_steps, dt)
+    finally:
+        if gc_was_enabled:
+            gc.enable()
     # One flat float array per run converts far faster than nested tuples row by row.
     n_wheels = geometry.n_wheels
     flat = np.fromiter(
@@ -150,6 +141,38 @@ def wrap_angles(angles_rad: np.ndarray) -> np.ndarray:
     wrapped = np.mod(angles_rad + np.pi, 2 * np.pi) - np.pi
     wrapped[wrapped == -np.pi] = np.pi
     return wrapped
+
+
+def _simulate(
+    controller: PoseController,
+    sim: Plant,
+    odometry: WheelOdometry | None,
+    n_steps: int,
+    dt: float,
+) -> list[tuple]:
+    """(true pose, measured pose, ControlOutput) per step.
+
+    This is the 430k-step hot path of a full sweep, so each loop is one call per part.
+    """
+    step, plant_step = controller.step, sim.step
+    rows: list[tuple] = []
+    record = rows.append
+    if odometry is None:
+        for k in range(n_steps):
+            true_pose = sim.pose
+            out = step(true_pose, k * dt, dt)
+            plant_step(out[0], dt)
+            record((true_pose, true_pose, out))
+    else:
+        odometry_update = odometry.update
+        for k in range(n_steps):
+            t = k * dt
+            true_pose = sim.pose
+            measured = odometry_update(t, sim.encoder_counts).pose
+            out = step(measured, t, dt)
+            plant_step(out[0], dt)
+            record((true_pose, measured, out))
+    return rows
 
 
 def run_scenario(
