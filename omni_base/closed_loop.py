@@ -106,7 +106,7 @@ def run_case(
     n_steps = round(duration_s * rate_hz) + 1
     gc_was_enabled = gc.isenabled()
     # The rows hold no reference cycles, yet the cyclic collector's passes over the growing list
-    # cost about a third of the loop; it is paused for the run.
+    # cost about a quarter of the sweep; it is paused for the run.
     gc.disable()
     try:
         rows = _simulate(controller, sim, odometry, n_steps, dt)
