@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from omni_base.nodes import driver_parameters as dp
 from omni_base.nodes import parameter_spec as ps
 from omni_base.nodes import ros_docs, topics
 
@@ -17,7 +18,7 @@ def test_ros_doc_tables_match_the_code():
 
 def test_every_declared_parameter_and_topic_is_documented():
     text = DOC.read_text(encoding="utf-8")
-    for spec in ps.CONTROLLER_NODE_PARAMS + ps.SIM_DRIVER_NODE_PARAMS:
+    for spec in ps.CONTROLLER_NODE_PARAMS + ps.SIM_DRIVER_NODE_PARAMS + dp.DRIVER_NODE_PARAMS:
         assert f"| `{spec.name}` |" in text, spec.name
     for topic in topics.TOPICS:
         assert f"| `{topic.name}` | `{topic.msg_type}` |" in text, topic.name

@@ -47,11 +47,8 @@ from omni_base.nodes.parameter_spec import (
 from omni_base.nodes.parameters import LiveParameters
 from omni_base.nodes.qos import overridable, profile
 
-# Absolute like /tf: diagnostic aggregators listen on /diagnostics whatever the namespace.
-DIAGNOSTICS = "/diagnostics"
-ESTOP = "~/estop"
-RESET_ODOMETRY = "~/reset_odometry"
-SET_POSE = "~/set_pose"
+DIAGNOSTICS, ESTOP = topics.DIAGNOSTICS, topics.ESTOP
+RESET_ODOMETRY, SET_POSE = topics.RESET_ODOMETRY, topics.SET_POSE
 _LEVELS = {OK: DiagnosticStatus.OK, WARN: DiagnosticStatus.WARN, ERROR: DiagnosticStatus.ERROR}
 
 

@@ -10,6 +10,7 @@ import re
 import sys
 from pathlib import Path
 
+from omni_base.nodes import driver_parameters as dp
 from omni_base.nodes import parameter_spec as ps
 from omni_base.nodes import topics
 
@@ -19,6 +20,7 @@ SECTIONS = {
     "parameters-controller": lambda: ps.markdown_table(ps.CONTROLLER_PARAMS),
     "parameters-driver-output": lambda: ps.markdown_table(ps.ODOMETRY_OUTPUT_PARAMS),
     "parameters-sim-driver": lambda: ps.markdown_table(ps.SIM_DRIVER_PARAMS),
+    "parameters-driver": lambda: ps.markdown_table(dp.DRIVER_PARAMS),
 }
 
 

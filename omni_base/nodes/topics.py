@@ -59,6 +59,12 @@ CANCEL = "~/cancel"
 JOINT_STATES = "joint_states"
 TF = "/tf"
 GROUND_TRUTH = "~/ground_truth"
+DRIVER = "driver"
+# Absolute like /tf: diagnostic aggregators listen on /diagnostics whatever the namespace.
+DIAGNOSTICS = "/diagnostics"
+ESTOP = "~/estop"
+RESET_ODOMETRY = "~/reset_odometry"
+SET_POSE = "~/set_pose"
 
 TOPICS: tuple[TopicSpec, ...] = (
     TopicSpec(
@@ -165,6 +171,71 @@ TOPICS: tuple[TopicSpec, ...] = (
         "nav_msgs/msg/Odometry",
         STATE_QOS,
         "True pose and twist of the simulated base, for evaluation.",
+    ),
+    TopicSpec(
+        DRIVER,
+        "sub",
+        WHEEL_COMMANDS,
+        "std_msgs/msg/Float64MultiArray",
+        COMMAND_QOS,
+        "Motor speeds (rad/s); clamped to `max_wheel_speed_rad_s` by one factor; older than "
+        "`command_timeout_s` → zero output.",
+    ),
+    TopicSpec(
+        DRIVER,
+        "pub",
+        ODOM,
+        "nav_msgs/msg/Odometry",
+        ODOMETRY_QOS,
+        "Encoder odometry, as sim_driver publishes it (none while the link is down).",
+    ),
+    TopicSpec(
+        DRIVER,
+        "pub",
+        JOINT_STATES,
+        "sensor_msgs/msg/JointState",
+        STATE_QOS,
+        "Wheel angles (rad) and speeds (rad/s).",
+    ),
+    TopicSpec(
+        DRIVER,
+        "pub",
+        TF,
+        "tf2_msgs/msg/TFMessage",
+        QosSpec(depth=100),
+        "odom → base_link (when `enable_odom_tf`).",
+    ),
+    TopicSpec(
+        DRIVER,
+        "pub",
+        DIAGNOSTICS,
+        "diagnostic_msgs/msg/DiagnosticArray",
+        STATE_QOS,
+        "1 Hz: connection, loop rate, frame error rate, last board fault.",
+    ),
+    TopicSpec(
+        DRIVER,
+        "sub",
+        SET_POSE,
+        "geometry_msgs/msg/PoseStamped",
+        TARGET_QOS,
+        "Set the odometry pose (in `odom`).",
+    ),
+    TopicSpec(
+        DRIVER,
+        "srv",
+        ESTOP,
+        "std_srvs/srv/SetBool",
+        None,
+        "true latches zero motor output until false releases it.",
+    ),
+    TopicSpec(
+        DRIVER,
+        "srv",
+        RESET_ODOMETRY,
+        "std_srvs/srv/Trigger",
+        None,
+        "Odometry pose back to the origin.",
     ),
 )
 
