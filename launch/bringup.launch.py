@@ -48,7 +48,10 @@ def generate_launch_description():
     return LaunchDescription(
         [
             DeclareLaunchArgument(
-                "driver", default_value="sim", description="sim (simulated plant) or hardware"
+                "driver",
+                default_value="sim",
+                description="sim (simulated plant) or hardware",
+                choices=sorted(DRIVERS),
             ),
             DeclareLaunchArgument(
                 "params_file", default_value=default_params, description="parameters YAML"
