@@ -94,6 +94,8 @@ class TestBringup(unittest.TestCase):
         self.assertTrue(self.cancel.wait_for_service(timeout_sec=10.0))
         future = self.cancel.call_async(Trigger.Request())
         rclpy.spin_until_future_complete(self.node, future, timeout_sec=5.0)
+        # spin_until_future_complete returns silently on timeout; result() is then None.
+        self.assertTrue(future.done(), "controller/cancel did not answer within 5 s")
         self.assertTrue(future.result().success)
 
     def test_1_goal_is_reached_within_1cm_and_1deg(self):
