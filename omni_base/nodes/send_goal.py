@@ -1,7 +1,8 @@
 """send_goal X Y THETA: publish one goal_pose in odom; ``--wait`` blocks until goal_reached.
 
 Heading in degrees by default (``--rad`` for radians). Exit codes: 0 published (with ``--wait``:
-reached), 1 bad arguments or nobody subscribed to goal_pose, 2 not reached before ``--timeout``.
+reached), 1 nobody subscribed to goal_pose, 2 not reached before ``--timeout`` (argparse also
+exits 2 on bad arguments, before anything is published).
 ``--wait`` trusts a ``goal_reached: true`` only after the controller's ``false`` for this goal,
 so a latched true left over from an earlier goal is not mistaken for success.
 
