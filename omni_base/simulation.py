@@ -32,6 +32,7 @@ _NOISE_BLOCK_STEPS = 1024
 _ORIGIN = Pose2D(0.0, 0.0, 0.0)
 _sin = math.sin
 _cos = math.cos
+_new_tuple = tuple.__new__
 
 
 class Plant(Protocol):
@@ -81,7 +82,44 @@ def _bad_commands(commands: Sequence[float]) -> ValueError:
     return ValueError(f"wheel speed commands must be finite, got {tuple(commands)!r}")
 
 
-class IdealPlant:
+class _PlantState:
+    """Shared plant state: geometry, true pose (unwrapped heading), time, wheel angles, speeds."""
+
+    def __init__(self, geometry: BaseGeometry, pose: Pose2D) -> None:
+        self._geometry = geometry
+        self._n = geometry.n_wheels
+        self._columns = _inverse_columns(geometry)
+        self._x, self._y, self._theta = _checked_pose(pose)
+        self._t = 0.0
+        self._angles = [0.0] * self._n
+        self._speeds: tuple[float, ...] = (0.0,) * self._n
+
+    @property
+    def geometry(self) -> BaseGeometry:
+        return self._geometry
+
+    @property
+    def pose(self) -> Pose2D:
+        """True pose (world frame, heading unwrapped); odometry of encoder counts drifts from it."""
+        # Read every control step: tuple.__new__ skips NamedTuple's Python-level __new__.
+        return _new_tuple(Pose2D, (self._x, self._y, self._theta))
+
+    @property
+    def t_s(self) -> float:
+        return self._t
+
+    @property
+    def wheel_angles_rad(self) -> tuple[float, ...]:
+        """Wheel shaft angles turned since construction (rad, motor sign), before any slip."""
+        return tuple(self._angles)
+
+    @property
+    def wheel_speeds_rad_s(self) -> tuple[float, ...]:
+        """Wheel speeds at the end of the last step (rad/s, motor-side)."""
+        return self._speeds
+
+
+class IdealPlant(_PlantState):
     """The kinematic model of eq. (6): wheel speeds held over dt → body twist → exact arc.
 
     No lag, saturation, noise or slip. ``step`` is plain float arithmetic (no numpy) because the
@@ -95,44 +133,15 @@ class IdealPlant:
         pose: Pose2D = _ORIGIN,
         encoder: EncoderConfig | None = None,
     ) -> None:
-        self._geometry = geometry
+        super().__init__(geometry, pose)
         self._encoder = EncoderConfig() if encoder is None else encoder
-        self._n = geometry.n_wheels
-        columns = _inverse_columns(geometry)
-        self._columns = columns
+        columns = self._columns
         # Row-major flat copy for the unrolled three-wheel step.
         self._m3 = tuple(c[k] for k in range(3) for c in columns) if self._n == 3 else None
-        self._x, self._y, self._theta = _checked_pose(pose)
-        self._t = 0.0
-        self._angles = [0.0] * self._n
-        self._speeds: tuple[float, ...] = (0.0,) * self._n
-
-    @property
-    def geometry(self) -> BaseGeometry:
-        return self._geometry
 
     @property
     def encoder(self) -> EncoderConfig:
         return self._encoder
-
-    @property
-    def pose(self) -> Pose2D:
-        """True pose (world frame, heading unwrapped)."""
-        return Pose2D(self._x, self._y, self._theta)
-
-    @property
-    def t_s(self) -> float:
-        return self._t
-
-    @property
-    def wheel_angles_rad(self) -> tuple[float, ...]:
-        """Integrated wheel speeds since construction (rad, motor sign)."""
-        return tuple(self._angles)
-
-    @property
-    def wheel_speeds_rad_s(self) -> tuple[float, ...]:
-        """The speeds held during the last step (rad/s, motor-side)."""
-        return self._speeds
 
     @property
     def body_twist(self) -> Velocity2D:
@@ -266,7 +275,7 @@ class PlantConfig:
         object.__setattr__(self, "initial_encoder_count", int(count))
 
 
-class RealisticPlant:
+class RealisticPlant(_PlantState):
     """Eq. (6) behind motors with lag, per-wheel saturation, ripple, slip and wrapping encoders.
 
     Per step of ``dt_s`` and per wheel i:
@@ -293,10 +302,8 @@ class RealisticPlant:
         config = PlantConfig() if config is None else config
         if not isinstance(config, PlantConfig):
             raise TypeError(f"config must be a PlantConfig, got {config!r}")
-        self._geometry = geometry
+        super().__init__(geometry, pose)
         self._config = config
-        self._n = geometry.n_wheels
-        self._columns = _inverse_columns(geometry)
         self._max = config.max_wheel_speed_rad_s
         self._tau = config.motor_time_constant_s
         self._rng = np.random.default_rng(config.seed)
@@ -306,12 +313,8 @@ class RealisticPlant:
         self._cached_dt = math.nan
         self._decay = 0.0
         self._mean_factor = 0.0
-        self._x, self._y, self._theta = _checked_pose(pose)
-        self._t = 0.0
         n = self._n
         self._lag = [0.0] * n
-        self._angles = [0.0] * n
-        self._speeds: tuple[float, ...] = (0.0,) * n
         self._stalled = [False] * n
         self._twist = (0.0, 0.0, 0.0)
         # Raw counter = floor(angle·k) + offset; a board reboot changes the offset only.
@@ -320,31 +323,8 @@ class RealisticPlant:
         self._counter_modulus = 1 << config.encoder.counter_bits
 
     @property
-    def geometry(self) -> BaseGeometry:
-        return self._geometry
-
-    @property
     def config(self) -> PlantConfig:
         return self._config
-
-    @property
-    def pose(self) -> Pose2D:
-        """True pose (world frame, heading unwrapped); odometry of the counts drifts from it."""
-        return Pose2D(self._x, self._y, self._theta)
-
-    @property
-    def t_s(self) -> float:
-        return self._t
-
-    @property
-    def wheel_angles_rad(self) -> tuple[float, ...]:
-        """True wheel shaft angles (rad, motor sign) since construction, before slip."""
-        return tuple(self._angles)
-
-    @property
-    def wheel_speeds_rad_s(self) -> tuple[float, ...]:
-        """Wheel speeds at the end of the last step (rad/s, motor-side)."""
-        return self._speeds
 
     @property
     def body_twist(self) -> Velocity2D:
