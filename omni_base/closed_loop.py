@@ -7,8 +7,8 @@ encoder counts, as the real base would, and the true pose is kept for evaluation
 
 from __future__ import annotations
 
-import gc
 import math
+from array import array
 from dataclasses import dataclass
 
 import numpy as np
@@ -104,26 +104,8 @@ def run_case(
 
     dt = 1.0 / rate_hz
     n_steps = round(duration_s * rate_hz) + 1
-    gc_was_enabled = gc.isenabled()
-    # The rows hold no reference cycles, yet the cyclic collector's passes over the growing list
-    # cost about a quarter of the sweep; it is paused for the run.
-    gc.disable()
-    try:
-        rows = _simulate(controller, sim, odometry, n_steps, dt)
-    finally:
-        if gc_was_enabled:
-            gc.enable()
-    # One flat float array per run converts far faster than nested tuples row by row.
-    n_wheels = geometry.n_wheels
-    flat = np.fromiter(
-        (
-            v
-            for true_pose, measured, out in rows
-            for v in (*true_pose, *measured, *out.reference, *out.wheel_speeds_rad_s)
-        ),
-        dtype=float,
-        count=n_steps * (9 + n_wheels),
-    ).reshape(n_steps, 9 + n_wheels)
+    samples = _simulate(controller, sim, odometry, n_steps, dt)
+    flat = np.frombuffer(samples, dtype=float).reshape(n_steps, 9 + geometry.n_wheels)
     pose = flat[:, 0:3].copy()
     pose[:, 2] = wrap_angles(pose[:, 2])
     return CaseResult(
@@ -149,20 +131,25 @@ def _simulate(
     odometry: WheelOdometry | None,
     n_steps: int,
     dt: float,
-) -> list[tuple]:
-    """(true pose, measured pose, ControlOutput) per step.
+) -> array:
+    """Per step: true pose, measured pose, reference pose, wheel commands, as one flat buffer.
 
-    This is the 430k-step hot path of a full sweep, so each loop is one call per part.
+    This is the 430k-step hot path of a full sweep, so each loop is one call per part, and the
+    samples go straight into a float buffer (no per-step objects kept alive, nothing to convert).
     """
     step, plant_step = controller.step, sim.step
-    rows: list[tuple] = []
-    record = rows.append
+    samples = array("d")
+    record = samples.extend
     if odometry is None:
         for k in range(n_steps):
             true_pose = sim.pose
             out = step(true_pose, k * dt, dt)
-            plant_step(out[0], dt)
-            record((true_pose, true_pose, out))
+            wheels = out[0]
+            plant_step(wheels, dt)
+            record(true_pose)
+            record(true_pose)
+            record(out[2])
+            record(wheels)
     else:
         odometry_update = odometry.update
         for k in range(n_steps):
@@ -170,9 +157,13 @@ def _simulate(
             true_pose = sim.pose
             measured = odometry_update(t, sim.encoder_counts).pose
             out = step(measured, t, dt)
-            plant_step(out[0], dt)
-            record((true_pose, measured, out))
-    return rows
+            wheels = out[0]
+            plant_step(wheels, dt)
+            record(true_pose)
+            record(measured)
+            record(out[2])
+            record(wheels)
+    return samples
 
 
 def run_scenario(
