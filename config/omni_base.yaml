@@ -29,7 +29,7 @@ controller:
     odom_timeout_s: 0.5             # older odometry → zero wheel commands
     cmd_vel_timeout_s: 0.5          # cmd_vel silent this long → stop
     watchdog_period_s: 0.05         # watchdog timer period (not the control rate)
-    cmd_vel_stamped: true           # TwistStamped (Jazzy default); false: Twist
+    cmd_vel_stamped: true           # TwistStamped (as ros2_controllers); false: Twist (teleop, Nav2)
     path_speed_m_s: 0.2             # timing of a Path whose stamps are all zero
 
 sim_driver:

@@ -12,8 +12,6 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
-import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from std_srvs.srv import SetBool, Trigger
 
@@ -25,6 +23,7 @@ from omni_base.nodes.parameter_spec import (
     geometry_from_values,
 )
 from omni_base.nodes.parameters import LiveParameters
+from omni_base.nodes.runtime import fail_safe, spin_node
 from omni_base.simulation import PlantConfig
 
 BOARD_EMULATOR_PARAMS: tuple[ParamSpec, ...] = (
@@ -96,12 +95,14 @@ class BoardEmulatorNode(Node):
         for i in range(3):
             self._emulator.stall_wheel(i, i == stalled)
 
+    @fail_safe
     def _on_reboot(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         self._emulator.reboot()
         response.success = True
         response.message = f"rebooted, boot id 0x{self._emulator.boot_id:08x}"
         return response
 
+    @fail_safe
     def _on_unplug(self, request: SetBool.Request, response: SetBool.Response) -> SetBool.Response:
         if request.data:
             self._emulator.vanish()
@@ -112,23 +113,16 @@ class BoardEmulatorNode(Node):
         response.success = True
         return response
 
+    def _fail_safe(self) -> None:
+        """Nothing to stop: the emulated board keeps its own watchdog."""
+
     def destroy_node(self) -> None:
         self._emulator.close()
         super().destroy_node()
 
 
 def main(args: list[str] | None = None) -> None:
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = BoardEmulatorNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    spin_node(BoardEmulatorNode, args)
 
 
 if __name__ == "__main__":

@@ -12,10 +12,8 @@ import math
 from collections.abc import Mapping
 from typing import Any
 
-import rclpy
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped, Vector3Stamped
 from nav_msgs.msg import Odometry, Path
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from std_msgs.msg import Bool, Float64MultiArray
 from std_srvs.srv import Trigger
@@ -32,6 +30,7 @@ from omni_base.nodes.parameter_spec import (
 from omni_base.nodes.parameters import LiveParameters
 from omni_base.nodes.qos import overridable, profile
 from omni_base.nodes.ros_messages import rclpy_kit
+from omni_base.nodes.runtime import fail_safe, spin_node
 from omni_base.supervision import ControllerSupervisor, Decision, SupervisorConfig
 
 
@@ -115,6 +114,7 @@ class ControllerNode(Node):
         return self.get_clock().now().nanoseconds * 1e-9
 
     # --- callbacks: convert, decide, publish; never raise --------------------------------------
+    @fail_safe
     def _on_odometry(self, msg: Odometry) -> None:
         try:
             sample = cv.odometry_from_msg(msg, self._frames.odom)
@@ -126,6 +126,7 @@ class ControllerNode(Node):
             self._supervisor.on_odometry(sample.stamp_ns, sample.pose, self._now_s()), msg
         )
 
+    @fail_safe
     def _on_goal(self, msg: PoseStamped) -> None:
         try:
             goal = cv.goal_from_pose_stamped(msg, self._frames.odom)
@@ -137,6 +138,7 @@ class ControllerNode(Node):
         )
         self._publish(self._supervisor.on_goal(goal, self._now_s()))
 
+    @fail_safe
     def _on_trajectory(self, msg: Path) -> None:
         now_s = self._now_s()
         try:
@@ -150,6 +152,7 @@ class ControllerNode(Node):
         )
         self._publish(self._supervisor.on_trajectory(path, now_s))
 
+    @fail_safe
     def _on_cmd_vel_stamped(self, msg: TwistStamped) -> None:
         try:
             twist = cv.body_twist_from_twist_stamped(msg, self._frames.base)
@@ -158,6 +161,7 @@ class ControllerNode(Node):
             return
         self._publish(self._supervisor.on_cmd_vel(twist, self._now_s()))
 
+    @fail_safe
     def _on_cmd_vel(self, msg: Twist) -> None:
         try:
             twist = cv.body_twist_from_twist(msg)
@@ -166,6 +170,7 @@ class ControllerNode(Node):
             return
         self._publish(self._supervisor.on_cmd_vel(twist, self._now_s()))
 
+    @fail_safe
     def _on_cancel(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         previous = self._supervisor.mode.value
         self._publish(self._supervisor.on_cancel(self._now_s()))
@@ -174,6 +179,7 @@ class ControllerNode(Node):
         self.get_logger().info(response.message)
         return response
 
+    @fail_safe
     def _on_watchdog(self) -> None:
         self._publish(self._supervisor.on_watchdog(self._now_s()))
 
@@ -193,6 +199,13 @@ class ControllerNode(Node):
                 cv.build_tracking_error(kit, t_s, self._frames.odom, decision.error)
             )
 
+    def _fail_safe(self) -> None:
+        """After an unexpected error: zero wheel commands and drop the target."""
+        self._wheel_pub.publish(
+            cv.build_wheel_commands(self._kit, (0.0,) * self._geometry.n_wheels)
+        )
+        self._supervisor.on_cancel(self._now_s())
+
     def _warn(self, text: str) -> None:
         self.get_logger().warning(text)
 
@@ -205,17 +218,7 @@ class ControllerNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = ControllerNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    spin_node(ControllerNode, args)
 
 
 if __name__ == "__main__":

@@ -17,11 +17,8 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
-from rclpy.executors import ExternalShutdownException
-from rclpy.logging import get_logger
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import SetBool, Trigger
@@ -46,6 +43,7 @@ from omni_base.nodes.parameter_spec import (
 )
 from omni_base.nodes.parameters import LiveParameters
 from omni_base.nodes.qos import overridable, profile
+from omni_base.nodes.runtime import fail_safe, spin_node
 
 DIAGNOSTICS, ESTOP = topics.DIAGNOSTICS, topics.ESTOP
 RESET_ODOMETRY, SET_POSE = topics.RESET_ODOMETRY, topics.SET_POSE
@@ -113,6 +111,7 @@ class DriverNode(Node):
         return self.get_clock().now().nanoseconds * 1e-9
 
     # --- callbacks -----------------------------------------------------------------------------
+    @fail_safe
     def _on_wheel_commands(self, msg: Float64MultiArray) -> None:
         now_s = self._now_s()
         try:
@@ -127,18 +126,16 @@ class DriverNode(Node):
         if reason is not None:
             self.get_logger().warning(reason, throttle_duration_sec=1.0)
 
+    @fail_safe
     def _on_timer(self) -> None:
-        try:
-            estimate = self._driver.update(self._now_s())
-        except Exception as exc:  # nothing may raise out of a callback; the output stays zero
-            self.get_logger().error(f"driver update failed: {exc}", throttle_duration_sec=1.0)
-            return
+        estimate = self._driver.update(self._now_s())
         warning, self._driver.last_warning = self._driver.last_warning, None
         if warning is not None:
             self.get_logger().warning(warning)
         if estimate is not None:
             self._output.publish(self._driver.estimate)
 
+    @fail_safe
     def _on_diagnostics(self) -> None:
         now_s = self._now_s()
         diag = self._driver.diagnostics(now_s)
@@ -153,6 +150,7 @@ class DriverNode(Node):
         msg.header.stamp = self.get_clock().now().to_msg()
         self._diag_pub.publish(msg)
 
+    @fail_safe
     def _on_estop(self, request: SetBool.Request, response: SetBool.Response) -> SetBool.Response:
         self._driver.set_estop(request.data)
         response.success = True
@@ -164,6 +162,7 @@ class DriverNode(Node):
         self.get_logger().warning(response.message)
         return response
 
+    @fail_safe
     def _on_reset_odometry(
         self, request: Trigger.Request, response: Trigger.Response
     ) -> Trigger.Response:
@@ -172,6 +171,7 @@ class DriverNode(Node):
         response.message = "odometry reset to the origin"
         return response
 
+    @fail_safe
     def _on_set_pose(self, msg: PoseStamped) -> None:
         try:
             pose = cv.goal_from_pose_stamped(msg, self._frames.odom)
@@ -180,6 +180,10 @@ class DriverNode(Node):
             return
         self._driver.reset_odometry(pose)
         self.get_logger().info(f"odometry set to {pose}")
+
+    def _fail_safe(self) -> None:
+        """After an unexpected error: zero motor output until fresh commands arrive."""
+        self._driver.set_wheel_command((0.0,) * self._n, self._now_s())
 
     def _apply_parameters(self, values: Mapping[str, Any], changed: frozenset[str]) -> None:
         """command_timeout_s, max_wheel_speed_rad_s and the odometry output apply live."""
@@ -193,21 +197,8 @@ class DriverNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = DriverNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (DaqDeviceError, DaqConfigError, ValueError) as exc:
-        # A configuration problem: say which parameter to fix instead of a traceback.
-        get_logger("driver").fatal(str(exc))
-        raise SystemExit(1) from exc
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    # A configuration problem found at start-up: one line naming the parameter, exit code 1.
+    spin_node(DriverNode, args, config_errors=(DaqDeviceError, DaqConfigError, ValueError))
 
 
 if __name__ == "__main__":

@@ -1,8 +1,8 @@
 """send_goal X Y THETA: publish one goal_pose in odom; ``--wait`` blocks until goal_reached.
 
-Heading in degrees by default (``--rad`` for radians). Exit codes: 0 published (with ``--wait``:
-reached), 1 nobody subscribed to goal_pose, 2 not reached before ``--timeout`` (argparse also
-exits 2 on bad arguments, before anything is published).
+Heading in degrees by default (``--rad`` for radians). Exit codes, one meaning each: 0 published
+(with ``--wait``: reached), 1 not reached before ``--timeout`` (or interrupted), 2 bad arguments
+(argparse, before anything is published), 3 nobody subscribes to goal_pose (no controller).
 ``--wait`` trusts a ``goal_reached: true`` only after the controller's ``false`` for this goal,
 so a latched true left over from an earlier goal is not mistaken for success.
 
@@ -21,7 +21,7 @@ from dataclasses import dataclass
 from omni_base.kinematics import Pose2D
 from omni_base.nodes import topics
 
-EXIT_OK, EXIT_USAGE, EXIT_NOT_REACHED = 0, 1, 2
+EXIT_OK, EXIT_NOT_REACHED, EXIT_USAGE, EXIT_NO_CONTROLLER = 0, 1, 2, 3
 
 
 @dataclass(frozen=True)
@@ -98,7 +98,7 @@ def run(request: GoalRequest, ros_args: Sequence[str] | None) -> int:
             rclpy.spin_once(node, timeout_sec=0.1)
         if publisher.get_subscription_count() == 0:
             log.error(f"nobody subscribes to {publisher.topic_name}: is the controller running?")
-            return EXIT_USAGE
+            return EXIT_NO_CONTROLLER
         if request.wait:  # let the latched value of an earlier goal arrive before ours
             end = time.monotonic() + 0.3
             while time.monotonic() < end:

@@ -5,6 +5,9 @@ ROS clock, starting ``--start-delay`` seconds from now (so the first stamp is no
 past when the controller receives it). Lengths in metres, angles in degrees (``--rad`` for
 radians), rates in rad/s. Defaults are the paper's experiments (§6.2-6.4) in SI units.
 
+Exit codes as send_goal's: 0 sent, 1 interrupted, 2 bad arguments, 3 nobody subscribes to
+trajectory (no controller).
+
 The argument handling and sampling are plain Python (tested without ROS); rclpy is imported in
 ``run``.
 """
@@ -22,7 +25,7 @@ from omni_base.kinematics import Pose2D
 from omni_base.nodes import topics
 from omni_base.trajectory import CircleTrajectory, EllipseTrajectory, LineTrajectory, Trajectory
 
-EXIT_OK, EXIT_USAGE = 0, 1
+EXIT_OK, EXIT_INTERRUPTED, EXIT_NO_CONTROLLER = 0, 1, 3
 
 
 @dataclass(frozen=True)
@@ -128,7 +131,7 @@ def run(request: TrajectoryRequest, ros_args: Sequence[str] | None) -> int:
             rclpy.spin_once(node, timeout_sec=0.1)
         if publisher.get_subscription_count() == 0:
             log.error(f"nobody subscribes to {publisher.topic_name}: is the controller running?")
-            return EXIT_USAGE
+            return EXIT_NO_CONTROLLER
         times, poses = sample(request.trajectory, request.duration_s, request.dt_s)
         start_s = node.get_clock().now().nanoseconds * 1e-9 + request.start_delay_s
         msg = build_path(
@@ -139,7 +142,7 @@ def run(request: TrajectoryRequest, ros_args: Sequence[str] | None) -> int:
         rclpy.spin_once(node, timeout_sec=0.2)  # give the middleware a moment to deliver
         return EXIT_OK
     except (KeyboardInterrupt, ExternalShutdownException):
-        return EXIT_USAGE
+        return EXIT_INTERRUPTED
     finally:
         node.destroy_node()
         rclpy.try_shutdown()

@@ -11,9 +11,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
-import rclpy
 from nav_msgs.msg import Odometry
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 
@@ -33,6 +31,7 @@ from omni_base.nodes.parameter_spec import (
 from omni_base.nodes.parameters import LiveParameters
 from omni_base.nodes.qos import overridable, profile
 from omni_base.nodes.ros_messages import rclpy_kit
+from omni_base.nodes.runtime import fail_safe, spin_node
 from omni_base.odometry import WheelOdometry
 from omni_base.simulation import make_plant
 from omni_base.supervision import CommandWatchdog
@@ -90,6 +89,7 @@ class SimDriverNode(Node):
     def _now_s(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
 
+    @fail_safe
     def _on_wheel_commands(self, msg: Float64MultiArray) -> None:
         try:
             speeds = cv.wheel_speeds_from_command(msg.data, self._n)
@@ -98,12 +98,13 @@ class SimDriverNode(Node):
             return
         self._watchdog.on_command(speeds, self._now_s())
 
+    @fail_safe
     def _on_timer(self) -> None:
-        now_s = self._now_s()
-        try:
-            self._step(now_s)
-        except ValueError as exc:  # nothing may raise out of a callback
-            self.get_logger().error(f"simulation step failed: {exc}", throttle_duration_sec=1.0)
+        self._step(self._now_s())
+
+    def _fail_safe(self) -> None:
+        """After an unexpected error: the simulated motors get a zero command."""
+        self._watchdog.on_command((0.0,) * self._n, self._now_s())
 
     def _step(self, now_s: float) -> None:
         last = self._last_step_s
@@ -137,17 +138,7 @@ class SimDriverNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = SimDriverNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    spin_node(SimDriverNode, args)
 
 
 if __name__ == "__main__":

@@ -1,0 +1,73 @@
+"""Running a node safely: the Jazzy spin/shutdown idiom, and callbacks that cannot crash it.
+
+``spin_node`` is the one ``main`` every executable shares: Ctrl-C or an external shutdown ends it
+quietly with exit code 0, and a configuration error found while the node is built is one fatal
+log line (naming the parameter) and exit code 1, not a traceback.
+
+``fail_safe`` wraps a callback. An exception escaping into the executor would end the node with
+the wheels wherever they were; instead it is logged with its traceback, the node's
+``_fail_safe()`` stops the motion, and the node carries on.
+"""
+
+from __future__ import annotations
+
+import functools
+import traceback
+from collections.abc import Callable
+from typing import Any, TypeVar
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.logging import get_logger
+from rclpy.node import Node
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+
+def fail_safe(callback: F) -> F:
+    """Decorate a node method used as a subscription, timer or service callback."""
+
+    @functools.wraps(callback)
+    def guarded(self: Node, *args: Any) -> Any:
+        try:
+            return callback(self, *args)
+        except Exception as exc:  # the executor would end the node: stop the robot instead
+            self.get_logger().error(
+                f"{callback.__name__} failed, motion stopped:\n{traceback.format_exc()}",
+                throttle_duration_sec=1.0,
+            )
+            try:
+                self._fail_safe()
+            except Exception:
+                self.get_logger().fatal(f"fail-safe stop failed:\n{traceback.format_exc()}")
+            if len(args) == 2 and hasattr(args[1], "success"):  # service: report the failure
+                args[1].success = False
+                args[1].message = f"{type(exc).__name__}: {exc}"
+                return args[1]
+            return None
+
+    return guarded  # type: ignore[return-value]
+
+
+def spin_node(
+    make_node: Callable[[], Node],
+    args: list[str] | None = None,
+    config_errors: tuple[type[Exception], ...] = (ValueError,),
+) -> None:
+    """init, build the node, spin until Ctrl-C or shutdown, destroy, try_shutdown."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = make_node()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except config_errors as exc:
+        if node is not None:  # raised while spinning: a bug, not a configuration problem
+            raise
+        get_logger(getattr(make_node, "__name__", "omni_base")).fatal(str(exc))
+        raise SystemExit(1) from exc
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
