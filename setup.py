@@ -27,7 +27,6 @@ setup(
     maintainer_email="maintainers@omni-base.invalid",
     description="Kinematics, control, odometry, simulation and drivers for a kiwi-drive base.",
     license="Apache-2.0",
-    tests_require=["pytest"],
     entry_points={
         "console_scripts": [
             "omni-base-sim = omni_base.sim:main",
