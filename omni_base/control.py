@@ -179,6 +179,21 @@ class PoseController:
             limits = config.integral_limit
             self._integral = [_clamp(v, lim) for v, lim in zip(self._integral, limits)]
 
+    def _speeds_at(self, heading: float, ux: float, uy: float, ut: float) -> tuple[float, ...]:
+        """Motor speeds V_i/R for the world velocity u with the base at ``heading`` (eq. 6)."""
+        c = _cos(heading)
+        s = _sin(heading)
+        vx = c * ux + s * uy
+        vy = c * uy - s * ux
+        if self._three_wheels:
+            a1, b1, c1, a2, b2, c2, a3, b3, c3 = self._flat_rows
+            return (
+                a1 * vx + b1 * vy + c1 * ut,
+                a2 * vx + b2 * vy + c2 * ut,
+                a3 * vx + b3 * vy + c3 * ut,
+            )
+        return tuple([a * vx + b * vy + w * ut for a, b, w in self._motor_rows])
+
     def _reset_state(self) -> None:
         self._integral = [0.0, 0.0, 0.0]
         self._last_t: float | None = None
@@ -219,7 +234,10 @@ class PoseController:
             et = wrap_angle(et)
 
         integral = self._integral
-        if dt > 0.0 and not self._limited:
+        saturated_law = self._saturated_law and trajectory is None
+        # Law (16) has no integral: it is not accumulated there, so a live switch back to the PI
+        # law starts from zero instead of a wound-up value.
+        if dt > 0.0 and not self._limited and not saturated_law:
             # Trapezoidal ∫e over the interval just held, clamped (anti-windup).
             px, py, pt = self._last_error
             half_dt = 0.5 * dt
@@ -232,7 +250,7 @@ class PoseController:
         error = _tuple_new(Pose2D, (ex, ey, et))
         self._last_error = error
 
-        if self._saturated_law and trajectory is None:
+        if saturated_law:
             sx, sy, st = self.config.saturation
             ux = -kx * _clamp(ex, sx)
             uy = -ky * _clamp(ey, sy)
@@ -242,27 +260,19 @@ class PoseController:
             uy = ff_y - ky * ey - gy * integral[1]
             ut = ff_t - kt * et - gt * integral[2]
 
-        # World velocity → body frame at the mid-interval heading, then V_i/R per wheel (eq. 6).
-        heading = theta + 0.5 * ut * (dt if hold_s is None else hold_s)
-        c = _cos(heading)
-        s = _sin(heading)
-        vx = c * ux + s * uy
-        vy = c * uy - s * ux
+        # P evaluated at the heading predicted for the middle of the hold (module docstring).
+        half_hold = 0.5 * (dt if hold_s is None else hold_s)
+        speeds = self._speeds_at(theta + ut * half_hold, ux, uy, ut)
         scale = 1.0
-        if self._three_wheels:
-            a1, b1, c1, a2, b2, c2, a3, b3, c3 = self._flat_rows
-            w1 = a1 * vx + b1 * vy + c1 * ut
-            w2 = a2 * vx + b2 * vy + c2 * ut
-            w3 = a3 * vx + b3 * vy + c3 * ut
-            speeds = (w1, w2, w3)
-            if max_speed != _INF:
-                peak = max(abs(w1), abs(w2), abs(w3))
-                if peak > max_speed:
-                    scale = max_speed / peak
-                    speeds = (w1 * scale, w2 * scale, w3 * scale)
-        else:
-            raw = [a * vx + b * vy + w * ut for a, b, w in self._motor_rows]
-            speeds, scale = limit_wheel_speeds(raw, max_speed)
+        if max_speed != _INF:
+            peak = max([abs(w) for w in speeds])
+            if peak > max_speed:
+                # One factor for every wheel keeps the direction (errata 8). It slows the turn
+                # as well, so the mid-hold heading is predicted again at the limited rate.
+                predicted = theta + (max_speed / peak) * ut * half_hold
+                speeds, scale = limit_wheel_speeds(
+                    self._speeds_at(predicted, ux, uy, ut), max_speed
+                )
         self._limited = scale < 1.0
 
         reached = self._reached

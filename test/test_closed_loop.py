@@ -84,6 +84,29 @@ def test_experiments_converge_on_the_realistic_plant_with_bounded_drift(name):
             assert s.tracking_rms_m <= 0.015, s
 
 
+@pytest.mark.parametrize(
+    ("goal", "rate_hz", "tolerance_m"),
+    [
+        (Pose2D(10.0, 0.0, 3.0), 1000.0, 1e-5),
+        (Pose2D(10.0, 0.0, 3.0), 100.0, 2e-4),
+        (Pose2D(1.0, 0.0, math.radians(90.0)), 50.0, 2e-4),
+        (Pose2D(1.0, 0.0, math.radians(-90.0)), 50.0, 2e-4),
+    ],
+)
+def test_wheel_limit_keeps_a_turning_base_on_the_straight_line(goal, rate_hz, tolerance_m):
+    """Errata 8 in closed loop on the 3-wheel path: scaled, not clipped, and no bend from the turn.
+
+    Per-wheel clipping, or predicting the mid-hold heading at the unlimited turn rate, moves
+    the base off the x axis by centimetres at these rates.
+    """
+    config = ControllerConfig(max_wheel_speed_rad_s=30.0)
+    r = run_case(GEOMETRY, config, Pose2D(0, 0, 0), goal=goal, rate_hz=rate_hz, duration_s=4.0)
+    assert np.abs(r.wheel_speeds_rad_s).max() <= 30.0 + 1e-9
+    assert np.abs(r.wheel_speeds_rad_s).max() >= 30.0 - 1e-6  # the limit was active
+    deviation = np.abs(r.pose[:, 1]).max()
+    assert deviation <= tolerance_m, f"left the straight line by {deviation:.2e} m"
+
+
 def test_saturated_law_converges_at_bounded_speed():
     config = ControllerConfig(law="saturated", saturation=(0.2, 0.2, 0.4))
     r = run_case(

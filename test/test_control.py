@@ -169,3 +169,15 @@ def test_n_wheel_controller_matches_three_wheel_motion():
     twist = four.world_velocity_from_wheels(0.0, out.wheel_speeds_rad_s)
     assert twist.x_dot == pytest.approx(twist.y_dot)  # direction (1, 1) kept under the limit
     assert max(abs(w) for w in out.wheel_speeds_rad_s) == pytest.approx(5.0)
+
+
+def test_saturated_law_does_not_wind_up_the_integral():
+    c = PoseController(GEOMETRY, ControllerConfig(law="saturated"))
+    c.set_goal(Pose2D(10.0, 0.0, 0.0))
+    for k in range(50):
+        c.step(Pose2D(0.0, 0.0, 0.0), 0.1 * k, 0.0)
+    assert c._integral == [0.0, 0.0, 0.0]
+    c.set_config(ControllerConfig(law="pi"))
+    out = c.step(Pose2D(0.0, 0.0, 0.0), 5.0, 0.0)
+    # Right after the switch: ∫e = (−10 − 10)/2 · 0.1 s = −1 only, no wound-up −5.
+    assert world_command(out).x_dot == pytest.approx(50.0 + 0.2 * 1.0, abs=1e-9)
