@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 from array import array
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -20,7 +20,11 @@ from omni_base.scenarios import Scenario
 from omni_base.simulation import Plant, PlantConfig, make_plant
 from omni_base.trajectory import Trajectory
 
-BAND_FRACTION = 0.01  # "time to enter the 1 % band" of the initial error
+BAND_FRACTION = 0.01  # "time to enter the 1 % band" of the initial error ...
+# ... but never a band tighter than the goal tolerances: 1 % of a zero initial heading error
+# would be no band at all, and encoder noise alone stays outside a band of a few millimetres.
+BAND_FLOOR_M = ControllerConfig().position_tolerance_m
+BAND_FLOOR_RAD = ControllerConfig().heading_tolerance_rad
 
 
 @dataclass(frozen=True)
@@ -44,8 +48,8 @@ class CaseResult:
 
     def summary(self, is_trajectory: bool) -> CaseSummary:
         pos, head = self.position_error_m, np.abs(self.heading_error_rad)
-        band_pos = BAND_FRACTION * max(pos[0], 1e-9)
-        band_head = BAND_FRACTION * max(head[0], 1e-9)
+        band_pos = max(BAND_FRACTION * pos[0], BAND_FLOOR_M)
+        band_head = max(BAND_FRACTION * head[0], BAND_FLOOR_RAD)
         outside = np.nonzero((pos > band_pos) | (head > band_head))[0]
         if outside.size == 0:
             t_band = float(self.t_s[0])
@@ -85,19 +89,28 @@ def run_case(
     duration_s: float = 10.0,
     case: int = 0,
 ) -> CaseResult:
-    """Run one closed loop from ``start`` towards ``goal`` or along ``trajectory``."""
+    """Run one closed loop from ``start`` towards ``goal`` or along ``trajectory``.
+
+    With a realistic plant and no wheel limit in ``controller_config``, the controller is given
+    the plant's motor limit: its common scale factor then acts before a motor clips one wheel
+    alone, which would bend the path (errata 8) and wind up the integral.
+    """
     if (goal is None) == (trajectory is None):
         raise ValueError("give exactly one of goal or trajectory")
     if not (math.isfinite(rate_hz) and rate_hz > 0.0):
         raise ValueError(f"rate must be a positive number of Hz, got {rate_hz!r}")
     if not (math.isfinite(duration_s) and duration_s > 0.0):
         raise ValueError(f"duration must be a positive number of seconds, got {duration_s!r}")
+    sim = make_plant(plant, geometry, start, plant_config)
+    if plant != "ideal" and math.isinf(controller_config.max_wheel_speed_rad_s):
+        controller_config = replace(
+            controller_config, max_wheel_speed_rad_s=sim.config.max_wheel_speed_rad_s
+        )
     controller = PoseController(geometry, controller_config)
     if goal is not None:
         controller.set_goal(goal)
     else:
         controller.set_trajectory(trajectory)
-    sim = make_plant(plant, geometry, start, plant_config)
     odometry = None
     if plant != "ideal":
         odometry = WheelOdometry(geometry, sim.config.encoder, pose=start)
@@ -106,14 +119,15 @@ def run_case(
     n_steps = round(duration_s * rate_hz) + 1
     samples = _simulate(controller, sim, odometry, n_steps, dt)
     flat = np.frombuffer(samples, dtype=float).reshape(n_steps, 9 + geometry.n_wheels)
-    pose = flat[:, 0:3].copy()
-    pose[:, 2] = wrap_angles(pose[:, 2])
+    poses = flat[:, :9].copy()
+    # Every heading column in one convention, (−π, π], so theta − theta_d means what it says.
+    poses[:, 2::3] = wrap_angles(poses[:, 2::3])
     return CaseResult(
         case,
         np.arange(n_steps) * dt,
-        pose,
-        flat[:, 3:6].copy(),
-        flat[:, 6:9].copy(),
+        poses[:, 0:3],
+        poses[:, 3:6],
+        poses[:, 6:9],
         flat[:, 9:].copy(),
     )
 

@@ -22,7 +22,6 @@ from omni_base.closed_loop import CaseResult, CaseSummary, run_case, run_scenari
 from omni_base.control import LAWS, ControllerConfig
 from omni_base.kinematics import BaseGeometry, Pose2D
 from omni_base.scenarios import PAPER_BASE_RADIUS_M, SCENARIOS, Scenario
-from omni_base.simulation import PlantConfig
 
 CSV_HEADER = (
     "case",
@@ -139,10 +138,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         except ImportError:
             parser.error("--plot needs matplotlib: pip install 'omni_base[plot]'")
     geometry = BaseGeometry(base_radius_m=PAPER_BASE_RADIUS_M)
-    # The controller limits wheels by one common factor; tell it the motors' limit so the
-    # realistic plant never clips one wheel alone (which would bend the path).
-    max_wheel = PlantConfig().max_wheel_speed_rad_s if args.plant == "realistic" else math.inf
-    config = ControllerConfig(law=args.law, max_wheel_speed_rad_s=max_wheel)
+    # With the realistic plant, run_case gives the controller the motors' wheel-speed limit.
+    config = ControllerConfig(law=args.law)
     common = dict(plant=args.plant, rate_hz=args.rate)
     if args.command == "run":
         scenario = SCENARIOS.get(args.scenario)

@@ -128,3 +128,32 @@ def test_run_case_rejects_bad_arguments():
         run_case(GEOMETRY, ControllerConfig(), Pose2D(0, 0, 0), goal=Pose2D(1, 0, 0), rate_hz=-1.0)
     with pytest.raises(ValueError, match="exactly one"):
         run_case(GEOMETRY, ControllerConfig(), Pose2D(0, 0, 0))
+
+
+def test_band_time_exists_with_zero_initial_heading_error():
+    """1 % of a zero heading error would be no band: the goal tolerance is the floor."""
+    r = run_case(
+        GEOMETRY,
+        ControllerConfig(),
+        Pose2D(0, 0, 0),
+        goal=Pose2D(1.0, 0.0, 0.0),
+        plant="realistic",
+        rate_hz=100.0,
+        duration_s=10.0,
+    )
+    s = r.summary(is_trajectory=False)
+    assert math.isfinite(s.time_to_band_s) and s.time_to_band_s < 5.0, s
+
+
+def test_realistic_plant_run_gets_the_motor_limit():
+    r = run_case(
+        GEOMETRY,
+        ControllerConfig(),
+        Pose2D(0, 0, 0),
+        goal=Pose2D(10.0, 0.0, 1.5),
+        plant="realistic",
+        rate_hz=100.0,
+        duration_s=1.0,
+    )
+    limit = PlantConfig().max_wheel_speed_rad_s
+    assert np.abs(r.wheel_speeds_rad_s).max() == pytest.approx(limit, rel=1e-9)

@@ -43,6 +43,7 @@ def test_run_writes_the_csv_and_a_summary(tmp_path):
     assert "final pos err" in out.stdout
     with open(path, newline="") as f:
         rows = list(csv.reader(f))
+    assert ",".join(rows[0]) == "case,t,x,y,theta,x_d,y_d,theta_d,omega_1,omega_2,omega_3"
     assert tuple(rows[0]) == CSV_HEADER
     data = rows[1:]
     assert len(data) == 8 * 501  # 8 goals × (5 s · 100 Hz + the t = 0 row)
@@ -51,6 +52,18 @@ def test_run_writes_the_csv_and_a_summary(tmp_path):
     assert last[1] == pytest.approx(5.0)
     assert math.hypot(last[2] - 1.0, last[3]) < 0.02
     assert last[4] == pytest.approx(math.pi / 2, abs=0.02)
+
+
+def test_csv_headings_share_one_wrapped_convention(tmp_path):
+    path = tmp_path / "circle.csv"
+    out = sim("run", "sim-5.3", "--rate", "50", "--csv", str(path))
+    assert out.returncode == 0, out.stderr
+    with open(path, newline="") as f:
+        rows = [[float(v) for v in r] for r in list(csv.reader(f))[1:]]
+    for r in rows:  # θ_d = ω_o + ω_r·t grows to 9.6 rad over 40 s; both columns stay wrapped
+        assert -math.pi < r[4] <= math.pi and -math.pi < r[7] <= math.pi, r
+    # Tracking is good at the end, so theta − theta_d is small, not a multiple of 2π.
+    assert abs(rows[-1][4] - rows[-1][7]) < 0.01
 
 
 def test_goal_from_any_start():
