@@ -170,6 +170,9 @@ class IdealPlant(_PlantState):
             vx = a0 * w0 + a1 * w1 + a2 * w2
             vy = b0 * w0 + b1 * w1 + b2 * w2
             wz = c0 * w0 + c1 * w1 + c2 * w2
+            check = vx + vy + wz
+            if check - check != 0.0:  # NaN or ±inf: rejected before any state changes
+                raise _bad_commands(wheel_speed_commands_rad_s)
             angles = self._angles
             angles[0] += w0 * dt_s
             angles[1] += w1 * dt_s
@@ -184,13 +187,12 @@ class IdealPlant(_PlantState):
                 vx += cx * w
                 vy += cy * w
                 wz += cw * w
+            if not all(map(math.isfinite, speeds)):
+                raise _bad_commands(wheel_speed_commands_rad_s)
             angles = self._angles
             for i, w in enumerate(speeds):
                 angles[i] += w * dt_s
             self._speeds = speeds
-        check = vx + vy + wz
-        if check - check != 0.0:  # NaN or ±inf somewhere; caught before it reaches the pose
-            raise _bad_commands(wheel_speed_commands_rad_s)
         # Exact arc, the same arithmetic as kinematics.integrate_body_twist (inlined for speed).
         dtheta = wz * dt_s
         half = 0.5 * dtheta
@@ -379,6 +381,9 @@ class RealisticPlant(_PlantState):
         commands = tuple(wheel_speed_commands_rad_s)
         if len(commands) != n:
             raise ValueError(f"expected {n} wheel speed commands, got {len(commands)}")
+        # Checked before any state changes: a rejected command leaves the plant as it was.
+        if not all(map(math.isfinite, commands)):
+            raise _bad_commands(commands)
         if dt_s == 0.0:
             return
         if dt_s != self._cached_dt:
@@ -437,9 +442,6 @@ class RealisticPlant(_PlantState):
             vx += cx * ground
             vy += cy * ground
             wz += cw * ground
-        check = vx + vy + wz
-        if check - check != 0.0:
-            raise _bad_commands(commands)
         self._speeds = tuple(speeds)
         # (vx, vy, wz) is a displacement here: the exact arc of that twist held for 1 s.
         half = 0.5 * wz

@@ -111,17 +111,31 @@ def test_ideal_four_wheel_layout_uses_the_general_path() -> None:
         plant.step((1.0, 2.0, 3.0), 0.01)
 
 
-def test_ideal_rejects_bad_input_without_moving() -> None:
-    plant = IdealPlant(GEOMETRY)
+@pytest.mark.parametrize("kind", ["ideal", "realistic"])
+def test_bad_input_is_rejected_and_leaves_the_plant_as_it_was(kind: str) -> None:
+    plant = make_plant(kind, GEOMETRY, Pose2D(0.1, 0.2, 0.3))
+    plant.step((1.0, -2.0, 3.0), 0.01)
+    before = (
+        plant.pose,
+        plant.t_s,
+        plant.wheel_angles_rad,
+        plant.wheel_speeds_rad_s,
+        plant.encoder_counts,
+    )
     for bad_dt in (-0.01, math.nan, math.inf):
         with pytest.raises(ValueError):
             plant.step((1.0, 1.0, 1.0), bad_dt)
-    with pytest.raises(ValueError):
-        plant.step((1.0, math.nan, 1.0), 0.01)
-    with pytest.raises(ValueError):
-        plant.step((1.0, 1.0), 0.01)
-    assert plant.pose == Pose2D(0.0, 0.0, 0.0)
-    assert plant.t_s == 0.0
+    for bad in ((1.0, math.nan, 1.0), (math.inf, 0.0, 0.0), (1.0, 1.0)):
+        with pytest.raises(ValueError):
+            plant.step(bad, 0.01)
+    after = (
+        plant.pose,
+        plant.t_s,
+        plant.wheel_angles_rad,
+        plant.wheel_speeds_rad_s,
+        plant.encoder_counts,
+    )
+    assert after == before
 
 
 def test_ideal_encoder_counts_give_back_the_motion() -> None:
