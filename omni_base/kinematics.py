@@ -53,7 +53,8 @@ class BaseGeometry:
     """Wheel radius R, centre-to-wheel distance L, wheel angles α_i and motor mounting signs.
 
     ``wheel_signs[i] = -1`` marks a motor mounted reversed: positive motor speed then drives the
-    rim backwards along D_i. All speeds returned by this class are motor-side (signed) rad/s.
+    rim backwards along D_i. Wheel speeds here are wheel-shaft rad/s in each motor's sign,
+    ω_i = sign_i·V_i/R (a gear ratio only matters at the encoder, see ``EncoderConfig``).
     """
 
     wheel_radius_m: float = 0.05

@@ -6,7 +6,7 @@ they live in ``EncoderConfig``.
 
 Sign convention, shared with ``omni_base.simulation``: a *wheel angle* here is the wheel shaft
 angle seen with the motor's mounting sign, i.e. the motor angle divided by the gear ratio. Its time
-derivative is exactly the "motor-side" wheel speed ω_i that ``BaseGeometry`` uses (the wheel signs
+derivative is exactly the signed wheel speed ω_i that ``BaseGeometry`` uses (the wheel signs
 are already inside ``body_twist_from_wheels``), so a plant's encoder counts fed to
 ``WheelOdometry`` give back the plant's motion.
 
@@ -189,7 +189,7 @@ class OdometryEstimate(NamedTuple):
     pose: world frame, theta wrapped into (−π, π].
     body_twist: base_link (vx m/s, vy m/s, ωz rad/s) from the windowed wheel speeds.
     wheel_angles_rad: cumulative wheel angles (motor sign) since the origin.
-    wheel_speeds_rad_s: windowed motor-side wheel speeds.
+    wheel_speeds_rad_s: windowed wheel speeds (wheel shaft, motor sign).
     """
 
     t_s: float

@@ -7,7 +7,7 @@ speed saturation (errata 8), speed ripple, quantized wrapping encoders (paper §
 and wheel slip, so its true pose and the odometry of its encoder counts drift apart a little.
 
 Both plants keep the heading unwrapped (continuous), as ``integrate_body_twist`` does. Wheel angles
-and speeds use the sign convention of ``omni_base.odometry`` (motor-side, at the wheel shaft), so
+and speeds use the sign convention of ``omni_base.odometry`` (wheel shaft, in each motor's sign), so
 ``WheelOdometry`` fed with ``plant.encoder_counts`` reproduces the plant's motion.
 """
 
@@ -115,7 +115,7 @@ class _PlantState:
 
     @property
     def wheel_speeds_rad_s(self) -> tuple[float, ...]:
-        """Wheel speeds at the end of the last step (rad/s, motor-side)."""
+        """Wheel speeds at the end of the last step (rad/s, wheel shaft, motor sign)."""
         return self._speeds
 
 
@@ -222,7 +222,7 @@ class PlantConfig:
     """Parameters of ``RealisticPlant`` (all SI).
 
     motor_time_constant_s: first-order lag τ (s) of each wheel speed to its command; 0 = none.
-    max_wheel_speed_rad_s: per-wheel speed limit (rad/s, motor-side); math.inf = none.
+    max_wheel_speed_rad_s: per-wheel speed limit (rad/s at the wheel shaft); math.inf = none.
     encoder: the encoders on the motors (ppr, quadrature factor, gear ratio, counter width).
     wheel_speed_noise_std: std (rad/s) of a speed ripple drawn independently each step and wheel.
     slip_std: scale of the fraction of wheel motion lost to slip; each step and wheel loses

@@ -183,7 +183,7 @@ class BaseDriver:
 
     @property
     def output_wheel_speeds(self) -> tuple[float, ...]:
-        """What was sent to the motors by the last update (rad/s, motor-side)."""
+        """What was sent to the motors by the last update (rad/s, wheel shaft, motor sign)."""
         return self._output
 
     @property
