@@ -16,7 +16,9 @@ Rules (issue 4):
   is re-armed so the integral does not jump by the error times the gap.
 - cmd_vel mode needs no odometry; its command is repeated by the watchdog until ``cmd_vel`` is older
   than ``cmd_vel_timeout_s``, then the wheels get zeros and the controller goes idle.
-- An odometry stamp older than the previous one is rejected (a duplicate stamp is ignored).
+- An odometry stamp older than the previous one is rejected (a duplicate stamp is ignored); one
+  more than a second older starts a new timeline (simulator reset): the target restarts from it.
+- A clock that steps back makes every age unknown: it counts as a timeout, never as fresh.
 - ``goal_reached`` is published when it changes, and false on every new goal (an acknowledgement
   for ``send_goal --wait``); true once the goal is inside both tolerances (the core latches it).
 """
@@ -66,16 +68,27 @@ class SupervisorConfig:
 
 
 class StampGuard:
-    """Accepts only stamps that move forward (integer nanoseconds, compared exactly)."""
+    """Accepts only stamps that move forward (integer nanoseconds, compared exactly).
 
-    def __init__(self) -> None:
+    A stamp more than ``restart_after_s`` behind the last one is not a reordered message but a
+    new timeline (a simulator reset, a bag played again): it is accepted and reported as a
+    "restart", so the caller can start its target afresh instead of refusing odometry forever.
+    """
+
+    def __init__(self, restart_after_s: float = 1.0) -> None:
         self.last_ns: int | None = None
+        self._restart_ns = int(restart_after_s * 1e9)
 
     def check(self, stamp_ns: int) -> str | None:
-        """None when the stamp is new; otherwise why it is refused ("duplicate"/"backwards")."""
+        """None for a new stamp; "duplicate", "backwards" (refused) or "restart" (accepted)."""
         last = self.last_ns
         if last is not None and stamp_ns <= last:
-            return "duplicate" if stamp_ns == last else "backwards"
+            if stamp_ns == last:
+                return "duplicate"
+            if last - stamp_ns <= self._restart_ns:
+                return "backwards"
+            self.last_ns = stamp_ns
+            return "restart"
         self.last_ns = stamp_ns
         return None
 
@@ -139,35 +152,45 @@ class ControllerSupervisor:
 
     # --- measurements and time ---------------------------------------------------------------
     def on_odometry(self, stamp_ns: int, pose: Pose2D, now_s: float) -> Decision:
-        refused = self._stamps.check(stamp_ns)
-        if refused == "duplicate":
+        previous_ns = self._stamps.last_ns
+        verdict = self._stamps.check(stamp_ns)
+        if verdict == "duplicate":
             return NOTHING
-        if refused == "backwards":
+        if verdict == "backwards":
             return Decision(
                 warning=f"odometry stamp {stamp_ns * 1e-9:.9f} s is older than the previous "
-                f"{self._stamps.last_ns * 1e-9:.9f} s; ignored"
+                f"{previous_ns * 1e-9:.9f} s; ignored"
             )
         self._odom_received_s = now_s
-        recovered = self._odom_stale
+        recovered = self._odom_stale or verdict == "restart"
         self._odom_stale = False
         if self.mode not in (Mode.GOAL, Mode.TRAJECTORY):
             return NOTHING
         if recovered:
             self._rearm()
+        warning = None
+        if verdict == "restart":
+            warning = (
+                f"odometry time jumped back from {previous_ns * 1e-9:.3f} s to "
+                f"{stamp_ns * 1e-9:.3f} s (simulator reset?): target restarted"
+            )
         try:
             out = self.controller.step(pose, stamp_ns * 1e-9)
         except ValueError as exc:  # nothing may raise out of a callback: stop instead
             return Decision(wheel_speeds_rad_s=self._zeros, warning=f"control step failed: {exc}")
         reached = self._publish_reached(out.reached) if self.mode is Mode.GOAL else None
         return Decision(
-            wheel_speeds_rad_s=out.wheel_speeds_rad_s, goal_reached=reached, error=out.error
+            wheel_speeds_rad_s=out.wheel_speeds_rad_s,
+            goal_reached=reached,
+            error=out.error,
+            warning=warning,
         )
 
     def on_watchdog(self, now_s: float) -> Decision:
         """Called by a slow timer: enforce the odometry and cmd_vel timeouts."""
         if self.mode is Mode.VELOCITY:
             age = now_s - self._velocity_received_s
-            if age > self.config.cmd_vel_timeout_s:
+            if age > self.config.cmd_vel_timeout_s or age < 0.0:  # < 0: the clock stepped back
                 self._to_idle()
                 return Decision(
                     wheel_speeds_rad_s=self._zeros,
@@ -189,7 +212,10 @@ class ControllerSupervisor:
     # --- internals -------------------------------------------------------------------------
     def _odometry_too_old(self, now_s: float) -> bool:
         received = self._odom_received_s
-        return received is None or now_s - received > self.config.odom_timeout_s
+        if received is None:
+            return True
+        age = now_s - received
+        return age > self.config.odom_timeout_s or age < 0.0  # < 0: the clock stepped back
 
     def _stale_warning(self, now_s: float) -> str | None:
         if self._odom_received_s is None:
@@ -253,12 +279,18 @@ class CommandWatchdog:
         """The speeds to apply now, and a warning the first time the command has timed out."""
         if self._received_s is None:
             return self._zeros, None
-        if self.timeout_s > 0.0 and now_s - self._received_s > self.timeout_s:
+        age = now_s - self._received_s
+        # A negative age is a clock that stepped back: the command's age is unknown, so it
+        # counts as expired rather than fresh for as long as the step was.
+        if self.timeout_s > 0.0 and (age > self.timeout_s or age < 0.0):
             warning = None
             if not self._timed_out:
                 warning = (
-                    f"wheel_commands silent for {now_s - self._received_s:.2f} s > "
-                    f"command_timeout_s={self.timeout_s:.2f}: stopping the wheels"
+                    f"wheel_commands silent for {age:.2f} s > command_timeout_s="
+                    f"{self.timeout_s:.2f}: stopping the wheels"
+                    if age >= 0.0
+                    else f"clock stepped back {-age:.2f} s since the last wheel_commands: "
+                    "stopping the wheels until a new command"
                 )
             self._timed_out = True
             return self._zeros, warning

@@ -170,3 +170,40 @@ def test_command_watchdog_zero_timeout_disables_and_bad_input_rejected():
         w.on_command((1.0, 1.0), now_s=0.0)
     with pytest.raises(ValueError):
         w.set_timeout(-1.0)
+
+
+def test_clock_stepping_back_expires_every_age():
+    """A clock stepped back makes ages negative: that is a timeout, never a fresh input."""
+    watchdog = CommandWatchdog(3, timeout_s=0.5)
+    watchdog.on_command((5.0, 5.0, 5.0), now_s=3600.0)
+    assert watchdog.command(3600.1) == ((5.0, 5.0, 5.0), None)
+    speeds, warning = watchdog.command(0.2)  # an hour back, and no command since
+    assert speeds == ZEROS and "stepped back" in warning
+    assert watchdog.command(240.0)[0] == ZEROS
+
+    sup = supervisor()
+    sup.on_cmd_vel(Velocity2D(0.2, 0.0, 0.0), now_s=3600.0)
+    d = sup.on_watchdog(10.0)
+    assert d.wheel_speeds_rad_s == ZEROS and sup.mode is Mode.IDLE
+
+    sup = supervisor()
+    sup.on_goal(Pose2D(1.0, 0.0, 0.0), now_s=3600.0)
+    sup.on_odometry(1 * NS, Pose2D(0, 0, 0), now_s=3600.0)
+    assert sup.on_watchdog(10.0).wheel_speeds_rad_s == ZEROS
+
+
+def test_odometry_time_restart_restarts_the_target_instead_of_freezing():
+    sup = supervisor()
+    sup.on_goal(Pose2D(1.0, 0.0, 0.0), now_s=0.0)
+    for k in range(1, 50):
+        sup.on_odometry(100 * NS + k * NS // 50, Pose2D(0.0, 0.0, 0.0), now_s=k / 50)
+    # The simulator restarts at t = 0: a jump back of 101 s is a new timeline, not a stale msg.
+    d = sup.on_odometry(NS // 50, Pose2D(0.0, 0.0, 0.0), now_s=1.0)
+    assert "jumped back" in d.warning
+    # Right after the restart the integral is empty again: u_x = K_p·1 m exactly.
+    twist = GEOMETRY.world_velocity_from_wheels(0.0, d.wheel_speeds_rad_s)
+    assert twist.x_dot == pytest.approx(5.0, abs=1e-9)
+    d = sup.on_odometry(2 * NS // 50, Pose2D(0.0, 0.0, 0.0), now_s=1.02)
+    assert d.wheel_speeds_rad_s is not None and d.warning is None
+    # A small step back is still a reordered message: refused.
+    assert "ignored" in sup.on_odometry(NS // 100, Pose2D(0, 0, 0), now_s=1.03).warning

@@ -59,7 +59,7 @@ def declare(node: Node, specs: Sequence[ParamSpec]) -> dict[str, Any]:
             param = node.declare_parameter(spec.name, spec.ros_default, descriptor_for(spec))
         except InvalidParameterTypeException as exc:
             # The usual cause: `kp: [5, 5, 5]` in YAML where `[5.0, 5.0, 5.0]` was meant.
-            raise RuntimeError(
+            raise ValueError(
                 f"parameter '{spec.name}' must be of type {spec.type_name} "
                 f"(e.g. {spec.ros_default!r}); check the params file: {exc}"
             ) from exc

@@ -17,6 +17,7 @@ from collections.abc import Callable
 from typing import Any, TypeVar
 
 import rclpy
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.logging import get_logger
 from rclpy.node import Node
@@ -52,9 +53,14 @@ def fail_safe(callback: F) -> F:
 def spin_node(
     make_node: Callable[[], Node],
     args: list[str] | None = None,
-    config_errors: tuple[type[Exception], ...] = (ValueError,),
+    config_errors: tuple[type[Exception], ...] = (ValueError, ParameterException),
 ) -> None:
-    """init, build the node, spin until Ctrl-C or shutdown, destroy, try_shutdown."""
+    """init, build the node, spin until Ctrl-C or shutdown, destroy, try_shutdown.
+
+    ``config_errors`` raised while the node is built (a value out of its descriptor's range in
+    the params file is rclpy's ParameterException; our own checks raise ValueError) end the
+    program with one fatal line and exit code 1.
+    """
     rclpy.init(args=args)
     node = None
     try:

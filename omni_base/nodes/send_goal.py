@@ -16,7 +16,7 @@ import math
 import sys
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from omni_base.kinematics import Pose2D
 from omni_base.nodes import topics
@@ -91,7 +91,9 @@ def run(request: GoalRequest, ros_args: Sequence[str] | None) -> int:
                 Bool,
                 f"{request.controller}/goal_reached",
                 lambda msg: watcher.on_value(bool(msg.data)),
-                profile(topics.LATCHED_QOS),
+                # Depth 10: the controller's "false" (goal accepted) and a "true" right after it
+                # (goal already satisfied) must both arrive, not collapse into the last one.
+                profile(replace(topics.LATCHED_QOS, depth=10)),
             )
         deadline = time.monotonic() + 5.0
         while publisher.get_subscription_count() == 0 and time.monotonic() < deadline:

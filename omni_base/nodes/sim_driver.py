@@ -94,7 +94,11 @@ class SimDriverNode(Node):
         try:
             speeds = cv.wheel_speeds_from_command(msg.data, self._n)
         except ValueError as exc:
-            self.get_logger().warning(f"wheel_commands rejected: {exc}")
+            # Garbage is no reason to keep the previous command: stop, as the hardware does.
+            self._watchdog.on_command((0.0,) * self._n, self._now_s())
+            self.get_logger().warning(
+                f"wheel_commands rejected: {exc}; wheels stopped", throttle_duration_sec=1.0
+            )
             return
         self._watchdog.on_command(speeds, self._now_s())
 
