@@ -34,7 +34,6 @@
   <test_depend>python3-hypothesis</test_depend>
   <test_depend>launch_testing</test_depend>
   <test_depend>launch_testing_ros</test_depend>
-  <test_depend>ament_flake8</test_depend>
 
   <export>
     <build_type>ament_python</build_type>
