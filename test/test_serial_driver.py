@@ -6,8 +6,11 @@ few milliseconds and the results are deterministic; only the bytes travel throug
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import math
+import os
+import signal
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -429,3 +432,64 @@ def test_real_time_threaded_emulator_and_polling_host(tmp_path: Path) -> None:
         assert driver.estimate.wheel_speeds_rad_s[0] == pytest.approx(3.0, abs=0.5)
         assert worst_update_s < 0.02  # never blocks the timer
         driver.close()
+
+
+class BlockedError(Exception):
+    """Not an OSError, so no I/O library swallows it."""
+
+
+@contextlib.contextmanager
+def interrupted_after(seconds: float):
+    """Raise BlockedError in the main thread if the block runs longer (a hang fails, not stalls)."""
+
+    def expire(_signum, _frame):
+        raise BlockedError(f"blocked for more than {seconds} s")
+
+    previous = signal.signal(signal.SIGALRM, expire)
+    signal.setitimer(signal.ITIMER_REAL, seconds)
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)
+
+
+def test_a_board_that_stops_reading_never_blocks_the_timer_and_the_link_is_lost(
+    loop: Loop,
+) -> None:
+    loop.connect()
+    command = (2.0, 2.0, 2.0)
+    loop.run(0.1, command)
+    # The firmware stops reading its USB endpoint but keeps reporting; the kernel's queue towards
+    # it fills up (here at once, with bytes written through a second handle on the same pty).
+    loop.emulator._read_input = lambda: b""
+    fd = os.open(loop.emulator.pty_path, os.O_WRONLY | os.O_NONBLOCK | os.O_NOCTTY)
+    try:
+        for chunk in (4096, 256, 16, 1):  # a pty takes small writes after refusing big ones
+            with contextlib.suppress(BlockingIOError):
+                while True:
+                    os.write(fd, bytes(chunk))
+    finally:
+        os.close(fd)
+    blocked_at = loop.t_s
+    lost_at = None
+    worst_s = 0.0
+    for _ in range(round(1.0 / DT_S)):
+        loop.t_s += DT_S
+        loop.emulator.step(loop.t_s)
+        start = time.monotonic()
+        with interrupted_after(1.0):
+            loop.driver.set_wheel_command(command, loop.t_s)
+            loop.driver.update(loop.t_s)
+            loop.driver.diagnostics(loop.t_s)
+        worst_s = max(worst_s, time.monotonic() - start)
+        if lost_at is None and loop.backend.state is not LinkState.CONNECTED:
+            lost_at = loop.t_s
+            message = loop.backend.status().message
+    assert worst_s < 0.05
+    assert lost_at is not None
+    assert lost_at - blocked_at == pytest.approx(0.5, abs=2 * DT_S)  # serial.link_timeout_s
+    assert "has not read its input" in message
+    assert loop.backend.state is not LinkState.CONNECTED  # no handshake with a deaf board
+    assert loop.driver.diagnostics(loop.t_s).level == ERROR
+    assert int(loop.backend.status().details["tx_frames_dropped"]) > 0

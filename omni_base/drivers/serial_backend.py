@@ -1,14 +1,19 @@
 """Serial backend: the host side of protocol v1 (docs/serial-protocol.md) over pyserial.
 
 Everything happens inside ``poll(now_s)`` and ``write_wheel_speeds(...)``, which only ever do
-non-blocking reads and writes (``timeout=0``, ``write_timeout=0``), so a ROS timer can call them.
-A state machine handles connect → handshake → connected → link lost → back-off → reconnect.
+non-blocking reads (``timeout=0``) and writes, so a ROS timer can call them. Writes go to the file
+descriptor with ``os.write`` (pyserial 3.5's ``write`` with ``write_timeout=0`` spins forever on
+EAGAIN when the board stops reading); a frame that does not fit, or that would queue behind more
+than ``_MAX_QUEUED_BYTES`` already waiting, is dropped and counted, and output blocked for
+``link_timeout_s`` means the link is lost. A state machine handles connect → handshake → connected
+→ link lost → back-off → reconnect.
 """
 
 from __future__ import annotations
 
 import contextlib
 import math
+import os
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -19,7 +24,17 @@ from omni_base.drivers import protocol as p
 from omni_base.drivers.backend import BackendStatus, EncoderSample, LinkState
 from omni_base.odometry import CounterUnwrapper
 
+try:
+    from termios import error as _termios_error
+except ImportError:  # not a POSIX host
+    _termios_error = OSError
+
 _READ_CHUNK = 4096
+# What flushing a port that is already gone raises (termios.error is not an OSError).
+_FLUSH_ERRORS = (serial.SerialException, OSError, AttributeError, _termios_error)
+# More than this already waiting in the kernel's output queue: the board is not keeping up, and a
+# command queued behind it would reach the motors late. Drop instead (a few frames' worth).
+_MAX_QUEUED_BYTES = 256
 
 
 def fault_names(flags: int) -> tuple[str, ...]:
@@ -144,6 +159,8 @@ class SerialBackend:
         self.board_info: p.HelloAck | None = None
         self.last_status: p.Status | None = None
         self._last_fault = ""
+        self._tx_dropped = 0
+        self._tx_blocked_since: float | None = None
 
     # --- public --------------------------------------------------------------------------------
     @property
@@ -202,7 +219,7 @@ class SerialBackend:
         faults = (
             fault_names(board.fault_flags) if board and self._state is LinkState.CONNECTED else ()
         )
-        details = {"port": self.config.port}
+        details = {"port": self.config.port, "tx_frames_dropped": str(self._tx_dropped)}
         if self.board_info is not None:
             info = self.board_info
             details.update(
@@ -243,9 +260,12 @@ class SerialBackend:
         self._parser.reset()
         self._tx_seq = 0
         self._rx_seq = None
+        with contextlib.suppress(*_FLUSH_ERRORS):
+            port.reset_output_buffer()  # nor may old commands reach the board late
         self._opened_s = now_s
         self._last_rx_s = now_s
         self._last_hello_s = -math.inf
+        self._tx_blocked_since = None
         self._state = LinkState.CONNECTING
         self._message = f"handshaking on {cfg.port}"
         if self._connections:
@@ -264,6 +284,10 @@ class SerialBackend:
     def _close_port(self) -> None:
         port, self._port = self._port, None
         if port is not None:
+            # Discard unsent output first: closing a tty waits for it to drain (up to 30 s on a
+            # USB serial port whose device stopped reading).
+            with contextlib.suppress(*_FLUSH_ERRORS):
+                port.reset_output_buffer()
             with contextlib.suppress(serial.SerialException, OSError):
                 port.close()
 
@@ -294,6 +318,14 @@ class SerialBackend:
                 self._last_hello_s = now_s
                 self._send(hello, now_s)
             return
+        blocked = self._tx_blocked_since
+        if blocked is not None and now_s - blocked > cfg.link_timeout_s:
+            self._lose(
+                now_s,
+                f"the board has not read its input for {cfg.link_timeout_s} s "
+                f"(serial output blocked, {self._tx_dropped} frames dropped)",
+            )
+            return
         if now_s - self._last_rx_s > cfg.link_timeout_s:
             self._lose(now_s, f"no valid frame from the board for {cfg.link_timeout_s} s")
             return
@@ -307,13 +339,42 @@ class SerialBackend:
         frame = p.encode_message(message, self._tx_seq)
         self._tx_seq = (self._tx_seq + 1) & 0xFF
         try:
-            written = self._port.write(frame)
+            written = self._write_nonblocking(frame)
         except (serial.SerialException, OSError) as exc:
             self._lose(now_s, f"write failed on {self.config.port}: {exc}")
             return
-        if written is not None and written < len(frame):
-            # Output buffer full: the board gets a truncated frame and resynchronizes.
-            self._log(f"serial output full: sent {written} of {len(frame)} bytes")
+        if written >= len(frame):
+            if self._tx_blocked_since is not None:
+                self._log(f"serial output to {self.config.port} flowing again")
+            self._tx_blocked_since = None
+            return
+        # Not (completely) sent: the board is not reading. A truncated frame is resynchronized on.
+        self._tx_dropped += 1
+        if self._tx_blocked_since is None:
+            self._tx_blocked_since = now_s
+            self._log(
+                f"serial output to {self.config.port} is not draining (board not reading?): "
+                "dropping frames"
+            )
+
+    def _write_nonblocking(self, frame: bytes) -> int:
+        """Bytes of ``frame`` written without waiting; 0 when the output queue is backed up."""
+        port = self._port
+        try:
+            queued = port.out_waiting
+        except (*_FLUSH_ERRORS, NotImplementedError):
+            queued = 0
+        if queued and queued + len(frame) > _MAX_QUEUED_BYTES:
+            return 0
+        try:
+            fd = port.fileno()
+        except (OSError, ValueError, AttributeError):  # a URL port (loop://, …) has no fd
+            written = port.write(frame)
+            return len(frame) if written is None else written
+        try:
+            return os.write(fd, frame)
+        except (BlockingIOError, InterruptedError):
+            return 0
 
     # --- receiving -----------------------------------------------------------------------------
     def _handle(self, frame: p.Frame, now_s: float, samples: list[EncoderSample]) -> None:
