@@ -37,15 +37,20 @@ class Loop:
     backend: SerialBackend
     driver: BaseDriver
     t_s: float = 0.0
+    host_clock_offset_s: float = 0.0  # a step of the host's clock (the board's runs on)
+
+    @property
+    def host_t_s(self) -> float:
+        return self.t_s + self.host_clock_offset_s
 
     def run(self, duration_s: float, command=None, check=None) -> None:
         """Advance both sides; ``command`` (if any) is re-sent every tick like a controller."""
         for _ in range(round(duration_s / DT_S)):
             self.t_s += DT_S
             if command is not None:
-                self.driver.set_wheel_command(command, self.t_s)
+                self.driver.set_wheel_command(command, self.host_t_s)
             self.emulator.step(self.t_s)
-            self.driver.update(self.t_s)
+            self.driver.update(self.host_t_s)
             if check is not None:
                 check(self)
 
@@ -133,6 +138,28 @@ def test_host_watchdog_zeroes_the_output_and_the_wheels_stop(loop: Loop) -> None
     loop.run(0.4)
     assert loop.emulator.targets_rad_s == (0.0, 0.0, 0.0)
     assert max(map(abs, loop.emulator.plant.wheel_speeds_rad_s)) < 1e-3
+
+
+@pytest.mark.parametrize("timeout_s", [0.5, 0.0])
+def test_a_backward_clock_step_expires_the_command_instead_of_holding_it(
+    tmp_path: Path, timeout_s: float
+) -> None:
+    loop = make_loop(tmp_path, driver_config=DriverConfig(command_timeout_s=timeout_s))
+    loop.connect()
+    loop.driver.set_wheel_command((5.0, 5.0, 5.0), loop.host_t_s)  # once, never refreshed
+    loop.run(0.1)
+    assert loop.emulator.targets_rad_s == (5.0, 5.0, 5.0)
+    loop.host_clock_offset_s = -10.0  # the host clock jumps 10 s back (NTP, RTC fix)
+    loop.run(DT_S)
+    assert loop.driver.output_wheel_speeds == (0.0, 0.0, 0.0)
+    assert "clock stepped back" in loop.driver.last_warning
+    loop.run(2.0)  # without the fix: held (and the board watchdog fed) for the next 10 s
+    assert loop.emulator.targets_rad_s == (0.0, 0.0, 0.0)
+    assert loop.driver.diagnostics(loop.host_t_s).values["command_timed_out"] == "true"
+    loop.run(0.1, (1.0, 1.0, 1.0))  # fresh commands on the new clock drive again
+    assert loop.emulator.targets_rad_s == (1.0, 1.0, 1.0)
+    loop.driver.close()
+    loop.emulator.close()
 
 
 def test_zero_command_timeout_disables_the_host_watchdog(tmp_path: Path) -> None:

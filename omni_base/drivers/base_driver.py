@@ -80,6 +80,7 @@ class BaseDriver:
         self._output: tuple[float, ...] = (0.0,) * self._n
         self._scale = 1.0
         self._timed_out = True
+        self._clock_stepped_back = False
         self._rejected = 0
         self._stale_samples = 0
         self._updates = 0
@@ -164,10 +165,23 @@ class BaseDriver:
     def _compute_output(self, now_s: float) -> tuple[float, ...]:
         zero = (0.0,) * self._n
         cfg = self.config
-        self._timed_out = self._command_t_s is None or (
-            cfg.command_timeout_s > 0.0 and now_s - self._command_t_s > cfg.command_timeout_s
+        age = None if self._command_t_s is None else now_s - self._command_t_s
+        # A command "from the future" means the clock stepped back: its age says nothing, so it
+        # counts as expired (else it would be held, and the board watchdog fed, until the clock
+        # caught up again).
+        stepped_back = age is not None and age < 0.0
+        self._timed_out = (
+            age is None
+            or stepped_back
+            or (cfg.command_timeout_s > 0.0 and age > cfg.command_timeout_s)
         )
         command, warning = self._watchdog.command(now_s)
+        if stepped_back and not self._clock_stepped_back and warning is None:
+            warning = (
+                f"clock stepped back {-age:.3f} s behind the last wheel command: "
+                "treating it as expired, wheels stopped until a fresh command"
+            )
+        self._clock_stepped_back = stepped_back
         if warning is not None:
             self.last_warning = warning
         if self._estop or self._timed_out:
