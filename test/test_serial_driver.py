@@ -37,20 +37,25 @@ class Loop:
     backend: SerialBackend
     driver: BaseDriver
     t_s: float = 0.0
-    host_clock_offset_s: float = 0.0  # a step of the host's clock (the board's runs on)
+    host_clock_offset_s: float = 0.0  # a step of the host's node clock (the board's runs on)
+    monotonic: bool = False  # also give the driver a monotonic clock (t_s), as the node does
 
     @property
     def host_t_s(self) -> float:
         return self.t_s + self.host_clock_offset_s
+
+    @property
+    def mono_s(self) -> float | None:
+        return self.t_s if self.monotonic else None
 
     def run(self, duration_s: float, command=None, check=None) -> None:
         """Advance both sides; ``command`` (if any) is re-sent every tick like a controller."""
         for _ in range(round(duration_s / DT_S)):
             self.t_s += DT_S
             if command is not None:
-                self.driver.set_wheel_command(command, self.host_t_s)
+                self.driver.set_wheel_command(command, self.host_t_s, self.mono_s)
             self.emulator.step(self.t_s)
-            self.driver.update(self.host_t_s)
+            self.driver.update(self.host_t_s, self.mono_s)
             if check is not None:
                 check(self)
 
@@ -138,6 +143,36 @@ def test_host_watchdog_zeroes_the_output_and_the_wheels_stop(loop: Loop) -> None
     loop.run(0.4)
     assert loop.emulator.targets_rad_s == (0.0, 0.0, 0.0)
     assert max(map(abs, loop.emulator.plant.wheel_speeds_rad_s)) < 1e-3
+
+
+@pytest.mark.parametrize("step_s", [10.0, -10.0])
+def test_node_clock_steps_neither_stall_the_stamps_nor_disturb_link_or_odometry(
+    loop: Loop, step_s: float
+) -> None:
+    """Intervals run on the monotonic clock; only the published stamps follow the node clock."""
+    loop.monotonic = True
+    loop.connect()
+    command = (4.0, -2.0, 1.0)
+    loop.run(0.5, command)
+    stale_before = loop.driver.diagnostics(loop.host_t_s, loop.mono_s).values["stale_samples"]
+    loop.host_clock_offset_s = step_s  # NTP steps the ROS clock
+
+    def follows_the_node_clock(lp: Loop) -> None:
+        # The newest sample is at most a report period plus a tick old, on the new clock at once
+        # (without the monotonic mapping: 10 s in the past for hours, or refused as stale).
+        assert lp.host_t_s - 0.02 < lp.driver.estimate.t_s <= lp.host_t_s
+        assert lp.backend.state is LinkState.CONNECTED
+        assert lp.emulator.targets_rad_s == command  # a command re-sent every tick stays fresh
+
+    loop.run(1.0, command, check=follows_the_node_clock)
+    diag = loop.driver.diagnostics(loop.host_t_s, loop.mono_s)
+    assert diag.values["stale_samples"] == stale_before
+    assert diag.values["command_timed_out"] == "false"
+    assert float(diag.values["loop_rate_hz"]) == pytest.approx(200.0, rel=0.01)
+    assert loop.backend.status().reboots == 0 and loop.backend.status().reconnects == 0
+    assert loop.driver.estimate.wheel_speeds_rad_s == pytest.approx(command, abs=0.05)
+    distance_err, heading_err = pose_error(loop.driver.estimate.pose, loop.emulator.plant.pose)
+    assert distance_err < 1e-3 and heading_err < math.radians(0.2)
 
 
 @pytest.mark.parametrize("timeout_s", [0.5, 0.0])

@@ -3,6 +3,12 @@
 Wheel commands in (host watchdog, direction-keeping speed limit, latching e-stop), encoder samples
 out of the backend into the core's ``WheelOdometry`` (counter wrap, board reboots), diagnostics as
 plain data. No rclpy: the node converts.
+
+Two clocks: ``now_s`` is the node's clock (ROS time: it may step, with NTP or a fixed RTC) and
+``mono_s`` a monotonic one (``time.monotonic()``). Everything that measures an interval (command
+age, link and handshake timeouts, the board-clock mapping, odometry sample times) runs on
+``mono_s``; estimates are converted to the node clock only when they come out (``estimate``).
+``mono_s`` omitted means ``now_s`` is trusted to be monotonic (lock-step tests).
 """
 
 from __future__ import annotations
@@ -81,6 +87,8 @@ class BaseDriver:
         self._scale = 1.0
         self._timed_out = True
         self._clock_stepped_back = False
+        self._node_minus_mono_s = 0.0
+        self._last_mono_s = 0.0
         self._rejected = 0
         self._stale_samples = 0
         self._updates = 0
@@ -90,8 +98,11 @@ class BaseDriver:
         self._diag_errors = 0
 
     # --- inputs --------------------------------------------------------------------------------
-    def set_wheel_command(self, wheel_speeds_rad_s: Sequence[float], now_s: float) -> str | None:
+    def set_wheel_command(
+        self, wheel_speeds_rad_s: Sequence[float], now_s: float, mono_s: float | None = None
+    ) -> str | None:
         """Accept a wheel command; returns a rejection reason (and commands zero) on bad input."""
+        now_s = self._clock(now_s, mono_s)
         try:
             speeds = tuple(float(v) for v in wheel_speeds_rad_s)
         except (TypeError, ValueError):
@@ -140,8 +151,9 @@ class BaseDriver:
         self.odometry.reset(pose)
 
     # --- the timer -----------------------------------------------------------------------------
-    def update(self, now_s: float) -> OdometryEstimate | None:
+    def update(self, now_s: float, mono_s: float | None = None) -> OdometryEstimate | None:
         """Poll the backend, integrate odometry, send the wheel output. Returns the new estimate."""
+        now_s = self._clock(now_s, mono_s)
         self._updates += 1
         estimate = None
         for sample in self.backend.poll(now_s):
@@ -160,7 +172,20 @@ class BaseDriver:
                 self._stale_samples += 1
         self._output = self._compute_output(now_s)
         self.backend.write_wheel_speeds(self._output, now_s)
-        return estimate
+        return None if estimate is None else self._to_node_time(estimate)
+
+    def _clock(self, now_s: float, mono_s: float | None) -> float:
+        """The monotonic time to work with; remembers how far the node clock is from it."""
+        if mono_s is None:
+            mono_s = now_s
+        self._node_minus_mono_s = now_s - mono_s
+        self._last_mono_s = mono_s
+        return mono_s
+
+    def _to_node_time(self, estimate: OdometryEstimate) -> OdometryEstimate:
+        if self._node_minus_mono_s == 0.0:
+            return estimate
+        return estimate._replace(t_s=estimate.t_s + self._node_minus_mono_s)
 
     def _compute_output(self, now_s: float) -> tuple[float, ...]:
         zero = (0.0,) * self._n
@@ -202,17 +227,20 @@ class BaseDriver:
 
     @property
     def estimate(self) -> OdometryEstimate | None:
-        """The latest odometry; with the link down the wheels are considered stopped."""
+        """The latest odometry (stamped on the node clock); with the link down the wheels are
+        considered stopped."""
         estimate = self.odometry.estimate
         if estimate is None:
             return None
+        estimate = self._to_node_time(estimate)
         if not self.connected:
             zero = (0.0,) * self._n
             return estimate._replace(body_twist=Velocity2D(0.0, 0.0, 0.0), wheel_speeds_rad_s=zero)
         return estimate
 
-    def diagnostics(self, now_s: float) -> DriverDiagnostics:
+    def diagnostics(self, now_s: float, mono_s: float | None = None) -> DriverDiagnostics:
         """Connection, loop rate, frame error rate, last board fault (rates since the last call)."""
+        now_s = now_s if mono_s is None else mono_s
         status: BackendStatus = self.backend.status()
         elapsed = None if self._diag_t_s is None else now_s - self._diag_t_s
         updates = self._updates - self._diag_updates
@@ -248,6 +276,7 @@ class BaseDriver:
             "command_timed_out": str(self._timed_out).lower(),
             "speed_limit_scale": f"{self._scale:.3f}",
             "rejected_commands": str(self._rejected),
+            "stale_samples": str(self._stale_samples),
             "output_rad_s": " ".join(f"{v:.3f}" for v in self._output),
         }
         values.update(status.details)
@@ -256,5 +285,5 @@ class BaseDriver:
     def close(self) -> None:
         """Zero the output and release the hardware."""
         self._output = (0.0,) * self._n
-        self.backend.write_wheel_speeds(self._output, self._diag_t_s or 0.0)
+        self.backend.write_wheel_speeds(self._output, self._last_mono_s)
         self.backend.close()

@@ -92,6 +92,9 @@ class SerialConfig:
 class BoardClock:
     """Board time (u32 µs, wrapping) → host time, using the smallest observed transport delay.
 
+    Host time is the backend's clock, which ``BaseDriver`` feeds from a monotonic clock: a host
+    clock step would otherwise be followed only at the drift allowance (hours for a step forward).
+
     offset = min over reports of (host receive time − board time): the report that travelled
     fastest bounds the delay best. The minimum is allowed to creep up by the drift allowance so a
     board clock slower than the host's is followed.

@@ -9,11 +9,15 @@ Services: ``~/estop`` (std_srvs/SetBool: true latches zero output, false release
 (geometry_msgs/PoseStamped in the odom frame) sets the odometry pose.
 
 The timer callback only polls (non-blocking reads and writes); nothing in a callback waits.
+Intervals (command age, link timeouts, encoder sample times) are measured on ``time.monotonic()``,
+so a step of the ROS clock neither holds a stale command nor drops the link; odometry is stamped on
+the node clock.
 While the link is down no odometry is published, so the controller's odom timeout stops it.
 """
 
 from __future__ import annotations
 
+import time
 from collections.abc import Mapping
 from typing import Any
 
@@ -113,22 +117,22 @@ class DriverNode(Node):
     # --- callbacks -----------------------------------------------------------------------------
     @fail_safe
     def _on_wheel_commands(self, msg: Float64MultiArray) -> None:
-        now_s = self._now_s()
+        now_s, mono_s = self._now_s(), time.monotonic()
         try:
             speeds = cv.wheel_speeds_from_command(msg.data, self._n)
         except ValueError as exc:
-            self._driver.set_wheel_command((0.0,) * self._n, now_s)
+            self._driver.set_wheel_command((0.0,) * self._n, now_s, mono_s)
             self.get_logger().warning(
                 f"wheel_commands rejected: {exc}; wheels stopped", throttle_duration_sec=1.0
             )
             return
-        reason = self._driver.set_wheel_command(speeds, now_s)
+        reason = self._driver.set_wheel_command(speeds, now_s, mono_s)
         if reason is not None:
             self.get_logger().warning(reason, throttle_duration_sec=1.0)
 
     @fail_safe
     def _on_timer(self) -> None:
-        estimate = self._driver.update(self._now_s())
+        estimate = self._driver.update(self._now_s(), time.monotonic())
         warning, self._driver.last_warning = self._driver.last_warning, None
         if warning is not None:
             self.get_logger().warning(warning)
@@ -137,8 +141,7 @@ class DriverNode(Node):
 
     @fail_safe
     def _on_diagnostics(self) -> None:
-        now_s = self._now_s()
-        diag = self._driver.diagnostics(now_s)
+        diag = self._driver.diagnostics(self._now_s(), time.monotonic())
         status = DiagnosticStatus(
             level=_LEVELS[diag.level],
             name=f"{self.get_name()}: {diag.values['backend']} motor link",
@@ -183,7 +186,7 @@ class DriverNode(Node):
 
     def _fail_safe(self) -> None:
         """After an unexpected error: zero motor output until fresh commands arrive."""
-        self._driver.set_wheel_command((0.0,) * self._n, self._now_s())
+        self._driver.set_wheel_command((0.0,) * self._n, self._now_s(), time.monotonic())
 
     def _apply_parameters(self, values: Mapping[str, Any], changed: frozenset[str]) -> None:
         """command_timeout_s, max_wheel_speed_rad_s and the odometry output apply live."""
