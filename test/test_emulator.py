@@ -145,6 +145,20 @@ def test_reboot_resets_counters_boot_id_and_configuration(board: Host) -> None:
     assert not board.emulator.configured
 
 
+def test_boot_ids_do_not_come_from_the_seed(tmp_path: Path) -> None:
+    config = EmulatorConfig(seed=0)
+    ids = set()
+    for i in range(3):
+        with BoardEmulator(config, link_path=str(tmp_path / f"b{i}")) as emulator:
+            ids.add(emulator.boot_id)
+            for _ in range(3):
+                before = emulator.boot_id
+                emulator.reboot()
+                assert emulator.boot_id not in (0, before)
+                ids.add(emulator.boot_id)
+    assert len(ids) == 12  # same seed, twelve boots, twelve ids (2**-32 odds of a clash)
+
+
 def test_rx_corruption_is_counted_and_never_applied(board: Host) -> None:
     board.send(p.Hello(1, 200, 10))
     board.run(0.01)

@@ -345,6 +345,56 @@ def test_board_reboot_is_detected_and_odometry_continues_without_a_jump(loop: Lo
     assert loop.emulator.targets_rad_s == command
 
 
+def test_a_restarted_board_with_an_unchanged_boot_id_is_detected_as_a_reboot(loop: Loop) -> None:
+    """A firmware without an entropy source: every boot sends the same boot id."""
+    loop.connect()
+    loop.run(0.6, (4.0, 4.0, 4.0))
+    old = loop.emulator
+    old.close()  # power cycle: the port goes away ...
+    loop.emulator = BoardEmulator(old.config, link_path=old.link_path)  # ... the board is back
+    loop.emulator.boot_id = old.boot_id
+    try:
+        loop.run(0.05)  # the host notices the dead port
+        pose = loop.driver.estimate.pose
+        assert max(old.encoder_counts) > 400  # the new board counts from 0 again
+
+        def no_jump(lp: Loop) -> None:
+            assert lp.driver.estimate.pose == pose  # the new board stands still
+
+        loop.run(1.0, (0.0, 0.0, 0.0), check=no_jump)
+        status = loop.backend.status()
+        assert loop.backend.state is LinkState.CONNECTED
+        assert status.reboots == 1 and status.reconnects == 1
+        assert status.details["boot_id"] == f"0x{old.boot_id:08x}"
+        loop.run(0.5, (2.0, 2.0, 2.0))  # odometry goes on from there, rotating in place
+        d, h = pose_error(loop.driver.estimate.pose, pose)
+        turned = loop.emulator.plant.pose.theta  # the new plant started at the origin
+        assert turned > 0.15
+        assert d < 1e-3 and h == pytest.approx(turned, abs=0.01)
+    finally:
+        loop.emulator.close()
+        loop.emulator = old
+
+
+def test_a_reboot_with_an_unchanged_boot_id_is_caught_by_the_board_clock(loop: Loop) -> None:
+    loop.connect()
+    command = (4.0, 4.0, 4.0)
+    loop.run(0.6, command)
+    boot_id = loop.emulator.boot_id
+    loop.emulator.reboot()
+    loop.emulator.boot_id = boot_id
+
+    def no_jump(lp: Loop) -> None:
+        d, h = pose_error(lp.driver.estimate.pose, lp.emulator.plant.pose)
+        assert d < 1e-3 and h < math.radians(1.0)
+
+    loop.run(0.3, command, check=no_jump)
+    status = loop.backend.status()
+    assert status.reboots == 1 and status.frames_lost == 0  # board seq restarted, not lost
+    assert loop.backend.state is LinkState.CONNECTED
+    assert loop.emulator.targets_rad_s == command  # handshaken again
+
+
 def test_reboot_while_standing_still_keeps_the_pose_exactly(loop: Loop) -> None:
     loop.connect()
     loop.run(0.3, (2.0, -1.0, 0.5))

@@ -72,6 +72,10 @@ class BoardEmulator:
         self.link_path = link_path
         self.faults = ByteFaults()
         self._rng = random.Random(self.config.seed)
+        # Boot ids from the OS's entropy, never from the plant/fault seed: two boards (or two
+        # boots of one) with the same seed must still tell the host they restarted.
+        self._boot_id_source = random.SystemRandom()
+        self.boot_id = 0
         self.plant = RealisticPlant(self.config.geometry, self.config.plant)
         self._master: int | None = None
         self._slave_name = ""
@@ -86,7 +90,9 @@ class BoardEmulator:
 
     # --- board state ---------------------------------------------------------------------------
     def _boot(self, now_s: float) -> None:
-        self.boot_id = self._rng.randrange(1, 1 << 32)
+        previous = self.boot_id
+        while self.boot_id in (0, previous):
+            self.boot_id = self._boot_id_source.randrange(1, 1 << 32)
         self._boot_s = now_s
         self.configured = False
         self.watchdog_s = DEFAULT_WATCHDOG_MS / 1000

@@ -35,6 +35,10 @@ _FLUSH_ERRORS = (serial.SerialException, OSError, AttributeError, _termios_error
 # More than this already waiting in the kernel's output queue: the board is not keeping up, and a
 # command queued behind it would reach the motors late. Drop instead (a few frames' worth).
 _MAX_QUEUED_BYTES = 256
+# Reboot detection from the board clock (see SerialBackend._note_boot).
+BOARD_TIME_BACK_TOLERANCE_S = 0.005
+BOARD_TIME_AHEAD_TOLERANCE_S = 2.0
+_BOARD_TIME_HALF_S = 2**31 * 1e-6  # beyond half the u32 µs range a step is ambiguous
 
 
 def fault_names(flags: int) -> tuple[str, ...]:
@@ -154,6 +158,8 @@ class SerialBackend:
         self._last_hello_s = -math.inf
         self._last_heartbeat_s = -math.inf
         self._boot_id: int | None = None
+        self._board_time_us: int | None = None  # latest board time seen in this boot
+        self._board_time_rx_s = 0.0
         self._epoch = 0
         self._clock = BoardClock(self.config.clock_drift_allowance)
         self._reconnects = 0
@@ -269,6 +275,9 @@ class SerialBackend:
         self._last_rx_s = now_s
         self._last_hello_s = -math.inf
         self._tx_blocked_since = None
+        # The transport delay may differ after a replug; the boot and its clock carry over, to
+        # catch a board that rebooted while unplugged.
+        self._clock = BoardClock(self.config.clock_drift_allowance)
         self._state = LinkState.CONNECTING
         self._message = f"handshaking on {cfg.port}"
         if self._connections:
@@ -387,43 +396,65 @@ class SerialBackend:
             self._decode_errors += 1
             return
         self._last_rx_s = now_s
+        if isinstance(message, (p.EncoderReport, p.Status)):
+            self._note_boot(message.boot_id, now_s, message.board_time_us)  # may restart seq
         if self._rx_seq is not None:
             self._frames_lost += (frame.seq - self._rx_seq - 1) & 0xFF
         self._rx_seq = frame.seq
         if isinstance(message, p.HelloAck):
             self._on_hello_ack(message, now_s)
         elif isinstance(message, p.EncoderReport):
-            self._note_boot(message.boot_id, now_s)
             t_s = self._clock.host_time(message.board_time_us, now_s)
             mask = (1 << self.counter_bits) - 1
             counts = tuple(c & mask for c in message.counts)
             samples.append(EncoderSample(t_s, counts, self._epoch))
         elif isinstance(message, p.Status):
-            self._note_boot(message.boot_id, now_s)
             self.last_status = message
             names = fault_names(message.fault_flags & ~int(p.Fault.RX_ERRORS))
             if names:
                 self._last_fault = " ".join(names)
 
-    def _note_boot(self, boot_id: int, now_s: float) -> None:
-        """Detect a board reboot from the boot id every report and status carries."""
-        if boot_id == self._boot_id:
-            return
-        if self._boot_id is not None:
+    def _note_boot(self, boot_id: int, now_s: float, board_time_us: int | None = None) -> None:
+        """Detect a board reboot from the boot id every report and status carries, and from the
+        board's clock: within one boot it never goes back (beyond reordering of reports and
+        STATUS) nor ahead of the host's by far, so either means a reboot the boot id missed
+        (a firmware without an entropy source drawing the same id every boot)."""
+        reason = None
+        if boot_id != self._boot_id:
+            if self._boot_id is not None:
+                reason = f"boot id 0x{self._boot_id:08x} → 0x{boot_id:08x}"
+        elif board_time_us is not None and self._board_time_us is not None:
+            step_s = (((board_time_us - self._board_time_us + 2**31) & 0xFFFFFFFF) - 2**31) * 1e-6
+            host_s = now_s - self._board_time_rx_s
+            if step_s < -BOARD_TIME_BACK_TOLERANCE_S:
+                reason = f"board time went back {-step_s:.3f} s, boot id unchanged"
+            elif step_s > host_s + BOARD_TIME_AHEAD_TOLERANCE_S and host_s < _BOARD_TIME_HALF_S:
+                reason = f"board time jumped {step_s:.1f} s in {host_s:.1f} s, boot id unchanged"
+            elif step_s <= 0.0:
+                board_time_us = None  # a STATUS a little older than the last report: keep the max
+        if reason is not None:
             self._reboots += 1
-            self._log(f"board rebooted (boot id 0x{self._boot_id:08x} → 0x{boot_id:08x})")
-        self._new_boot(boot_id)
-        if self._state is LinkState.CONNECTED:
-            # A rebooted board ignores motion commands until it has been greeted again.
-            self._state = LinkState.CONNECTING
-            self._message = "board rebooted; handshaking again"
-            self._opened_s = now_s
-            self._last_hello_s = -math.inf
+            self._log(f"board rebooted ({reason})")
+        if boot_id != self._boot_id or reason is not None:
+            self._new_boot(boot_id)
+            if self._state is LinkState.CONNECTED:
+                # A rebooted board ignores motion commands until it has been greeted again.
+                self._rehandshake(now_s, "board rebooted; handshaking again")
+        if board_time_us is not None:
+            self._board_time_us, self._board_time_rx_s = board_time_us, now_s
+
+    def _rehandshake(self, now_s: float, message: str) -> None:
+        self._state = LinkState.CONNECTING
+        self._message = message
+        self._opened_s = now_s
+        self._last_hello_s = -math.inf
 
     def _new_boot(self, boot_id: int) -> None:
         self._boot_id = boot_id
+        self._board_time_us = None
         self._epoch += 1
         self._clock = BoardClock(self.config.clock_drift_allowance)
+        self._rx_seq = None  # the board's sequence numbers restart at 0
         self.last_status = None
 
     def _on_hello_ack(self, ack: p.HelloAck, now_s: float) -> None:
