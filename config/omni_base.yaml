@@ -71,7 +71,8 @@ driver:
     daq.volts_per_rad_s: [0.5, 0.5, 0.5]
     daq.offset_v: [0.0, 0.0, 0.0]
     daq.deadband_rad_s: 0.05
-    daq.range_v: 10.0
+    daq.full_scale_v: 10.0          # the card's jumpered range, ±5 or ±10 V (sets the DAC step)
+    daq.output_limit_v: 10.0        # clamp on every output; at most daq.full_scale_v
     daq.dio_base_address: 53504     # 0xD100: 8255 card I/O base
     daq.counter_byte_offsets: [0, 1, 2, 4, 5, 6]   # per wheel, LSB first; 4 per wheel for 32-bit
     daq.dio_control_offsets: [3, 7]

@@ -89,6 +89,27 @@ def test_14_bit_codes_gain_offset_and_custom_offsets(port_file: Path) -> None:
     backend.close()
 
 
+def test_output_limit_clamps_without_changing_the_dac_step(port_file: Path) -> None:
+    # A ±10 V card whose servo drivers take ±5 V: the step stays 20 V / 4096, the clamp is 5 V.
+    cfg = DaqConfig(port_device=str(port_file), full_scale_v=10.0, output_limit_v=5.0)
+    backend = DaqBackend(cfg)
+    backend.open()
+    backend.write_wheel_speeds((2.0, 15.0, -15.0), now_s=0.0)
+    # +1 V → 0x8CD as without a clamp; ±7.5 V → ±5 V = ±1024 LSB: 0xC00 and 0x400.
+    assert peek(port_file, 0xD000, 6) == bytes.fromhex("cd08 000c 0004")
+    backend.close()
+
+
+def test_a_5_volt_card_has_half_the_step(port_file: Path) -> None:
+    cfg = DaqConfig(port_device=str(port_file), full_scale_v=5.0, output_limit_v=5.0)
+    backend = DaqBackend(cfg)
+    backend.open()
+    backend.write_wheel_speeds((2.0, 5.0, -20.0), now_s=0.0)
+    # LSB = 10 V / 4096: +1 V → 0x800 + 410 = 0x99A; +2.5 V → 0xC00; −10 V clamps to −5 V → 0x000.
+    assert peek(port_file, 0xD000, 6) == bytes.fromhex("9a09 000c 0000")
+    backend.close()
+
+
 def test_scaling_functions() -> None:
     assert speed_to_volts(0.04, 0.5, 0.2, 0.05, 10.0) == pytest.approx(0.2, abs=1e-12)
     assert speed_to_volts(-0.06, 0.5, 0.2, 0.05, 10.0) == pytest.approx(0.17, abs=1e-12)
@@ -174,7 +195,9 @@ def test_port_beyond_the_device_is_a_clear_error(tmp_path: Path) -> None:
         ({"volts_per_rad_s": (1.0, 2.0)}, "daq.volts_per_rad_s"),
         ({"counter_byte_offsets": ((0, 1), (2, 3))}, "daq.counter_byte_offsets"),
         ({"counter_byte_offsets": ((0,), (1,), (2,))}, "daq.counter_byte_offsets"),
-        ({"range_v": 0.0}, "daq.range_v"),
+        ({"full_scale_v": 0.0}, "daq.full_scale_v"),
+        ({"output_limit_v": -1.0}, "daq.output_limit_v"),
+        ({"full_scale_v": 5.0, "output_limit_v": 10.0}, "daq.output_limit_v"),
     ],
 )
 def test_bad_configuration_names_the_parameter(kwargs: dict, parameter: str) -> None:

@@ -3,9 +3,12 @@
 Register level through a port-I/O file (``/dev/port``: byte offset = I/O port address):
 
 * **DAC** (servo drivers' speed inputs): speed → volts ``offset_v + gain·ω`` (exactly ``offset_v``
-  inside the deadband), clamped to ±``range_v``, → offset-binary code
-  ``2**(bits-1) + round(V / LSB)`` with ``LSB = 2·range_v / 2**bits``, clamped to
-  ``[0, 2**bits − 1]`` (12-bit: 0 V = 0x800, −10 V = 0x000, +10 V − 1 LSB = 0xFFF). Each channel is
+  inside the deadband), clamped to ±``output_limit_v`` (what the servo drivers may be given), →
+  offset-binary code ``2**(bits-1) + round(V / LSB)`` with ``LSB = 2·full_scale_v / 2**bits``
+  (``full_scale_v``: the card's jumpered output range, ±5 or ±10 V), clamped to
+  ``[0, 2**bits − 1]`` (12-bit ±10 V: 0 V = 0x800, −10 V = 0x000, +10 V − 1 LSB = 0xFFF). The two
+  are separate on purpose: a ±5 V clamp on a ±10 V card must not halve the LSB (doubling every
+  output). Each channel is
   written as two bytes, low byte at ``dac_base_address + offset``, then the high byte at ``+1`` —
   low first because such cards update the output when the high byte is written.
 * **Counters** (external quadrature counters on 8255 ports): each wheel's count is assembled from
@@ -61,7 +64,8 @@ class DaqConfig:
     volts_per_rad_s: tuple[float, ...] | float = 0.5
     offset_v: tuple[float, ...] | float = 0.0
     deadband_rad_s: float = 0.05
-    range_v: float = 10.0
+    full_scale_v: float = 10.0  # the card's output range ±V: sets the LSB
+    output_limit_v: float = 10.0  # clamp ±V on every output, <= full_scale_v
     dio_base_address: int = 0xD100
     # Two 8255s (A, B, C, control at +0..+3 and +4..+7): six 8-bit ports = three 16-bit counts.
     counter_byte_offsets: tuple[tuple[int, ...], ...] = ((0, 1), (2, 4), (5, 6))
@@ -81,8 +85,19 @@ class DaqConfig:
             raise DaqConfigError(f"parameter {_param('dac_channel_offsets')} is empty")
         for name in ("volts_per_rad_s", "offset_v"):
             object.__setattr__(self, name, _triple(name, getattr(self, name), n))
-        if not (math.isfinite(self.range_v) and self.range_v > 0):
-            raise DaqConfigError(f"parameter {_param('range_v')} must be > 0, got {self.range_v!r}")
+        if not (math.isfinite(self.full_scale_v) and self.full_scale_v > 0):
+            raise DaqConfigError(
+                f"parameter {_param('full_scale_v')} must be > 0, got {self.full_scale_v!r}"
+            )
+        if not (math.isfinite(self.output_limit_v) and self.output_limit_v > 0):
+            raise DaqConfigError(
+                f"parameter {_param('output_limit_v')} must be > 0, got {self.output_limit_v!r}"
+            )
+        if self.output_limit_v > self.full_scale_v:
+            raise DaqConfigError(
+                f"parameter {_param('output_limit_v')} ({self.output_limit_v} V) exceeds the "
+                f"card's range {_param('full_scale_v')} ({self.full_scale_v} V)"
+            )
         if not (math.isfinite(self.deadband_rad_s) and self.deadband_rad_s >= 0):
             raise DaqConfigError(
                 f"parameter {_param('deadband_rad_s')} must be >= 0, got {self.deadband_rad_s!r}"
@@ -114,19 +129,19 @@ class DaqConfig:
 
 
 def speed_to_volts(
-    speed_rad_s: float, gain: float, offset_v: float, deadband: float, range_v: float
+    speed_rad_s: float, gain: float, offset_v: float, deadband: float, limit_v: float
 ) -> float:
-    """Analog command (V) for a wheel speed: deadband → offset only; clamped to ±range_v."""
+    """Analog command (V) for a wheel speed: deadband → offset only; clamped to ±limit_v."""
     if not math.isfinite(speed_rad_s):
         speed_rad_s = 0.0  # never drive a motor from a NaN
     volts = offset_v if abs(speed_rad_s) < deadband else offset_v + gain * speed_rad_s
-    return max(-range_v, min(range_v, volts))
+    return max(-limit_v, min(limit_v, volts))
 
 
-def volts_to_code(volts: float, bits: int, range_v: float) -> int:
-    """Offset-binary DAC code for a bipolar ±range_v output."""
+def volts_to_code(volts: float, bits: int, full_scale_v: float) -> int:
+    """Offset-binary DAC code for a bipolar ±full_scale_v card."""
     full = 1 << bits
-    lsb = 2.0 * range_v / full
+    lsb = 2.0 * full_scale_v / full
     return max(0, min(full - 1, (full >> 1) + round(volts / lsb)))
 
 
@@ -225,9 +240,9 @@ class DaqBackend:
             raise ValueError(f"expected {cfg.n_wheels} wheel speeds, got {len(wheel_speeds_rad_s)}")
         return tuple(
             volts_to_code(
-                speed_to_volts(float(w), g, o, cfg.deadband_rad_s, cfg.range_v),
+                speed_to_volts(float(w), g, o, cfg.deadband_rad_s, cfg.output_limit_v),
                 cfg.dac_bits,
-                cfg.range_v,
+                cfg.full_scale_v,
             )
             for w, g, o in zip(wheel_speeds_rad_s, cfg.volts_per_rad_s, cfg.offset_v)
         )
