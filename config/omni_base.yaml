@@ -55,8 +55,8 @@ driver:
   ros__parameters:
     backend: serial                 # serial (motor board, docs/serial-protocol.md) or daq (PIO-DA9 + 8255)
     rate_hz: 50.0                   # control/odometry timer
-    command_timeout_s: 0.5          # host watchdog: zero output when wheel_commands are older; 0 disables
-    max_wheel_speed_rad_s: 20.0     # one scale factor for all wheels above this (errata 8)
+    command_timeout_s: 0.5          # host watchdog: zero output when wheel_commands are older; 0 disables (serial only)
+    max_wheel_speed_rad_s: 30.0     # one scale factor above this (errata 8); must equal controller's max_wheel_speed_rad_s
     diagnostics_period_s: 1.0
     serial.port: /dev/ttyUSB0       # board_emulator: /tmp/omni_base_board
     serial.baudrate: 115200
@@ -68,7 +68,7 @@ driver:
     daq.dac_base_address: 53248     # 0xD000: PIO-DA9 I/O base (see lspci -v)
     daq.dac_bits: 12
     daq.dac_channel_offsets: [0, 2, 4]
-    daq.volts_per_rad_s: [0.5, 0.5, 0.5]
+    daq.volts_per_rad_s: [0.3, 0.3, 0.3]   # × max_wheel_speed_rad_s + |offset| must stay within daq.output_limit_v
     daq.offset_v: [0.0, 0.0, 0.0]
     daq.deadband_rad_s: 0.05
     daq.full_scale_v: 10.0          # the card's jumpered range, ±5 or ±10 V (sets the DAC step)

@@ -11,6 +11,7 @@ from pathlib import Path
 import pytest
 
 from omni_base.drivers.backend import LinkState
+from omni_base.drivers.base_driver import BaseDriver
 from omni_base.drivers.daq_backend import (
     DaqBackend,
     DaqConfig,
@@ -19,7 +20,8 @@ from omni_base.drivers.daq_backend import (
     speed_to_volts,
     volts_to_code,
 )
-from omni_base.odometry import CounterUnwrapper
+from omni_base.kinematics import BaseGeometry
+from omni_base.odometry import CounterUnwrapper, EncoderConfig
 
 PORT_SPACE = 0x10000  # the x86 I/O port space is 64 KiB
 
@@ -55,7 +57,7 @@ def test_open_writes_8255_control_words_and_zero_volts(port_file: Path) -> None:
 
 
 def test_speeds_become_exact_12_bit_codes_at_the_channel_offsets(port_file: Path) -> None:
-    backend = DaqBackend(DaqConfig(port_device=str(port_file)))
+    backend = DaqBackend(DaqConfig(port_device=str(port_file), volts_per_rad_s=0.5))
     backend.open()
     # 0.5 V per rad/s; LSB = 20 V / 4096 = 4.8828 mV.
     backend.write_wheel_speeds((2.0, -4.0, 0.01), now_s=0.0)
@@ -91,7 +93,9 @@ def test_14_bit_codes_gain_offset_and_custom_offsets(port_file: Path) -> None:
 
 def test_output_limit_clamps_without_changing_the_dac_step(port_file: Path) -> None:
     # A ±10 V card whose servo drivers take ±5 V: the step stays 20 V / 4096, the clamp is 5 V.
-    cfg = DaqConfig(port_device=str(port_file), full_scale_v=10.0, output_limit_v=5.0)
+    cfg = DaqConfig(
+        port_device=str(port_file), volts_per_rad_s=0.5, full_scale_v=10.0, output_limit_v=5.0
+    )
     backend = DaqBackend(cfg)
     backend.open()
     backend.write_wheel_speeds((2.0, 15.0, -15.0), now_s=0.0)
@@ -101,7 +105,9 @@ def test_output_limit_clamps_without_changing_the_dac_step(port_file: Path) -> N
 
 
 def test_a_5_volt_card_has_half_the_step(port_file: Path) -> None:
-    cfg = DaqConfig(port_device=str(port_file), full_scale_v=5.0, output_limit_v=5.0)
+    cfg = DaqConfig(
+        port_device=str(port_file), volts_per_rad_s=0.5, full_scale_v=5.0, output_limit_v=5.0
+    )
     backend = DaqBackend(cfg)
     backend.open()
     backend.write_wheel_speeds((2.0, 5.0, -20.0), now_s=0.0)
@@ -203,3 +209,21 @@ def test_port_beyond_the_device_is_a_clear_error(tmp_path: Path) -> None:
 def test_bad_configuration_names_the_parameter(kwargs: dict, parameter: str) -> None:
     with pytest.raises(DaqConfigError, match=parameter):
         DaqConfig(**kwargs)
+
+
+def test_fail_safe_stop_writes_zero_volts_at_once(port_file: Path) -> None:
+    """The node's _fail_safe: the DA card has no watchdog, so zero goes out now, not next tick."""
+    backend = DaqBackend(DaqConfig(port_device=str(port_file), volts_per_rad_s=0.5))
+    backend.open()
+    driver = BaseDriver(backend, BaseGeometry(), EncoderConfig(counter_bits=16))
+    try:
+        driver.set_wheel_command((2.0, -4.0, 2.0), 0.0)
+        driver.update(0.02)
+        assert peek(port_file, 0xD000, 6) == bytes.fromhex("cd08 6606 cd08")
+        driver.stop_now(0.03)
+        assert peek(port_file, 0xD000, 6) == bytes.fromhex("0008 0008 0008")
+        assert driver.output_wheel_speeds == (0.0, 0.0, 0.0)
+        driver.update(0.04)  # and held: the old command does not come back
+        assert peek(port_file, 0xD000, 6) == bytes.fromhex("0008 0008 0008")
+    finally:
+        driver.close()

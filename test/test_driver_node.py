@@ -53,3 +53,31 @@ def test_driver_node_drives_the_emulated_board(tmp_path: Path) -> None:
         probe.destroy_node()
         emulator.close()
         rclpy.try_shutdown()
+
+
+def test_fail_safe_writes_zero_to_the_da_card_at_once(tmp_path: Path) -> None:
+    port = tmp_path / "port"
+    port.write_bytes(bytes(0x10000))
+    rclpy.init()
+    node = DriverNode(
+        parameter_overrides=[
+            Parameter("backend", value="daq"),
+            Parameter("daq.port_device", value=str(port)),
+            Parameter("encoder_counter_bits", value=16),
+        ]
+    )
+    try:
+        node._driver.set_wheel_command((2.0, 2.0, 2.0), 0.0)
+        node._driver.update(0.01)
+        with port.open("rb") as f:
+            f.seek(0xD000)
+            assert f.read(6) != bytes.fromhex("0008 0008 0008")
+        node._fail_safe()  # what fail_safe calls after a callback raised
+        with port.open("rb") as f:
+            f.seek(0xD000)
+            assert f.read(6) == bytes.fromhex("0008 0008 0008")
+        result = node.set_parameters([Parameter("command_timeout_s", value=0.0)])[0]
+        assert not result.successful and "'command_timeout_s' must be > 0" in result.reason
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()

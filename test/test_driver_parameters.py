@@ -11,6 +11,7 @@ from omni_base.nodes import parameter_spec as ps
 from omni_base.nodes.driver_parameters import (
     DRIVER_NODE_PARAMS,
     backend_from_values,
+    check_backend_values,
     daq_config_from_values,
     driver_config_from_values,
     serial_config_from_values,
@@ -66,3 +67,50 @@ def test_params_file_driver_section_is_declared_typed_and_valid() -> None:
     serial_config_from_values(merged)
     driver_config_from_values(merged)
     daq_config_from_values({**merged, "encoder_counter_bits": 16})
+    check_backend_values(merged)
+    check_backend_values({**merged, "backend": "daq", "encoder_counter_bits": 16})
+    controller = node_parameters(document, "controller")
+    assert merged["max_wheel_speed_rad_s"] == controller["max_wheel_speed_rad_s"]
+
+
+DAQ = {**ps.defaults(DRIVER_NODE_PARAMS), "backend": "daq", "encoder_counter_bits": 16}
+
+
+def test_defaults_pass_the_cross_field_rules_and_match_the_controller() -> None:
+    check_backend_values(ps.defaults(DRIVER_NODE_PARAMS))
+    check_backend_values(DAQ)
+    assert ps.defaults(DRIVER_NODE_PARAMS)["max_wheel_speed_rad_s"] == 30.0
+    assert driver_config_from_values(DAQ).max_wheel_speed_rad_s == 30.0
+
+
+def test_the_da_card_refuses_a_disabled_host_watchdog() -> None:
+    # Also what a live `ros2 param set /driver command_timeout_s 0.0` is validated with.
+    with pytest.raises(ValueError, match=r"'command_timeout_s' must be > 0 with backend daq"):
+        check_backend_values({**DAQ, "command_timeout_s": 0.0})
+    check_backend_values({**ps.defaults(DRIVER_NODE_PARAMS), "command_timeout_s": 0.0})
+
+
+@pytest.mark.parametrize(
+    ("changes", "message"),
+    [
+        # 0.3 V per rad/s × 40 rad/s = 12 V > 10 V; or a 0.5 V offset on top of 9 V at 31 rad/s.
+        ({"max_wheel_speed_rad_s": 40.0}, r"wheel 1 .* needs 12.000 V .*'daq.output_limit_v' is"),
+        ({"daq.offset_v": (0.0, 0.5, 0.0), "daq.output_limit_v": 9.2}, r"wheel 2 .* 9.500 V"),
+        ({"daq.volts_per_rad_s": (0.3, 0.3, -0.5)}, r"wheel 3 .* 15.000 V"),
+    ],
+)
+def test_the_da_card_output_limit_bounds_the_speed_limit(changes: dict, message: str) -> None:
+    with pytest.raises(ValueError, match=message):
+        check_backend_values({**DAQ, **changes})
+
+
+def test_serial_timing_rules() -> None:
+    values = ps.defaults(DRIVER_NODE_PARAMS)
+    # 20 Hz timer: a 100 ms board watchdog is two periods, one late tick and the motors stop.
+    with pytest.raises(ValueError, match=r"'serial.board_watchdog_s' \(0.1 s\) must be at least 3"):
+        check_backend_values({**values, "rate_hz": 20.0, "serial.board_watchdog_s": 0.1})
+    check_backend_values({**values, "rate_hz": 20.0, "serial.board_watchdog_s": 0.15})
+    with pytest.raises(ValueError, match=r"'serial.link_timeout_s' \(0.2 s\) must be at least 5"):
+        check_backend_values(
+            {**values, "serial.report_period_s": 0.05, "serial.link_timeout_s": 0.2}
+        )

@@ -33,7 +33,7 @@ class DriverConfig:
     """Host-side limits. ``command_timeout_s = 0`` disables the host watchdog."""
 
     command_timeout_s: float = 0.5
-    max_wheel_speed_rad_s: float = 20.0
+    max_wheel_speed_rad_s: float = 30.0  # the controller's and the sim plant's default
     velocity_window_s: float = 0.1
 
     def __post_init__(self) -> None:
@@ -214,6 +214,19 @@ class BaseDriver:
             return zero
         speeds, self._scale = limit_wheel_speeds(command, cfg.max_wheel_speed_rad_s)
         return tuple(speeds)
+
+    def stop_now(self, now_s: float, mono_s: float | None = None) -> None:
+        """Fail-safe: hold zero and write it to the motors at once, not at the next tick.
+
+        For a node callback that failed: the timer may be the thing that is broken, and a DA card
+        has no watchdog of its own to stop the motors meanwhile.
+        """
+        now_s = self._clock(now_s, mono_s)
+        zero = (0.0,) * self._n
+        self._watchdog.on_command(zero, now_s)
+        self._command_t_s = now_s
+        self._output = zero
+        self.backend.write_wheel_speeds(zero, now_s)
 
     # --- outputs -------------------------------------------------------------------------------
     @property

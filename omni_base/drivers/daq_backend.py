@@ -17,6 +17,13 @@ Register level through a port-I/O file (``/dev/port``: byte offset = I/O port ad
   start-up, and an optional latch port is pulsed around a read so the bytes belong together.
 
 Errors name the parameter to fix (``daq.port_device`` etc.).
+
+**Safety: the DA card has no watchdog.** Its outputs hold the last value written for as long as
+the card is powered, whatever happens to this process (crash, hang, ``kill -9``, a kernel stall).
+The host watchdog (``command_timeout_s``, which must be > 0 with this backend) and the node's
+fail-safe only act while the process runs. A DA-card base therefore **requires an external
+hardware watchdog or enable relay** that cuts the servo drivers' enable (or their power) unless
+the host keeps re-triggering it, and an emergency-stop circuit that does not depend on software.
 """
 
 from __future__ import annotations
@@ -61,7 +68,7 @@ class DaqConfig:
     dac_base_address: int = 0xD000
     dac_bits: int = 12
     dac_channel_offsets: tuple[int, ...] = (0, 2, 4)
-    volts_per_rad_s: tuple[float, ...] | float = 0.5
+    volts_per_rad_s: tuple[float, ...] | float = 0.3  # 9 V at 30 rad/s
     offset_v: tuple[float, ...] | float = 0.0
     deadband_rad_s: float = 0.05
     full_scale_v: float = 10.0  # the card's output range ±V: sets the LSB

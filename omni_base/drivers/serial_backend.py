@@ -91,6 +91,11 @@ class SerialConfig:
             raise ValueError("parameter 'serial.board_watchdog_s' must be in [0.02, 2.0]")
         if not 0.002 <= self.report_period_s <= 0.1:
             raise ValueError("parameter 'serial.report_period_s' must be in [0.002, 0.1]")
+        if self.link_timeout_s < 5.0 * self.report_period_s:
+            raise ValueError(
+                f"parameter 'serial.link_timeout_s' ({self.link_timeout_s} s) must be at least 5 "
+                f"report periods (5 × 'serial.report_period_s' = {5.0 * self.report_period_s} s)"
+            )
 
 
 class BoardClock:

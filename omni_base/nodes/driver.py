@@ -35,6 +35,7 @@ from omni_base.nodes import topics
 from omni_base.nodes.driver_parameters import (
     DRIVER_NODE_PARAMS,
     backend_from_values,
+    check_backend_values,
     daq_config_from_values,
     driver_config_from_values,
     serial_config_from_values,
@@ -59,10 +60,7 @@ def validate_driver_values(values: Mapping[str, Any]) -> None:
     encoder_from_values(values)
     driver_config_from_values(values)
     OdometryOutput.validate(values, geometry.n_wheels)
-    if backend_from_values(values) == "serial":
-        serial_config_from_values(values)
-    else:
-        daq_config_from_values(values)
+    check_backend_values(values)  # backend config and cross-field rules, also on live sets
 
 
 class DriverNode(Node):
@@ -185,8 +183,8 @@ class DriverNode(Node):
         self.get_logger().info(f"odometry set to {pose}")
 
     def _fail_safe(self) -> None:
-        """After an unexpected error: zero motor output until fresh commands arrive."""
-        self._driver.set_wheel_command((0.0,) * self._n, self._now_s(), time.monotonic())
+        """After an unexpected error: zero written to the motors now, held until fresh commands."""
+        self._driver.stop_now(self._now_s(), time.monotonic())
 
     def _apply_parameters(self, values: Mapping[str, Any], changed: frozenset[str]) -> None:
         """command_timeout_s, max_wheel_speed_rad_s and the odometry output apply live."""

@@ -35,14 +35,16 @@ DRIVER_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec(
         "command_timeout_s",
         0.5,
-        "Host watchdog: zero output when wheel_commands are older than this (s); 0 disables.",
+        "Host watchdog: zero output when wheel_commands are older than this (s); 0 disables "
+        "(serial only: the DA card has no watchdog of its own, so backend daq needs > 0).",
         0.0,
         10.0,
     ),
     ParamSpec(
         "max_wheel_speed_rad_s",
-        20.0,
-        "Wheel-speed limit (rad/s); all wheels scale by one factor (errata 8).",
+        30.0,
+        "Wheel-speed limit (rad/s); all wheels scale by one factor (errata 8). Keep it equal to "
+        "the controller's.",
         0.01,
         1000.0,
     ),
@@ -55,7 +57,8 @@ DRIVER_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec(
         "serial.board_watchdog_s",
         0.2,
-        "Board watchdog asked for in HELLO: motors stop after this long without a command (s).",
+        "Board watchdog asked for in HELLO: motors stop after this long without a command (s); "
+        "at least 3 timer periods (3 / rate_hz).",
         0.02,
         2.0,
         read_only=True,
@@ -71,7 +74,7 @@ DRIVER_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec(
         "serial.link_timeout_s",
         0.5,
-        "No valid frame for this long → link lost, reconnect (s).",
+        "No valid frame for this long → link lost, reconnect (s); at least 5 report periods.",
         0.05,
         10.0,
         read_only=True,
@@ -106,8 +109,9 @@ DRIVER_PARAMS: tuple[ParamSpec, ...] = (
     ),
     ParamSpec(
         "daq.volts_per_rad_s",
-        (0.5, 0.5, 0.5),
-        "Servo-driver gain per wheel (V per rad/s).",
+        (0.3, 0.3, 0.3),
+        "Servo-driver gain per wheel (V per rad/s); gain × max_wheel_speed_rad_s + |offset| must "
+        "stay within daq.output_limit_v.",
         read_only=True,
         constraints="one per wheel",
     ),
@@ -185,6 +189,41 @@ DRIVER_PARAMS: tuple[ParamSpec, ...] = (
 )
 
 DRIVER_NODE_PARAMS: tuple[ParamSpec, ...] = SHARED_PARAMS + ODOMETRY_OUTPUT_PARAMS + DRIVER_PARAMS
+
+
+def check_backend_values(values: Mapping[str, Any]) -> None:
+    """The backend's config and the rules across parameters (ValueError naming them).
+
+    Runs at start-up and on every live change (with the merged values), so e.g. raising
+    ``max_wheel_speed_rad_s`` past what the DA card's output limit can express is refused.
+    """
+    backend = backend_from_values(values)
+    driver = driver_config_from_values(values)
+    period_s = 1.0 / float(values["rate_hz"])
+    if backend == "serial":
+        cfg = serial_config_from_values(values)
+        if cfg.board_watchdog_s < 3.0 * period_s - 1e-9:
+            raise ValueError(
+                f"parameter 'serial.board_watchdog_s' ({cfg.board_watchdog_s} s) must be at least "
+                f"3 timer periods (3 / rate_hz = {3.0 * period_s:.3f} s), or the board stops the "
+                "motors between commands"
+            )
+        return
+    cfg = daq_config_from_values(values)
+    if driver.command_timeout_s <= 0.0:
+        raise ValueError(
+            "parameter 'command_timeout_s' must be > 0 with backend daq: the DA card has no "
+            "watchdog of its own, the host watchdog is all that zeroes a stale output"
+        )
+    for i, (gain, offset) in enumerate(zip(cfg.volts_per_rad_s, cfg.offset_v)):
+        volts = abs(gain) * driver.max_wheel_speed_rad_s + abs(offset)
+        if volts > cfg.output_limit_v + 1e-9:
+            raise ValueError(
+                f"wheel {i + 1} at max_wheel_speed_rad_s={driver.max_wheel_speed_rad_s} needs "
+                f"{volts:.3f} V (parameters 'daq.volts_per_rad_s' × 'max_wheel_speed_rad_s' + "
+                f"|'daq.offset_v'|) but 'daq.output_limit_v' is {cfg.output_limit_v} V: lower the "
+                "speed limit or check the gain"
+            )
 
 
 def backend_from_values(values: Mapping[str, Any]) -> str:
