@@ -44,9 +44,12 @@ def test_speed_encoding_rounds_and_saturates() -> None:
     assert p.rad_s_to_mrad_s(1.0004) == 1000
     assert p.rad_s_to_mrad_s(-1.0006) == -1001
     assert p.rad_s_to_mrad_s(1e12) == 2**31 - 1
-    assert p.rad_s_to_mrad_s(float("-inf")) == -(2**31)
+    assert p.rad_s_to_mrad_s(-1e12) == -(2**31)
+    for bad in ("nan", "inf", "-inf"):
+        with pytest.raises(p.ProtocolError, match="not finite"):
+            p.rad_s_to_mrad_s(float(bad))
     with pytest.raises(p.ProtocolError):
-        p.rad_s_to_mrad_s(float("nan"))
+        p.SetWheelVelocities.from_rad_s([0.0, float("inf"), 0.0])
 
 
 def test_wrong_payload_length_and_unknown_type_are_protocol_errors() -> None:

@@ -95,11 +95,10 @@ def encode_frame(msg_type: int, seq: int, payload: bytes = b"") -> bytes:
 
 
 def rad_s_to_mrad_s(speed_rad_s: float) -> int:
-    """Wire encoding of a wheel speed: int32 mrad/s, rounded, saturated; NaN is rejected."""
+    """Wire encoding of a wheel speed: int32 mrad/s, rounded, saturated; NaN and ±inf are
+    rejected (an infinite command is a bug upstream, not a request for full speed)."""
     if not math.isfinite(speed_rad_s):
-        if math.isnan(speed_rad_s):
-            raise ProtocolError("wheel speed is NaN")
-        return _INT32_MAX if speed_rad_s > 0 else _INT32_MIN
+        raise ProtocolError(f"wheel speed is not finite: {speed_rad_s!r}")
     return max(_INT32_MIN, min(_INT32_MAX, round(speed_rad_s * MRAD_PER_RAD)))
 
 
