@@ -503,6 +503,40 @@ def test_counter_width_mismatch_is_refused_with_the_parameter_name(tmp_path: Pat
     lp.emulator.close()
 
 
+def test_encoder_ppr_and_applied_watchdog_are_checked_at_handshake(loop: Loop) -> None:
+    cfg = loop.backend.config
+    loop.backend.config = SerialConfig(port=cfg.port, encoder_ppr=500)
+    loop.run(0.2)
+    status = loop.backend.status()
+    assert status.state is LinkState.DISCONNECTED
+    assert "300 ppr encoders but parameter 'encoder_ppr' is 500" in status.message
+    # A firmware that ignores the watchdog asked for (applies its 200 ms default to a 100 ms ask).
+    loop.backend.config = SerialConfig(port=cfg.port, encoder_ppr=300, board_watchdog_s=0.1)
+    on_hello = loop.emulator._on_hello
+    loop.emulator._on_hello = lambda hello, now: on_hello(p.Hello(1, 0, 10), now)
+    loop.run(1.0)
+    status = loop.backend.status()
+    assert status.state is LinkState.DISCONNECTED
+    assert "200 ms watchdog but parameter 'serial.board_watchdog_s' asks for 100 ms" in (
+        status.message
+    )
+    assert loop.emulator.targets_rad_s == (0.0, 0.0, 0.0)
+
+
+def test_a_board_that_lost_its_configuration_is_greeted_again(loop: Loop) -> None:
+    loop.connect()
+    loop.run(0.1, (1.0, 1.0, 1.0))
+    with loop.emulator._lock:  # same boot id, same clock, but back to "waiting for HELLO"
+        loop.emulator.configured = False
+        loop.emulator.targets_rad_s = (0.0, 0.0, 0.0)
+        loop.emulator._set_flag(p.Fault.NOT_CONFIGURED, True)
+    loop.run(0.3, (1.0, 1.0, 1.0))
+    assert loop.emulator.configured
+    assert loop.emulator.targets_rad_s == (1.0, 1.0, 1.0)
+    assert loop.backend.state is LinkState.CONNECTED
+    assert loop.backend.status().reboots == 0
+
+
 def test_missing_port_is_retried_with_back_off(tmp_path: Path) -> None:
     port = str(tmp_path / "nothing-here")
     backend = SerialBackend(SerialConfig(port=port))

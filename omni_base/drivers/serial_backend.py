@@ -60,6 +60,7 @@ class SerialConfig:
     port: str = "/dev/ttyUSB0"
     baudrate: int = 115200
     counter_bits: int = 32
+    encoder_ppr: int = 0  # checked against HELLO_ACK's; 0: not checked
     board_watchdog_s: float = 0.2
     report_period_s: float = 0.01
     link_timeout_s: float = 0.5
@@ -414,6 +415,13 @@ class SerialBackend:
             counts = tuple(c & mask for c in message.counts)
             samples.append(EncoderSample(t_s, counts, self._epoch))
         elif isinstance(message, p.Status):
+            if self._state is LinkState.CONNECTED and (
+                message.state == p.BoardState.BOOTED or message.fault_flags & p.Fault.NOT_CONFIGURED
+            ):
+                # Frames arrive in order, so this STATUS was sent after our HELLO_ACK: the board
+                # lost its configuration (a reset that kept its boot id and clock?).
+                self._log("the board reports it is not configured; handshaking again")
+                self._rehandshake(now_s, "board not configured; handshaking again")
             self.last_status = message
             names = fault_names(message.fault_flags & ~int(p.Fault.RX_ERRORS))
             if names:
@@ -478,6 +486,16 @@ class SerialBackend:
             problem = (
                 f"board has {ack.counter_bits}-bit counters but parameter "
                 f"'encoder_counter_bits' is {cfg.counter_bits}"
+            )
+        elif cfg.encoder_ppr and ack.encoder_ppr != cfg.encoder_ppr:
+            problem = (
+                f"board has {ack.encoder_ppr} ppr encoders but parameter 'encoder_ppr' is "
+                f"{cfg.encoder_ppr}"
+            )
+        elif ack.watchdog_ms != round(cfg.board_watchdog_s * 1000):
+            problem = (
+                f"board applied a {ack.watchdog_ms} ms watchdog but parameter "
+                f"'serial.board_watchdog_s' asks for {round(cfg.board_watchdog_s * 1000)} ms"
             )
         if problem is not None:
             self._close_port()

@@ -246,6 +246,7 @@ def serial_config_from_values(values: Mapping[str, Any]) -> SerialConfig:
         port=str(values["serial.port"]),
         baudrate=int(values["serial.baudrate"]),
         counter_bits=encoder_from_values(values).counter_bits,
+        encoder_ppr=int(values["encoder_ppr"]),
         board_watchdog_s=float(values["serial.board_watchdog_s"]),
         report_period_s=float(values["serial.report_period_s"]),
         link_timeout_s=float(values["serial.link_timeout_s"]),
