@@ -138,6 +138,46 @@ def test_counters_are_read_lsb_first_from_the_8255_ports(port_file: Path) -> Non
     backend.close()
 
 
+@pytest.mark.parametrize(
+    ("before", "after"), [(0x12FF, 0x1300), (0x00FF_FFFF, 0x0100_0000), (0x1_FFFF, 0x2_0000)]
+)
+def test_a_carry_between_unlatched_byte_reads_is_not_torn(
+    tmp_path: Path, before: int, after: int
+) -> None:
+    port_file = tmp_path / "port"
+    port_file.write_bytes(bytes(PORT_SPACE))
+    wide = after > 0xFFFF or before > 0xFFFF
+    offsets = ((0, 1, 2, 4), (5, 6, 8, 9), (10, 12, 13, 14)) if wide else ((0, 1), (2, 4), (5, 6))
+    backend = DaqBackend(
+        DaqConfig(port_device=str(port_file), counter_byte_offsets=offsets, latch_offset=-1)
+    )
+    backend.open()
+    width = len(offsets[0])
+
+    def set_wheel1(value: int) -> None:
+        for o, b in zip(offsets[0], value.to_bytes(width, "little")):
+            poke(port_file, 0xD100 + o, bytes([b]))
+
+    set_wheel1(before)
+    real_read = backend._read
+    reads = []
+
+    def counter_ticks_after_the_first_low_byte_read(address: int, parameter: str) -> int:
+        value = real_read(address, parameter)
+        reads.append(address)
+        if address == 0xD100 and reads.count(0xD100) == 1:
+            set_wheel1(after)  # the encoder moves one count between two byte reads
+        return value
+
+    backend._read = counter_ticks_after_the_first_low_byte_read
+    counts = backend.poll(0.0)[0].raw_counts
+    assert counts[0] == after  # not 0x13FF / 0x1200 (±256 counts: a jump in the odometry)
+    assert backend.status().details["torn_reads"] == "1"
+    backend._read = real_read
+    assert backend.poll(0.01)[0].raw_counts[0] == after
+    backend.close()
+
+
 def test_32_bit_counters_with_latch_and_wraparound(port_file: Path) -> None:
     cfg = DaqConfig(
         port_device=str(port_file),

@@ -15,6 +15,9 @@ Register level through a port-I/O file (``/dev/port``: byte offset = I/O port ad
   bytes read at configured port offsets, least significant first, ``counter_bits = 8 × n_bytes``;
   wrap-around is left to the odometry's counter unwrapping. The 8255 control words are written at
   start-up, and an optional latch port is pulsed around a read so the bytes belong together.
+  Without a latch a count can change between byte reads (a carry from 0x12FF to 0x1300 read as
+  0x13FF or 0x1200), so the upper bytes are read, then the low byte, then the upper bytes again,
+  and the read is retried while they differ (``torn_reads`` counts the retries).
 
 Errors name the parameter to fix (``daq.port_device`` etc.).
 
@@ -37,6 +40,7 @@ from dataclasses import dataclass
 from omni_base.drivers.backend import BackendStatus, EncoderSample, LinkState
 
 PARAMETER_PREFIX = "daq."
+_TEAR_ATTEMPTS = 4  # unlatched counter reads per wheel before the sample is skipped
 
 
 class DaqConfigError(ValueError):
@@ -165,6 +169,7 @@ class DaqBackend:
         self._errors = 0
         self._last_codes: tuple[int, ...] = ()
         self._io_ok = False
+        self._torn_reads = 0
 
     # --- lifecycle -----------------------------------------------------------------------------
     def open(self) -> None:
@@ -272,10 +277,21 @@ class DaqBackend:
             self._write(base + offset, bytes((code & 0xFF, code >> 8)), "dac_base_address")
         self._last_codes = codes
 
-    def read_counts(self) -> tuple[int, ...]:
-        """Raw counter values (unsigned, ``counter_bits`` wide), latched together if configured."""
+    def read_counts(self) -> tuple[int, ...] | None:
+        """Raw counter values (unsigned, ``counter_bits`` wide), latched together if configured.
+
+        None if, without a latch, a counter kept changing under every attempt to read it.
+        """
         cfg = self.config
         base = cfg.dio_base_address
+        if cfg.latch_offset < 0:
+            counts = []
+            for wheel in cfg.counter_byte_offsets:
+                count = self._read_unlatched(base, wheel)
+                if count is None:
+                    return None
+                counts.append(count)
+            return tuple(counts)
         if cfg.latch_offset >= 0:
             self._write(base + cfg.latch_offset, bytes([cfg.latch_value]), "latch_offset")
         try:
@@ -291,6 +307,23 @@ class DaqBackend:
                 self._write(base + cfg.latch_offset, bytes([cfg.release_value]), "latch_offset")
         return counts
 
+    def _read_unlatched(self, base: int, offsets: tuple[int, ...]) -> int | None:
+        """High bytes, low byte, high bytes again: equal highs mean no carry tore the value."""
+
+        def upper() -> int:
+            value = 0
+            for i in range(len(offsets) - 1, 0, -1):  # most significant first
+                value |= self._read(base + offsets[i], "counter_byte_offsets") << (8 * i)
+            return value
+
+        for _ in range(_TEAR_ATTEMPTS):
+            high = upper()
+            low = self._read(base + offsets[0], "counter_byte_offsets")
+            if upper() == high:
+                return high | low
+            self._torn_reads += 1
+        return None
+
     # --- MotorBackend --------------------------------------------------------------------------
     def poll(self, now_s: float) -> list[EncoderSample]:
         if self._fd is None:
@@ -302,6 +335,8 @@ class DaqBackend:
             self._message = str(exc)
             return []
         self._io_ok = True
+        if counts is None:  # counting too fast to read consistently: skip this sample
+            return []
         return [EncoderSample(now_s, counts, 0)]
 
     def status(self) -> BackendStatus:
@@ -314,5 +349,6 @@ class DaqBackend:
             details={
                 "port_device": self.config.port_device,
                 "dac_codes": " ".join(f"0x{c:04x}" for c in self._last_codes),
+                "torn_reads": str(self._torn_reads),
             },
         )
