@@ -81,3 +81,32 @@ def test_fail_safe_writes_zero_to_the_da_card_at_once(tmp_path: Path) -> None:
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
+
+
+def test_diagnostics_name_the_namespaced_node(tmp_path: Path) -> None:
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    link = str(tmp_path / "board")
+    rclpy.init()
+    emulator = BoardEmulator(link_path=link)
+    node = DriverNode(
+        namespace="robot2",
+        parameter_overrides=[Parameter("serial.port", value=link)],
+    )
+    probe = rclpy.create_node("diag_probe")
+    got: list[DiagnosticArray] = []
+    probe.create_subscription(DiagnosticArray, "/diagnostics", got.append, 10)
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    executor.add_node(probe)
+    try:
+        deadline = time.monotonic() + 3.0
+        while not got and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+        assert got and got[0].status[0].name == "/robot2/driver: serial motor link"
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        probe.destroy_node()
+        emulator.close()
+        rclpy.try_shutdown()

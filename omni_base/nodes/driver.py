@@ -142,7 +142,8 @@ class DriverNode(Node):
         diag = self._driver.diagnostics(self._now_s(), time.monotonic())
         status = DiagnosticStatus(
             level=_LEVELS[diag.level],
-            name=f"{self.get_name()}: {diag.values['backend']} motor link",
+            # Fully qualified: namespaced bases (/robot1/driver, /robot2/driver) share /diagnostics.
+            name=f"{self.get_fully_qualified_name()}: {diag.values['backend']} motor link",
             message=diag.message,
             hardware_id=self._hardware_id,
             values=[KeyValue(key=k, value=v) for k, v in diag.values.items()],
