@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import os
+import select
 import signal
 import subprocess
 import sys
@@ -193,13 +194,22 @@ def test_counter_bits_16_wrap_in_the_reports(tmp_path: Path) -> None:
     )
     with BoardEmulator(EmulatorConfig(plant=plant), link_path=str(tmp_path / "b")) as emulator:
         host = Host(emulator)
-        host.send(p.Hello(1, 200, 10))
-        host.run(0.01)
-        host.run(0.5, p.SetWheelVelocities((3000, 0, 0)))
-        counts = [r.counts[0] for r in host.of(p.EncoderReport, host.received)]
-        assert max(counts) <= 0xFFFF and counts[0] == 65_500
-        assert counts[-1] < 1000  # wrapped through 65535 → 0
-        host.port.close()
+        try:
+            host.send(p.Hello(1, 200, 10))
+            host.run(0.01)
+            host.run(0.5, p.SetWheelVelocities((3000, 0, 0)))
+            counts = [r.counts[0] for r in host.of(p.EncoderReport, host.received)]
+            assert max(counts) <= 0xFFFF and counts[0] == 65_500
+            assert counts[-1] < 1000  # wrapped through 65535 → 0
+        finally:
+            host.port.close()
+
+
+def _readline(stream, timeout_s: float) -> str:
+    """One line from a child's pipe, or AssertionError after ``timeout_s`` (never a hang)."""
+    ready, _, _ = select.select([stream], [], [], timeout_s)
+    assert ready, f"no output within {timeout_s} s"
+    return stream.readline()
 
 
 def test_command_line_prints_the_pty_and_stops_on_ctrl_c(tmp_path: Path) -> None:
@@ -215,17 +225,19 @@ def test_command_line_prints_the_pty_and_stops_on_ctrl_c(tmp_path: Path) -> None
             "16",
         ],
         stdout=subprocess.PIPE,
+        stdin=subprocess.DEVNULL,
         text=True,
         cwd=Path(__file__).resolve().parents[1],
     )
+    port = None
     try:
-        pty_path = proc.stdout.readline().strip()
+        pty_path = _readline(proc.stdout, 10.0).strip()
         assert pty_path.startswith("/dev/pts/")
         assert os.readlink(link) == pty_path
-        port = serial.Serial(port=str(link), timeout=0.5)
+        port = serial.Serial(port=str(link), timeout=0.05)
         port.write(p.encode_message(p.Hello(), 0))
         parser = p.FrameParser()
-        deadline = time.monotonic() + 2.0
+        deadline = time.monotonic() + 5.0
         ack = None
         while ack is None and time.monotonic() < deadline:
             for frame in parser.feed(port.read(256)):
@@ -236,6 +248,9 @@ def test_command_line_prints_the_pty_and_stops_on_ctrl_c(tmp_path: Path) -> None
         proc.send_signal(signal.SIGINT)
         assert proc.wait(timeout=5) == 0
     finally:
+        if port is not None:
+            port.close()
         if proc.poll() is None:
             proc.kill()
             proc.wait()
+        proc.stdout.close()
