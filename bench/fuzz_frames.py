@@ -3,6 +3,12 @@
 Prints crashes (exceptions out of ``FrameParser.feed``, target 0), CRC-failing frames yielded
 (target 0), decoded frames, and throughput. Deterministic (seeded).
 
+"CRC-failing frames yielded" is 0 by construction (the parser yields only CRC-valid frames), so it
+says nothing about how well the CRC protects. The figure that does is **false accepts**: frames
+found in *pure random* input (line noise) that pass the CRC and decode into a known message. Each
+sync pattern in noise with a plausible header passes the 16-bit CRC with probability 2**-16, and
+must then also match a known (type, length) pair.
+
     PYTHONPATH=. python bench/fuzz_frames.py [--inputs N] [--seed S]   (or after pip install -e .)
 """
 
@@ -71,6 +77,7 @@ def main(argv: list[str] | None = None) -> int:
     rng = random.Random(args.seed)
     pool = valid_frames(rng)
     crashes = bad_frames = frames = decoded = 0
+    false_accepts = random_bytes = 0
     total_bytes = 0
     parser = p.FrameParser()
     tail = b""  # the parser may hold up to one frame from earlier inputs
@@ -80,6 +87,7 @@ def main(argv: list[str] | None = None) -> int:
         choice = i % 4
         if choice == 0:  # pure random bytes
             data = rng.randbytes(rng.randrange(1, 96))
+            random_bytes += len(data)
         elif choice == 1:  # a mutated frame
             data = mutate(rng, rng.choice(pool))
         elif choice == 2:  # valid frames glued with garbage
@@ -97,8 +105,8 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"crash on {data.hex()}: {exc!r}", file=sys.stderr)
             parser, tail = p.FrameParser(), b""
             continue
-        window = tail + data
-        tail = window[-max_frame:]
+        before, window = tail, tail + data
+        tail = window[-2 * max_frame :]
         for frame in out:
             frames += 1
             if not was_on_the_wire(frame, window):
@@ -106,6 +114,11 @@ def main(argv: list[str] | None = None) -> int:
             try:
                 p.decode_message(frame)
                 decoded += 1
+                # Noise that would be acted on as a real message; a real frame held back by an
+                # earlier corrupt header and released by this input does not count.
+                encoded = p.encode_frame(frame.msg_type, frame.seq, frame.payload)
+                if choice == 0 and encoded not in before:
+                    false_accepts += 1
             except p.ProtocolError:
                 pass  # random payloads of unknown type/length: rejected, as specified
     elapsed = time.perf_counter() - start
@@ -116,6 +129,11 @@ def main(argv: list[str] | None = None) -> int:
     print(f"crc-failing frames yielded: {bad_frames}")
     print(f"frames yielded:    {frames} ({decoded} decode to a known message)")
     print(f"parser errors:     crc {stats.crc_errors}, bad header {stats.bad_headers}")
+    per_mb = false_accepts / (random_bytes / 1e6) if random_bytes else 0.0
+    print(
+        f"false accepts:     {false_accepts} from {random_bytes} bytes of pure noise "
+        f"({per_mb:.3f} per MB)"
+    )
     print(f"elapsed:           {elapsed:.1f} s")
     print(f"inputs per second: {args.inputs / elapsed:,.0f}")
     print(f"frames per second: {frames / elapsed:,.0f}")
