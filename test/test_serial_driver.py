@@ -546,6 +546,15 @@ def test_a_board_that_lost_its_configuration_is_greeted_again(loop: Loop) -> Non
     assert loop.backend.status().reboots == 0
 
 
+def test_close_stops_the_motors_before_releasing_the_port(loop: Loop) -> None:
+    loop.connect()
+    loop.run(0.2, (3.0, 3.0, 3.0))
+    loop.driver.close()  # zero output and STOP, then unsent output is discarded and port closed
+    loop.emulator.step(loop.t_s + 0.001)
+    assert loop.emulator.targets_rad_s == (0.0, 0.0, 0.0)
+    assert loop.backend.state is LinkState.DISCONNECTED
+
+
 def test_missing_port_is_retried_with_back_off(tmp_path: Path) -> None:
     port = str(tmp_path / "nothing-here")
     backend = SerialBackend(SerialConfig(port=port))

@@ -14,6 +14,7 @@ from __future__ import annotations
 import contextlib
 import math
 import os
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -35,6 +36,7 @@ _FLUSH_ERRORS = (serial.SerialException, OSError, AttributeError, _termios_error
 # More than this already waiting in the kernel's output queue: the board is not keeping up, and a
 # command queued behind it would reach the motors late. Drop instead (a few frames' worth).
 _MAX_QUEUED_BYTES = 256
+_CLOSE_DRAIN_S = 0.05  # close() waits this long at most for its STOP to leave the port
 # Reboot detection from the board clock (see SerialBackend._note_boot).
 BOARD_TIME_BACK_TOLERANCE_S = 0.005
 BOARD_TIME_AHEAD_TOLERANCE_S = 2.0
@@ -224,6 +226,7 @@ class SerialBackend:
         if self._port is not None:
             if self._state is LinkState.CONNECTED:
                 self._send(p.Stop(), self._last_rx_s)
+                self._drain(_CLOSE_DRAIN_S)  # let the STOP out before unsent output is dropped
             self._close_port()
         self._state = LinkState.DISCONNECTED
         self._message = "closed"
@@ -298,6 +301,12 @@ class SerialBackend:
         self._state = LinkState.DISCONNECTED
         self._next_attempt_s = now_s + self._backoff_s
         self._backoff_s = min(self._backoff_s * 2.0, self.config.reconnect_max_s)
+
+    def _drain(self, timeout_s: float) -> None:
+        deadline = time.monotonic() + timeout_s
+        with contextlib.suppress(*_FLUSH_ERRORS, NotImplementedError):
+            while self._port.out_waiting and time.monotonic() < deadline:
+                time.sleep(0.002)
 
     def _close_port(self) -> None:
         port, self._port = self._port, None
