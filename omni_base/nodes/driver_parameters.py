@@ -110,8 +110,8 @@ DRIVER_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec(
         "daq.volts_per_rad_s",
         (0.3, 0.3, 0.3),
-        "Servo-driver gain per wheel (V per rad/s); gain × max_wheel_speed_rad_s + |offset| must "
-        "stay within daq.output_limit_v.",
+        "Servo-driver gain per wheel (V per rad/s); gain × max_wheel_speed_rad_s + abs(offset) "
+        "must stay within daq.output_limit_v.",
         read_only=True,
         constraints="one per wheel",
     ),
