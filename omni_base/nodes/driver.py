@@ -23,6 +23,7 @@ from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
+from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import SetBool, Trigger
@@ -200,7 +201,11 @@ class DriverNode(Node):
 
 def main(args: list[str] | None = None) -> None:
     # A configuration problem found at start-up: one line naming the parameter, exit code 1.
-    spin_node(DriverNode, args, config_errors=(DaqDeviceError, DaqConfigError, ValueError))
+    spin_node(
+        DriverNode,
+        args,
+        config_errors=(DaqDeviceError, DaqConfigError, ValueError, ParameterException),
+    )
 
 
 if __name__ == "__main__":
