@@ -13,15 +13,19 @@ from __future__ import annotations
 
 import argparse
 import math
-import sys
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
 from omni_base.kinematics import Pose2D
 from omni_base.nodes import topics
-
-EXIT_OK, EXIT_NOT_REACHED, EXIT_USAGE, EXIT_NO_CONTROLLER = 0, 1, 2, 3
+from omni_base.nodes.one_shot import (
+    EXIT_NO_CONTROLLER,
+    EXIT_NOT_DONE,
+    EXIT_OK,
+    tool_main,
+    wait_for_controller,
+)
 
 
 @dataclass(frozen=True)
@@ -95,11 +99,7 @@ def run(request: GoalRequest, ros_args: Sequence[str] | None) -> int:
                 # (goal already satisfied) must both arrive, not collapse into the last one.
                 profile(replace(topics.LATCHED_QOS, depth=10)),
             )
-        deadline = time.monotonic() + 5.0
-        while publisher.get_subscription_count() == 0 and time.monotonic() < deadline:
-            rclpy.spin_once(node, timeout_sec=0.1)
-        if publisher.get_subscription_count() == 0:
-            log.error(f"nobody subscribes to {publisher.topic_name}: is the controller running?")
+        if not wait_for_controller(node, publisher):
             return EXIT_NO_CONTROLLER
         if request.wait:  # let the latched value of an earlier goal arrive before ours
             end = time.monotonic() + 0.3
@@ -123,20 +123,16 @@ def run(request: GoalRequest, ros_args: Sequence[str] | None) -> int:
             f"goal not reached within {request.timeout_s:.1f} s"
             + ("" if watcher.acknowledged else " (the controller never acknowledged it)")
         )
-        return EXIT_NOT_REACHED
+        return EXIT_NOT_DONE
     except (KeyboardInterrupt, ExternalShutdownException):
-        return EXIT_NOT_REACHED
+        return EXIT_NOT_DONE
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
 
 
 def main(args: list[str] | None = None) -> None:
-    argv = sys.argv if args is None else args
-    from rclpy.utilities import remove_ros_args
-
-    request = parse_args(remove_ros_args(argv)[1:])
-    sys.exit(run(request, argv))
+    tool_main(parse_args, run, args)
 
 
 if __name__ == "__main__":

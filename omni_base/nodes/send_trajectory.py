@@ -16,16 +16,19 @@ from __future__ import annotations
 
 import argparse
 import math
-import sys
-import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 from omni_base.kinematics import Pose2D
 from omni_base.nodes import topics
+from omni_base.nodes.one_shot import (
+    EXIT_NO_CONTROLLER,
+    EXIT_NOT_DONE,
+    EXIT_OK,
+    tool_main,
+    wait_for_controller,
+)
 from omni_base.trajectory import CircleTrajectory, EllipseTrajectory, LineTrajectory, Trajectory
-
-EXIT_OK, EXIT_INTERRUPTED, EXIT_NO_CONTROLLER = 0, 1, 3
 
 
 @dataclass(frozen=True)
@@ -126,11 +129,7 @@ def run(request: TrajectoryRequest, ros_args: Sequence[str] | None) -> int:
     log = node.get_logger()
     try:
         publisher = node.create_publisher(Path, topics.TRAJECTORY, profile(topics.TARGET_QOS))
-        deadline = time.monotonic() + 5.0
-        while publisher.get_subscription_count() == 0 and time.monotonic() < deadline:
-            rclpy.spin_once(node, timeout_sec=0.1)
-        if publisher.get_subscription_count() == 0:
-            log.error(f"nobody subscribes to {publisher.topic_name}: is the controller running?")
+        if not wait_for_controller(node, publisher):
             return EXIT_NO_CONTROLLER
         times, poses = sample(request.trajectory, request.duration_s, request.dt_s)
         start_s = node.get_clock().now().nanoseconds * 1e-9 + request.start_delay_s
@@ -142,18 +141,14 @@ def run(request: TrajectoryRequest, ros_args: Sequence[str] | None) -> int:
         rclpy.spin_once(node, timeout_sec=0.2)  # give the middleware a moment to deliver
         return EXIT_OK
     except (KeyboardInterrupt, ExternalShutdownException):
-        return EXIT_INTERRUPTED
+        return EXIT_NOT_DONE
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
 
 
 def main(args: list[str] | None = None) -> None:
-    argv = sys.argv if args is None else args
-    from rclpy.utilities import remove_ros_args
-
-    request = parse_args(remove_ros_args(argv)[1:])
-    sys.exit(run(request, argv))
+    tool_main(parse_args, run, args)
 
 
 if __name__ == "__main__":
