@@ -21,7 +21,7 @@ Two details of running the continuous laws at a sampling rate:
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -118,6 +118,40 @@ def limit_wheel_speeds(
     return tuple(w * scale for w in wheel_speeds_rad_s), scale
 
 
+def _wheel_speeds_function(
+    motor_rows: tuple[tuple[float, float, float], ...],
+) -> Callable[[float, float, float, float], tuple[float, ...]]:
+    """``speeds_at(heading, ux, uy, ut)``: motor speeds V_i/R for the world velocity u (eq. 6).
+
+    A closure over the wheel coefficients: the controller calls it every step (twice when the
+    wheel limit applies), and the three-wheel case is unrolled.
+    """
+    if len(motor_rows) == 3:
+        (a1, b1, c1), (a2, b2, c2), (a3, b3, c3) = motor_rows
+
+        def speeds_at(heading: float, ux: float, uy: float, ut: float) -> tuple[float, ...]:
+            c = _cos(heading)
+            s = _sin(heading)
+            vx = c * ux + s * uy
+            vy = c * uy - s * ux
+            return (
+                a1 * vx + b1 * vy + c1 * ut,
+                a2 * vx + b2 * vy + c2 * ut,
+                a3 * vx + b3 * vy + c3 * ut,
+            )
+
+        return speeds_at
+
+    def speeds_at_n(heading: float, ux: float, uy: float, ut: float) -> tuple[float, ...]:
+        c = _cos(heading)
+        s = _sin(heading)
+        vx = c * ux + s * uy
+        vy = c * uy - s * ux
+        return tuple([a * vx + b * vy + w * ut for a, b, w in motor_rows])
+
+    return speeds_at_n
+
+
 def _clamp(value: float, limit: float) -> float:
     return limit if value > limit else (-limit if value < -limit else value)
 
@@ -132,8 +166,7 @@ class PoseController:
         self.geometry = geometry
         # Motor-speed coefficients of each wheel (sign·row of P(0)/R), read once for the hot path.
         self._motor_rows = geometry.wheel_speeds_from_body_coefficients()
-        self._three_wheels = len(self._motor_rows) == 3
-        self._flat_rows = tuple(v for row in self._motor_rows for v in row)
+        self._speeds_at = _wheel_speeds_function(self._motor_rows)
         self.set_config(config or ControllerConfig())
         self._goal: Pose2D | None = None
         self._trajectory: Trajectory | None = None
@@ -178,21 +211,6 @@ class PoseController:
         if hasattr(self, "_integral"):
             limits = config.integral_limit
             self._integral = [_clamp(v, lim) for v, lim in zip(self._integral, limits)]
-
-    def _speeds_at(self, heading: float, ux: float, uy: float, ut: float) -> tuple[float, ...]:
-        """Motor speeds V_i/R for the world velocity u with the base at ``heading`` (eq. 6)."""
-        c = _cos(heading)
-        s = _sin(heading)
-        vx = c * ux + s * uy
-        vy = c * uy - s * ux
-        if self._three_wheels:
-            a1, b1, c1, a2, b2, c2, a3, b3, c3 = self._flat_rows
-            return (
-                a1 * vx + b1 * vy + c1 * ut,
-                a2 * vx + b2 * vy + c2 * ut,
-                a3 * vx + b3 * vy + c3 * ut,
-            )
-        return tuple([a * vx + b * vy + w * ut for a, b, w in self._motor_rows])
 
     def _reset_state(self) -> None:
         self._integral = [0.0, 0.0, 0.0]
