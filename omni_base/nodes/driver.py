@@ -9,9 +9,9 @@ Services: ``~/estop`` (std_srvs/SetBool: true latches zero output, false release
 (geometry_msgs/PoseStamped in the odom frame) sets the odometry pose.
 
 The timer callback only polls (non-blocking reads and writes); nothing in a callback waits.
-Intervals (command age, link timeouts, encoder sample times) are measured on ``time.monotonic()``,
-so a step of the ROS clock neither holds a stale command nor drops the link; odometry is stamped on
-the node clock.
+The timers run on a steady clock and intervals (command age, link timeouts, encoder sample times)
+are measured on ``time.monotonic()``, so a step of the ROS clock neither stalls the loop, holds a
+stale command nor drops the link; odometry is stamped on the node clock.
 While the link is down no odometry is published, so the controller's odom timeout stops it.
 """
 
@@ -23,6 +23,7 @@ from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
+from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
@@ -103,8 +104,12 @@ class DriverNode(Node):
         )
         self.create_service(SetBool, ESTOP, self._on_estop)
         self.create_service(Trigger, RESET_ODOMETRY, self._on_reset_odometry)
-        self.create_timer(1.0 / float(values["rate_hz"]), self._on_timer)
-        self.create_timer(float(values["diagnostics_period_s"]), self._on_diagnostics)
+        # Timers on a steady clock: node-clock timers (rclpy's default) stall after the system
+        # clock steps back, and then nothing polls the backend or expires a stale command (the
+        # DA card would hold its output). rcl only re-arms timers on /clock jumps, not on these.
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(1.0 / float(values["rate_hz"]), self._on_timer, clock=steady)
+        self.create_timer(float(values["diagnostics_period_s"]), self._on_diagnostics, clock=steady)
         log.info(
             f"driver ready: {backend.name} backend on {hardware_id} at {values['rate_hz']:.0f} Hz, "
             f"command timeout {values['command_timeout_s']:.2f} s"
