@@ -200,8 +200,10 @@ class DriverNode(Node):
         self._output.configure(values)
 
     def destroy_node(self) -> None:
-        self._driver.close()  # zero output, STOP to the board, release the device
-        super().destroy_node()
+        try:
+            self._driver.close()  # zero output, STOP to the board, release the device
+        finally:
+            super().destroy_node()  # also when the DA card's closing write fails
 
 
 def main(args: list[str] | None = None) -> None:

@@ -74,6 +74,8 @@ def spin_node(
         get_logger(getattr(make_node, "__name__", "omni_base")).fatal(str(exc))
         raise SystemExit(1) from exc
     finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+        try:
+            if node is not None:
+                node.destroy_node()
+        finally:
+            rclpy.try_shutdown()  # even when destroying the node raised
