@@ -14,6 +14,7 @@ from typing import Any
 
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped, Vector3Stamped
 from nav_msgs.msg import Odometry, Path
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from std_msgs.msg import Bool, Float64MultiArray
 from std_srvs.srv import Trigger
@@ -101,7 +102,13 @@ class ControllerNode(Node):
             qos_overriding_options=overridable(),
         )
         self.create_service(Trigger, topics.CANCEL, self._on_cancel)
-        self.create_timer(float(values["watchdog_period_s"]), self._on_watchdog)
+        # A steady clock keeps the watchdog ticking when the system clock steps back (a ROS-clock
+        # timer would wait for the clock to catch up); the ages it checks use the node clock.
+        self.create_timer(
+            float(values["watchdog_period_s"]),
+            self._on_watchdog,
+            clock=Clock(clock_type=ClockType.STEADY_TIME),
+        )
         # Publish the latched state once so `send_goal --wait` never waits on an empty topic.
         self._reached_pub.publish(Bool(data=False))
         self.get_logger().info(
