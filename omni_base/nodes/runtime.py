@@ -12,6 +12,8 @@ the wheels wherever they were; instead it is logged with its traceback, the node
 from __future__ import annotations
 
 import functools
+import math
+import time
 import traceback
 from collections.abc import Callable
 from typing import Any, TypeVar
@@ -23,20 +25,27 @@ from rclpy.logging import get_logger
 from rclpy.node import Node
 
 F = TypeVar("F", bound=Callable[..., Any])
+LOG_EVERY_S = 1.0
 
 
 def fail_safe(callback: F) -> F:
     """Decorate a node method used as a subscription, timer or service callback."""
+
+    # Throttled per callback (rclpy's throttle is per call site, which all wrappers share): a
+    # callback failing at 50 Hz logs once a second, and another one's failure still shows.
+    last_logged_s = [-math.inf]
 
     @functools.wraps(callback)
     def guarded(self: Node, *args: Any) -> Any:
         try:
             return callback(self, *args)
         except Exception as exc:  # the executor would end the node: stop the robot instead
-            self.get_logger().error(
-                f"{callback.__name__} failed, motion stopped:\n{traceback.format_exc()}",
-                throttle_duration_sec=1.0,
-            )
+            now_s = time.monotonic()
+            if now_s - last_logged_s[0] >= LOG_EVERY_S:
+                last_logged_s[0] = now_s
+                self.get_logger().error(
+                    f"{callback.__name__} failed, motion stopped:\n{traceback.format_exc()}"
+                )
             try:
                 self._fail_safe()
             except Exception:
