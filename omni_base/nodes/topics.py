@@ -67,6 +67,30 @@ ESTOP = "~/estop"
 RESET_ODOMETRY = "~/reset_odometry"
 SET_POSE = "~/set_pose"
 
+
+def _odometry_outputs(node: str, odom_description: str) -> tuple[TopicSpec, ...]:
+    """The topics every driver publishes through OdometryOutput, identical for all drivers."""
+    return (
+        TopicSpec(node, "pub", ODOM, "nav_msgs/msg/Odometry", ODOMETRY_QOS, odom_description),
+        TopicSpec(
+            node,
+            "pub",
+            JOINT_STATES,
+            "sensor_msgs/msg/JointState",
+            STATE_QOS,
+            "Wheel angles (rad) and speeds (rad/s).",
+        ),
+        TopicSpec(
+            node,
+            "pub",
+            TF,
+            "tf2_msgs/msg/TFMessage",
+            QosSpec(depth=100),
+            "odom → base_link (when `enable_odom_tf`).",
+        ),
+    )
+
+
 TOPICS: tuple[TopicSpec, ...] = (
     TopicSpec(
         CONTROLLER,
@@ -141,29 +165,8 @@ TOPICS: tuple[TopicSpec, ...] = (
         COMMAND_QOS,
         "Motor speeds (rad/s); older than `command_timeout_s` → wheels stop.",
     ),
-    TopicSpec(
-        SIM_DRIVER,
-        "pub",
-        ODOM,
-        "nav_msgs/msg/Odometry",
-        ODOMETRY_QOS,
-        "Encoder odometry: pose, measured twist, covariance from parameters.",
-    ),
-    TopicSpec(
-        SIM_DRIVER,
-        "pub",
-        JOINT_STATES,
-        "sensor_msgs/msg/JointState",
-        STATE_QOS,
-        "Wheel angles (rad) and speeds (rad/s).",
-    ),
-    TopicSpec(
-        SIM_DRIVER,
-        "pub",
-        TF,
-        "tf2_msgs/msg/TFMessage",
-        QosSpec(depth=100),
-        "odom → base_link (when `enable_odom_tf`).",
+    *_odometry_outputs(
+        SIM_DRIVER, "Encoder odometry: pose, measured twist, covariance from parameters."
     ),
     TopicSpec(
         SIM_DRIVER,
@@ -182,29 +185,8 @@ TOPICS: tuple[TopicSpec, ...] = (
         "Motor speeds (rad/s); clamped to `max_wheel_speed_rad_s` by one factor; older than "
         "`command_timeout_s` → zero output.",
     ),
-    TopicSpec(
-        DRIVER,
-        "pub",
-        ODOM,
-        "nav_msgs/msg/Odometry",
-        ODOMETRY_QOS,
-        "Encoder odometry, as sim_driver publishes it (none while the link is down).",
-    ),
-    TopicSpec(
-        DRIVER,
-        "pub",
-        JOINT_STATES,
-        "sensor_msgs/msg/JointState",
-        STATE_QOS,
-        "Wheel angles (rad) and speeds (rad/s).",
-    ),
-    TopicSpec(
-        DRIVER,
-        "pub",
-        TF,
-        "tf2_msgs/msg/TFMessage",
-        QosSpec(depth=100),
-        "odom → base_link (when `enable_odom_tf`).",
+    *_odometry_outputs(
+        DRIVER, "Encoder odometry, as sim_driver publishes it (none while the link is down)."
     ),
     TopicSpec(
         DRIVER,
