@@ -631,27 +631,42 @@ def test_a_board_that_stops_reading_never_blocks_the_timer_and_the_link_is_lost(
     loop.emulator._read_input = lambda: b""
     fd = os.open(loop.emulator.pty_path, os.O_WRONLY | os.O_NONBLOCK | os.O_NOCTTY)
     try:
-        for chunk in (4096, 256, 16, 1):  # a pty takes small writes after refusing big ones
-            with contextlib.suppress(BlockingIOError):
-                while True:
-                    os.write(fd, bytes(chunk))
+
+        def fill() -> None:
+            for chunk in (4096, 256, 16, 1):  # a pty takes small writes after refusing big ones
+                with contextlib.suppress(BlockingIOError):
+                    while True:
+                        os.write(fd, bytes(chunk))
+
+        # The kernel moves queued bytes on to the reader's side asynchronously, so one pass can
+        # leave room that opens up a moment later: fill until the queue stays full, as a deaf
+        # board's does.
+        deadline = time.monotonic() + 5.0
+        while time.monotonic() < deadline:
+            fill()
+            time.sleep(0.01)
+            try:
+                os.write(fd, b"\0")
+            except BlockingIOError:
+                break
+        blocked_at = loop.t_s
+        lost_at = None
+        worst_s = 0.0
+        for _ in range(round(1.0 / DT_S)):
+            loop.t_s += DT_S
+            loop.emulator.step(loop.t_s)
+            fill()  # the board never drains it
+            start = time.monotonic()
+            with interrupted_after(1.0):
+                loop.driver.set_wheel_command(command, loop.t_s)
+                loop.driver.update(loop.t_s)
+                loop.driver.diagnostics(loop.t_s)
+            worst_s = max(worst_s, time.monotonic() - start)
+            if lost_at is None and loop.backend.state is not LinkState.CONNECTED:
+                lost_at = loop.t_s
+                message = loop.backend.status().message
     finally:
         os.close(fd)
-    blocked_at = loop.t_s
-    lost_at = None
-    worst_s = 0.0
-    for _ in range(round(1.0 / DT_S)):
-        loop.t_s += DT_S
-        loop.emulator.step(loop.t_s)
-        start = time.monotonic()
-        with interrupted_after(1.0):
-            loop.driver.set_wheel_command(command, loop.t_s)
-            loop.driver.update(loop.t_s)
-            loop.driver.diagnostics(loop.t_s)
-        worst_s = max(worst_s, time.monotonic() - start)
-        if lost_at is None and loop.backend.state is not LinkState.CONNECTED:
-            lost_at = loop.t_s
-            message = loop.backend.status().message
     assert worst_s < 0.05
     assert lost_at is not None
     assert lost_at - blocked_at == pytest.approx(0.5, abs=2 * DT_S)  # serial.link_timeout_s
