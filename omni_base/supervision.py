@@ -19,6 +19,7 @@ Rules (issue 4):
 - An odometry stamp older than the previous one is rejected (a duplicate stamp is ignored); one
   more than a second older starts a new timeline (simulator reset): the target restarts from it.
 - A clock that steps back makes every age unknown: it counts as a timeout, never as fresh.
+- The driver's e-stop cancels the target: after the release the base stays still until a new one.
 - ``goal_reached`` is published when it changes, and false on every new goal (an acknowledgement
   for ``send_goal --wait``); true once the goal is inside both tolerances (the core latches it).
 """
@@ -149,6 +150,20 @@ class ControllerSupervisor:
         """Stop and hold: zero wheels now, nothing more until a new target."""
         self._to_idle()
         return Decision(wheel_speeds_rad_s=self._zeros, goal_reached=self._publish_reached(False))
+
+    def on_estop(self, engaged: bool, now_s: float) -> Decision:
+        """The driver's e-stop: engaging it drops the target, so releasing it moves nothing."""
+        if not engaged:
+            return NOTHING
+        was = self.mode
+        self._to_idle()
+        return Decision(
+            wheel_speeds_rad_s=self._zeros,
+            goal_reached=self._publish_reached(False),
+            warning=None
+            if was is Mode.IDLE
+            else f"e-stop engaged: {was.value} cancelled; send a new target after the release",
+        )
 
     # --- measurements and time ---------------------------------------------------------------
     def on_odometry(self, stamp_ns: int, pose: Pose2D, now_s: float) -> Decision:

@@ -207,3 +207,16 @@ def test_odometry_time_restart_restarts_the_target_instead_of_freezing():
     assert d.wheel_speeds_rad_s is not None and d.warning is None
     # A small step back is still a reordered message: refused.
     assert "ignored" in sup.on_odometry(NS // 100, Pose2D(0, 0, 0), now_s=1.03).warning
+
+
+def test_estop_cancels_the_target_so_release_moves_nothing():
+    sup = supervisor()
+    sup.on_goal(Pose2D(1.0, 0.0, 0.0), now_s=0.0)
+    assert sup.on_odometry(1 * NS, Pose2D(0, 0, 0), now_s=1.0).wheel_speeds_rad_s != ZEROS
+    d = sup.on_estop(True, now_s=1.01)
+    assert d.wheel_speeds_rad_s == ZEROS and "cancelled" in d.warning
+    assert sup.mode is Mode.IDLE
+    assert sup.on_estop(False, now_s=2.0) == (None, None, None, None)
+    # After the release, odometry produces no command until a new target arrives.
+    assert sup.on_odometry(3 * NS, Pose2D(0, 0, 0), now_s=3.0).wheel_speeds_rad_s is None
+    assert sup.on_estop(True, now_s=4.0).warning is None  # already idle: nothing to report

@@ -102,6 +102,9 @@ class ControllerNode(Node):
             qos_overriding_options=overridable(),
         )
         self.create_service(Trigger, topics.CANCEL, self._on_cancel)
+        self.create_subscription(
+            Bool, topics.ESTOP_STATE, self._on_estop_state, profile(topics.LATCHED_QOS)
+        )
         # A steady clock keeps the watchdog ticking when the system clock steps back (a ROS-clock
         # timer would wait for the clock to catch up); the ages it checks use the node clock.
         self.create_timer(
@@ -185,6 +188,10 @@ class ControllerNode(Node):
         response.message = f"stopped ({previous} cancelled); holding still"
         self.get_logger().info(response.message)
         return response
+
+    @fail_safe
+    def _on_estop_state(self, msg: Bool) -> None:
+        self._publish(self._supervisor.on_estop(bool(msg.data), self._now_s()))
 
     @fail_safe
     def _on_watchdog(self) -> None:

@@ -26,7 +26,7 @@ from geometry_msgs.msg import PoseStamped
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
 from rclpy.node import Node
-from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import Bool, Float64MultiArray
 from std_srvs.srv import SetBool, Trigger
 
 from omni_base.drivers.base_driver import ERROR, OK, WARN, BaseDriver
@@ -102,6 +102,11 @@ class DriverNode(Node):
         self._diag_pub = self.create_publisher(
             DiagnosticArray, DIAGNOSTICS, profile(topics.STATE_QOS)
         )
+        # Latched, so a controller started later still learns the state (topics.ESTOP_STATE).
+        self._estop_pub = self.create_publisher(
+            Bool, topics.ESTOP_STATE, profile(topics.LATCHED_QOS)
+        )
+        self._estop_pub.publish(Bool(data=False))
         self.create_service(SetBool, ESTOP, self._on_estop)
         self.create_service(Trigger, RESET_ODOMETRY, self._on_reset_odometry)
         # Timers on a steady clock: node-clock timers (rclpy's default) stall after the system
@@ -161,6 +166,7 @@ class DriverNode(Node):
     @fail_safe
     def _on_estop(self, request: SetBool.Request, response: SetBool.Response) -> SetBool.Response:
         self._driver.set_estop(request.data)
+        self._estop_pub.publish(Bool(data=bool(request.data)))
         response.success = True
         response.message = (
             "e-stop engaged: output latched at zero"

@@ -64,6 +64,8 @@ DRIVER = "driver"
 # Absolute like /tf: diagnostic aggregators listen on /diagnostics whatever the namespace.
 DIAGNOSTICS = "/diagnostics"
 ESTOP = "~/estop"
+# Relative, so the controller in the same namespace hears its driver's e-stop and drops its target.
+ESTOP_STATE = "estop_state"
 RESET_ODOMETRY = "~/reset_odometry"
 SET_POSE = "~/set_pose"
 
@@ -158,6 +160,14 @@ TOPICS: tuple[TopicSpec, ...] = (
         "Drop the goal/trajectory/cmd_vel and hold still.",
     ),
     TopicSpec(
+        CONTROLLER,
+        "sub",
+        ESTOP_STATE,
+        "std_msgs/msg/Bool",
+        LATCHED_QOS,
+        "The hardware driver's e-stop: true drops the target (no motion on release).",
+    ),
+    TopicSpec(
         SIM_DRIVER,
         "sub",
         WHEEL_COMMANDS,
@@ -211,6 +221,14 @@ TOPICS: tuple[TopicSpec, ...] = (
         "std_srvs/srv/SetBool",
         None,
         "true latches zero motor output until false releases it.",
+    ),
+    TopicSpec(
+        DRIVER,
+        "pub",
+        ESTOP_STATE,
+        "std_msgs/msg/Bool",
+        LATCHED_QOS,
+        "Whether the e-stop is engaged (latched).",
     ),
     TopicSpec(
         DRIVER,
