@@ -263,10 +263,13 @@ class ControllerSupervisor:
 
 
 class CommandWatchdog:
-    """The sim driver's command hold: the last wheel command until it is ``timeout_s`` old.
+    """A driver's command hold: the last wheel command until it is ``timeout_s`` old.
 
     ``timeout_s = 0`` disables the timeout (the last command is held forever, as a bench test may
-    want); the default in the node is 0.5 s.
+    want); the default in the nodes is 0.5 s. A clock that stepped back behind the last command
+    expires it whatever the timeout: its age is unknown, so it is not held (nor, on hardware,
+    the board's watchdog fed with it) until the clock catches up. Shared by sim_driver and the
+    hardware driver (``BaseDriver``), so both stop on the same rules.
     """
 
     def __init__(self, n_wheels: int, timeout_s: float = 0.5) -> None:
@@ -275,6 +278,11 @@ class CommandWatchdog:
         self._received_s: float | None = None
         self._timed_out = True
         self.set_timeout(timeout_s)
+
+    @property
+    def timed_out(self) -> bool:
+        """True before any command, and while the last one is expired (as of ``command()``)."""
+        return self._timed_out
 
     def set_timeout(self, timeout_s: float) -> None:
         if not (math.isfinite(timeout_s) and timeout_s >= 0.0):
@@ -290,14 +298,17 @@ class CommandWatchdog:
         self._received_s = now_s
         self._timed_out = False
 
+    def drop_command(self) -> None:
+        """Hold zero from now on without changing the command's age (an e-stop: its release must
+        not resume the old command)."""
+        self._command = self._zeros
+
     def command(self, now_s: float) -> tuple[tuple[float, ...], str | None]:
-        """The speeds to apply now, and a warning the first time the command has timed out."""
+        """The speeds to apply now, and a warning the first time the command has expired."""
         if self._received_s is None:
             return self._zeros, None
         age = now_s - self._received_s
-        # A negative age is a clock that stepped back: the command's age is unknown, so it
-        # counts as expired rather than fresh for as long as the step was.
-        if self.timeout_s > 0.0 and (age > self.timeout_s or age < 0.0):
+        if age < 0.0 or (self.timeout_s > 0.0 and age > self.timeout_s):
             warning = None
             if not self._timed_out:
                 warning = (
@@ -309,4 +320,5 @@ class CommandWatchdog:
                 )
             self._timed_out = True
             return self._zeros, warning
+        self._timed_out = False
         return self._command, None

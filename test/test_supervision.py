@@ -180,6 +180,11 @@ def test_clock_stepping_back_expires_every_age():
     speeds, warning = watchdog.command(0.2)  # an hour back, and no command since
     assert speeds == ZEROS and "stepped back" in warning
     assert watchdog.command(240.0)[0] == ZEROS
+    # Even with the timeout disabled: a command from the "future" is not held.
+    held = CommandWatchdog(3, timeout_s=0.0)
+    held.on_command((5.0, 5.0, 5.0), now_s=3600.0)
+    assert held.command(10_000.0) == ((5.0, 5.0, 5.0), None) and not held.timed_out
+    assert held.command(0.2)[0] == ZEROS and held.timed_out
 
     sup = supervisor()
     sup.on_cmd_vel(Velocity2D(0.2, 0.0, 0.0), now_s=3600.0)

@@ -79,14 +79,11 @@ class BaseDriver:
             geometry, self.encoder, self.config.velocity_window_s, pose=pose
         )
         self._watchdog = CommandWatchdog(self._n, self.config.command_timeout_s)
-        self._command_t_s: float | None = None
         self.last_warning: str | None = None  # set when the host watchdog fires; node logs it
         self._estop = False
         self._epoch: int | None = None
         self._output: tuple[float, ...] = (0.0,) * self._n
         self._scale = 1.0
-        self._timed_out = True
-        self._clock_stepped_back = False
         self._node_minus_mono_s = 0.0
         self._last_mono_s = 0.0
         self._rejected = 0
@@ -115,12 +112,10 @@ class BaseDriver:
         if problem is not None:
             self._rejected += 1
             self._watchdog.on_command((0.0,) * self._n, now_s)
-            self._command_t_s = now_s
             return f"wheel command rejected ({problem}); wheels stopped"
         if self._estop:
             return None  # discarded: releasing the e-stop must not resume a stale command
         self._watchdog.on_command(speeds, now_s)
-        self._command_t_s = now_s
         return None
 
     def set_estop(self, engaged: bool) -> None:
@@ -128,7 +123,7 @@ class BaseDriver:
         self._estop = bool(engaged)
         if self._estop:
             # Releasing must not resume an old command: only fresh ones after the release count.
-            self._watchdog.on_command((0.0,) * self._n, self._command_t_s or 0.0)
+            self._watchdog.drop_command()
 
     def set_command_timeout(self, timeout_s: float) -> None:
         """Host watchdog timeout (s), 0 disables; applies at once (a live parameter)."""
@@ -189,30 +184,14 @@ class BaseDriver:
 
     def _compute_output(self, now_s: float) -> tuple[float, ...]:
         zero = (0.0,) * self._n
-        cfg = self.config
-        age = None if self._command_t_s is None else now_s - self._command_t_s
-        # A command "from the future" means the clock stepped back: its age says nothing, so it
-        # counts as expired (else it would be held, and the board watchdog fed, until the clock
-        # caught up again).
-        stepped_back = age is not None and age < 0.0
-        self._timed_out = (
-            age is None
-            or stepped_back
-            or (cfg.command_timeout_s > 0.0 and age > cfg.command_timeout_s)
-        )
+        # The shared watchdog decides: timeout, and a clock stepped back behind the command.
         command, warning = self._watchdog.command(now_s)
-        if stepped_back and not self._clock_stepped_back and warning is None:
-            warning = (
-                f"clock stepped back {-age:.3f} s behind the last wheel command: "
-                "treating it as expired, wheels stopped until a fresh command"
-            )
-        self._clock_stepped_back = stepped_back
         if warning is not None:
             self.last_warning = warning
-        if self._estop or self._timed_out:
+        if self._estop or self._watchdog.timed_out:
             self._scale = 1.0
             return zero
-        speeds, self._scale = limit_wheel_speeds(command, cfg.max_wheel_speed_rad_s)
+        speeds, self._scale = limit_wheel_speeds(command, self.config.max_wheel_speed_rad_s)
         return tuple(speeds)
 
     def stop_now(self, now_s: float, mono_s: float | None = None) -> None:
@@ -224,7 +203,6 @@ class BaseDriver:
         now_s = self._clock(now_s, mono_s)
         zero = (0.0,) * self._n
         self._watchdog.on_command(zero, now_s)
-        self._command_t_s = now_s
         self._output = zero
         self.backend.write_wheel_speeds(zero, now_s)
 
@@ -286,7 +264,7 @@ class BaseDriver:
             "reconnects": str(status.reconnects),
             "board_reboots": str(status.reboots),
             "estop": str(self._estop).lower(),
-            "command_timed_out": str(self._timed_out).lower(),
+            "command_timed_out": str(self._watchdog.timed_out).lower(),
             "speed_limit_scale": f"{self._scale:.3f}",
             "rejected_commands": str(self._rejected),
             "stale_samples": str(self._stale_samples),
