@@ -19,7 +19,7 @@ setup(
     python_requires=">=3.10",
     install_requires=["setuptools", "numpy>=1.26", "pyserial>=3.5"],
     extras_require={
-        "test": ["pytest", "hypothesis", "rosbags", "ruff"],
+        "test": ["pytest", "hypothesis", "rosbags", "ruff", "pyyaml"],
         "plot": ["matplotlib"],
     },
     zip_safe=True,

@@ -16,19 +16,9 @@ from omni_base.nodes.driver_parameters import (
     driver_config_from_values,
     serial_config_from_values,
 )
-from omni_base.nodes.params_file import node_parameters
+from omni_base.nodes.params_file import load, node_parameters
 
 CONFIG = Path(__file__).resolve().parents[1] / "config" / "omni_base.yaml"
-
-
-def load_yaml(path: Path) -> dict:
-    try:
-        import yaml
-
-        return yaml.safe_load(path.read_text(encoding="utf-8"))
-    except ImportError:
-        ruamel = pytest.importorskip("ruamel.yaml")
-        return ruamel.YAML(typ="safe").load(path.read_text(encoding="utf-8"))
 
 
 def test_every_parameter_is_described_and_unique() -> None:
@@ -52,7 +42,7 @@ def test_defaults_build_every_config() -> None:
 
 
 def test_params_file_driver_section_is_declared_typed_and_valid() -> None:
-    document = load_yaml(CONFIG)
+    document = load(CONFIG)
     specs = ps.specs_by_name(DRIVER_NODE_PARAMS)
     values = node_parameters(document, "driver")
     unknown = sorted(set(values) - set(specs))

@@ -10,23 +10,12 @@ from pathlib import Path
 import pytest
 
 from omni_base.nodes import parameter_spec as ps
-from omni_base.nodes.params_file import WILDCARD, node_parameters
+from omni_base.nodes.params_file import WILDCARD, load, node_parameters
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "config" / "omni_base.yaml"
 LAUNCH = ROOT / "launch" / "bringup.launch.py"
 NODE_SPECS = {"controller": ps.CONTROLLER_NODE_PARAMS, "sim_driver": ps.SIM_DRIVER_NODE_PARAMS}
-
-
-def load_yaml(path: Path) -> dict:
-    """PyYAML where present (ROS has it); ruamel (a rosbags dependency) otherwise, both safe."""
-    try:
-        import yaml
-
-        return yaml.safe_load(path.read_text(encoding="utf-8"))
-    except ImportError:
-        ruamel = pytest.importorskip("ruamel.yaml")
-        return ruamel.YAML(typ="safe").load(path.read_text(encoding="utf-8"))
 
 
 def test_setup_data_files_install_launch_and_config(tmp_path):
@@ -46,7 +35,7 @@ def test_setup_data_files_install_launch_and_config(tmp_path):
 
 @pytest.mark.parametrize("node", sorted(NODE_SPECS))
 def test_params_file_sections_are_declared_typed_and_valid(node):
-    document = load_yaml(CONFIG)
+    document = load(CONFIG)
     values = node_parameters(document, node)
     specs = ps.specs_by_name(NODE_SPECS[node])
     unknown = sorted(set(values) - set(specs))
@@ -70,7 +59,7 @@ def test_params_file_sections_are_declared_typed_and_valid(node):
 
 
 def test_geometry_lives_only_in_the_shared_section():
-    document = load_yaml(CONFIG)
+    document = load(CONFIG)
     shared = {s.name for s in ps.SHARED_PARAMS}
     assert shared <= set(document[WILDCARD]["ros__parameters"])
     for key, section in document.items():
