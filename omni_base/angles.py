@@ -2,6 +2,8 @@
 
 import math
 
+import numpy as np
+
 TWO_PI = 2.0 * math.pi
 
 
@@ -16,3 +18,10 @@ def wrap_angle(angle_rad: float) -> float:
 def angle_difference(a_rad: float, b_rad: float) -> float:
     """Shortest signed rotation a − b, in (-π, π]."""
     return wrap_angle(a_rad - b_rad)
+
+
+def wrap_angles(angles_rad: np.ndarray) -> np.ndarray:
+    """``wrap_angle`` for an array: every element into (−π, π]."""
+    wrapped = np.mod(angles_rad + np.pi, TWO_PI) - np.pi
+    wrapped[wrapped == -np.pi] = np.pi
+    return wrapped

@@ -13,6 +13,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from omni_base.angles import wrap_angles
 from omni_base.control import ControllerConfig, PoseController
 from omni_base.kinematics import BaseGeometry, Pose2D
 from omni_base.odometry import WheelOdometry
@@ -130,13 +131,6 @@ def run_case(
         poses[:, 6:9],
         flat[:, 9:].copy(),
     )
-
-
-def wrap_angles(angles_rad: np.ndarray) -> np.ndarray:
-    """Vectorized ``wrap_angle``: into (−π, π]."""
-    wrapped = np.mod(angles_rad + np.pi, 2 * np.pi) - np.pi
-    wrapped[wrapped == -np.pi] = np.pi
-    return wrapped
 
 
 def _simulate(

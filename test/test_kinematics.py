@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from omni_base.angles import angle_difference, wrap_angle
+from omni_base.angles import angle_difference, wrap_angle, wrap_angles
 from omni_base.kinematics import BaseGeometry, GeometryError, Pose2D, integrate_body_twist
 
 angles = st.floats(-20.0, 20.0, allow_nan=False)
@@ -149,3 +149,10 @@ def test_wrap_angle_at_pi():
     assert angle_difference(math.radians(179), math.radians(-179)) == pytest.approx(
         math.radians(-2), abs=1e-12
     )
+
+
+@given(st.lists(st.floats(-1e4, 1e4, allow_nan=False), min_size=1, max_size=20))
+def test_wrap_angles_is_wrap_angle_elementwise(values):
+    wrapped = wrap_angles(np.array(values))
+    assert all(-math.pi < w <= math.pi for w in wrapped)
+    np.testing.assert_allclose(wrapped, [wrap_angle(v) for v in values], atol=1e-9)
