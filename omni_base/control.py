@@ -21,7 +21,7 @@ Two details of running the continuous laws at a sampling rate:
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -32,7 +32,6 @@ from omni_base.trajectory import Trajectory
 LAWS = ("pi", "saturated")
 _PI = math.pi
 _INF = math.inf
-_cos, _sin = math.cos, math.sin
 # NamedTuple(...) goes through a Python-level __new__; tuple.__new__ builds the same object faster.
 _tuple_new = tuple.__new__
 
@@ -118,40 +117,6 @@ def limit_wheel_speeds(
     return tuple(w * scale for w in wheel_speeds_rad_s), scale
 
 
-def _wheel_speeds_function(
-    motor_rows: tuple[tuple[float, float, float], ...],
-) -> Callable[[float, float, float, float], tuple[float, ...]]:
-    """``speeds_at(heading, ux, uy, ut)``: motor speeds V_i/R for the world velocity u (eq. 6).
-
-    A closure over the wheel coefficients: the controller calls it every step (twice when the
-    wheel limit applies), and the three-wheel case is unrolled.
-    """
-    if len(motor_rows) == 3:
-        (a1, b1, c1), (a2, b2, c2), (a3, b3, c3) = motor_rows
-
-        def speeds_at(heading: float, ux: float, uy: float, ut: float) -> tuple[float, ...]:
-            c = _cos(heading)
-            s = _sin(heading)
-            vx = c * ux + s * uy
-            vy = c * uy - s * ux
-            return (
-                a1 * vx + b1 * vy + c1 * ut,
-                a2 * vx + b2 * vy + c2 * ut,
-                a3 * vx + b3 * vy + c3 * ut,
-            )
-
-        return speeds_at
-
-    def speeds_at_n(heading: float, ux: float, uy: float, ut: float) -> tuple[float, ...]:
-        c = _cos(heading)
-        s = _sin(heading)
-        vx = c * ux + s * uy
-        vy = c * uy - s * ux
-        return tuple([a * vx + b * vy + w * ut for a, b, w in motor_rows])
-
-    return speeds_at_n
-
-
 def _clamp(value: float, limit: float) -> float:
     return limit if value > limit else (-limit if value < -limit else value)
 
@@ -164,9 +129,8 @@ class PoseController:
 
     def __init__(self, geometry: BaseGeometry, config: ControllerConfig | None = None) -> None:
         self.geometry = geometry
-        # Motor-speed coefficients of each wheel (sign·row of P(0)/R), read once for the hot path.
-        self._motor_rows = geometry.wheel_speeds_from_body_coefficients()
-        self._speeds_at = _wheel_speeds_function(self._motor_rows)
+        # geometry.wheel_speeds_from_world without the method lookup: this runs every step.
+        self._speeds_at = geometry.wheel_speeds_function()
         self.set_config(config or ControllerConfig())
         self._goal: Pose2D | None = None
         self._trajectory: Trajectory | None = None

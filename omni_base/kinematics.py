@@ -13,7 +13,7 @@ the printed closed form P⁻¹(θ), otherwise the least-squares (pseudo-) invers
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
@@ -68,6 +68,9 @@ class BaseGeometry:
         init=False, repr=False, compare=False
     )
     _twist_rows: tuple[tuple[float, ...], ...] = field(init=False, repr=False, compare=False)
+    _world_to_wheels: Callable[[float, float, float, float], tuple[float, ...]] = field(
+        init=False, repr=False, compare=False
+    )
 
     def __post_init__(self) -> None:
         for name in ("wheel_radius_m", "base_radius_m"):
@@ -94,8 +97,9 @@ class BaseGeometry:
                 f"wheel angles {angles} cannot move the base in the plane: P(θ) has rank "
                 f"{np.linalg.matrix_rank(body, tol=1e-9)} < 3 (wheels must not all be parallel)"
             )
+        body_inverse = np.linalg.pinv(body)
         object.__setattr__(self, "_body_matrix", body)
-        object.__setattr__(self, "_body_inverse", np.linalg.pinv(body))
+        object.__setattr__(self, "_body_inverse", body_inverse)
         object.__setattr__(self, "_paper_layout", _is_paper_layout(angles))
         # Per-wheel coefficients folded with sign/R once, so the hot path is plain float math.
         r, L = float(self.wheel_radius_m), float(self.base_radius_m)
@@ -103,8 +107,9 @@ class BaseGeometry:
             (-math.sin(a) * sg / r, math.cos(a) * sg / r, L * sg / r)
             for a, sg in zip(angles, signs)
         )
-        inverse = np.linalg.pinv(body) * (np.array(signs, dtype=float) * r)
+        inverse = body_inverse * (np.array(signs, dtype=float) * r)
         object.__setattr__(self, "_motor_rows", motor_rows)
+        object.__setattr__(self, "_world_to_wheels", _wheel_speeds_function(motor_rows))
         object.__setattr__(self, "_twist_rows", tuple(tuple(map(float, row)) for row in inverse))
 
     @property
@@ -139,11 +144,11 @@ class BaseGeometry:
         self, theta_rad: float, x_dot: float, y_dot: float, theta_dot: float
     ) -> tuple[float, ...]:
         """Motor speeds ω_i = sign_i·V_i/R (rad/s) for a world-frame velocity, eq. (6)."""
-        c, s = math.cos(theta_rad), math.sin(theta_rad)
-        # Rotating the world velocity into the body frame turns row i into the body row at α_i.
-        vx = c * x_dot + s * y_dot
-        vy = -s * x_dot + c * y_dot
-        return self.wheel_speeds_from_body(vx, vy, theta_dot)
+        return self._world_to_wheels(theta_rad, x_dot, y_dot, theta_dot)
+
+    def wheel_speeds_function(self) -> Callable[[float, float, float, float], tuple[float, ...]]:
+        """``wheel_speeds_from_world`` as a plain function, for loops that call it every step."""
+        return self._world_to_wheels
 
     def world_velocity_from_wheels(
         self, theta_rad: float, wheel_speeds_rad_s: Sequence[float]
@@ -158,10 +163,6 @@ class BaseGeometry:
         """Motor speeds (rad/s) for a body twist (m/s, m/s, rad/s): P(0)·[vx vy ωz] / R."""
         return tuple(a * vx + b * vy + c * wz for a, b, c in self._motor_rows)
 
-    def wheel_speeds_from_body_coefficients(self) -> tuple[tuple[float, float, float], ...]:
-        """Per wheel (a, b, c) with ω_i = a·vx + b·vy + c·ωz: sign_i·[−sin α_i, cos α_i, L]/R."""
-        return self._motor_rows
-
     def body_twist_from_wheels(self, wheel_speeds_rad_s: Sequence[float]) -> Velocity2D:
         """Body twist (vx, vy, ωz) from motor speeds: least-squares inverse of P(0)."""
         if len(wheel_speeds_rad_s) != self.n_wheels:
@@ -175,6 +176,41 @@ class BaseGeometry:
             sum(c * v for c, v in zip(ry, w)),
             sum(c * v for c, v in zip(rw, w)),
         )
+
+
+def _wheel_speeds_function(
+    motor_rows: tuple[tuple[float, float, float], ...],
+) -> Callable[[float, float, float, float], tuple[float, ...]]:
+    """``speeds_at(theta, x_dot, y_dot, theta_dot)``: motor speeds for a world velocity (eq. 6).
+
+    A closure over the per-wheel coefficients, three wheels unrolled: a controller calls it every
+    control step.
+    """
+    cos, sin = math.cos, math.sin  # closure cells: cheaper than math.cos looked up each call
+    if len(motor_rows) == 3:
+        (a1, b1, c1), (a2, b2, c2), (a3, b3, c3) = motor_rows
+
+        def speeds_at(heading: float, ux: float, uy: float, ut: float) -> tuple[float, ...]:
+            c = cos(heading)
+            s = sin(heading)
+            vx = c * ux + s * uy
+            vy = c * uy - s * ux
+            return (
+                a1 * vx + b1 * vy + c1 * ut,
+                a2 * vx + b2 * vy + c2 * ut,
+                a3 * vx + b3 * vy + c3 * ut,
+            )
+
+        return speeds_at
+
+    def speeds_at_n(heading: float, ux: float, uy: float, ut: float) -> tuple[float, ...]:
+        c = cos(heading)
+        s = sin(heading)
+        vx = c * ux + s * uy
+        vy = c * uy - s * ux
+        return tuple([a * vx + b * vy + w * ut for a, b, w in motor_rows])
+
+    return speeds_at_n
 
 
 def _rim_matrix(theta_rad: float, angles: Sequence[float], base_radius_m: float) -> np.ndarray:
