@@ -24,13 +24,12 @@ from typing import Any
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
 from rclpy.clock import Clock, ClockType
-from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 from std_msgs.msg import Bool, Float64MultiArray
 from std_srvs.srv import SetBool, Trigger
 
 from omni_base.drivers.base_driver import ERROR, OK, WARN, BaseDriver
-from omni_base.drivers.daq_backend import DaqBackend, DaqConfigError, DaqDeviceError
+from omni_base.drivers.daq_backend import DaqBackend, DaqDeviceError
 from omni_base.drivers.serial_backend import SerialBackend
 from omni_base.nodes import conversions as cv
 from omni_base.nodes import topics
@@ -50,7 +49,7 @@ from omni_base.nodes.parameter_spec import (
 )
 from omni_base.nodes.parameters import LiveParameters
 from omni_base.nodes.qos import overridable, profile
-from omni_base.nodes.runtime import fail_safe, spin_node
+from omni_base.nodes.runtime import CONFIG_ERRORS, fail_safe, spin_node
 
 DIAGNOSTICS, ESTOP = topics.DIAGNOSTICS, topics.ESTOP
 RESET_ODOMETRY, SET_POSE = topics.RESET_ODOMETRY, topics.SET_POSE
@@ -217,7 +216,7 @@ def main(args: list[str] | None = None) -> None:
     spin_node(
         DriverNode,
         args,
-        config_errors=(DaqDeviceError, DaqConfigError, ValueError, ParameterException),
+        config_errors=(*CONFIG_ERRORS, DaqDeviceError),  # a missing /dev/port, named
     )
 
 

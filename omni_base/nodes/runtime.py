@@ -26,6 +26,9 @@ from rclpy.node import Node
 
 F = TypeVar("F", bound=Callable[..., Any])
 LOG_EVERY_S = 1.0
+# What a bad params file raises while a node is built: rclpy's descriptor checks, and our own
+# validation (ValueError, which DaqConfigError and the other config errors derive from).
+CONFIG_ERRORS: tuple[type[Exception], ...] = (ValueError, ParameterException)
 
 
 def fail_safe(callback: F) -> F:
@@ -62,7 +65,7 @@ def fail_safe(callback: F) -> F:
 def spin_node(
     make_node: Callable[[], Node],
     args: list[str] | None = None,
-    config_errors: tuple[type[Exception], ...] = (ValueError, ParameterException),
+    config_errors: tuple[type[Exception], ...] = CONFIG_ERRORS,
 ) -> None:
     """init, build the node, spin until Ctrl-C or shutdown, destroy, try_shutdown.
 
