@@ -68,6 +68,12 @@ class SupervisorConfig:
                 raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
 
 
+def _expired(age_s: float, timeout_s: float) -> bool:
+    """Older than the timeout, or from the "future": a clock that stepped back makes the age
+    unknown, and an unknown age is a timeout, never a fresh input."""
+    return age_s > timeout_s or age_s < 0.0
+
+
 class StampGuard:
     """Accepts only stamps that move forward (integer nanoseconds, compared exactly).
 
@@ -205,7 +211,7 @@ class ControllerSupervisor:
         """Called by a slow timer: enforce the odometry and cmd_vel timeouts."""
         if self.mode is Mode.VELOCITY:
             age = now_s - self._velocity_received_s
-            if age > self.config.cmd_vel_timeout_s or age < 0.0:  # < 0: the clock stepped back
+            if _expired(age, self.config.cmd_vel_timeout_s):
                 self._to_idle()
                 return Decision(
                     wheel_speeds_rad_s=self._zeros,
@@ -230,13 +236,15 @@ class ControllerSupervisor:
         if received is None:
             return True
         age = now_s - received
-        return age > self.config.odom_timeout_s or age < 0.0  # < 0: the clock stepped back
+        return _expired(age, self.config.odom_timeout_s)
 
     def _stale_warning(self, now_s: float) -> str | None:
         if self._odom_received_s is None:
             return "no odometry received yet: holding the wheels at zero"
         age = now_s - self._odom_received_s
-        if age > self.config.odom_timeout_s:
+        if age < 0.0:
+            return f"clock stepped back {-age:.2f} s behind the last odometry: wheels at zero"
+        if _expired(age, self.config.odom_timeout_s):
             return f"odometry is {age:.2f} s old > odom_timeout_s: wheels at zero"
         return None
 
@@ -308,7 +316,7 @@ class CommandWatchdog:
         if self._received_s is None:
             return self._zeros, None
         age = now_s - self._received_s
-        if age < 0.0 or (self.timeout_s > 0.0 and age > self.timeout_s):
+        if age < 0.0 or (self.timeout_s > 0.0 and _expired(age, self.timeout_s)):
             warning = None
             if not self._timed_out:
                 warning = (

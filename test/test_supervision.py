@@ -194,7 +194,8 @@ def test_clock_stepping_back_expires_every_age():
     sup = supervisor()
     sup.on_goal(Pose2D(1.0, 0.0, 0.0), now_s=3600.0)
     sup.on_odometry(1 * NS, Pose2D(0, 0, 0), now_s=3600.0)
-    assert sup.on_watchdog(10.0).wheel_speeds_rad_s == ZEROS
+    d = sup.on_watchdog(10.0)
+    assert d.wheel_speeds_rad_s == ZEROS and "stepped back" in d.warning
 
 
 def test_odometry_time_restart_restarts_the_target_instead_of_freezing():
