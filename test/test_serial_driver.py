@@ -550,7 +550,13 @@ def test_close_stops_the_motors_before_releasing_the_port(loop: Loop) -> None:
     loop.connect()
     loop.run(0.2, (3.0, 3.0, 3.0))
     loop.driver.close()  # zero output and STOP, then unsent output is discarded and port closed
-    loop.emulator.step(loop.t_s + 0.001)
+    # The kernel hands pty bytes on asynchronously: give the board up to 50 steps of 1 ms of its
+    # time (well inside its 0.2 s watchdog, so only the STOP can zero it) and 2 ms of real time.
+    for k in range(1, 51):
+        loop.emulator.step(loop.t_s + 0.001 * k)
+        if loop.emulator.targets_rad_s == (0.0, 0.0, 0.0):
+            break
+        time.sleep(0.002)
     assert loop.emulator.targets_rad_s == (0.0, 0.0, 0.0)
     assert loop.backend.state is LinkState.DISCONNECTED
 
