@@ -6,39 +6,32 @@ import math
 
 import numpy as np
 import pytest
+from jazzy_types import kit
+from jazzy_types import over_dds as round_trip
 
 from omni_base.kinematics import Pose2D, Velocity2D
 from omni_base.nodes import conversions as cv
-
-typesys = pytest.importorskip("rosbags.typesys")
-TS = typesys.get_typestore(typesys.Stores.ROS2_JAZZY)
-KIT = cv.MessageKit(types=TS.types, float64_sequence=lambda v: np.asarray(v, dtype=np.float64))
 
 POS_TOL_M = 1e-12
 ANG_TOL_RAD = 1e-12
 
 
-def round_trip(msg):
-    """Serialize to CDR and back, as a message crossing DDS would be."""
-    return TS.deserialize_cdr(TS.serialize_cdr(msg, msg.__msgtype__), msg.__msgtype__)
-
-
 def quaternion(x=0.0, y=0.0, z=0.0, w=1.0):
-    return KIT.new("geometry_msgs/msg/Quaternion", x=x, y=y, z=z, w=w)
+    return kit().new("geometry_msgs/msg/Quaternion", x=x, y=y, z=z, w=w)
 
 
 def pose_stamped(frame="odom", x=1.0, y=2.0, q=None, sec=0, nanosec=0):
-    header = KIT.new(
+    header = kit().new(
         "std_msgs/msg/Header",
-        stamp=KIT.new("builtin_interfaces/msg/Time", sec=sec, nanosec=nanosec),
+        stamp=kit().new("builtin_interfaces/msg/Time", sec=sec, nanosec=nanosec),
         frame_id=frame,
     )
-    pose = KIT.new(
+    pose = kit().new(
         "geometry_msgs/msg/Pose",
-        position=KIT.new("geometry_msgs/msg/Point", x=x, y=y, z=0.0),
+        position=kit().new("geometry_msgs/msg/Point", x=x, y=y, z=0.0),
         orientation=q if q is not None else quaternion(),
     )
-    return KIT.new("geometry_msgs/msg/PoseStamped", header=header, pose=pose)
+    return kit().new("geometry_msgs/msg/PoseStamped", header=header, pose=pose)
 
 
 # --- time -----------------------------------------------------------------------------------
@@ -52,7 +45,7 @@ def test_seconds_to_stamp_splits_and_carries(t_s, sec, nanosec):
 
 def test_stamp_round_trip_at_epoch_scale_is_within_a_microsecond():
     t_s = 1_735_000_000.123456
-    stamp = round_trip(cv.build_header(KIT, t_s, "odom")).stamp
+    stamp = round_trip(cv.build_header(kit(), t_s, "odom")).stamp
     assert abs(cv.stamp_to_seconds(stamp) - t_s) < 1e-6
 
 
@@ -64,7 +57,7 @@ def test_non_finite_time_rejected():
 # --- quaternions ----------------------------------------------------------------------------
 @pytest.mark.parametrize("yaw", [0.0, 0.3, -2.0, math.pi, 3.0 * math.pi / 2.0])
 def test_yaw_quaternion_round_trip_wraps(yaw):
-    q = round_trip(cv.build_quaternion(KIT, yaw))
+    q = round_trip(cv.build_quaternion(kit(), yaw))
     back = cv.orientation_to_yaw(q)
     assert abs(math.remainder(back - yaw, 2.0 * math.pi)) < ANG_TOL_RAD
     assert -math.pi < back <= math.pi
@@ -92,7 +85,7 @@ def test_bad_quaternions_rejected(q, match):
 
 # --- goals ----------------------------------------------------------------------------------
 def test_goal_from_pose_stamped_after_cdr():
-    q = cv.build_quaternion(KIT, math.radians(90.0))
+    q = cv.build_quaternion(kit(), math.radians(90.0))
     goal = cv.goal_from_pose_stamped(round_trip(pose_stamped(x=1.0, y=-0.5, q=q)))
     assert abs(goal.x - 1.0) < POS_TOL_M and abs(goal.y + 0.5) < POS_TOL_M
     assert abs(goal.theta - math.pi / 2) < 1e-12
@@ -105,11 +98,13 @@ def test_goal_from_pose_stamped_after_cdr():
         ({"frame": "map"}, "'map' is not 'odom'"),
         ({"x": math.nan}, "not finite"),
         ({"y": math.inf}, "not finite"),
-        ({"q": quaternion(0.0, 0.0, 0.0, 0.0)}, "all zeros"),
-        ({"q": quaternion(0.0, 0.0, 0.5, 0.5)}, "not normalized"),
+        ({"q": (0.0, 0.0, 0.0, 0.0)}, "all zeros"),
+        ({"q": (0.0, 0.0, 0.5, 0.5)}, "not normalized"),
     ],
 )
 def test_bad_goals_rejected(kwargs, match):
+    if "q" in kwargs:  # messages are built in the test, so a machine without rosbags skips it
+        kwargs = {**kwargs, "q": quaternion(*kwargs["q"])}
     with pytest.raises(ValueError, match=match):
         cv.goal_from_pose_stamped(round_trip(pose_stamped(**kwargs)))
 
@@ -124,7 +119,7 @@ def test_odometry_builds_reads_back_and_round_trips():
     cov = cv.OdometryCovariance((1.0, 2.0, 3.0, 4.0, 5.0, 6.0), (0.1, 0.2, 0.3, 0.4, 0.5, 0.6))
     frames = cv.FrameIds("odom", "base_link")
     pose, twist = Pose2D(0.5, -1.25, 2.5), Velocity2D(0.2, -0.1, 0.7)
-    msg = round_trip(cv.build_odometry(KIT, 12.25, pose, twist, frames, cov))
+    msg = round_trip(cv.build_odometry(kit(), 12.25, pose, twist, frames, cov))
     assert msg.header.frame_id == "odom" and msg.child_frame_id == "base_link"
     assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (12, 250_000_000)
     np.testing.assert_allclose(
@@ -142,14 +137,14 @@ def test_odometry_builds_reads_back_and_round_trips():
 
 
 def test_odometry_wrong_frame_and_nan_rejected():
-    msg = cv.build_odometry(KIT, 1.0, Pose2D(0, 0, 0), Velocity2D(0, 0, 0), cv.FrameIds("map"))
+    msg = cv.build_odometry(kit(), 1.0, Pose2D(0, 0, 0), Velocity2D(0, 0, 0), cv.FrameIds("map"))
     with pytest.raises(ValueError, match="'map' is not 'odom'"):
         cv.odometry_from_msg(msg)
     assert cv.odometry_from_msg(msg, frame_id=None).t_s == 1.0
-    msg = cv.build_odometry(KIT, 1.0, Pose2D(math.nan, 0, 0), Velocity2D(0, 0, 0))
+    msg = cv.build_odometry(kit(), 1.0, Pose2D(math.nan, 0, 0), Velocity2D(0, 0, 0))
     with pytest.raises(ValueError, match="not finite"):
         cv.odometry_from_msg(msg)
-    msg = cv.build_odometry(KIT, 1.0, Pose2D(0, 0, 0), Velocity2D(0, math.inf, 0))
+    msg = cv.build_odometry(kit(), 1.0, Pose2D(0, 0, 0), Velocity2D(0, math.inf, 0))
     with pytest.raises(ValueError, match="twist"):
         cv.odometry_from_msg(msg)
 
@@ -162,25 +157,25 @@ def test_bad_covariance_rejected():
 
 
 def test_transform_and_joint_state_round_trip():
-    tf = round_trip(cv.build_transform(KIT, 3.0, Pose2D(1.0, 2.0, -1.0), cv.FrameIds()))
+    tf = round_trip(cv.build_transform(kit(), 3.0, Pose2D(1.0, 2.0, -1.0), cv.FrameIds()))
     assert (tf.header.frame_id, tf.child_frame_id) == ("odom", "base_link")
     assert (tf.transform.translation.x, tf.transform.translation.y) == (1.0, 2.0)
     assert abs(cv.orientation_to_yaw(tf.transform.rotation) + 1.0) < 1e-12
     names = ["wheel_1_joint", "wheel_2_joint", "wheel_3_joint"]
-    js = round_trip(cv.build_joint_state(KIT, 3.0, names, (0.1, 0.2, 0.3), (1.0, -2.0, 3.0)))
+    js = round_trip(cv.build_joint_state(kit(), 3.0, names, (0.1, 0.2, 0.3), (1.0, -2.0, 3.0)))
     assert list(js.name) == names
     np.testing.assert_allclose(js.position, [0.1, 0.2, 0.3], atol=0)
     np.testing.assert_allclose(js.velocity, [1.0, -2.0, 3.0], atol=0)
     assert len(js.effort) == 0
     with pytest.raises(ValueError, match="joint names"):
-        cv.build_joint_state(KIT, 3.0, names[:2], (0.1, 0.2, 0.3), (1.0, 2.0, 3.0))
+        cv.build_joint_state(kit(), 3.0, names[:2], (0.1, 0.2, 0.3), (1.0, 2.0, 3.0))
 
 
 # --- paths ----------------------------------------------------------------------------------
 def path_msg(stamps_s, poses, frame="odom", pose_frame=""):
-    header = cv.build_header(KIT, 0.0, frame)
-    stamped = [cv.build_pose_stamped(KIT, t, pose_frame, p) for t, p in zip(stamps_s, poses)]
-    return KIT.new("nav_msgs/msg/Path", header=header, poses=stamped)
+    header = cv.build_header(kit(), 0.0, frame)
+    stamped = [cv.build_pose_stamped(kit(), t, pose_frame, p) for t, p in zip(stamps_s, poses)]
+    return kit().new("nav_msgs/msg/Path", header=header, poses=stamped)
 
 
 def test_stamped_path_keeps_its_stamps_and_unwraps_heading():
@@ -201,7 +196,7 @@ def test_zero_stamped_path_is_timed_by_arc_length_from_receive_time():
 
 def test_path_built_with_build_path_round_trips():
     poses = [Pose2D(0, 0, 0), Pose2D(0.1, 0.0, 0.1)]
-    msg = round_trip(cv.build_path(KIT, 5.0, "odom", [5.0, 6.0], poses))
+    msg = round_trip(cv.build_path(kit(), 5.0, "odom", [5.0, 6.0], poses))
     assert all(ps.header.frame_id == "odom" for ps in msg.poses)
     path = cv.sampled_path_from_path(msg, 0.0, 1.0)
     assert path.times_s == (5.0, 6.0)
@@ -233,7 +228,7 @@ def test_path_with_nan_pose_or_no_poses_rejected():
 
 # --- commands -------------------------------------------------------------------------------
 def test_wheel_commands_round_trip_and_validate():
-    msg = round_trip(cv.build_wheel_commands(KIT, (1.0, -2.0, 3.5)))
+    msg = round_trip(cv.build_wheel_commands(kit(), (1.0, -2.0, 3.5)))
     assert cv.wheel_speeds_from_command(msg.data, 3) == (1.0, -2.0, 3.5)
     with pytest.raises(ValueError, match="2 values, expected 3"):
         cv.wheel_speeds_from_command([1.0, 2.0], 3)
@@ -242,13 +237,13 @@ def test_wheel_commands_round_trip_and_validate():
 
 
 def twist_stamped(frame, vx=0.1, vy=0.2, wz=0.3):
-    twist = KIT.new(
+    twist = kit().new(
         "geometry_msgs/msg/Twist",
-        linear=cv.build_vector3(KIT, vx, vy, 9.0),
-        angular=cv.build_vector3(KIT, 9.0, 9.0, wz),
+        linear=cv.build_vector3(kit(), vx, vy, 9.0),
+        angular=cv.build_vector3(kit(), 9.0, 9.0, wz),
     )
-    return KIT.new(
-        "geometry_msgs/msg/TwistStamped", header=cv.build_header(KIT, 0.0, frame), twist=twist
+    return kit().new(
+        "geometry_msgs/msg/TwistStamped", header=cv.build_header(kit(), 0.0, frame), twist=twist
     )
 
 
@@ -262,6 +257,6 @@ def test_cmd_vel_reads_planar_components_and_checks_frame():
 
 
 def test_tracking_error_message():
-    msg = round_trip(cv.build_tracking_error(KIT, 1.0, "odom", Pose2D(0.1, -0.2, 0.05)))
+    msg = round_trip(cv.build_tracking_error(kit(), 1.0, "odom", Pose2D(0.1, -0.2, 0.05)))
     assert (msg.vector.x, msg.vector.y, msg.vector.z) == (0.1, -0.2, 0.05)
     assert msg.header.frame_id == "odom"

@@ -1,27 +1,25 @@
-"""driver node + board emulator on a Jazzy machine (skipped where rclpy is missing)."""
+"""driver node + board emulator on a Jazzy machine (each test skips where rclpy is missing)."""
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
+from typing import Any
 
-import pytest
+from rclpy_support import spin_for, spin_until
 
-rclpy = pytest.importorskip("rclpy")
-
-from nav_msgs.msg import Odometry  # noqa: E402
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
-from rclpy.parameter import Parameter  # noqa: E402
-from std_msgs.msg import Float64MultiArray  # noqa: E402
-from std_srvs.srv import SetBool  # noqa: E402
-
-from omni_base.drivers.emulator import BoardEmulator  # noqa: E402
-from omni_base.nodes.driver import DriverNode  # noqa: E402
+from omni_base.drivers.emulator import BoardEmulator
 
 
-def test_driver_node_drives_the_emulated_board(tmp_path: Path) -> None:
+def test_driver_node_drives_the_emulated_board(rclpy: Any, tmp_path: Path) -> None:
+    from nav_msgs.msg import Odometry
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+    from std_msgs.msg import Float64MultiArray
+    from std_srvs.srv import SetBool
+
+    from omni_base.nodes.driver import DriverNode
+
     link = str(tmp_path / "board")
-    rclpy.init()
     emulator = BoardEmulator(link_path=link)
     emulator.start()
     node = DriverNode(parameter_overrides=[Parameter("serial.port", value=link)])
@@ -33,32 +31,39 @@ def test_driver_node_drives_the_emulated_board(tmp_path: Path) -> None:
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     executor.add_node(probe)
+
+    def command() -> None:
+        commands.publish(Float64MultiArray(data=[3.0, 3.0, 3.0]))
+
+    def commanded_and_odometry() -> bool:
+        command()
+        return emulator.targets_rad_s == (3.0, 3.0, 3.0) and len(odom) > 0
+
     try:
-        deadline = time.monotonic() + 3.0
-        while time.monotonic() < deadline and emulator.targets_rad_s != (3.0, 3.0, 3.0):
-            commands.publish(Float64MultiArray(data=[3.0, 3.0, 3.0]))
-            executor.spin_once(timeout_sec=0.02)
-        assert emulator.targets_rad_s == (3.0, 3.0, 3.0)
-        assert odom, "no odometry published"
+        # The board applies the command and odometry flows (both, not whichever comes first).
+        assert spin_until(executor, commanded_and_odometry, 10.0), (
+            f"targets {emulator.targets_rad_s}, {len(odom)} odometry messages"
+        )
+        assert estop.wait_for_service(timeout_sec=5.0)
         future = estop.call_async(SetBool.Request(data=True))
-        executor.spin_until_future_complete(future, timeout_sec=2.0)
+        assert spin_until(executor, future.done, 5.0), "driver/estop did not answer"
         assert future.result().success
-        for _ in range(20):
-            commands.publish(Float64MultiArray(data=[3.0, 3.0, 3.0]))
-            executor.spin_once(timeout_sec=0.02)
-        assert emulator.targets_rad_s == (0.0, 0.0, 0.0)
+        spin_for(executor, 0.2, command)  # commands keep coming: the e-stop must win
+        assert spin_until(executor, lambda: emulator.targets_rad_s == (0.0, 0.0, 0.0), 2.0)
     finally:
         executor.shutdown()
         node.destroy_node()
         probe.destroy_node()
         emulator.close()
-        rclpy.try_shutdown()
 
 
-def test_fail_safe_writes_zero_to_the_da_card_at_once(tmp_path: Path) -> None:
+def test_fail_safe_writes_zero_to_the_da_card_at_once(rclpy: Any, tmp_path: Path) -> None:
+    from rclpy.parameter import Parameter
+
+    from omni_base.nodes.driver import DriverNode
+
     port = tmp_path / "port"
     port.write_bytes(bytes(0x10000))
-    rclpy.init()
     node = DriverNode(
         parameter_overrides=[
             Parameter("backend", value="daq"),
@@ -80,14 +85,16 @@ def test_fail_safe_writes_zero_to_the_da_card_at_once(tmp_path: Path) -> None:
         assert not result.successful and "'command_timeout_s' must be > 0" in result.reason
     finally:
         node.destroy_node()
-        rclpy.try_shutdown()
 
 
-def test_diagnostics_name_the_namespaced_node(tmp_path: Path) -> None:
+def test_diagnostics_name_the_namespaced_node(rclpy: Any, tmp_path: Path) -> None:
     from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+
+    from omni_base.nodes.driver import DriverNode
 
     link = str(tmp_path / "board")
-    rclpy.init()
     emulator = BoardEmulator(link_path=link)
     node = DriverNode(
         namespace="robot2",
@@ -100,13 +107,10 @@ def test_diagnostics_name_the_namespaced_node(tmp_path: Path) -> None:
     executor.add_node(node)
     executor.add_node(probe)
     try:
-        deadline = time.monotonic() + 3.0
-        while not got and time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.05)
-        assert got and got[0].status[0].name == "/robot2/driver: serial motor link"
+        assert spin_until(executor, lambda: len(got) > 0, 5.0), "no /diagnostics"
+        assert got[0].status[0].name == "/robot2/driver: serial motor link"
     finally:
         executor.shutdown()
         node.destroy_node()
         probe.destroy_node()
         emulator.close()
-        rclpy.try_shutdown()

@@ -1,11 +1,12 @@
 """launch_testing on a ROS 2 Jazzy machine (``colcon test``): bringup drives the base to a goal.
 
-Skipped wherever rclpy / launch_testing are not installed. Behaviour, not existence:
+Each case skips where rclpy / launch_testing are not installed. Behaviour, not existence:
 1. a goal (1.0 m, 0.5 m, 90°) is reached: odometry within 1 cm and 1° in bounded time;
 2. a NaN goal causes no motion;
 3. wheel commands that stop arriving stop the wheels within the command timeout.
 """
 
+import importlib.util
 import math
 import os
 import time
@@ -13,22 +14,35 @@ import unittest
 
 import pytest
 
-rclpy = pytest.importorskip("rclpy")
-pytest.importorskip("launch_testing")
+from omni_base.nodes.conversions import orientation_to_yaw
 
-import launch  # noqa: E402
-import launch_testing.actions  # noqa: E402
-import launch_testing.asserts  # noqa: E402
-from ament_index_python.packages import get_package_share_directory  # noqa: E402
-from geometry_msgs.msg import PoseStamped  # noqa: E402
-from launch.actions import IncludeLaunchDescription  # noqa: E402
-from launch.launch_description_sources import PythonLaunchDescriptionSource  # noqa: E402
-from nav_msgs.msg import Odometry  # noqa: E402
-from sensor_msgs.msg import JointState  # noqa: E402
-from std_msgs.msg import Float64MultiArray  # noqa: E402
-from std_srvs.srv import Trigger  # noqa: E402
+# launch_testing's plugin imports this module while collecting, on machines with and without ROS:
+# it must import everywhere. Without ROS the test cases below skip one by one.
+HAVE_LAUNCH_TESTING = all(
+    importlib.util.find_spec(name) is not None for name in ("rclpy", "launch_testing", "launch")
+)
+NEEDS_ROS = unittest.skipUnless(HAVE_LAUNCH_TESTING, "needs ROS 2 Jazzy with launch_testing")
 
-from omni_base.nodes.conversions import orientation_to_yaw  # noqa: E402
+if HAVE_LAUNCH_TESTING:
+    import launch
+    import launch_testing.actions
+    import launch_testing.asserts
+    import rclpy
+    from ament_index_python.packages import get_package_share_directory
+    from geometry_msgs.msg import PoseStamped
+    from launch.actions import IncludeLaunchDescription
+    from launch.launch_description_sources import PythonLaunchDescriptionSource
+    from nav_msgs.msg import Odometry
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64MultiArray
+    from std_srvs.srv import Trigger
+
+    post_shutdown_test = launch_testing.post_shutdown_test
+else:
+
+    def post_shutdown_test():
+        return lambda cls: cls
+
 
 GOAL = (1.0, 0.5, math.radians(90.0))
 POSITION_TOL_M = 0.01
@@ -49,6 +63,7 @@ def generate_test_description():
     )
 
 
+@NEEDS_ROS
 class TestBringup(unittest.TestCase):
     @classmethod
     def setUpClass(cls):
@@ -141,7 +156,8 @@ class TestBringup(unittest.TestCase):
         self.assertGreater(time.monotonic() - silent_since, COMMAND_TIMEOUT_S * 0.8)
 
 
-@launch_testing.post_shutdown_test()
+@post_shutdown_test()
+@NEEDS_ROS
 class TestShutdown(unittest.TestCase):
     def test_nodes_exit_cleanly(self, proc_info):
         launch_testing.asserts.assertExitCodes(proc_info)

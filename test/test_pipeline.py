@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 import pytest
+from jazzy_types import kit, over_dds
 
 from omni_base.control import PoseController
 from omni_base.kinematics import Pose2D
@@ -20,14 +20,7 @@ from omni_base.odometry import WheelOdometry
 from omni_base.simulation import make_plant
 from omni_base.supervision import CommandWatchdog, ControllerSupervisor, SupervisorConfig
 
-typesys = pytest.importorskip("rosbags.typesys")
-TS = typesys.get_typestore(typesys.Stores.ROS2_JAZZY)
-KIT = cv.MessageKit(types=TS.types, float64_sequence=lambda v: np.asarray(v, dtype=np.float64))
 NS = 1_000_000_000
-
-
-def over_dds(msg):
-    return TS.deserialize_cdr(TS.serialize_cdr(msg, msg.__msgtype__), msg.__msgtype__)
 
 
 class Bringup:
@@ -57,11 +50,11 @@ class Bringup:
         self.last_odom = None
 
     def publish_wheel_commands(self, speeds) -> None:
-        msg = over_dds(cv.build_wheel_commands(KIT, speeds))
+        msg = over_dds(cv.build_wheel_commands(kit(), speeds))
         self.watchdog.on_command(cv.wheel_speeds_from_command(msg.data, self.n), self.t_s)
 
     def publish_goal(self, x: float, y: float, theta: float) -> None:
-        msg = over_dds(cv.build_pose_stamped(KIT, self.t_s, "odom", Pose2D(x, y, theta)))
+        msg = over_dds(cv.build_pose_stamped(kit(), self.t_s, "odom", Pose2D(x, y, theta)))
         d = self.supervisor.on_goal(cv.goal_from_pose_stamped(msg, self.frames.odom), self.t_s)
         if d.wheel_speeds_rad_s is not None:
             self.publish_wheel_commands(d.wheel_speeds_rad_s)
@@ -75,7 +68,12 @@ class Bringup:
             estimate = self.odometry.update(self.t_s, self.plant.encoder_counts)
             odom = over_dds(
                 cv.build_odometry(
-                    KIT, self.t_s, estimate.pose, estimate.body_twist, self.frames, self.covariance
+                    kit(),
+                    self.t_s,
+                    estimate.pose,
+                    estimate.body_twist,
+                    self.frames,
+                    self.covariance,
                 )
             )
             self.last_odom = odom

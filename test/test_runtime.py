@@ -1,40 +1,35 @@
-"""fail_safe and spin_node on a real rclpy node (Jazzy only; skipped without rclpy)."""
+"""fail_safe and spin_node on a real rclpy node (Jazzy only; each test skips without rclpy)."""
 
-import pytest
-
-rclpy = pytest.importorskip("rclpy")
-
-from rclpy.node import Node  # noqa: E402
-from std_srvs.srv import Trigger  # noqa: E402
-
-from omni_base.nodes.runtime import fail_safe  # noqa: E402
+from typing import Any
 
 
-class Exploding(Node):
-    def __init__(self) -> None:
-        super().__init__("exploding")
-        self.stops = 0
+def test_a_failing_callback_stops_and_does_not_raise(rclpy: Any) -> None:
+    from rclpy.node import Node
+    from std_srvs.srv import Trigger
 
-    @fail_safe
-    def on_message(self, msg: object) -> None:
-        raise RuntimeError("boom")
+    from omni_base.nodes.runtime import fail_safe
 
-    @fail_safe
-    def on_service(self, request: Trigger.Request, response: Trigger.Response):
-        raise RuntimeError("bang")
+    class Exploding(Node):
+        def __init__(self) -> None:
+            super().__init__("exploding")
+            self.stops = 0
 
-    def _fail_safe(self) -> None:
-        self.stops += 1
+        @fail_safe
+        def on_message(self, msg: object) -> None:
+            raise RuntimeError("boom")
 
+        @fail_safe
+        def on_service(self, request: Trigger.Request, response: Trigger.Response):
+            raise RuntimeError("bang")
 
-def test_a_failing_callback_stops_and_does_not_raise():
-    rclpy.init()
+        def _fail_safe(self) -> None:
+            self.stops += 1
+
+    node = Exploding()
     try:
-        node = Exploding()
         assert node.on_message(object()) is None
         response = node.on_service(Trigger.Request(), Trigger.Response())
         assert response.success is False and "bang" in response.message
         assert node.stops == 2
-        node.destroy_node()
     finally:
-        rclpy.try_shutdown()
+        node.destroy_node()
