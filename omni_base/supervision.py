@@ -1,27 +1,34 @@
 """What the base should do right now: which input wins, and when silence or stale data stops it.
 
 Pure decision logic of the controller and sim_driver nodes (no rclpy), driven by explicit times so
-tests run it with a fake clock. Two clocks are involved and kept apart on purpose:
+tests run it with a fake clock. Three times are involved and kept apart on purpose:
 
-- ``now_s``: the node's clock at the moment a callback runs. All *ages* and timeouts use it, so a
-  sender with a wrong clock cannot keep the base moving.
+- ``now_s``: the node's (ROS) clock when a callback runs; trajectories and path stamps live on it.
+- ``steady_s``: a steady clock (``time.monotonic()`` in the nodes). Every *age* and timeout is
+  checked on both clocks and expires when either says so: a frozen, absent (``use_sim_time``
+  without ``/clock``) or jumping ROS clock can never keep a base moving. ``None`` means "the
+  same as now_s" (tests on one fake clock).
 - the odometry *stamp*: the time the pose was measured. The control law (and a trajectory) is
   evaluated at it, so a command follows its pose, whatever the transport delay.
 
-Rules (issue 4):
+Rules (issues 4 and 7):
 - The newest target wins: a goal, a trajectory or a cmd_vel replaces whatever was active (the
   integral resets); ``cancel`` stops and holds.
-- Goal and trajectory modes run the law once per odometry message; odometry older than
-  ``odom_timeout_s`` (or none yet) → zero wheel commands. When fresh odometry returns, the target
-  is re-armed so the integral does not jump by the error times the gap.
+- A target is accepted only with fresh odometry (a goal or path needs to know where the base is),
+  within ``max_goal_distance_m`` of the base, and a path only if its first stamp lies between
+  ``max_path_lag_s`` in the past and ``max_path_lead_s`` in the future. While the e-stop is
+  engaged every target (cmd_vel too) is rejected.
+- Goal and trajectory modes run the law once per odometry message. Odometry older than
+  ``odom_timeout_s`` *drops* the target: zero wheels, one warning, and the base stays still until
+  a new target arrives after the odometry is back (a replugged cable must not make it lunge
+  after an old trajectory). A simulator reset (odometry time jumping back) drops it too.
 - cmd_vel mode needs no odometry; its command is repeated by the watchdog until ``cmd_vel`` is older
   than ``cmd_vel_timeout_s``, then the wheels get zeros and the controller goes idle.
-- An odometry stamp older than the previous one is rejected (a duplicate stamp is ignored); one
-  more than a second older starts a new timeline (simulator reset): the target restarts from it.
-- A clock that steps back makes every age unknown: it counts as a timeout, never as fresh.
+- An odometry stamp older than the previous one is rejected (a duplicate stamp is ignored).
 - The driver's e-stop cancels the target: after the release the base stays still until a new one.
-- ``goal_reached`` is published when it changes, and false on every new goal (an acknowledgement
-  for ``send_goal --wait``); true once the goal is inside both tolerances (the core latches it).
+- Every goal and trajectory gets a status (``TargetStatus``): accepted or rejected with the
+  reason, then reached, cancelled or aborted with the reason. ``goal_reached`` is published when
+  it changes, and false on every new goal; true once the goal is inside both tolerances.
 """
 
 from __future__ import annotations
@@ -34,7 +41,7 @@ from typing import NamedTuple
 
 from omni_base.control import PoseController, limit_wheel_speeds
 from omni_base.kinematics import Pose2D, Velocity2D
-from omni_base.trajectory import Trajectory
+from omni_base.trajectory import SampledPath, Trajectory
 
 
 class Mode(Enum):
@@ -44,13 +51,59 @@ class Mode(Enum):
     VELOCITY = "cmd_vel"
 
 
+class TargetTag(NamedTuple):
+    """What identifies a goal or path message to its sender: its kind and header, echoed."""
+
+    kind: str  # "goal" or "trajectory"
+    stamp_ns: int = 0
+    frame_id: str = ""
+
+
+GOAL_TAG = TargetTag("goal")
+TRAJECTORY_TAG = TargetTag("trajectory")
+
+# The life of a target, as its status reports it.
+ACCEPTED, REJECTED, REACHED, CANCELLED, ABORTED = (
+    "accepted",
+    "rejected",
+    "reached",
+    "cancelled",
+    "aborted",
+)
+FINAL_STATES = (REJECTED, REACHED, CANCELLED, ABORTED)
+
+
+class TargetStatus(NamedTuple):
+    tag: TargetTag
+    state: str  # ACCEPTED, REJECTED, REACHED, CANCELLED or ABORTED
+    reason: str = ""
+
+    def describe(self) -> str:
+        return f"{self.state}: {self.reason}" if self.reason else self.state
+
+
+class Log(NamedTuple):
+    """One log line; ``key`` groups lines a node throttles together (None: never throttled)."""
+
+    level: str  # "info", "warning" or "error"
+    text: str
+    key: str | None = None
+
+
 class Decision(NamedTuple):
     """What a node publishes after one event; ``None`` fields mean "publish nothing"."""
 
     wheel_speeds_rad_s: tuple[float, ...] | None = None
     goal_reached: bool | None = None  # only when the latched value changes
     error: Pose2D | None = None  # tracking error q − q_d
-    warning: str | None = None  # one log line
+    log: Log | None = None
+    statuses: tuple[TargetStatus, ...] = ()
+    reference: Pose2D | None = None  # q_d at this step
+
+    @property
+    def warning(self) -> str | None:
+        """The log text when it is a warning or an error (what tests and callers check)."""
+        return self.log.text if self.log is not None and self.log.level != "info" else None
 
 
 NOTHING = Decision()
@@ -60,9 +113,18 @@ NOTHING = Decision()
 class SupervisorConfig:
     odom_timeout_s: float = 0.5
     cmd_vel_timeout_s: float = 0.5
+    max_goal_distance_m: float = 100.0
+    max_path_lag_s: float = 1.0
+    max_path_lead_s: float = 60.0
 
     def __post_init__(self) -> None:
-        for name in ("odom_timeout_s", "cmd_vel_timeout_s"):
+        for name in (
+            "odom_timeout_s",
+            "cmd_vel_timeout_s",
+            "max_goal_distance_m",
+            "max_path_lag_s",
+            "max_path_lead_s",
+        ):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
@@ -74,12 +136,46 @@ def _expired(age_s: float, timeout_s: float) -> bool:
     return age_s > timeout_s or age_s < 0.0
 
 
+class Arrival:
+    """When an input last arrived, on the node clock and on a steady clock.
+
+    It is expired when either clock says it is older than the timeout (or the node clock says
+    it is from the future): the steady clock catches a frozen node clock, the node clock a
+    simulation that runs faster than real time.
+    """
+
+    __slots__ = ("now_s", "steady_s")
+
+    def __init__(self) -> None:
+        self.now_s: float | None = None
+        self.steady_s: float | None = None
+
+    @property
+    def never(self) -> bool:
+        return self.now_s is None
+
+    def mark(self, now_s: float, steady_s: float | None) -> None:
+        self.now_s, self.steady_s = now_s, now_s if steady_s is None else steady_s
+
+    def expired(self, now_s: float, steady_s: float | None, timeout_s: float) -> bool:
+        if self.now_s is None:
+            return True
+        steady = now_s if steady_s is None else steady_s
+        return _expired(now_s - self.now_s, timeout_s) or steady - self.steady_s > timeout_s
+
+    def age_s(self, steady_s: float | None, now_s: float) -> float:
+        """The age to report: the steady clock's (meaningful whatever the node clock did)."""
+        if self.now_s is None:
+            return math.inf
+        return (now_s if steady_s is None else steady_s) - self.steady_s
+
+
 class StampGuard:
     """Accepts only stamps that move forward (integer nanoseconds, compared exactly).
 
     A stamp more than ``restart_after_s`` behind the last one is not a reordered message but a
     new timeline (a simulator reset, a bag played again): it is accepted and reported as a
-    "restart", so the caller can start its target afresh instead of refusing odometry forever.
+    "restart", so the caller can drop its target instead of refusing odometry forever.
     """
 
     def __init__(self, restart_after_s: float = 1.0) -> None:
@@ -104,7 +200,7 @@ class StampGuard:
 
 
 class ControllerSupervisor:
-    """Mode arbitration, timeouts and goal_reached around a ``PoseController``."""
+    """Mode arbitration, admission checks, timeouts and target status around a PoseController."""
 
     def __init__(
         self, controller: PoseController, config: SupervisorConfig = SupervisorConfig()
@@ -112,151 +208,270 @@ class ControllerSupervisor:
         self.controller = controller
         self.config = config
         self.mode = Mode.IDLE
+        self.estop_engaged = False
         self._n = controller.geometry.n_wheels
         self._zeros = (0.0,) * self._n
         self._stamps = StampGuard()
-        self._odom_received_s: float | None = None
-        self._odom_stale = True
+        self._odometry = Arrival()
+        self._pose: Pose2D | None = None
         self._velocity: Velocity2D | None = None
-        self._velocity_received_s = -math.inf
-        self._goal: Pose2D | None = None
-        self._trajectory: Trajectory | None = None
+        self._cmd_vel = Arrival()
+        self._tag: TargetTag | None = None  # the active goal's or trajectory's, until final
+        self._end_s = math.inf  # a trajectory's last stamp
         self._reached_published: bool | None = None
 
     # --- targets ---------------------------------------------------------------------------
-    def on_goal(self, goal: Pose2D, now_s: float) -> Decision:
+    def on_goal(
+        self,
+        goal: Pose2D,
+        now_s: float,
+        steady_s: float | None = None,
+        tag: TargetTag = GOAL_TAG,
+    ) -> Decision:
+        reason = self._admission(now_s, steady_s) or self._too_far("goal", (goal,))
+        if reason is not None:
+            return self.reject(tag, reason)
+        replaced = self._replace(tag, "goal")
         self.controller.set_goal(goal)
-        self.mode, self._goal, self._trajectory = Mode.GOAL, goal, None
+        self.mode, self._end_s = Mode.GOAL, math.inf
         # Always false on a new goal, even if it already was: tools waiting for this goal take the
         # false as "accepted" and only then trust a true.
         return Decision(
             goal_reached=self._publish_reached(False, force=True),
-            warning=self._stale_warning(now_s),
+            statuses=(*replaced, TargetStatus(tag, ACCEPTED)),
         )
 
-    def on_trajectory(self, trajectory: Trajectory, now_s: float) -> Decision:
+    def on_trajectory(
+        self,
+        trajectory: Trajectory,
+        now_s: float,
+        steady_s: float | None = None,
+        tag: TargetTag = TRAJECTORY_TAG,
+    ) -> Decision:
+        reason = self._admission(now_s, steady_s)
+        if reason is None and isinstance(trajectory, SampledPath):
+            reason = self._path_timing(trajectory, now_s) or self._too_far(
+                "path pose", trajectory.poses
+            )
+        if reason is not None:
+            return self.reject(tag, reason)
+        replaced = self._replace(tag, "trajectory")
         self.controller.set_trajectory(trajectory)
-        self.mode, self._goal, self._trajectory = Mode.TRAJECTORY, None, trajectory
+        self.mode = Mode.TRAJECTORY
+        self._end_s = trajectory.times_s[-1] if isinstance(trajectory, SampledPath) else math.inf
         return Decision(
-            goal_reached=self._publish_reached(False), warning=self._stale_warning(now_s)
+            goal_reached=self._publish_reached(False),
+            statuses=(*replaced, TargetStatus(tag, ACCEPTED)),
         )
 
-    def on_cmd_vel(self, body_twist: Velocity2D, now_s: float) -> Decision:
+    def on_cmd_vel(
+        self, body_twist: Velocity2D, now_s: float, steady_s: float | None = None
+    ) -> Decision:
         """Body-frame velocity: wheel speeds at once, without odometry."""
+        if self.estop_engaged:
+            return Decision(
+                log=Log("warning", "cmd_vel rejected: the e-stop is engaged", "cmd_vel rejected")
+            )
+        replaced: tuple[TargetStatus, ...] = ()
         if self.mode is not Mode.VELOCITY:
+            replaced = self._replace(None, "cmd_vel")
             self.controller.clear()
-            self._goal = self._trajectory = None
         self.mode = Mode.VELOCITY
-        self._velocity, self._velocity_received_s = body_twist, now_s
+        self._velocity = body_twist
+        self._cmd_vel.mark(now_s, steady_s)
         return Decision(
-            wheel_speeds_rad_s=self._velocity_speeds(), goal_reached=self._publish_reached(False)
+            wheel_speeds_rad_s=self._velocity_speeds(),
+            goal_reached=self._publish_reached(False),
+            statuses=replaced,
+        )
+
+    def reject(self, tag: TargetTag, reason: str) -> Decision:
+        """A target that is not taken: its status says why; the active one carries on."""
+        return Decision(
+            log=Log("warning", f"{tag.kind} rejected: {reason}", f"{tag.kind} rejected"),
+            statuses=(TargetStatus(tag, REJECTED, reason),),
         )
 
     def on_cancel(self, now_s: float) -> Decision:
         """Stop and hold: zero wheels now, nothing more until a new target."""
-        self._to_idle()
-        return Decision(wheel_speeds_rad_s=self._zeros, goal_reached=self._publish_reached(False))
-
-    def on_estop(self, engaged: bool, now_s: float) -> Decision:
-        """The driver's e-stop: engaging it drops the target, so releasing it moves nothing."""
-        if not engaged:
-            return NOTHING
-        was = self.mode
+        statuses = self._finish(CANCELLED, "cancelled on request")
         self._to_idle()
         return Decision(
             wheel_speeds_rad_s=self._zeros,
             goal_reached=self._publish_reached(False),
-            warning=None
-            if was is Mode.IDLE
-            else f"e-stop engaged: {was.value} cancelled; send a new target after the release",
+            statuses=statuses,
+        )
+
+    def on_estop(self, engaged: bool, now_s: float) -> Decision:
+        """The driver's e-stop: engaging it drops the target, so releasing it moves nothing."""
+        was_engaged, self.estop_engaged = self.estop_engaged, engaged
+        if not engaged:
+            text = "e-stop released: send a new target to move" if was_engaged else None
+            return Decision(log=None if text is None else Log("info", text))
+        was = self.mode
+        statuses = self._finish(ABORTED, "e-stop engaged")
+        self._to_idle()
+        text = "e-stop engaged: targets are rejected until it is released"
+        if was is not Mode.IDLE:
+            text = f"e-stop engaged: {was.value} cancelled; send a new target after the release"
+        return Decision(
+            wheel_speeds_rad_s=self._zeros,
+            goal_reached=self._publish_reached(False),
+            log=None if was_engaged and was is Mode.IDLE else Log("info", text),
+            statuses=statuses,
         )
 
     # --- measurements and time ---------------------------------------------------------------
-    def on_odometry(self, stamp_ns: int, pose: Pose2D, now_s: float) -> Decision:
+    def on_odometry(
+        self, stamp_ns: int, pose: Pose2D, now_s: float, steady_s: float | None = None
+    ) -> Decision:
         previous_ns = self._stamps.last_ns
         verdict = self._stamps.check(stamp_ns)
         if verdict == "duplicate":
             return NOTHING
         if verdict == "backwards":
             return Decision(
-                warning=f"odometry stamp {stamp_ns * 1e-9:.9f} s is older than the previous "
-                f"{previous_ns * 1e-9:.9f} s; ignored"
+                log=Log(
+                    "warning",
+                    f"odometry stamp {stamp_ns * 1e-9:.9f} s is older than the previous "
+                    f"{previous_ns * 1e-9:.9f} s; ignored",
+                    "odometry backwards",
+                )
             )
-        self._odom_received_s = now_s
-        recovered = self._odom_stale or verdict == "restart"
-        self._odom_stale = False
+        lost = self._odometry_lost(now_s, steady_s) if not self._odometry.never else None
+        self._odometry.mark(now_s, steady_s)
+        self._pose = pose
         if self.mode not in (Mode.GOAL, Mode.TRAJECTORY):
             return NOTHING
-        if recovered:
-            self._rearm()
-        warning = None
-        if verdict == "restart":
-            warning = (
+        if lost is not None or verdict == "restart":
+            # The gap was not seen by the watchdog yet (or time restarted): the same rule.
+            reason = lost or (
                 f"odometry time jumped back from {previous_ns * 1e-9:.3f} s to "
-                f"{stamp_ns * 1e-9:.3f} s (simulator reset?): target restarted"
+                f"{stamp_ns * 1e-9:.3f} s (simulator reset?)"
             )
+            return self._drop(reason)
         try:
             out = self.controller.step(pose, stamp_ns * 1e-9)
         except ValueError as exc:  # nothing may raise out of a callback: stop instead
-            return Decision(wheel_speeds_rad_s=self._zeros, warning=f"control step failed: {exc}")
-        reached = self._publish_reached(out.reached) if self.mode is Mode.GOAL else None
+            return self._drop(f"control step failed: {exc}")
+        statuses: tuple[TargetStatus, ...] = ()
+        reached = None
+        if self.mode is Mode.GOAL:
+            reached = self._publish_reached(out.reached)
+            if out.reached:
+                statuses = self._finish(REACHED, "")
+        elif stamp_ns * 1e-9 >= self._end_s and self._within_tolerance(out.error):
+            statuses = self._finish(REACHED, "")
         return Decision(
             wheel_speeds_rad_s=out.wheel_speeds_rad_s,
             goal_reached=reached,
             error=out.error,
-            warning=warning,
+            statuses=statuses,
+            reference=out.reference,
         )
 
-    def on_watchdog(self, now_s: float) -> Decision:
-        """Called by a slow timer: enforce the odometry and cmd_vel timeouts."""
+    def on_watchdog(self, now_s: float, steady_s: float | None = None) -> Decision:
+        """Called by a slow (steady) timer: enforce the odometry and cmd_vel timeouts."""
         if self.mode is Mode.VELOCITY:
-            age = now_s - self._velocity_received_s
-            if _expired(age, self.config.cmd_vel_timeout_s):
+            if self._cmd_vel.expired(now_s, steady_s, self.config.cmd_vel_timeout_s):
+                age = self._cmd_vel.age_s(steady_s, now_s)
                 self._to_idle()
                 return Decision(
                     wheel_speeds_rad_s=self._zeros,
-                    warning=f"cmd_vel silent for {age:.2f} s > cmd_vel_timeout_s: stopping",
+                    log=Log("info", f"cmd_vel silent for {age:.2f} s: stopped"),
                 )
             return Decision(wheel_speeds_rad_s=self._velocity_speeds())
-        if self.mode in (Mode.GOAL, Mode.TRAJECTORY) and self._odometry_too_old(now_s):
-            # Zeros every tick while stale (cheap, and robust to a lost message); log once.
-            warning = None if self._odom_stale else self._stale_warning(now_s)
-            self._odom_stale = True
-            return Decision(wheel_speeds_rad_s=self._zeros, warning=warning)
-        if self._odometry_too_old(now_s):
-            self._odom_stale = True
+        if self.mode in (Mode.GOAL, Mode.TRAJECTORY):
+            lost = self._odometry_lost(now_s, steady_s)
+            if lost is not None:
+                return self._drop(lost)
         return NOTHING
 
     def set_config(self, config: SupervisorConfig) -> None:
         self.config = config
 
     # --- internals -------------------------------------------------------------------------
-    def _odometry_too_old(self, now_s: float) -> bool:
-        received = self._odom_received_s
-        if received is None:
-            return True
-        age = now_s - received
-        return _expired(age, self.config.odom_timeout_s)
-
-    def _stale_warning(self, now_s: float) -> str | None:
-        if self._odom_received_s is None:
-            return "no odometry received yet: holding the wheels at zero"
-        age = now_s - self._odom_received_s
-        if age < 0.0:
-            return f"clock stepped back {-age:.2f} s behind the last odometry: wheels at zero"
-        if _expired(age, self.config.odom_timeout_s):
-            return f"odometry is {age:.2f} s old > odom_timeout_s: wheels at zero"
+    def _admission(self, now_s: float, steady_s: float | None) -> str | None:
+        """Why no goal or path can be taken now (None: it can)."""
+        if self.estop_engaged:
+            return "the e-stop is engaged; release it first"
+        if self._odometry.never:
+            return "no odometry received yet (is a driver running?)"
+        if self._odometry.expired(now_s, steady_s, self.config.odom_timeout_s):
+            age = self._odometry.age_s(steady_s, now_s)
+            return f"odometry is {age:.2f} s old > odom_timeout_s"
         return None
 
-    def _rearm(self) -> None:
-        if self._goal is not None:
-            self.controller.set_goal(self._goal)
-        elif self._trajectory is not None:
-            self.controller.set_trajectory(self._trajectory)
+    def _too_far(self, what: str, poses: Sequence[Pose2D]) -> str | None:
+        limit = self.config.max_goal_distance_m
+        here = self._pose
+        for i, p in enumerate(poses):
+            distance = math.hypot(p.x - here.x, p.y - here.y)
+            if not distance <= limit:
+                index = f" {i}" if len(poses) > 1 else ""
+                return f"{what}{index} is {distance:.3g} m away > max_goal_distance_m={limit:g}"
+        return None
+
+    def _path_timing(self, path: SampledPath, now_s: float) -> str | None:
+        start = path.times_s[0] - now_s
+        if start < -self.config.max_path_lag_s:
+            return (
+                f"path starts {-start:.2f} s in the past > max_path_lag_s="
+                f"{self.config.max_path_lag_s:g} (stamp it on this clock)"
+            )
+        if start > self.config.max_path_lead_s:
+            return (
+                f"path starts {start:.2f} s in the future > max_path_lead_s="
+                f"{self.config.max_path_lead_s:g}"
+            )
+        return None
+
+    def _odometry_lost(self, now_s: float, steady_s: float | None) -> str | None:
+        if not self._odometry.expired(now_s, steady_s, self.config.odom_timeout_s):
+            return None
+        if self._odometry.never:
+            return "no odometry"
+        age = self._odometry.age_s(steady_s, now_s)
+        if now_s < self._odometry.now_s:
+            return f"clock stepped back {self._odometry.now_s - now_s:.2f} s"
+        return f"odometry lost for {age:.2f} s > odom_timeout_s"
+
+    def _drop(self, reason: str) -> Decision:
+        """A fault: zero wheels and forget the target (it is never resumed)."""
+        was = self.mode
+        statuses = self._finish(ABORTED, reason)
+        self._to_idle()
+        return Decision(
+            wheel_speeds_rad_s=self._zeros,
+            goal_reached=self._publish_reached(False),
+            log=Log(
+                "warning",
+                f"{reason}: {was.value} dropped, wheels at zero; "
+                "the base stays still until a new target",
+            ),
+            statuses=statuses,
+        )
+
+    def _replace(self, tag: TargetTag | None, by: str) -> tuple[TargetStatus, ...]:
+        statuses = self._finish(ABORTED, f"replaced by a new {by}")
+        self._tag = tag
+        return statuses
+
+    def _finish(self, state: str, reason: str) -> tuple[TargetStatus, ...]:
+        """The active target's final status, once (a reached goal is not cancelled later)."""
+        tag, self._tag = self._tag, None
+        return () if tag is None else (TargetStatus(tag, state, reason),)
+
+    def _within_tolerance(self, error: Pose2D) -> bool:
+        config = self.controller.config
+        return (
+            math.hypot(error.x, error.y) <= config.position_tolerance_m
+            and abs(error.theta) <= config.heading_tolerance_rad
+        )
 
     def _to_idle(self) -> None:
         self.controller.clear()
-        self.mode, self._goal, self._trajectory, self._velocity = Mode.IDLE, None, None, None
+        self.mode, self._velocity, self._tag = Mode.IDLE, None, None
 
     def _velocity_speeds(self) -> tuple[float, ...]:
         vx, vy, wz = self._velocity
@@ -274,16 +489,18 @@ class CommandWatchdog:
     """A driver's command hold: the last wheel command until it is ``timeout_s`` old.
 
     ``timeout_s = 0`` disables the timeout (the last command is held forever, as a bench test may
-    want); the default in the nodes is 0.5 s. A clock that stepped back behind the last command
-    expires it whatever the timeout: its age is unknown, so it is not held (nor, on hardware,
-    the board's watchdog fed with it) until the clock catches up. Shared by sim_driver and the
-    hardware driver (``BaseDriver``), so both stop on the same rules.
+    want); the default in the nodes is 0.5 s. The age is checked on the node clock and on a steady
+    clock (``steady_s``; None: the node clock is steady, as in lock-step tests), and the command
+    expires when either says so. A node clock that stepped back behind the last command expires
+    it whatever the timeout: its age is unknown, so it is not held (nor, on hardware, the board's
+    watchdog fed with it) until a new command arrives. Shared by sim_driver and the hardware
+    driver (``BaseDriver``), so both stop on the same rules.
     """
 
     def __init__(self, n_wheels: int, timeout_s: float = 0.5) -> None:
         self._zeros = (0.0,) * n_wheels
         self._command = self._zeros
-        self._received_s: float | None = None
+        self._received = Arrival()
         self._timed_out = True
         self.set_timeout(timeout_s)
 
@@ -297,13 +514,15 @@ class CommandWatchdog:
             raise ValueError(f"command timeout must be finite and >= 0, got {timeout_s!r}")
         self.timeout_s = timeout_s
 
-    def on_command(self, wheel_speeds_rad_s: Sequence[float], now_s: float) -> None:
+    def on_command(
+        self, wheel_speeds_rad_s: Sequence[float], now_s: float, steady_s: float | None = None
+    ) -> None:
         if len(wheel_speeds_rad_s) != len(self._zeros):
             raise ValueError(
                 f"wheel command has {len(wheel_speeds_rad_s)} values, expected {len(self._zeros)}"
             )
         self._command = tuple(float(v) for v in wheel_speeds_rad_s)
-        self._received_s = now_s
+        self._received.mark(now_s, steady_s)
         self._timed_out = False
 
     def drop_command(self) -> None:
@@ -311,20 +530,25 @@ class CommandWatchdog:
         not resume the old command)."""
         self._command = self._zeros
 
-    def command(self, now_s: float) -> tuple[tuple[float, ...], str | None]:
+    def command(
+        self, now_s: float, steady_s: float | None = None
+    ) -> tuple[tuple[float, ...], str | None]:
         """The speeds to apply now, and a warning the first time the command has expired."""
-        if self._received_s is None:
+        received = self._received
+        if received.never:
             return self._zeros, None
-        age = now_s - self._received_s
-        if age < 0.0 or (self.timeout_s > 0.0 and _expired(age, self.timeout_s)):
+        stepped_back = now_s < received.now_s
+        if stepped_back or (
+            self.timeout_s > 0.0 and received.expired(now_s, steady_s, self.timeout_s)
+        ):
             warning = None
             if not self._timed_out:
                 warning = (
-                    f"wheel_commands silent for {age:.2f} s > command_timeout_s="
-                    f"{self.timeout_s:.2f}: stopping the wheels"
-                    if age >= 0.0
-                    else f"clock stepped back {-age:.2f} s since the last wheel_commands: "
-                    "stopping the wheels until a new command"
+                    f"clock stepped back {received.now_s - now_s:.2f} s since the last "
+                    "wheel_commands: stopping the wheels until a new command"
+                    if stepped_back
+                    else f"wheel_commands silent for {received.age_s(steady_s, now_s):.2f} s > "
+                    f"command_timeout_s={self.timeout_s:.2f}: stopping the wheels"
                 )
             self._timed_out = True
             return self._zeros, warning

@@ -10,13 +10,21 @@ from omni_base.control import ControllerConfig, PoseController
 from omni_base.kinematics import BaseGeometry, Pose2D, Velocity2D
 from omni_base.simulation import IdealPlant
 from omni_base.supervision import (
+    ABORTED,
+    ACCEPTED,
+    CANCELLED,
+    NOTHING,
+    REACHED,
+    REJECTED,
     CommandWatchdog,
     ControllerSupervisor,
     Mode,
     StampGuard,
     SupervisorConfig,
+    TargetStatus,
+    TargetTag,
 )
-from omni_base.trajectory import LineTrajectory
+from omni_base.trajectory import LineTrajectory, SampledPath
 
 GEOMETRY = BaseGeometry()
 NS = 1_000_000_000
@@ -29,21 +37,28 @@ def supervisor(**config) -> ControllerSupervisor:
     )
 
 
-def test_goal_waits_for_odometry_then_drives_and_latches_reached_once():
+def test_goal_needs_odometry_then_drives_latches_reached_once_and_reports_its_status():
     sup = supervisor()
-    d = sup.on_goal(Pose2D(0.5, 0.0, 0.0), now_s=0.0)
-    assert d.goal_reached is False and "no odometry" in d.warning
-    assert sup.on_watchdog(0.1).wheel_speeds_rad_s == ZEROS  # goal but no odometry: zeros
+    tag = TargetTag("goal", 5 * NS, "odom")
+    d = sup.on_goal(Pose2D(0.5, 0.0, 0.0), now_s=0.0, tag=tag)
+    assert d.statuses == (TargetStatus(tag, REJECTED, d.statuses[0].reason),)
+    assert "no odometry" in d.statuses[0].reason and "goal rejected" in d.warning
+    assert sup.mode is Mode.IDLE
     plant, dt = IdealPlant(GEOMETRY), 0.02
-    reached_changes = []
+    sup.on_odometry(0, plant.pose, now_s=0.0)
+    d = sup.on_goal(Pose2D(0.5, 0.0, 0.0), now_s=0.0, tag=tag)
+    assert d.goal_reached is False and d.statuses == (TargetStatus(tag, ACCEPTED),)
+    reached_changes, statuses = [], []
     for k in range(1, 500):
         t = k * dt
         d = sup.on_odometry(round(t * NS), plant.pose, now_s=t)
         assert d.wheel_speeds_rad_s is not None
         if d.goal_reached is not None:
             reached_changes.append((t, d.goal_reached))
+        statuses += d.statuses
         plant.step(d.wheel_speeds_rad_s, dt)
     assert len(reached_changes) == 1 and reached_changes[0][1] is True
+    assert statuses == [TargetStatus(tag, REACHED)]  # once
     assert math.hypot(plant.pose.x - 0.5, plant.pose.y) < 0.01  # within the 1 cm tolerance
 
 
@@ -72,7 +87,8 @@ def test_cmd_vel_is_repeated_then_stops_after_its_timeout():
     held = sup.on_watchdog(10.4).wheel_speeds_rad_s
     assert held == pytest.approx(GEOMETRY.wheel_speeds_from_body(0, 0, 1.0))
     d = sup.on_watchdog(10.51)
-    assert d.wheel_speeds_rad_s == ZEROS and "cmd_vel silent" in d.warning
+    assert d.wheel_speeds_rad_s == ZEROS and "cmd_vel silent" in d.log.text
+    assert d.log.level == "info"  # the normal end of a cmd_vel motion, not a fault
     assert sup.mode is Mode.IDLE
     assert sup.on_watchdog(10.6).wheel_speeds_rad_s is None  # idle: silence, the driver stops
 
@@ -88,28 +104,124 @@ def test_cmd_vel_respects_the_wheel_speed_limit_with_one_factor():
     assert max(ratios) - min(ratios) < 1e-12  # same factor on every wheel (errata 8)
 
 
-def test_stale_odometry_zeroes_wheels_logs_once_and_recovers_without_integral_jump():
+def test_an_odometry_outage_drops_the_target_and_a_replug_moves_nothing():
+    """Issue 7.1: the cable is pulled during a trajectory and put back 5.7 s later."""
+    sup = supervisor(odom_timeout_s=0.5)
+    sup.on_odometry(1 * NS, Pose2D(0, 0, 0), now_s=1.0)
+    tag = TargetTag("trajectory", 1 * NS, "odom")
+    circle = SampledPath(
+        [1.0, 2.0, 3.0, 4.0],
+        [Pose2D(0, 0, 0), Pose2D(0.2, 0.2, 0), Pose2D(0, 0.4, 0), Pose2D(-0.2, 0.2, 0)],
+    )
+    assert sup.on_trajectory(circle, now_s=1.0, tag=tag).statuses[-1].state == ACCEPTED
+    assert sup.on_odometry(round(1.02 * NS), Pose2D(0, 0, 0), now_s=1.02).wheel_speeds_rad_s
+    assert sup.on_watchdog(1.5).wheel_speeds_rad_s is None  # 0.48 s old: still fresh
+    d = sup.on_watchdog(1.6)
+    assert d.wheel_speeds_rad_s == ZEROS and "odometry lost for 0.58 s" in d.warning
+    assert "dropped" in d.warning and d.statuses == (
+        TargetStatus(tag, ABORTED, d.statuses[0].reason),
+    )
+    assert sup.mode is Mode.IDLE
+    assert sup.on_watchdog(1.7) == NOTHING  # logged once; idle: nothing more to say
+    # Odometry returns 5.7 s later: it commands nothing, whatever the old trajectory says.
+    for k in range(50):
+        t = 7.3 + 0.02 * k
+        assert sup.on_odometry(round(t * NS), Pose2D(0, 0, 0), now_s=t).wheel_speeds_rad_s is None
+    # A new target after the return is taken.
+    assert sup.on_goal(Pose2D(0.1, 0, 0), now_s=8.3).statuses[-1].state == ACCEPTED
+
+
+def test_a_gap_seen_first_by_the_odometry_callback_drops_the_goal_too():
     sup = supervisor(odom_timeout_s=0.5)
     sup.on_odometry(1 * NS, Pose2D(0, 0, 0), now_s=1.0)
     sup.on_goal(Pose2D(1.0, 0.0, 0.0), now_s=1.0)
-    first = sup.on_odometry(round(1.02 * NS), Pose2D(0, 0, 0), now_s=1.02).wheel_speeds_rad_s
-    assert sup.on_watchdog(1.5).wheel_speeds_rad_s is None  # 0.48 s old: still fresh
-    d = sup.on_watchdog(1.6)
-    assert d.wheel_speeds_rad_s == ZEROS and "odometry is 0.58 s old" in d.warning
-    d = sup.on_watchdog(1.7)
-    assert d.wheel_speeds_rad_s == ZEROS and d.warning is None  # logged once
-    # Odometry returns 10 s later at the same pose: same command as before the gap (re-armed).
-    after = sup.on_odometry(round(11.0 * NS), Pose2D(0, 0, 0), now_s=11.0).wheel_speeds_rad_s
-    assert after == pytest.approx(first, abs=1e-12)
+    d = sup.on_odometry(3 * NS, Pose2D(0, 0, 0), now_s=3.0)  # no watchdog tick in between
+    assert d.wheel_speeds_rad_s == ZEROS and "dropped" in d.warning and sup.mode is Mode.IDLE
+
+
+def test_a_frozen_node_clock_cannot_keep_cmd_vel_or_a_goal_alive():
+    """Issue 7.2: use_sim_time without /clock: now_s stands still, the steady clock runs."""
+    sup = supervisor(cmd_vel_timeout_s=0.5)
+    sup.on_cmd_vel(Velocity2D(0.1, 0.0, 0.0), now_s=0.0, steady_s=100.0)
+    assert sup.on_watchdog(0.0, steady_s=100.45).wheel_speeds_rad_s != ZEROS
+    d = sup.on_watchdog(0.0, steady_s=100.55)
+    assert d.wheel_speeds_rad_s == ZEROS and sup.mode is Mode.IDLE
+    assert "silent for 0.55 s" in d.log.text  # the steady age, not the frozen clock's
+    sup.on_odometry(1, Pose2D(0, 0, 0), now_s=0.0, steady_s=200.0)
+    sup.on_goal(Pose2D(1.0, 0, 0), now_s=0.0, steady_s=200.0)
+    d = sup.on_watchdog(0.0, steady_s=200.6)
+    assert d.wheel_speeds_rad_s == ZEROS and sup.mode is Mode.IDLE
+
+
+def test_estop_rejects_every_target_and_release_moves_nothing():
+    """Issue 7.3: a goal sent during the e-stop is not executed on release."""
+    sup = supervisor()
+    sup.on_odometry(1 * NS, Pose2D(0, 0, 0), now_s=1.0)
+    sup.on_estop(True, now_s=1.0)
+    tag = TargetTag("goal", 1 * NS, "odom")
+    d = sup.on_goal(Pose2D(0.5, 0, 0), now_s=1.01, tag=tag)
+    assert d.statuses[0].state == REJECTED and "e-stop" in d.statuses[0].reason
+    assert "goal rejected" in d.warning
+    path = SampledPath([1.5, 2.5], [Pose2D(0, 0, 0), Pose2D(0.5, 0, 0)])
+    assert sup.on_trajectory(path, now_s=1.02).statuses[0].state == REJECTED
+    d = sup.on_cmd_vel(Velocity2D(0.1, 0, 0), now_s=1.03)
+    assert d.wheel_speeds_rad_s is None and "e-stop" in d.warning
+    assert d.log.key == "cmd_vel rejected"  # throttled by the node
+    assert sup.on_estop(False, now_s=18.0).log.level == "info"
+    for k in range(20):
+        t = 18.0 + 0.02 * k
+        assert sup.on_odometry(round(t * NS), Pose2D(0, 0, 0), now_s=t).wheel_speeds_rad_s is None
+    assert sup.mode is Mode.IDLE
+
+
+def test_targets_outside_the_sanity_limits_are_rejected():
+    """Issue 7.6: a goal at 1e300 m, paths 10 s in the past or an hour in the future."""
+    sup = supervisor(max_goal_distance_m=100.0, max_path_lag_s=1.0, max_path_lead_s=60.0)
+    sup.on_odometry(100 * NS, Pose2D(3.0, 4.0, 0), now_s=100.0)
+    d = sup.on_goal(Pose2D(1e300, 0, 0), now_s=100.0)
+    assert d.statuses[0].state == REJECTED and "max_goal_distance_m=100" in d.statuses[0].reason
+    assert len(d.warning) < 200  # no 300-digit number in the log
+    assert sup.on_goal(Pose2D(3.0, 103.9, 0), now_s=100.0).statuses[-1].state == ACCEPTED
+    poses = [Pose2D(3, 4, 0), Pose2D(3.5, 4, 0)]
+    for start_s, words in ((90.0, "10.00 s in the past"), (3700.0, "3600.00 s in the future")):
+        d = sup.on_trajectory(SampledPath([start_s, start_s + 5.0], poses), now_s=100.0)
+        assert d.statuses[0].state == REJECTED and words in d.statuses[0].reason
+    far = [Pose2D(3, 4, 0), Pose2D(500.0, 4, 0)]
+    d = sup.on_trajectory(SampledPath([100.5, 110.0], far), now_s=100.0)
+    assert "path pose 1 is 497 m away" in d.statuses[0].reason
+    ok = sup.on_trajectory(SampledPath([99.5, 105.0], poses), now_s=100.0)
+    assert ok.statuses[-1].state == ACCEPTED and sup.mode is Mode.TRAJECTORY
+
+
+def test_statuses_tell_replaced_cancelled_and_trajectory_end_reached():
+    sup = supervisor()
+    sup.on_odometry(1 * NS, Pose2D(0, 0, 0), now_s=1.0)
+    first, second = TargetTag("goal", 1, "odom"), TargetTag("goal", 2, "odom")
+    sup.on_goal(Pose2D(1, 0, 0), now_s=1.0, tag=first)
+    d = sup.on_goal(Pose2D(2, 0, 0), now_s=1.0, tag=second)
+    assert d.statuses == (
+        TargetStatus(first, ABORTED, "replaced by a new goal"),
+        TargetStatus(second, ACCEPTED),
+    )
+    assert sup.on_cancel(1.1).statuses == (TargetStatus(second, CANCELLED, "cancelled on request"),)
+    assert sup.on_cancel(1.2).statuses == ()  # nothing active: nothing to report
+    tag = TargetTag("trajectory", 3, "odom")
+    path = SampledPath([1.5, 2.0], [Pose2D(0, 0, 0), Pose2D(0.001, 0, 0)])
+    sup.on_odometry(round(1.4 * NS), Pose2D(0, 0, 0), now_s=1.4)
+    sup.on_trajectory(path, now_s=1.4, tag=tag)
+    assert sup.on_odometry(round(1.9 * NS), Pose2D(0.001, 0, 0), now_s=1.9).statuses == ()
+    d = sup.on_odometry(round(2.0 * NS), Pose2D(0.001, 0, 0), now_s=2.0)
+    assert d.statuses == (TargetStatus(tag, REACHED),) and d.reference == Pose2D(0.001, 0, 0)
 
 
 def test_odometry_backwards_rejected_and_duplicates_ignored():
     sup = supervisor()
+    sup.on_odometry(1 * NS, Pose2D(0, 0, 0), now_s=0.0)
     sup.on_goal(Pose2D(1.0, 0.0, 0.0), now_s=0.0)
     assert sup.on_odometry(2 * NS, Pose2D(0, 0, 0), now_s=0.0).wheel_speeds_rad_s is not None
-    d = sup.on_odometry(1 * NS, Pose2D(0, 0, 0), now_s=0.01)
+    d = sup.on_odometry(round(1.5 * NS), Pose2D(0, 0, 0), now_s=0.01)
     assert d.wheel_speeds_rad_s is None and "older than the previous" in d.warning
-    assert sup.on_odometry(2 * NS, Pose2D(0, 0, 0), now_s=0.02) == (None, None, None, None)
+    assert sup.on_odometry(2 * NS, Pose2D(0, 0, 0), now_s=0.02) == NOTHING
     # A backwards stamp does not count as fresh odometry for the timeout.
     assert sup.on_watchdog(0.6).wheel_speeds_rad_s == ZEROS
 
@@ -124,8 +236,9 @@ def test_stamp_guard_compares_exact_nanoseconds():
 
 def test_trajectory_is_sampled_at_the_odometry_stamp_not_the_receive_time():
     sup = supervisor()
+    sup.on_odometry(1, Pose2D(0, 0, 0), now_s=2.0)
     line = LineTrajectory(0.0, 0.0, 0.1, 0.0, 0.0)
-    sup.on_trajectory(line, now_s=0.0)
+    sup.on_trajectory(line, now_s=2.0)
     # Pose exactly on the reference at stamp 2 s, received late at 2.3 s: error is zero.
     d = sup.on_odometry(2 * NS, Pose2D(0.2, 0.0, 0.0), now_s=2.3)
     assert d.error == pytest.approx((0.0, 0.0, 0.0), abs=1e-12)
@@ -147,6 +260,8 @@ def test_supervisor_config_validated():
         SupervisorConfig(odom_timeout_s=0.0)
     with pytest.raises(ValueError, match="cmd_vel_timeout_s"):
         SupervisorConfig(cmd_vel_timeout_s=math.nan)
+    with pytest.raises(ValueError, match="max_goal_distance_m"):
+        SupervisorConfig(max_goal_distance_m=-1.0)
 
 
 # --- sim driver command watchdog ---------------------------------------------------------------
@@ -160,6 +275,14 @@ def test_command_watchdog_holds_then_stops_once():
     assert w.command(1.6) == (ZEROS, None)  # warned once
     w.on_command((0.5, 0.5, 0.5), now_s=2.0)
     assert w.command(2.1) == ((0.5, 0.5, 0.5), None)
+
+
+def test_command_watchdog_expires_on_the_steady_clock_when_the_node_clock_freezes():
+    w = CommandWatchdog(3, timeout_s=0.5)
+    w.on_command((4.0, 4.0, 4.0), now_s=7.0, steady_s=50.0)
+    assert w.command(7.0, steady_s=50.4) == ((4.0, 4.0, 4.0), None)
+    speeds, warning = w.command(7.0, steady_s=50.6)
+    assert speeds == ZEROS and "silent for 0.60 s" in warning
 
 
 def test_command_watchdog_zero_timeout_disables_and_bad_input_rejected():
@@ -192,37 +315,38 @@ def test_clock_stepping_back_expires_every_age():
     assert d.wheel_speeds_rad_s == ZEROS and sup.mode is Mode.IDLE
 
     sup = supervisor()
-    sup.on_goal(Pose2D(1.0, 0.0, 0.0), now_s=3600.0)
     sup.on_odometry(1 * NS, Pose2D(0, 0, 0), now_s=3600.0)
+    sup.on_goal(Pose2D(1.0, 0.0, 0.0), now_s=3600.0)
     d = sup.on_watchdog(10.0)
     assert d.wheel_speeds_rad_s == ZEROS and "stepped back" in d.warning
 
 
-def test_odometry_time_restart_restarts_the_target_instead_of_freezing():
+def test_odometry_time_restart_drops_the_target_instead_of_freezing():
     sup = supervisor()
+    sup.on_odometry(100 * NS, Pose2D(0.0, 0.0, 0.0), now_s=0.0)
     sup.on_goal(Pose2D(1.0, 0.0, 0.0), now_s=0.0)
     for k in range(1, 50):
         sup.on_odometry(100 * NS + k * NS // 50, Pose2D(0.0, 0.0, 0.0), now_s=k / 50)
-    # The simulator restarts at t = 0: a jump back of 101 s is a new timeline, not a stale msg.
+    # The simulator restarts at t = 0: a jump back of 101 s is a new timeline, not a stale msg;
+    # the odometry is accepted, and the target goes (a fault never resumes one).
     d = sup.on_odometry(NS // 50, Pose2D(0.0, 0.0, 0.0), now_s=1.0)
-    assert "jumped back" in d.warning
-    # Right after the restart the integral is empty again: u_x = K_p·1 m exactly.
-    twist = GEOMETRY.world_velocity_from_wheels(0.0, d.wheel_speeds_rad_s)
-    assert twist.x_dot == pytest.approx(5.0, abs=1e-9)
-    d = sup.on_odometry(2 * NS // 50, Pose2D(0.0, 0.0, 0.0), now_s=1.02)
-    assert d.wheel_speeds_rad_s is not None and d.warning is None
+    assert "jumped back" in d.warning and d.wheel_speeds_rad_s == ZEROS
+    assert sup.mode is Mode.IDLE
+    assert sup.on_odometry(2 * NS // 50, Pose2D(0.0, 0.0, 0.0), now_s=1.02) == NOTHING
     # A small step back is still a reordered message: refused.
     assert "ignored" in sup.on_odometry(NS // 100, Pose2D(0, 0, 0), now_s=1.03).warning
 
 
 def test_estop_cancels_the_target_so_release_moves_nothing():
     sup = supervisor()
-    sup.on_goal(Pose2D(1.0, 0.0, 0.0), now_s=0.0)
+    sup.on_odometry(1, Pose2D(0, 0, 0), now_s=0.9)
+    sup.on_goal(Pose2D(1.0, 0.0, 0.0), now_s=0.9)
     assert sup.on_odometry(1 * NS, Pose2D(0, 0, 0), now_s=1.0).wheel_speeds_rad_s != ZEROS
     d = sup.on_estop(True, now_s=1.01)
-    assert d.wheel_speeds_rad_s == ZEROS and "cancelled" in d.warning
+    assert d.wheel_speeds_rad_s == ZEROS and "cancelled" in d.log.text and d.log.level == "info"
     assert sup.mode is Mode.IDLE
-    assert sup.on_estop(False, now_s=2.0) == (None, None, None, None)
+    assert sup.on_estop(False, now_s=2.0).wheel_speeds_rad_s is None
     # After the release, odometry produces no command until a new target arrives.
     assert sup.on_odometry(3 * NS, Pose2D(0, 0, 0), now_s=3.0).wheel_speeds_rad_s is None
-    assert sup.on_estop(True, now_s=4.0).warning is None  # already idle: nothing to report
+    assert sup.on_estop(True, now_s=4.0).log.level == "info"  # idle: engaged, nothing cancelled
+    assert sup.on_estop(True, now_s=4.1).log is None  # the latched state repeated: quiet
