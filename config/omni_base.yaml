@@ -1,5 +1,5 @@
-# omni_base parameters, keyed by node name. Write doubles with a decimal point (5.0, not 5):
-# rclpy rejects an integer for a double parameter.
+# omni_base parameters, keyed by node name (or /**, /**/name, /ns/name: every form rcl accepts).
+# An integer where a double is declared (kp: [6, 6, 6]) is taken as that double.
 # bringup.launch.py merges `/**` into every node's own section, in any namespace.
 
 # Shared by the controller and every driver: one geometry, so they cannot disagree.
@@ -15,6 +15,7 @@
     encoder_counter_bits: 32        # hardware counter width: 16, 24, 32 or 64
     odom_frame_id: odom             # goals and paths must be in this frame
     base_frame_id: base_link
+    frame_prefix: ""                # e.g. robot1/ (bringup.launch.py sets it from namespace:=)
 
 controller:
   ros__parameters:
@@ -30,7 +31,11 @@ controller:
     cmd_vel_timeout_s: 0.5          # cmd_vel silent this long → stop
     watchdog_period_s: 0.05         # watchdog timer period (not the control rate)
     cmd_vel_stamped: true           # TwistStamped (as ros2_controllers); false: Twist (teleop, Nav2)
-    path_speed_m_s: 0.2             # timing of a Path whose stamps are all zero
+    path_speed_m_s: 0.2             # timing of a Path whose stamps are all zero ...
+    path_angular_speed_rad_s: 1.0   # ... and of its turns
+    max_goal_distance_m: 100.0      # farther goals / path poses are rejected
+    max_path_lag_s: 1.0             # a Path starting further in the past is rejected
+    max_path_lead_s: 60.0           # ... or further in the future
 
 sim_driver:
   ros__parameters:

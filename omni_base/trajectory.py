@@ -161,25 +161,32 @@ class SampledPath:
 
     @classmethod
     def timed_by_arc_length(
-        cls, poses: Sequence[Pose2D], speed_m_s: float, start_s: float = 0.0
+        cls,
+        poses: Sequence[Pose2D],
+        speed_m_s: float,
+        start_s: float = 0.0,
+        angular_speed_rad_s: float | None = None,
     ) -> SampledPath:
         """Stamp an untimed path (a planner's) at constant speed along its length.
 
-        Pure rotations get the time a turn at ``speed_m_s`` rad/s would take so stamps still
-        increase; repeated identical poses are dropped.
+        Each segment takes the longer of its length / ``speed_m_s`` and its turn /
+        ``angular_speed_rad_s`` (``None``: the same number as ``speed_m_s``, in rad/s), so a leg
+        with a turn is neither rushed nor slowed to the turn's pace; repeated identical poses
+        are dropped.
         """
-        if not (math.isfinite(speed_m_s) and speed_m_s > 0.0):
-            raise ValueError(f"path speed must be a finite positive number, got {speed_m_s!r}")
+        turn_rate = speed_m_s if angular_speed_rad_s is None else angular_speed_rad_s
+        for name, value in (("path speed", speed_m_s), ("path angular speed", turn_rate)):
+            if not (math.isfinite(value) and value > 0.0):
+                raise ValueError(f"{name} must be a finite positive number, got {value!r}")
         times = [float(start_s)]
         kept = [poses[0]] if poses else []
         for p in poses[1:]:
             prev = kept[-1]
-            step = max(
-                math.hypot(p.x - prev.x, p.y - prev.y), abs(angle_difference(p.theta, prev.theta))
-            )
-            if step <= 1e-12:
+            distance = math.hypot(p.x - prev.x, p.y - prev.y)
+            turn = abs(angle_difference(p.theta, prev.theta))
+            if max(distance, turn) <= 1e-12:
                 continue
-            times.append(times[-1] + step / speed_m_s)
+            times.append(times[-1] + max(distance / speed_m_s, turn / turn_rate))
             kept.append(p)
         return cls(times[: len(kept)], kept)
 

@@ -11,7 +11,9 @@ from jazzy_types import over_dds as round_trip
 
 from omni_base.kinematics import Pose2D, Velocity2D
 from omni_base.nodes import conversions as cv
+from omni_base.supervision import ACCEPTED, REJECTED, TargetStatus, TargetTag
 
+NS_PER_S = 1_000_000_000
 POS_TOL_M = 1e-12
 ANG_TOL_RAD = 1e-12
 
@@ -260,3 +262,20 @@ def test_tracking_error_message():
     msg = round_trip(cv.build_tracking_error(kit(), 1.0, "odom", Pose2D(0.1, -0.2, 0.05)))
     assert (msg.vector.x, msg.vector.y, msg.vector.z) == (0.1, -0.2, 0.05)
     assert msg.header.frame_id == "odom"
+
+
+# --- target status ------------------------------------------------------------------------------
+def test_target_status_echoes_the_goal_header_and_round_trips():
+    tag = TargetTag("goal", 1_765_000_000 * NS_PER_S + 123, "map")
+    status = TargetStatus(tag, REJECTED, "goal frame 'map' is not 'odom'")
+    msg = round_trip(cv.build_target_status(kit(), status, "/robot1/controller"))
+    assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (1_765_000_000, 123)
+    assert msg.header.frame_id == "map"
+    (entry,) = msg.status
+    assert entry.level == 2 and entry.name == "/robot1/controller: goal"
+    assert entry.message == "rejected: goal frame 'map' is not 'odom'"
+    assert cv.target_status_from_msg(msg) == status
+    ok = round_trip(cv.build_target_status(kit(), TargetStatus(tag, ACCEPTED), "/controller"))
+    assert ok.status[0].level == 0 and ok.status[0].message == "accepted"
+    header = pose_stamped(sec=7, nanosec=9).header
+    assert cv.target_tag_from_header("goal", header) == TargetTag("goal", 7 * NS_PER_S + 9, "odom")

@@ -85,3 +85,27 @@ def test_spec_rejects_mutable_or_empty_defaults():
         ps.ParamSpec("x", (), "d")
     with pytest.raises(ValueError):
         ps.ParamSpec("x", 1.0, "d", minimum=0.0)
+
+
+def test_integers_where_doubles_are_declared_become_doubles_both_ways():
+    """Issue 7.10: `kp: [6, 6, 6]` in a params file, as `ros2 param set ... "[4, 4, 4]"`."""
+    import array
+
+    specs = ps.specs_by_name(ps.CONTROLLER_NODE_PARAMS)
+    assert ps.integers_as_declared_double(specs["kp"], [6, 6, 6]) == [6.0, 6.0, 6.0]
+    assert ps.integers_as_declared_double(specs["kp"], array.array("q", [4, 4, 4])) == [4.0] * 3
+    assert ps.integers_as_declared_double(specs["odom_timeout_s"], 1) == 1.0
+    assert ps.integers_as_declared_double(specs["kp"], [6.0, 6.0, 6.0]) is None  # already right
+    assert ps.integers_as_declared_double(specs["kp"], [True, 1, 1]) is None  # bools stay bad
+    assert ps.integers_as_declared_double(specs["kp"], "666") is None
+    assert ps.integers_as_declared_double(specs["law"], 1) is None  # not a double parameter
+    shared = ps.specs_by_name(ps.SHARED_PARAMS)
+    assert ps.integers_as_declared_double(shared["wheel_signs"], [1, 1, 1]) is None  # integers
+
+
+def test_frame_prefix_is_prepended_to_both_frames():
+    values = {**ps.defaults(ps.SHARED_PARAMS), "frame_prefix": "robot1/"}
+    frames = ps.frames_from_values(values)
+    assert (frames.odom, frames.base) == ("robot1/odom", "robot1/base_link")
+    with pytest.raises(ValueError, match="frame_prefix"):
+        ps.frames_from_values({**values, "frame_prefix": "/robot1/"})

@@ -3,15 +3,19 @@
 A thin adapter: messages are converted and validated by ``conversions``, every decision is taken
 by ``omni_base.supervision.ControllerSupervisor`` around the core ``PoseController``. The law runs
 in the odometry callback, so a command follows its pose by one callback; the timer is only the
-watchdog. Every callback catches its own errors: bad input → one log line and no motion from it.
+watchdog. Every age is checked on the node clock and on ``time.monotonic()`` (a frozen ROS clock
+cannot keep the base moving). Every callback catches its own errors: bad input → one (throttled)
+log line, a ``rejected`` status for its sender, and no motion from it.
 """
 
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Mapping
 from typing import Any
 
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped, Vector3Stamped
 from nav_msgs.msg import Odometry, Path
 from rclpy.clock import Clock, ClockType
@@ -22,6 +26,8 @@ from std_srvs.srv import Trigger
 from omni_base.control import PoseController
 from omni_base.nodes import conversions as cv
 from omni_base.nodes import topics
+from omni_base.nodes.graph_check import CmdVelTypeCheck
+from omni_base.nodes.log_throttle import KeyedThrottle
 from omni_base.nodes.parameter_spec import (
     CONTROLLER_NODE_PARAMS,
     controller_config_from_values,
@@ -32,13 +38,23 @@ from omni_base.nodes.parameters import LiveParameters
 from omni_base.nodes.qos import overridable, profile
 from omni_base.nodes.ros_messages import rclpy_kit
 from omni_base.nodes.runtime import fail_safe, spin_node
-from omni_base.supervision import ControllerSupervisor, Decision, SupervisorConfig
+from omni_base.supervision import (
+    ControllerSupervisor,
+    Decision,
+    Log,
+    SupervisorConfig,
+)
+
+GRAPH_CHECK_PERIOD_S = 2.0  # how often cmd_vel's publishers are compared with our type
 
 
 def supervisor_config_from_values(values: Mapping[str, Any]) -> SupervisorConfig:
     return SupervisorConfig(
         odom_timeout_s=float(values["odom_timeout_s"]),
         cmd_vel_timeout_s=float(values["cmd_vel_timeout_s"]),
+        max_goal_distance_m=float(values["max_goal_distance_m"]),
+        max_path_lag_s=float(values["max_path_lag_s"]),
+        max_path_lead_s=float(values["max_path_lead_s"]),
     )
 
 
@@ -48,8 +64,9 @@ def validate_controller_values(values: Mapping[str, Any]) -> None:
     controller_config_from_values(values)
     frames_from_values(values)
     supervisor_config_from_values(values)
-    if not (math.isfinite(values["path_speed_m_s"]) and values["path_speed_m_s"] > 0.0):
-        raise ValueError(f"path_speed_m_s must be > 0, got {values['path_speed_m_s']!r}")
+    for name in ("path_speed_m_s", "path_angular_speed_rad_s"):
+        if not (math.isfinite(values[name]) and values[name] > 0.0):
+            raise ValueError(f"{name} must be > 0, got {values[name]!r}")
 
 
 class ControllerNode(Node):
@@ -61,12 +78,17 @@ class ControllerNode(Node):
         values = self._params.values
         self._geometry = geometry_from_values(values)  # read-only: fixed for the node's life
         self._frames = frames_from_values(values)
-        self._path_speed_m_s = float(values["path_speed_m_s"])
+        self._path_speeds = (
+            float(values["path_speed_m_s"]),
+            float(values["path_angular_speed_rad_s"]),
+        )
         self._supervisor = ControllerSupervisor(
             PoseController(self._geometry, controller_config_from_values(values)),
             supervisor_config_from_values(values),
         )
         self._kit = rclpy_kit()
+        self._throttle = KeyedThrottle(period_s=1.0)
+        self._name = self.get_fully_qualified_name()
 
         self._wheel_pub = self.create_publisher(
             Float64MultiArray,
@@ -76,6 +98,9 @@ class ControllerNode(Node):
         )
         self._reached_pub = self.create_publisher(
             Bool, topics.GOAL_REACHED, profile(topics.LATCHED_QOS)
+        )
+        self._status_pub = self.create_publisher(
+            DiagnosticArray, topics.GOAL_STATUS, profile(topics.STATUS_QOS)
         )
         self._error_pub = self.create_publisher(
             Vector3Stamped, topics.TRACKING_ERROR, profile(topics.STATE_QOS)
@@ -101,17 +126,16 @@ class ControllerNode(Node):
             profile(topics.COMMAND_QOS),
             qos_overriding_options=overridable(),
         )
+        self._cmd_vel_check = CmdVelTypeCheck(self.resolve_topic_name(topics.CMD_VEL), stamped)
         self.create_service(Trigger, topics.CANCEL, self._on_cancel)
         self.create_subscription(
             Bool, topics.ESTOP_STATE, self._on_estop_state, profile(topics.LATCHED_QOS)
         )
-        # A steady clock keeps the watchdog ticking when the system clock steps back (a ROS-clock
-        # timer would wait for the clock to catch up); the ages it checks use the node clock.
-        self.create_timer(
-            float(values["watchdog_period_s"]),
-            self._on_watchdog,
-            clock=Clock(clock_type=ClockType.STEADY_TIME),
-        )
+        # Steady timers: they keep ticking when the ROS clock stands still or steps back (a
+        # ROS-clock timer would wait for it); the ages they check use both clocks.
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(float(values["watchdog_period_s"]), self._on_watchdog, clock=steady)
+        self.create_timer(GRAPH_CHECK_PERIOD_S, self._on_graph_check, clock=steady)
         # Publish the latched state once so `send_goal --wait` never waits on an empty topic.
         self._reached_pub.publish(Bool(data=False))
         self.get_logger().info(
@@ -129,56 +153,63 @@ class ControllerNode(Node):
         try:
             sample = cv.odometry_from_msg(msg, self._frames.odom)
         except ValueError as exc:
-            # Odometry arrives at the driver's rate: one line per second, not fifty.
-            self.get_logger().warning(f"odometry rejected: {exc}", throttle_duration_sec=1.0)
+            self._log(Log("warning", f"odometry rejected: {exc}", "odometry rejected"))
             return
-        self._publish(
-            self._supervisor.on_odometry(sample.stamp_ns, sample.pose, self._now_s()), msg
+        decision = self._supervisor.on_odometry(
+            sample.stamp_ns, sample.pose, self._now_s(), time.monotonic()
         )
+        self._publish(decision, msg)
 
     @fail_safe
     def _on_goal(self, msg: PoseStamped) -> None:
+        tag = cv.target_tag_from_header("goal", msg.header)
         try:
             goal = cv.goal_from_pose_stamped(msg, self._frames.odom)
         except ValueError as exc:
-            self._warn(f"goal rejected: {exc}")
+            self._publish(self._supervisor.reject(tag, str(exc)))
             return
-        self.get_logger().info(
-            f"new goal x={goal.x:.3f} m y={goal.y:.3f} m θ={math.degrees(goal.theta):.1f}°"
-        )
-        self._publish(self._supervisor.on_goal(goal, self._now_s()))
+        decision = self._supervisor.on_goal(goal, self._now_s(), time.monotonic(), tag)
+        if decision.statuses and decision.statuses[-1].state == "accepted":
+            self.get_logger().info(
+                f"new goal x={goal.x:.3f} m y={goal.y:.3f} m θ={math.degrees(goal.theta):.1f}°"
+            )
+        self._publish(decision)
 
     @fail_safe
     def _on_trajectory(self, msg: Path) -> None:
         now_s = self._now_s()
+        tag = cv.target_tag_from_header("trajectory", msg.header)
+        linear, angular = self._path_speeds
         try:
-            path = cv.sampled_path_from_path(msg, now_s, self._path_speed_m_s, self._frames.odom)
+            path = cv.sampled_path_from_path(msg, now_s, linear, self._frames.odom, angular)
         except ValueError as exc:
-            self._warn(f"trajectory rejected: {exc}")
+            self._publish(self._supervisor.reject(tag, str(exc)))
             return
-        self.get_logger().info(
-            f"new trajectory: {len(path.poses)} poses over {path.duration_s:.2f} s, "
-            f"starting {path.times_s[0] - now_s:+.2f} s from now"
-        )
-        self._publish(self._supervisor.on_trajectory(path, now_s))
+        decision = self._supervisor.on_trajectory(path, now_s, time.monotonic(), tag)
+        if decision.statuses and decision.statuses[-1].state == "accepted":
+            self.get_logger().info(
+                f"new trajectory: {len(path.poses)} poses over {path.duration_s:.2f} s, "
+                f"starting {path.times_s[0] - now_s:+.2f} s from now"
+            )
+        self._publish(decision)
 
     @fail_safe
     def _on_cmd_vel_stamped(self, msg: TwistStamped) -> None:
         try:
             twist = cv.body_twist_from_twist_stamped(msg, self._frames.base)
         except ValueError as exc:
-            self._warn(f"cmd_vel rejected: {exc}")
+            self._log(Log("warning", f"cmd_vel rejected: {exc}", "cmd_vel rejected"))
             return
-        self._publish(self._supervisor.on_cmd_vel(twist, self._now_s()))
+        self._publish(self._supervisor.on_cmd_vel(twist, self._now_s(), time.monotonic()))
 
     @fail_safe
     def _on_cmd_vel(self, msg: Twist) -> None:
         try:
             twist = cv.body_twist_from_twist(msg)
         except ValueError as exc:
-            self._warn(f"cmd_vel rejected: {exc}")
+            self._log(Log("warning", f"cmd_vel rejected: {exc}", "cmd_vel rejected"))
             return
-        self._publish(self._supervisor.on_cmd_vel(twist, self._now_s()))
+        self._publish(self._supervisor.on_cmd_vel(twist, self._now_s(), time.monotonic()))
 
     @fail_safe
     def _on_cancel(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
@@ -195,23 +226,42 @@ class ControllerNode(Node):
 
     @fail_safe
     def _on_watchdog(self) -> None:
-        self._publish(self._supervisor.on_watchdog(self._now_s()))
+        self._publish(self._supervisor.on_watchdog(self._now_s(), time.monotonic()))
+
+    @fail_safe
+    def _on_graph_check(self) -> None:
+        topic = self._cmd_vel_check.topic
+        publishers = [
+            (_node_name(info.node_namespace, info.node_name), info.topic_type)
+            for info in self.get_publishers_info_by_topic(topic)
+        ]
+        for warning in self._cmd_vel_check.check(publishers):
+            self.get_logger().warning(warning)
 
     def _publish(self, decision: Decision, odom: Odometry | None = None) -> None:
         kit = self._kit
-        if decision.warning is not None:
-            self._warn(decision.warning)
+        if decision.log is not None:
+            self._log(decision.log)
         if decision.wheel_speeds_rad_s is not None:
             self._wheel_pub.publish(cv.build_wheel_commands(kit, decision.wheel_speeds_rad_s))
         if decision.goal_reached is not None:
             self._reached_pub.publish(Bool(data=decision.goal_reached))
-            if decision.goal_reached:
-                self.get_logger().info("goal reached")
+        for status in decision.statuses:
+            self._status_pub.publish(cv.build_target_status(kit, status, self._name))
+            if status.state == "reached":
+                self.get_logger().info(f"{status.tag.kind} reached")
         if decision.error is not None and odom is not None:
             t_s = cv.stamp_to_seconds(odom.header.stamp)
             self._error_pub.publish(
                 cv.build_tracking_error(kit, t_s, self._frames.odom, decision.error)
             )
+
+    def _log(self, log: Log) -> None:
+        text = self._throttle.admit(log.key, log.text, time.monotonic())
+        if text is None:
+            return
+        logger = self.get_logger()
+        {"info": logger.info, "warning": logger.warning, "error": logger.error}[log.level](text)
 
     def _fail_safe(self) -> None:
         """After an unexpected error: zero wheel commands and drop the target."""
@@ -220,15 +270,19 @@ class ControllerNode(Node):
         )
         self._supervisor.on_cancel(self._now_s())
 
-    def _warn(self, text: str) -> None:
-        self.get_logger().warning(text)
-
     # --- parameters ----------------------------------------------------------------------------
     def _apply_parameters(self, values: Mapping[str, Any], changed: frozenset[str]) -> None:
-        """Gains, limits, tolerances, timeouts and path speed apply live (validated already)."""
+        """Gains, limits, tolerances, timeouts and path timing apply live (validated already)."""
         self._supervisor.controller.set_config(controller_config_from_values(values))
         self._supervisor.set_config(supervisor_config_from_values(values))
-        self._path_speed_m_s = float(values["path_speed_m_s"])
+        self._path_speeds = (
+            float(values["path_speed_m_s"]),
+            float(values["path_angular_speed_rad_s"]),
+        )
+
+
+def _node_name(namespace: str, name: str) -> str:
+    return f"{namespace.rstrip('/')}/{name}"
 
 
 def main(args: list[str] | None = None) -> None:

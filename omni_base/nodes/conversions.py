@@ -21,6 +21,15 @@ import numpy as np
 
 from omni_base.angles import wrap_angle
 from omni_base.kinematics import Pose2D, Velocity2D
+from omni_base.supervision import (
+    ABORTED,
+    ACCEPTED,
+    CANCELLED,
+    REACHED,
+    REJECTED,
+    TargetStatus,
+    TargetTag,
+)
 from omni_base.trajectory import SampledPath
 
 NS_PER_S = 1_000_000_000
@@ -182,11 +191,13 @@ def sampled_path_from_path(
     receive_time_s: float,
     path_speed_m_s: float,
     frame_id: str = DEFAULT_ODOM_FRAME,
+    path_angular_speed_rad_s: float | None = None,
 ) -> SampledPath:
     """nav_msgs/Path → SampledPath on the ROS clock.
 
     Stamped poses keep their stamps (absolute ROS time). A Path whose stamps are all zero (as a
-    planner publishes) is timed by arc length at ``path_speed_m_s``, starting at
+    planner publishes) is timed by arc length at ``path_speed_m_s`` (turns at
+    ``path_angular_speed_rad_s``), starting at
     ``receive_time_s``. Stamps that decrease are rejected.
     """
     _check_frame(msg.header.frame_id, frame_id, "path")
@@ -202,7 +213,9 @@ def sampled_path_from_path(
         poses.append(_pose_from_msg(ps.pose, f"path pose {i}"))
         stamps_ns.append(stamp_to_nanoseconds(ps.header.stamp))
     if all(s == 0 for s in stamps_ns):
-        return SampledPath.timed_by_arc_length(poses, path_speed_m_s, start_s=receive_time_s)
+        return SampledPath.timed_by_arc_length(
+            poses, path_speed_m_s, receive_time_s, path_angular_speed_rad_s
+        )
     for i in range(1, len(stamps_ns)):
         if stamps_ns[i] < stamps_ns[i - 1]:
             raise ValueError(
@@ -373,3 +386,59 @@ def build_tracking_error(kit: MessageKit, t_s: float, frame_id: str, error: Pose
         header=build_header(kit, t_s, frame_id),
         vector=build_vector3(kit, error.x, error.y, error.theta),
     )
+
+
+# --- target status ------------------------------------------------------------------------------
+def target_tag_from_header(kind: str, header: Any) -> TargetTag:
+    """The goal's or path's header as its status echoes it (exact nanoseconds, raw frame)."""
+    stamp = header.stamp
+    return TargetTag(kind, int(stamp.sec) * NS_PER_S + int(stamp.nanosec), str(header.frame_id))
+
+
+def build_target_status(kit: MessageKit, status: TargetStatus, node_name: str) -> Any:
+    """diagnostic_msgs/DiagnosticArray for ``~/goal_status``.
+
+    The header echoes the goal's or path's header (stamp and frame), so a sender finds the answer
+    to its own message; the one status says what became of it: level OK (accepted, reached),
+    WARN (cancelled) or ERROR (rejected, aborted), the message ``state`` or ``state: reason``, and
+    the fields again as key/values (``state``, ``reason``, ``target``).
+    """
+    levels = kit.types["diagnostic_msgs/msg/DiagnosticStatus"]
+    level = {
+        ACCEPTED: levels.OK,
+        REACHED: levels.OK,
+        CANCELLED: levels.WARN,
+        REJECTED: levels.ERROR,
+        ABORTED: levels.ERROR,
+    }[status.state]
+    tag = status.tag
+    sec, nanosec = divmod(tag.stamp_ns, NS_PER_S)
+    header = kit.new(
+        "std_msgs/msg/Header",
+        stamp=kit.new("builtin_interfaces/msg/Time", sec=sec, nanosec=nanosec),
+        frame_id=tag.frame_id,
+    )
+    values = [
+        kit.new("diagnostic_msgs/msg/KeyValue", key=key, value=value)
+        for key, value in (("state", status.state), ("reason", status.reason), ("target", tag.kind))
+    ]
+    entry = kit.new(
+        "diagnostic_msgs/msg/DiagnosticStatus",
+        level=level,
+        name=f"{node_name}: {tag.kind}",
+        message=status.describe(),
+        hardware_id="",
+        values=values,
+    )
+    return kit.new("diagnostic_msgs/msg/DiagnosticArray", header=header, status=[entry])
+
+
+def target_status_from_msg(msg: Any) -> TargetStatus | None:
+    """A ``~/goal_status`` message back as a TargetStatus (None if it is not one of ours)."""
+    if len(msg.status) != 1:
+        return None
+    fields = {kv.key: kv.value for kv in msg.status[0].values}
+    if fields.get("state") not in (ACCEPTED, REJECTED, REACHED, CANCELLED, ABORTED):
+        return None
+    tag = target_tag_from_header(fields.get("target", ""), msg.header)
+    return TargetStatus(tag, fields["state"], fields.get("reason", ""))

@@ -22,11 +22,9 @@ from collections.abc import Mapping
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import PoseStamped
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from std_msgs.msg import Bool, Float64MultiArray
-from std_srvs.srv import SetBool, Trigger
+from std_msgs.msg import Float64MultiArray
 
 from omni_base.drivers.base_driver import ERROR, OK, WARN, BaseDriver
 from omni_base.drivers.daq_backend import DaqBackend, DaqDeviceError
@@ -49,10 +47,10 @@ from omni_base.nodes.parameter_spec import (
 )
 from omni_base.nodes.parameters import LiveParameters
 from omni_base.nodes.qos import overridable, profile
-from omni_base.nodes.runtime import CONFIG_ERRORS, fail_safe, spin_node
+from omni_base.nodes.runtime import CONFIG_ERRORS, fail_safe, naming_config_errors, spin_node
+from omni_base.nodes.safety_endpoints import SafetyEndpoints
 
-DIAGNOSTICS, ESTOP = topics.DIAGNOSTICS, topics.ESTOP
-RESET_ODOMETRY, SET_POSE = topics.RESET_ODOMETRY, topics.SET_POSE
+DIAGNOSTICS = topics.DIAGNOSTICS
 _LEVELS = {OK: DiagnosticStatus.OK, WARN: DiagnosticStatus.WARN, ERROR: DiagnosticStatus.ERROR}
 
 
@@ -76,11 +74,12 @@ class DriverNode(Node):
         self._frames = frames_from_values(values)
         log = self.get_logger()
         if backend_from_values(values) == "serial":
-            backend = SerialBackend(serial_config_from_values(values), log=log.info)
+            backend = SerialBackend(serial_config_from_values(values), log=self._log_link_event)
             hardware_id = str(values["serial.port"])
         else:
             daq = DaqBackend(daq_config_from_values(values))
-            daq.open()  # raises DaqDeviceError naming the parameter: the node does not start
+            with naming_config_errors(self, (DaqDeviceError,)):
+                daq.open()  # raises DaqDeviceError naming the parameter: the node does not start
             backend = daq
             hardware_id = str(values["daq.port_device"])
         self._hardware_id = hardware_id
@@ -95,19 +94,12 @@ class DriverNode(Node):
             profile(topics.COMMAND_QOS),
             qos_overriding_options=overridable(),
         )
-        self.create_subscription(
-            PoseStamped, SET_POSE, self._on_set_pose, profile(topics.TARGET_QOS)
-        )
         self._diag_pub = self.create_publisher(
             DiagnosticArray, DIAGNOSTICS, profile(topics.STATE_QOS)
         )
-        # Latched, so a controller started later still learns the state (topics.ESTOP_STATE).
-        self._estop_pub = self.create_publisher(
-            Bool, topics.ESTOP_STATE, profile(topics.LATCHED_QOS)
+        self._safety = SafetyEndpoints(
+            self, self._frames.odom, self._driver.set_estop, self._driver.reset_odometry
         )
-        self._estop_pub.publish(Bool(data=False))
-        self.create_service(SetBool, ESTOP, self._on_estop)
-        self.create_service(Trigger, RESET_ODOMETRY, self._on_reset_odometry)
         # Timers on a steady clock: node-clock timers (rclpy's default) stall after the system
         # clock steps back, and then nothing polls the backend or expires a stale command (the
         # DA card would hold its output). rcl only re-arms timers on /clock jumps, not on these.
@@ -162,37 +154,16 @@ class DriverNode(Node):
         msg.header.stamp = self.get_clock().now().to_msg()
         self._diag_pub.publish(msg)
 
-    @fail_safe
-    def _on_estop(self, request: SetBool.Request, response: SetBool.Response) -> SetBool.Response:
-        self._driver.set_estop(request.data)
-        self._estop_pub.publish(Bool(data=bool(request.data)))
-        response.success = True
-        response.message = (
-            "e-stop engaged: output latched at zero"
-            if request.data
-            else ("e-stop released: fresh wheel_commands move the base again")
-        )
-        self.get_logger().warning(response.message)
-        return response
-
-    @fail_safe
-    def _on_reset_odometry(
-        self, request: Trigger.Request, response: Trigger.Response
-    ) -> Trigger.Response:
-        self._driver.reset_odometry()
-        response.success = True
-        response.message = "odometry reset to the origin"
-        return response
-
-    @fail_safe
-    def _on_set_pose(self, msg: PoseStamped) -> None:
-        try:
-            pose = cv.goal_from_pose_stamped(msg, self._frames.odom)
-        except ValueError as exc:
-            self.get_logger().warning(f"set_pose rejected: {exc}")
-            return
-        self._driver.reset_odometry(pose)
-        self.get_logger().info(f"odometry set to {pose}")
+    def _log_link_event(self, text: str) -> None:
+        # The backend reports link events as text: a (re)connection or output flowing again is
+        # the normal case; everything else it reports (cannot open, link lost, handshake
+        # refused, a reboot, output not draining) is a fault.
+        if (
+            text.startswith(("connected on", "serial output to")) and text.endswith(("again", ")"))
+        ) or text.startswith("connected on"):
+            self.get_logger().info(text)
+        else:
+            self.get_logger().warning(text)
 
     def _fail_safe(self) -> None:
         """After an unexpected error: zero written to the motors now, held until fresh commands."""

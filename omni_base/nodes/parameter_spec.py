@@ -63,6 +63,29 @@ class ParamSpec:
         return list(self.default) if isinstance(self.default, tuple) else self.default
 
 
+def integers_as_declared_double(spec: ParamSpec, value: Any) -> Any:
+    """``value`` as the double (array) ``spec`` declares when it is an integer (array), else None.
+
+    ``kp: [6, 6, 6]`` in a params file is an integer array to rcl; a person means 6.0. Both the
+    params file (at declare time) and ``ros2 param set`` (pre-set callback) take it so.
+    """
+    default = spec.default
+    if not isinstance(default[0] if isinstance(default, tuple) else default, float):
+        return None
+
+    def is_int(v: Any) -> bool:
+        return isinstance(v, int) and not isinstance(v, bool)
+
+    if isinstance(default, tuple):
+        # rclpy hands integer arrays over as array.array('q') or lists: any sized sequence.
+        if isinstance(value, str | bytes) or not hasattr(value, "__len__"):
+            return None
+        if len(value) and all(is_int(v) for v in value):
+            return [float(v) for v in value]
+        return None
+    return float(value) if is_int(value) else None
+
+
 def specs_by_name(specs: Iterable[ParamSpec]) -> dict[str, ParamSpec]:
     out: dict[str, ParamSpec] = {}
     for spec in specs:
@@ -148,6 +171,12 @@ FRAME_PARAMS: tuple[ParamSpec, ...] = (
         "Body frame of the base (odometry child frame).",
         read_only=True,
     ),
+    ParamSpec(
+        "frame_prefix",
+        "",
+        "Prepended to odom_frame_id and base_frame_id (e.g. robot1/): one TF tree per base.",
+        read_only=True,
+    ),
 )
 
 SHARED_PARAMS: tuple[ParamSpec, ...] = GEOMETRY_PARAMS + ENCODER_PARAMS + FRAME_PARAMS
@@ -231,7 +260,8 @@ CONTROLLER_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec(
         "odom_timeout_s",
         0.5,
-        "Zero wheel commands when the last odometry is older than this (s).",
+        "Odometry older than this (s; node or steady clock) drops the goal/trajectory: wheels "
+        "at zero until a new target.",
         0.01,
         10.0,
     ),
@@ -254,9 +284,38 @@ CONTROLLER_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec(
         "path_speed_m_s",
         0.2,
-        "Speed used to time a Path whose stamps are all zero (m/s; rad/s for turns).",
+        "Speed used to time a Path whose stamps are all zero (m/s).",
         0.001,
         5.0,
+    ),
+    ParamSpec(
+        "path_angular_speed_rad_s",
+        1.0,
+        "Turn rate used to time a zero-stamp Path: each segment takes the longer of "
+        "distance / path_speed_m_s and turn / this (rad/s).",
+        0.001,
+        10.0,
+    ),
+    ParamSpec(
+        "max_goal_distance_m",
+        100.0,
+        "Goals and path poses further than this from the base are rejected (m).",
+        0.01,
+        1e6,
+    ),
+    ParamSpec(
+        "max_path_lag_s",
+        1.0,
+        "A Path whose first stamp is further than this in the past is rejected (s).",
+        0.01,
+        3600.0,
+    ),
+    ParamSpec(
+        "max_path_lead_s",
+        60.0,
+        "A Path whose first stamp is further than this in the future is rejected (s).",
+        0.01,
+        86400.0,
     ),
 )
 
@@ -350,7 +409,13 @@ def encoder_from_values(values: Mapping[str, Any]) -> EncoderConfig:
 
 
 def frames_from_values(values: Mapping[str, Any]) -> FrameIds:
-    frames = FrameIds(odom=str(values["odom_frame_id"]), base=str(values["base_frame_id"]))
+    """The frame ids as published: ``frame_prefix`` + odom_frame_id / base_frame_id."""
+    prefix = str(values.get("frame_prefix", ""))
+    if prefix.startswith("/") or " " in prefix:
+        raise ValueError(f"frame_prefix must not start with '/' or hold spaces, got {prefix!r}")
+    frames = FrameIds(
+        odom=prefix + str(values["odom_frame_id"]), base=prefix + str(values["base_frame_id"])
+    )
     if not frames.odom or not frames.base or frames.odom == frames.base:
         raise ValueError(f"frame ids must be non-empty and distinct, got {frames}")
     return frames

@@ -5,7 +5,8 @@ runs the on-set and post-set callbacks but never the pre-set ones; ``set_paramet
 pre-set → descriptor checks (type, read_only, floating_point_range / integer_range) → on-set →
 post-set. A double parameter set with an integer fails the type check, so the pre-set callback
 turns integers into doubles for double-typed specs (``ros2 param set /controller kp "[6, 6, 6]"``
-then works). YAML overrides are applied at declare time, before any callback: write ``5.0``.
+then works). A params file's values are rclpy's overrides, applied at declare time before any
+callback, so ``declare`` converts an integer override of a double the same way (``kp: [6, 6, 6]``).
 """
 
 from __future__ import annotations
@@ -23,7 +24,8 @@ from rclpy.exceptions import InvalidParameterTypeException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from omni_base.nodes.parameter_spec import ParamSpec, specs_by_name
+from omni_base.nodes.parameter_spec import ParamSpec, integers_as_declared_double, specs_by_name
+from omni_base.nodes.runtime import naming_config_errors
 
 # Validates the complete set of values (raising ValueError with the reason) ...
 Validator = Callable[[Mapping[str, Any]], None]
@@ -54,9 +56,18 @@ def descriptor_for(spec: ParamSpec) -> ParameterDescriptor:
 def declare(node: Node, specs: Sequence[ParamSpec]) -> dict[str, Any]:
     """Declare every spec on ``node`` and return the effective values (overrides applied)."""
     values: dict[str, Any] = {}
+    # rclpy keeps the params file's and -p values here (rclpy/node.py, Jazzy) until declared.
+    overrides = getattr(node, "_parameter_overrides", {})
     for spec in specs:
+        override = overrides.get(spec.name)
+        as_double = None if override is None else integers_as_declared_double(spec, override.value)
         try:
-            param = node.declare_parameter(spec.name, spec.ros_default, descriptor_for(spec))
+            if as_double is not None:
+                param = node.declare_parameter(
+                    spec.name, as_double, descriptor_for(spec), ignore_override=True
+                )
+            else:
+                param = node.declare_parameter(spec.name, spec.ros_default, descriptor_for(spec))
         except InvalidParameterTypeException as exc:
             # The usual cause: `kp: [5, 5, 5]` in YAML where `[5.0, 5.0, 5.0]` was meant.
             raise ValueError(
@@ -65,11 +76,6 @@ def declare(node: Node, specs: Sequence[ParamSpec]) -> dict[str, Any]:
             ) from exc
         values[spec.name] = param.value
     return values
-
-
-def _is_double_spec(spec: ParamSpec) -> bool:
-    d = spec.default
-    return isinstance(d[0] if isinstance(d, tuple) else d, float)
 
 
 class LiveParameters:
@@ -88,8 +94,9 @@ class LiveParameters:
         self._specs = specs_by_name(specs)
         self._validate = validate
         self._apply = apply
-        self.values: dict[str, Any] = declare(node, specs)
-        validate(self.values)
+        with naming_config_errors(node):  # a fatal line that names the node, not its class
+            self.values: dict[str, Any] = declare(node, specs)
+            validate(self.values)
         # Registered after declaring: declare_parameter would otherwise run them on partial state.
         node.add_pre_set_parameters_callback(self._pre_set)
         node.add_on_set_parameters_callback(self._on_set)
@@ -99,11 +106,10 @@ class LiveParameters:
         out = []
         for p in parameters:
             spec = self._specs.get(p.name)
-            if spec is not None and _is_double_spec(spec):
-                if p.type_ == Parameter.Type.INTEGER:
-                    p = Parameter(p.name, Parameter.Type.DOUBLE, float(p.value))
-                elif p.type_ == Parameter.Type.INTEGER_ARRAY:
-                    p = Parameter(p.name, Parameter.Type.DOUBLE_ARRAY, [float(v) for v in p.value])
+            as_double = None if spec is None else integers_as_declared_double(spec, p.value)
+            if as_double is not None:
+                kind = Parameter.Type.DOUBLE_ARRAY if isinstance(as_double, list) else None
+                p = Parameter(p.name, kind or Parameter.Type.DOUBLE, as_double)
             out.append(p)
         return out
 

@@ -21,6 +21,7 @@ def _float64_sequence(values: Sequence[float]) -> array.array:
 def rclpy_kit() -> MessageKit:
     """Built on first use so importing this module does not import every message package."""
     from builtin_interfaces.msg import Time
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
     from geometry_msgs.msg import (
         Point,
         Pose,
@@ -40,6 +41,9 @@ def rclpy_kit() -> MessageKit:
 
     classes = {
         "builtin_interfaces/msg/Time": Time,
+        "diagnostic_msgs/msg/DiagnosticArray": DiagnosticArray,
+        "diagnostic_msgs/msg/DiagnosticStatus": DiagnosticStatus,
+        "diagnostic_msgs/msg/KeyValue": KeyValue,
         "geometry_msgs/msg/Point": Point,
         "geometry_msgs/msg/Pose": Pose,
         "geometry_msgs/msg/PoseStamped": PoseStamped,

@@ -11,11 +11,12 @@ the wheels wherever they were; instead it is logged with its traceback, the node
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import math
 import time
 import traceback
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from typing import Any, TypeVar
 
 import rclpy
@@ -29,6 +30,27 @@ LOG_EVERY_S = 1.0
 # What a bad params file raises while a node is built: rclpy's descriptor checks, and our own
 # validation (ValueError, which DaqConfigError and the other config errors derive from).
 CONFIG_ERRORS: tuple[type[Exception], ...] = (ValueError, ParameterException)
+
+
+class NodeConfigError(ValueError):
+    """A configuration error of one node, with the node's fully qualified name for the log."""
+
+    def __init__(self, node_name: str, message: str) -> None:
+        super().__init__(f"{node_name}: {message}")
+        self.node_name = node_name
+
+
+@contextlib.contextmanager
+def naming_config_errors(
+    node: Node, errors: tuple[type[Exception], ...] = CONFIG_ERRORS
+) -> Iterator[None]:
+    """Re-raise a configuration error found while ``node`` is built with the node's name."""
+    try:
+        yield
+    except NodeConfigError:
+        raise
+    except errors as exc:
+        raise NodeConfigError(node.get_fully_qualified_name(), str(exc)) from exc
 
 
 def fail_safe(callback: F) -> F:
@@ -71,7 +93,12 @@ def spin_node(
 
     ``config_errors`` raised while the node is built (a value out of its descriptor's range in
     the params file is rclpy's ParameterException; our own checks raise ValueError) end the
-    program with one fatal line and exit code 1.
+    program with one fatal line, under the node's name, and exit code 1.
+
+    Ctrl-C can shut the context down while the executor is between its ``ok()`` check and
+    building its wait set; rclpy then raises RCLError ("the given context is not valid")
+    instead of ExternalShutdownException. Any exception once the context is shut down is that
+    race, not a fault, and ends the program as quietly as Ctrl-C does (exit code 0).
     """
     rclpy.init(args=args)
     node = None
@@ -82,9 +109,15 @@ def spin_node(
         pass
     except config_errors as exc:
         if node is not None:  # raised while spinning: a bug, not a configuration problem
+            if not rclpy.ok():
+                return
             raise
-        get_logger(getattr(make_node, "__name__", "omni_base")).fatal(str(exc))
+        name = getattr(exc, "node_name", None) or getattr(make_node, "__name__", "omni_base")
+        get_logger(name.strip("/").replace("/", ".")).fatal(str(exc))
         raise SystemExit(1) from exc
+    except Exception:
+        if rclpy.ok():
+            raise
     finally:
         try:
             if node is not None:

@@ -3,11 +3,14 @@
 wheel_commands in; at ``rate_hz`` the plant steps, its encoder counts go through the core's
 ``WheelOdometry`` and ``OdometryOutput`` publishes odom, /tf and joint_states (exactly what the
 hardware driver publishes). ``~/ground_truth`` carries the plant's true pose for evaluation.
-Commands older than ``command_timeout_s`` stop the wheels (``CommandWatchdog``).
+Commands older than ``command_timeout_s`` (on the node clock or on a steady one) stop the wheels
+(``CommandWatchdog``). The hardware driver's safety endpoints exist here too (``~/estop``,
+``estop_state``, ``~/reset_odometry``, ``~/set_pose``), so the whole flow can be rehearsed.
 """
 
 from __future__ import annotations
 
+import time
 from collections.abc import Mapping
 from typing import Any
 
@@ -32,6 +35,7 @@ from omni_base.nodes.parameters import LiveParameters
 from omni_base.nodes.qos import overridable, profile
 from omni_base.nodes.ros_messages import rclpy_kit
 from omni_base.nodes.runtime import fail_safe, spin_node
+from omni_base.nodes.safety_endpoints import SafetyEndpoints
 from omni_base.odometry import WheelOdometry
 from omni_base.simulation import make_plant
 from omni_base.supervision import CommandWatchdog
@@ -80,6 +84,7 @@ class SimDriverNode(Node):
         self._truth_pub = self.create_publisher(
             Odometry, topics.GROUND_TRUTH, profile(topics.STATE_QOS)
         )
+        self._safety = SafetyEndpoints(self, self._frames.odom, self._set_estop, self._set_pose)
         self.create_timer(self._period_s, self._on_timer)
         self.get_logger().info(
             f"sim_driver ready: {values['plant']} plant at {values['rate_hz']:.0f} Hz, "
@@ -95,12 +100,21 @@ class SimDriverNode(Node):
             speeds = cv.wheel_speeds_from_command(msg.data, self._n)
         except ValueError as exc:
             # Garbage is no reason to keep the previous command: stop, as the hardware does.
-            self._watchdog.on_command((0.0,) * self._n, self._now_s())
+            self._watchdog.on_command((0.0,) * self._n, self._now_s(), time.monotonic())
             self.get_logger().warning(
                 f"wheel_commands rejected: {exc}; wheels stopped", throttle_duration_sec=1.0
             )
             return
-        self._watchdog.on_command(speeds, self._now_s())
+        if self._safety.engaged:
+            return  # the e-stop latches zero until released, whatever the commands say
+        self._watchdog.on_command(speeds, self._now_s(), time.monotonic())
+
+    def _set_estop(self, engaged: bool) -> None:
+        if engaged:
+            self._watchdog.drop_command()
+
+    def _set_pose(self, pose: Pose2D) -> None:
+        self._odometry.reset(pose)
 
     @fail_safe
     def _on_timer(self) -> None:
@@ -108,14 +122,14 @@ class SimDriverNode(Node):
 
     def _fail_safe(self) -> None:
         """After an unexpected error: the simulated motors get a zero command."""
-        self._watchdog.on_command((0.0,) * self._n, self._now_s())
+        self._watchdog.on_command((0.0,) * self._n, self._now_s(), time.monotonic())
 
     def _step(self, now_s: float) -> None:
         last = self._last_step_s
         if last is not None and now_s <= last:
             return  # the clock did not advance (e.g. paused sim time): nothing to integrate
         self._last_step_s = now_s
-        speeds, warning = self._watchdog.command(now_s)
+        speeds, warning = self._watchdog.command(now_s, time.monotonic())
         if warning is not None:
             self.get_logger().warning(warning)
         if last is not None:

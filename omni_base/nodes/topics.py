@@ -33,6 +33,8 @@ ODOMETRY_QOS = QosSpec(depth=10)
 STATE_QOS = QosSpec(depth=10)
 LATCHED_QOS = QosSpec(transient_local=True, depth=1)
 TARGET_QOS = QosSpec(depth=1)
+# Latched with room for a burst (accepted, then reached or aborted right after) for late joiners.
+STATUS_QOS = QosSpec(transient_local=True, depth=10)
 
 
 @dataclass(frozen=True)
@@ -55,6 +57,7 @@ TRAJECTORY = "trajectory"
 CMD_VEL = "cmd_vel"
 WHEEL_COMMANDS = "wheel_commands"
 GOAL_REACHED = "~/goal_reached"
+GOAL_STATUS = "~/goal_status"
 TRACKING_ERROR = "~/tracking_error"
 CANCEL = "~/cancel"
 JOINT_STATES = "joint_states"
@@ -93,6 +96,44 @@ def _odometry_outputs(node: str, odom_description: str) -> tuple[TopicSpec, ...]
     )
 
 
+def _safety_endpoints(node: str) -> tuple[TopicSpec, ...]:
+    """E-stop and odometry pose endpoints, identical on every driver (SafetyEndpoints)."""
+    return (
+        TopicSpec(
+            node,
+            "sub",
+            SET_POSE,
+            "geometry_msgs/msg/PoseStamped",
+            TARGET_QOS,
+            "Set the odometry pose (in `odom`).",
+        ),
+        TopicSpec(
+            node,
+            "srv",
+            ESTOP,
+            "std_srvs/srv/SetBool",
+            None,
+            "true latches zero motor output until false releases it.",
+        ),
+        TopicSpec(
+            node,
+            "pub",
+            ESTOP_STATE,
+            "std_msgs/msg/Bool",
+            LATCHED_QOS,
+            "Whether the e-stop is engaged (latched).",
+        ),
+        TopicSpec(
+            node,
+            "srv",
+            RESET_ODOMETRY,
+            "std_srvs/srv/Trigger",
+            None,
+            "Odometry pose back to the origin.",
+        ),
+    )
+
+
 TOPICS: tuple[TopicSpec, ...] = (
     TopicSpec(
         CONTROLLER,
@@ -116,8 +157,8 @@ TOPICS: tuple[TopicSpec, ...] = (
         TRAJECTORY,
         "nav_msgs/msg/Path",
         TARGET_QOS,
-        "Time-stamped path in `odom`, tracked with law (18); all-zero stamps: timed by "
-        "arc length at `path_speed_m_s`.",
+        "Time-stamped path in `odom`, tracked with law (18); all-zero stamps: timed at "
+        "`path_speed_m_s` / `path_angular_speed_rad_s`.",
     ),
     TopicSpec(
         CONTROLLER,
@@ -165,7 +206,17 @@ TOPICS: tuple[TopicSpec, ...] = (
         ESTOP_STATE,
         "std_msgs/msg/Bool",
         LATCHED_QOS,
-        "The hardware driver's e-stop: true drops the target (no motion on release).",
+        "The driver's e-stop: true drops the target and rejects new ones until false.",
+    ),
+    TopicSpec(
+        CONTROLLER,
+        "pub",
+        GOAL_STATUS,
+        "diagnostic_msgs/msg/DiagnosticArray",
+        STATUS_QOS,
+        "What became of each goal/trajectory: header = its header (stamp, frame); one status "
+        "with message `accepted`, `rejected: reason`, `reached`, `cancelled` or "
+        "`aborted: reason`.",
     ),
     TopicSpec(
         SIM_DRIVER,
@@ -186,6 +237,7 @@ TOPICS: tuple[TopicSpec, ...] = (
         STATE_QOS,
         "True pose and twist of the simulated base, for evaluation.",
     ),
+    *_safety_endpoints(SIM_DRIVER),
     TopicSpec(
         DRIVER,
         "sub",
@@ -206,38 +258,7 @@ TOPICS: tuple[TopicSpec, ...] = (
         STATE_QOS,
         "1 Hz: connection, loop rate, frame error rate, last board fault.",
     ),
-    TopicSpec(
-        DRIVER,
-        "sub",
-        SET_POSE,
-        "geometry_msgs/msg/PoseStamped",
-        TARGET_QOS,
-        "Set the odometry pose (in `odom`).",
-    ),
-    TopicSpec(
-        DRIVER,
-        "srv",
-        ESTOP,
-        "std_srvs/srv/SetBool",
-        None,
-        "true latches zero motor output until false releases it.",
-    ),
-    TopicSpec(
-        DRIVER,
-        "pub",
-        ESTOP_STATE,
-        "std_msgs/msg/Bool",
-        LATCHED_QOS,
-        "Whether the e-stop is engaged (latched).",
-    ),
-    TopicSpec(
-        DRIVER,
-        "srv",
-        RESET_ODOMETRY,
-        "std_srvs/srv/Trigger",
-        None,
-        "Odometry pose back to the origin.",
-    ),
+    *_safety_endpoints(DRIVER),
 )
 
 
