@@ -10,7 +10,14 @@ from pathlib import Path
 import pytest
 
 from omni_base.nodes import parameter_spec as ps
-from omni_base.nodes.params_file import WILDCARD, load, node_parameters
+from omni_base.nodes.params_file import (
+    WILDCARD,
+    fully_qualified_name,
+    launch_parameters,
+    load,
+    node_parameters,
+    unmatched_sections,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "config" / "omni_base.yaml"
@@ -82,6 +89,50 @@ def test_node_section_overrides_wildcard_and_slash_form_accepted():
         node_parameters({"controller": {"kp": 1.0}}, "controller")
 
 
+@pytest.mark.parametrize(
+    "key",
+    ["/**", "/**/controller", "controller", "/robot1/controller", "/robot1/*", "/**/robot1/**"],
+)
+def test_every_section_form_rcl_accepts_applies_to_a_namespaced_node(key):
+    """Issue 7.4: what `ros2 param dump` writes (/robot1/controller) was silently ignored."""
+    doc = {key: {"ros__parameters": {"kp": [6.0, 6.0, 6.0]}}}
+    assert node_parameters(doc, "controller", "robot1") == {"kp": [6.0, 6.0, 6.0]}
+
+
+@pytest.mark.parametrize("key", ["/controller", "/robot2/controller", "/robot1/sim_driver", "/*"])
+def test_sections_for_other_nodes_do_not_apply_and_are_reported(key):
+    doc = {key: {"ros__parameters": {"kp": [6.0, 6.0, 6.0]}}}
+    assert node_parameters(doc, "controller", "/robot1/") == {}
+    fqns = [fully_qualified_name("robot1", n) for n in ("controller", "driver")]
+    assert unmatched_sections(doc, fqns) == [key]
+
+
+def test_specific_sections_override_general_ones_whatever_their_order_in_the_file():
+    doc = {
+        "/robot1/controller": {"ros__parameters": {"a": 3.0}},
+        "controller": {"ros__parameters": {"a": 2.0, "b": 2.0}},
+        "/**": {"ros__parameters": {"a": 1.0, "b": 1.0, "c": 1.0}},
+    }
+    assert node_parameters(doc, "controller", "robot1") == {"a": 3.0, "b": 2.0, "c": 1.0}
+    assert node_parameters(doc, "controller") == {"a": 2.0, "b": 2.0, "c": 1.0}
+
+
+def test_launch_parameters_prefix_frames_per_namespace_and_apply_launch_arguments():
+    document = load(CONFIG)
+    one = launch_parameters(document, "sim_driver", "robot1")
+    two = launch_parameters(document, "sim_driver", "/robot2")
+    assert ps.frames_from_values({**ps.defaults(ps.SHARED_PARAMS), **one}).odom == "robot1/odom"
+    assert ps.frames_from_values({**ps.defaults(ps.SHARED_PARAMS), **two}).base == (
+        "robot2/base_link"
+    )
+    assert launch_parameters(document, "controller")["frame_prefix"] == ""
+    explicit = launch_parameters(document, "controller", "robot1", frame_prefix="")
+    assert explicit["frame_prefix"] == ""
+    flags = launch_parameters(document, "controller", use_sim_time=True, cmd_vel_stamped=False)
+    assert flags["use_sim_time"] is True and flags["cmd_vel_stamped"] is False
+    assert "use_sim_time" not in launch_parameters(document, "controller")
+
+
 def test_launch_file_declares_driver_params_file_and_namespace():
     tree = ast.parse(LAUNCH.read_text(encoding="utf-8"))
     declared = {
@@ -89,7 +140,14 @@ def test_launch_file_declares_driver_params_file_and_namespace():
         for node in ast.walk(tree)
         if isinstance(node, ast.Call) and getattr(node.func, "id", None) == "DeclareLaunchArgument"
     }
-    assert set(declared) == {"driver", "params_file", "namespace"}
+    assert {
+        "driver",
+        "params_file",
+        "namespace",
+        "frame_prefix",
+        "use_sim_time",
+        "cmd_vel_stamped",
+    } <= set(declared)
     assert declared["driver"]["default_value"].value == "sim"
     source = LAUNCH.read_text(encoding="utf-8")
     assert '"hardware": "driver"' in source and '"sim": "sim_driver"' in source

@@ -1,7 +1,8 @@
 """What the one-shot command-line tools (send_goal, send_trajectory) share.
 
-Exit codes with one meaning each, waiting for a controller to subscribe, and ``main``. rclpy is
-imported inside the functions, so the tools' argument parsing stays testable without ROS.
+Exit codes with one meaning each, the default frame of a namespace, waiting for a controller to
+subscribe, reading the controller's ``~/goal_status`` answer to the message just sent, and
+``main``. rclpy is imported inside the functions, so the tools' logic stays testable without ROS.
 """
 
 from __future__ import annotations
@@ -11,10 +12,104 @@ import time
 from collections.abc import Callable
 from typing import Any, NoReturn
 
+from omni_base.nodes import topics
+from omni_base.supervision import (
+    ABORTED,
+    ACCEPTED,
+    CANCELLED,
+    REACHED,
+    REJECTED,
+    TargetStatus,
+    TargetTag,
+)
+
 EXIT_OK = 0
-EXIT_NOT_DONE = 1  # send_goal: not reached before --timeout; either tool: interrupted
+EXIT_NOT_DONE = 1  # not reached before --timeout (or no answer at all); either tool: interrupted
 EXIT_USAGE = 2  # bad arguments (argparse), before anything is published
 EXIT_NO_CONTROLLER = 3  # nobody subscribes to the topic
+EXIT_REJECTED = 4  # the controller refused the goal/path (the reason is printed)
+EXIT_ABORTED = 5  # accepted, then cancelled, replaced, or aborted (e-stop, odometry lost)
+
+ACK_TIMEOUT_S = 2.0  # how long to wait for "accepted" / "rejected" after publishing
+
+
+def default_frame(namespace: str, frame: str = "odom") -> str:
+    """The odom frame of a base in ``namespace``, as bringup.launch.py prefixes it (robot1/odom)."""
+    ns = namespace.strip("/")
+    return f"{ns}/{frame}" if ns else frame
+
+
+class StatusWaiter:
+    """Follows ~/goal_status for one sent message (matched by kind, stamp and frame)."""
+
+    def __init__(self, tag: TargetTag, wait_until_done: bool) -> None:
+        self.tag = tag
+        self.wait_until_done = wait_until_done
+        self.accepted = False
+        self.last: TargetStatus | None = None
+
+    def on_status(self, status: TargetStatus | None) -> None:
+        if status is None or status.tag != self.tag:
+            return  # another sender's, or an earlier goal's latched status
+        self.last = status
+        if status.state == ACCEPTED:
+            self.accepted = True
+
+    @property
+    def exit_code(self) -> int | None:
+        """The tool's exit code once the outcome is known, None while it is still pending."""
+        state = None if self.last is None else self.last.state
+        if state == REJECTED:
+            return EXIT_REJECTED
+        if state in (ABORTED, CANCELLED):
+            return EXIT_ABORTED
+        if state == REACHED:
+            return EXIT_OK
+        if state == ACCEPTED and not self.wait_until_done:
+            return EXIT_OK
+        return None
+
+
+def subscribe_status(node: Any, controller: str, waiter: StatusWaiter) -> None:
+    """Subscribe to <namespace>/<controller>/goal_status, the controller's ~/goal_status."""
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    from omni_base.nodes.conversions import target_status_from_msg
+    from omni_base.nodes.qos import profile
+
+    node.create_subscription(
+        DiagnosticArray,
+        f"{controller}/{topics.GOAL_STATUS.removeprefix('~/')}",
+        lambda msg: waiter.on_status(target_status_from_msg(msg)),
+        profile(topics.STATUS_QOS),
+    )
+
+
+def await_outcome(node: Any, waiter: StatusWaiter, timeout_s: float) -> int:
+    """Spin until the waiter knows the outcome; log it and return the exit code."""
+    import rclpy
+
+    log = node.get_logger()
+    start = time.monotonic()
+    ack_deadline = start + ACK_TIMEOUT_S
+    deadline = start + timeout_s if waiter.wait_until_done else ack_deadline
+    while waiter.exit_code is None:
+        now = time.monotonic()
+        if now >= deadline or (waiter.last is None and now >= ack_deadline):
+            break  # the outcome's time is up, or the controller never answered at all
+        rclpy.spin_once(node, timeout_sec=0.05)
+    code, last, kind = waiter.exit_code, waiter.last, waiter.tag.kind
+    if code == EXIT_OK:
+        log.info(f"{kind} {last.state}")
+        return code
+    if code is not None:
+        log.error(f"{kind} {last.describe()}")
+        return code
+    if waiter.last is None:
+        log.error(f"no answer from the controller on goal_status within {ACK_TIMEOUT_S:.1f} s")
+    else:
+        log.error(f"{kind} not reached within {timeout_s:.1f} s")
+    return EXIT_NOT_DONE
 
 
 def wait_for_controller(node: Any, publisher: Any, timeout_s: float = 5.0) -> bool:

@@ -5,8 +5,11 @@ ROS clock, starting ``--start-delay`` seconds from now (so the first stamp is no
 past when the controller receives it). Lengths in metres, angles in degrees (``--rad`` for
 radians), rates in rad/s. Defaults are the paper's experiments (§6.2-6.4) in SI units.
 
-Exit codes as send_goal's: 0 sent, 1 interrupted, 2 bad arguments, 3 nobody subscribes to
-trajectory (no controller).
+The frame defaults to the odom frame of the tool's namespace (``robot1/odom``). Exit codes as
+send_goal's: 0 accepted (with ``--wait``: the end of the path reached within the controller's
+tolerances), 1 not done before ``--timeout``, no answer, or interrupted, 2 bad arguments,
+3 nobody subscribes to trajectory (no controller), 4 rejected (reason printed), 5 accepted, then
+cancelled, replaced or aborted.
 
 The argument handling and sampling are plain Python (tested without ROS); rclpy is imported in
 ``run``.
@@ -24,7 +27,10 @@ from omni_base.nodes import topics
 from omni_base.nodes.one_shot import (
     EXIT_NO_CONTROLLER,
     EXIT_NOT_DONE,
-    EXIT_OK,
+    StatusWaiter,
+    await_outcome,
+    default_frame,
+    subscribe_status,
     tool_main,
     wait_for_controller,
 )
@@ -37,7 +43,10 @@ class TrajectoryRequest:
     duration_s: float
     dt_s: float
     start_delay_s: float
-    frame_id: str
+    frame_id: str | None  # None: the odom frame of the tool's namespace
+    wait: bool = False
+    timeout_s: float = 60.0
+    controller: str = topics.CONTROLLER
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -49,7 +58,14 @@ def _parser() -> argparse.ArgumentParser:
     common.add_argument("--dt", type=float, default=0.05, help="sample spacing (s)")
     common.add_argument("--start-delay", type=float, default=0.5, help="first stamp from now (s)")
     common.add_argument("--rad", action="store_true", help="angles in radians, not degrees")
-    common.add_argument("--frame", default="odom", help="frame of the path (default: odom)")
+    common.add_argument(
+        "--frame", default=None, help="frame of the path (default: the namespace's odom)"
+    )
+    common.add_argument("--wait", action="store_true", help="block until the end is reached")
+    common.add_argument(
+        "--timeout", type=float, default=None, help="--wait limit (s; default: duration + 30)"
+    )
+    common.add_argument("--controller", default=topics.CONTROLLER, help="controller node name")
     sub = parser.add_subparsers(dest="kind", required=True)
     line = sub.add_parser("line", parents=[common], help="X_do + V_x·t, Y_do + V_y·t, θ_d")
     line.add_argument("--v-x", type=float, default=0.03, help="V_x (m/s)")
@@ -103,7 +119,12 @@ def parse_args(argv: Sequence[str]) -> TrajectoryRequest:
         parser.error(f"--start-delay must be >= 0, got {a.start_delay}")
     if duration / a.dt > 100_000:
         parser.error(f"{duration / a.dt:.0f} samples is too many: raise --dt")
-    return TrajectoryRequest(trajectory, duration, a.dt, a.start_delay, a.frame)
+    timeout = duration + a.start_delay + 30.0 if a.timeout is None else a.timeout
+    if not (math.isfinite(timeout) and timeout > 0):
+        parser.error(f"--timeout must be > 0, got {timeout}")
+    return TrajectoryRequest(
+        trajectory, duration, a.dt, a.start_delay, a.frame, a.wait, timeout, a.controller
+    )
 
 
 def sample(
@@ -120,7 +141,7 @@ def run(request: TrajectoryRequest, ros_args: Sequence[str] | None) -> int:
     from nav_msgs.msg import Path
     from rclpy.executors import ExternalShutdownException
 
-    from omni_base.nodes.conversions import build_path
+    from omni_base.nodes.conversions import build_path, target_tag_from_header
     from omni_base.nodes.qos import profile
     from omni_base.nodes.ros_messages import rclpy_kit
 
@@ -128,18 +149,18 @@ def run(request: TrajectoryRequest, ros_args: Sequence[str] | None) -> int:
     node = rclpy.create_node("send_trajectory")
     log = node.get_logger()
     try:
+        frame = request.frame_id or default_frame(node.get_namespace())
         publisher = node.create_publisher(Path, topics.TRAJECTORY, profile(topics.TARGET_QOS))
-        if not wait_for_controller(node, publisher):
-            return EXIT_NO_CONTROLLER
         times, poses = sample(request.trajectory, request.duration_s, request.dt_s)
         start_s = node.get_clock().now().nanoseconds * 1e-9 + request.start_delay_s
-        msg = build_path(
-            rclpy_kit(), start_s, request.frame_id, [start_s + t for t in times], poses
-        )
+        msg = build_path(rclpy_kit(), start_s, frame, [start_s + t for t in times], poses)
+        waiter = StatusWaiter(target_tag_from_header("trajectory", msg.header), request.wait)
+        subscribe_status(node, request.controller, waiter)
+        if not wait_for_controller(node, publisher):
+            return EXIT_NO_CONTROLLER
         publisher.publish(msg)
         log.info(f"trajectory of {len(poses)} poses over {request.duration_s:.1f} s sent")
-        rclpy.spin_once(node, timeout_sec=0.2)  # give the middleware a moment to deliver
-        return EXIT_OK
+        return await_outcome(node, waiter, request.timeout_s)
     except (KeyboardInterrupt, ExternalShutdownException):
         return EXIT_NOT_DONE
     finally:
