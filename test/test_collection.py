@@ -79,7 +79,9 @@ def _collect(tmp_path: Path, plugin: str | None) -> tuple[set[str], str]:
     """The node ids pytest collects from test/, and its output."""
     env = dict(os.environ)
     args = [sys.executable, "-m", "pytest", "--collect-only", "-q", "-o", "addopts="]
-    args += ["-p", "no:cacheprovider"]
+    # launch_testing's own plugins (on a Jazzy machine) turn a launch test into one item and
+    # import the hidden packages: off in both runs; the importing plugin stands in for them.
+    args += ["-p", "no:cacheprovider", "-p", "no:launch_testing", "-p", "no:launch_ros"]
     if plugin is not None:
         (tmp_path / "importing_plugin.py").write_text(plugin)
         env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(tmp_path), env.get("PYTHONPATH")]))

@@ -260,8 +260,14 @@ class ControllerNode(Node):
         text = self._throttle.admit(log.key, log.text, time.monotonic())
         if text is None:
             return
+        # One call site per severity: rclpy refuses a call site that changes severity.
         logger = self.get_logger()
-        {"info": logger.info, "warning": logger.warning, "error": logger.error}[log.level](text)
+        if log.level == "info":
+            logger.info(text)
+        elif log.level == "warning":
+            logger.warning(text)
+        else:
+            logger.error(text)
 
     def _fail_safe(self) -> None:
         """After an unexpected error: zero wheel commands and drop the target."""

@@ -1,0 +1,271 @@
+"""The controller and sim_driver nodes on a real ROS 2 graph (Jazzy; each test skips without rclpy).
+
+What the issue-7/12 acceptance run checks, as tests: a frozen sim clock cannot keep cmd_vel alive,
+a goal during an e-stop is rejected and its sender told why, an odometry outage drops the target,
+a Twist publisher on a TwistStamped cmd_vel is noticed, integer doubles are accepted, and Ctrl-C
+ends the nodes with exit code 0 and no traceback. Every wait is bounded and waits for the
+condition it asserts.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+from rclpy_support import spin_for, spin_until
+
+from omni_base.kinematics import Pose2D
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+class Probe:
+    """A test node around one ControllerNode: feeds odometry, sends targets, records outputs."""
+
+    def __init__(self, rclpy: Any, **controller_kwargs: Any) -> None:
+        from diagnostic_msgs.msg import DiagnosticArray
+        from geometry_msgs.msg import PoseStamped, TwistStamped
+        from nav_msgs.msg import Odometry, Path
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.qos import DurabilityPolicy, QoSProfile
+        from std_msgs.msg import Bool, Float64MultiArray
+
+        from omni_base.nodes import conversions as cv
+        from omni_base.nodes.controller import ControllerNode
+        from omni_base.nodes.ros_messages import rclpy_kit
+
+        self.cv, self.kit = cv, rclpy_kit()
+        self.controller = ControllerNode(**controller_kwargs)
+        self.node = rclpy.create_node("controller_probe")
+        self.wheels: list[tuple[float, ...]] = []
+        self.statuses: list[Any] = []
+        latched = QoSProfile(depth=10, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.node.create_subscription(
+            Float64MultiArray, "wheel_commands", lambda m: self.wheels.append(tuple(m.data)), 10
+        )
+        self.node.create_subscription(
+            DiagnosticArray,
+            "controller/goal_status",
+            lambda m: self.statuses.append(cv.target_status_from_msg(m)),
+            latched,
+        )
+        self.odom_pub = self.node.create_publisher(Odometry, "odom", 10)
+        self.goal_pub = self.node.create_publisher(PoseStamped, "goal_pose", 1)
+        self.path_pub = self.node.create_publisher(Path, "trajectory", 1)
+        self.cmd_pub = self.node.create_publisher(TwistStamped, "cmd_vel", 1)
+        self.estop_pub = self.node.create_publisher(
+            Bool, "estop_state", QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        )
+        self.executor = SingleThreadedExecutor()
+        self.executor.add_node(self.controller)
+        self.executor.add_node(self.node)
+
+    def now_s(self) -> float:
+        return self.node.get_clock().now().nanoseconds * 1e-9
+
+    def publish_odometry(self) -> None:
+        zero = self.cv.Velocity2D(0.0, 0.0, 0.0) if hasattr(self.cv, "Velocity2D") else None
+        from omni_base.kinematics import Velocity2D
+
+        self.odom_pub.publish(
+            self.cv.build_odometry(
+                self.kit, self.now_s(), Pose2D(0, 0, 0), zero or Velocity2D(0, 0, 0)
+            )
+        )
+
+    def connected(self) -> bool:
+        return all(
+            p.get_subscription_count() > 0
+            for p in (self.odom_pub, self.goal_pub, self.path_pub, self.cmd_pub)
+        )
+
+    def status_of(self, kind: str) -> list[str]:
+        return [s.state for s in self.statuses if s is not None and s.tag.kind == kind]
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.controller.destroy_node()
+        self.node.destroy_node()
+
+
+def moving(speeds: tuple[float, ...]) -> bool:
+    return max(map(abs, speeds)) > 1e-9
+
+
+def test_a_frozen_sim_clock_cannot_keep_a_cmd_vel_alive(rclpy: Any) -> None:
+    """use_sim_time without /clock: one cmd_vel must stop within cmd_vel_timeout_s + a period."""
+    from geometry_msgs.msg import TwistStamped
+    from rclpy.parameter import Parameter
+
+    probe = Probe(rclpy, parameter_overrides=[Parameter("use_sim_time", value=True)])
+    try:
+        assert spin_until(probe.executor, probe.connected, 10.0)
+        msg = TwistStamped()
+        msg.twist.linear.x = 0.1
+        probe.cmd_pub.publish(msg)
+        assert spin_until(probe.executor, lambda: any(map(moving, probe.wheels)), 5.0)
+        started = time.monotonic()
+        assert spin_until(
+            probe.executor, lambda: bool(probe.wheels) and not moving(probe.wheels[-1]), 3.0
+        ), "wheels still commanded with the ROS clock frozen"
+        assert time.monotonic() - started < 0.5 + 0.05 + 0.2  # timeout + period + margin
+    finally:
+        probe.close()
+
+
+def test_a_goal_during_the_estop_is_rejected_and_nothing_moves_on_release(rclpy: Any) -> None:
+    from std_msgs.msg import Bool
+
+    probe = Probe(rclpy)
+    try:
+        assert spin_until(probe.executor, probe.connected, 10.0)
+        probe.estop_pub.publish(Bool(data=True))
+        spin_for(probe.executor, 0.3, probe.publish_odometry)
+        goal = probe.cv.build_pose_stamped(probe.kit, probe.now_s(), "odom", Pose2D(0.5, 0, 0))
+        probe.goal_pub.publish(goal)
+        assert spin_until(probe.executor, lambda: "rejected" in probe.status_of("goal"), 1.0)
+        rejected = [s for s in probe.statuses if s is not None and s.state == "rejected"][-1]
+        assert "e-stop" in rejected.reason
+        assert rejected.tag == probe.cv.target_tag_from_header("goal", goal.header)
+        probe.estop_pub.publish(Bool(data=False))
+        probe.wheels.clear()
+        spin_for(probe.executor, 1.0, probe.publish_odometry)
+        assert not any(map(moving, probe.wheels))
+    finally:
+        probe.close()
+
+
+def test_an_odometry_outage_drops_the_trajectory_and_its_return_moves_nothing(rclpy: Any) -> None:
+    probe = Probe(rclpy)
+    try:
+        assert spin_until(probe.executor, probe.connected, 10.0)
+        spin_for(probe.executor, 0.2, probe.publish_odometry)
+        t0 = probe.now_s() + 0.1
+        poses = [Pose2D(0.05 * k, 0.0, 0.0) for k in range(60)]
+        path = probe.cv.build_path(probe.kit, t0, "odom", [t0 + 0.1 * k for k in range(60)], poses)
+        probe.path_pub.publish(path)
+        assert spin_until(probe.executor, lambda: "accepted" in probe.status_of("trajectory"), 2.0)
+        spin_for(probe.executor, 0.5, probe.publish_odometry)
+        assert any(map(moving, probe.wheels)), "the trajectory never moved the wheels"
+        # The cable is pulled: no odometry. The controller aborts the trajectory.
+        assert spin_until(probe.executor, lambda: "aborted" in probe.status_of("trajectory"), 2.0)
+        assert not moving(probe.wheels[-1])
+        probe.wheels.clear()
+        spin_for(probe.executor, 1.0, probe.publish_odometry)  # the cable is back
+        assert not any(map(moving, probe.wheels))
+    finally:
+        probe.close()
+
+
+def test_a_twist_publisher_on_a_stamped_cmd_vel_is_noticed(rclpy: Any) -> None:
+    from geometry_msgs.msg import Twist
+
+    probe = Probe(rclpy)
+    wrong = probe.node.create_publisher(Twist, "cmd_vel", 1)
+    try:
+        assert spin_until(
+            probe.executor, lambda: bool(probe.controller._cmd_vel_check._warned), 6.0
+        )
+        (node, msg_type), *_ = probe.controller._cmd_vel_check._warned
+        assert node == "/controller_probe" and msg_type == "geometry_msgs/msg/Twist"
+    finally:
+        probe.node.destroy_publisher(wrong)
+        probe.close()
+
+
+def test_integers_for_double_parameters_work_from_overrides_and_from_set(rclpy: Any) -> None:
+    from rclpy.parameter import Parameter
+
+    from omni_base.nodes.controller import ControllerNode
+
+    node = ControllerNode(
+        parameter_overrides=[Parameter("kp", value=[6, 6, 6]), Parameter("odom_timeout_s", value=1)]
+    )
+    try:
+        assert list(node.get_parameter("kp").value) == [6.0, 6.0, 6.0]
+        assert node.get_parameter("kp").type_ == Parameter.Type.DOUBLE_ARRAY
+        assert node.get_parameter("odom_timeout_s").value == 1.0
+        result = node.set_parameters([Parameter("kp", value=[4, 4, 4])])[0]
+        assert result.successful, result.reason
+        assert list(node.get_parameter("kp").value) == [4.0, 4.0, 4.0]
+    finally:
+        node.destroy_node()
+
+
+def test_the_sim_driver_offers_the_hardware_drivers_safety_endpoints(rclpy: Any) -> None:
+    from rclpy.executors import SingleThreadedExecutor
+    from std_srvs.srv import SetBool, Trigger
+
+    from omni_base.nodes.sim_driver import SimDriverNode
+
+    sim = SimDriverNode()
+    client_node = rclpy.create_node("sim_safety_probe")
+    estop = client_node.create_client(SetBool, "sim_driver/estop")
+    reset = client_node.create_client(Trigger, "sim_driver/reset_odometry")
+    executor = SingleThreadedExecutor()
+    executor.add_node(sim)
+    executor.add_node(client_node)
+    try:
+        assert estop.wait_for_service(timeout_sec=5.0) and reset.wait_for_service(timeout_sec=5.0)
+        future = estop.call_async(SetBool.Request(data=True))
+        assert spin_until(executor, future.done, 5.0) and future.result().success
+        assert sim._safety.engaged
+        future = reset.call_async(Trigger.Request())
+        assert spin_until(executor, future.done, 5.0) and future.result().success
+    finally:
+        executor.shutdown()
+        sim.destroy_node()
+        client_node.destroy_node()
+
+
+def _start(module: str, *ros_args: str) -> subprocess.Popen:
+    env = dict(
+        os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])
+    )
+    return subprocess.Popen(
+        [sys.executable, "-m", module, "--ros-args", *ros_args],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        env=env,
+    )
+
+
+@pytest.mark.parametrize("module", ["omni_base.nodes.controller", "omni_base.nodes.sim_driver"])
+def test_ctrl_c_ends_a_node_with_exit_code_0_and_no_traceback(rclpy: Any, module: str) -> None:
+    for attempt in range(5):
+        proc = _start(module)
+        try:
+            deadline = time.monotonic() + 20.0
+            seen = ""
+            while "ready" not in seen and time.monotonic() < deadline:
+                line = proc.stdout.readline()
+                if not line:
+                    break
+                seen += line
+            assert "ready" in seen, seen
+            time.sleep(0.05 * attempt)  # hit different moments of the executor's loop
+            proc.send_signal(signal.SIGINT)
+            out, _ = proc.communicate(timeout=15.0)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.communicate()
+        assert proc.returncode == 0, seen + out
+        assert "Traceback" not in out and "RCLError" not in out, out
+
+
+def test_a_bad_parameter_is_one_fatal_line_naming_the_node(rclpy: Any) -> None:
+    proc = _start("omni_base.nodes.controller", "-r", "__ns:=/robot1", "-p", "kp:=[1.0]")
+    out, _ = proc.communicate(timeout=30.0)
+    assert proc.returncode == 1, out
+    assert "/robot1/controller" in out and "kp" in out, out
+    assert "ControllerNode" not in out and "Traceback" not in out, out
+    assert math.isfinite(len(out))
