@@ -532,8 +532,12 @@ class CommandWatchdog:
 
     def command(
         self, now_s: float, steady_s: float | None = None
-    ) -> tuple[tuple[float, ...], str | None]:
-        """The speeds to apply now, and a warning the first time the command has expired."""
+    ) -> tuple[tuple[float, ...], Log | None]:
+        """The speeds to apply now, and a log line the first time the command has expired.
+
+        Silence is the normal end of a motion (an idle controller publishes nothing): INFO. A
+        clock that stepped back is a fault: WARNING.
+        """
         received = self._received
         if received.never:
             return self._zeros, None
@@ -541,16 +545,22 @@ class CommandWatchdog:
         if stepped_back or (
             self.timeout_s > 0.0 and received.expired(now_s, steady_s, self.timeout_s)
         ):
-            warning = None
+            log = None
             if not self._timed_out:
-                warning = (
-                    f"clock stepped back {received.now_s - now_s:.2f} s since the last "
-                    "wheel_commands: stopping the wheels until a new command"
+                log = (
+                    Log(
+                        "warning",
+                        f"clock stepped back {received.now_s - now_s:.2f} s since the last "
+                        "wheel_commands: stopping the wheels until a new command",
+                    )
                     if stepped_back
-                    else f"wheel_commands silent for {received.age_s(steady_s, now_s):.2f} s > "
-                    f"command_timeout_s={self.timeout_s:.2f}: stopping the wheels"
+                    else Log(
+                        "info",
+                        f"wheel_commands silent for {received.age_s(steady_s, now_s):.2f} s > "
+                        f"command_timeout_s={self.timeout_s:.2f}: stopping the wheels",
+                    )
                 )
             self._timed_out = True
-            return self._zeros, warning
+            return self._zeros, log
         self._timed_out = False
         return self._command, None

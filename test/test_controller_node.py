@@ -225,17 +225,27 @@ def test_the_sim_driver_offers_the_hardware_drivers_safety_endpoints(rclpy: Any)
         client_node.destroy_node()
 
 
-def _start(module: str, *ros_args: str) -> subprocess.Popen:
-    env = dict(
-        os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])
-    )
+def _start(module: str, *args: str) -> subprocess.Popen:
+    """``python -m module args`` from this checkout, stdout and stderr together."""
+    path = os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])
     return subprocess.Popen(
-        [sys.executable, "-m", module, "--ros-args", *ros_args],
+        [sys.executable, "-m", module, *args],
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
         text=True,
-        env=env,
+        env=dict(os.environ, PYTHONPATH=path),
     )
+
+
+def _run(module: str, *args: str, timeout_s: float = 30.0) -> tuple[int, str]:
+    proc = _start(module, *args)
+    try:
+        out, _ = proc.communicate(timeout=timeout_s)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    return proc.returncode, out
 
 
 @pytest.mark.parametrize("module", ["omni_base.nodes.controller", "omni_base.nodes.sim_driver"])
@@ -263,9 +273,74 @@ def test_ctrl_c_ends_a_node_with_exit_code_0_and_no_traceback(rclpy: Any, module
 
 
 def test_a_bad_parameter_is_one_fatal_line_naming_the_node(rclpy: Any) -> None:
-    proc = _start("omni_base.nodes.controller", "-r", "__ns:=/robot1", "-p", "kp:=[1.0]")
+    proc = _start(
+        "omni_base.nodes.controller", "--ros-args", "-r", "__ns:=/robot1", "-p", "kp:=[1.0]"
+    )
     out, _ = proc.communicate(timeout=30.0)
     assert proc.returncode == 1, out
     assert "/robot1/controller" in out and "kp" in out, out
     assert "ControllerNode" not in out and "Traceback" not in out, out
     assert math.isfinite(len(out))
+
+
+class Bringup:
+    """controller + sim_driver spinning in a background thread, as bringup.launch.py runs them."""
+
+    def __init__(self, rclpy: Any) -> None:
+        import threading
+
+        from rclpy.executors import MultiThreadedExecutor
+
+        from omni_base.nodes.controller import ControllerNode
+        from omni_base.nodes.sim_driver import SimDriverNode
+
+        self.controller, self.sim = ControllerNode(), SimDriverNode()
+        self.executor = MultiThreadedExecutor(num_threads=2)
+        self.executor.add_node(self.controller)
+        self.executor.add_node(self.sim)
+        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
+        self.thread.start()
+
+    def close(self) -> None:
+        self.executor.shutdown(timeout_sec=2.0)
+        self.controller.destroy_node()
+        self.sim.destroy_node()
+
+
+def test_send_goal_learns_a_rejection_and_its_reason_within_a_second(rclpy: Any) -> None:
+    """Issue 12: --frame map --wait used to wait the whole timeout; now it exits 4 at once."""
+    base = Bringup(rclpy)
+    try:
+        start = time.monotonic()
+        code, out = _run(
+            "omni_base.nodes.send_goal",
+            "0.5",
+            "0",
+            "0",
+            "--frame",
+            "map",
+            "--wait",
+            "--timeout",
+            "10",
+        )
+        took = time.monotonic() - start
+        assert code == 4, out  # EXIT_REJECTED
+        assert "rejected" in out and "'map' is not 'odom'" in out, out
+        assert took < 8.0, f"{took:.1f} s: the sender waited for the timeout"
+    finally:
+        base.close()
+
+
+def test_send_goal_and_send_trajectory_wait_until_reached(rclpy: Any) -> None:
+    base = Bringup(rclpy)
+    try:
+        code, out = _run("omni_base.nodes.send_goal", "0.2", "0.1", "30", "--wait")
+        assert code == 0 and "goal reached" in out, out
+        code, out = _run(
+            "omni_base.nodes.send_trajectory",
+            *("line", "--v-x", "0.05", "--v-y", "0", "--theta-d", "0", "--duration", "2"),
+            *("--x-do", "0.2", "--y-do", "0.1", "--wait", "--timeout", "20"),
+        )
+        assert code == 0 and "trajectory reached" in out, out
+    finally:
+        base.close()

@@ -270,8 +270,8 @@ def test_command_watchdog_holds_then_stops_once():
     assert w.command(0.0) == (ZEROS, None)  # nothing received: still
     w.on_command((1.0, 2.0, 3.0), now_s=1.0)
     assert w.command(1.5) == ((1.0, 2.0, 3.0), None)
-    speeds, warning = w.command(1.51)
-    assert speeds == ZEROS and "command_timeout_s=0.50" in warning
+    speeds, log = w.command(1.51)
+    assert speeds == ZEROS and "command_timeout_s=0.50" in log.text and log.level == "info"
     assert w.command(1.6) == (ZEROS, None)  # warned once
     w.on_command((0.5, 0.5, 0.5), now_s=2.0)
     assert w.command(2.1) == ((0.5, 0.5, 0.5), None)
@@ -281,8 +281,8 @@ def test_command_watchdog_expires_on_the_steady_clock_when_the_node_clock_freeze
     w = CommandWatchdog(3, timeout_s=0.5)
     w.on_command((4.0, 4.0, 4.0), now_s=7.0, steady_s=50.0)
     assert w.command(7.0, steady_s=50.4) == ((4.0, 4.0, 4.0), None)
-    speeds, warning = w.command(7.0, steady_s=50.6)
-    assert speeds == ZEROS and "silent for 0.60 s" in warning
+    speeds, log = w.command(7.0, steady_s=50.6)
+    assert speeds == ZEROS and "silent for 0.60 s" in log.text
 
 
 def test_command_watchdog_zero_timeout_disables_and_bad_input_rejected():
@@ -300,8 +300,8 @@ def test_clock_stepping_back_expires_every_age():
     watchdog = CommandWatchdog(3, timeout_s=0.5)
     watchdog.on_command((5.0, 5.0, 5.0), now_s=3600.0)
     assert watchdog.command(3600.1) == ((5.0, 5.0, 5.0), None)
-    speeds, warning = watchdog.command(0.2)  # an hour back, and no command since
-    assert speeds == ZEROS and "stepped back" in warning
+    speeds, log = watchdog.command(0.2)  # an hour back, and no command since
+    assert speeds == ZEROS and "stepped back" in log.text and log.level == "warning"
     assert watchdog.command(240.0)[0] == ZEROS
     # Even with the timeout disabled: a command from the "future" is not held.
     held = CommandWatchdog(3, timeout_s=0.0)

@@ -79,7 +79,8 @@ class BaseDriver:
             geometry, self.encoder, self.config.velocity_window_s, pose=pose
         )
         self._watchdog = CommandWatchdog(self._n, self.config.command_timeout_s)
-        self.last_warning: str | None = None  # set when the host watchdog fires; node logs it
+        # Set when the host watchdog fires (silence: the normal end of a motion); the node logs it.
+        self.last_warning: str | None = None
         self._estop = False
         self._epoch: int | None = None
         self._output: tuple[float, ...] = (0.0,) * self._n
@@ -185,9 +186,9 @@ class BaseDriver:
     def _compute_output(self, now_s: float) -> tuple[float, ...]:
         zero = (0.0,) * self._n
         # The shared watchdog decides: timeout, and a clock stepped back behind the command.
-        command, warning = self._watchdog.command(now_s)
-        if warning is not None:
-            self.last_warning = warning
+        command, log = self._watchdog.command(now_s)
+        if log is not None:
+            self.last_warning = log.text
         if self._estop or self._watchdog.timed_out:
             self._scale = 1.0
             return zero

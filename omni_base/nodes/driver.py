@@ -133,9 +133,9 @@ class DriverNode(Node):
     @fail_safe
     def _on_timer(self) -> None:
         estimate = self._driver.update(self._now_s(), time.monotonic())
-        warning, self._driver.last_warning = self._driver.last_warning, None
-        if warning is not None:
-            self.get_logger().warning(warning)
+        silent, self._driver.last_warning = self._driver.last_warning, None
+        if silent is not None:  # the host watchdog: an idle controller is silent by design
+            self.get_logger().info(silent)
         if estimate is not None:
             self._output.publish(self._driver.estimate)
 

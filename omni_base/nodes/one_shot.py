@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any, NoReturn
 
 from omni_base.nodes import topics
@@ -85,10 +85,8 @@ def subscribe_status(node: Any, controller: str, waiter: StatusWaiter) -> None:
     )
 
 
-def await_outcome(node: Any, waiter: StatusWaiter, timeout_s: float) -> int:
+def await_outcome(executor: Any, node: Any, waiter: StatusWaiter, timeout_s: float) -> int:
     """Spin until the waiter knows the outcome; log it and return the exit code."""
-    import rclpy
-
     log = node.get_logger()
     start = time.monotonic()
     ack_deadline = start + ACK_TIMEOUT_S
@@ -97,7 +95,7 @@ def await_outcome(node: Any, waiter: StatusWaiter, timeout_s: float) -> int:
         now = time.monotonic()
         if now >= deadline or (waiter.last is None and now >= ack_deadline):
             break  # the outcome's time is up, or the controller never answered at all
-        rclpy.spin_once(node, timeout_sec=0.05)
+        executor.spin_once(timeout_sec=0.05)
     code, last, kind = waiter.exit_code, waiter.last, waiter.tag.kind
     if code == EXIT_OK:
         log.info(f"{kind} {last.state}")
@@ -112,19 +110,49 @@ def await_outcome(node: Any, waiter: StatusWaiter, timeout_s: float) -> int:
     return EXIT_NOT_DONE
 
 
-def wait_for_controller(node: Any, publisher: Any, timeout_s: float = 5.0) -> bool:
+def wait_for_controller(executor: Any, node: Any, publisher: Any, timeout_s: float = 5.0) -> bool:
     """Spin until ``publisher`` has a subscriber; log why not and return False on timeout."""
-    import rclpy
-
     deadline = time.monotonic() + timeout_s
     while publisher.get_subscription_count() == 0 and time.monotonic() < deadline:
-        rclpy.spin_once(node, timeout_sec=0.1)
+        executor.spin_once(timeout_sec=0.1)
     if publisher.get_subscription_count() == 0:
         node.get_logger().error(
             f"nobody subscribes to {publisher.topic_name}: is the controller running?"
         )
         return False
     return True
+
+
+def run_tool(node_name: str, ros_args: Sequence[str] | None, body: Callable[..., int]) -> int:
+    """init, one node and its executor, ``body(executor, node)``, clean shutdown; the exit code.
+
+    The executor is built before the node, while the context is valid (see runtime.spin_node:
+    one built after Ctrl-C prints a traceback); Ctrl-C or a shutdown race ends with
+    EXIT_NOT_DONE and no traceback.
+    """
+    import rclpy
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+
+    rclpy.init(args=ros_args)
+    executor = SingleThreadedExecutor()
+    node = None
+    try:
+        node = rclpy.create_node(node_name)
+        executor.add_node(node)
+        return body(executor, node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        return EXIT_NOT_DONE
+    except Exception:
+        if rclpy.ok():
+            raise
+        return EXIT_NOT_DONE
+    finally:
+        try:
+            executor.shutdown(timeout_sec=1.0)
+            if node is not None:
+                node.destroy_node()
+        finally:
+            rclpy.try_shutdown()
 
 
 def tool_main(

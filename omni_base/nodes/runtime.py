@@ -21,7 +21,7 @@ from typing import Any, TypeVar
 
 import rclpy
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.logging import get_logger
 from rclpy.node import Node
 
@@ -95,16 +95,20 @@ def spin_node(
     the params file is rclpy's ParameterException; our own checks raise ValueError) end the
     program with one fatal line, under the node's name, and exit code 1.
 
-    Ctrl-C can shut the context down while the executor is between its ``ok()`` check and
-    building its wait set; rclpy then raises RCLError ("the given context is not valid")
-    instead of ExternalShutdownException. Any exception once the context is shut down is that
-    race, not a fault, and ends the program as quietly as Ctrl-C does (exit code 0).
+    Ctrl-C shuts the context down wherever the program is. The executor is built before the
+    node, while the context is surely valid: rclpy.spin would build its global executor after the
+    node, and one built on a context that Ctrl-C has just shut down fails half-way, printing an
+    "Exception ignored in Executor.__del__" traceback. Any exception once the context is shut
+    down is such a race (e.g. RCLError "the given context is not valid" from a wait set), not a
+    fault, and ends the program as quietly as Ctrl-C does (exit code 0).
     """
     rclpy.init(args=args)
+    executor = SingleThreadedExecutor()
     node = None
     try:
         node = make_node()
-        rclpy.spin(node)
+        executor.add_node(node)
+        executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except config_errors as exc:
@@ -120,6 +124,7 @@ def spin_node(
             raise
     finally:
         try:
+            executor.shutdown(timeout_sec=1.0)
             if node is not None:
                 node.destroy_node()
         finally:

@@ -18,15 +18,16 @@ import argparse
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 from omni_base.kinematics import Pose2D
 from omni_base.nodes import topics
 from omni_base.nodes.one_shot import (
     EXIT_NO_CONTROLLER,
-    EXIT_NOT_DONE,
     StatusWaiter,
     await_outcome,
     default_frame,
+    run_tool,
     subscribe_status,
     tool_main,
     wait_for_controller,
@@ -67,37 +68,31 @@ def parse_args(argv: Sequence[str]) -> GoalRequest:
 
 
 def run(request: GoalRequest, ros_args: Sequence[str] | None) -> int:
-    import rclpy
+    return run_tool("send_goal", ros_args, lambda executor, node: _send(request, executor, node))
+
+
+def _send(request: GoalRequest, executor: Any, node: Any) -> int:
     from geometry_msgs.msg import PoseStamped
-    from rclpy.executors import ExternalShutdownException
 
     from omni_base.nodes.conversions import build_pose_stamped, target_tag_from_header
     from omni_base.nodes.qos import profile
     from omni_base.nodes.ros_messages import rclpy_kit
 
-    rclpy.init(args=ros_args)
-    node = rclpy.create_node("send_goal")
-    try:
-        frame = request.frame_id or default_frame(node.get_namespace())
-        publisher = node.create_publisher(PoseStamped, topics.GOAL_POSE, profile(topics.TARGET_QOS))
-        stamp_s = node.get_clock().now().nanoseconds * 1e-9
-        msg = build_pose_stamped(rclpy_kit(), stamp_s, frame, request.pose)
-        # The status echoes the header as sent: match on exactly that.
-        waiter = StatusWaiter(target_tag_from_header("goal", msg.header), request.wait)
-        subscribe_status(node, request.controller, waiter)
-        if not wait_for_controller(node, publisher):
-            return EXIT_NO_CONTROLLER
-        publisher.publish(msg)
-        p = request.pose
-        node.get_logger().info(
-            f"goal x={p.x:.3f} m y={p.y:.3f} m θ={math.degrees(p.theta):.1f}° in '{frame}' sent"
-        )
-        return await_outcome(node, waiter, request.timeout_s)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        return EXIT_NOT_DONE
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+    frame = request.frame_id or default_frame(node.get_namespace())
+    publisher = node.create_publisher(PoseStamped, topics.GOAL_POSE, profile(topics.TARGET_QOS))
+    stamp_s = node.get_clock().now().nanoseconds * 1e-9
+    msg = build_pose_stamped(rclpy_kit(), stamp_s, frame, request.pose)
+    # The status echoes the header as sent: match on exactly that.
+    waiter = StatusWaiter(target_tag_from_header("goal", msg.header), request.wait)
+    subscribe_status(node, request.controller, waiter)
+    if not wait_for_controller(executor, node, publisher):
+        return EXIT_NO_CONTROLLER
+    publisher.publish(msg)
+    p = request.pose
+    node.get_logger().info(
+        f"goal x={p.x:.3f} m y={p.y:.3f} m θ={math.degrees(p.theta):.1f}° in '{frame}' sent"
+    )
+    return await_outcome(executor, node, waiter, request.timeout_s)
 
 
 def main(args: list[str] | None = None) -> None:

@@ -21,15 +21,16 @@ import argparse
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 from omni_base.kinematics import Pose2D
 from omni_base.nodes import topics
 from omni_base.nodes.one_shot import (
     EXIT_NO_CONTROLLER,
-    EXIT_NOT_DONE,
     StatusWaiter,
     await_outcome,
     default_frame,
+    run_tool,
     subscribe_status,
     tool_main,
     wait_for_controller,
@@ -137,35 +138,30 @@ def sample(
 
 
 def run(request: TrajectoryRequest, ros_args: Sequence[str] | None) -> int:
-    import rclpy
+    return run_tool(
+        "send_trajectory", ros_args, lambda executor, node: _send(request, executor, node)
+    )
+
+
+def _send(request: TrajectoryRequest, executor: Any, node: Any) -> int:
     from nav_msgs.msg import Path
-    from rclpy.executors import ExternalShutdownException
 
     from omni_base.nodes.conversions import build_path, target_tag_from_header
     from omni_base.nodes.qos import profile
     from omni_base.nodes.ros_messages import rclpy_kit
 
-    rclpy.init(args=ros_args)
-    node = rclpy.create_node("send_trajectory")
-    log = node.get_logger()
-    try:
-        frame = request.frame_id or default_frame(node.get_namespace())
-        publisher = node.create_publisher(Path, topics.TRAJECTORY, profile(topics.TARGET_QOS))
-        times, poses = sample(request.trajectory, request.duration_s, request.dt_s)
-        start_s = node.get_clock().now().nanoseconds * 1e-9 + request.start_delay_s
-        msg = build_path(rclpy_kit(), start_s, frame, [start_s + t for t in times], poses)
-        waiter = StatusWaiter(target_tag_from_header("trajectory", msg.header), request.wait)
-        subscribe_status(node, request.controller, waiter)
-        if not wait_for_controller(node, publisher):
-            return EXIT_NO_CONTROLLER
-        publisher.publish(msg)
-        log.info(f"trajectory of {len(poses)} poses over {request.duration_s:.1f} s sent")
-        return await_outcome(node, waiter, request.timeout_s)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        return EXIT_NOT_DONE
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+    frame = request.frame_id or default_frame(node.get_namespace())
+    publisher = node.create_publisher(Path, topics.TRAJECTORY, profile(topics.TARGET_QOS))
+    times, poses = sample(request.trajectory, request.duration_s, request.dt_s)
+    start_s = node.get_clock().now().nanoseconds * 1e-9 + request.start_delay_s
+    msg = build_path(rclpy_kit(), start_s, frame, [start_s + t for t in times], poses)
+    waiter = StatusWaiter(target_tag_from_header("trajectory", msg.header), request.wait)
+    subscribe_status(node, request.controller, waiter)
+    if not wait_for_controller(executor, node, publisher):
+        return EXIT_NO_CONTROLLER
+    publisher.publish(msg)
+    node.get_logger().info(f"trajectory of {len(poses)} poses over {request.duration_s:.1f} s sent")
+    return await_outcome(executor, node, waiter, request.timeout_s)
 
 
 def main(args: list[str] | None = None) -> None:

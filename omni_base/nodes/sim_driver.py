@@ -129,9 +129,11 @@ class SimDriverNode(Node):
         if last is not None and now_s <= last:
             return  # the clock did not advance (e.g. paused sim time): nothing to integrate
         self._last_step_s = now_s
-        speeds, warning = self._watchdog.command(now_s, time.monotonic())
-        if warning is not None:
-            self.get_logger().warning(warning)
+        speeds, log = self._watchdog.command(now_s, time.monotonic())
+        if log is not None and log.level == "info":
+            self.get_logger().info(log.text)
+        elif log is not None:
+            self.get_logger().warning(log.text)
         if last is not None:
             # A late timer integrates the real elapsed time, capped so a long stall is no jump.
             self._plant.step(speeds, min(now_s - last, 5.0 * self._period_s))
