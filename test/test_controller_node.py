@@ -164,19 +164,29 @@ def test_an_odometry_outage_drops_the_trajectory_and_its_return_moves_nothing(rc
         probe.close()
 
 
-def test_a_twist_publisher_on_a_stamped_cmd_vel_is_noticed(rclpy: Any) -> None:
+def test_a_twist_publisher_on_cmd_vel_and_a_volatile_estop_publisher_are_noticed(
+    rclpy: Any,
+) -> None:
     from geometry_msgs.msg import Twist
+    from std_msgs.msg import Bool
 
     probe = Probe(rclpy)
-    wrong = probe.node.create_publisher(Twist, "cmd_vel", 1)
+    wrong_type = probe.node.create_publisher(Twist, "cmd_vel", 1)
+    volatile = probe.node.create_publisher(Bool, "estop_state", 1)  # the sub wants latched
+
+    def noticed() -> set[tuple[str, str]]:
+        return {
+            (topic, msg_type) for topic, _node, msg_type, _why in probe.controller._graph.warned
+        }
+
     try:
-        assert spin_until(
-            probe.executor, lambda: bool(probe.controller._cmd_vel_check._warned), 6.0
-        )
-        (node, msg_type), *_ = probe.controller._cmd_vel_check._warned
-        assert node == "/controller_probe" and msg_type == "geometry_msgs/msg/Twist"
+        expected = {("/cmd_vel", "geometry_msgs/msg/Twist"), ("/estop_state", "std_msgs/msg/Bool")}
+        assert spin_until(probe.executor, lambda: expected <= noticed(), 6.0), noticed()
+        nodes = {node for _t, node, _m, _w in probe.controller._graph.warned}
+        assert nodes == {"/controller_probe"}
     finally:
-        probe.node.destroy_publisher(wrong)
+        probe.node.destroy_publisher(wrong_type)
+        probe.node.destroy_publisher(volatile)
         probe.close()
 
 

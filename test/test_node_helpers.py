@@ -1,8 +1,8 @@
-"""The nodes' pure helpers: keyed log throttling and the cmd_vel type check."""
+"""The nodes' pure helpers: keyed log throttling and the graph check (type and QoS mismatches)."""
 
 from __future__ import annotations
 
-from omni_base.nodes.graph_check import TWIST, TWIST_STAMPED, CmdVelTypeCheck
+from omni_base.nodes.graph_check import TWIST, TWIST_STAMPED, Endpoint, GraphCheck, Remote
 from omni_base.nodes.log_throttle import KeyedThrottle
 
 
@@ -18,14 +18,28 @@ def test_throttle_lets_one_line_per_key_per_period_and_counts_the_rest():
     assert t.admit(None, "never throttled", 3.25) == "never throttled"
 
 
-def test_cmd_vel_check_warns_once_per_mismatched_publisher_with_the_fix():
-    check = CmdVelTypeCheck("/cmd_vel", stamped=True)
-    assert check.check([("/nav", TWIST_STAMPED)]) == []
-    first = check.check([("/teleop_twist_keyboard", TWIST), ("/nav", TWIST_STAMPED)])
-    assert len(first) == 1
-    assert "/teleop_twist_keyboard publishes geometry_msgs/msg/Twist" in first[0]
+def test_a_twist_publisher_on_stamped_cmd_vel_is_reported_once_with_the_fix():
+    check = GraphCheck()
+    cmd_vel = Endpoint("/cmd_vel", TWIST_STAMPED, publishes=False)
+    assert check.check(cmd_vel, [Remote("/nav", TWIST_STAMPED)]) == []
+    first = check.check(cmd_vel, [Remote("/teleop_twist_keyboard", TWIST), Remote("/nav", TWIST)])
+    assert len(first) == 2
+    assert "/teleop_twist_keyboard publishes geometry_msgs/msg/Twist on /cmd_vel" in first[0]
     assert "cmd_vel_stamped: false" in first[0] and "stamped:=true" in first[0]
-    assert check.check([("/teleop_twist_keyboard", TWIST)]) == []  # once
-    plain = CmdVelTypeCheck("/robot1/cmd_vel", stamped=False)
-    (warning,) = plain.check([("/robot1/controller_server", TWIST_STAMPED)])
+    assert check.check(cmd_vel, [Remote("/teleop_twist_keyboard", TWIST)]) == []  # once
+    plain = Endpoint("/robot1/cmd_vel", TWIST, publishes=False)
+    (warning,) = check.check(plain, [Remote("/robot1/controller_server", TWIST_STAMPED)])
     assert "cmd_vel_stamped: true" in warning and "/robot1/cmd_vel" in warning
+
+
+def test_incompatible_qos_is_reported_once_for_subscriptions_and_publishers():
+    check = GraphCheck()
+    estop = Endpoint("/estop_state", "std_msgs/msg/Bool", publishes=False)
+    why = "DURABILITY_QOS_POLICY"
+    (warning,) = check.check(estop, [Remote("/cli", "std_msgs/msg/Bool", why)])
+    assert "/cli's publisher on /estop_state has QoS incompatible" in warning and why in warning
+    assert check.check(estop, [Remote("/cli", "std_msgs/msg/Bool", why)]) == []
+    wheels = Endpoint("/wheel_commands", "std_msgs/msg/Float64MultiArray", publishes=True)
+    (warning,) = check.check(wheels, [Remote("/logger", "std_msgs/msg/Float64MultiArray", "x")])
+    assert "/logger's subscription on /wheel_commands" in warning
+    assert len(check.warned) == 2

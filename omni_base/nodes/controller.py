@@ -19,14 +19,16 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped, Vector3Stamped
 from nav_msgs.msg import Odometry, Path
 from rclpy.clock import Clock, ClockType
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.node import Node
+from rclpy.qos import QoSCompatibility, qos_check_compatible
 from std_msgs.msg import Bool, Float64MultiArray
 from std_srvs.srv import Trigger
 
 from omni_base.control import PoseController
 from omni_base.nodes import conversions as cv
 from omni_base.nodes import topics
-from omni_base.nodes.graph_check import CmdVelTypeCheck
+from omni_base.nodes.graph_check import Endpoint, GraphCheck, Remote
 from omni_base.nodes.log_throttle import KeyedThrottle
 from omni_base.nodes.parameter_spec import (
     CONTROLLER_NODE_PARAMS,
@@ -38,10 +40,12 @@ from omni_base.nodes.parameters import LiveParameters
 from omni_base.nodes.qos import overridable, profile
 from omni_base.nodes.ros_messages import rclpy_kit
 from omni_base.nodes.runtime import fail_safe, spin_node
+from omni_base.nodes.topics import QosSpec
 from omni_base.supervision import (
     ControllerSupervisor,
     Decision,
     Log,
+    Mode,
     SupervisorConfig,
 )
 
@@ -90,51 +94,38 @@ class ControllerNode(Node):
         self._throttle = KeyedThrottle(period_s=1.0)
         self._name = self.get_fully_qualified_name()
 
-        self._wheel_pub = self.create_publisher(
-            Float64MultiArray,
-            topics.WHEEL_COMMANDS,
-            profile(topics.COMMAND_QOS),
-            qos_overriding_options=overridable(),
+        # The graph check below reports type and QoS mismatches; rclpy's per-endpoint QoS event
+        # handlers would report QoS ones too, at ~35 µs per handler on every executor wake-up.
+        self._endpoints: list[tuple[Endpoint, Any]] = []
+        self._wheel_pub = self._publisher(
+            Float64MultiArray, topics.WHEEL_COMMANDS, topics.COMMAND_QOS, overridable()
         )
-        self._reached_pub = self.create_publisher(
-            Bool, topics.GOAL_REACHED, profile(topics.LATCHED_QOS)
+        self._reached_pub = self._publisher(Bool, topics.GOAL_REACHED, topics.LATCHED_QOS)
+        self._status_pub = self._publisher(DiagnosticArray, topics.GOAL_STATUS, topics.STATUS_QOS)
+        self._error_pub = self._publisher(Vector3Stamped, topics.TRACKING_ERROR, topics.STATE_QOS)
+        self._subscription(
+            Odometry, topics.ODOM, self._on_odometry, topics.ODOMETRY_QOS, overridable()
         )
-        self._status_pub = self.create_publisher(
-            DiagnosticArray, topics.GOAL_STATUS, profile(topics.STATUS_QOS)
-        )
-        self._error_pub = self.create_publisher(
-            Vector3Stamped, topics.TRACKING_ERROR, profile(topics.STATE_QOS)
-        )
-        self.create_subscription(
-            Odometry,
-            topics.ODOM,
-            self._on_odometry,
-            profile(topics.ODOMETRY_QOS),
-            qos_overriding_options=overridable(),
-        )
-        self.create_subscription(
-            PoseStamped, topics.GOAL_POSE, self._on_goal, profile(topics.TARGET_QOS)
-        )
-        self.create_subscription(
-            Path, topics.TRAJECTORY, self._on_trajectory, profile(topics.TARGET_QOS)
-        )
+        self._subscription(PoseStamped, topics.GOAL_POSE, self._on_goal, topics.TARGET_QOS)
+        self._subscription(Path, topics.TRAJECTORY, self._on_trajectory, topics.TARGET_QOS)
         stamped = bool(values["cmd_vel_stamped"])
-        self.create_subscription(
+        self._subscription(
             TwistStamped if stamped else Twist,
             topics.CMD_VEL,
             self._on_cmd_vel_stamped if stamped else self._on_cmd_vel,
-            profile(topics.COMMAND_QOS),
-            qos_overriding_options=overridable(),
+            topics.COMMAND_QOS,
+            overridable(),
         )
-        self._cmd_vel_check = CmdVelTypeCheck(self.resolve_topic_name(topics.CMD_VEL), stamped)
+        self._subscription(Bool, topics.ESTOP_STATE, self._on_estop_state, topics.LATCHED_QOS)
+        self._graph = GraphCheck()
         self.create_service(Trigger, topics.CANCEL, self._on_cancel)
-        self.create_subscription(
-            Bool, topics.ESTOP_STATE, self._on_estop_state, profile(topics.LATCHED_QOS)
-        )
         # Steady timers: they keep ticking when the ROS clock stands still or steps back (a
         # ROS-clock timer would wait for it); the ages they check use both clocks.
         steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self.create_timer(float(values["watchdog_period_s"]), self._on_watchdog, clock=steady)
+        self._watchdog = self.create_timer(
+            float(values["watchdog_period_s"]), self._on_watchdog, clock=steady
+        )
+        self._watchdog.cancel()  # armed by the first target (_arm_watchdog)
         self.create_timer(GRAPH_CHECK_PERIOD_S, self._on_graph_check, clock=steady)
         # Publish the latched state once so `send_goal --wait` never waits on an empty topic.
         self._reached_pub.publish(Bool(data=False))
@@ -142,6 +133,36 @@ class ControllerNode(Node):
             f"controller ready: law {values['law']}, K_p {tuple(values['kp'])}, "
             f"K_I {tuple(values['ki'])}, frame '{self._frames.odom}'"
         )
+
+    def _publisher(self, msg_type: Any, name: str, qos: QosSpec, overrides: Any = None) -> Any:
+        publisher = self.create_publisher(
+            msg_type,
+            name,
+            profile(qos),
+            qos_overriding_options=overrides,
+            event_callbacks=PublisherEventCallbacks(use_default_callbacks=False),
+        )
+        self._remember(publisher.topic_name, msg_type, True, publisher.qos_profile)
+        return publisher
+
+    def _subscription(
+        self, msg_type: Any, name: str, callback: Any, qos: QosSpec, overrides: Any = None
+    ) -> Any:
+        subscription = self.create_subscription(
+            msg_type,
+            name,
+            callback,
+            profile(qos),
+            qos_overriding_options=overrides,
+            event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False),
+        )
+        self._remember(subscription.topic_name, msg_type, False, subscription.qos_profile)
+        return subscription
+
+    def _remember(self, topic: str, msg_type: Any, publishes: bool, qos: Any) -> None:
+        module = msg_type.__module__.split(".")[0]  # geometry_msgs.msg._twist → geometry_msgs
+        endpoint = Endpoint(topic, f"{module}/msg/{msg_type.__name__}", publishes)
+        self._endpoints.append((endpoint, qos))
 
     # --- time --------------------------------------------------------------------------------
     def _now_s(self) -> float:
@@ -230,15 +251,43 @@ class ControllerNode(Node):
 
     @fail_safe
     def _on_graph_check(self) -> None:
-        topic = self._cmd_vel_check.topic
-        publishers = [
-            (_node_name(info.node_namespace, info.node_name), info.topic_type)
-            for info in self.get_publishers_info_by_topic(topic)
-        ]
-        for warning in self._cmd_vel_check.check(publishers):
-            self.get_logger().warning(warning)
+        me = self.get_fully_qualified_name()
+        for endpoint, our_qos in self._endpoints:
+            infos = (
+                self.get_subscriptions_info_by_topic(endpoint.topic)
+                if endpoint.publishes
+                else self.get_publishers_info_by_topic(endpoint.topic)
+            )
+            remotes = []
+            for info in infos:
+                node = _node_name(info.node_namespace, info.node_name)
+                if node == me:
+                    continue
+                offered, requested = (
+                    (our_qos, info.qos_profile)
+                    if endpoint.publishes
+                    else (info.qos_profile, our_qos)
+                )
+                compatibility, reason = qos_check_compatible(offered, requested)
+                problem = reason if compatibility == QoSCompatibility.ERROR else None
+                remotes.append(Remote(node, info.topic_type, problem))
+            for warning in self._graph.check(endpoint, remotes):
+                self.get_logger().warning(warning)
+
+    def _arm_watchdog(self, odometry_arrived: bool) -> None:
+        """Wake the watchdog only when it has work: never while idle; in goal and trajectory mode
+        only when odometry pauses for a period (each odometry restarts it); in cmd_vel mode
+        every period, to repeat the command and end it after cmd_vel_timeout_s. An idle
+        controller and a tracking one then cost little more than a bare relay (bench/)."""
+        mode = self._supervisor.mode
+        if mode is Mode.IDLE:
+            if not self._watchdog.is_canceled():
+                self._watchdog.cancel()
+        elif (mode is not Mode.VELOCITY and odometry_arrived) or self._watchdog.is_canceled():
+            self._watchdog.reset()
 
     def _publish(self, decision: Decision, odom: Odometry | None = None) -> None:
+        self._arm_watchdog(odom is not None)
         kit = self._kit
         if decision.log is not None:
             self._log(decision.log)
@@ -250,7 +299,12 @@ class ControllerNode(Node):
             self._status_pub.publish(cv.build_target_status(kit, status, self._name))
             if status.state == "reached":
                 self.get_logger().info(f"{status.tag.kind} reached")
-        if decision.error is not None and odom is not None:
+        # A diagnostic: built and sent only for someone listening (half a publish per message).
+        if (
+            decision.error is not None
+            and odom is not None
+            and self._error_pub.get_subscription_count() > 0
+        ):
             t_s = cv.stamp_to_seconds(odom.header.stamp)
             self._error_pub.publish(
                 cv.build_tracking_error(kit, t_s, self._frames.odom, decision.error)
