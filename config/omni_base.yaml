@@ -14,7 +14,7 @@
     encoder_gear_ratio: 1.0         # motor revolutions per wheel revolution
     encoder_counter_bits: 32        # hardware counter width: 16, 24, 32 or 64
     odom_frame_id: odom             # goals and paths must be in this frame
-    base_frame_id: base_link
+    base_frame_id: base_footprint  # odometry child frame = the URDF root (base_link is its child)
 
 controller:
   ros__parameters:
@@ -45,7 +45,7 @@ sim_driver:
     initial_x_m: 0.0
     initial_y_m: 0.0
     initial_theta_deg: 0.0
-    enable_odom_tf: true            # publish odom → base_link on /tf
+    enable_odom_tf: true            # publish odom → base_footprint on /tf
     pose_covariance_diagonal: [0.001, 0.001, 1000000.0, 1000000.0, 1000000.0, 0.01]
     twist_covariance_diagonal: [0.001, 0.001, 1000000.0, 1000000.0, 1000000.0, 0.01]
     wheel_joint_names: [wheel_1_joint, wheel_2_joint, wheel_3_joint]

@@ -163,7 +163,7 @@ def test_bad_covariance_rejected():
 
 def test_transform_and_joint_state_round_trip():
     tf = round_trip(cv.build_transform(KIT, 3.0, Pose2D(1.0, 2.0, -1.0), cv.FrameIds()))
-    assert (tf.header.frame_id, tf.child_frame_id) == ("odom", "base_link")
+    assert (tf.header.frame_id, tf.child_frame_id) == ("odom", "base_footprint")
     assert (tf.transform.translation.x, tf.transform.translation.y) == (1.0, 2.0)
     assert abs(cv.orientation_to_yaw(tf.transform.rotation) + 1.0) < 1e-12
     names = ["wheel_1_joint", "wheel_2_joint", "wheel_3_joint"]
@@ -254,8 +254,8 @@ def twist_stamped(frame, vx=0.1, vy=0.2, wz=0.3):
 
 def test_cmd_vel_reads_planar_components_and_checks_frame():
     assert cv.body_twist_from_twist_stamped(round_trip(twist_stamped(""))) == (0.1, 0.2, 0.3)
-    assert cv.body_twist_from_twist_stamped(twist_stamped("base_link")) == (0.1, 0.2, 0.3)
-    with pytest.raises(ValueError, match="'odom' is not 'base_link'"):
+    assert cv.body_twist_from_twist_stamped(twist_stamped("base_footprint")) == (0.1, 0.2, 0.3)
+    with pytest.raises(ValueError, match="'odom' is not 'base_footprint'"):
         cv.body_twist_from_twist_stamped(twist_stamped("odom"))
     with pytest.raises(ValueError, match="not finite"):
         cv.body_twist_from_twist(twist_stamped("", vx=math.nan).twist)

@@ -28,7 +28,7 @@ NS_PER_S = 1_000_000_000
 # sender made a mistake that we refuse to guess around.
 QUATERNION_NORM_TOLERANCE = 1e-3
 DEFAULT_ODOM_FRAME = "odom"
-DEFAULT_BASE_FRAME = "base_link"
+DEFAULT_BASE_FRAME = "base_footprint"  # the URDF root; base_link is its child
 
 
 # --- message construction -------------------------------------------------------------------
@@ -295,7 +295,7 @@ def build_odometry(
 def build_transform(
     kit: MessageKit, t_s: float, pose: Pose2D, frames: FrameIds = FrameIds()
 ) -> Any:
-    """geometry_msgs/TransformStamped odom → base_link for /tf."""
+    """geometry_msgs/TransformStamped odom → base frame (base_footprint) for /tf."""
     transform = kit.new(
         "geometry_msgs/msg/Transform",
         translation=build_vector3(kit, pose.x, pose.y, 0.0),

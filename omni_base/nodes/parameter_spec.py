@@ -144,8 +144,8 @@ FRAME_PARAMS: tuple[ParamSpec, ...] = (
     ),
     ParamSpec(
         "base_frame_id",
-        "base_link",
-        "Body frame of the base (odometry child frame).",
+        "base_footprint",
+        "Body frame of the base (odometry child frame); the URDF's root, base_link is its child.",
         read_only=True,
     ),
 )
@@ -154,7 +154,9 @@ SHARED_PARAMS: tuple[ParamSpec, ...] = GEOMETRY_PARAMS + ENCODER_PARAMS + FRAME_
 
 # --- published by every driver through OdometryOutput -------------------------------------------
 ODOMETRY_OUTPUT_PARAMS: tuple[ParamSpec, ...] = (
-    ParamSpec("enable_odom_tf", True, "Broadcast odom → base_link on /tf (off when an EKF does)."),
+    ParamSpec(
+        "enable_odom_tf", True, "Broadcast odom → base_footprint on /tf (off when an EKF does)."
+    ),
     ParamSpec(
         "pose_covariance_diagonal",
         (1e-3, 1e-3, 1e6, 1e6, 1e6, 1e-2),

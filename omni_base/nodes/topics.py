@@ -88,7 +88,7 @@ def _odometry_outputs(node: str, odom_description: str) -> tuple[TopicSpec, ...]
             TF,
             "tf2_msgs/msg/TFMessage",
             QosSpec(depth=100),
-            "odom → base_link (when `enable_odom_tf`).",
+            "odom → base_footprint (when `enable_odom_tf`).",
         ),
     )
 
