@@ -4,6 +4,7 @@
     omni-base-sim run sim-5.1 [--plant ideal|realistic] [--rate HZ] [--duration S]
                               [--law pi|saturated] [--csv FILE] [--plot FILE.png]
     omni-base-sim goal X Y THETA [--start X Y THETA] [same options]
+    omni-base-sim urdf [--params FILE] [--node NAME] [--frame-prefix P] > base.urdf
 
 Everything is SI (metres, radians, seconds). Bad arguments end with one line on stderr and exit
 code 2.
@@ -80,6 +81,12 @@ def build_parser() -> argparse.ArgumentParser:
         metavar=("X", "Y", "THETA"),
         help="start pose (default 0 0 0)",
     )
+    urdf = sub.add_parser("urdf", help="print the robot description (URDF) of the parameters")
+    urdf.add_argument("--params", metavar="FILE", help="params YAML (default: built-in defaults)")
+    urdf.add_argument(
+        "--node", default="sim_driver", help="node section for wheel_joint_names (sim_driver)"
+    )
+    urdf.add_argument("--frame-prefix", default="", help="prefix for every link name")
     for p in (run, goal):
         p.add_argument("--plant", choices=("ideal", "realistic"), default="ideal")
         p.add_argument("--rate", type=_positive, default=1000.0, help="control rate in Hz")
@@ -125,6 +132,19 @@ def format_summary(title: str, summaries: Sequence[CaseSummary]) -> str:
     return "\n".join(lines)
 
 
+def _print_urdf(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
+    from omni_base.description import description_from_params_file
+
+    try:
+        text = description_from_params_file(args.params, args.node, args.frame_prefix)
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        parser.error(f"urdf: {exc}")
+    except ImportError as exc:  # --params needs PyYAML
+        parser.error(f"urdf: {exc}; install PyYAML (python3-yaml)")
+    sys.stdout.write(text)
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -132,6 +152,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         for s in SCENARIOS.values():
             print(f"{s.name:8}  {s.n_cases:>2} case(s), {s.duration_s:>4.0f} s  {s.title}")
         return 0
+    if args.command == "urdf":
+        return _print_urdf(parser, args)
     if args.plot:
         try:
             import matplotlib  # noqa: F401
