@@ -5,6 +5,7 @@
                               [--law pi|saturated] [--csv FILE] [--plot FILE.png]
     omni-base-sim goal X Y THETA [--start X Y THETA] [same options]
     omni-base-sim urdf [--params FILE] [--node NAME] [--frame-prefix P] > base.urdf
+    omni-base-sim report RUN.csv [--compare OTHER.csv] [--plot FILE.png]
 
 Everything is SI (metres, radians, seconds). Bad arguments end with one line on stderr and exit
 code 2.
@@ -13,7 +14,6 @@ code 2.
 from __future__ import annotations
 
 import argparse
-import csv
 import math
 import sys
 from collections.abc import Sequence
@@ -22,22 +22,11 @@ from typing import NoReturn
 from omni_base.closed_loop import CaseResult, CaseSummary, run_case, run_scenario
 from omni_base.control import LAWS, ControllerConfig
 from omni_base.kinematics import BaseGeometry, Pose2D
+from omni_base.run_report import CSV_HEADER, RunFileError, write_run_csv  # noqa: F401
 from omni_base.scenarios import PAPER_BASE_RADIUS_M, SCENARIOS, Scenario
 
-CSV_HEADER = (
-    "case",
-    "t",
-    "x",
-    "y",
-    "theta",
-    "x_d",
-    "y_d",
-    "theta_d",
-    "omega_1",
-    "omega_2",
-    "omega_3",
-)
 EXIT_USAGE = 2
+# CSV_HEADER (imported above) is re-exported: the format belongs to run_report.
 
 
 class _Parser(argparse.ArgumentParser):
@@ -87,6 +76,10 @@ def build_parser() -> argparse.ArgumentParser:
         "--node", default="sim_driver", help="node section for wheel_joint_names (sim_driver)"
     )
     urdf.add_argument("--frame-prefix", default="", help="prefix for every link name")
+    report = sub.add_parser("report", help="metrics and figure of a run CSV (live or simulated)")
+    report.add_argument("csv_file", metavar="RUN.csv", help="a run CSV (run --csv, record_run)")
+    report.add_argument("--compare", metavar="OTHER.csv", help="a second run, side by side")
+    report.add_argument("--plot", metavar="FILE.png", help="draw both runs to a PNG")
     for p in (run, goal):
         p.add_argument("--plant", choices=("ideal", "realistic"), default="ideal")
         p.add_argument("--rate", type=_positive, default=1000.0, help="control rate in Hz")
@@ -99,20 +92,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def write_csv(path: str, results: Sequence[CaseResult]) -> None:
     """One row per control step, SI units, header ``CSV_HEADER``."""
-    with open(path, "w", newline="") as f:
-        writer = csv.writer(f)
-        writer.writerow(CSV_HEADER)
-        for r in results:
-            for i in range(len(r.t_s)):
-                writer.writerow(
-                    [
-                        r.case,
-                        f"{r.t_s[i]:.6f}",
-                        *(f"{v:.9g}" for v in r.pose[i]),
-                        *(f"{v:.9g}" for v in r.reference[i]),
-                        *(f"{v:.9g}" for v in r.wheel_speeds_rad_s[i][:3]),
-                    ]
-                )
+    write_run_csv(path, results)
 
 
 def format_summary(title: str, summaries: Sequence[CaseSummary]) -> str:
@@ -124,10 +104,11 @@ def format_summary(title: str, summaries: Sequence[CaseSummary]) -> str:
     for s in summaries:
         band = "never" if math.isnan(s.time_to_band_s) else f"{s.time_to_band_s:.3f}"
         rms = "-" if math.isnan(s.tracking_rms_m) else f"{s.tracking_rms_m:.3g}"
+        drift = "-" if math.isnan(s.odometry_drift_m) else f"{s.odometry_drift_m:.3g}"
         lines.append(
             f"{s.case:>4}  {s.final_position_error_m:>17.3g}  "
             f"{math.degrees(s.final_heading_error_rad):>20.3g}  {band:>11}  {rms:>13}  "
-            f"{s.odometry_drift_m:>14.3g}"
+            f"{drift:>14}"
         )
     return "\n".join(lines)
 
@@ -145,6 +126,25 @@ def _print_urdf(parser: argparse.ArgumentParser, args: argparse.Namespace) -> in
     return 0
 
 
+def _report(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
+    from omni_base.run_report import comparison_lines, format_run, plot_report, read_run_csv
+
+    try:
+        runs = [read_run_csv(args.csv_file)]
+        if args.compare:
+            runs.append(read_run_csv(args.compare))
+    except (OSError, RunFileError) as exc:
+        parser.error(f"report: {exc}")
+    for run in runs:
+        print(format_run(run))
+    if len(runs) == 2:
+        print("\n".join(comparison_lines(*runs)))
+    if args.plot:
+        plot_report(args.plot, runs)
+        print(f"wrote {args.plot}")
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -159,6 +159,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             import matplotlib  # noqa: F401
         except ImportError:
             parser.error("--plot needs matplotlib: pip install 'omni_base[plot]'")
+    if args.command == "report":
+        return _report(parser, args)
     geometry = BaseGeometry(base_radius_m=PAPER_BASE_RADIUS_M)
     # With the realistic plant, run_case gives the controller the motors' wheel-speed limit.
     config = ControllerConfig(law=args.law)

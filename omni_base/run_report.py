@@ -1,0 +1,174 @@
+"""Run reports: read a run CSV (simulated or recorded live), its metrics, figure and comparison.
+
+The CSV is the one ``omni-base-sim run --csv`` writes (``omni_base.sim.CSV_HEADER``: case, t,
+pose x, y, θ, reference x_d, y_d, θ_d, wheel commands ω_1..ω_3, SI units); ``record_run`` writes
+the same from a live base. The metrics are the simulator's (``CaseResult.summary``), so a live
+exp-6.3 and its simulation are measured by one rule. A CSV holds the pose the evaluation trusts
+(the simulator's true pose, or a ground truth when one was recorded) but not the odometry, so
+the odometry drift is reported only where the run gives it.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from omni_base.angles import wrap_angles
+from omni_base.closed_loop import CaseResult, CaseSummary
+
+CSV_HEADER = (
+    "case",
+    "t",
+    "x",
+    "y",
+    "theta",
+    "x_d",
+    "y_d",
+    "theta_d",
+    "omega_1",
+    "omega_2",
+    "omega_3",
+)
+CSV_WHEELS = 3  # the CSV's wheel columns (the paper's base); more wheels are cut to three
+# A reference that moves less than this over a case is a point goal, not a trajectory.
+STILL_REFERENCE_M = 1e-9
+
+
+class RunFileError(ValueError):
+    """A run CSV that cannot be read: wrong header, a bad number, time going backwards."""
+
+
+@dataclass(frozen=True)
+class Run:
+    """One run: a label (the file name), its cases, and whether it tracked a trajectory."""
+
+    label: str
+    cases: tuple[CaseResult, ...]
+    is_trajectory: bool
+
+    def summaries(self) -> list[CaseSummary]:
+        return [c.summary(self.is_trajectory) for c in self.cases]
+
+
+def case_rows(case: CaseResult) -> list[list[str]]:
+    """The CSV rows of one case (the format ``omni-base-sim run --csv`` writes)."""
+    rows = []
+    for i in range(len(case.t_s)):
+        rows.append(
+            [
+                str(case.case),
+                f"{case.t_s[i]:.6f}",
+                *(f"{v:.9g}" for v in case.pose[i]),
+                *(f"{v:.9g}" for v in case.reference[i]),
+                *(f"{v:.9g}" for v in case.wheel_speeds_rad_s[i][:CSV_WHEELS]),
+            ]
+        )
+    return rows
+
+
+def write_run_csv(path: str | Path, cases: Sequence[CaseResult]) -> None:
+    """One row per sample, SI units, header ``CSV_HEADER``."""
+    with open(path, "w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(CSV_HEADER)
+        for case in cases:
+            writer.writerows(case_rows(case))
+
+
+def is_trajectory(cases: Sequence[CaseResult]) -> bool:
+    """A run tracked a trajectory when some case's reference moved (a goal's stays put)."""
+    return any(
+        float(np.ptp(c.reference[:, :2], axis=0).max()) > STILL_REFERENCE_M
+        or float(np.ptp(np.unwrap(c.reference[:, 2]))) > STILL_REFERENCE_M
+        for c in cases
+        if len(c.t_s)
+    )
+
+
+def read_run_csv(path: str | Path) -> Run:
+    """Read a run CSV into its cases; a malformed file raises ``RunFileError`` naming the line."""
+    path = Path(path)
+    by_case: dict[int, list[list[float]]] = {}
+    with open(path, newline="") as f:
+        reader = csv.reader(f)
+        header = next(reader, None)
+        if header is None or tuple(h.strip() for h in header) != CSV_HEADER:
+            raise RunFileError(f"{path}: header is not {','.join(CSV_HEADER)}")
+        for line_no, row in enumerate(reader, start=2):
+            if not row:
+                continue
+            if len(row) != len(CSV_HEADER):
+                raise RunFileError(
+                    f"{path}:{line_no}: {len(row)} fields, expected {len(CSV_HEADER)}"
+                )
+            try:
+                case = int(row[0])
+                values = [float(v) for v in row[1:]]
+            except ValueError:
+                raise RunFileError(f"{path}:{line_no}: not a number in {row}") from None
+            if not all(math.isfinite(v) for v in values):
+                raise RunFileError(f"{path}:{line_no}: non-finite value in {row}")
+            samples = by_case.setdefault(case, [])
+            if samples and values[0] < samples[-1][0]:
+                raise RunFileError(f"{path}:{line_no}: time goes backwards in case {case}")
+            samples.append(values)
+    if not by_case:
+        raise RunFileError(f"{path}: no samples")
+    cases = []
+    for case, samples in sorted(by_case.items()):
+        data = np.asarray(samples, dtype=float)
+        pose, reference = data[:, 1:4].copy(), data[:, 4:7].copy()
+        pose[:, 2], reference[:, 2] = wrap_angles(pose[:, 2]), wrap_angles(reference[:, 2])
+        cases.append(
+            CaseResult(
+                case,
+                data[:, 0].copy(),
+                pose,
+                np.full_like(pose, np.nan),  # the CSV holds no odometry: drift unknown
+                reference,
+                data[:, 7:].copy(),
+            )
+        )
+    return Run(path.name, tuple(cases), is_trajectory(cases))
+
+
+def format_run(run: Run) -> str:
+    """The simulator's summary table for a run."""
+    from omni_base.sim import format_summary
+
+    kind = "trajectory (law 18)" if run.is_trajectory else "point goal(s)"
+    return format_summary(f"{run.label}: {len(run.cases)} case(s), {kind}", run.summaries())
+
+
+def comparison_lines(run: Run, other: Run) -> list[str]:
+    """Side-by-side figures of two single-case runs: the other's metric over this run's."""
+    if len(run.cases) != 1 or len(other.cases) != 1:
+        return [f"(ratios need one case each: {len(run.cases)} and {len(other.cases)} cases)"]
+    a, b = run.summaries()[0], other.summaries()[0]
+    lines = [f"{other.label} / {run.label}:"]
+    pairs = [
+        ("final position error", a.final_position_error_m, b.final_position_error_m),
+        ("final heading error", a.final_heading_error_rad, b.final_heading_error_rad),
+    ]
+    if run.is_trajectory and other.is_trajectory:
+        pairs.append(("tracking RMS", a.tracking_rms_m, b.tracking_rms_m))
+    for name, x, y in pairs:
+        ratio = y / x if x > 0.0 else math.inf if y > 0.0 else 1.0
+        lines.append(f"  {name:>22}: {y:.3g} / {x:.3g} = {ratio:.3g}")
+    return lines
+
+
+def plot_report(path: str | Path, runs: Sequence[Run]) -> None:
+    """A paper-style figure, one row per run: path vs reference, errors, wheel speeds."""
+    from omni_base.plotting import plot_runs
+
+    plot_runs(
+        str(path),
+        [(r.label, r.cases, not r.is_trajectory) for r in runs],
+        " vs ".join(r.label for r in runs),
+    )
