@@ -89,12 +89,16 @@ def run_case(
     rate_hz: float = 1000.0,
     duration_s: float = 10.0,
     case: int = 0,
+    plant_geometry: BaseGeometry | None = None,
 ) -> CaseResult:
     """Run one closed loop from ``start`` towards ``goal`` or along ``trajectory``.
 
     With a realistic plant and no wheel limit in ``controller_config``, the controller is given
     the plant's motor limit: its common scale factor then acts before a motor clips one wheel
     alone, which would bend the path (errata 8) and wind up the integral.
+
+    ``plant_geometry`` is the base as built when it differs from ``geometry``, the one the
+    controller and the odometry are configured with (a mis-measured R or L, see calibration).
     """
     if (goal is None) == (trajectory is None):
         raise ValueError("give exactly one of goal or trajectory")
@@ -102,7 +106,7 @@ def run_case(
         raise ValueError(f"rate must be a positive number of Hz, got {rate_hz!r}")
     if not (math.isfinite(duration_s) and duration_s > 0.0):
         raise ValueError(f"duration must be a positive number of seconds, got {duration_s!r}")
-    sim = make_plant(plant, geometry, start, plant_config)
+    sim = make_plant(plant, plant_geometry or geometry, start, plant_config)
     if plant != "ideal" and math.isinf(controller_config.max_wheel_speed_rad_s):
         controller_config = replace(
             controller_config, max_wheel_speed_rad_s=sim.config.max_wheel_speed_rad_s
@@ -183,12 +187,19 @@ def run_scenario(
     plant_config: PlantConfig | None = None,
     rate_hz: float = 1000.0,
     duration_s: float | None = None,
+    plant_geometry: BaseGeometry | None = None,
 ) -> list[CaseResult]:
     """Every case of ``scenario`` (one per goal, or the one trajectory)."""
     geometry = geometry or BaseGeometry(base_radius_m=0.23)
     controller_config = controller_config or ControllerConfig()
     duration = scenario.duration_s if duration_s is None else duration_s
-    common = dict(plant=plant, plant_config=plant_config, rate_hz=rate_hz, duration_s=duration)
+    common = dict(
+        plant=plant,
+        plant_config=plant_config,
+        rate_hz=rate_hz,
+        duration_s=duration,
+        plant_geometry=plant_geometry,
+    )
     if scenario.goals:
         return [
             run_case(geometry, controller_config, scenario.start, goal=g, case=i, **common)

@@ -6,6 +6,8 @@
     omni-base-sim goal X Y THETA [--start X Y THETA] [same options]
     omni-base-sim urdf [--params FILE] [--node NAME] [--frame-prefix P] > base.urdf
     omni-base-sim report RUN.csv [--compare OTHER.csv] [--plot FILE.png]
+    omni-base-sim calibrate --samples FILE.csv | --tape SPIN_ODOM SPIN_MEAS X_ODOM X_MEAS
+                            Y_ODOM Y_MEAS | --simulate  [--params FILE]
 
 Everything is SI (metres, radians, seconds). Bad arguments end with one line on stderr and exit
 code 2.
@@ -17,6 +19,7 @@ import argparse
 import math
 import sys
 from collections.abc import Sequence
+from dataclasses import replace
 from typing import NoReturn
 
 from omni_base.closed_loop import CaseResult, CaseSummary, run_case, run_scenario
@@ -80,6 +83,33 @@ def build_parser() -> argparse.ArgumentParser:
     report.add_argument("csv_file", metavar="RUN.csv", help="a run CSV (run --csv, record_run)")
     report.add_argument("--compare", metavar="OTHER.csv", help="a second run, side by side")
     report.add_argument("--plot", metavar="FILE.png", help="draw both runs to a PNG")
+    cal = sub.add_parser("calibrate", help="estimate R, L and reversed wheels; print a snippet")
+    source = cal.add_mutually_exclusive_group(required=True)
+    source.add_argument(
+        "--samples",
+        metavar="FILE.csv",
+        help="ground truth and wheel angles (t,x,y,theta,phi_1..): least-squares fit",
+    )
+    source.add_argument(
+        "--tape",
+        nargs=6,
+        type=_positive,
+        metavar=("SPIN_ODOM", "SPIN_MEAS", "X_ODOM", "X_MEAS", "Y_ODOM", "Y_MEAS"),
+        help="the guided routine: turns by odometry and measured, then m along x and y",
+    )
+    source.add_argument(
+        "--simulate",
+        action="store_true",
+        help="check the method: a plant built to --true-radius/--true-base-radius, "
+        "configured as --params, calibrated, exp-6.3 before and after",
+    )
+    cal.add_argument("--params", metavar="FILE", help="the configured geometry (default: built-in)")
+    cal.add_argument("--window", type=_positive, default=0.2, help="fit interval (s)")
+    cal.add_argument("--true-radius", type=_positive, default=0.0515, help="--simulate: R (m)")
+    cal.add_argument("--true-base-radius", type=_positive, default=0.236, help="--simulate: L (m)")
+    cal.add_argument(
+        "--slip", type=_finite, default=0.0, help="--simulate: the plant's slip_std (default 0)"
+    )
     for p in (run, goal):
         p.add_argument("--plant", choices=("ideal", "realistic"), default="ideal")
         p.add_argument("--rate", type=_positive, default=1000.0, help="control rate in Hz")
@@ -145,6 +175,51 @@ def _report(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     return 0
 
 
+def _configured_geometry(params: str | None) -> BaseGeometry:
+    """The geometry the nodes would use: the params file's shared section over the defaults."""
+    from omni_base.nodes.parameter_spec import SHARED_PARAMS, defaults, geometry_from_values
+    from omni_base.nodes.params_file import WILDCARD, node_parameters
+
+    values = dict(defaults(SHARED_PARAMS))
+    if params is not None:
+        from omni_base.nodes.params_file import load
+
+        values.update(node_parameters(load(params), WILDCARD))
+    return geometry_from_values(values)
+
+
+def _calibrate(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
+    from omni_base import calibration as cal
+    from omni_base.simulation import PlantConfig
+
+    try:
+        configured = _configured_geometry(args.params)
+        if args.simulate:
+            if not 0.0 <= args.slip <= 1.0:
+                parser.error(f"--slip must be in [0, 1], got {args.slip}")
+            true = replace(
+                configured, wheel_radius_m=args.true_radius, base_radius_m=args.true_base_radius
+            )
+            study = cal.simulated_study(true, configured, PlantConfig(slip_std=args.slip))
+            print("\n".join(study.lines()))
+            result = study.fit
+        elif args.samples:
+            samples = cal.read_samples_csv(args.samples)
+            result = cal.fit_geometry(samples, configured, args.window)
+        else:
+            spin_odom, spin_meas, x_odom, x_meas, y_odom, y_meas = args.tape
+            tape = cal.TapeMeasurements(
+                2 * math.pi * spin_odom, 2 * math.pi * spin_meas, x_odom, x_meas, y_odom, y_meas
+            )
+            result = cal.estimate_from_tape(configured, tape)
+    except (OSError, ValueError) as exc:  # CalibrationError and GeometryError are ValueErrors
+        parser.error(f"calibrate: {exc}")
+    except ImportError as exc:
+        parser.error(f"calibrate: {exc}; --params needs PyYAML (python3-yaml)")
+    print(cal.params_snippet(result, configured), end="")
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -154,6 +229,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
     if args.command == "urdf":
         return _print_urdf(parser, args)
+    if args.command == "calibrate":
+        return _calibrate(parser, args)
     if args.plot:
         try:
             import matplotlib  # noqa: F401
