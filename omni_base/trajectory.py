@@ -203,3 +203,32 @@ class SampledPath:
             ),
             vel,
         )
+
+
+DISPLAY_RATE_HZ = 10.0
+DISPLAY_MAX_POSES = 500
+
+
+def sample_poses(
+    trajectory: Trajectory,
+    start_s: float,
+    rate_hz: float = DISPLAY_RATE_HZ,
+    max_poses: int = DISPLAY_MAX_POSES,
+) -> tuple[list[float], list[Pose2D]]:
+    """The trajectory from ``start_s`` at ``rate_hz``, at most ``max_poses`` (for RViz and records).
+
+    A long trajectory gets a coarser step instead of a longer message; the end is always a sample.
+    An endless (analytic) trajectory is shown for ``max_poses / rate_hz`` seconds.
+    """
+    if not (math.isfinite(rate_hz) and rate_hz > 0.0):
+        raise ValueError(f"rate_hz must be a finite number > 0, got {rate_hz!r}")
+    if max_poses < 2:
+        raise ValueError(f"max_poses must be at least 2, got {max_poses}")
+    duration = trajectory.duration_s
+    if not math.isfinite(duration):
+        duration = max_poses / rate_hz
+    n = min(max_poses, max(2, math.floor(duration * rate_hz) + 1))
+    if duration <= 0.0:
+        n = 1
+    times = [start_s + duration * k / max(n - 1, 1) for k in range(n)]
+    return times, [trajectory.sample(t).pose for t in times]

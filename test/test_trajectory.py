@@ -9,10 +9,12 @@ from hypothesis import strategies as st
 
 from omni_base.kinematics import Pose2D
 from omni_base.trajectory import (
+    DISPLAY_MAX_POSES,
     CircleTrajectory,
     EllipseTrajectory,
     LineTrajectory,
     SampledPath,
+    sample_poses,
 )
 
 times = st.floats(0.0, 100.0)
@@ -86,3 +88,21 @@ def test_path_timed_by_arc_length():
     np.testing.assert_allclose(path.sample(103.0).velocity, (0.5, 0.0, 0.0))
     with pytest.raises(ValueError, match="speed"):
         SampledPath.timed_by_arc_length(poses, 0.0)
+
+
+def test_sample_poses_for_display():
+    path = SampledPath([10.0, 12.0, 13.0], [Pose2D(0, 0, 0), Pose2D(2, 0, 1), Pose2D(2, 1, 1)])
+    times, poses = sample_poses(path, path.times_s[0])
+    assert len(times) == 31 and times[0] == 10.0 and times[-1] == pytest.approx(13.0)
+    assert poses[0] == Pose2D(0, 0, 0) and poses[-1] == Pose2D(2, 1, 1)
+    assert np.allclose(np.diff(times), 0.1)
+    long_path = SampledPath([0.0, 1000.0], [Pose2D(0, 0, 0), Pose2D(100, 0, 0)])
+    times, poses = sample_poses(long_path, 0.0)
+    assert len(times) == DISPLAY_MAX_POSES and times[-1] == pytest.approx(1000.0)
+    endless = CircleTrajectory(0.0, 0.0, 0.2, 0.0, 0.3)
+    times, _ = sample_poses(endless, 5.0)
+    assert len(times) == DISPLAY_MAX_POSES and times[-1] == pytest.approx(5.0 + 50.0)
+    single = SampledPath([3.0], [Pose2D(1, 2, 3)])
+    assert sample_poses(single, 3.0) == ([3.0], [Pose2D(1, 2, 3)])
+    with pytest.raises(ValueError, match="rate_hz"):
+        sample_poses(path, 0.0, rate_hz=0.0)
