@@ -51,6 +51,7 @@ class Decision(NamedTuple):
     goal_reached: bool | None = None  # only when the latched value changes
     error: Pose2D | None = None  # tracking error q − q_d
     warning: str | None = None  # one log line
+    reference: Pose2D | None = None  # q_d of this control step (controller/reference)
 
 
 NOTHING = Decision()
@@ -205,6 +206,7 @@ class ControllerSupervisor:
             goal_reached=reached,
             error=out.error,
             warning=warning,
+            reference=out.reference,
         )
 
     def on_watchdog(self, now_s: float) -> Decision:

@@ -12,6 +12,7 @@ from omni_base.simulation import IdealPlant
 from omni_base.supervision import (
     CommandWatchdog,
     ControllerSupervisor,
+    Decision,
     Mode,
     StampGuard,
     SupervisorConfig,
@@ -109,7 +110,7 @@ def test_odometry_backwards_rejected_and_duplicates_ignored():
     assert sup.on_odometry(2 * NS, Pose2D(0, 0, 0), now_s=0.0).wheel_speeds_rad_s is not None
     d = sup.on_odometry(1 * NS, Pose2D(0, 0, 0), now_s=0.01)
     assert d.wheel_speeds_rad_s is None and "older than the previous" in d.warning
-    assert sup.on_odometry(2 * NS, Pose2D(0, 0, 0), now_s=0.02) == (None, None, None, None)
+    assert sup.on_odometry(2 * NS, Pose2D(0, 0, 0), now_s=0.02) == Decision()
     # A backwards stamp does not count as fresh odometry for the timeout.
     assert sup.on_watchdog(0.6).wheel_speeds_rad_s == ZEROS
 
@@ -222,7 +223,7 @@ def test_estop_cancels_the_target_so_release_moves_nothing():
     d = sup.on_estop(True, now_s=1.01)
     assert d.wheel_speeds_rad_s == ZEROS and "cancelled" in d.warning
     assert sup.mode is Mode.IDLE
-    assert sup.on_estop(False, now_s=2.0) == (None, None, None, None)
+    assert sup.on_estop(False, now_s=2.0) == Decision()
     # After the release, odometry produces no command until a new target arrives.
     assert sup.on_odometry(3 * NS, Pose2D(0, 0, 0), now_s=3.0).wheel_speeds_rad_s is None
     assert sup.on_estop(True, now_s=4.0).warning is None  # already idle: nothing to report

@@ -177,6 +177,14 @@ def goal_from_pose_stamped(msg: Any, frame_id: str = DEFAULT_ODOM_FRAME) -> Pose
     return _pose_from_msg(msg.pose, "goal")
 
 
+def stamped_pose_from_msg(msg: Any, frame_id: str | None = None) -> tuple[float, Pose2D]:
+    """geometry_msgs/PoseStamped → (stamp in s, pose); ``frame_id=None`` skips the frame check
+    (a tracker's ground truth is in its own frame)."""
+    if frame_id is not None:
+        _check_frame(msg.header.frame_id, frame_id, "pose")
+    return stamp_to_seconds(msg.header.stamp), _pose_from_msg(msg.pose, "pose")
+
+
 def sampled_path_from_path(
     msg: Any,
     receive_time_s: float,

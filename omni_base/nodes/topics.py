@@ -56,6 +56,8 @@ CMD_VEL = "cmd_vel"
 WHEEL_COMMANDS = "wheel_commands"
 GOAL_REACHED = "~/goal_reached"
 TRACKING_ERROR = "~/tracking_error"
+REFERENCE_PATH = "~/reference_path"
+REFERENCE = "~/reference"
 CANCEL = "~/cancel"
 JOINT_STATES = "joint_states"
 TF = "/tf"
@@ -150,6 +152,23 @@ TOPICS: tuple[TopicSpec, ...] = (
         "geometry_msgs/msg/Vector3Stamped",
         STATE_QOS,
         "Error q − q_d in `odom`: x, y (m) and z = heading error (rad).",
+    ),
+    TopicSpec(
+        CONTROLLER,
+        "pub",
+        REFERENCE_PATH,
+        "nav_msgs/msg/Path",
+        LATCHED_QOS,
+        "The active target when it starts, for RViz: the trajectory sampled at 10 Hz "
+        "(at most 500 poses), or the goal as one pose.",
+    ),
+    TopicSpec(
+        CONTROLLER,
+        "pub",
+        REFERENCE,
+        "geometry_msgs/msg/PoseStamped",
+        STATE_QOS,
+        "q_d(t) of each control step, stamped with the odometry it was computed for.",
     ),
     TopicSpec(
         CONTROLLER,
