@@ -9,7 +9,7 @@ watchdog. Every callback catches its own errors: bad input → one log line and 
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped, Vector3Stamped
@@ -20,6 +20,7 @@ from std_msgs.msg import Bool, Float64MultiArray
 from std_srvs.srv import Trigger
 
 from omni_base.control import PoseController
+from omni_base.kinematics import Pose2D
 from omni_base.nodes import conversions as cv
 from omni_base.nodes import topics
 from omni_base.nodes.parameter_spec import (
@@ -33,6 +34,7 @@ from omni_base.nodes.qos import overridable, profile
 from omni_base.nodes.ros_messages import rclpy_kit
 from omni_base.nodes.runtime import fail_safe, spin_node
 from omni_base.supervision import ControllerSupervisor, Decision, SupervisorConfig
+from omni_base.trajectory import sample_poses
 
 
 def supervisor_config_from_values(values: Mapping[str, Any]) -> SupervisorConfig:
@@ -79,6 +81,13 @@ class ControllerNode(Node):
         )
         self._error_pub = self.create_publisher(
             Vector3Stamped, topics.TRACKING_ERROR, profile(topics.STATE_QOS)
+        )
+        # The active target for RViz and record_run: latched path, q_d(t) every control step.
+        self._reference_path_pub = self.create_publisher(
+            Path, topics.REFERENCE_PATH, profile(topics.LATCHED_QOS)
+        )
+        self._reference_pub = self.create_publisher(
+            PoseStamped, topics.REFERENCE, profile(topics.STATE_QOS)
         )
         self.create_subscription(
             Odometry,
@@ -146,7 +155,9 @@ class ControllerNode(Node):
         self.get_logger().info(
             f"new goal x={goal.x:.3f} m y={goal.y:.3f} m θ={math.degrees(goal.theta):.1f}°"
         )
-        self._publish(self._supervisor.on_goal(goal, self._now_s()))
+        now_s = self._now_s()
+        self._publish(self._supervisor.on_goal(goal, now_s))
+        self._publish_reference_path(now_s, [now_s], [goal])
 
     @fail_safe
     def _on_trajectory(self, msg: Path) -> None:
@@ -161,6 +172,7 @@ class ControllerNode(Node):
             f"starting {path.times_s[0] - now_s:+.2f} s from now"
         )
         self._publish(self._supervisor.on_trajectory(path, now_s))
+        self._publish_reference_path(now_s, *sample_poses(path, path.times_s[0]))
 
     @fail_safe
     def _on_cmd_vel_stamped(self, msg: TwistStamped) -> None:
@@ -212,6 +224,18 @@ class ControllerNode(Node):
             self._error_pub.publish(
                 cv.build_tracking_error(kit, t_s, self._frames.odom, decision.error)
             )
+        if decision.reference is not None and odom is not None:
+            t_s = cv.stamp_to_seconds(odom.header.stamp)
+            self._reference_pub.publish(
+                cv.build_pose_stamped(kit, t_s, self._frames.odom, decision.reference)
+            )
+
+    def _publish_reference_path(
+        self, now_s: float, times_s: Sequence[float], poses: Sequence[Pose2D]
+    ) -> None:
+        self._reference_path_pub.publish(
+            cv.build_path(self._kit, now_s, self._frames.odom, times_s, poses)
+        )
 
     def _fail_safe(self) -> None:
         """After an unexpected error: zero wheel commands and drop the target."""
