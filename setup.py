@@ -36,6 +36,7 @@ setup(
             "board_emulator = omni_base.nodes.board_emulator:main",
             "send_goal = omni_base.nodes.send_goal:main",
             "send_trajectory = omni_base.nodes.send_trajectory:main",
+            "record_run = omni_base.nodes.record_run:main",
         ],
     },
 )
