@@ -37,6 +37,7 @@ setup(
             "send_goal = omni_base.nodes.send_goal:main",
             "send_trajectory = omni_base.nodes.send_trajectory:main",
             "record_run = omni_base.nodes.record_run:main",
+            "calibrate = omni_base.nodes.calibrate:main",
         ],
     },
 )

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import csv
 import math
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import NamedTuple
@@ -126,6 +127,18 @@ def read_samples_csv(path: str | Path) -> CalibrationSamples:
         return CalibrationSamples(data[:, 0], data[:, 1:4], data[:, 4:])
     except ValueError as exc:
         raise CalibrationError(f"{path}: {exc}") from None
+
+
+def configured_geometry(params_path: str | None) -> BaseGeometry:
+    """The geometry the nodes would use: a params file's ``/**`` section over the defaults."""
+    # Imported here: the parameter table lives with the nodes; the fit itself needs only numbers.
+    from omni_base.nodes.parameter_spec import SHARED_PARAMS, defaults, geometry_from_values
+    from omni_base.nodes.params_file import WILDCARD, load, node_parameters
+
+    values = dict(defaults(SHARED_PARAMS))
+    if params_path is not None:
+        values.update(node_parameters(load(params_path), WILDCARD))
+    return geometry_from_values(values)
 
 
 # --- the least-squares fit ----------------------------------------------------------------------
@@ -517,3 +530,45 @@ def simulated_study(
 def mean_slip(config: PlantConfig) -> float:
     """E[slip] of ``RealisticPlant``: the mean of |N(0, slip_std)|, slip_std·√(2/π)."""
     return config.slip_std * math.sqrt(2.0 / math.pi)
+
+
+# --- the guided routine on a live base (``ros2 run omni_base calibrate``) -----------------------
+_DISTANCE_UNITS = {"": 1.0, "m": 1.0, "cm": 0.01, "mm": 0.001}
+_TURN_UNITS = {"": 2.0 * math.pi, "turn": 2.0 * math.pi, "turns": 2.0 * math.pi}
+_TURN_UNITS |= {"deg": math.pi / 180.0, "°": math.pi / 180.0, "rad": 1.0}
+
+
+def parse_measurement(text: str, kind: str) -> float:
+    """What a person types: a distance ("1.03", "103 cm", "1030 mm"; metres by default) or a
+    turn ("1.95", "1.95 turns", "702 deg", "12.25 rad"; turns by default), in SI (m or rad)."""
+    units = {"distance": _DISTANCE_UNITS, "turn": _TURN_UNITS}.get(kind)
+    if units is None:
+        raise ValueError(f"kind must be distance or turn, got {kind!r}")
+    stripped = text.strip().lower()
+    number = stripped.rstrip("abcdefghijklmnopqrstuvwxyz°").strip()
+    unit = stripped[len(number) :].strip()
+    if unit not in units:
+        raise ValueError(f"unknown unit {unit!r} for a {kind}; use one of {sorted(units)}")
+    try:
+        value = float(number)
+    except ValueError:
+        raise ValueError(f"not a number: {text.strip()!r}") from None
+    if not (math.isfinite(value) and value > 0.0):
+        raise ValueError(f"a measured {kind} must be > 0, got {text.strip()!r}")
+    return value * units[unit]
+
+
+def motion_change(
+    times_s: Sequence[float], poses: Sequence[Pose2D], start_s: float, end_s: float
+) -> tuple[float, float]:
+    """(straight-line distance m, heading change rad, unwrapped) of a pose series between two
+    times, from the last samples at or before each (the odometry's view of one motion)."""
+    t = np.asarray(times_s, dtype=float)
+    if len(t) == 0:
+        raise CalibrationError("no odometry recorded")
+    data = np.asarray(poses, dtype=float)
+    i0 = max(int(np.searchsorted(t, start_s, side="right")) - 1, 0)
+    i1 = max(int(np.searchsorted(t, end_s, side="right")) - 1, 0)
+    heading = np.unwrap(data[i0 : i1 + 1, 2]) if i1 >= i0 else np.zeros(1)
+    distance = math.hypot(data[i1, 0] - data[i0, 0], data[i1, 1] - data[i0, 1])
+    return distance, float(heading[-1] - heading[0])

@@ -175,25 +175,12 @@ def _report(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     return 0
 
 
-def _configured_geometry(params: str | None) -> BaseGeometry:
-    """The geometry the nodes would use: the params file's shared section over the defaults."""
-    from omni_base.nodes.parameter_spec import SHARED_PARAMS, defaults, geometry_from_values
-    from omni_base.nodes.params_file import WILDCARD, node_parameters
-
-    values = dict(defaults(SHARED_PARAMS))
-    if params is not None:
-        from omni_base.nodes.params_file import load
-
-        values.update(node_parameters(load(params), WILDCARD))
-    return geometry_from_values(values)
-
-
 def _calibrate(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     from omni_base import calibration as cal
     from omni_base.simulation import PlantConfig
 
     try:
-        configured = _configured_geometry(args.params)
+        configured = cal.configured_geometry(args.params)
         if args.simulate:
             if not 0.0 <= args.slip <= 1.0:
                 parser.error(f"--slip must be in [0, 1], got {args.slip}")

@@ -48,7 +48,7 @@ def test_records_a_live_sim_run_into_the_report(tmp_path):
     """On Jazzy: controller + sim_driver spin here, a trajectory is sent, record_run runs as
     its own process and writes the CSV, summary, figure and calibration samples."""
     rclpy = pytest.importorskip("rclpy")
-    from rclpy.executors import MultiThreadedExecutor
+    from rclpy.executors import SingleThreadedExecutor
 
     from omni_base.nodes.controller import ControllerNode
     from omni_base.nodes.conversions import build_path
@@ -60,7 +60,7 @@ def test_records_a_live_sim_run_into_the_report(tmp_path):
     rclpy.init()
     nodes = [ControllerNode(), SimDriverNode()]
     probe = rclpy.create_node("record_run_probe")
-    executor = MultiThreadedExecutor()
+    executor = SingleThreadedExecutor()
     for node in (*nodes, probe):
         executor.add_node(node)
     spinner = threading.Thread(target=executor.spin, daemon=True)
@@ -103,6 +103,7 @@ def test_records_a_live_sim_run_into_the_report(tmp_path):
         if recorder.poll() is None:
             recorder.kill()
         executor.shutdown()
+        spinner.join(timeout=5.0)  # spin() returns once the executor is shut down
         for node in (*nodes, probe):
             node.destroy_node()
         rclpy.try_shutdown()

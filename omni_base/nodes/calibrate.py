@@ -1,0 +1,271 @@
+"""calibrate: estimate R and L (and flag a reversed wheel) on a live base; print a params snippet.
+
+Drives the routine of ``omni_base.calibration.Routine`` through the controller's ``cmd_vel``
+(spin ``--turns`` in place, ``--distance`` along body x, then along body y, pausing between),
+while recording ``odom``, ``joint_states`` and a ground truth (default the sim driver's
+``sim_driver/ground_truth``; ``--ground-truth-type pose`` for a tracker's PoseStamped).
+
+- With ground truth: least-squares fit of the wheel angles against the true motion.
+- ``--tape``: before each motion it asks you to mark the base on the floor, after it what you
+  measured (turns, or metres; units like ``103 cm`` or ``702 deg`` are understood).
+- ``--no-drive --duration S``: record only, while you drive the base yourself (teleop); needs
+  ground truth.
+
+Leave room: the base moves ``--distance`` along x and along y. Exit codes: 0 snippet printed,
+1 nothing to calibrate from (no ground truth and no ``--tape``, or a failed fit), 2 bad arguments,
+3 no controller subscribes to cmd_vel.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+from omni_base.calibration import Routine
+from omni_base.nodes import topics
+from omni_base.nodes.one_shot import (
+    EXIT_NO_CONTROLLER,
+    EXIT_NOT_DONE,
+    EXIT_OK,
+    tool_main,
+    wait_for_controller,
+)
+from omni_base.nodes.record_run import DEFAULT_GROUND_TRUTH, GROUND_TRUTH_TYPES, RECORDER_DEPTH
+
+CMD_VEL_PERIOD_S = 0.05  # well inside the controller's cmd_vel_timeout_s (0.5 s)
+
+
+@dataclass(frozen=True)
+class CalibrateRequest:
+    routine: Routine
+    params: Path | None
+    ground_truth_topic: str
+    ground_truth_type: str
+    tape: bool
+    drive: bool
+    duration_s: float
+    stamped: bool
+    samples_out: Path | None
+    window_s: float
+
+
+def parse_args(argv: Sequence[str]) -> CalibrateRequest:
+    parser = argparse.ArgumentParser(prog="calibrate", description=__doc__.split("\n")[0])
+    parser.add_argument(
+        "--params", help="params YAML with the configured geometry (default: built-in)"
+    )
+    parser.add_argument("--ground-truth", default=DEFAULT_GROUND_TRUTH, help="topic; '' for none")
+    parser.add_argument("--ground-truth-type", choices=GROUND_TRUTH_TYPES, default="odometry")
+    parser.add_argument("--tape", action="store_true", help="ask for tape-measured motions")
+    parser.add_argument("--no-drive", action="store_true", help="record only, for --duration")
+    parser.add_argument("--duration", type=float, default=60.0, help="--no-drive: seconds (60)")
+    parser.add_argument("--turns", type=float, default=2.0, help="turns in place (2)")
+    parser.add_argument("--distance", type=float, default=1.0, help="m along x and along y (1)")
+    parser.add_argument("--speed", type=float, default=0.2, help="drive speed m/s (0.2)")
+    parser.add_argument("--spin-rate", type=float, default=1.0, help="spin rate rad/s (1)")
+    parser.add_argument(
+        "--unstamped", action="store_true", help="cmd_vel is Twist, not TwistStamped"
+    )
+    parser.add_argument("--samples-out", help="also write the ground-truth samples CSV here")
+    parser.add_argument("--window", type=float, default=0.2, help="fit interval (s)")
+    args = parser.parse_args(list(argv))
+    try:
+        routine = Routine(args.turns, args.distance, args.speed, args.spin_rate)
+    except ValueError as exc:
+        parser.error(str(exc))
+    for name in ("duration", "window"):
+        value = getattr(args, name)
+        if not (math.isfinite(value) and value > 0.0):
+            parser.error(f"--{name} must be > 0, got {value}")
+    if args.no_drive and args.tape:
+        parser.error("--tape measures the routine's motions; it needs the drive (no --no-drive)")
+    if args.no_drive and not args.ground_truth:
+        parser.error("--no-drive fits from ground truth; give --ground-truth")
+    return CalibrateRequest(
+        routine,
+        Path(args.params) if args.params else None,
+        args.ground_truth,
+        args.ground_truth_type,
+        args.tape,
+        not args.no_drive,
+        args.duration,
+        not args.unstamped,
+        Path(args.samples_out) if args.samples_out else None,
+        args.window,
+    )
+
+
+def ask(prompt: str, kind: str, read: Callable[[str], str] = input) -> float:
+    """Ask until the answer parses (a distance or a turn, SI out)."""
+    from omni_base.calibration import parse_measurement
+
+    while True:
+        try:
+            return parse_measurement(read(prompt), kind)
+        except ValueError as exc:
+            print(f"  {exc}; try again")
+
+
+def run(request: CalibrateRequest, ros_args: Sequence[str] | None) -> int:
+    import rclpy
+    from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
+    from nav_msgs.msg import Odometry
+    from rclpy.executors import ExternalShutdownException
+    from sensor_msgs.msg import JointState
+
+    from omni_base import calibration as cal
+    from omni_base.nodes import conversions as cv
+    from omni_base.nodes.qos import profile
+    from omni_base.recording import RunRecorder
+
+    configured = cal.configured_geometry(str(request.params) if request.params else None)
+    rclpy.init(args=ros_args)
+    node = rclpy.create_node("calibrate")
+    log = node.get_logger()
+    recorder = RunRecorder(configured.n_wheels)
+    odom_t: list[float] = []
+    odom_poses: list = []
+
+    def qos(spec):
+        return profile(replace(spec, depth=RECORDER_DEPTH))
+
+    def on_odom(msg: Odometry) -> None:
+        try:
+            sample = cv.odometry_from_msg(msg, frame_id=None)
+        except ValueError:
+            return
+        odom_t.append(sample.t_s)
+        odom_poses.append(sample.pose)
+
+    def on_truth(msg) -> None:
+        try:
+            if request.ground_truth_type == "odometry":
+                sample = cv.odometry_from_msg(msg, frame_id=None)
+                recorder.on_ground_truth(sample.t_s, sample.pose)
+            else:
+                recorder.on_ground_truth(*cv.stamped_pose_from_msg(msg))
+        except ValueError:
+            recorder.rejected += 1
+
+    def on_joints(msg: JointState) -> None:
+        recorder.on_joint_state(cv.stamp_to_seconds(msg.header.stamp), list(msg.position))
+
+    def spin_for(seconds: float, twist=None) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            if twist is not None:
+                publish(twist)
+            rclpy.spin_once(node, timeout_sec=CMD_VEL_PERIOD_S)
+
+    try:
+        node.create_subscription(Odometry, topics.ODOM, on_odom, qos(topics.ODOMETRY_QOS))
+        node.create_subscription(JointState, topics.JOINT_STATES, on_joints, qos(topics.STATE_QOS))
+        if request.ground_truth_topic:
+            truth_type = Odometry if request.ground_truth_type == "odometry" else PoseStamped
+            node.create_subscription(
+                truth_type, request.ground_truth_topic, on_truth, qos(topics.STATE_QOS)
+            )
+        if request.drive:
+            cmd = node.create_publisher(
+                TwistStamped if request.stamped else Twist,
+                topics.CMD_VEL,
+                profile(topics.COMMAND_QOS),
+            )
+
+            def publish(velocity) -> None:
+                twist = Twist()
+                twist.linear.x, twist.linear.y = float(velocity[0]), float(velocity[1])
+                twist.angular.z = float(velocity[2])
+                if request.stamped:
+                    msg = TwistStamped()
+                    msg.header.stamp = node.get_clock().now().to_msg()
+                    msg.header.frame_id = ""  # the controller accepts an empty frame as its base
+                    msg.twist = twist
+                    cmd.publish(msg)
+                else:
+                    cmd.publish(twist)
+
+            if not wait_for_controller(node, cmd):
+                return EXIT_NO_CONTROLLER
+            spin_for(1.0)  # odometry and ground truth start arriving
+            tape_values: dict[str, tuple[float, float]] = {}
+            segments = request.routine.segments()
+            for k, segment in enumerate(segments):
+                if segment.name == "pause":
+                    spin_for(segment.duration_s, (0.0, 0.0, 0.0))
+                    continue
+                if request.tape:
+                    input(f"[{segment.name}] mark the base's position and heading, then Enter: ")
+                start = node.get_clock().now().nanoseconds * 1e-9
+                log.info(
+                    f"{segment.name}: {segment.duration_s:.1f} s at {tuple(segment.body_twist)}"
+                )
+                spin_for(segment.duration_s, segment.body_twist)
+                if k + 1 < len(segments):  # come to rest before measuring
+                    spin_for(segments[k + 1].duration_s, (0.0, 0.0, 0.0))
+                end = node.get_clock().now().nanoseconds * 1e-9
+                distance, turn = cal.motion_change(odom_t, odom_poses, start, end)
+                if request.tape:
+                    if segment.name == "spin":
+                        measured = ask("turns the base really made (e.g. 1.97, 709 deg): ", "turn")
+                        tape_values["spin"] = (turn, measured)
+                    else:
+                        measured = ask(
+                            f"distance it really moved along {segment.name} (m): ", "distance"
+                        )
+                        tape_values[segment.name] = (distance, measured)
+            publish((0.0, 0.0, 0.0))
+        else:
+            log.info(
+                f"recording for {request.duration_s:.0f} s: drive the base (spin and translate)"
+            )
+            spin_for(request.duration_s)
+        status = EXIT_NOT_DONE
+        samples = recorder.calibration_samples()
+        if samples is not None:
+            if request.samples_out is not None:
+                cal.write_samples_csv(request.samples_out, samples)
+                print(f"wrote {request.samples_out}")
+            try:
+                fit = cal.fit_geometry(samples, configured, request.window_s)
+            except cal.CalibrationError as exc:
+                log.error(f"ground-truth fit failed: {exc}")
+            else:
+                print(cal.params_snippet(fit, configured), end="")
+                status = EXIT_OK
+        elif request.ground_truth_topic:
+            log.warning(f"no ground truth on {request.ground_truth_topic} (or no joint_states)")
+        if request.tape:
+            tape = cal.TapeMeasurements(
+                tape_values["spin"][0],
+                tape_values["spin"][1],
+                tape_values["x"][0],
+                tape_values["x"][1],
+                tape_values["y"][0],
+                tape_values["y"][1],
+            )
+            try:
+                estimate = cal.estimate_from_tape(configured, tape)
+            except cal.CalibrationError as exc:
+                log.error(f"tape estimate failed: {exc}")
+            else:
+                print(cal.params_snippet(estimate, configured), end="")
+                status = EXIT_OK
+        return status
+    except (KeyboardInterrupt, ExternalShutdownException, EOFError):
+        return EXIT_NOT_DONE  # the controller's cmd_vel timeout stops the base within 0.5 s
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+def main(args: list[str] | None = None) -> None:
+    tool_main(parse_args, run, args)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,122 @@
+"""calibrate: its arguments and prompts here; on Jazzy, a mis-sized sim base calibrated live."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from omni_base.calibration import parse_measurement
+from omni_base.nodes.calibrate import ask, parse_args
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_arguments_and_defaults():
+    request = parse_args([])
+    assert request.drive and not request.tape and request.stamped
+    assert request.routine.turns == 2.0 and request.routine.distance_m == 1.0
+    assert request.ground_truth_topic == "sim_driver/ground_truth"
+    tape = parse_args(["--tape", "--ground-truth", "", "--turns", "3", "--unstamped"])
+    assert tape.tape and tape.ground_truth_topic == "" and tape.routine.turns == 3.0
+    assert not tape.stamped
+    assert not parse_args(["--no-drive", "--duration", "30"]).drive
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["--turns", "0"],
+        ["--speed", "-1"],
+        ["--duration", "inf"],
+        ["--no-drive", "--tape"],
+        ["--no-drive", "--ground-truth", ""],
+        ["--ground-truth-type", "laser"],
+    ],
+)
+def test_bad_arguments_exit_2(argv):
+    with pytest.raises(SystemExit) as exc:
+        parse_args(argv)
+    assert exc.value.code == 2
+
+
+def test_ask_repeats_until_the_answer_parses(capsys):
+    answers = iter(["", "three", "-1", "3 ft", "103 cm"])
+    assert ask("? ", "distance", lambda prompt: next(answers)) == pytest.approx(1.03)
+    assert capsys.readouterr().out.count("try again") == 4
+
+
+@pytest.mark.parametrize(
+    ("text", "kind", "value"),
+    [
+        ("1.03", "distance", 1.03),
+        ("1.03 m", "distance", 1.03),
+        ("1030mm", "distance", 1.03),
+        ("2", "turn", 4 * math.pi),
+        ("1.5 turns", "turn", 3 * math.pi),
+        ("720 deg", "turn", 4 * math.pi),
+        ("720°", "turn", 4 * math.pi),
+        ("6.0 rad", "turn", 6.0),
+    ],
+)
+def test_measurements_in_the_units_people_type(text, kind, value):
+    assert parse_measurement(text, kind) == pytest.approx(value)
+
+
+def test_calibrates_a_mis_sized_sim_base_live():
+    """On Jazzy: sim_driver built with R = 0.0515, L = 0.236 (no slip), the controller at
+    0.05 / 0.23; calibrate drives a short routine through cmd_vel and fits the ground truth."""
+    rclpy = pytest.importorskip("rclpy")
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+
+    from omni_base.nodes.controller import ControllerNode
+    from omni_base.nodes.sim_driver import SimDriverNode
+
+    rclpy.init()
+    plant = [
+        Parameter("wheel_radius_m", value=0.0515),
+        Parameter("base_radius_m", value=0.236),
+        Parameter("slip_std", value=0.0),
+    ]
+    nodes = [ControllerNode(), SimDriverNode(parameter_overrides=plant)]
+    executor = SingleThreadedExecutor()
+    for node in nodes:
+        executor.add_node(node)
+    spinner = threading.Thread(target=executor.spin, daemon=True)
+    spinner.start()
+    try:
+        time.sleep(0.5)
+        out = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "omni_base.nodes.calibrate",
+                "--turns",
+                "1",
+                "--distance",
+                "0.4",
+            ],
+            cwd=ROOT,
+            capture_output=True,
+            text=True,
+            timeout=90,
+        )
+        assert out.returncode == 0, out.stdout + out.stderr
+        print(out.stdout)  # the snippet, with pytest -s
+        radius = float(out.stdout.split("wheel_radius_m:")[1].split()[0])
+        base = float(out.stdout.split("base_radius_m:")[1].split()[0])
+        # Live timing (50 Hz, real clock) is coarser than the in-process study: 1 %.
+        assert abs(radius - 0.0515) / 0.0515 < 0.01, out.stdout
+        assert abs(base - 0.236) / 0.236 < 0.01, out.stdout
+    finally:
+        executor.shutdown()
+        spinner.join(timeout=5.0)  # spin() returns once the executor is shut down
+        for node in nodes:
+            node.destroy_node()
+        rclpy.try_shutdown()
