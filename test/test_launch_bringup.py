@@ -38,12 +38,26 @@ COMMAND_TIMEOUT_S = 0.5  # config/omni_base.yaml sim_driver.command_timeout_s
 STOPPED_RAD_S = 0.15  # wheel speed ripple of the realistic plant is ~0.02 rad/s
 
 
+def _have(package: str) -> str:
+    from ament_index_python.packages import PackageNotFoundError
+
+    try:
+        get_package_share_directory(package)
+    except PackageNotFoundError:
+        return "false"
+    return "true"
+
+
 @pytest.mark.launch_test
 def generate_test_description():
     bringup = os.path.join(get_package_share_directory("omni_base"), "launch", "bringup.launch.py")
     return launch.LaunchDescription(
         [
-            IncludeLaunchDescription(PythonLaunchDescriptionSource(bringup)),
+            IncludeLaunchDescription(
+                PythonLaunchDescriptionSource(bringup),
+                # robot_state_publisher is an exec_depend; a bare ROS build may lack it.
+                launch_arguments={"robot_description": _have("robot_state_publisher")}.items(),
+            ),
             launch_testing.actions.ReadyToTest(),
         ]
     )

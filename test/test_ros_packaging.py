@@ -89,7 +89,7 @@ def test_launch_file_declares_driver_params_file_and_namespace():
         for node in ast.walk(tree)
         if isinstance(node, ast.Call) and getattr(node.func, "id", None) == "DeclareLaunchArgument"
     }
-    assert set(declared) == {"driver", "params_file", "namespace"}
+    assert {"driver", "params_file", "namespace"} <= set(declared)
     assert declared["driver"]["default_value"].value == "sim"
     source = LAUNCH.read_text(encoding="utf-8")
     assert '"hardware": "driver"' in source and '"sim": "sim_driver"' in source
