@@ -3,9 +3,11 @@
 ros2 launch omni_base bringup.launch.py
 ros2 launch omni_base bringup.launch.py driver:=hardware namespace:=robot1
 ros2 launch omni_base bringup.launch.py params_file:=/path/to/my.yaml
+ros2 launch omni_base bringup.launch.py rviz:=true     # robot_state_publisher + RViz
 """
 
 import os
+import tempfile
 
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
@@ -14,6 +16,11 @@ from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
 from omni_base.nodes.params_file import load, node_parameters
+from omni_base.nodes.visualization import (
+    RVIZ_CONFIG,
+    robot_state_publisher_parameters,
+    rviz_config_for,
+)
 
 DRIVERS = {"sim": "sim_driver", "hardware": "driver"}
 
@@ -41,6 +48,47 @@ def _nodes(context):
     return nodes
 
 
+def _visualization(context):
+    """robot_state_publisher with the URDF of the params (robot_description:=true), RViz
+    (rviz:=true); both in the base's namespace, with the launch's frame prefix."""
+    driver = DRIVERS.get(LaunchConfiguration("driver").perform(context), "sim_driver")
+    namespace = LaunchConfiguration("namespace").perform(context)
+    params_file = LaunchConfiguration("params_file").perform(context)
+    frame_prefix = LaunchConfiguration("frame_prefix", default="").perform(context)
+    actions = []
+    if LaunchConfiguration("robot_description").perform(context) == "true":
+        actions.append(
+            Node(
+                package="robot_state_publisher",
+                executable="robot_state_publisher",
+                namespace=namespace,
+                parameters=[robot_state_publisher_parameters(params_file, driver, frame_prefix)],
+                output="screen",
+            )
+        )
+    if LaunchConfiguration("rviz").perform(context) == "true":
+        installed = os.path.join(get_package_share_directory("omni_base"), "rviz", RVIZ_CONFIG)
+        with open(installed, encoding="utf-8") as f:
+            template = f.read()
+        odom = node_parameters(load(params_file), driver).get("odom_frame_id", "odom")
+        text = rviz_config_for(template, frame_prefix, odom)
+        config = installed
+        if text != template:
+            fd, config = tempfile.mkstemp(prefix="omni_base_", suffix=".rviz")
+            with os.fdopen(fd, "w", encoding="utf-8") as f:
+                f.write(text)
+        actions.append(
+            Node(
+                package="rviz2",
+                executable="rviz2",
+                namespace=namespace,
+                arguments=["-d", config],
+                output="screen",
+            )
+        )
+    return actions
+
+
 def generate_launch_description():
     default_params = os.path.join(
         get_package_share_directory("omni_base"), "config", "omni_base.yaml"
@@ -60,5 +108,18 @@ def generate_launch_description():
                 "namespace", default_value="", description="namespace of the base, e.g. robot1"
             ),
             OpaqueFunction(function=_nodes),
+            DeclareLaunchArgument(
+                "robot_description",
+                default_value="true",
+                description="start robot_state_publisher with the URDF of the params",
+                choices=["true", "false"],
+            ),
+            DeclareLaunchArgument(
+                "rviz",
+                default_value="false",
+                description="start RViz with the installed rviz/omni_base.rviz",
+                choices=["true", "false"],
+            ),
+            OpaqueFunction(function=_visualization),
         ]
     )
