@@ -161,5 +161,10 @@ def test_launch_actions_start_rsp_and_rviz_in_the_namespace(tmp_path, monkeypatc
         ("robot_state_publisher", "robot_state_publisher"),
         ("rviz2", "rviz2"),
     ]
+    # launch_ros evaluates string parameters as YAML: the URDF must come through as the text.
+    from launch_ros.utilities import evaluate_parameters, normalize_parameters
+
+    expected = robot_state_publisher_parameters(str(CONFIG), "sim_driver", "robot1/")
+    assert evaluate_parameters(context, normalize_parameters([expected]))[0] == expected
     context.launch_configurations.update(robot_description="false", rviz="false")
     assert module._visualization(context) == []
