@@ -9,6 +9,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from omni_base import calibration as cal
 from omni_base.kinematics import BaseGeometry
@@ -206,3 +208,34 @@ def test_cli_bad_calibrate_arguments_give_one_line_and_exit_2(args):
     out = sim(*args)
     assert out.returncode == 2, out.stdout
     assert len(out.stderr.strip().splitlines()) == 1, out.stderr
+
+
+@given(
+    radius=st.floats(0.01, 0.2),
+    base=st.floats(0.1, 1.0),
+    signs=st.lists(st.sampled_from((1, -1)), min_size=3, max_size=3),
+    offset_deg=st.floats(-180.0, 180.0),
+)
+@settings(max_examples=25)
+def test_exact_samples_give_exact_geometry(radius, base, signs, offset_deg):
+    """Wheel angles made by eq. (6) itself from a spin and two drives: the fit is exact."""
+    angles = tuple(math.radians(offset_deg + a) for a in (0.0, 120.0, 240.0))
+    true = BaseGeometry(radius, base, angles, tuple(signs))
+    configured = BaseGeometry(0.05, 0.23, angles, (1, 1, 1))
+    t = np.linspace(0.0, 30.0, 1501)
+    # Spin 2 turns in 10 s, then 1 m along x and 1 m along y (world frame), heading held.
+    theta = np.clip(t / 10.0, 0.0, 1.0) * 4 * math.pi + 0.3
+    x = np.clip((t - 10.0) / 10.0, 0.0, 1.0)
+    y = np.clip((t - 20.0) / 10.0, 0.0, 1.0)
+    pose = np.column_stack((x, y, theta))
+    wheels = np.zeros((len(t), 3))
+    for k in range(1, len(t)):
+        dq = pose[k] - pose[k - 1]
+        mid = pose[k - 1, 2] + 0.5 * dq[2]
+        rim = true.rim_matrix(mid) @ dq  # exact here: θ moves only while x, y stand still
+        wheels[k] = wheels[k - 1] + np.array(signs) * rim / radius
+    fit = cal.fit_geometry(cal.CalibrationSamples(t, pose, wheels), configured, window_s=0.0)
+    assert fit.wheel_radius_m == pytest.approx(radius, rel=1e-9)
+    assert fit.base_radius_m == pytest.approx(base, rel=1e-9)
+    assert fit.wheel_signs == tuple(signs)
+    assert fit.reversed_wheels == tuple(i for i, s in enumerate(signs) if s == -1)

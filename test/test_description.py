@@ -11,6 +11,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 from omni_base.description import (
     BODY_LINK,
@@ -201,3 +203,31 @@ def test_cli_prints_the_urdf_without_ros():
         cwd=ROOT,
     )
     assert bad.returncode == 2 and "nonexistent" in bad.stderr
+
+
+@given(
+    offsets=st.lists(st.floats(-180.0, 180.0), min_size=3, max_size=6),
+    signs=st.lists(st.sampled_from((1, -1)), min_size=6, max_size=6),
+    radius=st.floats(0.01, 0.5),
+    base=st.floats(0.05, 2.0),
+)
+def test_axis_convention_holds_for_any_layout(offsets, signs, radius, base):
+    """For any wheel layout: origin at (L cos α, L sin α), axis along the radius, and
+    ω·(axis × R·z) = sign·R·D_i (row i of P(0))."""
+    # Spread the wheels so they are never all parallel: 360°/n apart plus a perturbation.
+    n = len(offsets)
+    angles = tuple(math.radians(360.0 * i / n + 0.2 * o) for i, o in enumerate(offsets))
+    geometry = BaseGeometry(radius, base, angles, tuple(signs[:n]))
+    joints = continuous_joints(robot_description(geometry, joint_names(n)))
+    rows = geometry.rim_matrix(0.0)
+    for i, joint in enumerate(joints):
+        origin = joint.find("origin")
+        yaw = floats(origin.get("rpy"))[2]
+        xyz = floats(origin.get("xyz"))
+        np.testing.assert_allclose(
+            xyz[:2], [base * math.cos(angles[i]), base * math.sin(angles[i])], atol=1e-7
+        )
+        axis = yaw_matrix(yaw) @ floats(joint.find("axis").get("xyz"))
+        centre_velocity = np.cross(axis, [0.0, 0.0, radius])
+        expected = signs[i] * radius * np.array([rows[i, 0], rows[i, 1], 0.0])
+        np.testing.assert_allclose(centre_velocity, expected, atol=1e-7)
