@@ -120,3 +120,56 @@ def test_calibrates_a_mis_sized_sim_base_live():
         for node in nodes:
             node.destroy_node()
         rclpy.try_shutdown()
+
+
+def test_the_tape_routine_prompts_and_estimates_live():
+    """On Jazzy: --tape asks before and after each motion; answering what a correctly sized
+    base does (1 turn, 0.3 m, 0.3 m) gives back the configured geometry."""
+    rclpy = pytest.importorskip("rclpy")
+    from rclpy.executors import SingleThreadedExecutor
+
+    from omni_base.nodes.controller import ControllerNode
+    from omni_base.nodes.sim_driver import SimDriverNode
+
+    rclpy.init()
+    nodes = [ControllerNode(), SimDriverNode()]
+    executor = SingleThreadedExecutor()
+    for node in nodes:
+        executor.add_node(node)
+    spinner = threading.Thread(target=executor.spin, daemon=True)
+    spinner.start()
+    try:
+        time.sleep(0.5)
+        answers = "\n1 turns\n\n30 cm\n\n300 mm\n"  # Enter, spin, Enter, x, Enter, y
+        out = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "omni_base.nodes.calibrate",
+                "--tape",
+                "--ground-truth",
+                "",
+                "--turns",
+                "1",
+                "--distance",
+                "0.3",
+            ],
+            cwd=ROOT,
+            input=answers,
+            capture_output=True,
+            text=True,
+            timeout=90,
+        )
+        assert out.returncode == 0, out.stdout + out.stderr
+        assert out.stdout.count("mark the base") == 3
+        radius = float(out.stdout.split("wheel_radius_m:")[1].split()[0])
+        base = float(out.stdout.split("base_radius_m:")[1].split()[0])
+        # Open-loop motions on a realistic plant (lag, slip) end within a few % of the command.
+        assert abs(radius - 0.05) / 0.05 < 0.05, out.stdout
+        assert abs(base - 0.23) / 0.23 < 0.05, out.stdout
+    finally:
+        executor.shutdown()
+        spinner.join(timeout=5.0)
+        for node in nodes:
+            node.destroy_node()
+        rclpy.try_shutdown()
