@@ -150,10 +150,10 @@ class Calibration:
     base_radius_m: float
     wheel_signs: tuple[int, ...]
     reversed_wheels: tuple[int, ...]  # 0-based indices whose fitted sign differs from the config
-    per_wheel_radius_m: tuple[float, ...]
-    per_wheel_base_radius_m: tuple[float, ...]
-    residual_rms_rad: float  # wheel-angle residual of the common fit, per interval
-    n_intervals: int
+    per_wheel_radius_m: tuple[float, ...]  # each wheel fitted alone (empty for the tape)
+    per_wheel_base_radius_m: tuple[float, ...]  # a worn or odd wheel stands out here
+    residual_rms_rad: float  # wheel-angle residual of the common fit, per interval; NaN: tape
+    n_intervals: int  # intervals fitted (the tape: its three motions)
     method: str
 
     def geometry(self, configured: BaseGeometry) -> BaseGeometry:
