@@ -15,6 +15,7 @@ setup(
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/launch", glob("launch/*.launch.py")),
         (f"share/{PACKAGE}/config", glob("config/*.yaml")),
+        (f"share/{PACKAGE}/rviz", glob("rviz/*.rviz")),
     ],
     python_requires=">=3.10",
     install_requires=["setuptools", "numpy>=1.26", "pyserial>=3.5"],
@@ -36,6 +37,8 @@ setup(
             "board_emulator = omni_base.nodes.board_emulator:main",
             "send_goal = omni_base.nodes.send_goal:main",
             "send_trajectory = omni_base.nodes.send_trajectory:main",
+            "record_run = omni_base.nodes.record_run:main",
+            "calibrate = omni_base.nodes.calibrate:main",
         ],
     },
 )

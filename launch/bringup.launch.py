@@ -3,12 +3,14 @@
 ros2 launch omni_base bringup.launch.py
 ros2 launch omni_base bringup.launch.py driver:=hardware namespace:=robot1
 ros2 launch omni_base bringup.launch.py params_file:=/path/to/my.yaml cmd_vel_stamped:=false
+ros2 launch omni_base bringup.launch.py rviz:=true     # robot_state_publisher + RViz
 
 With namespace:=robot1 every topic moves under /robot1 and, by default, every frame gets the
-prefix robot1/ (robot1/odom, robot1/base_link), so several bases share one TF tree.
+prefix robot1/ (robot1/odom, robot1/base_footprint), so several bases share one TF tree.
 """
 
 import os
+import tempfile
 
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
@@ -21,6 +23,11 @@ from omni_base.nodes.params_file import (
     launch_parameters,
     load,
     unmatched_sections,
+)
+from omni_base.nodes.visualization import (
+    RVIZ_CONFIG,
+    robot_state_publisher_parameters,
+    rviz_config_for,
 )
 
 DRIVERS = {"sim": "sim_driver", "hardware": "driver"}
@@ -78,6 +85,58 @@ def _nodes(context):
     return actions
 
 
+def _visualization(context):
+    """robot_state_publisher with the URDF of the params (robot_description:=true), RViz
+    (rviz:=true); both in the base's namespace, with the frame prefix the driver gets."""
+    driver = DRIVERS.get(LaunchConfiguration("driver").perform(context), "sim_driver")
+    namespace = LaunchConfiguration("namespace").perform(context)
+    prefix = LaunchConfiguration("frame_prefix").perform(context)
+    driver_values = launch_parameters(
+        load(LaunchConfiguration("params_file").perform(context)),
+        driver,
+        namespace,
+        frame_prefix=None if prefix == AUTO else prefix,
+        use_sim_time=_flag(context, "use_sim_time"),
+    )
+    frame_prefix = driver_values.pop("frame_prefix")
+    common = {k: v for k, v in driver_values.items() if k == "use_sim_time"}
+    actions = []
+    if LaunchConfiguration("robot_description").perform(context) == "true":
+        actions.append(
+            Node(
+                package="robot_state_publisher",
+                executable="robot_state_publisher",
+                namespace=namespace,
+                parameters=[
+                    {**robot_state_publisher_parameters(driver_values, frame_prefix), **common}
+                ],
+                output="screen",
+            )
+        )
+    if LaunchConfiguration("rviz").perform(context) == "true":
+        installed = os.path.join(get_package_share_directory("omni_base"), "rviz", RVIZ_CONFIG)
+        with open(installed, encoding="utf-8") as f:
+            template = f.read()
+        odom = driver_values.get("odom_frame_id", "odom")
+        text = rviz_config_for(template, frame_prefix, odom)
+        config = installed
+        if text != template:
+            fd, config = tempfile.mkstemp(prefix="omni_base_", suffix=".rviz")
+            with os.fdopen(fd, "w", encoding="utf-8") as f:
+                f.write(text)
+        actions.append(
+            Node(
+                package="rviz2",
+                executable="rviz2",
+                namespace=namespace,
+                arguments=["-d", config],
+                parameters=[common],
+                output="screen",
+            )
+        )
+    return actions
+
+
 def generate_launch_description():
     default_params = os.path.join(
         get_package_share_directory("omni_base"), "config", "omni_base.yaml"
@@ -114,5 +173,18 @@ def generate_launch_description():
                 "(teleop_twist_keyboard, Nav2 defaults); empty: as in the params file",
             ),
             OpaqueFunction(function=_nodes),
+            DeclareLaunchArgument(
+                "robot_description",
+                default_value="true",
+                description="start robot_state_publisher with the URDF of the params",
+                choices=["true", "false"],
+            ),
+            DeclareLaunchArgument(
+                "rviz",
+                default_value="false",
+                description="start RViz with the installed rviz/omni_base.rviz",
+                choices=["true", "false"],
+            ),
+            OpaqueFunction(function=_visualization),
         ]
     )

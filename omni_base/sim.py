@@ -4,6 +4,10 @@
     omni-base-sim run sim-5.1 [--plant ideal|realistic] [--rate HZ] [--duration S]
                               [--law pi|saturated] [--csv FILE] [--plot FILE.png]
     omni-base-sim goal X Y THETA [--start X Y THETA] [same options]
+    omni-base-sim urdf [--params FILE] [--node NAME] [--frame-prefix P] > base.urdf
+    omni-base-sim report RUN.csv [--compare OTHER.csv] [--plot FILE.png]
+    omni-base-sim calibrate --samples FILE.csv | --tape SPIN_ODOM SPIN_MEAS X_ODOM X_MEAS
+                            Y_ODOM Y_MEAS | --simulate  [--params FILE]
 
 Everything is SI (metres, radians, seconds). Bad arguments end with one line on stderr and exit
 code 2.
@@ -12,31 +16,20 @@ code 2.
 from __future__ import annotations
 
 import argparse
-import csv
 import math
 import sys
 from collections.abc import Sequence
+from dataclasses import replace
 from typing import NoReturn
 
 from omni_base.closed_loop import CaseResult, CaseSummary, run_case, run_scenario
 from omni_base.control import LAWS, ControllerConfig
 from omni_base.kinematics import BaseGeometry, Pose2D
+from omni_base.run_report import CSV_HEADER, RunFileError, write_run_csv  # noqa: F401
 from omni_base.scenarios import PAPER_BASE_RADIUS_M, SCENARIOS, Scenario
 
-CSV_HEADER = (
-    "case",
-    "t",
-    "x",
-    "y",
-    "theta",
-    "x_d",
-    "y_d",
-    "theta_d",
-    "omega_1",
-    "omega_2",
-    "omega_3",
-)
 EXIT_USAGE = 2
+# CSV_HEADER (imported above) is re-exported: the format belongs to run_report.
 
 
 class _Parser(argparse.ArgumentParser):
@@ -80,6 +73,43 @@ def build_parser() -> argparse.ArgumentParser:
         metavar=("X", "Y", "THETA"),
         help="start pose (default 0 0 0)",
     )
+    urdf = sub.add_parser("urdf", help="print the robot description (URDF) of the parameters")
+    urdf.add_argument("--params", metavar="FILE", help="params YAML (default: built-in defaults)")
+    urdf.add_argument(
+        "--node", default="sim_driver", help="node section for wheel_joint_names (sim_driver)"
+    )
+    urdf.add_argument("--frame-prefix", default="", help="prefix for every link name")
+    report = sub.add_parser("report", help="metrics and figure of a run CSV (live or simulated)")
+    report.add_argument("csv_file", metavar="RUN.csv", help="a run CSV (run --csv, record_run)")
+    report.add_argument("--compare", metavar="OTHER.csv", help="a second run, side by side")
+    report.add_argument("--plot", metavar="FILE.png", help="draw both runs to a PNG")
+    cal = sub.add_parser("calibrate", help="estimate R, L and reversed wheels; print a snippet")
+    source = cal.add_mutually_exclusive_group(required=True)
+    source.add_argument(
+        "--samples",
+        metavar="FILE.csv",
+        help="ground truth and wheel angles (t,x,y,theta,phi_1..): least-squares fit",
+    )
+    source.add_argument(
+        "--tape",
+        nargs=6,
+        type=_positive,
+        metavar=("SPIN_ODOM", "SPIN_MEAS", "X_ODOM", "X_MEAS", "Y_ODOM", "Y_MEAS"),
+        help="the guided routine: turns by odometry and measured, then m along x and y",
+    )
+    source.add_argument(
+        "--simulate",
+        action="store_true",
+        help="check the method: a plant built to --true-radius/--true-base-radius, "
+        "configured as --params, calibrated, exp-6.3 before and after",
+    )
+    cal.add_argument("--params", metavar="FILE", help="the configured geometry (default: built-in)")
+    cal.add_argument("--window", type=_positive, default=0.2, help="fit interval (s)")
+    cal.add_argument("--true-radius", type=_positive, default=0.0515, help="--simulate: R (m)")
+    cal.add_argument("--true-base-radius", type=_positive, default=0.236, help="--simulate: L (m)")
+    cal.add_argument(
+        "--slip", type=_finite, default=0.0, help="--simulate: the plant's slip_std (default 0)"
+    )
     for p in (run, goal):
         p.add_argument("--plant", choices=("ideal", "realistic"), default="ideal")
         p.add_argument("--rate", type=_positive, default=1000.0, help="control rate in Hz")
@@ -92,20 +122,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def write_csv(path: str, results: Sequence[CaseResult]) -> None:
     """One row per control step, SI units, header ``CSV_HEADER``."""
-    with open(path, "w", newline="") as f:
-        writer = csv.writer(f)
-        writer.writerow(CSV_HEADER)
-        for r in results:
-            for i in range(len(r.t_s)):
-                writer.writerow(
-                    [
-                        r.case,
-                        f"{r.t_s[i]:.6f}",
-                        *(f"{v:.9g}" for v in r.pose[i]),
-                        *(f"{v:.9g}" for v in r.reference[i]),
-                        *(f"{v:.9g}" for v in r.wheel_speeds_rad_s[i][:3]),
-                    ]
-                )
+    write_run_csv(path, results)
 
 
 def format_summary(title: str, summaries: Sequence[CaseSummary]) -> str:
@@ -117,12 +134,77 @@ def format_summary(title: str, summaries: Sequence[CaseSummary]) -> str:
     for s in summaries:
         band = "never" if math.isnan(s.time_to_band_s) else f"{s.time_to_band_s:.3f}"
         rms = "-" if math.isnan(s.tracking_rms_m) else f"{s.tracking_rms_m:.3g}"
+        drift = "-" if math.isnan(s.odometry_drift_m) else f"{s.odometry_drift_m:.3g}"
         lines.append(
             f"{s.case:>4}  {s.final_position_error_m:>17.3g}  "
             f"{math.degrees(s.final_heading_error_rad):>20.3g}  {band:>11}  {rms:>13}  "
-            f"{s.odometry_drift_m:>14.3g}"
+            f"{drift:>14}"
         )
     return "\n".join(lines)
+
+
+def _print_urdf(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
+    from omni_base.description import description_from_params_file
+
+    try:
+        text = description_from_params_file(args.params, args.node, args.frame_prefix)
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        parser.error(f"urdf: {exc}")
+    except ImportError as exc:  # --params needs PyYAML
+        parser.error(f"urdf: {exc}; install PyYAML (python3-yaml)")
+    sys.stdout.write(text)
+    return 0
+
+
+def _report(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
+    from omni_base.run_report import comparison_lines, format_run, plot_report, read_run_csv
+
+    try:
+        runs = [read_run_csv(args.csv_file)]
+        if args.compare:
+            runs.append(read_run_csv(args.compare))
+    except (OSError, RunFileError) as exc:
+        parser.error(f"report: {exc}")
+    for run in runs:
+        print(format_run(run))
+    if len(runs) == 2:
+        print("\n".join(comparison_lines(*runs)))
+    if args.plot:
+        plot_report(args.plot, runs)
+        print(f"wrote {args.plot}")
+    return 0
+
+
+def _calibrate(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
+    from omni_base import calibration as cal
+    from omni_base.simulation import PlantConfig
+
+    try:
+        configured = cal.configured_geometry(args.params)
+        if args.simulate:
+            if not 0.0 <= args.slip <= 1.0:
+                parser.error(f"--slip must be in [0, 1], got {args.slip}")
+            true = replace(
+                configured, wheel_radius_m=args.true_radius, base_radius_m=args.true_base_radius
+            )
+            study = cal.simulated_study(true, configured, PlantConfig(slip_std=args.slip))
+            print("\n".join(study.lines()))
+            result = study.fit
+        elif args.samples:
+            samples = cal.read_samples_csv(args.samples)
+            result = cal.fit_geometry(samples, configured, args.window)
+        else:
+            spin_odom, spin_meas, x_odom, x_meas, y_odom, y_meas = args.tape
+            tape = cal.TapeMeasurements(
+                2 * math.pi * spin_odom, 2 * math.pi * spin_meas, x_odom, x_meas, y_odom, y_meas
+            )
+            result = cal.estimate_from_tape(configured, tape)
+    except (OSError, ValueError) as exc:  # CalibrationError and GeometryError are ValueErrors
+        parser.error(f"calibrate: {exc}")
+    except ImportError as exc:
+        parser.error(f"calibrate: {exc}; --params needs PyYAML (python3-yaml)")
+    print(cal.params_snippet(result, configured), end="")
+    return 0
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -132,11 +214,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         for s in SCENARIOS.values():
             print(f"{s.name:8}  {s.n_cases:>2} case(s), {s.duration_s:>4.0f} s  {s.title}")
         return 0
+    if args.command == "urdf":
+        return _print_urdf(parser, args)
+    if args.command == "calibrate":
+        return _calibrate(parser, args)
     if args.plot:
         try:
             import matplotlib  # noqa: F401
         except ImportError:
             parser.error("--plot needs matplotlib: pip install 'omni_base[plot]'")
+    if args.command == "report":
+        return _report(parser, args)
     geometry = BaseGeometry(base_radius_m=PAPER_BASE_RADIUS_M)
     # With the realistic plant, run_case gives the controller the motors' wheel-speed limit.
     config = ControllerConfig(law=args.law)

@@ -106,6 +106,6 @@ def test_integers_where_doubles_are_declared_become_doubles_both_ways():
 def test_frame_prefix_is_prepended_to_both_frames():
     values = {**ps.defaults(ps.SHARED_PARAMS), "frame_prefix": "robot1/"}
     frames = ps.frames_from_values(values)
-    assert (frames.odom, frames.base) == ("robot1/odom", "robot1/base_link")
+    assert (frames.odom, frames.base) == ("robot1/odom", "robot1/base_footprint")
     with pytest.raises(ValueError, match="frame_prefix"):
         ps.frames_from_values({**values, "frame_prefix": "/robot1/"})

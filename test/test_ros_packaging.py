@@ -123,7 +123,7 @@ def test_launch_parameters_prefix_frames_per_namespace_and_apply_launch_argument
     two = launch_parameters(document, "sim_driver", "/robot2")
     assert ps.frames_from_values({**ps.defaults(ps.SHARED_PARAMS), **one}).odom == "robot1/odom"
     assert ps.frames_from_values({**ps.defaults(ps.SHARED_PARAMS), **two}).base == (
-        "robot2/base_link"
+        "robot2/base_footprint"
     )
     assert launch_parameters(document, "controller")["frame_prefix"] == ""
     explicit = launch_parameters(document, "controller", "robot1", frame_prefix="")

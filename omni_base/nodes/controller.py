@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -26,6 +26,7 @@ from std_msgs.msg import Bool, Float64MultiArray
 from std_srvs.srv import Trigger
 
 from omni_base.control import PoseController
+from omni_base.kinematics import Pose2D
 from omni_base.nodes import conversions as cv
 from omni_base.nodes import topics
 from omni_base.nodes.graph_check import Endpoint, GraphCheck, Remote
@@ -48,8 +49,9 @@ from omni_base.supervision import (
     Mode,
     SupervisorConfig,
 )
+from omni_base.trajectory import sample_poses
 
-GRAPH_CHECK_PERIOD_S = 2.0  # how often cmd_vel's publishers are compared with our type
+GRAPH_CHECK_PERIOD_S = 2.0  # how often the graph is checked for endpoints that cannot match
 
 
 def supervisor_config_from_values(values: Mapping[str, Any]) -> SupervisorConfig:
@@ -103,6 +105,9 @@ class ControllerNode(Node):
         self._reached_pub = self._publisher(Bool, topics.GOAL_REACHED, topics.LATCHED_QOS)
         self._status_pub = self._publisher(DiagnosticArray, topics.GOAL_STATUS, topics.STATUS_QOS)
         self._error_pub = self._publisher(Vector3Stamped, topics.TRACKING_ERROR, topics.STATE_QOS)
+        # The active target for RViz and record_run: latched path, q_d(t) every control step.
+        self._reference_path_pub = self._publisher(Path, topics.REFERENCE_PATH, topics.LATCHED_QOS)
+        self._reference_pub = self._publisher(PoseStamped, topics.REFERENCE, topics.STATE_QOS)
         self._subscription(
             Odometry, topics.ODOM, self._on_odometry, topics.ODOMETRY_QOS, overridable()
         )
@@ -189,11 +194,13 @@ class ControllerNode(Node):
         except ValueError as exc:
             self._publish(self._supervisor.reject(tag, str(exc)))
             return
-        decision = self._supervisor.on_goal(goal, self._now_s(), time.monotonic(), tag)
+        now_s = self._now_s()
+        decision = self._supervisor.on_goal(goal, now_s, time.monotonic(), tag)
         if decision.statuses and decision.statuses[-1].state == "accepted":
             self.get_logger().info(
                 f"new goal x={goal.x:.3f} m y={goal.y:.3f} m θ={math.degrees(goal.theta):.1f}°"
             )
+            self._publish_reference_path(now_s, [now_s], [goal])
         self._publish(decision)
 
     @fail_safe
@@ -212,6 +219,7 @@ class ControllerNode(Node):
                 f"new trajectory: {len(path.poses)} poses over {path.duration_s:.2f} s, "
                 f"starting {path.times_s[0] - now_s:+.2f} s from now"
             )
+            self._publish_reference_path(now_s, *sample_poses(path, path.times_s[0]))
         self._publish(decision)
 
     @fail_safe
@@ -309,6 +317,22 @@ class ControllerNode(Node):
             self._error_pub.publish(
                 cv.build_tracking_error(kit, t_s, self._frames.odom, decision.error)
             )
+        if (
+            decision.reference is not None
+            and odom is not None
+            and self._reference_pub.get_subscription_count() > 0
+        ):
+            t_s = cv.stamp_to_seconds(odom.header.stamp)
+            self._reference_pub.publish(
+                cv.build_pose_stamped(kit, t_s, self._frames.odom, decision.reference)
+            )
+
+    def _publish_reference_path(
+        self, now_s: float, times_s: Sequence[float], poses: Sequence[Pose2D]
+    ) -> None:
+        self._reference_path_pub.publish(
+            cv.build_path(self._kit, now_s, self._frames.odom, times_s, poses)
+        )
 
     def _log(self, log: Log) -> None:
         text = self._throttle.admit(log.key, log.text, time.monotonic())

@@ -37,7 +37,7 @@ NS_PER_S = 1_000_000_000
 # sender made a mistake that we refuse to guess around.
 QUATERNION_NORM_TOLERANCE = 1e-3
 DEFAULT_ODOM_FRAME = "odom"
-DEFAULT_BASE_FRAME = "base_link"
+DEFAULT_BASE_FRAME = "base_footprint"  # the URDF root; base_link is its child
 
 
 # --- message construction -------------------------------------------------------------------
@@ -186,6 +186,14 @@ def goal_from_pose_stamped(msg: Any, frame_id: str = DEFAULT_ODOM_FRAME) -> Pose
     return _pose_from_msg(msg.pose, "goal")
 
 
+def stamped_pose_from_msg(msg: Any, frame_id: str | None = None) -> tuple[float, Pose2D]:
+    """geometry_msgs/PoseStamped → (stamp in s, pose); ``frame_id=None`` skips the frame check
+    (a tracker's ground truth is in its own frame)."""
+    if frame_id is not None:
+        _check_frame(msg.header.frame_id, frame_id, "pose")
+    return stamp_to_seconds(msg.header.stamp), _pose_from_msg(msg.pose, "pose")
+
+
 def sampled_path_from_path(
     msg: Any,
     receive_time_s: float,
@@ -308,7 +316,7 @@ def build_odometry(
 def build_transform(
     kit: MessageKit, t_s: float, pose: Pose2D, frames: FrameIds = FrameIds()
 ) -> Any:
-    """geometry_msgs/TransformStamped odom → base_link for /tf."""
+    """geometry_msgs/TransformStamped odom → base frame (base_footprint) for /tf."""
     transform = kit.new(
         "geometry_msgs/msg/Transform",
         translation=build_vector3(kit, pose.x, pose.y, 0.0),

@@ -59,6 +59,8 @@ WHEEL_COMMANDS = "wheel_commands"
 GOAL_REACHED = "~/goal_reached"
 GOAL_STATUS = "~/goal_status"
 TRACKING_ERROR = "~/tracking_error"
+REFERENCE_PATH = "~/reference_path"
+REFERENCE = "~/reference"
 CANCEL = "~/cancel"
 JOINT_STATES = "joint_states"
 TF = "/tf"
@@ -91,7 +93,7 @@ def _odometry_outputs(node: str, odom_description: str) -> tuple[TopicSpec, ...]
             TF,
             "tf2_msgs/msg/TFMessage",
             QosSpec(depth=100),
-            "odom → base_link (when `enable_odom_tf`).",
+            "odom → base_footprint (when `enable_odom_tf`).",
         ),
     )
 
@@ -191,6 +193,23 @@ TOPICS: tuple[TopicSpec, ...] = (
         "geometry_msgs/msg/Vector3Stamped",
         STATE_QOS,
         "Error q − q_d in `odom`: x, y (m) and z = heading error (rad).",
+    ),
+    TopicSpec(
+        CONTROLLER,
+        "pub",
+        REFERENCE_PATH,
+        "nav_msgs/msg/Path",
+        LATCHED_QOS,
+        "The active target when it starts, for RViz: the trajectory sampled at 10 Hz "
+        "(at most 500 poses), or the goal as one pose.",
+    ),
+    TopicSpec(
+        CONTROLLER,
+        "pub",
+        REFERENCE,
+        "geometry_msgs/msg/PoseStamped",
+        STATE_QOS,
+        "q_d(t) of each control step, stamped with the odometry it was computed for.",
     ),
     TopicSpec(
         CONTROLLER,
