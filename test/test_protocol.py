@@ -1,6 +1,15 @@
-"""Protocol v1: framing, CRC, message round trips, and the streaming parser's robustness."""
+"""Protocol v1: framing, CRC, message round trips, and the streaming parser's robustness.
+
+The shared vectors (test/vectors/protocol_v1.json) are checked here against the Python
+implementation and against the example table of docs/serial-protocol.md, so the three cannot drift;
+the C firmware's host tests read the same file.
+"""
 
 from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
 
 import pytest
 from hypothesis import given, settings
@@ -8,10 +17,71 @@ from hypothesis import strategies as st
 
 from omni_base.drivers import protocol as p
 
+ROOT = Path(__file__).resolve().parents[1]
+VECTORS = json.loads((ROOT / "test" / "vectors" / "protocol_v1.json").read_text(encoding="utf-8"))
+FRAME_VECTORS = {v["name"]: v for v in VECTORS["frames"]}
+
 
 def test_crc_is_ccitt_false_check_value() -> None:
     # The catalogue check value of CRC-16/CCITT-FALSE ("123456789" → 0x29B1).
     assert p.crc16(b"123456789") == 0x29B1
+    crc = VECTORS["crc"]
+    assert p.crc16(crc["check_input_ascii"].encode("ascii")) == int(crc["check"], 16)
+    assert (int(crc["poly"], 16), int(crc["init"], 16)) == (0x1021, p.CRC_INIT)
+    assert VECTORS["inter_byte_timeout_ms"] == round(p.INTER_BYTE_TIMEOUT_S * 1000)
+
+
+def _message_from_fields(vector: dict) -> p.Message:
+    cls = {c.TYPE: c for c in p.MESSAGE_CLASSES}[vector["type_byte"]]
+    assert cls.TYPE.name == vector["type"]
+    kwargs = {k: tuple(v) if isinstance(v, list) else v for k, v in vector["fields"].items()}
+    return cls(**kwargs)
+
+
+@pytest.mark.parametrize("name", sorted(FRAME_VECTORS))
+def test_every_vector_frame_encodes_from_and_decodes_to_its_fields(name: str) -> None:
+    vector = FRAME_VECTORS[name]
+    raw = bytes.fromhex(vector["hex"])
+    message = _message_from_fields(vector)
+    assert p.encode_message(message, vector["seq"]) == raw
+    assert raw[6:-2] == bytes.fromhex(vector["payload"]) and raw[3] == len(raw) - 8
+    assert p.crc16(raw[2:-2]) == int(vector["crc"], 16) == int.from_bytes(raw[-2:], "little")
+    (frame,) = p.FrameParser().feed(raw)
+    assert (frame.msg_type, frame.seq) == (vector["type_byte"], vector["seq"])
+    assert p.decode_message(frame) == message
+
+
+@pytest.mark.parametrize("stream", VECTORS["streams"], ids=lambda s: s["name"])
+def test_resync_vectors(stream: dict) -> None:
+    parser = p.FrameParser()
+    decode_errors = 0
+    for step in stream["steps"]:
+        frames = parser.feed(bytes.fromhex(step["hex"]), step["at_ms"] / 1000)
+        got = [{"type": f.msg_type, "seq": f.seq, "payload": f.payload.hex()} for f in frames]
+        assert got == step["frames"], step
+        assert parser.holding == step["holding"], step
+        for frame in frames:
+            try:
+                p.decode_message(frame, to_board=True)
+            except p.ProtocolError:
+                decode_errors += 1
+    assert parser.stats.errors == stream["rx_errors"]
+    assert parser.stats.errors + decode_errors == stream["board_rx_errors"]
+
+
+def test_the_documents_example_frames_are_the_vectors() -> None:
+    doc = (ROOT / "docs" / "serial-protocol.md").read_text(encoding="utf-8")
+    rows = re.findall(r"^\| `(\w+)` \| .+ \| `((?:[0-9a-f]{2} )+[0-9a-f]{2})` \|$", doc, re.M)
+    assert rows, "no example table found"
+    in_doc = {name: bytes.fromhex(hex_bytes) for name, hex_bytes in rows}
+    assert len(in_doc) == len(rows), "a vector appears twice in the document"
+    in_file = {n: bytes.fromhex(v["hex"]) for n, v in FRAME_VECTORS.items()}
+    worked = in_file.pop("set_wheel_velocities")  # printed as the worked example instead
+    assert in_doc == in_file
+    # The worked example's byte line, with its separators removed.
+    lines = [ln for ln in doc.splitlines() if ln.startswith("a5 5a | 01 |")]
+    assert len(lines) == 1
+    assert bytes.fromhex(re.sub(r"[|\s]", "", lines[0])) == worked
 
 
 def test_worked_example_from_the_spec() -> None:

@@ -1,4 +1,4 @@
-"""Serial protocol v1 between the host and the motor board (spec: docs/serial-protocol.md).
+"""Serial protocol v1.x between the host and the motor board (spec: docs/serial-protocol.md).
 
 Frame (all multi-byte fields little-endian)::
 
@@ -7,8 +7,12 @@ Frame (all multi-byte fields little-endian)::
 The CRC is CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF, no reflection, no final xor), i.e.
 ``binascii.crc_hqx(frame[2:-2], 0xFFFF)``: it covers version, length, type, seq and payload.
 
+The header version byte is 1 for every v1.x; the minor version (v1.0 or v1.1) is negotiated in
+HELLO, whose payload length says which one the host speaks (§4).
+
 This module is pure Python: message dataclasses with ``pack()``/``unpack()`` and a streaming
-:class:`FrameParser` that resynchronizes after garbage and never raises.
+:class:`FrameParser` that resynchronizes after garbage, drops a partial frame after the inter-byte
+timeout, counts receive errors by the spec's rules and never raises.
 """
 
 from __future__ import annotations
@@ -22,7 +26,9 @@ from dataclasses import dataclass
 from typing import ClassVar, NamedTuple
 
 SYNC = b"\xa5\x5a"
-PROTOCOL_VERSION = 1
+PROTOCOL_VERSION = 1  # the frame header's version byte, the same for every v1.x
+PROTOCOL_MINOR = 1  # the highest minor version this implementation speaks
+INTER_BYTE_TIMEOUT_S = 0.020  # a partial frame with no byte for this long is dropped (§2)
 HEADER_SIZE = 6  # sync(2) + version + length + type + seq
 CRC_SIZE = 2
 MAX_PAYLOAD = 64
@@ -45,9 +51,15 @@ class MessageType(enum.IntEnum):
     SET_WHEEL_VELOCITIES = 0x02
     STOP = 0x03
     HEARTBEAT = 0x04
+    SET_GAINS = 0x05  # v1.1
     HELLO_ACK = 0x81
     ENCODER_REPORT = 0x82
     STATUS = 0x83
+    GAINS = 0x84  # v1.1
+
+    @property
+    def to_board(self) -> bool:
+        return self < 0x80
 
 
 class Fault(enum.IntFlag):
@@ -59,7 +71,7 @@ class Fault(enum.IntFlag):
     STALL = 0x0004  # a wheel is commanded but does not turn
     DRIVER = 0x0008  # motor driver reports a fault (over-current, over-temperature)
     UNDERVOLTAGE = 0x0010  # supply below the drivers' minimum
-    RX_ERRORS = 0x0020  # the board discarded corrupt bytes since the last STATUS
+    RX_ERRORS = 0x0020  # rx_error_count rose since the last STATUS sent
     SPEED_CLAMPED = 0x0040  # a command exceeded the board's speed limit and was clamped
 
 
@@ -105,26 +117,44 @@ def rad_s_to_mrad_s(speed_rad_s: float) -> int:
 # --- messages ---------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class Hello:
-    """Host → board handshake. Zero periods ask for the board's defaults."""
+    """Host → board handshake. Zero periods ask for the board's defaults.
+
+    ``minor_version`` None is the 5-byte v1.0 HELLO; a number (1 for v1.1) makes it the 6-byte
+    form, which asks for the extended HELLO_ACK and GAINS.
+    """
 
     TYPE: ClassVar[MessageType] = MessageType.HELLO
     FORMAT: ClassVar[str] = "<BHH"
     protocol_version: int = PROTOCOL_VERSION
     watchdog_ms: int = 0
     report_period_ms: int = 0
+    minor_version: int | None = None
 
     def pack(self) -> bytes:
-        return struct.pack(
+        head = struct.pack(
             self.FORMAT, self.protocol_version, self.watchdog_ms, self.report_period_ms
         )
+        return head if self.minor_version is None else head + bytes([self.minor_version])
+
+    @classmethod
+    def unpack(cls, payload: bytes) -> Hello:
+        if len(payload) == 5:
+            return cls(*struct.unpack(cls.FORMAT, payload))
+        if len(payload) == 6:
+            return cls(*struct.unpack(cls.FORMAT, payload[:5]), payload[5])
+        raise ProtocolError(f"HELLO payload is {len(payload)} bytes, expected 5 or 6")
 
 
 @dataclass(frozen=True)
 class HelloAck:
-    """Board → host handshake answer: what the board is and the settings it applied."""
+    """Board → host handshake answer: what the board is and the settings it applied.
+
+    The v1.1 fields (None in the 16-byte v1.0 answer) are sent in reply to a 6-byte HELLO.
+    """
 
     TYPE: ClassVar[MessageType] = MessageType.HELLO_ACK
     FORMAT: ClassVar[str] = "<BBBBBBHHHI"
+    FORMAT_V1_1: ClassVar[str] = "<BBHi"
     protocol_version: int
     firmware_major: int
     firmware_minor: int
@@ -135,9 +165,17 @@ class HelloAck:
     report_period_ms: int
     encoder_ppr: int
     boot_id: int
+    minor_version: int | None = None  # minor in effect: min(host's, board's)
+    decoding_factor: int | None = None  # counts per encoder pulse: 1, 2 or 4
+    gear_ratio_milli: int | None = None  # motor revolutions per wheel revolution × 1000
+    max_wheel_speed_mrad_s: int | None = None  # the board's own clamp
+
+    @property
+    def extended(self) -> bool:
+        return self.minor_version is not None
 
     def pack(self) -> bytes:
-        return struct.pack(
+        head = struct.pack(
             self.FORMAT,
             self.protocol_version,
             self.firmware_major,
@@ -150,11 +188,32 @@ class HelloAck:
             self.encoder_ppr,
             self.boot_id,
         )
+        if not self.extended:
+            return head
+        return head + struct.pack(
+            self.FORMAT_V1_1,
+            self.minor_version,
+            self.decoding_factor,
+            self.gear_ratio_milli,
+            self.max_wheel_speed_mrad_s,
+        )
+
+    @classmethod
+    def unpack(cls, payload: bytes) -> HelloAck:
+        if len(payload) == 16:
+            return cls(*struct.unpack(cls.FORMAT, payload))
+        if len(payload) == 24:
+            return cls(
+                *struct.unpack(cls.FORMAT, payload[:16]),
+                *struct.unpack(cls.FORMAT_V1_1, payload[16:]),
+            )
+        raise ProtocolError(f"HELLO_ACK payload is {len(payload)} bytes, expected 16 or 24")
 
 
 @dataclass(frozen=True)
 class SetWheelVelocities:
-    """Host → board: motor speeds, int32 mrad/s on the wire, rad/s here. Feeds the watchdog."""
+    """Host → board: wheel-shaft speeds, int32 mrad/s on the wire, rad/s here. Feeds the
+    watchdog."""
 
     TYPE: ClassVar[MessageType] = MessageType.SET_WHEEL_VELOCITIES
     FORMAT: ClassVar[str] = "<iii"
@@ -173,16 +232,25 @@ class SetWheelVelocities:
     def pack(self) -> bytes:
         return struct.pack(self.FORMAT, *self.wheel_speeds_mrad_s)
 
+    @classmethod
+    def unpack(cls, payload: bytes) -> SetWheelVelocities:
+        return cls(tuple(_fields(cls, payload)))  # type: ignore[arg-type]
+
 
 @dataclass(frozen=True)
 class Stop:
-    """Host → board: motors to zero now."""
+    """Host → board: motor targets to zero now."""
 
     TYPE: ClassVar[MessageType] = MessageType.STOP
     FORMAT: ClassVar[str] = "<"
 
     def pack(self) -> bytes:
         return b""
+
+    @classmethod
+    def unpack(cls, payload: bytes) -> Stop:
+        _fields(cls, payload)
+        return cls()
 
 
 @dataclass(frozen=True)
@@ -195,6 +263,59 @@ class Heartbeat:
 
     def pack(self) -> bytes:
         return struct.pack(self.FORMAT, self.host_time_ms & 0xFFFFFFFF)
+
+    @classmethod
+    def unpack(cls, payload: bytes) -> Heartbeat:
+        return cls(*_fields(cls, payload))
+
+
+GAIN_SCALE = 10_000  # gains travel as u16 × 10⁴
+
+
+@dataclass(frozen=True)
+class _GainsBase:
+    """Per-wheel velocity-loop gains ×10⁴: feed-forward (PWM duty per rad/s), proportional
+    (duty per rad/s) and integral (duty per rad)."""
+
+    FORMAT: ClassVar[str] = "<HHH"
+    kff_e4: int
+    kp_e4: int
+    ki_e4: int
+
+    @classmethod
+    def from_gains(cls, kff: float, kp: float, ki: float) -> _GainsBase:
+        values = []
+        for name, gain in (("kff", kff), ("kp", kp), ("ki", ki)):
+            scaled = gain * GAIN_SCALE
+            if not (math.isfinite(scaled) and 0 <= round(scaled) <= 0xFFFF):
+                raise ProtocolError(f"gain {name}={gain!r} is outside 0 … {0xFFFF / GAIN_SCALE}")
+            values.append(round(scaled))
+        return cls(*values)
+
+    @property
+    def gains(self) -> tuple[float, float, float]:
+        return (self.kff_e4 / GAIN_SCALE, self.kp_e4 / GAIN_SCALE, self.ki_e4 / GAIN_SCALE)
+
+    def pack(self) -> bytes:
+        return struct.pack(self.FORMAT, self.kff_e4, self.kp_e4, self.ki_e4)
+
+    @classmethod
+    def unpack(cls, payload: bytes) -> _GainsBase:
+        return cls(*_fields(cls, payload))
+
+
+@dataclass(frozen=True)
+class SetGains(_GainsBase):
+    """Host → board (v1.1): set the board's velocity-loop gains."""
+
+    TYPE: ClassVar[MessageType] = MessageType.SET_GAINS
+
+
+@dataclass(frozen=True)
+class Gains(_GainsBase):
+    """Board → host (v1.1): the gains in effect after the board's clamping."""
+
+    TYPE: ClassVar[MessageType] = MessageType.GAINS
 
 
 @dataclass(frozen=True)
@@ -214,6 +335,11 @@ class EncoderReport:
             self.board_time_us & 0xFFFFFFFF,
             *(c & 0xFFFFFFFF for c in self.counts),
         )
+
+    @classmethod
+    def unpack(cls, payload: bytes) -> EncoderReport:
+        fields = _fields(cls, payload)
+        return cls(fields[0], fields[1], tuple(fields[2:]))  # type: ignore[arg-type]
 
 
 @dataclass(frozen=True)
@@ -246,36 +372,56 @@ class Status:
             *self.applied_speeds_mrad_s,
         )
 
+    @classmethod
+    def unpack(cls, payload: bytes) -> Status:
+        fields = _fields(cls, payload)
+        return cls(*fields[:6], tuple(fields[6:]))  # type: ignore[arg-type]
 
-Message = Hello | HelloAck | SetWheelVelocities | Stop | Heartbeat | EncoderReport | Status
+
+Message = (
+    Hello
+    | HelloAck
+    | SetWheelVelocities
+    | Stop
+    | Heartbeat
+    | SetGains
+    | Gains
+    | EncoderReport
+    | Status
+)
+MESSAGE_CLASSES: tuple[type, ...] = (
+    Hello,
+    HelloAck,
+    SetWheelVelocities,
+    Stop,
+    Heartbeat,
+    SetGains,
+    Gains,
+    EncoderReport,
+    Status,
+)
 
 
-def _unpack(cls: type, payload: bytes) -> Message:
+def _fields(cls: type, payload: bytes) -> tuple:
     size = struct.calcsize(cls.FORMAT)
     if len(payload) != size:
         raise ProtocolError(f"{cls.TYPE.name} payload is {len(payload)} bytes, expected {size}")
-    fields = struct.unpack(cls.FORMAT, payload)
-    if cls is SetWheelVelocities:
-        return cls(tuple(fields))
-    if cls is EncoderReport:
-        return cls(fields[0], fields[1], tuple(fields[2:]))
-    if cls is Status:
-        return cls(*fields[:6], tuple(fields[6:]))
-    return cls(*fields)
+    return struct.unpack(cls.FORMAT, payload)
 
 
-_BY_TYPE: dict[int, type] = {
-    cls.TYPE: cls
-    for cls in (Hello, HelloAck, SetWheelVelocities, Stop, Heartbeat, EncoderReport, Status)
-}
+_BY_TYPE: dict[int, type] = {cls.TYPE: cls for cls in MESSAGE_CLASSES}
 
 
-def decode_message(frame: Frame) -> Message:
-    """Payload of a CRC-checked frame → message; ProtocolError for unknown types/lengths."""
+def decode_message(frame: Frame, to_board: bool | None = None) -> Message:
+    """Payload of a CRC-checked frame → message; ProtocolError for unknown types/lengths, and
+    for a type of the wrong direction when the receiver says which side it is (``to_board``)."""
     cls = _BY_TYPE.get(frame.msg_type)
     if cls is None:
         raise ProtocolError(f"unknown message type 0x{frame.msg_type:02x}")
-    return _unpack(cls, frame.payload)
+    if to_board is not None and cls.TYPE.to_board != to_board:
+        side = "board → host" if to_board else "host → board"
+        raise ProtocolError(f"{cls.TYPE.name} is a {side} message")
+    return cls.unpack(frame.payload)
 
 
 def encode_message(message: Message, seq: int) -> bytes:
@@ -286,56 +432,123 @@ def encode_message(message: Message, seq: int) -> bytes:
 # --- receiving --------------------------------------------------------------------------------
 @dataclass
 class ParserStats:
-    """Counters for diagnostics (frame error rate) — monotonically increasing."""
+    """Counters for diagnostics (frame error rate) — monotonically increasing.
+
+    ``errors`` is the receive-error count of §2: one per rejected sync candidate (bad header or
+    CRC), one per partial frame dropped by the inter-byte timeout, and one per run of bytes
+    skipped while hunting for sync (bytes skipped just after a rejected candidate belong to that
+    rejection and are not counted again). Type and payload-length errors are the decoder's to
+    count: the parser only frames.
+    """
 
     frames: int = 0
     crc_errors: int = 0
     bad_headers: int = 0  # wrong version or impossible length after a sync pattern
+    timeouts: int = 0  # partial frames dropped after INTER_BYTE_TIMEOUT_S without a byte
+    skipped_runs: int = 0  # runs of bytes skipped while hunting for sync
     discarded_bytes: int = 0  # bytes skipped while hunting for sync
 
     @property
     def errors(self) -> int:
-        return self.crc_errors + self.bad_headers
+        return self.crc_errors + self.bad_headers + self.timeouts + self.skipped_runs
 
 
 class FrameParser:
-    """Streaming frame decoder: ``feed(chunk) -> list[Frame]``.
+    """Streaming frame decoder: ``feed(chunk, now_s) -> list[Frame]``.
 
     Never raises on any input, never returns a frame whose CRC fails. After a bad header or CRC it
     resumes the search one byte after the rejected sync pattern, so a real frame that starts inside
-    garbage (or inside a corrupted frame) is still found.
+    garbage (or inside a corrupted frame) is still found. A partial frame that has seen no byte for
+    ``inter_byte_timeout_s`` is dropped the same way (``expire``), so a truncated frame or a
+    corrupted length never holds the frames behind it for long, and a final one not forever.
     """
 
-    def __init__(self, max_buffer: int = 4096) -> None:
+    def __init__(
+        self, max_buffer: int = 4096, inter_byte_timeout_s: float = INTER_BYTE_TIMEOUT_S
+    ) -> None:
         self._buffer = bytearray()
         self._max_buffer = max(max_buffer, HEADER_SIZE + MAX_PAYLOAD + CRC_SIZE)
+        self._timeout_s = inter_byte_timeout_s
+        self._last_byte_s: float | None = None
+        # True while skipped bytes belong to an error already counted (a rejected candidate or a
+        # run already counted); a good frame ends it.
+        self._in_error = False
         self.stats = ParserStats()
+
+    @property
+    def holding(self) -> int:
+        """Bytes held: a partial frame (or a lone 0xA5) waiting for the rest."""
+        return len(self._buffer)
 
     def reset(self) -> None:
         """Forget any partial frame (e.g. after reconnecting); statistics are kept."""
         self._buffer.clear()
+        self._last_byte_s = None
+        self._in_error = False
 
-    def feed(self, data: bytes) -> list[Frame]:
+    def feed(self, data: bytes, now_s: float | None = None, *, expire: bool = True) -> list[Frame]:
+        """Frames completed by ``data``, which arrived at ``now_s``.
+
+        With a time, a held partial frame whose last byte is ``inter_byte_timeout_s`` or more
+        older is dropped first (``expire=False`` skips that: for a receiver whose read time is
+        not the bytes' arrival time, see ``expire``). Without a time there is no timeout.
+        """
+        frames = self.expire(now_s) if (expire and now_s is not None) else []
+        if data:
+            if now_s is not None:
+                self._last_byte_s = now_s
+            self._buffer.extend(data)
+            frames.extend(self._scan(0))
+        return frames
+
+    def expire(self, now_s: float) -> list[Frame]:
+        """Apply the inter-byte timeout at ``now_s``: drop a stale partial frame, resume the
+        search at the byte after its 0xA5, and return any frames found behind it.
+
+        A host that polls its port calls this only after a read returned nothing: bytes it read
+        together may have arrived far apart, but nothing arriving since its last read is a real
+        silence of at least ``now_s`` − that read's time.
+        """
+        frames: list[Frame] = []
+        last = self._last_byte_s
+        while self._buffer and last is not None and now_s - last >= self._timeout_s:
+            if len(self._buffer) >= 2:  # a partial frame (the buffer starts at its sync)
+                self.stats.timeouts += 1
+                self._in_error = True
+                frames.extend(self._scan(1))
+            else:  # a lone 0xA5 that was never followed by 0x5A
+                self._skipped(1)
+                self._buffer.clear()
+        return frames
+
+    def _skipped(self, n: int) -> None:
+        if n <= 0:
+            return
+        self.stats.discarded_bytes += n
+        if not self._in_error:
+            self.stats.skipped_runs += 1
+            self._in_error = True
+
+    def _scan(self, start: int) -> list[Frame]:
         frames: list[Frame] = []
         buf = self._buffer
-        buf.extend(data)
         stats = self.stats
-        start = 0
         while True:
             idx = buf.find(SYNC, start)
             if idx < 0:
                 # Keep a trailing 0xA5: it may be the first half of the next sync.
                 keep = 1 if len(buf) > start and buf[-1] == SYNC[0] else 0
-                stats.discarded_bytes += len(buf) - start - keep
+                self._skipped(len(buf) - start - keep)
                 del buf[: len(buf) - keep]
                 break
-            stats.discarded_bytes += idx - start
+            self._skipped(idx - start)
             if len(buf) - idx < HEADER_SIZE:
                 del buf[:idx]
                 break
             version, length = buf[idx + 2], buf[idx + 3]
             if version != PROTOCOL_VERSION or length > MAX_PAYLOAD:
                 stats.bad_headers += 1
+                self._in_error = True
                 start = idx + 1
                 continue
             end = idx + HEADER_SIZE + length + CRC_SIZE
@@ -346,12 +559,14 @@ class FrameParser:
             received_crc = buf[end - 2] | (buf[end - 1] << 8)
             if crc16(body) != received_crc:
                 stats.crc_errors += 1
+                self._in_error = True
                 start = idx + 1
                 continue
             frames.append(Frame(body[2], body[3], body[4:]))
             stats.frames += 1
+            self._in_error = False
             start = end
         if len(buf) > self._max_buffer:  # unreachable with MAX_PAYLOAD, kept as a guard
-            stats.discarded_bytes += len(buf)
+            self._skipped(len(buf))
             buf.clear()
         return frames
