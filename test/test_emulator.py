@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 import os
 import select
@@ -254,3 +255,203 @@ def test_command_line_prints_the_pty_and_stops_on_ctrl_c(tmp_path: Path) -> None
             proc.kill()
             proc.wait()
         proc.stdout.close()
+
+
+# --- the answers of docs/serial-protocol.md §5, one by one -------------------------------------
+def _configure(board: Host, hello: p.Hello | None = None) -> list[p.Message]:
+    board.send(hello or p.Hello(1, 200, 10))
+    return board.run(0.01)
+
+
+def test_rx_errors_flag_is_in_the_reply_status_of_the_same_chunk(board: Host) -> None:
+    """The issue-8 bug: garbage and a HEARTBEAT in one read; the reply must carry the flag."""
+    _configure(board)
+    board.run(0.2)  # a periodic STATUS has gone out: nothing pending
+    board.port.write(b"\x00\x11\x22" + p.encode_message(p.Heartbeat(1), 50))
+    reply = board.of(p.Status, board.run(DT_S))[0]
+    assert reply.rx_error_count == 1  # one skipped run, not three bytes
+    assert reply.faults & p.Fault.RX_ERRORS
+    # Carried by one STATUS, then clear until the count rises again.
+    later = board.of(p.Status, board.run(0.25))
+    assert later and all(not s.faults & p.Fault.RX_ERRORS for s in later)
+    assert all(s.rx_error_count == 1 for s in later)
+
+
+def test_rx_errors_do_not_force_a_status_and_ride_on_the_next_periodic_one(board: Host) -> None:
+    _configure(board)
+    board.run(0.2)
+    board.port.write(b"\x99\x98")
+    got = board.run(DT_S)
+    assert not board.of(p.Status, got)  # the flag alone sends nothing at once
+    assert board.emulator.fault_flags & p.Fault.RX_ERRORS
+    statuses = board.of(p.Status, board.run(0.1))
+    assert statuses[0].faults & p.Fault.RX_ERRORS and statuses[0].rx_error_count == 1
+
+
+def test_what_counts_as_an_rx_error(board: Host) -> None:
+    _configure(board)
+    before = board.emulator.rx_errors
+    board.port.write(
+        b"line noise"  # one skipped run
+        + p.encode_frame(0x7F, 1, b"")  # unknown type
+        + p.encode_frame(p.MessageType.SET_WHEEL_VELOCITIES, 2, bytes(11))  # wrong length
+        + p.encode_message(p.Status(1, 0, 0, 0, 0, 0, (0, 0, 0)), 3)  # board → host type
+    )
+    board.run(DT_S)
+    assert board.emulator.rx_errors - before == 4
+    assert board.emulator.targets_rad_s == (0.0, 0.0, 0.0)
+
+
+def test_set_gains_before_a_v1_1_handshake_is_ignored_and_counted(board: Host) -> None:
+    board.send(p.SetGains(1, 2, 3))
+    got = board.run(0.01)
+    assert not board.of(p.Gains, got) and board.emulator.rx_errors == 1
+    _configure(board)  # a v1.0 handshake does not enable it either
+    board.send(p.SetGains(1, 2, 3))
+    got = board.run(0.01)
+    assert not board.of(p.Gains, got) and board.emulator.rx_errors == 2
+    assert board.emulator.gains_e4 == board.emulator.config.gains_e4
+
+
+def test_v1_1_handshake_reports_the_encoder_chain_limit_and_gains(tmp_path: Path) -> None:
+    encoder = EncoderConfig(ppr=512, decoding_factor=2, gear_ratio=19.2)
+    plant = PlantConfig(encoder=encoder, wheel_speed_noise_std=0.0, slip_std=0.0)
+    config = EmulatorConfig(plant=plant, max_wheel_speed_rad_s=12.5)
+    with BoardEmulator(config, link_path=str(tmp_path / "b")) as emulator:
+        host = Host(emulator)
+        try:
+            got = _configure(host, p.Hello(1, 0, 0, minor_version=1))
+            (ack,) = host.of(p.HelloAck, got)
+            assert (ack.minor_version, ack.decoding_factor, ack.gear_ratio_milli) == (1, 2, 19200)
+            assert (ack.max_wheel_speed_mrad_s, ack.encoder_ppr) == (12500, 512)
+            assert (ack.watchdog_ms, ack.report_period_ms) == (200, 10)  # 0 → the defaults
+            (gains,) = host.of(p.Gains, got)
+            assert got.index(gains) == got.index(ack) + 1  # right after the HELLO_ACK
+            assert (gains.kff_e4, gains.kp_e4, gains.ki_e4) == config.gains_e4
+            host.send(p.SetGains(400, 300, 6000))
+            (echo,) = host.of(p.Gains, host.run(0.01))
+            assert (echo.kff_e4, echo.kp_e4, echo.ki_e4) == (400, 300, 6000)
+            # A 5-byte HELLO still gets the 16-byte v1.0 answer, and no GAINS.
+            got = _configure(host)
+            assert not host.of(p.HelloAck, got)[0].extended and not host.of(p.Gains, got)
+        finally:
+            host.port.close()
+
+
+def test_a_v1_0_board_ignores_the_6_byte_hello(tmp_path: Path) -> None:
+    config = EmulatorConfig(minor_version=0)
+    with BoardEmulator(config, link_path=str(tmp_path / "b")) as emulator:
+        host = Host(emulator)
+        try:
+            assert not host.of(p.HelloAck, _configure(host, p.Hello(1, 200, 10, 1)))
+            assert emulator.rx_errors == 1 and not emulator.configured
+            (ack,) = host.of(p.HelloAck, _configure(host))
+            assert ack.accepted and not ack.extended
+        finally:
+            host.port.close()
+
+
+def test_inter_byte_timeout_frees_frames_behind_a_truncated_or_corrupted_frame(board: Host) -> None:
+    _configure(board)
+    heartbeat = p.encode_message(p.Heartbeat(7), 60)
+    board.port.write(heartbeat[:7])  # truncated: the rest never comes
+    board.run(0.025)
+    board.port.write(p.encode_message(p.Heartbeat(8), 61))
+    assert board.of(p.Status, board.run(DT_S))  # answered at once, not held
+    corrupted = bytearray(p.encode_message(p.Heartbeat(9), 62))
+    corrupted[3] = 64  # the false length wants 72 bytes
+    board.port.write(bytes(corrupted) + p.encode_message(p.Heartbeat(10), 63))
+    handled = board.emulator.frames_received
+    board.run(0.02)  # the good HEARTBEAT behind it is held (bytes in at the first tick) ...
+    assert board.emulator.frames_received == handled
+    board.run(DT_S)  # ... until 20 ms without a byte drop the false frame
+    assert board.emulator.frames_received == handled + 1
+    assert board.emulator.rx_errors == 2  # one timeout each
+
+
+def test_not_configured_from_power_up_and_the_reply_rate_limit(board: Host) -> None:
+    got = board.run(1.0, p.SetWheelVelocities((1000, 1000, 1000)))
+    statuses = board.of(p.Status, got)
+    assert all(
+        s.faults & p.Fault.NOT_CONFIGURED and s.state == p.BoardState.BOOTED for s in statuses
+    )
+    # A reply to an ignored command at most every 100 ms (counted on their own), and the
+    # periodic timer restarts at every STATUS sent: 10 STATUS per second, none 100 ms late.
+    assert 10 <= len(statuses) <= 11
+    times = [s.board_time_us for s in statuses]
+    assert max(b - a for a, b in itertools.pairwise(times)) <= 100_000 + round(DT_S * 1e6)
+
+
+def test_stop_and_heartbeat_are_answered_before_the_handshake(board: Host) -> None:
+    board.run(0.15)
+    board.send(p.Heartbeat(1))
+    status = board.of(p.Status, board.run(DT_S))[-1]
+    assert status.board_time_us > 140_000  # a reply, not the periodic STATUS at 100 ms
+    assert status.state == p.BoardState.BOOTED and status.last_command_seq == 0  # none yet
+    board.send(p.Stop())
+    status = board.of(p.Status, board.run(DT_S))[-1]
+    assert status.last_command_seq == board.seq - 1  # STOP is a motion command in any state
+
+
+def test_what_clears_watchdog_and_speed_clamped(board: Host) -> None:
+    _configure(board, p.Hello(1, 50, 10))
+    board.run(0.05, p.SetWheelVelocities((99_000, 0, 0)))
+    assert board.emulator.fault_flags & p.Fault.SPEED_CLAMPED
+    board.run(0.1)  # no commands: the watchdog trips
+    assert board.emulator.fault_flags & p.Fault.WATCHDOG
+    board.send(p.Stop())
+    board.run(DT_S)
+    assert board.emulator.fault_flags & p.Fault.WATCHDOG  # STOP does not clear it
+    _configure(board, p.Hello(1, 50, 10))  # HELLO clears both
+    assert not board.emulator.fault_flags & (p.Fault.WATCHDOG | p.Fault.SPEED_CLAMPED)
+    board.run(0.1, p.SetWheelVelocities((1000, 0, 0)))
+    board.run(0.1)
+    assert board.emulator.fault_flags & p.Fault.WATCHDOG
+    board.run(DT_S, p.SetWheelVelocities((1000, 0, 0)))  # the next velocity command clears it
+    assert not board.emulator.fault_flags & p.Fault.WATCHDOG
+
+
+def test_watchdog_trips_within_one_tick_of_its_period(board: Host) -> None:
+    _configure(board, p.Hello(1, 100, 10))
+    board.run(0.05, p.SetWheelVelocities((1000, 1000, 1000)))
+    t_command = board.t_s
+    while board.emulator.targets_rad_s != (0.0, 0.0, 0.0):
+        board.run(DT_S)
+    assert 0.100 < board.t_s - t_command <= 0.100 + DT_S + 1e-9  # +0 / +1 tick (here 5 ms)
+
+
+def test_report_period_is_clamped_to_what_the_baud_rate_carries(tmp_path: Path) -> None:
+    with BoardEmulator(EmulatorConfig(baudrate=115200), link_path=str(tmp_path / "b")) as em:
+        host = Host(em)
+        try:
+            (ack,) = host.of(p.HelloAck, _configure(host, p.Hello(1, 200, 2)))
+            assert ack.report_period_ms == 3 == p.min_report_period_ms(115200)
+        finally:
+            host.port.close()
+
+
+@pytest.mark.parametrize(
+    ("miswire", "counts_sign", "rim_sign"),
+    [
+        ({}, 1, 1),
+        ({"reversed_motors": (1,)}, -1, -1),  # the wheel turns backwards, its encoder follows
+        ({"swapped_encoders": (1,)}, -1, 1),  # the wheel turns forwards, counts go down
+        ({"reversed_motors": (1,), "swapped_encoders": (1,)}, 1, -1),  # agree, but backwards
+    ],
+)
+def test_miswire_options(tmp_path: Path, miswire: dict, counts_sign: int, rim_sign: int) -> None:
+    plant = PlantConfig(wheel_speed_noise_std=0.0, slip_std=0.0)
+    config = EmulatorConfig(plant=plant, **miswire)
+    with BoardEmulator(config, link_path=str(tmp_path / "b")) as emulator:
+        host = Host(emulator)
+        try:
+            _configure(host)
+            host.run(0.5, p.SetWheelVelocities((0, 2000, 0)))
+            count = emulator.encoder_counts[1]
+            signed = count - 2**32 if count >= 2**31 else count
+            assert signed * counts_sign > 150  # ≈ 0.9 rad × 1200/2π (lag)
+            assert emulator.plant.wheel_angles_rad[1] * rim_sign > 0.8
+            status = host.of(p.Status, host.run(0.1, p.SetWheelVelocities((0, 2000, 0))))[-1]
+            assert status.applied_speeds_mrad_s == (0, 2000, 0)  # the board's own view
+        finally:
+            host.port.close()

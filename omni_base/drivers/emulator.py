@@ -1,9 +1,14 @@
 """Board emulator: plays the motor board of docs/serial-protocol.md on a pseudo-terminal.
 
 Motors are the core's ``RealisticPlant`` (lag, saturation, 300 ppr encoders wrapping at
-``counter_bits``), behind the board's own watchdog. Fault switches: drop or garble bytes, stall a
-wheel, reboot (counters reset, new boot id), vanish (close the port, like a pulled cable) and come
-back (a new pty; ``link_path`` is a symlink kept pointing at the live one, like a udev name).
+``counter_bits``), behind the board's own watchdog. It speaks v1.1 (or v1.0 with
+``minor_version=0``). It has no PWM velocity loop: the plant follows the speed targets directly,
+and SET_GAINS is accepted and echoed but the gains are not used. Fault switches: drop or garble
+bytes, stall a wheel, reboot (counters reset, new boot id), vanish (close the port, like a pulled
+cable) and come back (a new pty; ``link_path`` is a symlink kept pointing at the live one, like a
+udev name). Wiring faults for bring-up (``EmulatorConfig``): a reversed motor (a positive target
+turns the wheel backwards, its encoder following) and a swapped encoder pair (the encoder counts
+the opposite way to its motor).
 
 Drive it with ``step(now_s)`` from any clock (tests run it in lock-step with a fake clock) or
 ``start()`` a real-time thread. ``python -m omni_base.drivers.emulator`` runs it from a shell.
@@ -13,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import dataclasses
 import errno
 import math
 import os
@@ -29,9 +35,12 @@ from omni_base.kinematics import BaseGeometry
 from omni_base.odometry import EncoderConfig
 from omni_base.simulation import PlantConfig, RealisticPlant
 
-FIRMWARE_VERSION = (1, 0)
+FIRMWARE_VERSION = (1, 1)
 DEFAULT_WATCHDOG_MS = 200
 DEFAULT_REPORT_PERIOD_MS = 10
+MIN_WATCHDOG_MS, MAX_WATCHDOG_MS = 20, 2000
+MAX_REPORT_PERIOD_MS = 100
+DEFAULT_GAINS_E4 = (333, 200, 5000)  # kff 0.0333, kp 0.02, ki 0.5 (the reference firmware's)
 STATUS_PERIOD_S = 0.1
 STALL_MIN_COMMAND_RAD_S = 0.5
 STALL_FRACTION = 0.1
@@ -41,17 +50,43 @@ NOT_CONFIGURED_STATUS_INTERVAL_S = 0.1
 
 @dataclass(frozen=True)
 class EmulatorConfig:
-    """The emulated board. ``plant`` holds the motors and encoders (ppr, counter bits)."""
+    """The emulated board. ``plant`` holds the motors and encoders (ppr, counter bits).
+
+    ``baudrate`` None is a USB CDC-ACM board (any report period down to 2 ms); a UART board clamps
+    the report period to ``protocol.min_report_period_ms(baudrate)``. ``minor_version`` 0 plays a
+    v1.0 board (a 6-byte HELLO and SET_GAINS are then rx errors). ``reversed_motors`` and
+    ``swapped_encoders`` list wheel indices (0-based) wired wrongly, see the module docstring;
+    ``geometry.wheel_signs`` models motors *mounted* reversed (a correct wiring the host's
+    ``wheel_signs`` parameter describes).
+    """
 
     geometry: BaseGeometry = field(default_factory=BaseGeometry)
     plant: PlantConfig = field(default_factory=PlantConfig)
     max_wheel_speed_rad_s: float = 30.0
     physics_dt_s: float = 0.002
     seed: int = 0
+    baudrate: int | None = None
+    minor_version: int = p.PROTOCOL_MINOR
+    gains_e4: tuple[int, int, int] = DEFAULT_GAINS_E4
+    reversed_motors: tuple[int, ...] = ()
+    swapped_encoders: tuple[int, ...] = ()
+
+    def __post_init__(self) -> None:
+        for name in ("reversed_motors", "swapped_encoders"):
+            wheels = tuple(int(i) for i in getattr(self, name))
+            if any(not 0 <= i < p.N_WHEELS for i in wheels):
+                raise ValueError(f"{name} must list wheel indices 0 … {p.N_WHEELS - 1}: {wheels}")
+            object.__setattr__(self, name, wheels)
+        if not 0 <= self.minor_version <= p.PROTOCOL_MINOR:
+            raise ValueError(f"minor_version must be 0 … {p.PROTOCOL_MINOR}")
 
     @property
     def counter_bits(self) -> int:
         return self.plant.encoder.counter_bits
+
+    @property
+    def min_report_period_ms(self) -> int:
+        return p.min_report_period_ms(self.baudrate)
 
 
 @dataclass
@@ -85,6 +120,10 @@ class BoardEmulator:
         self._now_s: float | None = None
         self.reboots = 0
         self.frames_received = 0
+        self._motor_signs = tuple(
+            -1.0 if i in self.config.reversed_motors else 1.0 for i in range(p.N_WHEELS)
+        )
+        self._counter_mask = (1 << self.config.counter_bits) - 1
         self._boot(0.0)
         self._open_pty()
 
@@ -102,7 +141,10 @@ class BoardEmulator:
         self._last_command_seq = 0
         self._tx_seq = 0
         self._parser = p.FrameParser()
+        self._decode_errors = 0
         self._rx_errors_reported = 0
+        self.minor_in_effect: int | None = None  # None: no HELLO yet; 0: a v1.0 handshake
+        self.gains_e4 = self.config.gains_e4
         self._flags = p.Fault.NOT_CONFIGURED
         self._last_sent_flags: int | None = None
         self._next_report_s = now_s
@@ -129,11 +171,16 @@ class BoardEmulator:
 
     @property
     def rx_errors(self) -> int:
-        return self._parser.stats.errors
+        """rx_error_count of §2: framing errors plus frames of a wrong type or length."""
+        return self._parser.stats.errors + self._decode_errors
 
     @property
     def encoder_counts(self) -> tuple[int, ...]:
-        return self.plant.encoder_counts
+        """The counters as the board reads them (a swapped encoder pair counts backwards)."""
+        swapped, mask = self.config.swapped_encoders, self._counter_mask
+        return tuple(
+            (-c) & mask if i in swapped else c for i, c in enumerate(self.plant.encoder_counts)
+        )
 
     # --- fault switches ------------------------------------------------------------------------
     def stall_wheel(self, index: int, stalled: bool = True) -> None:
@@ -245,8 +292,12 @@ class BoardEmulator:
             data = self._read_input()
             if data:
                 data = self._apply_faults(data, self.faults.drop_rx, self.faults.garble_rx)
-                for frame in self._parser.feed(data):
-                    self._handle(frame, now_s)
+            # Frame by frame, so each error is flagged before any STATUS built after it (a reply
+            # to a good frame later in the same chunk carries the flag with the count).
+            for frame in self._parser.iter_feed(data, now_s):
+                self._note_rx_errors()
+                self._handle(frame, now_s)
+            self._note_rx_errors()
             self._watchdog(now_s)
             # Advance the motors, latching the counters exactly at each report instant.
             while self._next_report_s <= now_s:
@@ -255,28 +306,45 @@ class BoardEmulator:
                     p.EncoderReport(
                         self.boot_id,
                         self.board_time_us(self._next_report_s),
-                        tuple(self.plant.encoder_counts),  # type: ignore[arg-type]
+                        self.encoder_counts,  # type: ignore[arg-type]
                     )
                 )
                 self._next_report_s += self.report_period_s
             self._advance_plant(now_s)
             self._update_faults(now_s)
-            if now_s >= self._next_status_s or int(self._flags) != self._last_sent_flags:
+            # A change of fault_flags sends STATUS at once, except RX_ERRORS (§5.7).
+            changed = int(self._flags & ~p.Fault.RX_ERRORS) != self._last_sent_flags
+            if now_s >= self._next_status_s or changed:
                 self._send_status(now_s)
 
     def _advance_plant(self, t_s: float) -> None:
         assert self._now_s is not None
         dt_max = self.config.physics_dt_s
+        # A reversed motor turns the other way for the same drive; the encoder rides on it.
+        drive = tuple(s * v for s, v in zip(self._motor_signs, self.targets_rad_s))
         while t_s - self._now_s > 1e-12:
             dt = min(dt_max, t_s - self._now_s)
-            self.plant.step(self.targets_rad_s, dt)
+            self.plant.step(drive, dt)
             self._now_s += dt
+
+    def _note_rx_errors(self) -> None:
+        if self.rx_errors > self._rx_errors_reported:
+            self._set_flag(p.Fault.RX_ERRORS, True)
+
+    def _rx_error(self) -> None:
+        self._decode_errors += 1
+        self._note_rx_errors()
 
     def _handle(self, frame: p.Frame, now_s: float) -> None:
         try:
-            message = p.decode_message(frame)
+            message = p.decode_message(frame, to_board=True)
+            if self.config.minor_version < 1 and (
+                isinstance(message, p.SetGains)
+                or (isinstance(message, p.Hello) and message.minor_version is not None)
+            ):
+                raise p.ProtocolError("a v1.0 board knows neither SET_GAINS nor a 6-byte HELLO")
         except p.ProtocolError:
-            self._parser.stats.bad_headers += 1  # counted as a rejected frame
+            self._rx_error()
             return
         self.frames_received += 1
         if isinstance(message, p.Hello):
@@ -296,36 +364,60 @@ class BoardEmulator:
             self._last_command_seq = frame.seq
             self._set_flag(p.Fault.WATCHDOG, False)
         elif isinstance(message, p.Stop):
+            # Accepted in every state, before the handshake too: stopping is always safe.
             self.targets_rad_s = (0.0, 0.0, 0.0)
             self._last_command_seq = frame.seq
             self._send_status(now_s)
         elif isinstance(message, p.Heartbeat):
             self._send_status(now_s)
+        elif isinstance(message, p.SetGains):
+            if not self.minor_in_effect:  # no v1.1 handshake yet: ignored, an rx error
+                self._rx_error()
+                return
+            # u16 on the wire is the board's whole range: nothing more to clamp here.
+            self.gains_e4 = (message.kff_e4, message.kp_e4, message.ki_e4)
+            self._send(p.Gains(*self.gains_e4))
 
     def _on_hello(self, hello: p.Hello, now_s: float) -> None:
         accepted = hello.protocol_version == p.PROTOCOL_VERSION
+        cfg = self.config
+        extended = hello.minor_version is not None
+        minor = min(hello.minor_version or 0, cfg.minor_version)
         if accepted:
             wd_ms = hello.watchdog_ms or DEFAULT_WATCHDOG_MS
             rp_ms = hello.report_period_ms or DEFAULT_REPORT_PERIOD_MS
-            self.watchdog_s = min(max(wd_ms, 20), 2000) / 1000
-            self.report_period_s = min(max(rp_ms, 2), 100) / 1000
+            self.watchdog_s = min(max(wd_ms, MIN_WATCHDOG_MS), MAX_WATCHDOG_MS) / 1000
+            period_ms = min(max(rp_ms, cfg.min_report_period_ms), MAX_REPORT_PERIOD_MS)
+            self.report_period_s = period_ms / 1000
             self.targets_rad_s = (0.0, 0.0, 0.0)
             self.configured = True
-            self._set_flag(p.Fault.NOT_CONFIGURED, False)
+            self.minor_in_effect = minor
+            for flag in (p.Fault.NOT_CONFIGURED, p.Fault.WATCHDOG, p.Fault.SPEED_CLAMPED):
+                self._set_flag(flag, False)
             self._next_report_s = max(self._next_report_s, now_s)
-        self._send(
-            p.HelloAck(
-                p.PROTOCOL_VERSION,
-                *FIRMWARE_VERSION,
-                3,
-                self.config.counter_bits,
-                int(accepted),
-                round(self.watchdog_s * 1000),
-                round(self.report_period_s * 1000),
-                self.config.plant.encoder.ppr,
-                self.boot_id,
-            )
+        ack = p.HelloAck(
+            p.PROTOCOL_VERSION,
+            *FIRMWARE_VERSION,
+            3,
+            cfg.counter_bits,
+            int(accepted),
+            round(self.watchdog_s * 1000),
+            round(self.report_period_s * 1000),
+            cfg.plant.encoder.ppr,
+            self.boot_id,
         )
+        if extended:
+            encoder = cfg.plant.encoder
+            ack = dataclasses.replace(
+                ack,
+                minor_version=minor,
+                decoding_factor=encoder.decoding_factor,
+                gear_ratio_milli=min(round(encoder.gear_ratio * 1000), 0xFFFF),
+                max_wheel_speed_mrad_s=p.rad_s_to_mrad_s(cfg.max_wheel_speed_rad_s),
+            )
+        self._send(ack)
+        if accepted and extended and minor >= 1:
+            self._send(p.Gains(*self.gains_e4))
 
     def _watchdog(self, now_s: float) -> None:
         if any(self.targets_rad_s) and now_s - self._last_command_s > self.watchdog_s:
@@ -344,7 +436,6 @@ class BoardEmulator:
             else:
                 self._stall_since[i] = None
         self._set_flag(p.Fault.STALL, stalled)
-        self._set_flag(p.Fault.RX_ERRORS, self._parser.stats.errors > self._rx_errors_reported)
 
     def _set_flag(self, flag: p.Fault, on: bool) -> None:
         self._flags = (self._flags | flag) if on else (self._flags & ~flag)
@@ -363,12 +454,12 @@ class BoardEmulator:
                 int(self._flags),
                 int(state),
                 self._last_command_seq,
-                self._parser.stats.errors,
+                self.rx_errors,
                 tuple(p.rad_s_to_mrad_s(v) for v in self.targets_rad_s),  # type: ignore[arg-type]
             )
         )
-        self._last_sent_flags = int(self._flags)
-        self._rx_errors_reported = self._parser.stats.errors
+        # RX_ERRORS has now been sent once with the count: it clears until the count rises again.
+        self._rx_errors_reported = self.rx_errors
         self._set_flag(p.Fault.RX_ERRORS, False)
         self._last_sent_flags = int(self._flags)
         self._next_status_s = now_s + STATUS_PERIOD_S

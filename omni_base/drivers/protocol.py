@@ -21,7 +21,7 @@ import binascii
 import enum
 import math
 import struct
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from typing import ClassVar, NamedTuple
 
@@ -104,6 +104,43 @@ def encode_frame(msg_type: int, seq: int, payload: bytes = b"") -> bytes:
         raise ProtocolError(f"message type {msg_type} is not a byte")
     body = struct.pack("<BBBB", PROTOCOL_VERSION, len(payload), msg_type, seq & 0xFF) + payload
     return SYNC + body + struct.pack("<H", crc16(body))
+
+
+# Link budget (§1): frame sizes on the wire, the STATUS rate a board sends (10/s periodic + 5/s
+# in reply to the host's heartbeats) and the share of the line a direction may fill.
+ENCODER_REPORT_FRAME_BYTES = HEADER_SIZE + 20 + CRC_SIZE
+STATUS_FRAME_BYTES = HEADER_SIZE + 26 + CRC_SIZE
+SET_WHEEL_VELOCITIES_FRAME_BYTES = HEADER_SIZE + 12 + CRC_SIZE
+HEARTBEAT_FRAME_BYTES = HEADER_SIZE + 4 + CRC_SIZE
+BUDGET_STATUS_PER_S = 15
+BUDGET_HEARTBEATS_PER_S = 5
+LINK_UTILISATION = 0.9
+BITS_PER_BYTE_8N1 = 10
+MIN_REPORT_PERIOD_MS = 2
+
+
+def link_bytes_per_s(baudrate: int) -> float:
+    """Usable bytes/s of one direction at ``baudrate`` 8N1 (``LINK_UTILISATION`` of the line)."""
+    return LINK_UTILISATION * baudrate / BITS_PER_BYTE_8N1
+
+
+def min_report_period_ms(baudrate: int | None) -> int:
+    """The shortest report period (whole ms) whose board → host traffic fits ``baudrate`` 8N1;
+    None is a USB CDC-ACM board, limited only by ``MIN_REPORT_PERIOD_MS``. The board clamps
+    the period asked for in HELLO to this."""
+    if baudrate is None:
+        return MIN_REPORT_PERIOD_MS
+    spare = link_bytes_per_s(baudrate) - BUDGET_STATUS_PER_S * STATUS_FRAME_BYTES
+    if spare <= ENCODER_REPORT_FRAME_BYTES * 1000 / 100:
+        raise ProtocolError(f"{baudrate} baud cannot carry reports every 100 ms")
+    return max(MIN_REPORT_PERIOD_MS, math.ceil(ENCODER_REPORT_FRAME_BYTES * 1000 / spare))
+
+
+def max_command_rate_hz(baudrate: int) -> int:
+    """The highest SET_WHEEL_VELOCITIES rate (whole Hz) that fits host → board at ``baudrate``
+    8N1 next to the heartbeats."""
+    spare = link_bytes_per_s(baudrate) - BUDGET_HEARTBEATS_PER_S * HEARTBEAT_FRAME_BYTES
+    return math.floor(spare / SET_WHEEL_VELOCITIES_FRAME_BYTES)
 
 
 def rad_s_to_mrad_s(speed_rad_s: float) -> int:
@@ -493,13 +530,20 @@ class FrameParser:
         older is dropped first (``expire=False`` skips that: for a receiver whose read time is
         not the bytes' arrival time, see ``expire``). Without a time there is no timeout.
         """
-        frames = self.expire(now_s) if (expire and now_s is not None) else []
+        return list(self.iter_feed(data, now_s, expire=expire))
+
+    def iter_feed(
+        self, data: bytes, now_s: float | None = None, *, expire: bool = True
+    ) -> Iterator[Frame]:
+        """``feed`` as a generator: ``stats`` at each frame counts exactly the errors before it
+        in the stream (a board flags them before it answers that frame). Consume it fully."""
+        if expire and now_s is not None:
+            yield from self._expire(now_s)
         if data:
             if now_s is not None:
                 self._last_byte_s = now_s
             self._buffer.extend(data)
-            frames.extend(self._scan(0))
-        return frames
+            yield from self._scan(0)
 
     def expire(self, now_s: float) -> list[Frame]:
         """Apply the inter-byte timeout at ``now_s``: drop a stale partial frame, resume the
@@ -509,17 +553,19 @@ class FrameParser:
         together may have arrived far apart, but nothing arriving since its last read is a real
         silence of at least ``now_s`` − that read's time.
         """
-        frames: list[Frame] = []
+        return list(self._expire(now_s))
+
+    def _expire(self, now_s: float) -> Iterator[Frame]:
         last = self._last_byte_s
-        while self._buffer and last is not None and now_s - last >= self._timeout_s:
+        # 1 µs of slack: times summed from float ticks land a hair short of the timeout.
+        while self._buffer and last is not None and now_s - last >= self._timeout_s - 1e-6:
             if len(self._buffer) >= 2:  # a partial frame (the buffer starts at its sync)
                 self.stats.timeouts += 1
                 self._in_error = True
-                frames.extend(self._scan(1))
+                yield from self._scan(1)
             else:  # a lone 0xA5 that was never followed by 0x5A
                 self._skipped(1)
                 self._buffer.clear()
-        return frames
 
     def _skipped(self, n: int) -> None:
         if n <= 0:
@@ -529,8 +575,7 @@ class FrameParser:
             self.stats.skipped_runs += 1
             self._in_error = True
 
-    def _scan(self, start: int) -> list[Frame]:
-        frames: list[Frame] = []
+    def _scan(self, start: int) -> Iterator[Frame]:
         buf = self._buffer
         stats = self.stats
         while True:
@@ -562,11 +607,10 @@ class FrameParser:
                 self._in_error = True
                 start = idx + 1
                 continue
-            frames.append(Frame(body[2], body[3], body[4:]))
             stats.frames += 1
             self._in_error = False
             start = end
+            yield Frame(body[2], body[3], body[4:])
         if len(buf) > self._max_buffer:  # unreachable with MAX_PAYLOAD, kept as a guard
             self._skipped(len(buf))
             buf.clear()
-        return frames
