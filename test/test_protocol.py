@@ -97,6 +97,10 @@ def test_worked_example_from_the_spec() -> None:
     [
         p.Hello(1, 150, 5),
         p.HelloAck(1, 1, 0, 3, 16, 1, 200, 10, 300, 0xDEADBEEF),
+        p.Hello(1, 150, 5, 1),
+        p.HelloAck(1, 1, 1, 3, 32, 1, 200, 3, 512, 9, 1, 2, 19200, -1),
+        p.SetGains(0, 65535, 1),
+        p.Gains(333, 200, 5000),
         p.SetWheelVelocities((1000, -2000, 0)),
         p.Stop(),
         p.Heartbeat(123456),
@@ -209,3 +213,50 @@ def test_valid_frames_survive_leading_garbage_and_any_chunking(
     # Every real frame appears, in order (garbage could, astronomically rarely, add a frame).
     it = iter(got)
     assert all(any(g == r for g in it) for r in real)
+
+
+def test_the_documents_link_budget_table_is_the_budget_functions() -> None:
+    doc = (ROOT / "docs" / "serial-protocol.md").read_text(encoding="utf-8")
+    rows = re.findall(r"^\| (\d+) \| (\d+) \| (\d+) \| (\d+) \|$", doc, re.M)
+    assert [int(r[0]) for r in rows] == [
+        9600,
+        19200,
+        38400,
+        57600,
+        115200,
+        230400,
+        460800,
+        921600,
+        1_000_000,
+    ]
+    for baud, usable, period_ms, rate_hz in (map(int, r) for r in rows):
+        assert usable == round(p.link_bytes_per_s(baud))
+        assert period_ms == p.min_report_period_ms(baud)
+        assert rate_hz == p.max_command_rate_hz(baud)
+        # The period fits: reports + the STATUS budget within 90 % of the line.
+        load = p.ENCODER_REPORT_FRAME_BYTES * 1000 / period_ms + 15 * p.STATUS_FRAME_BYTES
+        assert load <= p.link_bytes_per_s(baud)
+    assert p.min_report_period_ms(115200) == 3  # 2 ms needs 14 kB/s: more than 115200 carries
+    assert p.min_report_period_ms(None) == p.MIN_REPORT_PERIOD_MS == 2
+
+
+def test_decode_refuses_the_wrong_direction_when_asked() -> None:
+    status = p.Frame(p.MessageType.STATUS, 0, bytes(26))
+    assert isinstance(p.decode_message(status), p.Status)
+    with pytest.raises(p.ProtocolError, match="board → host"):
+        p.decode_message(status, to_board=True)
+    with pytest.raises(p.ProtocolError, match="host → board"):
+        p.decode_message(p.Frame(p.MessageType.STOP, 0, b""), to_board=False)
+
+
+def test_hello_and_hello_ack_lengths_select_the_minor_version() -> None:
+    assert len(p.Hello(1, 200, 10).pack()) == 5 and len(p.Hello(1, 200, 10, 1).pack()) == 6
+    for size in (4, 7):
+        with pytest.raises(p.ProtocolError, match="expected 5 or 6"):
+            p.decode_message(p.Frame(p.MessageType.HELLO, 0, bytes(size)))
+    with pytest.raises(p.ProtocolError, match="expected 16 or 24"):
+        p.decode_message(p.Frame(p.MessageType.HELLO_ACK, 0, bytes(20)))
+    assert p.SetGains.from_gains(0.0333, 0.02, 0.5) == p.SetGains(333, 200, 5000)
+    assert p.Gains(333, 200, 5000).gains == pytest.approx((0.0333, 0.02, 0.5))
+    with pytest.raises(p.ProtocolError, match="kp"):
+        p.SetGains.from_gains(0.1, 7.0, 0.0)
