@@ -680,3 +680,104 @@ def test_a_board_that_stops_reading_never_blocks_the_timer_and_the_link_is_lost(
     assert loop.backend.state is not LinkState.CONNECTED  # no handshake with a deaf board
     assert loop.driver.diagnostics(loop.t_s).level == ERROR
     assert int(loop.backend.status().details["tx_frames_dropped"]) > 0
+
+
+# --- handshake: v1.1 first, v1.0 fallback, and what is checked ---------------------------------
+def handshake_loop(
+    tmp_path: Path, board: EmulatorConfig, **serial: object
+) -> tuple[Loop, list[str]]:
+    """A loop whose host logs into a list, for the handshake's messages."""
+    log: list[str] = []
+    emulator = BoardEmulator(board, link_path=str(tmp_path / "board"))
+    backend = SerialBackend(SerialConfig(port=str(tmp_path / "board"), **serial), log=log.append)
+    driver = BaseDriver(backend, GEOMETRY, board.plant.encoder, DriverConfig())
+    lp = Loop(emulator, backend, driver)
+    _OPEN_LOOPS.append(lp)
+    return lp, log
+
+
+def test_v1_1_handshake_reports_the_board_and_its_gains(tmp_path: Path) -> None:
+    lp, log = handshake_loop(
+        tmp_path, EmulatorConfig(), decoding_factor=4, gear_ratio=1.0, max_wheel_speed_rad_s=40.0
+    )
+    lp.connect()
+    details = lp.backend.status().details
+    assert details["protocol"] == "1.1" and details["decoding_factor"] == "4"
+    assert details["gear_ratio"] == "1.000" and details["board_gains"] == "0.0333 0.0200 0.5000"
+    assert any(
+        "clamps wheel speeds to 30 rad/s, below parameter 'max_wheel_speed_rad_s'" in m for m in log
+    )
+
+
+def test_a_v1_0_board_is_driven_after_three_unanswered_v1_1_hellos(tmp_path: Path) -> None:
+    lp, log = handshake_loop(tmp_path, EmulatorConfig(minor_version=0))
+    lp.run(0.8)
+    assert lp.backend.state is LinkState.CONNECTED, lp.backend.status().message
+    assert lp.backend.status().details["protocol"] == "1.0"
+    assert lp.emulator.rx_errors == 3  # the three 6-byte HELLOs it could not read
+    assert any("trying v1.0" in m for m in log)
+    lp.run(0.1, (1.0, 1.0, 1.0))
+    assert lp.emulator.targets_rad_s == (1.0, 1.0, 1.0)
+
+
+def test_a_v1_0_host_still_drives_a_v1_1_board(tmp_path: Path) -> None:
+    lp, _ = handshake_loop(tmp_path, EmulatorConfig(), protocol_minor=0)
+    lp.connect()
+    assert lp.backend.status().details["protocol"] == "1.0"
+    assert lp.emulator.rx_errors == 0 and lp.emulator.minor_in_effect == 0
+
+
+@pytest.mark.parametrize(
+    ("encoder", "serial", "message"),
+    [
+        (
+            EncoderConfig(decoding_factor=2),
+            {"decoding_factor": 4},
+            "board decodes its encoders ×2 but parameter 'encoder_decoding_factor' is 4",
+        ),
+        (
+            EncoderConfig(gear_ratio=19.2),
+            {"gear_ratio": 1.0},
+            "board has gear ratio 19.2 but parameter 'encoder_gear_ratio' is 1",
+        ),
+    ],
+)
+def test_v1_1_handshake_refuses_a_different_encoder_chain(
+    tmp_path: Path, encoder: EncoderConfig, serial: dict, message: str
+) -> None:
+    board = EmulatorConfig(plant=PlantConfig(encoder=encoder))
+    lp, _ = handshake_loop(tmp_path, board, **serial)
+    lp.run(0.2)
+    status = lp.backend.status()
+    assert status.state is LinkState.DISCONNECTED
+    assert message in status.message
+
+
+def test_asking_the_board_default_watchdog_accepts_what_it_applies(tmp_path: Path) -> None:
+    lp, _ = handshake_loop(tmp_path, EmulatorConfig(), board_watchdog_s=0.0)
+    lp.connect()
+    assert lp.backend.status().details["board_watchdog_ms"] == "200"
+    assert lp.emulator.watchdog_s == 0.2
+
+
+def test_a_clamped_report_period_is_logged_and_used(tmp_path: Path) -> None:
+    lp, log = handshake_loop(tmp_path, EmulatorConfig(baudrate=115200), report_period_s=0.002)
+    lp.connect()
+    assert lp.backend.status().details["report_period_ms"] == "3"
+    assert any("reports every 3 ms, not the 2 ms" in m for m in log)
+
+
+def test_a_final_truncated_frame_is_dropped_after_the_inter_byte_timeout(loop: Loop) -> None:
+    loop.connect()
+    report = p.encode_message(p.EncoderReport(loop.emulator.boot_id, 0, (1, 2, 3)), 9)
+    errors = loop.backend.status().frame_errors
+    loop.emulator.inject(report[:10])
+    for _ in range(3):  # only the host runs: 15 ms of silence, still held
+        loop.t_s += DT_S
+        loop.driver.update(loop.t_s)
+    assert loop.backend._parser.holding == 10
+    for _ in range(2):  # 25 ms: dropped, one error
+        loop.t_s += DT_S
+        loop.driver.update(loop.t_s)
+    assert loop.backend._parser.holding == 0
+    assert loop.backend.status().frame_errors == errors + 1

@@ -1,4 +1,4 @@
-"""Serial backend: the host side of protocol v1 (docs/serial-protocol.md) over pyserial.
+"""Serial backend: the host side of protocol v1.1 / v1.0 (docs/serial-protocol.md) over pyserial.
 
 Everything happens inside ``poll(now_s)`` and ``write_wheel_speeds(...)``, which only ever do
 non-blocking reads (``timeout=0``) and writes, so a ROS timer can call them. Writes go to the file
@@ -6,7 +6,8 @@ descriptor with ``os.write`` (pyserial 3.5's ``write`` with ``write_timeout=0`` 
 EAGAIN when the board stops reading); a frame that does not fit, or that would queue behind more
 than ``_MAX_QUEUED_BYTES`` already waiting, is dropped and counted, and output blocked for
 ``link_timeout_s`` means the link is lost. A state machine handles connect → handshake → connected
-→ link lost → back-off → reconnect.
+→ link lost → back-off → reconnect. The handshake asks for v1.1 (6-byte HELLO) and falls back to
+v1.0 when the board answers in v1.0 or not at all (§9).
 """
 
 from __future__ import annotations
@@ -41,6 +42,8 @@ _CLOSE_DRAIN_S = 0.05  # close() waits this long at most for its STOP to leave t
 BOARD_TIME_BACK_TOLERANCE_S = 0.005
 BOARD_TIME_AHEAD_TOLERANCE_S = 2.0
 _BOARD_TIME_HALF_S = 2**31 * 1e-6  # beyond half the u32 µs range a step is ambiguous
+# Unanswered 6-byte HELLOs before falling back to the 5-byte one (a v1.0 board drops them).
+V1_1_HELLO_TRIES = 3
 
 
 def fault_names(flags: int) -> tuple[str, ...]:
@@ -57,12 +60,19 @@ def fault_names(flags: int) -> tuple[str, ...]:
 
 @dataclass(frozen=True)
 class SerialConfig:
-    """Port and timing (s). ``counter_bits`` must equal the board's (checked at handshake)."""
+    """Port and timing (s). ``counter_bits`` must equal the board's (checked at handshake); the
+    encoder chain (ppr, and with a v1.1 board decoding factor and gear ratio) is checked when
+    given (0: not checked), and a board speed limit below ``max_wheel_speed_rad_s`` is warned
+    about. ``board_watchdog_s`` 0 asks for the board's default and accepts what it applies."""
 
     port: str = "/dev/ttyUSB0"
     baudrate: int = 115200
     counter_bits: int = 32
     encoder_ppr: int = 0  # checked against HELLO_ACK's; 0: not checked
+    decoding_factor: int = 0  # checked against a v1.1 HELLO_ACK's; 0: not checked
+    gear_ratio: float = 0.0  # checked (×1000, rounded) against a v1.1 HELLO_ACK's; 0: not checked
+    max_wheel_speed_rad_s: float = 0.0  # warn if the board's own limit is lower; 0: no check
+    protocol_minor: int = p.PROTOCOL_MINOR  # the minor asked for first: 1 (v1.1) or 0 (v1.0 only)
     board_watchdog_s: float = 0.2
     report_period_s: float = 0.01
     link_timeout_s: float = 0.5
@@ -78,7 +88,6 @@ class SerialConfig:
         if not self.port:
             raise ValueError("parameter 'serial.port' is empty")
         for name in (
-            "board_watchdog_s",
             "report_period_s",
             "link_timeout_s",
             "hello_interval_s",
@@ -90,8 +99,16 @@ class SerialConfig:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise ValueError(f"parameter 'serial.{name}' must be > 0, got {value!r}")
-        if not 0.02 <= self.board_watchdog_s <= 2.0:
-            raise ValueError("parameter 'serial.board_watchdog_s' must be in [0.02, 2.0]")
+        if not (self.board_watchdog_s == 0.0 or 0.02 <= self.board_watchdog_s <= 2.0):
+            raise ValueError(
+                "parameter 'serial.board_watchdog_s' must be in [0.02, 2.0] (or 0: board default)"
+            )
+        if self.protocol_minor not in (0, 1):
+            raise ValueError(f"protocol_minor must be 0 or 1, got {self.protocol_minor!r}")
+        for name in ("decoding_factor", "gear_ratio", "max_wheel_speed_rad_s"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ValueError(f"{name} must be >= 0 (0: not checked), got {value!r}")
         if not 0.002 <= self.report_period_s <= 0.1:
             raise ValueError("parameter 'serial.report_period_s' must be in [0.002, 0.1]")
         if self.link_timeout_s < 5.0 * self.report_period_s:
@@ -174,7 +191,10 @@ class SerialBackend:
         self._reboots = 0
         self._connections = 0
         self.board_info: p.HelloAck | None = None
+        self.board_gains: p.Gains | None = None  # v1.1: the velocity-loop gains in effect
         self.last_status: p.Status | None = None
+        self._hello_minor: int | None = None  # None: 5-byte HELLO; else the minor asked for
+        self._hellos_unanswered = 0
         self._last_fault = ""
         self._tx_dropped = 0
         self._tx_blocked_since: float | None = None
@@ -197,11 +217,15 @@ class SerialBackend:
         except (serial.SerialException, OSError) as exc:
             self._lose(now_s, f"read failed on {self.config.port}: {exc}")
             return samples
-        if data:
-            for frame in self._parser.feed(data):
-                self._handle(frame, now_s, samples)
-                if self._port is None:
-                    return samples
+        # The inter-byte timeout (§2.1) only on a read that returned nothing: bytes read together
+        # may have arrived far apart, but nothing has arrived since the last read.
+        frames = (
+            self._parser.feed(data, now_s, expire=False) if data else self._parser.expire(now_s)
+        )
+        for frame in frames:
+            self._handle(frame, now_s, samples)
+            if self._port is None:
+                return samples
         self._timers(now_s)
         return samples
 
@@ -241,12 +265,21 @@ class SerialBackend:
         if self.board_info is not None:
             info = self.board_info
             details.update(
+                protocol=f"{info.protocol_version}.{info.minor_version or 0}",
                 firmware=f"{info.firmware_major}.{info.firmware_minor}",
                 boot_id=f"0x{info.boot_id:08x}",
                 board_watchdog_ms=str(info.watchdog_ms),
                 report_period_ms=str(info.report_period_ms),
                 counter_bits=str(info.counter_bits),
             )
+            if info.extended:
+                details.update(
+                    decoding_factor=str(info.decoding_factor),
+                    gear_ratio=f"{(info.gear_ratio_milli or 0) / 1000:.3f}",
+                    board_max_wheel_speed_rad_s=f"{(info.max_wheel_speed_mrad_s or 0) / 1000:.3f}",
+                )
+        if self.board_gains is not None:
+            details["board_gains"] = " ".join(f"{g:.4f}" for g in self.board_gains.gains)
         details["board_state"] = "unknown" if board is None else _state_name(board.state)
         if board is not None:
             details["board_rx_errors"] = str(board.rx_error_count)
@@ -282,7 +315,7 @@ class SerialBackend:
             port.reset_output_buffer()  # nor may old commands reach the board late
         self._opened_s = now_s
         self._last_rx_s = now_s
-        self._last_hello_s = -math.inf
+        self._start_handshake()
         self._tx_blocked_since = None
         # The transport delay may differ after a replug; the boot and its clock carry over, to
         # catch a board that rebooted while unplugged.
@@ -337,12 +370,20 @@ class SerialBackend:
                 )
                 return
             if now_s - self._last_hello_s >= cfg.hello_interval_s:
+                if self._hello_minor is not None and self._hellos_unanswered >= V1_1_HELLO_TRIES:
+                    self._log(
+                        f"no answer to {V1_1_HELLO_TRIES} v1.1 HELLOs on {cfg.port}: "
+                        "trying v1.0 (an older firmware)"
+                    )
+                    self._hello_minor = None
                 hello = p.Hello(
                     p.PROTOCOL_VERSION,
                     round(cfg.board_watchdog_s * 1000),
                     round(cfg.report_period_s * 1000),
+                    self._hello_minor,
                 )
                 self._last_hello_s = now_s
+                self._hellos_unanswered += 1
                 self._send(hello, now_s)
             return
         blocked = self._tx_blocked_since
@@ -406,7 +447,7 @@ class SerialBackend:
     # --- receiving -----------------------------------------------------------------------------
     def _handle(self, frame: p.Frame, now_s: float, samples: list[EncoderSample]) -> None:
         try:
-            message = p.decode_message(frame)
+            message = p.decode_message(frame, to_board=False)
         except p.ProtocolError:
             self._decode_errors += 1
             return
@@ -418,6 +459,8 @@ class SerialBackend:
         self._rx_seq = frame.seq
         if isinstance(message, p.HelloAck):
             self._on_hello_ack(message, now_s)
+        elif isinstance(message, p.Gains):
+            self.board_gains = message
         elif isinstance(message, p.EncoderReport):
             t_s = self._clock.host_time(message.board_time_us, now_s)
             mask = (1 << self.counter_bits) - 1
@@ -469,7 +512,12 @@ class SerialBackend:
         self._state = LinkState.CONNECTING
         self._message = message
         self._opened_s = now_s
+        self._start_handshake()
+
+    def _start_handshake(self) -> None:
         self._last_hello_s = -math.inf
+        self._hello_minor = self.config.protocol_minor or None
+        self._hellos_unanswered = 0
 
     def _new_boot(self, boot_id: int) -> None:
         self._boot_id = boot_id
@@ -483,6 +531,34 @@ class SerialBackend:
         if self._state is not LinkState.CONNECTING:
             return
         cfg = self.config
+        if self._hello_minor is not None and not ack.extended:
+            # A board answering in v1.0: greet it in v1.0 from now on (its answer is valid).
+            self._hello_minor = None
+        problem = self._handshake_problem(ack)
+        if problem is not None:
+            self._close_port()
+            self._backoff_s = cfg.reconnect_max_s
+            self._schedule_retry(now_s, f"handshake refused: {problem}")
+            return
+        self._warn_about_settings(ack)
+        self._note_boot(ack.boot_id, now_s)
+        self.board_info = ack
+        if not ack.extended or not ack.minor_version:
+            self.board_gains = None
+        self._state = LinkState.CONNECTED
+        self._backoff_s = cfg.reconnect_initial_s
+        self._last_heartbeat_s = -math.inf
+        version = f"v1.{ack.minor_version or 0}"
+        self._message = (
+            f"connected on {cfg.port} ({version}): firmware "
+            f"{ack.firmware_major}.{ack.firmware_minor}, boot 0x{ack.boot_id:08x}"
+        )
+        self._log(self._message)
+
+    def _handshake_problem(self, ack: p.HelloAck) -> str | None:
+        """Why this HELLO_ACK cannot be driven with the configured parameters, or None."""
+        cfg = self.config
+        asked_watchdog_ms = round(cfg.board_watchdog_s * 1000)
         problem = None
         if not ack.accepted or ack.protocol_version != p.PROTOCOL_VERSION:
             problem = (
@@ -501,26 +577,44 @@ class SerialBackend:
                 f"board has {ack.encoder_ppr} ppr encoders but parameter 'encoder_ppr' is "
                 f"{cfg.encoder_ppr}"
             )
-        elif ack.watchdog_ms != round(cfg.board_watchdog_s * 1000):
+        elif asked_watchdog_ms and ack.watchdog_ms != asked_watchdog_ms:
+            # Asking 0 means "the board's default": whatever it applied is the answer.
             problem = (
                 f"board applied a {ack.watchdog_ms} ms watchdog but parameter "
-                f"'serial.board_watchdog_s' asks for {round(cfg.board_watchdog_s * 1000)} ms"
+                f"'serial.board_watchdog_s' asks for {asked_watchdog_ms} ms"
             )
-        if problem is not None:
-            self._close_port()
-            self._backoff_s = cfg.reconnect_max_s
-            self._schedule_retry(now_s, f"handshake refused: {problem}")
-            return
-        self._note_boot(ack.boot_id, now_s)
-        self.board_info = ack
-        self._state = LinkState.CONNECTED
-        self._backoff_s = cfg.reconnect_initial_s
-        self._last_heartbeat_s = -math.inf
-        self._message = (
-            f"connected on {cfg.port}: firmware {ack.firmware_major}.{ack.firmware_minor}, "
-            f"boot 0x{ack.boot_id:08x}"
-        )
-        self._log(self._message)
+        elif ack.extended and cfg.decoding_factor and ack.decoding_factor != cfg.decoding_factor:
+            problem = (
+                f"board decodes its encoders ×{ack.decoding_factor} but parameter "
+                f"'encoder_decoding_factor' is {cfg.decoding_factor}"
+            )
+        elif (
+            ack.extended and cfg.gear_ratio and ack.gear_ratio_milli != round(cfg.gear_ratio * 1000)
+        ):
+            problem = (
+                f"board has gear ratio {(ack.gear_ratio_milli or 0) / 1000:g} but parameter "
+                f"'encoder_gear_ratio' is {cfg.gear_ratio:g}"
+            )
+        return problem
+
+    def _warn_about_settings(self, ack: p.HelloAck) -> None:
+        cfg = self.config
+        asked_ms = round(cfg.report_period_s * 1000)
+        if ack.report_period_ms != asked_ms:
+            self._log(
+                f"board reports every {ack.report_period_ms} ms, not the {asked_ms} ms of "
+                "parameter 'serial.report_period_s' (clamped to what its link carries)"
+            )
+        if (
+            ack.extended
+            and cfg.max_wheel_speed_rad_s
+            and (ack.max_wheel_speed_mrad_s or 0) < p.rad_s_to_mrad_s(cfg.max_wheel_speed_rad_s)
+        ):
+            self._log(
+                f"warning: the board clamps wheel speeds to "
+                f"{(ack.max_wheel_speed_mrad_s or 0) / 1000:g} rad/s, below parameter "
+                f"'max_wheel_speed_rad_s' = {cfg.max_wheel_speed_rad_s:g}"
+            )
 
 
 def _state_name(state: int) -> str:

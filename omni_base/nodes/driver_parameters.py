@@ -247,6 +247,10 @@ def serial_config_from_values(values: Mapping[str, Any]) -> SerialConfig:
         baudrate=int(values["serial.baudrate"]),
         counter_bits=encoder_from_values(values).counter_bits,
         encoder_ppr=int(values["encoder_ppr"]),
+        # Checked against a v1.1 board's HELLO_ACK (docs/serial-protocol.md §9).
+        decoding_factor=encoder_from_values(values).decoding_factor,
+        gear_ratio=encoder_from_values(values).gear_ratio,
+        max_wheel_speed_rad_s=float(values["max_wheel_speed_rad_s"]),
         board_watchdog_s=float(values["serial.board_watchdog_s"]),
         report_period_s=float(values["serial.report_period_s"]),
         link_timeout_s=float(values["serial.link_timeout_s"]),
