@@ -1,5 +1,8 @@
 """Fuzz the protocol v1 frame parser: 1,000,000 random and mutated inputs.
 
+Every message type of v1.0 and v1.1 is in the pool; the inputs arrive on a clock with random gaps,
+a fifth of them longer than the 20 ms inter-byte timeout, so dropping partial frames is fuzzed too.
+
 Prints crashes (exceptions out of ``FrameParser.feed``, target 0), CRC-failing frames yielded
 (target 0), decoded frames, and throughput. Deterministic (seeded).
 
@@ -32,6 +35,12 @@ def valid_frames(rng: random.Random) -> list[bytes]:
         p.encode_message(p.Heartbeat(rng.getrandbits(32)), 5),
         p.encode_message(p.EncoderReport(7, rng.getrandbits(32), (1, 2, 3)), 6),
         p.encode_message(p.Status(7, 1, 3, 1, 2, 0, (0, 0, 0)), 7),
+        p.encode_message(p.Hello(1, 200, 10, 1), 8),
+        p.encode_message(
+            p.HelloAck(1, 1, 1, 3, 32, 1, 200, 10, 300, rng.getrandbits(32), 1, 4, 1000, 30000), 9
+        ),
+        p.encode_message(p.SetGains(333, 200, 5000), 10),
+        p.encode_message(p.Gains(333, 200, 5000), 11),
     ]
     pool += [
         p.encode_frame(rng.randrange(256), i, rng.randbytes(rng.randrange(65))) for i in range(64)
@@ -82,8 +91,11 @@ def main(argv: list[str] | None = None) -> int:
     parser = p.FrameParser()
     tail = b""  # the parser may hold up to one frame from earlier inputs
     max_frame = p.HEADER_SIZE + p.MAX_PAYLOAD + p.CRC_SIZE
+    now_s = 0.0
     start = time.perf_counter()
     for i in range(args.inputs):
+        # Gaps between inputs: mostly back to back, sometimes past the inter-byte timeout.
+        now_s += 0.025 if rng.random() < 0.2 else 0.001
         choice = i % 4
         if choice == 0:  # pure random bytes
             data = rng.randbytes(rng.randrange(1, 96))
@@ -98,7 +110,7 @@ def main(argv: list[str] | None = None) -> int:
             data = rng.choice(pool)
         total_bytes += len(data)
         try:
-            out = parser.feed(data)
+            out = parser.feed(data, now_s)
         except Exception as exc:  # counting every crash is the point
             crashes += 1
             if crashes <= 5:
@@ -128,7 +140,10 @@ def main(argv: list[str] | None = None) -> int:
     print(f"crashes:           {crashes}")
     print(f"crc-failing frames yielded: {bad_frames}")
     print(f"frames yielded:    {frames} ({decoded} decode to a known message)")
-    print(f"parser errors:     crc {stats.crc_errors}, bad header {stats.bad_headers}")
+    print(
+        f"parser errors:     crc {stats.crc_errors}, bad header {stats.bad_headers}, "
+        f"timeouts {stats.timeouts}, skipped runs {stats.skipped_runs}"
+    )
     per_mb = false_accepts / (random_bytes / 1e6) if random_bytes else 0.0
     print(
         f"false accepts:     {false_accepts} from {random_bytes} bytes of pure noise "

@@ -455,3 +455,16 @@ def test_miswire_options(tmp_path: Path, miswire: dict, counts_sign: int, rim_si
             assert status.applied_speeds_mrad_s == (0, 2000, 0)  # the board's own view
         finally:
             host.port.close()
+
+
+def test_command_line_spells_the_miswire_and_link_options() -> None:
+    from omni_base.drivers.emulator import build_parser, config_from_args
+
+    argv = "--reversed-motor 2 --swapped-encoder 0 --swapped-encoder 1 --baudrate 57600"
+    args = build_parser().parse_args([*argv.split(), "--minor-version", "0"])
+    config = config_from_args(args)
+    assert config.reversed_motors == (2,) and config.swapped_encoders == (0, 1)
+    assert config.baudrate == 57600 and config.min_report_period_ms == 6
+    assert config.minor_version == 0
+    with pytest.raises(ValueError, match="wheel indices"):
+        EmulatorConfig(reversed_motors=(3,))

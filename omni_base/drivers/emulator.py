@@ -500,7 +500,7 @@ class BoardEmulator:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="python -m omni_base.drivers.emulator",
-        description="Emulate the omni_base motor board (serial protocol v1) on a pseudo-terminal.",
+        description="Emulate the omni_base motor board (protocol v1.1) on a pseudo-terminal.",
     )
     parser.add_argument("--link", help="also create this symlink to the pty (stable across vanish)")
     parser.add_argument("--counter-bits", type=int, default=32, choices=(16, 32))
@@ -517,6 +517,33 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--drop", type=float, default=0.0, help="probability a sent byte is lost")
     parser.add_argument("--garble", type=float, default=0.0, help="probability a byte is garbled")
     parser.add_argument("--stall-wheel", type=int, choices=(0, 1, 2), help="block this wheel")
+    parser.add_argument(
+        "--reversed-motor",
+        type=int,
+        action="append",
+        default=[],
+        choices=(0, 1, 2),
+        help="wiring fault: this wheel's motor turns backwards, its encoder following (repeatable)",
+    )
+    parser.add_argument(
+        "--swapped-encoder",
+        type=int,
+        action="append",
+        default=[],
+        choices=(0, 1, 2),
+        help="wiring fault: this wheel's encoder A/B swapped, counting against its motor "
+        "(repeatable)",
+    )
+    parser.add_argument(
+        "--baudrate", type=int, help="play a UART board at this baud rate (default: USB CDC)"
+    )
+    parser.add_argument(
+        "--minor-version",
+        type=int,
+        default=p.PROTOCOL_MINOR,
+        choices=(0, 1),
+        help="protocol minor version the board speaks (0: a v1.0 board)",
+    )
     parser.add_argument(
         "--reboot-every", type=float, default=0.0, help="reboot period, s (0: never)"
     )
@@ -538,7 +565,16 @@ def config_from_args(args: argparse.Namespace) -> EmulatorConfig:
         seed=args.seed,
     )
     geometry = BaseGeometry(wheel_radius_m=args.wheel_radius, base_radius_m=args.base_radius)
-    return EmulatorConfig(geometry, plant, args.max_wheel_speed, seed=args.seed)
+    return EmulatorConfig(
+        geometry,
+        plant,
+        args.max_wheel_speed,
+        seed=args.seed,
+        baudrate=args.baudrate,
+        minor_version=args.minor_version,
+        reversed_motors=tuple(sorted(set(args.reversed_motor))),
+        swapped_encoders=tuple(sorted(set(args.swapped_encoder))),
+    )
 
 
 def run(args: argparse.Namespace, out=sys.stdout, duration_s: float = math.inf) -> None:

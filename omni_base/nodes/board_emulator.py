@@ -43,6 +43,22 @@ BOARD_EMULATOR_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("drop_probability", 0.0, "Probability a sent byte is lost.", 0.0, 1.0),
     ParamSpec("garble_probability", 0.0, "Probability a sent byte is garbled.", 0.0, 1.0),
     ParamSpec("stalled_wheel", -1, "Index of a blocked wheel; -1: none.", -1, 2),
+    ParamSpec(
+        "reversed_motor_mask",
+        0,
+        "Wiring fault, bit i = wheel i+1: its motor turns backwards, its encoder following.",
+        0,
+        7,
+        read_only=True,
+    ),
+    ParamSpec(
+        "swapped_encoder_mask",
+        0,
+        "Wiring fault, bit i = wheel i+1: its encoder counts against its motor (A/B swapped).",
+        0,
+        7,
+        read_only=True,
+    ),
 )
 NODE_PARAMS = SHARED_PARAMS + BOARD_EMULATOR_PARAMS
 
@@ -61,7 +77,13 @@ def emulator_config_from_values(values: Mapping[str, Any]) -> EmulatorConfig:
         plant,
         float(values["max_wheel_speed_rad_s"]),
         seed=int(values["seed"]),
+        reversed_motors=_wheels(int(values["reversed_motor_mask"])),
+        swapped_encoders=_wheels(int(values["swapped_encoder_mask"])),
     )
+
+
+def _wheels(mask: int) -> tuple[int, ...]:
+    return tuple(i for i in range(3) if mask & (1 << i))
 
 
 def _validate(values: Mapping[str, Any]) -> None:
