@@ -34,6 +34,7 @@ setup(
             "sim_driver = omni_base.nodes.sim_driver:main",
             "driver = omni_base.nodes.driver:main",
             "board_emulator = omni_base.nodes.board_emulator:main",
+            "board_check = omni_base.nodes.board_check:main",
             "send_goal = omni_base.nodes.send_goal:main",
             "send_trajectory = omni_base.nodes.send_trajectory:main",
         ],
