@@ -1,6 +1,15 @@
-"""Protocol v1: framing, CRC, message round trips, and the streaming parser's robustness."""
+"""Protocol v1: framing, CRC, message round trips, and the streaming parser's robustness.
+
+The shared vectors (test/vectors/protocol_v1.json) are checked here against the Python
+implementation and against the example table of docs/serial-protocol.md, so the three cannot drift;
+the C firmware's host tests read the same file.
+"""
 
 from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
 
 import pytest
 from hypothesis import given, settings
@@ -8,10 +17,71 @@ from hypothesis import strategies as st
 
 from omni_base.drivers import protocol as p
 
+ROOT = Path(__file__).resolve().parents[1]
+VECTORS = json.loads((ROOT / "test" / "vectors" / "protocol_v1.json").read_text(encoding="utf-8"))
+FRAME_VECTORS = {v["name"]: v for v in VECTORS["frames"]}
+
 
 def test_crc_is_ccitt_false_check_value() -> None:
     # The catalogue check value of CRC-16/CCITT-FALSE ("123456789" → 0x29B1).
     assert p.crc16(b"123456789") == 0x29B1
+    crc = VECTORS["crc"]
+    assert p.crc16(crc["check_input_ascii"].encode("ascii")) == int(crc["check"], 16)
+    assert (int(crc["poly"], 16), int(crc["init"], 16)) == (0x1021, p.CRC_INIT)
+    assert VECTORS["inter_byte_timeout_ms"] == round(p.INTER_BYTE_TIMEOUT_S * 1000)
+
+
+def _message_from_fields(vector: dict) -> p.Message:
+    cls = {c.TYPE: c for c in p.MESSAGE_CLASSES}[vector["type_byte"]]
+    assert cls.TYPE.name == vector["type"]
+    kwargs = {k: tuple(v) if isinstance(v, list) else v for k, v in vector["fields"].items()}
+    return cls(**kwargs)
+
+
+@pytest.mark.parametrize("name", sorted(FRAME_VECTORS))
+def test_every_vector_frame_encodes_from_and_decodes_to_its_fields(name: str) -> None:
+    vector = FRAME_VECTORS[name]
+    raw = bytes.fromhex(vector["hex"])
+    message = _message_from_fields(vector)
+    assert p.encode_message(message, vector["seq"]) == raw
+    assert raw[6:-2] == bytes.fromhex(vector["payload"]) and raw[3] == len(raw) - 8
+    assert p.crc16(raw[2:-2]) == int(vector["crc"], 16) == int.from_bytes(raw[-2:], "little")
+    (frame,) = p.FrameParser().feed(raw)
+    assert (frame.msg_type, frame.seq) == (vector["type_byte"], vector["seq"])
+    assert p.decode_message(frame) == message
+
+
+@pytest.mark.parametrize("stream", VECTORS["streams"], ids=lambda s: s["name"])
+def test_resync_vectors(stream: dict) -> None:
+    parser = p.FrameParser()
+    decode_errors = 0
+    for step in stream["steps"]:
+        frames = parser.feed(bytes.fromhex(step["hex"]), step["at_ms"] / 1000)
+        got = [{"type": f.msg_type, "seq": f.seq, "payload": f.payload.hex()} for f in frames]
+        assert got == step["frames"], step
+        assert parser.holding == step["holding"], step
+        for frame in frames:
+            try:
+                p.decode_message(frame, to_board=True)
+            except p.ProtocolError:
+                decode_errors += 1
+    assert parser.stats.errors == stream["rx_errors"]
+    assert parser.stats.errors + decode_errors == stream["board_rx_errors"]
+
+
+def test_the_documents_example_frames_are_the_vectors() -> None:
+    doc = (ROOT / "docs" / "serial-protocol.md").read_text(encoding="utf-8")
+    rows = re.findall(r"^\| `(\w+)` \| .+ \| `((?:[0-9a-f]{2} )+[0-9a-f]{2})` \|$", doc, re.M)
+    assert rows, "no example table found"
+    in_doc = {name: bytes.fromhex(hex_bytes) for name, hex_bytes in rows}
+    assert len(in_doc) == len(rows), "a vector appears twice in the document"
+    in_file = {n: bytes.fromhex(v["hex"]) for n, v in FRAME_VECTORS.items()}
+    worked = in_file.pop("set_wheel_velocities")  # printed as the worked example instead
+    assert in_doc == in_file
+    # The worked example's byte line, with its separators removed.
+    lines = [ln for ln in doc.splitlines() if ln.startswith("a5 5a | 01 |")]
+    assert len(lines) == 1
+    assert bytes.fromhex(re.sub(r"[|\s]", "", lines[0])) == worked
 
 
 def test_worked_example_from_the_spec() -> None:
@@ -27,6 +97,10 @@ def test_worked_example_from_the_spec() -> None:
     [
         p.Hello(1, 150, 5),
         p.HelloAck(1, 1, 0, 3, 16, 1, 200, 10, 300, 0xDEADBEEF),
+        p.Hello(1, 150, 5, 1),
+        p.HelloAck(1, 1, 1, 3, 32, 1, 200, 3, 512, 9, 1, 2, 19200, -1),
+        p.SetGains(0, 65535, 1),
+        p.Gains(333, 200, 5000),
         p.SetWheelVelocities((1000, -2000, 0)),
         p.Stop(),
         p.Heartbeat(123456),
@@ -139,3 +213,50 @@ def test_valid_frames_survive_leading_garbage_and_any_chunking(
     # Every real frame appears, in order (garbage could, astronomically rarely, add a frame).
     it = iter(got)
     assert all(any(g == r for g in it) for r in real)
+
+
+def test_the_documents_link_budget_table_is_the_budget_functions() -> None:
+    doc = (ROOT / "docs" / "serial-protocol.md").read_text(encoding="utf-8")
+    rows = re.findall(r"^\| (\d+) \| (\d+) \| (\d+) \| (\d+) \|$", doc, re.M)
+    assert [int(r[0]) for r in rows] == [
+        9600,
+        19200,
+        38400,
+        57600,
+        115200,
+        230400,
+        460800,
+        921600,
+        1_000_000,
+    ]
+    for baud, usable, period_ms, rate_hz in (map(int, r) for r in rows):
+        assert usable == round(p.link_bytes_per_s(baud))
+        assert period_ms == p.min_report_period_ms(baud)
+        assert rate_hz == p.max_command_rate_hz(baud)
+        # The period fits: reports + the STATUS budget within 90 % of the line.
+        load = p.ENCODER_REPORT_FRAME_BYTES * 1000 / period_ms + 15 * p.STATUS_FRAME_BYTES
+        assert load <= p.link_bytes_per_s(baud)
+    assert p.min_report_period_ms(115200) == 3  # 2 ms needs 14 kB/s: more than 115200 carries
+    assert p.min_report_period_ms(None) == p.MIN_REPORT_PERIOD_MS == 2
+
+
+def test_decode_refuses_the_wrong_direction_when_asked() -> None:
+    status = p.Frame(p.MessageType.STATUS, 0, bytes(26))
+    assert isinstance(p.decode_message(status), p.Status)
+    with pytest.raises(p.ProtocolError, match="board → host"):
+        p.decode_message(status, to_board=True)
+    with pytest.raises(p.ProtocolError, match="host → board"):
+        p.decode_message(p.Frame(p.MessageType.STOP, 0, b""), to_board=False)
+
+
+def test_hello_and_hello_ack_lengths_select_the_minor_version() -> None:
+    assert len(p.Hello(1, 200, 10).pack()) == 5 and len(p.Hello(1, 200, 10, 1).pack()) == 6
+    for size in (4, 7):
+        with pytest.raises(p.ProtocolError, match="expected 5 or 6"):
+            p.decode_message(p.Frame(p.MessageType.HELLO, 0, bytes(size)))
+    with pytest.raises(p.ProtocolError, match="expected 16 or 24"):
+        p.decode_message(p.Frame(p.MessageType.HELLO_ACK, 0, bytes(20)))
+    assert p.SetGains.from_gains(0.0333, 0.02, 0.5) == p.SetGains(333, 200, 5000)
+    assert p.Gains(333, 200, 5000).gains == pytest.approx((0.0333, 0.02, 0.5))
+    with pytest.raises(p.ProtocolError, match="kp"):
+        p.SetGains.from_gains(0.1, 7.0, 0.0)
