@@ -1,0 +1,105 @@
+/* The board's protocol state machine (docs/serial-protocol.md §5) and its per-wheel velocity
+ * loops, as pure C99 on one state struct. Every input carries its time (board microseconds, a
+ * wrapping u32); output frames go through the tx callbacks. The AVR layer (src/avr) feeds it
+ * received bytes, the 250 Hz control tick with the counters latched at the tick, and a poll from
+ * the main loop with the counters latched together with the time. */
+#ifndef OMNI_BOARD_H
+#define OMNI_BOARD_H
+
+#include <stdbool.h>
+#include <stdint.h>
+
+#include "config.h"
+#include "frame.h"
+#include "messages.h"
+#include "velocity_loop.h"
+
+/* Queue a whole frame for sending; false if it does not fit (it is then not sent at all). */
+typedef bool (*board_tx_t)(void *ctx, const uint8_t *frame, uint8_t length);
+/* Bytes the transmit queue can take now. */
+typedef uint16_t (*board_tx_room_t)(void *ctx);
+
+typedef struct {
+    float duty[3]; /* signed PWM fraction, -1 ... 1, positive = motor's positive direction */
+    bool enable;   /* motor driver enable (STBY / EN) */
+} board_drive_t;
+
+/* Diagnostics the protocol does not carry (read by the simavr harness and the host tests). */
+typedef struct {
+    uint32_t reports_sent;
+    uint32_t reports_dropped; /* report due but no room in the transmit queue, or late */
+    uint32_t status_sent;
+    uint32_t frames_dropped; /* other frames that did not fit the transmit queue */
+    uint32_t control_ticks;
+} board_diag_t;
+
+typedef struct {
+    /* identity and transport */
+    uint32_t boot_id;
+    board_tx_t tx;
+    board_tx_room_t tx_room;
+    void *tx_ctx;
+    uint8_t tx_seq;
+    frame_parser_t parser;
+    uint32_t decode_errors;   /* good-CRC frames rejected: type, length, direction, minor */
+    uint32_t errors_reported; /* rx error total carried by the last STATUS sent */
+    uint32_t now_us;          /* time of the input being handled */
+
+    /* handshake */
+    bool configured;
+    uint8_t minor; /* minor version in effect: 0 (v1.0) or 1 (v1.1) */
+    uint16_t watchdog_ms;
+    uint16_t report_period_ms;
+
+    /* motion */
+    int32_t target_mrad_s[3]; /* applied: after clamping and the watchdog */
+    bool motors_enabled;      /* driver enable: first velocity command after HELLO on */
+    uint8_t last_command_seq;
+    uint32_t last_command_us;
+    uint16_t faults;
+    uint16_t faults_sent; /* faults as left by the last STATUS */
+
+    /* schedule */
+    uint32_t next_report_us;
+    uint32_t next_status_us;
+    bool status_pending; /* a reply STATUS waiting for room in the transmit queue */
+    bool not_configured_reply_sent;
+    uint32_t not_configured_reply_us;
+
+    /* velocity loops */
+    msg_gains_t gains_wire;
+    vl_gains_t gains;
+    vl_state_t loop[3];
+    uint32_t count_history[SPEED_WINDOW_TICKS][3];
+    uint8_t history_index;
+    uint8_t history_fill;
+    float measured_rad_s[3];
+    bool saturated[3];
+    uint8_t saturated_ticks;   /* consecutive ticks with a wheel saturated */
+    uint8_t unsaturated_ticks; /* consecutive ticks with none */
+    uint8_t stall_ticks[3];
+
+    board_diag_t diag;
+} board_t;
+
+void board_init(board_t *b, uint32_t boot_id, uint32_t now_us, board_tx_t tx,
+                board_tx_room_t tx_room, void *tx_ctx);
+/* One received byte. */
+void board_rx_byte(board_t *b, uint8_t byte, uint32_t now_us);
+/* Main-loop work at now_us: inter-byte timeout, command watchdog, encoder report (counts latched
+ * at now_us), periodic and pending STATUS. */
+void board_poll(board_t *b, uint32_t now_us, const uint32_t counts[3]);
+/* The 250 Hz control tick with the counters latched at the tick: speeds, loops, saturation and
+ * stall faults. Writes what the motor drivers get. */
+void board_control_tick(board_t *b, const uint32_t counts[3], board_drive_t *out);
+
+/* rx_error_count of §4 (all receive errors since boot, not saturated). */
+uint32_t board_rx_errors(const board_t *b);
+uint8_t board_state(const board_t *b);
+
+/* Counts per wheel revolution and the speed conversion the loops use. */
+#define COUNTS_PER_WHEEL_REV \
+    ((float)ENCODER_PPR * (float)DECODING_FACTOR * (float)GEAR_RATIO_MILLI / 1000.0f)
+#define CONTROL_DT_S (1.0f / (float)CONTROL_RATE_HZ)
+
+#endif

@@ -1,0 +1,95 @@
+/* Compile-time configuration of the motor board. Every value can be overridden from the command
+ * line, e.g. `make DEFINES="-DGEAR_RATIO_MILLI=19200 -DMOTOR_INVERT_MASK=0x5"`; the protocol v1.1
+ * HELLO_ACK tells the host what the board was built with. */
+#ifndef OMNI_CONFIG_H
+#define OMNI_CONFIG_H
+
+/* --- the base ------------------------------------------------------------------------------- */
+#ifndef N_WHEELS
+#define N_WHEELS 3
+#endif
+/* Encoder pulses per motor revolution (per channel, before decoding): the paper's 300 ppr. */
+#ifndef ENCODER_PPR
+#define ENCODER_PPR 300
+#endif
+/* Decoded counts per encoder pulse: both edges of both channels = x4. Only 4 is implemented
+ * (the interrupts fire on any edge of A and B); the value is reported in HELLO_ACK v1.1. */
+#ifndef DECODING_FACTOR
+#define DECODING_FACTOR 4
+#endif
+/* Motor revolutions per wheel revolution x 1000 (1000 = encoder on the wheel shaft). */
+#ifndef GEAR_RATIO_MILLI
+#define GEAR_RATIO_MILLI 1000
+#endif
+/* The board's own clamp on commanded wheel speeds (SPEED_CLAMPED when applied). */
+#ifndef MAX_WHEEL_SPEED_MRAD_S
+#define MAX_WHEEL_SPEED_MRAD_S 30000
+#endif
+/* Bit i set: wheel i's encoder counts down when its motor turns the positive way; the firmware
+ * negates it so that counts always go up in the motor's positive direction. */
+#ifndef ENCODER_INVERT_MASK
+#define ENCODER_INVERT_MASK 0
+#endif
+/* Bit i set: wheel i's motor turns the negative way when DIR is high; the firmware flips DIR. */
+#ifndef MOTOR_INVERT_MASK
+#define MOTOR_INVERT_MASK 0
+#endif
+/* Width of the encoder counters sent in ENCODER_REPORT: 32 or 16. */
+#ifndef COUNTER_BITS
+#define COUNTER_BITS 32
+#endif
+
+/* --- protocol defaults and limits (docs/serial-protocol.md §5) -------------------------------- */
+#ifndef DEFAULT_WATCHDOG_MS
+#define DEFAULT_WATCHDOG_MS 200
+#endif
+#ifndef DEFAULT_REPORT_PERIOD_MS
+#define DEFAULT_REPORT_PERIOD_MS 10
+#endif
+#define WATCHDOG_MS_MIN 20
+#define WATCHDOG_MS_MAX 2000
+#define REPORT_PERIOD_MS_MIN 2
+#define REPORT_PERIOD_MS_MAX 100
+#define STATUS_PERIOD_MS 100
+#define NOT_CONFIGURED_STATUS_INTERVAL_MS 100
+
+/* --- velocity loop (omni_base/velocity_loop.py) ---------------------------------------------- */
+#define CONTROL_RATE_HZ 250
+/* Speed is measured from the count change over this many control ticks (16 ms at 250 Hz). */
+#define SPEED_WINDOW_TICKS 4
+#ifndef DEFAULT_KFF_E4
+#define DEFAULT_KFF_E4 333
+#endif
+#ifndef DEFAULT_KP_E4
+#define DEFAULT_KP_E4 200
+#endif
+#ifndef DEFAULT_KI_E4
+#define DEFAULT_KI_E4 5000
+#endif
+/* PWM_SATURATED: set when a wheel has been saturated for this many ticks (0.1 s), cleared when
+ * no wheel has been saturated for as long. */
+#define SATURATION_FAULT_TICKS 25
+/* STALL (§7): commanded above 0.5 rad/s, turning slower than 10 % of it for 0.3 s. */
+#define STALL_MIN_TARGET_MRAD_S 500
+#define STALL_TICKS 75
+
+/* --- firmware identity ------------------------------------------------------------------------ */
+#define FIRMWARE_MAJOR 1
+#define FIRMWARE_MINOR 1
+#define PROTOCOL_VERSION 1
+#define PROTOCOL_MINOR 1 /* highest minor version spoken */
+
+#if N_WHEELS != 3
+#error "protocol v1 carries exactly three wheels"
+#endif
+#if DECODING_FACTOR != 4
+#error "only x4 decoding is implemented (any-edge interrupts on A and B)"
+#endif
+#if COUNTER_BITS != 32 && COUNTER_BITS != 16
+#error "COUNTER_BITS must be 16 or 32"
+#endif
+#if GEAR_RATIO_MILLI < 1 || GEAR_RATIO_MILLI > 65535
+#error "GEAR_RATIO_MILLI must fit the u16 of HELLO_ACK v1.1"
+#endif
+
+#endif

@@ -1,0 +1,60 @@
+/* Protocol v1 framing (docs/serial-protocol.md §2): encoder and a streaming parser that
+ * resynchronizes at the byte after a rejected 0xA5 and drops a partial frame after the
+ * inter-byte timeout. Pure C99; time is an argument (microseconds, wrapping u32). */
+#ifndef OMNI_FRAME_H
+#define OMNI_FRAME_H
+
+#include <stdbool.h>
+#include <stdint.h>
+
+#define FRAME_SYNC0 0xA5u
+#define FRAME_SYNC1 0x5Au
+#define FRAME_VERSION 1u
+#define FRAME_HEADER_SIZE 6u
+#define FRAME_CRC_SIZE 2u
+#define FRAME_OVERHEAD (FRAME_HEADER_SIZE + FRAME_CRC_SIZE)
+#define FRAME_MAX_PAYLOAD 64u
+#define FRAME_MAX_SIZE (FRAME_MAX_PAYLOAD + FRAME_OVERHEAD)
+#define FRAME_INTER_BYTE_TIMEOUT_US 20000u
+
+typedef struct {
+    uint8_t type;
+    uint8_t seq;
+    uint8_t length;
+    const uint8_t *payload; /* valid only during the handler call */
+} frame_t;
+
+typedef void (*frame_handler_t)(void *ctx, const frame_t *frame);
+
+/* Receive-error counts of §2; each only grows. */
+typedef struct {
+    uint32_t frames;
+    uint32_t crc_errors;
+    uint32_t bad_headers;  /* version != 1 or length > 64 after a sync pattern */
+    uint32_t timeouts;     /* partial frames dropped by the inter-byte timeout */
+    uint32_t skipped_runs; /* runs of bytes skipped while hunting for sync */
+} frame_stats_t;
+
+typedef struct {
+    uint8_t buf[FRAME_MAX_SIZE];
+    uint8_t n;
+    bool have_last_byte;
+    bool in_error; /* skipped bytes belong to an error already counted; a good frame ends it */
+    uint32_t last_byte_us;
+    frame_stats_t stats;
+} frame_parser_t;
+
+void frame_parser_init(frame_parser_t *p);
+/* One received byte at now_us: applies the timeout first, then may complete frames. */
+void frame_parser_feed(frame_parser_t *p, uint8_t byte, uint32_t now_us, frame_handler_t handler,
+                       void *ctx);
+/* The timeout alone, for when no byte arrived: call it from the main loop. */
+void frame_parser_expire(frame_parser_t *p, uint32_t now_us, frame_handler_t handler, void *ctx);
+uint32_t frame_parser_errors(const frame_parser_t *p);
+
+/* Writes the whole frame into out (room for FRAME_OVERHEAD + length); returns its size, 0 if
+ * length > 64. */
+uint8_t frame_encode(uint8_t *out, uint8_t type, uint8_t seq, const uint8_t *payload,
+                     uint8_t length);
+
+#endif

@@ -1,0 +1,81 @@
+/* Board time: Timer5 counts at 16 MHz / 8 = 2 MHz, its overflow (every 32.768 ms) extends it.
+ * Control tick: Timer1 CTC at 16 MHz / 64 / 1000 = 250 Hz; its ISR latches the encoder counters
+ * so the loop measures speed over exact 4 ms steps, whatever the main loop's latency. */
+#include <avr/interrupt.h>
+#include <avr/io.h>
+#include <util/atomic.h>
+
+#include "hal.h"
+
+static volatile uint32_t clock_overflows;
+static volatile uint32_t tick_counts[3];
+static volatile bool tick_pending;
+
+ISR(TIMER5_OVF_vect)
+{
+    clock_overflows++;
+}
+
+ISR(TIMER1_COMPA_vect)
+{
+    uint32_t c[3];
+    encoders_read_locked(c);
+    if (tick_pending)
+        omni_diag.tick_overruns++;
+    tick_counts[0] = c[0];
+    tick_counts[1] = c[1];
+    tick_counts[2] = c[2];
+    tick_pending = true;
+}
+
+void clock_init(void)
+{
+    TCCR5A = 0;
+    TCNT5 = 0;
+    TIFR5 = _BV(TOV5);
+    TIMSK5 = _BV(TOIE5);
+    TCCR5B = _BV(CS51); /* normal mode, /8 */
+
+    TCCR1A = 0;
+    TCNT1 = 0;
+    OCR1A = (uint16_t)(F_CPU / 64u / CONTROL_RATE_HZ - 1u);
+    TIFR1 = _BV(OCF1A);
+    TIMSK1 = _BV(OCIE1A);
+    TCCR1B = _BV(WGM12) | _BV(CS11) | _BV(CS10); /* CTC on OCR1A, /64 */
+}
+
+uint32_t clock_us_locked(void)
+{
+    uint16_t t = TCNT5;
+    uint32_t high = clock_overflows;
+    /* An overflow not yet serviced: count it if TCNT5 was read after it. */
+    if ((TIFR5 & _BV(TOV5)) && t < 0x8000u)
+        high++;
+    return high * 32768u + (t >> 1);
+}
+
+uint32_t clock_us(void)
+{
+    uint32_t now;
+    ATOMIC_BLOCK(ATOMIC_RESTORESTATE)
+    {
+        now = clock_us_locked();
+    }
+    return now;
+}
+
+bool control_tick_take(uint32_t counts[3])
+{
+    bool taken = false;
+    ATOMIC_BLOCK(ATOMIC_RESTORESTATE)
+    {
+        if (tick_pending) {
+            counts[0] = tick_counts[0];
+            counts[1] = tick_counts[1];
+            counts[2] = tick_counts[2];
+            tick_pending = false;
+            taken = true;
+        }
+    }
+    return taken;
+}

@@ -1,0 +1,58 @@
+/* The AVR hardware layer under the portable board state machine. */
+#ifndef OMNI_HAL_H
+#define OMNI_HAL_H
+
+#include <stdbool.h>
+#include <stdint.h>
+
+#include "board.h"
+
+/* Diagnostics for the simavr harness and a debugger: a global with a fixed layout, found by its
+ * symbol `omni_diag` in the ELF. Updated by the main loop (and the ISRs for their counters). */
+#define OMNI_DIAG_MAGIC 0x4F4D4E49u /* "OMNI" */
+typedef struct {
+    uint32_t magic;
+    uint32_t control_ticks;    /* control ticks run */
+    uint32_t tick_overruns;    /* ticks whose sample was overwritten before the loop ran it */
+    uint32_t encoder_errors[3];/* impossible quadrature transitions, per wheel */
+    uint32_t reports_sent;
+    uint32_t reports_dropped;
+    uint32_t status_sent;
+    uint32_t frames_dropped;
+    uint32_t rx_overflows;     /* bytes lost: receive ring full or USART data overrun */
+    uint32_t rx_errors;        /* the protocol's rx_error_count, unsaturated */
+    uint16_t max_loop_us;      /* longest main-loop iteration seen */
+    uint8_t reset_flags;       /* MCUSR at this boot: 1 power-on, 2 external, 4 brown-out, 8 WDT */
+    uint8_t state;
+    uint32_t boot_id;
+    uint32_t reset_counter;
+} omni_diag_t;
+extern volatile omni_diag_t omni_diag;
+
+/* clock.c: free-running microsecond clock (Timer5) and the 250 Hz control tick (Timer1). */
+void clock_init(void);
+uint32_t clock_us(void);        /* with interrupts enabled or disabled */
+uint32_t clock_us_locked(void); /* interrupts already disabled */
+
+/* encoders.c: any-edge external interrupts INT0-5, x4 decoding. */
+void encoders_init(void);
+void encoders_read_locked(uint32_t counts[3]); /* interrupts disabled */
+
+/* The control tick latches the counters in its ISR; the main loop takes the sample. */
+bool control_tick_take(uint32_t counts[3]);
+
+/* motors.c: Timer4 PWM, DIR and EN. */
+void motors_init(void);
+void motors_apply(const board_drive_t *drive);
+
+/* uart.c: USART0 with interrupt-driven rings. */
+void uart_init(void);
+bool uart_getc(uint8_t *byte);
+bool uart_send_frame(void *ctx, const uint8_t *frame, uint8_t length);
+uint16_t uart_tx_room(void *ctx);
+
+/* boot.c */
+uint8_t boot_reset_flags(void);
+uint32_t boot_make_id(uint32_t *reset_counter);
+
+#endif

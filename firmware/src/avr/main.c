@@ -1,0 +1,88 @@
+/* The motor board: hardware set-up, then the main loop that feeds the portable board state
+ * machine and is the only place the watchdog is fed. */
+#include <avr/interrupt.h>
+#include <avr/io.h>
+#include <avr/wdt.h>
+#include <util/atomic.h>
+
+#include "board.h"
+#include "hal.h"
+#include "pins.h"
+
+volatile omni_diag_t omni_diag;
+static board_t board;
+
+/* Bytes handled per loop pass: a flood of input cannot starve the control tick. */
+#define RX_BYTES_PER_PASS 32u
+
+static void update_diag(uint32_t loop_start_us)
+{
+    uint32_t loop_us = clock_us() - loop_start_us;
+    if (loop_us > omni_diag.max_loop_us)
+        omni_diag.max_loop_us = loop_us > 0xFFFFu ? 0xFFFFu : (uint16_t)loop_us;
+    omni_diag.control_ticks = board.diag.control_ticks;
+    omni_diag.reports_sent = board.diag.reports_sent;
+    omni_diag.reports_dropped = board.diag.reports_dropped;
+    omni_diag.status_sent = board.diag.status_sent;
+    omni_diag.frames_dropped = board.diag.frames_dropped;
+    omni_diag.rx_errors = board_rx_errors(&board);
+    omni_diag.state = board_state(&board);
+}
+
+int main(void)
+{
+    /* A hung main loop resets the board after 60 ms (the loop runs in well under 5 ms). */
+    wdt_enable(WDTO_60MS);
+
+    LED_DDR |= _BV(LED_BIT);
+    motors_init(); /* PWM 0, DIR low, EN input: drivers held off by their pull-down */
+    encoders_init();
+    uart_init();
+    clock_init();
+
+    omni_diag.magic = OMNI_DIAG_MAGIC;
+    omni_diag.reset_flags = boot_reset_flags();
+    uint32_t reset_counter = 0;
+    uint32_t boot_id = boot_make_id(&reset_counter);
+    omni_diag.boot_id = boot_id;
+    omni_diag.reset_counter = reset_counter;
+
+    board_init(&board, boot_id, clock_us(), uart_send_frame, uart_tx_room, 0);
+    sei();
+
+    uint32_t blink_us = 0;
+    for (;;) {
+        wdt_reset();
+        uint32_t loop_start = clock_us();
+
+        uint8_t byte;
+        for (uint8_t i = 0; i < RX_BYTES_PER_PASS && uart_getc(&byte); i++)
+            board_rx_byte(&board, byte, clock_us());
+
+        uint32_t counts[3];
+        if (control_tick_take(counts)) {
+            board_drive_t drive;
+            board_control_tick(&board, counts, &drive);
+            motors_apply(&drive);
+        }
+
+        uint32_t now;
+        ATOMIC_BLOCK(ATOMIC_FORCEON)
+        {
+            now = clock_us_locked();
+            encoders_read_locked(counts);
+        }
+        board_poll(&board, now, counts);
+
+        /* LED: slow blink waiting for HELLO, fast blink while running, on when idle. */
+        uint8_t state = board_state(&board);
+        uint32_t half_period_us = state == STATE_BOOTED ? 500000u : 100000u;
+        if (state == STATE_IDLE) {
+            LED_PORT |= _BV(LED_BIT);
+        } else if ((uint32_t)(now - blink_us) >= half_period_us) {
+            blink_us = now;
+            LED_PORT ^= _BV(LED_BIT);
+        }
+        update_diag(loop_start);
+    }
+}

@@ -1,0 +1,78 @@
+/* USART0, 115200 8N1: received bytes go into a ring from the RX ISR; frames to send go into a
+ * ring drained by the data-register-empty ISR. 256-byte rings with u8 indices wrap by
+ * themselves; each index has one writer, and a u8 access is atomic on the AVR. */
+#include <avr/interrupt.h>
+#include <avr/io.h>
+
+#include "hal.h"
+#include "pins.h"
+
+static uint8_t rx_ring[256];
+static volatile uint8_t rx_head, rx_tail; /* head: ISR writes; tail: main loop */
+static uint8_t tx_ring[256];
+static volatile uint8_t tx_head, tx_tail; /* head: main loop; tail: ISR */
+
+ISR(USART0_RX_vect)
+{
+    uint8_t status = UCSR0A;
+    uint8_t byte = UDR0;
+    if (status & _BV(DOR0))
+        omni_diag.rx_overflows++;
+    uint8_t next = (uint8_t)(rx_head + 1u);
+    if (next == rx_tail) {
+        omni_diag.rx_overflows++;
+        return;
+    }
+    rx_ring[rx_head] = byte;
+    rx_head = next;
+}
+
+ISR(USART0_UDRE_vect)
+{
+    uint8_t tail = tx_tail;
+    if (tail == tx_head) {
+        UCSR0B &= (uint8_t)~_BV(UDRIE0);
+        return;
+    }
+    UDR0 = tx_ring[tail];
+    tx_tail = (uint8_t)(tail + 1u);
+}
+
+void uart_init(void)
+{
+    UBRR0 = UART_UBRR;
+    UCSR0A = _BV(U2X0);
+    UCSR0C = _BV(UCSZ01) | _BV(UCSZ00); /* 8N1 */
+    UCSR0B = _BV(RXEN0) | _BV(TXEN0) | _BV(RXCIE0);
+}
+
+bool uart_getc(uint8_t *byte)
+{
+    uint8_t tail = rx_tail;
+    if (tail == rx_head)
+        return false;
+    *byte = rx_ring[tail];
+    rx_tail = (uint8_t)(tail + 1u);
+    return true;
+}
+
+uint16_t uart_tx_room(void *ctx)
+{
+    (void)ctx;
+    return (uint16_t)(255u - (uint8_t)(tx_head - tx_tail));
+}
+
+bool uart_send_frame(void *ctx, const uint8_t *frame, uint8_t length)
+{
+    if (uart_tx_room(ctx) < length)
+        return false;
+    uint8_t head = tx_head;
+    for (uint8_t i = 0; i < length; i++)
+        tx_ring[head++] = frame[i];
+    uint8_t sreg = SREG;
+    __asm__ __volatile__("cli" ::: "memory");
+    tx_head = head;
+    UCSR0B |= _BV(UDRIE0); /* the ISR clears UDRIE0 when the ring is empty */
+    SREG = sreg;
+    return true;
+}

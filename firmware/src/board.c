@@ -1,0 +1,400 @@
+#include "board.h"
+
+#include <string.h>
+
+#define US_PER_MS 1000u
+#define TWO_PI_F 6.28318530717958647692f
+
+/* --- small helpers ------------------------------------------------------------------------ */
+static bool due(uint32_t now_us, uint32_t at_us)
+{
+    /* Wrap-safe "now >= at" for instants less than 2^31 us (35 min) apart. */
+    return (int32_t)(now_us - at_us) >= 0;
+}
+
+static uint16_t clamp_u16(uint16_t v, uint16_t lo, uint16_t hi)
+{
+    return v < lo ? lo : (v > hi ? hi : v);
+}
+
+static int32_t counter_delta(uint32_t now, uint32_t before)
+{
+    uint32_t d = now - before;
+#if COUNTER_BITS == 16
+    d &= 0xFFFFu;
+    return (d & 0x8000u) ? (int32_t)d - 0x10000 : (int32_t)d;
+#else
+    return (d & 0x80000000u) ? -(int32_t)(~d) - 1 : (int32_t)d;
+#endif
+}
+
+static bool any_target(const board_t *b)
+{
+    return b->target_mrad_s[0] != 0 || b->target_mrad_s[1] != 0 || b->target_mrad_s[2] != 0;
+}
+
+static void stop_targets(board_t *b)
+{
+    for (uint8_t i = 0; i < 3; i++)
+        b->target_mrad_s[i] = 0;
+}
+
+uint32_t board_rx_errors(const board_t *b)
+{
+    return frame_parser_errors(&b->parser) + b->decode_errors;
+}
+
+uint8_t board_state(const board_t *b)
+{
+    if (!b->configured)
+        return STATE_BOOTED;
+    return any_target(b) ? STATE_RUNNING : STATE_IDLE;
+}
+
+static void set_fault(board_t *b, uint16_t mask, bool on)
+{
+    b->faults = on ? (uint16_t)(b->faults | mask) : (uint16_t)(b->faults & ~mask);
+}
+
+/* --- sending ------------------------------------------------------------------------------ */
+static bool send(board_t *b, uint8_t type, const uint8_t *payload, uint8_t length)
+{
+    uint8_t frame[FRAME_MAX_SIZE];
+    uint8_t n = frame_encode(frame, type, b->tx_seq, payload, length);
+    if (!b->tx(b->tx_ctx, frame, n))
+        return false;
+    b->tx_seq++; /* only frames that left count: the host sees no false gap */
+    return true;
+}
+
+static bool room_for(board_t *b, uint16_t bytes)
+{
+    return b->tx_room(b->tx_ctx) >= bytes;
+}
+
+#define REPORT_FRAME_SIZE (ENCODER_REPORT_SIZE + FRAME_OVERHEAD)
+#define STATUS_FRAME_SIZE (STATUS_SIZE + FRAME_OVERHEAD)
+
+/* STATUS now if the queue can take it and still one encoder report (reports never wait for a
+ * STATUS); otherwise it stays pending and goes out from the next poll. */
+static void send_status(board_t *b)
+{
+    if (!room_for(b, STATUS_FRAME_SIZE + REPORT_FRAME_SIZE)) {
+        b->status_pending = true;
+        return;
+    }
+    uint32_t errors = board_rx_errors(b);
+    if (errors > b->errors_reported)
+        set_fault(b, FAULT_RX_ERRORS, true);
+    msg_status_t m;
+    m.boot_id = b->boot_id;
+    m.board_time_us = b->now_us;
+    m.fault_flags = b->faults;
+    m.state = board_state(b);
+    m.last_command_seq = b->last_command_seq;
+    m.rx_error_count = errors > 0xFFFFu ? 0xFFFFu : (uint16_t)errors;
+    for (uint8_t i = 0; i < 3; i++)
+        m.speeds_mrad_s[i] = b->target_mrad_s[i];
+    uint8_t payload[STATUS_SIZE];
+    msg_encode_status(payload, &m);
+    if (!send(b, MSG_STATUS, payload, STATUS_SIZE)) {
+        b->status_pending = true;
+        return;
+    }
+    b->diag.status_sent++;
+    b->status_pending = false;
+    b->errors_reported = errors;
+    set_fault(b, FAULT_RX_ERRORS, false); /* carried once: cleared after this STATUS */
+    b->faults_sent = b->faults;
+    b->next_status_us = b->now_us + STATUS_PERIOD_MS * US_PER_MS;
+}
+
+static void send_or_count(board_t *b, uint8_t type, const uint8_t *payload, uint8_t length)
+{
+    if (!send(b, type, payload, length))
+        b->diag.frames_dropped++;
+}
+
+static void send_gains(board_t *b)
+{
+    uint8_t payload[GAINS_SIZE];
+    msg_encode_gains(payload, &b->gains_wire);
+    send_or_count(b, MSG_GAINS, payload, GAINS_SIZE);
+}
+
+/* --- receiving ---------------------------------------------------------------------------- */
+static void on_hello(board_t *b, const msg_hello_t *h)
+{
+    bool accepted = h->protocol_version == PROTOCOL_VERSION;
+    if (accepted) {
+        uint16_t wd = h->watchdog_ms ? h->watchdog_ms : DEFAULT_WATCHDOG_MS;
+        uint16_t rp = h->report_period_ms ? h->report_period_ms : DEFAULT_REPORT_PERIOD_MS;
+        b->watchdog_ms = clamp_u16(wd, WATCHDOG_MS_MIN, WATCHDOG_MS_MAX);
+        b->report_period_ms = clamp_u16(rp, REPORT_PERIOD_MS_MIN, REPORT_PERIOD_MS_MAX);
+        uint32_t latest = b->now_us + (uint32_t)b->report_period_ms * US_PER_MS;
+        if (!due(latest, b->next_report_us))
+            b->next_report_us = latest; /* a shorter period takes effect now */
+        b->minor = (h->has_minor && h->minor >= 1) ? 1 : 0;
+        b->configured = true;
+        stop_targets(b);
+        b->motors_enabled = false; /* until the first velocity command after this HELLO */
+        for (uint8_t i = 0; i < 3; i++)
+            vl_reset(&b->loop[i]);
+        set_fault(b, FAULT_NOT_CONFIGURED | FAULT_WATCHDOG | FAULT_SPEED_CLAMPED, false);
+    }
+    msg_hello_ack_t a;
+    a.protocol_version = PROTOCOL_VERSION;
+    a.firmware_major = FIRMWARE_MAJOR;
+    a.firmware_minor = FIRMWARE_MINOR;
+    a.n_wheels = N_WHEELS;
+    a.counter_bits = COUNTER_BITS;
+    a.accepted = accepted ? 1 : 0;
+    a.watchdog_ms = b->watchdog_ms;
+    a.report_period_ms = b->report_period_ms;
+    a.encoder_ppr = ENCODER_PPR;
+    a.boot_id = b->boot_id;
+    a.extended = accepted && h->has_minor;
+    a.minor = b->minor;
+    a.decoding_factor = DECODING_FACTOR;
+    a.gear_ratio_milli = GEAR_RATIO_MILLI;
+    a.max_wheel_speed_mrad_s = MAX_WHEEL_SPEED_MRAD_S;
+    uint8_t payload[HELLO_ACK_V1_1_SIZE];
+    uint8_t n = msg_encode_hello_ack(payload, &a);
+    send_or_count(b, MSG_HELLO_ACK, payload, n);
+    if (a.extended)
+        send_gains(b);
+}
+
+static void on_set_wheel_velocities(board_t *b, const frame_t *f, const int32_t speeds[3])
+{
+    if (!b->configured) {
+        /* Ignored before HELLO; NOT_CONFIGURED is already set. Say so, at most 10 times/s. */
+        if (!b->not_configured_reply_sent ||
+            due(b->now_us,
+                b->not_configured_reply_us + NOT_CONFIGURED_STATUS_INTERVAL_MS * US_PER_MS)) {
+            b->not_configured_reply_sent = true;
+            b->not_configured_reply_us = b->now_us;
+            send_status(b);
+        }
+        return;
+    }
+    bool clamped = false;
+    for (uint8_t i = 0; i < 3; i++) {
+        int32_t v = speeds[i];
+        if (v > MAX_WHEEL_SPEED_MRAD_S) {
+            v = MAX_WHEEL_SPEED_MRAD_S;
+            clamped = true;
+        } else if (v < -MAX_WHEEL_SPEED_MRAD_S) {
+            v = -MAX_WHEEL_SPEED_MRAD_S;
+            clamped = true;
+        }
+        b->target_mrad_s[i] = v;
+    }
+    set_fault(b, FAULT_SPEED_CLAMPED, clamped);
+    set_fault(b, FAULT_WATCHDOG, false);
+    b->last_command_seq = f->seq;
+    b->last_command_us = b->now_us;
+    b->motors_enabled = true;
+}
+
+static void on_stop(board_t *b, const frame_t *f)
+{
+    stop_targets(b);
+    b->last_command_seq = f->seq;
+    send_status(b);
+}
+
+static void on_set_gains(board_t *b, const msg_gains_t *g)
+{
+    b->gains_wire = *g;
+    b->gains = vl_gains_from_wire(g->kff_e4, g->kp_e4, g->ki_e4);
+    send_gains(b);
+}
+
+static void on_frame(void *ctx, const frame_t *f)
+{
+    board_t *b = (board_t *)ctx;
+    bool ok = false;
+    switch (f->type) {
+    case MSG_HELLO: {
+        msg_hello_t h;
+        ok = msg_decode_hello(f, &h);
+        if (ok)
+            on_hello(b, &h);
+        break;
+    }
+    case MSG_SET_WHEEL_VELOCITIES: {
+        int32_t speeds[3];
+        ok = msg_decode_set_wheel_velocities(f, speeds);
+        if (ok)
+            on_set_wheel_velocities(b, f, speeds);
+        break;
+    }
+    case MSG_STOP:
+        ok = f->length == 0;
+        if (ok)
+            on_stop(b, f);
+        break;
+    case MSG_HEARTBEAT: {
+        uint32_t host_time_ms;
+        ok = msg_decode_heartbeat(f, &host_time_ms);
+        if (ok)
+            send_status(b);
+        break;
+    }
+    case MSG_SET_GAINS: {
+        msg_gains_t g;
+        /* v1.1 only: before a v1.1 handshake it is an error, and ignored. */
+        ok = b->configured && b->minor >= 1 && msg_decode_gains(f, &g);
+        if (ok)
+            on_set_gains(b, &g);
+        break;
+    }
+    default: /* unknown, or a board -> host type */
+        break;
+    }
+    if (!ok)
+        b->decode_errors++;
+}
+
+/* --- public ------------------------------------------------------------------------------- */
+void board_init(board_t *b, uint32_t boot_id, uint32_t now_us, board_tx_t tx,
+                board_tx_room_t tx_room, void *tx_ctx)
+{
+    memset(b, 0, sizeof *b);
+    b->boot_id = boot_id;
+    b->tx = tx;
+    b->tx_room = tx_room;
+    b->tx_ctx = tx_ctx;
+    frame_parser_init(&b->parser);
+    b->now_us = now_us;
+    b->watchdog_ms = DEFAULT_WATCHDOG_MS;
+    b->report_period_ms = DEFAULT_REPORT_PERIOD_MS;
+    b->faults = FAULT_NOT_CONFIGURED;
+    b->faults_sent = 0;
+    b->next_report_us = now_us;
+    b->next_status_us = now_us;
+    b->last_command_us = now_us;
+    b->gains_wire.kff_e4 = DEFAULT_KFF_E4;
+    b->gains_wire.kp_e4 = DEFAULT_KP_E4;
+    b->gains_wire.ki_e4 = DEFAULT_KI_E4;
+    b->gains = vl_gains_from_wire(DEFAULT_KFF_E4, DEFAULT_KP_E4, DEFAULT_KI_E4);
+}
+
+void board_rx_byte(board_t *b, uint8_t byte, uint32_t now_us)
+{
+    b->now_us = now_us;
+    frame_parser_feed(&b->parser, byte, now_us, on_frame, b);
+}
+
+void board_poll(board_t *b, uint32_t now_us, const uint32_t counts[3])
+{
+    b->now_us = now_us;
+    frame_parser_expire(&b->parser, now_us, on_frame, b);
+
+    /* Command watchdog: only a velocity command keeps non-zero targets alive. */
+    if (any_target(b) &&
+        (uint32_t)(now_us - b->last_command_us) > (uint32_t)b->watchdog_ms * US_PER_MS) {
+        stop_targets(b);
+        b->motors_enabled = false;
+        set_fault(b, FAULT_WATCHDOG, true);
+        send_status(b);
+    }
+
+    if (due(now_us, b->next_report_us)) {
+        if (room_for(b, REPORT_FRAME_SIZE)) {
+            msg_encoder_report_t r;
+            r.boot_id = b->boot_id;
+            r.board_time_us = now_us;
+            for (uint8_t i = 0; i < 3; i++)
+                r.counts[i] = COUNTER_BITS == 16 ? (counts[i] & 0xFFFFu) : counts[i];
+            uint8_t payload[ENCODER_REPORT_SIZE];
+            msg_encode_encoder_report(payload, &r);
+            if (send(b, MSG_ENCODER_REPORT, payload, ENCODER_REPORT_SIZE))
+                b->diag.reports_sent++;
+            else
+                b->diag.reports_dropped++;
+        } else {
+            b->diag.reports_dropped++;
+        }
+        uint32_t period_us = (uint32_t)b->report_period_ms * US_PER_MS;
+        b->next_report_us += period_us;
+        if (due(now_us, b->next_report_us)) { /* more than a period late: restart the grid */
+            b->diag.reports_dropped++;
+            b->next_report_us = now_us + period_us;
+        }
+    }
+
+    if (board_rx_errors(b) > b->errors_reported)
+        set_fault(b, FAULT_RX_ERRORS, true);
+    if (b->status_pending || b->faults != b->faults_sent || due(now_us, b->next_status_us))
+        send_status(b);
+}
+
+void board_control_tick(board_t *b, const uint32_t counts[3], board_drive_t *out)
+{
+    const float rad_per_count = TWO_PI_F / COUNTS_PER_WHEEL_REV;
+    const float window_s = (float)SPEED_WINDOW_TICKS * CONTROL_DT_S;
+    uint8_t slot = b->history_index;
+    bool any_saturated = false;
+    bool any_stalled = false;
+    b->diag.control_ticks++;
+    for (uint8_t i = 0; i < 3; i++) {
+        /* The slot holds the counts of SPEED_WINDOW_TICKS ticks ago (once the window is full). */
+        if (b->history_fill >= SPEED_WINDOW_TICKS)
+            b->measured_rad_s[i] =
+                (float)counter_delta(counts[i], b->count_history[slot][i]) * rad_per_count /
+                window_s;
+        else
+            b->measured_rad_s[i] = 0.0f;
+        b->count_history[slot][i] = counts[i];
+
+        float duty = 0.0f;
+        bool saturated = false;
+        if (b->motors_enabled) {
+            float target_rad_s = (float)b->target_mrad_s[i] * 0.001f;
+            duty = vl_step(&b->loop[i], &b->gains, target_rad_s, b->measured_rad_s[i],
+                           CONTROL_DT_S, &saturated);
+        } else {
+            vl_reset(&b->loop[i]);
+        }
+        b->saturated[i] = saturated;
+        out->duty[i] = duty;
+        any_saturated = any_saturated || saturated;
+
+        int32_t target = b->target_mrad_s[i];
+        int32_t abs_target = target < 0 ? -target : target;
+        float measured_mrad_s = b->measured_rad_s[i] * 1000.0f;
+        if (measured_mrad_s < 0.0f)
+            measured_mrad_s = -measured_mrad_s;
+        if (b->motors_enabled && abs_target > STALL_MIN_TARGET_MRAD_S &&
+            measured_mrad_s < 0.1f * (float)abs_target) {
+            if (b->stall_ticks[i] < STALL_TICKS)
+                b->stall_ticks[i]++;
+        } else {
+            b->stall_ticks[i] = 0;
+        }
+        any_stalled = any_stalled || b->stall_ticks[i] >= STALL_TICKS;
+    }
+    b->history_index = (uint8_t)((slot + 1u) % SPEED_WINDOW_TICKS);
+    if (b->history_fill < SPEED_WINDOW_TICKS)
+        b->history_fill++;
+
+    /* PWM_SATURATED with the same 0.1 s on both edges, so a wheel at the edge does not flood
+     * the link with fault-change STATUS frames. */
+    if (any_saturated) {
+        b->unsaturated_ticks = 0;
+        if (b->saturated_ticks < SATURATION_FAULT_TICKS)
+            b->saturated_ticks++;
+        if (b->saturated_ticks >= SATURATION_FAULT_TICKS)
+            set_fault(b, FAULT_PWM_SATURATED, true);
+    } else {
+        b->saturated_ticks = 0;
+        if (b->unsaturated_ticks < SATURATION_FAULT_TICKS)
+            b->unsaturated_ticks++;
+        if (b->unsaturated_ticks >= SATURATION_FAULT_TICKS)
+            set_fault(b, FAULT_PWM_SATURATED, false);
+    }
+    set_fault(b, FAULT_STALL, any_stalled);
+    out->enable = b->motors_enabled;
+}
