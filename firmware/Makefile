@@ -21,7 +21,7 @@ AVRDUDE     ?= avrdude
 HOST_CC     ?= gcc
 PYTHON      ?= python3
 
-BUILD    := build
+BUILD    ?= build
 PORTABLE := src/crc16.c src/frame.c src/messages.c src/quadrature.c src/velocity_loop.c \
             src/board.c src/boot_id.c
 AVR_SRC  := $(PORTABLE) src/avr/main.c src/avr/clock.c src/avr/uart.c src/avr/encoders.c \
@@ -54,9 +54,11 @@ flash: $(HEX)
 	$(AVRDUDE) -c wiring -p m2560 -P $(PORT) -b $(BAUD) -D -U flash:w:$(HEX):i
 
 # --- host unit tests ---------------------------------------------------------------------------
-SANITIZE := $(shell echo 'int main(void){return 0;}' | \
-              $(HOST_CC) -x c -fsanitize=address,undefined -o /dev/null - 2>/dev/null && \
-              echo -fsanitize=address,undefined -fno-omit-frame-pointer)
+# The sanitizers when this gcc has them and their binaries run here (some containers forbid it).
+SANITIZE ?= $(shell t=$$(mktemp) && echo 'int main(void){return 0;}' | \
+              $(HOST_CC) -x c -fsanitize=address,undefined -o $$t - 2>/dev/null && \
+              ASAN_OPTIONS=detect_leaks=0 $$t && echo -fsanitize=address,undefined \
+              -fno-sanitize-recover=all -fno-omit-frame-pointer; rm -f $$t)
 HOST_FLAGS := -std=c99 -O1 -g -Wall -Wextra -Werror -Wshadow -Wconversion -pedantic \
               -Iinclude -Itest -I$(BUILD)/host $(SANITIZE) $(DEFINES)
 VECTORS  := ../test/vectors/protocol_v1.json ../test/vectors/velocity_loop.json
@@ -71,7 +73,7 @@ $(HOST_BIN): $(PORTABLE) $(TEST_SRC) $(HEADERS) test/check.h $(BUILD)/host/vecto
 	$(HOST_CC) $(HOST_FLAGS) $(PORTABLE) $(TEST_SRC) -lm -o $@
 
 host-test: $(HOST_BIN)
-	./$(HOST_BIN)
+	$(HOST_BIN)
 
 clean:
 	rm -rf $(BUILD)

@@ -48,7 +48,13 @@
 #endif
 #define WATCHDOG_MS_MIN 20
 #define WATCHDOG_MS_MAX 2000
-#define REPORT_PERIOD_MS_MIN 2
+/* The USART's baud rate (fixed by pins.h: UBRR0 16 with U2X0). */
+#define UART_BAUD 115200L
+/* Shortest report period the link carries (§1): ceil(28 B / (0.9 * baud / 10 - 15 * 34 B/s)),
+ * never below 2 ms; 3 ms at 115200. */
+#define LINK_SPARE_BYTES_PER_S (9L * UART_BAUD / 100L - 15L * 34L)
+#define REPORT_PERIOD_MS_LINK ((28000L + LINK_SPARE_BYTES_PER_S - 1L) / LINK_SPARE_BYTES_PER_S)
+#define REPORT_PERIOD_MS_MIN (REPORT_PERIOD_MS_LINK > 2L ? REPORT_PERIOD_MS_LINK : 2L)
 #define REPORT_PERIOD_MS_MAX 100
 #define STATUS_PERIOD_MS 100
 #define NOT_CONFIGURED_STATUS_INTERVAL_MS 100

@@ -13,7 +13,7 @@ extern const int8_t quad_table[16];
 /* Decodes one sample: returns -1, 0, +1 or QUAD_ERROR and stores `ab` as the new state. */
 static inline int8_t quad_step(uint8_t *state, uint8_t ab)
 {
-    int8_t d = quad_table[(uint8_t)((*state << 2) | (ab & 3u))];
+    int8_t d = quad_table[(uint8_t)(((unsigned)*state << 2) | (ab & 3u))];
     *state = (uint8_t)(ab & 3u);
     return d;
 }

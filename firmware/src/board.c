@@ -130,11 +130,12 @@ static void on_hello(board_t *b, const msg_hello_t *h)
         uint16_t wd = h->watchdog_ms ? h->watchdog_ms : DEFAULT_WATCHDOG_MS;
         uint16_t rp = h->report_period_ms ? h->report_period_ms : DEFAULT_REPORT_PERIOD_MS;
         b->watchdog_ms = clamp_u16(wd, WATCHDOG_MS_MIN, WATCHDOG_MS_MAX);
-        b->report_period_ms = clamp_u16(rp, REPORT_PERIOD_MS_MIN, REPORT_PERIOD_MS_MAX);
+        b->report_period_ms =
+            clamp_u16(rp, (uint16_t)REPORT_PERIOD_MS_MIN, (uint16_t)REPORT_PERIOD_MS_MAX);
         uint32_t latest = b->now_us + (uint32_t)b->report_period_ms * US_PER_MS;
         if (!due(latest, b->next_report_us))
             b->next_report_us = latest; /* a shorter period takes effect now */
-        b->minor = (h->has_minor && h->minor >= 1) ? 1 : 0;
+        b->minor = (h->has_minor && h->minor >= PROTOCOL_MINOR) ? PROTOCOL_MINOR : h->minor;
         b->configured = true;
         stop_targets(b);
         b->motors_enabled = false; /* until the first velocity command after this HELLO */
@@ -153,7 +154,9 @@ static void on_hello(board_t *b, const msg_hello_t *h)
     a.report_period_ms = b->report_period_ms;
     a.encoder_ppr = ENCODER_PPR;
     a.boot_id = b->boot_id;
-    a.extended = accepted && h->has_minor;
+    /* A 6-byte HELLO gets the 24-byte answer, refused or not, with the minor in effect (the
+     * previous one when refused: nothing changes then). */
+    a.extended = h->has_minor;
     a.minor = b->minor;
     a.decoding_factor = DECODING_FACTOR;
     a.gear_ratio_milli = GEAR_RATIO_MILLI;
@@ -161,7 +164,7 @@ static void on_hello(board_t *b, const msg_hello_t *h)
     uint8_t payload[HELLO_ACK_V1_1_SIZE];
     uint8_t n = msg_encode_hello_ack(payload, &a);
     send_or_count(b, MSG_HELLO_ACK, payload, n);
-    if (a.extended)
+    if (accepted && a.extended && b->minor >= 1)
         send_gains(b);
 }
 
@@ -327,7 +330,10 @@ void board_poll(board_t *b, uint32_t now_us, const uint32_t counts[3])
 
     if (board_rx_errors(b) > b->errors_reported)
         set_fault(b, FAULT_RX_ERRORS, true);
-    if (b->status_pending || b->faults != b->faults_sent || due(now_us, b->next_status_us))
+    /* A fault change sends STATUS at once, except RX_ERRORS alone (it rides on the next one:
+     * line noise must not multiply the board's own traffic). */
+    uint16_t changed = (uint16_t)((b->faults ^ b->faults_sent) & ~FAULT_RX_ERRORS);
+    if (b->status_pending || changed || due(now_us, b->next_status_us))
         send_status(b);
 }
 
@@ -396,5 +402,7 @@ void board_control_tick(board_t *b, const uint32_t counts[3], board_drive_t *out
             set_fault(b, FAULT_PWM_SATURATED, false);
     }
     set_fault(b, FAULT_STALL, any_stalled);
-    out->enable = b->motors_enabled;
+    /* Stopped motors coast (docs/serial-protocol.md §6.5): with all targets zero the driver is
+     * disabled, so a driver that brakes at PWM 0 (TB6612) does not brake the base. */
+    out->enable = b->motors_enabled && any_target(b);
 }

@@ -1,0 +1,79 @@
+"""The motor-board firmware's portable C modules, built with the host gcc and run on the shared
+vectors (firmware/test, ``make -C firmware host-test``); and the AVR build against its budgets
+where avr-gcc is installed.
+
+Each test skips (with the reason) when its compiler is missing; a failing C check fails here with
+the C test's own output.
+"""
+
+import os
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+FIRMWARE = ROOT / "firmware"
+FLASH_BUDGET_BYTES = 32 * 1024
+RAM_BUDGET_BYTES = 2 * 1024
+
+
+def _make(build_dir: Path, *targets: str, timeout_s: float = 300.0) -> subprocess.CompletedProcess:
+    env = dict(os.environ, ASAN_OPTIONS="detect_leaks=0", UBSAN_OPTIONS="print_stacktrace=1")
+    return subprocess.run(
+        ["make", "-C", str(FIRMWARE), f"BUILD={build_dir}", f"PYTHON={sys.executable}", *targets],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=timeout_s,
+        check=False,
+    )
+
+
+def _need(*tools: str) -> None:
+    missing = [tool for tool in tools if shutil.which(tool) is None]
+    if missing:
+        pytest.skip(f"needs {', '.join(missing)} (not installed)")
+
+
+def test_portable_modules_pass_their_c_unit_tests(tmp_path):
+    _need("make", "gcc")
+    result = _make(tmp_path, "host-test")
+    report = f"--- stdout\n{result.stdout}\n--- stderr\n{result.stderr}"
+    assert result.returncode == 0, f"firmware host tests failed\n{report}"
+    summary = re.search(
+        r"(\d+) tests, (\d+) checks, (\d+) failed checks, (\d+) failed tests", result.stdout
+    )
+    assert summary, f"no summary line from the C tests\n{report}"
+    tests, checks, failed_checks, failed_tests = map(int, summary.groups())
+    assert (failed_checks, failed_tests) == (0, 0), report
+    assert tests >= 32 and checks > 10_000, report
+    # Every test ran checks (the runner prints "ok <name> (<n> checks)").
+    assert "no checks ran" not in result.stderr, report
+    assert len(re.findall(r"^ok test_", result.stdout, re.MULTILINE)) == tests, report
+
+
+def test_avr_build_fits_the_budgets(tmp_path):
+    _need("make", "avr-gcc", "avr-size", "avr-objcopy")
+    result = _make(tmp_path, "all")
+    assert result.returncode == 0, f"AVR build failed\n{result.stdout}\n{result.stderr}"
+    elf = tmp_path / "omni_base.elf"
+    assert (tmp_path / "omni_base.hex").stat().st_size > 0
+    sizes = (
+        subprocess.run(
+            ["avr-size", "--format=berkeley", str(elf)],
+            capture_output=True,
+            text=True,
+            check=True,
+        )
+        .stdout.splitlines()[1]
+        .split()
+    )
+    text, data, bss = (int(v) for v in sizes[:3])
+    flash, ram = text + data, data + bss
+    print(f"firmware: flash {flash} B of {FLASH_BUDGET_BYTES}, RAM {ram} B of {RAM_BUDGET_BYTES}")
+    assert flash <= FLASH_BUDGET_BYTES, f"flash {flash} B over the {FLASH_BUDGET_BYTES} B budget"
+    assert ram <= RAM_BUDGET_BYTES, f"RAM (data + bss) {ram} B over the {RAM_BUDGET_BYTES} B budget"
