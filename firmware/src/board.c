@@ -2,7 +2,13 @@
 
 #include <string.h>
 
-#define US_PER_MS 1000u
+/* 32-bit on purpose: on the AVR an int (and an unsigned) is 16 bits, and 100 ms in us is not. */
+#define US_PER_MS ((uint32_t)1000u)
+
+/* Compile-time checks (C99 has no _Static_assert): a negative array size fails the build. */
+typedef char check_status_period_fits[(STATUS_PERIOD_MS * US_PER_MS == 100000uL) ? 1 : -1];
+typedef char check_interval_fits[(NOT_CONFIGURED_STATUS_INTERVAL_MS * US_PER_MS == 100000uL) ? 1
+                                                                                              : -1];
 #define TWO_PI_F 6.28318530717958647692f
 
 /* --- small helpers ------------------------------------------------------------------------ */
@@ -339,8 +345,9 @@ void board_poll(board_t *b, uint32_t now_us, const uint32_t counts[3])
 
 void board_control_tick(board_t *b, const uint32_t counts[3], board_drive_t *out)
 {
-    const float rad_per_count = TWO_PI_F / COUNTS_PER_WHEEL_REV;
-    const float window_s = (float)SPEED_WINDOW_TICKS * CONTROL_DT_S;
+    /* One constant, folded at compile time: a float division costs the AVR ~30 us. */
+    const float counts_to_rad_s =
+        TWO_PI_F / (COUNTS_PER_WHEEL_REV * (float)SPEED_WINDOW_TICKS * CONTROL_DT_S);
     uint8_t slot = b->history_index;
     bool any_saturated = false;
     bool any_stalled = false;
@@ -349,8 +356,7 @@ void board_control_tick(board_t *b, const uint32_t counts[3], board_drive_t *out
         /* The slot holds the counts of SPEED_WINDOW_TICKS ticks ago (once the window is full). */
         if (b->history_fill >= SPEED_WINDOW_TICKS)
             b->measured_rad_s[i] =
-                (float)counter_delta(counts[i], b->count_history[slot][i]) * rad_per_count /
-                window_s;
+                (float)counter_delta(counts[i], b->count_history[slot][i]) * counts_to_rad_s;
         else
             b->measured_rad_s[i] = 0.0f;
         b->count_history[slot][i] = counts[i];

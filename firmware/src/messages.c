@@ -2,7 +2,7 @@
 
 uint16_t get_u16(const uint8_t *p)
 {
-    return (uint16_t)(p[0] | ((uint16_t)p[1] << 8));
+    return (uint16_t)((unsigned)p[0] | ((unsigned)p[1] << 8));
 }
 
 uint32_t get_u32(const uint8_t *p)

@@ -26,6 +26,8 @@ typedef struct {
     uint8_t state;
     uint32_t boot_id;
     uint32_t reset_counter;
+    uint16_t max_tick_us; /* longest control tick (loops, faults, PWM update) */
+    uint16_t max_poll_us; /* longest board_poll (watchdog, report, STATUS) */
 } omni_diag_t;
 extern volatile omni_diag_t omni_diag;
 

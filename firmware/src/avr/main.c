@@ -15,11 +15,15 @@ static board_t board;
 /* Bytes handled per loop pass: a flood of input cannot starve the control tick. */
 #define RX_BYTES_PER_PASS 32u
 
+static void note_max(volatile uint16_t *max_us, uint32_t us)
+{
+    if (us > *max_us)
+        *max_us = us > 0xFFFFu ? 0xFFFFu : (uint16_t)us;
+}
+
 static void update_diag(uint32_t loop_start_us)
 {
-    uint32_t loop_us = clock_us() - loop_start_us;
-    if (loop_us > omni_diag.max_loop_us)
-        omni_diag.max_loop_us = loop_us > 0xFFFFu ? 0xFFFFu : (uint16_t)loop_us;
+    note_max(&omni_diag.max_loop_us, clock_us() - loop_start_us);
     omni_diag.control_ticks = board.diag.control_ticks;
     omni_diag.reports_sent = board.diag.reports_sent;
     omni_diag.reports_dropped = board.diag.reports_dropped;
@@ -61,9 +65,11 @@ int main(void)
 
         uint32_t counts[3];
         if (control_tick_take(counts)) {
+            uint32_t tick_start = clock_us();
             board_drive_t drive;
             board_control_tick(&board, counts, &drive);
             motors_apply(&drive);
+            note_max(&omni_diag.max_tick_us, clock_us() - tick_start);
         }
 
         uint32_t now;
@@ -73,6 +79,7 @@ int main(void)
             encoders_read_locked(counts);
         }
         board_poll(&board, now, counts);
+        note_max(&omni_diag.max_poll_us, clock_us() - now);
 
         /* LED: slow blink waiting for HELLO, fast blink while running, on when idle. */
         uint8_t state = board_state(&board);
