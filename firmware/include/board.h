@@ -80,6 +80,9 @@ typedef struct {
     uint8_t stall_ticks[3];
 
     board_diag_t diag;
+#ifdef DEBUG_HANG_TYPE
+    bool debug_hang; /* test builds only: a frame of this type hangs the main loop (WDT test) */
+#endif
 } board_t;
 
 void board_init(board_t *b, uint32_t boot_id, uint32_t now_us, board_tx_t tx,

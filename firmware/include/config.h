@@ -79,6 +79,10 @@
 #define STALL_MIN_TARGET_MRAD_S 500
 #define STALL_TICKS 75
 
+/* --- test builds ----------------------------------------------------------------------------
+ * DEBUG_HANG_TYPE (undefined in a normal build): a received frame of this type (e.g. 0x7E) makes
+ * the main loop hang, so a harness can check that the hardware watchdog resets the board. */
+
 /* --- firmware identity ------------------------------------------------------------------------ */
 #define FIRMWARE_MAJOR 1
 #define FIRMWARE_MINOR 1

@@ -260,6 +260,10 @@ static void on_frame(void *ctx, const frame_t *f)
         break;
     }
     default: /* unknown, or a board -> host type */
+#ifdef DEBUG_HANG_TYPE
+        if (f->type == DEBUG_HANG_TYPE)
+            b->debug_hang = true;
+#endif
         break;
     }
     if (!ok)

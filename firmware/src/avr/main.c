@@ -91,5 +91,9 @@ int main(void)
             LED_PORT ^= _BV(LED_BIT);
         }
         update_diag(loop_start);
+#ifdef DEBUG_HANG_TYPE
+        while (board.debug_hang) { /* a hung main loop, for testing the hardware watchdog */
+        }
+#endif
     }
 }
