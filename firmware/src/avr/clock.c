@@ -1,8 +1,11 @@
 /* Board time: Timer5 counts at 16 MHz / 8 = 2 MHz, its overflow (every 32.768 ms) extends it.
  * Control tick: Timer1 CTC at 16 MHz / 64 / 1000 = 250 Hz; its ISR latches the encoder counters
- * so the loop measures speed over exact 4 ms steps, whatever the main loop's latency. */
+ * so the loop measures speed over exact 4 ms steps, whatever the main loop's latency.
+ * Wake-up: Timer0 CTC at 16 MHz / 64 / 250 = 1 kHz with an empty ISR, so the idle main loop
+ * (SLEEP) looks at its schedule (reports, timeouts) every millisecond. */
 #include <avr/interrupt.h>
 #include <avr/io.h>
+#include <avr/sleep.h>
 #include <util/atomic.h>
 
 #include "hal.h"
@@ -15,6 +18,8 @@ ISR(TIMER5_OVF_vect)
 {
     clock_overflows++;
 }
+
+EMPTY_INTERRUPT(TIMER0_COMPA_vect)
 
 ISR(TIMER1_COMPA_vect)
 {
@@ -42,6 +47,31 @@ void clock_init(void)
     TIFR1 = _BV(OCF1A);
     TIMSK1 = _BV(OCIE1A);
     TCCR1B = _BV(WGM12) | _BV(CS11) | _BV(CS10); /* CTC on OCR1A, /64 */
+
+    TCCR0A = _BV(WGM01); /* CTC on OCR0A */
+    TCNT0 = 0;
+    OCR0A = (uint8_t)(F_CPU / 64u / 1000u - 1u);
+    TIFR0 = _BV(OCF0A);
+    TIMSK0 = _BV(OCIE0A);
+    TCCR0B = _BV(CS01) | _BV(CS00); /* /64 */
+    set_sleep_mode(SLEEP_MODE_IDLE);
+}
+
+bool control_tick_pending_locked(void)
+{
+    return tick_pending;
+}
+
+void clock_idle(void)
+{
+    cli();
+    if (!tick_pending && !uart_rx_pending_locked()) {
+        sleep_enable();
+        sei(); /* the instruction after SEI runs first: no wake-up is lost in between */
+        sleep_cpu();
+        sleep_disable();
+    }
+    sei();
 }
 
 uint32_t clock_us_locked(void)

@@ -28,6 +28,9 @@ typedef struct {
     uint32_t reset_counter;
     uint16_t max_tick_us; /* longest control tick (loops, faults, PWM update) */
     uint16_t max_poll_us; /* longest board_poll (watchdog, report, STATUS) */
+    int32_t target_mrad_s[3]; /* the targets applied now (after clamp, watchdog, STOP) */
+    uint16_t faults;          /* fault_flags as STATUS would send them now */
+    uint8_t configured;       /* 1 after an accepted HELLO */
 } omni_diag_t;
 extern volatile omni_diag_t omni_diag;
 
@@ -42,6 +45,9 @@ void encoders_read_locked(uint32_t counts[3]); /* interrupts disabled */
 
 /* The control tick latches the counters in its ISR; the main loop takes the sample. */
 bool control_tick_take(uint32_t counts[3]);
+bool control_tick_pending_locked(void);
+/* Idle until the next interrupt (at the latest the 1 kHz wake-up) unless work is waiting. */
+void clock_idle(void);
 
 /* motors.c: Timer4 PWM, DIR and EN. */
 void motors_init(void);
@@ -50,6 +56,7 @@ void motors_apply(const board_drive_t *drive);
 /* uart.c: USART0 with interrupt-driven rings. */
 void uart_init(void);
 bool uart_getc(uint8_t *byte);
+bool uart_rx_pending_locked(void);
 bool uart_send_frame(void *ctx, const uint8_t *frame, uint8_t length);
 uint16_t uart_tx_room(void *ctx);
 

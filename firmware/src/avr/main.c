@@ -31,6 +31,10 @@ static void update_diag(uint32_t loop_start_us)
     omni_diag.frames_dropped = board.diag.frames_dropped;
     omni_diag.rx_errors = board_rx_errors(&board);
     omni_diag.state = board_state(&board);
+    for (uint8_t i = 0; i < 3; i++)
+        omni_diag.target_mrad_s[i] = board.target_mrad_s[i];
+    omni_diag.faults = board.faults;
+    omni_diag.configured = board.configured;
 }
 
 int main(void)
@@ -95,5 +99,6 @@ int main(void)
         while (board.debug_hang) { /* a hung main loop, for testing the hardware watchdog */
         }
 #endif
+        clock_idle();
     }
 }

@@ -56,6 +56,11 @@ bool uart_getc(uint8_t *byte)
     return true;
 }
 
+bool uart_rx_pending_locked(void)
+{
+    return rx_head != rx_tail;
+}
+
 uint16_t uart_tx_room(void *ctx)
 {
     (void)ctx;
