@@ -3,6 +3,7 @@
 #   make                       build/omni_base.elf and build/omni_base.hex (avr-gcc, -Os)
 #   make size                  avr-size of the ELF (flash = text + data, RAM = data + bss)
 #   make flash PORT=/dev/ttyACM0   write the hex through the Arduino bootloader (avrdude)
+#   make arduino-sketch        build/omni_base_fw/: the same sources as one flat Arduino IDE sketch
 #   make host-test             build the portable modules and their unit tests with the host gcc
 #                              and run them on the shared vectors (test/vectors/*.json)
 #   make DEFINES="-DGEAR_RATIO_MILLI=19200 -DMOTOR_INVERT_MASK=0x2"   compile-time configuration
@@ -36,7 +37,7 @@ AVR_LDFLAGS := -mmcu=$(MCU) -Wl,--gc-sections
 ELF := $(BUILD)/omni_base.elf
 HEX := $(BUILD)/omni_base.hex
 
-.PHONY: all size flash host-test clean
+.PHONY: all size flash host-test arduino-sketch clean
 all: $(HEX)
 
 $(ELF): $(AVR_SRC) $(HEADERS) Makefile
@@ -52,6 +53,18 @@ size: $(ELF)
 
 flash: $(HEX)
 	$(AVRDUDE) -c wiring -p m2560 -P $(PORT) -b $(BAUD) -D -U flash:w:$(HEX):i
+
+# --- Arduino IDE -------------------------------------------------------------------------------
+# The IDE compiles every .c file of a sketch folder and links the Arduino core as an archive; our
+# main() and ISRs then keep the core's main(), millis() and Serial out of the link. The .ino is
+# only there because the IDE wants one (named like its folder).
+SKETCH := $(BUILD)/omni_base_fw
+arduino-sketch: $(AVR_SRC) $(HEADERS)
+	@rm -rf $(SKETCH) && mkdir -p $(SKETCH)
+	cp $(AVR_SRC) $(HEADERS) $(SKETCH)/
+	printf '%s\n' '// omni_base motor board: the firmware is plain C (main() in main.c).' \
+	  '// Board: Arduino Mega or Mega 2560; Upload as usual. Options: config.h.' > $(SKETCH)/omni_base_fw.ino
+	@echo "sketch in $(SKETCH): open omni_base_fw.ino in the Arduino IDE"
 
 # --- host unit tests ---------------------------------------------------------------------------
 # The sanitizers when this gcc has them and their binaries run here (some containers forbid it).

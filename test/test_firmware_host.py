@@ -77,3 +77,34 @@ def test_avr_build_fits_the_budgets(tmp_path):
     print(f"firmware: flash {flash} B of {FLASH_BUDGET_BYTES}, RAM {ram} B of {RAM_BUDGET_BYTES}")
     assert flash <= FLASH_BUDGET_BYTES, f"flash {flash} B over the {FLASH_BUDGET_BYTES} B budget"
     assert ram <= RAM_BUDGET_BYTES, f"RAM (data + bss) {ram} B over the {RAM_BUDGET_BYTES} B budget"
+
+
+def test_arduino_sketch_is_the_same_firmware_flattened(tmp_path):
+    """``make arduino-sketch`` makes a folder the Arduino IDE can build: one level, every
+    include resolvable next to its file. Built here with avr-gcc as the IDE would (gnu11, LTO)."""
+    _need("make", "avr-gcc")
+    result = _make(tmp_path, "arduino-sketch")
+    assert result.returncode == 0, f"{result.stdout}\n{result.stderr}"
+    sketch = tmp_path / "omni_base_fw"
+    assert (sketch / "omni_base_fw.ino").is_file()
+    sources = sorted(str(p) for p in sketch.glob("*.c"))
+    assert any(p.endswith("main.c") for p in sources)
+    build = subprocess.run(
+        [
+            "avr-gcc",
+            "-mmcu=atmega2560",
+            "-DF_CPU=16000000L",
+            "-Os",
+            "-std=gnu11",
+            "-flto",
+            "-Wall",
+            "-Werror",
+            *sources,
+            "-o",
+            str(tmp_path / "sketch.elf"),
+        ],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert build.returncode == 0, build.stderr
