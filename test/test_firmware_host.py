@@ -50,7 +50,7 @@ def test_portable_modules_pass_their_c_unit_tests(tmp_path):
     assert summary, f"no summary line from the C tests\n{report}"
     tests, checks, failed_checks, failed_tests = map(int, summary.groups())
     assert (failed_checks, failed_tests) == (0, 0), report
-    assert tests >= 32 and checks > 10_000, report
+    assert tests >= 33 and checks > 10_000, report
     # Every test ran checks (the runner prints "ok <name> (<n> checks)").
     assert "no checks ran" not in result.stderr, report
     assert len(re.findall(r"^ok test_", result.stdout, re.MULTILINE)) == tests, report

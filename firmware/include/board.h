@@ -87,8 +87,8 @@ typedef struct {
 
 void board_init(board_t *b, uint32_t boot_id, uint32_t now_us, board_tx_t tx,
                 board_tx_room_t tx_room, void *tx_ctx);
-/* One received byte. */
-void board_rx_byte(board_t *b, uint8_t byte, uint32_t now_us);
+/* One received byte and its arrival time (it may be a little older than the last poll). */
+void board_rx_byte(board_t *b, uint8_t byte, uint32_t arrival_us);
 /* Main-loop work at now_us: inter-byte timeout, command watchdog, encoder report (counts latched
  * at now_us), periodic and pending STATUS. */
 void board_poll(board_t *b, uint32_t now_us, const uint32_t counts[3]);

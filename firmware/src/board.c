@@ -294,10 +294,13 @@ void board_init(board_t *b, uint32_t boot_id, uint32_t now_us, board_tx_t tx,
     b->gains = vl_gains_from_wire(DEFAULT_KFF_E4, DEFAULT_KP_E4, DEFAULT_KI_E4);
 }
 
-void board_rx_byte(board_t *b, uint8_t byte, uint32_t now_us)
+void board_rx_byte(board_t *b, uint8_t byte, uint32_t arrival_us)
 {
-    b->now_us = now_us;
-    frame_parser_feed(&b->parser, byte, now_us, on_frame, b);
+    /* The parser measures the inter-byte timeout between arrivals; what the frame causes is
+     * stamped no earlier than the board's latest time, so board time never runs backwards. */
+    if (due(arrival_us, b->now_us))
+        b->now_us = arrival_us;
+    frame_parser_feed(&b->parser, byte, arrival_us, on_frame, b);
 }
 
 void board_poll(board_t *b, uint32_t now_us, const uint32_t counts[3])

@@ -77,6 +77,7 @@ void check_fail(const char *file, int line, const char *what);
     X(test_board_control_loop)                \
     X(test_board_saturation_and_stall)        \
     X(test_board_tx_back_pressure)            \
+    X(test_board_late_bytes_keep_board_time_monotonic) \
     X(test_board_time_wrap)
 
 #define DECLARE_TEST(name) void name(void);

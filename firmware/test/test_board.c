@@ -787,6 +787,28 @@ void test_board_tx_back_pressure(void)
     CHECK_EQ(out.frames[0].seq, 0);
 }
 
+void test_board_late_bytes_keep_board_time_monotonic(void)
+{
+    start();
+    now_us = 10000;
+    poll();
+    /* A HEARTBEAT that arrived at 9 ms, handed over after the 10 ms poll. */
+    uint8_t frame[FRAME_MAX_SIZE];
+    uint8_t p[4] = {0};
+    uint8_t n = frame_encode(frame, MSG_HEARTBEAT, 0, p, 4);
+    for (uint8_t i = 0; i < n; i++)
+        board_rx_byte(&b, frame[i], 9000u + i * 90u);
+    msg_status_t st = last_status();
+    CHECK_EQ(out.frames[out.n - 1].type, MSG_STATUS);
+    CHECK_EQ(st.board_time_us, 10000u);
+    /* The inter-byte timeout is measured between arrivals: 25 ms apart drops the partial frame
+     * even though both bytes are handed over at once. */
+    board_rx_byte(&b, frame[0], 20000u);
+    board_rx_byte(&b, frame[1], 20000u);
+    board_rx_byte(&b, frame[2], 45000u);
+    CHECK_EQ(b.parser.stats.timeouts, 1);
+}
+
 void test_board_time_wrap(void)
 {
     start();

@@ -64,8 +64,9 @@ int main(void)
         uint32_t loop_start = clock_us();
 
         uint8_t byte;
-        for (uint8_t i = 0; i < RX_BYTES_PER_PASS && uart_getc(&byte); i++)
-            board_rx_byte(&board, byte, clock_us());
+        uint32_t arrival_us;
+        for (uint8_t i = 0; i < RX_BYTES_PER_PASS && uart_getc(&byte, &arrival_us); i++)
+            board_rx_byte(&board, byte, arrival_us);
 
         uint32_t counts[3];
         if (control_tick_take(counts)) {

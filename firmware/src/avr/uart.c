@@ -1,13 +1,16 @@
-/* USART0, 115200 8N1: received bytes go into a ring from the RX ISR; frames to send go into a
- * ring drained by the data-register-empty ISR. 256-byte rings with u8 indices wrap by
- * themselves; each index has one writer, and a u8 access is atomic on the AVR. */
+/* USART0, 115200 8N1: received bytes go into a ring from the RX ISR, each with its arrival time
+ * (so the 20 ms inter-byte timeout is measured between arrivals, not between main-loop reads);
+ * frames to send go into a ring drained by the data-register-empty ISR. Each ring index has one
+ * writer, and a u8 access is atomic on the AVR. */
 #include <avr/interrupt.h>
 #include <avr/io.h>
 
 #include "hal.h"
 #include "pins.h"
 
-static uint8_t rx_ring[256];
+#define RX_RING 128u /* 11 ms of input at 115200; a main-loop pass takes < 2 ms */
+static uint8_t rx_ring[RX_RING];
+static uint16_t rx_time[RX_RING];          /* arrival, board time / 4 us, low 16 bits */
 static volatile uint8_t rx_head, rx_tail; /* head: ISR writes; tail: main loop */
 static uint8_t tx_ring[256];
 static volatile uint8_t tx_head, tx_tail; /* head: main loop; tail: ISR */
@@ -18,12 +21,14 @@ ISR(USART0_RX_vect)
     uint8_t byte = UDR0;
     if (status & _BV(DOR0))
         omni_diag.rx_overflows++;
-    uint8_t next = (uint8_t)(rx_head + 1u);
+    uint8_t head = rx_head;
+    uint8_t next = (uint8_t)((head + 1u) % RX_RING);
     if (next == rx_tail) {
         omni_diag.rx_overflows++;
         return;
     }
-    rx_ring[rx_head] = byte;
+    rx_ring[head] = byte;
+    rx_time[head] = (uint16_t)(clock_us_locked() >> 2);
     rx_head = next;
 }
 
@@ -46,13 +51,17 @@ void uart_init(void)
     UCSR0B = _BV(RXEN0) | _BV(TXEN0) | _BV(RXCIE0);
 }
 
-bool uart_getc(uint8_t *byte)
+bool uart_getc(uint8_t *byte, uint32_t *arrival_us)
 {
     uint8_t tail = rx_tail;
     if (tail == rx_head)
         return false;
     *byte = rx_ring[tail];
-    rx_tail = (uint8_t)(tail + 1u);
+    /* The full arrival time from now and the 16-bit stamp: the byte is < 262 ms old. */
+    uint32_t now = clock_us();
+    uint16_t age_4us = (uint16_t)((uint16_t)(now >> 2) - rx_time[tail]);
+    *arrival_us = now - ((uint32_t)age_4us << 2);
+    rx_tail = (uint8_t)((tail + 1u) % RX_RING);
     return true;
 }
 
