@@ -63,7 +63,8 @@ arduino-sketch: $(AVR_SRC) $(HEADERS)
 	@rm -rf $(SKETCH) && mkdir -p $(SKETCH)
 	cp $(AVR_SRC) $(HEADERS) $(SKETCH)/
 	printf '%s\n' '// omni_base motor board: the firmware is plain C (main() in main.c).' \
-	  '// Board: Arduino Mega or Mega 2560; Upload as usual. Options: config.h.' > $(SKETCH)/omni_base_fw.ino
+	  '// Board: Arduino Mega or Mega 2560; Upload as usual. Options: config.h.' \
+	  > $(SKETCH)/omni_base_fw.ino
 	@echo "sketch in $(SKETCH): open omni_base_fw.ino in the Arduino IDE"
 
 # --- host unit tests ---------------------------------------------------------------------------

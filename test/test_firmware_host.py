@@ -108,3 +108,19 @@ def test_arduino_sketch_is_the_same_firmware_flattened(tmp_path):
         check=False,
     )
     assert build.returncode == 0, build.stderr
+
+
+@pytest.mark.parametrize(
+    "defines",
+    [
+        "-DCOUNTER_BITS=16",
+        "-DGEAR_RATIO_MILLI=19200 -DENCODER_INVERT_MASK=0x5 -DMOTOR_INVERT_MASK=0x2",
+        "-DMAX_WHEEL_SPEED_MRAD_S=12000 -DDEFAULT_WATCHDOG_MS=500 -DDEFAULT_REPORT_PERIOD_MS=20",
+        "-DDEBUG_HANG_TYPE=0x7E",
+    ],
+)
+def test_avr_build_with_compile_time_options(tmp_path, defines):
+    """The README's compile-time options build warning-free (-Werror) for the AVR."""
+    _need("make", "avr-gcc", "avr-objcopy")
+    result = _make(tmp_path, "all", f"DEFINES={defines}")
+    assert result.returncode == 0, f"{defines}\n{result.stdout}\n{result.stderr}"

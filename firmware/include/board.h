@@ -1,4 +1,4 @@
-/* The board's protocol state machine (docs/serial-protocol.md §5) and its per-wheel velocity
+/* The board's protocol state machine (docs/serial-protocol.md §6) and its per-wheel velocity
  * loops, as pure C99 on one state struct. Every input carries its time (board microseconds, a
  * wrapping u32); output frames go through the tx callbacks. The AVR layer (src/avr) feeds it
  * received bytes, the 250 Hz control tick with the counters latched at the tick, and a poll from
@@ -96,7 +96,7 @@ void board_poll(board_t *b, uint32_t now_us, const uint32_t counts[3]);
  * stall faults. Writes what the motor drivers get. */
 void board_control_tick(board_t *b, const uint32_t counts[3], board_drive_t *out);
 
-/* rx_error_count of §4 (all receive errors since boot, not saturated). */
+/* rx_error_count of §2 and §5 (all receive errors since boot, not saturated). */
 uint32_t board_rx_errors(const board_t *b);
 uint8_t board_state(const board_t *b);
 

@@ -1,4 +1,4 @@
-/* boot_id of docs/serial-protocol.md §6: non-zero and different from the previous boot's. */
+/* boot_id of docs/serial-protocol.md §7: non-zero and different from the previous boot's. */
 #ifndef OMNI_BOOT_ID_H
 #define OMNI_BOOT_ID_H
 

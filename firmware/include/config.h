@@ -39,7 +39,7 @@
 #define COUNTER_BITS 32
 #endif
 
-/* --- protocol defaults and limits (docs/serial-protocol.md §5) -------------------------------- */
+/* --- protocol defaults and limits (docs/serial-protocol.md §6) ------------------------------ */
 #ifndef DEFAULT_WATCHDOG_MS
 #define DEFAULT_WATCHDOG_MS 200
 #endif
@@ -75,7 +75,7 @@
 /* PWM_SATURATED: set when a wheel has been saturated for this many ticks (0.1 s), cleared when
  * no wheel has been saturated for as long. */
 #define SATURATION_FAULT_TICKS 25
-/* STALL (§7): commanded above 0.5 rad/s, turning slower than 10 % of it for 0.3 s. */
+/* STALL (§6.8, §8): commanded above 0.5 rad/s, turning slower than 10 % of it for 0.3 s. */
 #define STALL_MIN_TARGET_MRAD_S 500
 #define STALL_TICKS 75
 

@@ -1,4 +1,4 @@
-/* Protocol v1.0/v1.1 messages (docs/serial-protocol.md §4): payload encoders for what the board
+/* Protocol v1.0/v1.1 messages (docs/serial-protocol.md §5): payload encoders for what the board
  * sends and decoders for what it receives. Little-endian, independent of the host's byte order. */
 #ifndef OMNI_MESSAGES_H
 #define OMNI_MESSAGES_H

@@ -69,7 +69,8 @@ static void scan(frame_parser_t *p, uint8_t start, frame_handler_t handler, void
             return;
         }
         uint16_t crc = crc16(p->buf + idx + 2u, (size_t)(FRAME_HEADER_SIZE - 2u + length));
-        uint16_t received = (uint16_t)((unsigned)p->buf[end - 2u] | ((unsigned)p->buf[end - 1u] << 8));
+        uint16_t received =
+            (uint16_t)((unsigned)p->buf[end - 2u] | ((unsigned)p->buf[end - 1u] << 8));
         if (crc != received) {
             p->stats.crc_errors++;
             p->in_error = true;

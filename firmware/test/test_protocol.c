@@ -65,7 +65,8 @@ void test_crc_check_value(void)
         uint16_t ref = crc;
         ref ^= (uint16_t)(b << 8);
         for (int i = 0; i < 8; i++)
-            ref = (uint16_t)((ref & 0x8000u) ? (((unsigned)ref << 1) ^ 0x1021u) : ((unsigned)ref << 1));
+            ref = (uint16_t)((ref & 0x8000u) ? (((unsigned)ref << 1) ^ 0x1021u)
+                                             : ((unsigned)ref << 1));
         CHECK_EQ(crc16_update(crc, (uint8_t)b), ref);
     }
 }
