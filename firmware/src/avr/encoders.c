@@ -38,12 +38,15 @@ ENCODER_ISR(0, ENC1_PIN, ENC1_A_BIT, ENC1_B_BIT)
 ENCODER_ISR(1, ENC2_PIN, ENC2_A_BIT, ENC2_B_BIT)
 ENCODER_ISR(2, ENC3_PIN, ENC3_A_BIT, ENC3_B_BIT)
 
+/* Both channels of a wheel share one vector (ISR_ALIASOF): no duplicate ISR body that gcc's
+ * identical-code folding could turn into one ISR calling another (whose RETI would re-enable
+ * interrupts inside the first). */
 ISR(INT4_vect) { encoder_0(); }
-ISR(INT5_vect) { encoder_0(); }
+ISR(INT5_vect, ISR_ALIASOF(INT4_vect));
 ISR(INT0_vect) { encoder_1(); }
-ISR(INT1_vect) { encoder_1(); }
+ISR(INT1_vect, ISR_ALIASOF(INT0_vect));
 ISR(INT2_vect) { encoder_2(); }
-ISR(INT3_vect) { encoder_2(); }
+ISR(INT3_vect, ISR_ALIASOF(INT2_vect));
 
 void encoders_init(void)
 {
