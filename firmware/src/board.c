@@ -383,11 +383,14 @@ void board_control_tick(board_t *b, const uint32_t counts[3], board_drive_t *out
 
         int32_t target = b->target_mrad_s[i];
         int32_t abs_target = target < 0 ? -target : target;
-        float measured_mrad_s = b->measured_rad_s[i] * 1000.0f;
-        if (measured_mrad_s < 0.0f)
-            measured_mrad_s = -measured_mrad_s;
-        if (b->motors_enabled && abs_target > STALL_MIN_TARGET_MRAD_S &&
-            measured_mrad_s < 0.1f * (float)abs_target) {
+        bool stall_candidate = b->motors_enabled && abs_target > STALL_MIN_TARGET_MRAD_S;
+        if (stall_candidate) { /* float work only for a commanded wheel */
+            float measured_mrad_s = b->measured_rad_s[i] * 1000.0f;
+            if (measured_mrad_s < 0.0f)
+                measured_mrad_s = -measured_mrad_s;
+            stall_candidate = measured_mrad_s < 0.1f * (float)abs_target;
+        }
+        if (stall_candidate) {
             if (b->stall_ticks[i] < STALL_TICKS)
                 b->stall_ticks[i]++;
         } else {

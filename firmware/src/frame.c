@@ -86,7 +86,15 @@ static void scan(frame_parser_t *p, uint8_t start, frame_handler_t handler, void
     }
 }
 
-void frame_parser_expire(frame_parser_t *p, uint32_t now_us, frame_handler_t handler, void *ctx)
+#if defined(__GNUC__)
+#define NOINLINE __attribute__((noinline))
+#else
+#define NOINLINE
+#endif
+
+/* Out of line: the common case (nothing held) must not pay for scan()'s register frame. */
+static NOINLINE void expire_held(frame_parser_t *p, uint32_t now_us, frame_handler_t handler,
+                                 void *ctx)
 {
     while (p->n > 0 && p->have_last_byte &&
            (uint32_t)(now_us - p->last_byte_us) >= FRAME_INTER_BYTE_TIMEOUT_US) {
@@ -99,6 +107,12 @@ void frame_parser_expire(frame_parser_t *p, uint32_t now_us, frame_handler_t han
             p->n = 0;
         }
     }
+}
+
+void frame_parser_expire(frame_parser_t *p, uint32_t now_us, frame_handler_t handler, void *ctx)
+{
+    if (p->n > 0)
+        expire_held(p, now_us, handler, ctx);
 }
 
 void frame_parser_feed(frame_parser_t *p, uint8_t byte, uint32_t now_us, frame_handler_t handler,

@@ -1,8 +1,9 @@
 /* Board time: Timer5 counts at 16 MHz / 8 = 2 MHz, its overflow (every 32.768 ms) extends it.
  * Control tick: Timer1 CTC at 16 MHz / 64 / 1000 = 250 Hz; its ISR latches the encoder counters
  * so the loop measures speed over exact 4 ms steps, whatever the main loop's latency.
- * Wake-up: Timer0 CTC at 16 MHz / 64 / 250 = 1 kHz with an empty ISR, so the idle main loop
- * (SLEEP) looks at its schedule (reports, timeouts) every millisecond. */
+ * Wake-up: Timer0 CTC at 16 MHz / 64 / 250 = 1 kHz sets a flag, so the idle main loop (SLEEP)
+ * serves its schedule (reports, timeouts, STATUS) every millisecond; the many other wake-ups
+ * (each encoder edge is an interrupt) cost one look at the flags and sleep again. */
 #include <avr/interrupt.h>
 #include <avr/io.h>
 #include <avr/sleep.h>
@@ -10,16 +11,20 @@
 
 #include "hal.h"
 
-static volatile uint32_t clock_overflows;
+static volatile uint32_t clock_high_us; /* 32768 us per Timer5 overflow, kept pre-multiplied */
+static volatile bool wake_ms;
 static volatile uint32_t tick_counts[3];
 static volatile bool tick_pending;
 
 ISR(TIMER5_OVF_vect)
 {
-    clock_overflows++;
+    clock_high_us += 32768u;
 }
 
-EMPTY_INTERRUPT(TIMER0_COMPA_vect)
+ISR(TIMER0_COMPA_vect)
+{
+    wake_ms = true;
+}
 
 ISR(TIMER1_COMPA_vect)
 {
@@ -62,10 +67,18 @@ bool control_tick_pending_locked(void)
     return tick_pending;
 }
 
+bool wake_ms_take(void)
+{
+    /* A u8 read and write, and only this ISR sets it: no lock needed. */
+    bool set = wake_ms;
+    wake_ms = false;
+    return set;
+}
+
 void clock_idle(void)
 {
     cli();
-    if (!tick_pending && !uart_rx_pending_locked()) {
+    if (!tick_pending && !wake_ms && !uart_rx_pending_locked()) {
         sleep_enable();
         sei(); /* the instruction after SEI runs first: no wake-up is lost in between */
         sleep_cpu();
@@ -77,11 +90,11 @@ void clock_idle(void)
 uint32_t clock_us_locked(void)
 {
     uint16_t t = TCNT5;
-    uint32_t high = clock_overflows;
+    uint32_t high = clock_high_us;
     /* An overflow not yet serviced: count it if TCNT5 was read after it. */
     if ((TIFR5 & _BV(TOV5)) && t < 0x8000u)
-        high++;
-    return high * 32768u + (t >> 1);
+        high += 32768u;
+    return high + (t >> 1);
 }
 
 uint32_t clock_us(void)

@@ -46,7 +46,10 @@ void encoders_read_locked(uint32_t counts[3]); /* interrupts disabled */
 /* The control tick latches the counters in its ISR; the main loop takes the sample. */
 bool control_tick_take(uint32_t counts[3]);
 bool control_tick_pending_locked(void);
-/* Idle until the next interrupt (at the latest the 1 kHz wake-up) unless work is waiting. */
+/* True once per millisecond (Timer0), then false until the next one. */
+bool wake_ms_take(void);
+/* Idle until the next interrupt (at the latest the 1 kHz wake-up) unless work is waiting.
+ * The *_pending_locked tests read single bytes: also safe with interrupts enabled. */
 void clock_idle(void);
 
 /* motors.c: Timer4 PWM, DIR and EN. */

@@ -61,6 +61,13 @@ int main(void)
     uint32_t blink_us = 0;
     for (;;) {
         wdt_reset();
+        /* Most wake-ups are encoder edges, which need nothing from the loop: a pass runs only
+         * for the 1 ms schedule, received bytes or a control tick. */
+        bool ms = wake_ms_take();
+        if (!ms && !uart_rx_pending_locked() && !control_tick_pending_locked()) {
+            clock_idle();
+            continue;
+        }
         uint32_t loop_start = clock_us();
 
         uint8_t byte;
