@@ -38,6 +38,7 @@ typedef struct {
 typedef struct {
     uint8_t buf[FRAME_MAX_SIZE];
     uint8_t n;
+    uint8_t need; /* size of the held candidate once its header passed, else 0 (fast path) */
     bool have_last_byte;
     bool in_error; /* skipped bytes belong to an error already counted; a good frame ends it */
     uint32_t last_byte_us;

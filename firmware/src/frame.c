@@ -38,6 +38,7 @@ static void drop_front(frame_parser_t *p, uint8_t k)
  * 0xA5, or a partial candidate that starts with the sync pattern. */
 static void scan(frame_parser_t *p, uint8_t start, frame_handler_t handler, void *ctx)
 {
+    p->need = 0;
     for (;;) {
         uint8_t idx = start;
         while (idx + 1u < p->n && !(p->buf[idx] == FRAME_SYNC0 && p->buf[idx + 1u] == FRAME_SYNC1))
@@ -66,6 +67,7 @@ static void scan(frame_parser_t *p, uint8_t start, frame_handler_t handler, void
         uint8_t end = (uint8_t)(idx + FRAME_OVERHEAD + length);
         if (p->n < end) {
             drop_front(p, idx);
+            p->need = (uint8_t)(end - idx); /* nothing to decide until it is complete */
             return;
         }
         uint16_t crc = crc16(p->buf + idx + 2u, (size_t)(FRAME_HEADER_SIZE - 2u + length));
@@ -105,13 +107,20 @@ static NOINLINE void expire_held(frame_parser_t *p, uint32_t now_us, frame_handl
         } else { /* a lone 0xA5 never followed by 0x5A */
             skipped(p, 1);
             p->n = 0;
+            p->need = 0;
         }
     }
 }
 
+static bool timed_out(const frame_parser_t *p, uint32_t now_us)
+{
+    return p->n > 0 && p->have_last_byte &&
+           (uint32_t)(now_us - p->last_byte_us) >= FRAME_INTER_BYTE_TIMEOUT_US;
+}
+
 void frame_parser_expire(frame_parser_t *p, uint32_t now_us, frame_handler_t handler, void *ctx)
 {
-    if (p->n > 0)
+    if (timed_out(p, now_us))
         expire_held(p, now_us, handler, ctx);
 }
 
@@ -123,6 +132,8 @@ void frame_parser_feed(frame_parser_t *p, uint8_t byte, uint32_t now_us, frame_h
     p->have_last_byte = true;
     /* The scan leaves at most one partial frame (< FRAME_MAX_SIZE bytes), so there is room. */
     p->buf[p->n++] = byte;
+    if (p->need && p->n < p->need)
+        return; /* inside a candidate whose header passed: the same result as a scan */
     scan(p, 0, handler, ctx);
 }
 

@@ -58,7 +58,8 @@ void motors_apply(const board_drive_t *drive);
 
 /* uart.c: USART0 with interrupt-driven rings. */
 void uart_init(void);
-bool uart_getc(uint8_t *byte, uint32_t *arrival_us); /* arrival: board time, 4 us steps */
+/* A byte and its arrival (board time, 4 us steps); `now` is a recent clock_us() (within 131 ms). */
+bool uart_getc(uint8_t *byte, uint32_t now, uint32_t *arrival_us);
 bool uart_rx_pending_locked(void);
 bool uart_send_frame(void *ctx, const uint8_t *frame, uint8_t length);
 uint16_t uart_tx_room(void *ctx);

@@ -37,6 +37,14 @@ static void update_diag(uint32_t loop_start_us)
     omni_diag.configured = board.configured;
 }
 
+static void debug_hang_check(void)
+{
+#ifdef DEBUG_HANG_TYPE
+    while (board.debug_hang) { /* a hung main loop, for testing the hardware watchdog */
+    }
+#endif
+}
+
 int main(void)
 {
     /* A hung main loop resets the board after 60 ms (the loop runs in well under 5 ms). */
@@ -62,7 +70,8 @@ int main(void)
     for (;;) {
         wdt_reset();
         /* Most wake-ups are encoder edges, which need nothing from the loop: a pass runs only
-         * for the 1 ms schedule, received bytes or a control tick. */
+         * for the 1 ms schedule, received bytes or a control tick, and only the 1 ms one runs
+         * the schedule (replies to frames go out from the byte handling itself). */
         bool ms = wake_ms_take();
         if (!ms && !uart_rx_pending_locked() && !control_tick_pending_locked()) {
             clock_idle();
@@ -72,7 +81,8 @@ int main(void)
 
         uint8_t byte;
         uint32_t arrival_us;
-        for (uint8_t i = 0; i < RX_BYTES_PER_PASS && uart_getc(&byte, &arrival_us); i++)
+        for (uint8_t i = 0; i < RX_BYTES_PER_PASS && uart_getc(&byte, loop_start, &arrival_us);
+             i++)
             board_rx_byte(&board, byte, arrival_us);
 
         uint32_t counts[3];
@@ -82,6 +92,11 @@ int main(void)
             board_control_tick(&board, counts, &drive);
             motors_apply(&drive);
             note_max(&omni_diag.max_tick_us, clock_us() - tick_start);
+        }
+        if (!ms) {
+            debug_hang_check();
+            clock_idle();
+            continue;
         }
 
         uint32_t now;
@@ -103,10 +118,7 @@ int main(void)
             LED_PORT ^= _BV(LED_BIT);
         }
         update_diag(loop_start);
-#ifdef DEBUG_HANG_TYPE
-        while (board.debug_hang) { /* a hung main loop, for testing the hardware watchdog */
-        }
-#endif
+        debug_hang_check();
         clock_idle();
     }
 }

@@ -51,16 +51,16 @@ void uart_init(void)
     UCSR0B = _BV(RXEN0) | _BV(TXEN0) | _BV(RXCIE0);
 }
 
-bool uart_getc(uint8_t *byte, uint32_t *arrival_us)
+bool uart_getc(uint8_t *byte, uint32_t now, uint32_t *arrival_us)
 {
     uint8_t tail = rx_tail;
     if (tail == rx_head)
         return false;
     *byte = rx_ring[tail];
-    /* The full arrival time from now and the 16-bit stamp: the byte is < 262 ms old. */
-    uint32_t now = clock_us();
-    uint16_t age_4us = (uint16_t)((uint16_t)(now >> 2) - rx_time[tail]);
-    *arrival_us = now - ((uint32_t)age_4us << 2);
+    /* The full arrival time from a recent `now` and the 16-bit stamp, as a signed age: the byte
+     * is at most a few ms old, or arrived just after `now` was read (a negative age). */
+    int16_t age_4us = (int16_t)(uint16_t)((uint16_t)(now >> 2) - rx_time[tail]);
+    *arrival_us = now - (uint32_t)((int32_t)age_4us * 4);
     rx_tail = (uint8_t)((tail + 1u) % RX_RING);
     return true;
 }
