@@ -39,9 +39,18 @@ def _need(*tools: str) -> None:
         pytest.skip(f"needs {', '.join(missing)} (not installed)")
 
 
-def test_portable_modules_pass_their_c_unit_tests(tmp_path):
+# The default build, and one with every base-dependent option changed (the tests that compare
+# with the example frames then check field by field).
+OTHER_BASE = (
+    "-DCOUNTER_BITS=16 -DGEAR_RATIO_MILLI=19200 -DENCODER_PPR=500 "
+    "-DMAX_WHEEL_SPEED_MRAD_S=12000 -DDEFAULT_WATCHDOG_MS=500 -DDEFAULT_REPORT_PERIOD_MS=20"
+)
+
+
+@pytest.mark.parametrize("defines", ["", OTHER_BASE], ids=["default", "other-base"])
+def test_portable_modules_pass_their_c_unit_tests(tmp_path, defines):
     _need("make", "gcc")
-    result = _make(tmp_path, "host-test")
+    result = _make(tmp_path, "host-test", f"DEFINES={defines}")
     report = f"--- stdout\n{result.stdout}\n--- stderr\n{result.stderr}"
     assert result.returncode == 0, f"firmware host tests failed\n{report}"
     summary = re.search(

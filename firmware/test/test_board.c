@@ -9,6 +9,12 @@
 #include "vectors.h"
 
 #define BOOT_ID 0x12345678u
+/* The example frames were made with the default build; other builds check field by field. */
+#define VECTOR_BUILD                                                                   \
+    (COUNTER_BITS == 32 && ENCODER_PPR == 300 && DECODING_FACTOR == 4 &&               \
+     GEAR_RATIO_MILLI == 1000 && MAX_WHEEL_SPEED_MRAD_S == 30000 &&                    \
+     DEFAULT_WATCHDOG_MS == 200 && DEFAULT_REPORT_PERIOD_MS == 10)
+#define COUNTER_MASK (COUNTER_BITS == 16 ? 0xFFFFu : 0xFFFFFFFFu)
 
 typedef struct {
     uint8_t type, seq, length;
@@ -201,8 +207,8 @@ void test_board_power_up(void)
     CHECK_EQ(st.last_command_seq, 0);
     CHECK_EQ(st.rx_error_count, 0);
     run_ms(1000);
-    /* Every 10 ms (t = 0 ... 1000 ms) and every 100 ms. */
-    CHECK_EQ(count_type(MSG_ENCODER_REPORT, 0), 101);
+    /* Every 10 ms by default (t = 0 ... 1000 ms) and every 100 ms. */
+    CHECK_EQ(count_type(MSG_ENCODER_REPORT, 0), 1000 / DEFAULT_REPORT_PERIOD_MS + 1);
     CHECK_EQ(count_type(MSG_STATUS, 0), 11);
     check_seq_consecutive();
     CHECK(!drive.enable);
@@ -270,7 +276,13 @@ void test_board_hello_v1_0(void)
     CHECK_EQ(ack->payload[0], v->protocol_version);
     CHECK_EQ(ack->payload[1], FIRMWARE_MAJOR);
     CHECK_EQ(ack->payload[2], FIRMWARE_MINOR);
-    CHECK(memcmp(ack->payload + 3, v->payload + 3, HELLO_ACK_V1_0_SIZE - 3u) == 0);
+    if (VECTOR_BUILD)
+        CHECK(memcmp(ack->payload + 3, v->payload + 3, HELLO_ACK_V1_0_SIZE - 3u) == 0);
+    CHECK_EQ(ack->payload[3], 3);
+    CHECK_EQ(ack->payload[4], COUNTER_BITS);
+    CHECK_EQ(ack->payload[5], 1);
+    CHECK_EQ(get_u16(ack->payload + 10), ENCODER_PPR);
+    CHECK_EQ(get_u32(ack->payload + 12), BOOT_ID);
     CHECK_EQ(count_type(MSG_GAINS, mark), 0); /* v1.0: no GAINS */
     poll();
     /* NOT_CONFIGURED cleared: a STATUS right after the HELLO_ACK. */
@@ -299,7 +311,10 @@ void test_board_hello_v1_1_and_gains(void)
         return;
     send_raw(hv->bytes, hv->len);
     CHECK(out.n >= 2);
-    CHECK(sent_equals_vector(&out.frames[0], "hello_ack_v1_1"));
+    CHECK(!VECTOR_BUILD || sent_equals_vector(&out.frames[0], "hello_ack_v1_1"));
+    CHECK_EQ(out.frames[0].length, HELLO_ACK_V1_1_SIZE);
+    CHECK_EQ(out.frames[0].payload[4], COUNTER_BITS);
+    CHECK_EQ(out.frames[0].payload[16], 1);
     CHECK_EQ(out.frames[1].type, MSG_GAINS);
     CHECK_EQ(out.frames[1].seq, 1);
     CHECK_EQ(get_u16(out.frames[1].payload), DEFAULT_KFF_E4);
@@ -330,7 +345,9 @@ void test_board_hello_refused(void)
     uint8_t p[5] = {2, 0xC8, 0, 10, 0}; /* major 2 */
     send_msg(MSG_HELLO, p, 5);
     CHECK_EQ(out.n, 1);
-    CHECK(sent_equals_vector(&out.frames[0], "hello_ack_refused"));
+    CHECK(!VECTOR_BUILD || sent_equals_vector(&out.frames[0], "hello_ack_refused"));
+    CHECK_EQ(out.frames[0].length, HELLO_ACK_V1_0_SIZE);
+    CHECK_EQ(out.frames[0].payload[5], 0);
     CHECK_EQ(board_state(&b), STATE_BOOTED);
     CHECK(b.faults & FAULT_NOT_CONFIGURED);
     velocities(1000, 0, 0);
@@ -353,7 +370,7 @@ void test_board_hello_clamps(void)
 {
     static const uint16_t cases[][4] = {
         /* asked watchdog, asked report, in effect watchdog, in effect report */
-        {0, 0, 200, 10},     {5, 1, 20, 3},       {20, 2, 20, 3},   {5000, 500, 2000, 100},
+        {0, 0, DEFAULT_WATCHDOG_MS, DEFAULT_REPORT_PERIOD_MS}, {5, 1, 20, 3},       {20, 2, 20, 3},   {5000, 500, 2000, 100},
         {2000, 100, 2000, 100}, {150, 25, 150, 25}, {65535, 65535, 2000, 100},
     };
     CHECK_EQ(REPORT_PERIOD_MS_MIN, 3); /* 115200 baud, docs/serial-protocol.md §1 */
@@ -389,10 +406,10 @@ void test_board_velocity_and_clamp(void)
     CHECK(drive.enable);
     CHECK_EQ(count_type(MSG_STATUS, mark), 0); /* no fault changed */
     /* Beyond the limit: clamped, SPEED_CLAMPED, STATUS at once. */
-    velocities(40000, -2147483647 - 1, 30000);
+    velocities(MAX_WHEEL_SPEED_MRAD_S + 10000, -2147483647 - 1, MAX_WHEEL_SPEED_MRAD_S);
     CHECK_EQ(b.target_mrad_s[0], MAX_WHEEL_SPEED_MRAD_S);
     CHECK_EQ(b.target_mrad_s[1], -MAX_WHEEL_SPEED_MRAD_S);
-    CHECK_EQ(b.target_mrad_s[2], 30000);
+    CHECK_EQ(b.target_mrad_s[2], MAX_WHEEL_SPEED_MRAD_S); /* at the limit: not clamped */
     poll();
     msg_status_t st = last_status();
     CHECK_EQ(out.frames[out.n - 1].type, MSG_STATUS);
@@ -401,12 +418,12 @@ void test_board_velocity_and_clamp(void)
     CHECK_EQ(st.speeds_mrad_s[1], -MAX_WHEEL_SPEED_MRAD_S);
     CHECK_EQ(st.state, STATE_RUNNING);
     /* An unclamped command clears it. */
-    velocities(30000, -30000, 0);
+    velocities(MAX_WHEEL_SPEED_MRAD_S, -MAX_WHEEL_SPEED_MRAD_S, 0);
     poll();
     st = last_status();
     CHECK(!(st.fault_flags & FAULT_SPEED_CLAMPED));
     /* HELLO clears it too, and stops the motors. */
-    velocities(30001, 0, 0);
+    velocities(MAX_WHEEL_SPEED_MRAD_S + 1, 0, 0);
     poll();
     CHECK(b.faults & FAULT_SPEED_CLAMPED);
     hello(200, 10, 1);
@@ -642,7 +659,7 @@ void test_board_reports(void)
     CHECK_EQ(get_u32(r->payload), BOOT_ID);
     CHECK_EQ(get_u32(r->payload + 4), 0);
     CHECK_EQ(get_u32(r->payload + 8), 1200);
-    CHECK_EQ(get_u32(r->payload + 12), 0xFFFFFF9Cu);
+    CHECK_EQ(get_u32(r->payload + 12), 0xFFFFFF9Cu & COUNTER_MASK); /* zero-extended */
     CHECK_EQ(get_u32(r->payload + 16), 65535);
     /* The vector report, built by the board at t = 1 s with seq 42. */
     start();
@@ -654,7 +671,7 @@ void test_board_reports(void)
     b.next_report_us = now_us;
     b.next_status_us = now_us + 50000u;
     poll();
-    CHECK(sent_equals_vector(last_of(MSG_ENCODER_REPORT), "encoder_report"));
+    CHECK(!VECTOR_BUILD || sent_equals_vector(last_of(MSG_ENCODER_REPORT), "encoder_report"));
     /* A negotiated period of 25 ms: reports at that period, time stamped with the latch. */
     start();
     poll();
@@ -738,7 +755,13 @@ void test_board_saturation_and_stall(void)
     start();
     hello(2000, 10, 1);
     poll();
-    velocities(30000, 0, 0); /* wheel held still: saturates, then stalls */
+    /* kff = 1: any target of 1 rad/s or more saturates a wheel held still at once. */
+    uint8_t g[6];
+    put_u16(g, 10000);
+    put_u16(g + 2, DEFAULT_KP_E4);
+    put_u16(g + 4, DEFAULT_KI_E4);
+    send_msg(MSG_SET_GAINS, g, 6);
+    velocities(MAX_WHEEL_SPEED_MRAD_S, 0, 0); /* wheel held still: saturates, then stalls */
     float still[3] = {0.0f, 0.0f, 0.0f};
     spin(still, 24);
     CHECK(b.saturated[0]);
@@ -753,7 +776,9 @@ void test_board_saturation_and_stall(void)
     poll();
     CHECK(last_status().fault_flags & FAULT_STALL);
     CHECK_NEAR(drive.duty[0], 1.0, 0.0);
-    /* The wheel turns at the target: no stall, no saturation after 0.1 s. */
+    /* Default gains; the wheel turns at the target: no stall, no saturation after 0.1 s. */
+    put_u16(g, DEFAULT_KFF_E4);
+    send_msg(MSG_SET_GAINS, g, 6);
     velocities(10000, 0, 0);
     float turning[3] = {10.0f, 0.0f, 0.0f};
     spin(turning, 5);
@@ -775,7 +800,7 @@ void test_board_tx_back_pressure(void)
     CHECK(b.status_pending);
     /* Room for a report but not for a STATUS plus a report: the report goes, STATUS waits. */
     out.room = 40;
-    run_ms(10);
+    run_ms(DEFAULT_REPORT_PERIOD_MS);
     CHECK_EQ(count_type(MSG_ENCODER_REPORT, 0), 1);
     CHECK_EQ(count_type(MSG_STATUS, 0), 0);
     out.room = 1000;
