@@ -1,0 +1,71 @@
+/* The AVR hardware layer under the portable board state machine. */
+#ifndef OMNI_HAL_H
+#define OMNI_HAL_H
+
+#include <stdbool.h>
+#include <stdint.h>
+
+#include "board.h"
+
+/* Diagnostics for the simavr harness and a debugger: a global with a fixed layout, found by its
+ * symbol `omni_diag` in the ELF. Updated by the main loop (and the ISRs for their counters). */
+#define OMNI_DIAG_MAGIC 0x4F4D4E49u /* "OMNI" */
+typedef struct {
+    uint32_t magic;
+    uint32_t control_ticks;    /* control ticks run */
+    uint32_t tick_overruns;    /* ticks whose sample was overwritten before the loop ran it */
+    uint32_t encoder_errors[3];/* impossible quadrature transitions, per wheel */
+    uint32_t reports_sent;
+    uint32_t reports_dropped;
+    uint32_t status_sent;
+    uint32_t frames_dropped;
+    uint32_t rx_overflows;     /* bytes lost: receive ring full or USART data overrun */
+    uint32_t rx_errors;        /* the protocol's rx_error_count, unsaturated */
+    uint16_t max_loop_us;      /* longest main-loop iteration seen */
+    uint8_t reset_flags;       /* MCUSR at this boot: 1 power-on, 2 external, 4 brown-out, 8 WDT */
+    uint8_t state;
+    uint32_t boot_id;
+    uint32_t reset_counter;
+    uint16_t max_tick_us; /* longest control tick (loops, faults, PWM update) */
+    uint16_t max_poll_us; /* longest board_poll (watchdog, report, STATUS) */
+    int32_t target_mrad_s[3]; /* the targets applied now (after clamp, watchdog, STOP) */
+    uint16_t faults;          /* fault_flags as STATUS would send them now */
+    uint8_t configured;       /* 1 after an accepted HELLO */
+} omni_diag_t;
+extern volatile omni_diag_t omni_diag;
+
+/* clock.c: free-running microsecond clock (Timer5) and the 250 Hz control tick (Timer1). */
+void clock_init(void);
+uint32_t clock_us(void);        /* with interrupts enabled or disabled */
+uint32_t clock_us_locked(void); /* interrupts already disabled */
+
+/* encoders.c: any-edge external interrupts INT0-5, x4 decoding. */
+void encoders_init(void);
+void encoders_read_locked(uint32_t counts[3]); /* interrupts disabled */
+
+/* The control tick latches the counters in its ISR; the main loop takes the sample. */
+bool control_tick_take(uint32_t counts[3]);
+bool control_tick_pending_locked(void);
+/* True once per millisecond (Timer0), then false until the next one. */
+bool wake_ms_take(void);
+/* Idle until the next interrupt (at the latest the 1 kHz wake-up) unless work is waiting.
+ * The *_pending_locked tests read single bytes: also safe with interrupts enabled. */
+void clock_idle(void);
+
+/* motors.c: Timer4 PWM, DIR and EN. */
+void motors_init(void);
+void motors_apply(const board_drive_t *drive);
+
+/* uart.c: USART0 with interrupt-driven rings. */
+void uart_init(void);
+/* A byte and its arrival (board time, 4 us steps); `now` is a recent clock_us() (within 131 ms). */
+bool uart_getc(uint8_t *byte, uint32_t now, uint32_t *arrival_us);
+bool uart_rx_pending_locked(void);
+bool uart_send_frame(void *ctx, const uint8_t *frame, uint8_t length);
+uint16_t uart_tx_room(void *ctx);
+
+/* boot.c */
+uint8_t boot_reset_flags(void);
+uint32_t boot_make_id(uint32_t *reset_counter);
+
+#endif

@@ -1,0 +1,124 @@
+/* The motor board: hardware set-up, then the main loop that feeds the portable board state
+ * machine and is the only place the watchdog is fed. */
+#include <avr/interrupt.h>
+#include <avr/io.h>
+#include <avr/wdt.h>
+#include <util/atomic.h>
+
+#include "board.h"
+#include "hal.h"
+#include "pins.h"
+
+volatile omni_diag_t omni_diag;
+static board_t board;
+
+/* Bytes handled per loop pass: a flood of input cannot starve the control tick. */
+#define RX_BYTES_PER_PASS 32u
+
+static void note_max(volatile uint16_t *max_us, uint32_t us)
+{
+    if (us > *max_us)
+        *max_us = us > 0xFFFFu ? 0xFFFFu : (uint16_t)us;
+}
+
+static void update_diag(uint32_t loop_start_us)
+{
+    note_max(&omni_diag.max_loop_us, clock_us() - loop_start_us);
+    omni_diag.control_ticks = board.diag.control_ticks;
+    omni_diag.reports_sent = board.diag.reports_sent;
+    omni_diag.reports_dropped = board.diag.reports_dropped;
+    omni_diag.status_sent = board.diag.status_sent;
+    omni_diag.frames_dropped = board.diag.frames_dropped;
+    omni_diag.rx_errors = board_rx_errors(&board);
+    omni_diag.state = board_state(&board);
+    for (uint8_t i = 0; i < 3; i++)
+        omni_diag.target_mrad_s[i] = board.target_mrad_s[i];
+    omni_diag.faults = board.faults;
+    omni_diag.configured = board.configured;
+}
+
+static void debug_hang_check(void)
+{
+#ifdef DEBUG_HANG_TYPE
+    while (board.debug_hang) { /* a hung main loop, for testing the hardware watchdog */
+    }
+#endif
+}
+
+int main(void)
+{
+    /* A hung main loop resets the board after 60 ms (the loop runs in well under 5 ms). */
+    wdt_enable(WDTO_60MS);
+
+    LED_DDR |= _BV(LED_BIT);
+    motors_init(); /* PWM 0, DIR low, EN input: drivers held off by their pull-down */
+    encoders_init();
+    uart_init();
+    clock_init();
+
+    omni_diag.magic = OMNI_DIAG_MAGIC;
+    omni_diag.reset_flags = boot_reset_flags();
+    uint32_t reset_counter = 0;
+    uint32_t boot_id = boot_make_id(&reset_counter);
+    omni_diag.boot_id = boot_id;
+    omni_diag.reset_counter = reset_counter;
+
+    board_init(&board, boot_id, clock_us(), uart_send_frame, uart_tx_room, 0);
+    sei();
+
+    uint32_t blink_us = 0;
+    for (;;) {
+        wdt_reset();
+        /* Most wake-ups are encoder edges, which need nothing from the loop: a pass runs only
+         * for the 1 ms schedule, received bytes or a control tick, and only the 1 ms one runs
+         * the schedule (replies to frames go out from the byte handling itself). */
+        bool ms = wake_ms_take();
+        if (!ms && !uart_rx_pending_locked() && !control_tick_pending_locked()) {
+            clock_idle();
+            continue;
+        }
+        uint32_t loop_start = clock_us();
+
+        uint8_t byte;
+        uint32_t arrival_us;
+        for (uint8_t i = 0; i < RX_BYTES_PER_PASS && uart_getc(&byte, loop_start, &arrival_us);
+             i++)
+            board_rx_byte(&board, byte, arrival_us);
+
+        uint32_t counts[3];
+        if (control_tick_take(counts)) {
+            uint32_t tick_start = clock_us();
+            board_drive_t drive;
+            board_control_tick(&board, counts, &drive);
+            motors_apply(&drive);
+            note_max(&omni_diag.max_tick_us, clock_us() - tick_start);
+        }
+        if (!ms) {
+            debug_hang_check();
+            clock_idle();
+            continue;
+        }
+
+        uint32_t now;
+        ATOMIC_BLOCK(ATOMIC_FORCEON)
+        {
+            now = clock_us_locked();
+            encoders_read_locked(counts);
+        }
+        board_poll(&board, now, counts);
+        note_max(&omni_diag.max_poll_us, clock_us() - now);
+
+        /* LED: slow blink waiting for HELLO, fast blink while running, on when idle. */
+        uint8_t state = board_state(&board);
+        uint32_t half_period_us = state == STATE_BOOTED ? 500000u : 100000u;
+        if (state == STATE_IDLE) {
+            LED_PORT |= _BV(LED_BIT);
+        } else if ((uint32_t)(now - blink_us) >= half_period_us) {
+            blink_us = now;
+            LED_PORT ^= _BV(LED_BIT);
+        }
+        update_diag(loop_start);
+        debug_hang_check();
+        clock_idle();
+    }
+}
