@@ -114,7 +114,7 @@ def run(request: CalibrateRequest, ros_args: Sequence[str] | None) -> int:
     import rclpy
     from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
     from nav_msgs.msg import Odometry
-    from rclpy.executors import ExternalShutdownException
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
     from sensor_msgs.msg import JointState
 
     from omni_base import calibration as cal
@@ -124,7 +124,10 @@ def run(request: CalibrateRequest, ros_args: Sequence[str] | None) -> int:
 
     configured = cal.configured_geometry(str(request.params) if request.params else None)
     rclpy.init(args=ros_args)
+    # Built before the node, on a valid context (see runtime.spin_node: Ctrl-C otherwise).
+    executor = SingleThreadedExecutor()
     node = rclpy.create_node("calibrate")
+    executor.add_node(node)
     log = node.get_logger()
     recorder = RunRecorder(configured.n_wheels)
     odom_t: list[float] = []
@@ -159,7 +162,7 @@ def run(request: CalibrateRequest, ros_args: Sequence[str] | None) -> int:
         while time.monotonic() < end:
             if twist is not None:
                 publish(twist)
-            rclpy.spin_once(node, timeout_sec=CMD_VEL_PERIOD_S)
+            executor.spin_once(timeout_sec=CMD_VEL_PERIOD_S)
 
     try:
         node.create_subscription(Odometry, topics.ODOM, on_odom, qos(topics.ODOMETRY_QOS))
@@ -189,7 +192,7 @@ def run(request: CalibrateRequest, ros_args: Sequence[str] | None) -> int:
                 else:
                     cmd.publish(twist)
 
-            if not wait_for_controller(node, cmd):
+            if not wait_for_controller(executor, node, cmd):
                 return EXIT_NO_CONTROLLER
             spin_for(1.0)  # odometry and ground truth start arriving
             tape_values: dict[str, tuple[float, float]] = {}
@@ -259,6 +262,7 @@ def run(request: CalibrateRequest, ros_args: Sequence[str] | None) -> int:
     except (KeyboardInterrupt, ExternalShutdownException, EOFError):
         return EXIT_NOT_DONE  # the controller's cmd_vel timeout stops the base within 0.5 s
     finally:
+        executor.shutdown(timeout_sec=1.0)
         node.destroy_node()
         rclpy.try_shutdown()
 

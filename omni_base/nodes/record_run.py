@@ -80,7 +80,7 @@ def run(request: RecordRequest, ros_args: Sequence[str] | None) -> int:
     import rclpy
     from geometry_msgs.msg import PoseStamped
     from nav_msgs.msg import Odometry
-    from rclpy.executors import ExternalShutdownException
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
 
@@ -89,7 +89,10 @@ def run(request: RecordRequest, ros_args: Sequence[str] | None) -> int:
     from omni_base.recording import RecordingError, RunRecorder, write_report
 
     rclpy.init(args=ros_args)
+    # Built before the node, on a valid context (see runtime.spin_node: Ctrl-C otherwise).
+    executor = SingleThreadedExecutor()
     node = rclpy.create_node("record_run")
+    executor.add_node(node)
     log = node.get_logger()
     recorder = RunRecorder(request.n_wheels)
 
@@ -162,7 +165,7 @@ def run(request: RecordRequest, ros_args: Sequence[str] | None) -> int:
         deadline = time.monotonic() + request.duration_s
         try:
             while time.monotonic() < deadline:
-                rclpy.spin_once(node, timeout_sec=0.05)
+                executor.spin_once(timeout_sec=0.05)
         except (KeyboardInterrupt, ExternalShutdownException):
             log.info("interrupted: writing what was recorded")
         try:
@@ -176,6 +179,7 @@ def run(request: RecordRequest, ros_args: Sequence[str] | None) -> int:
                 print(f"wrote {path}")
         return EXIT_OK
     finally:
+        executor.shutdown(timeout_sec=1.0)
         node.destroy_node()
         rclpy.try_shutdown()
 
