@@ -354,3 +354,38 @@ def test_send_goal_and_send_trajectory_wait_until_reached(rclpy: Any) -> None:
         assert code == 0 and "trajectory reached" in out, out
     finally:
         base.close()
+
+
+def test_two_namespaced_bases_publish_two_tf_trees(rclpy: Any) -> None:
+    """Issue 7.5: robot1 and robot2 both published odom → base_link; now robotN/ frames."""
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+    from tf2_msgs.msg import TFMessage
+
+    from omni_base.nodes.params_file import launch_parameters, load
+    from omni_base.nodes.sim_driver import SimDriverNode
+
+    document = load(ROOT / "config" / "omni_base.yaml")
+    bases = []
+    for ns in ("robot1", "robot2"):
+        values = launch_parameters(document, "sim_driver", ns)
+        overrides = [Parameter("frame_prefix", value=values["frame_prefix"])]
+        bases.append(SimDriverNode(namespace=ns, parameter_overrides=overrides))
+    listener = rclpy.create_node("tf_listener_probe")
+    pairs: set[tuple[str, str]] = set()
+
+    def on_tf(msg: TFMessage) -> None:
+        pairs.update((t.header.frame_id, t.child_frame_id) for t in msg.transforms)
+
+    listener.create_subscription(TFMessage, "/tf", on_tf, 100)
+    executor = SingleThreadedExecutor()
+    for node in (*bases, listener):
+        executor.add_node(node)
+    expected = {("robot1/odom", "robot1/base_footprint"), ("robot2/odom", "robot2/base_footprint")}
+    try:
+        assert spin_until(executor, lambda: expected <= pairs, 5.0), pairs
+        assert pairs == expected  # nothing unprefixed
+    finally:
+        executor.shutdown()
+        for node in (*bases, listener):
+            node.destroy_node()
