@@ -24,6 +24,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import Any
 
 from omni_base.calibration import Routine
 from omni_base.nodes import topics
@@ -31,6 +32,7 @@ from omni_base.nodes.one_shot import (
     EXIT_NO_CONTROLLER,
     EXIT_NOT_DONE,
     EXIT_OK,
+    run_tool,
     tool_main,
     wait_for_controller,
 )
@@ -111,10 +113,15 @@ def ask(prompt: str, kind: str, read: Callable[[str], str] = input) -> float:
 
 
 def run(request: CalibrateRequest, ros_args: Sequence[str] | None) -> int:
-    import rclpy
+    return run_tool(
+        "calibrate", ros_args, lambda executor, node: _calibrate(request, executor, node)
+    )
+
+
+def _calibrate(request: CalibrateRequest, executor: Any, node: Any) -> int:
     from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
     from nav_msgs.msg import Odometry
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.executors import ExternalShutdownException
     from sensor_msgs.msg import JointState
 
     from omni_base import calibration as cal
@@ -123,11 +130,6 @@ def run(request: CalibrateRequest, ros_args: Sequence[str] | None) -> int:
     from omni_base.recording import RunRecorder
 
     configured = cal.configured_geometry(str(request.params) if request.params else None)
-    rclpy.init(args=ros_args)
-    # Built before the node, on a valid context (see runtime.spin_node: Ctrl-C otherwise).
-    executor = SingleThreadedExecutor()
-    node = rclpy.create_node("calibrate")
-    executor.add_node(node)
     log = node.get_logger()
     recorder = RunRecorder(configured.n_wheels)
     odom_t: list[float] = []
@@ -261,10 +263,6 @@ def run(request: CalibrateRequest, ros_args: Sequence[str] | None) -> int:
         return status
     except (KeyboardInterrupt, ExternalShutdownException, EOFError):
         return EXIT_NOT_DONE  # the controller's cmd_vel timeout stops the base within 0.5 s
-    finally:
-        executor.shutdown(timeout_sec=1.0)
-        node.destroy_node()
-        rclpy.try_shutdown()
 
 
 def main(args: list[str] | None = None) -> None:

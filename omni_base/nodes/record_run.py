@@ -19,9 +19,10 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import Any
 
 from omni_base.nodes import topics
-from omni_base.nodes.one_shot import EXIT_NOT_DONE, EXIT_OK, tool_main
+from omni_base.nodes.one_shot import EXIT_NOT_DONE, EXIT_OK, run_tool, tool_main
 
 GROUND_TRUTH_TYPES = ("odometry", "pose")
 DEFAULT_GROUND_TRUTH = f"{topics.SIM_DRIVER}/ground_truth"
@@ -77,10 +78,13 @@ def parse_args(argv: Sequence[str]) -> RecordRequest:
 
 
 def run(request: RecordRequest, ros_args: Sequence[str] | None) -> int:
-    import rclpy
+    return run_tool("record_run", ros_args, lambda ex, node: _record(request, ex, node))
+
+
+def _record(request: RecordRequest, executor: Any, node: Any) -> int:
     from geometry_msgs.msg import PoseStamped
     from nav_msgs.msg import Odometry
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.executors import ExternalShutdownException
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
 
@@ -88,11 +92,6 @@ def run(request: RecordRequest, ros_args: Sequence[str] | None) -> int:
     from omni_base.nodes.qos import profile
     from omni_base.recording import RecordingError, RunRecorder, write_report
 
-    rclpy.init(args=ros_args)
-    # Built before the node, on a valid context (see runtime.spin_node: Ctrl-C otherwise).
-    executor = SingleThreadedExecutor()
-    node = rclpy.create_node("record_run")
-    executor.add_node(node)
     log = node.get_logger()
     recorder = RunRecorder(request.n_wheels)
 
@@ -127,61 +126,56 @@ def run(request: RecordRequest, ros_args: Sequence[str] | None) -> int:
     def qos(spec):
         return profile(replace(spec, depth=RECORDER_DEPTH))
 
-    try:
-        node.create_subscription(
-            Odometry, topics.ODOM, on_odometry(recorder.on_odometry), qos(topics.ODOMETRY_QOS)
-        )
-        node.create_subscription(
-            PoseStamped,
-            f"{request.controller}/reference",
-            on_pose(recorder.on_reference),
-            qos(topics.STATE_QOS),
-        )
-        node.create_subscription(
-            Float64MultiArray,
-            topics.WHEEL_COMMANDS,
-            guarded(lambda msg: recorder.on_wheel_commands(now_s(), list(msg.data))),
-            qos(topics.COMMAND_QOS),
-        )
-        node.create_subscription(
-            JointState,
-            topics.JOINT_STATES,
-            guarded(
-                lambda msg: recorder.on_joint_state(
-                    cv.stamp_to_seconds(msg.header.stamp), list(msg.position)
-                )
-            ),
-            qos(topics.STATE_QOS),
-        )
-        if request.ground_truth_topic:
-            if request.ground_truth_type == "odometry":
-                msg_type, callback = Odometry, on_odometry(recorder.on_ground_truth)
-            else:
-                msg_type, callback = PoseStamped, on_pose(recorder.on_ground_truth)
-            node.create_subscription(
-                msg_type, request.ground_truth_topic, callback, qos(topics.STATE_QOS)
+    node.create_subscription(
+        Odometry, topics.ODOM, on_odometry(recorder.on_odometry), qos(topics.ODOMETRY_QOS)
+    )
+    node.create_subscription(
+        PoseStamped,
+        f"{request.controller}/reference",
+        on_pose(recorder.on_reference),
+        qos(topics.STATE_QOS),
+    )
+    node.create_subscription(
+        Float64MultiArray,
+        topics.WHEEL_COMMANDS,
+        guarded(lambda msg: recorder.on_wheel_commands(now_s(), list(msg.data))),
+        qos(topics.COMMAND_QOS),
+    )
+    node.create_subscription(
+        JointState,
+        topics.JOINT_STATES,
+        guarded(
+            lambda msg: recorder.on_joint_state(
+                cv.stamp_to_seconds(msg.header.stamp), list(msg.position)
             )
-        log.info(f"recording for {request.duration_s:.1f} s (Ctrl-C ends early)")
-        deadline = time.monotonic() + request.duration_s
-        try:
-            while time.monotonic() < deadline:
-                executor.spin_once(timeout_sec=0.05)
-        except (KeyboardInterrupt, ExternalShutdownException):
-            log.info("interrupted: writing what was recorded")
-        try:
-            files = write_report(recorder, request.output, request.label)
-        except RecordingError as exc:
-            log.error(f"nothing to report: {exc}; messages: {recorder.counts()}")
-            return EXIT_NOT_DONE
-        print(files.summary.read_text(encoding="utf-8"), end="")
-        for path in (files.csv, files.summary, files.figure, files.calibration_samples):
-            if path is not None:
-                print(f"wrote {path}")
-        return EXIT_OK
-    finally:
-        executor.shutdown(timeout_sec=1.0)
-        node.destroy_node()
-        rclpy.try_shutdown()
+        ),
+        qos(topics.STATE_QOS),
+    )
+    if request.ground_truth_topic:
+        if request.ground_truth_type == "odometry":
+            msg_type, callback = Odometry, on_odometry(recorder.on_ground_truth)
+        else:
+            msg_type, callback = PoseStamped, on_pose(recorder.on_ground_truth)
+        node.create_subscription(
+            msg_type, request.ground_truth_topic, callback, qos(topics.STATE_QOS)
+        )
+    log.info(f"recording for {request.duration_s:.1f} s (Ctrl-C ends early)")
+    deadline = time.monotonic() + request.duration_s
+    try:
+        while time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        log.info("interrupted: writing what was recorded")
+    try:
+        files = write_report(recorder, request.output, request.label)
+    except RecordingError as exc:
+        log.error(f"nothing to report: {exc}; messages: {recorder.counts()}")
+        return EXIT_NOT_DONE
+    print(files.summary.read_text(encoding="utf-8"), end="")
+    for path in (files.csv, files.summary, files.figure, files.calibration_samples):
+        if path is not None:
+            print(f"wrote {path}")
+    return EXIT_OK
 
 
 def main(args: list[str] | None = None) -> None:
