@@ -31,6 +31,8 @@ from omni_base.nodes.visualization import (
 )
 
 DRIVERS = {"sim": "sim_driver", "hardware": "driver"}
+# Every node a params file of this package may have a section for (launched here or not).
+CONFIGURABLE_NODES = ("controller", *DRIVERS.values(), "board_emulator", "board_check")
 AUTO = "auto"
 
 
@@ -54,12 +56,13 @@ def _nodes(context):
     prefix = LaunchConfiguration("frame_prefix").perform(context)
     names = ("controller", DRIVERS[driver])
     actions = []
-    unmatched = unmatched_sections(document, [fully_qualified_name(namespace, n) for n in names])
+    unmatched = unmatched_sections(document, namespace, CONFIGURABLE_NODES)
     if unmatched:
         actions.append(
             LogInfo(
-                msg=f"WARNING: {params_path}: sections {unmatched} match no launched node "
-                f"({', '.join(fully_qualified_name(namespace, n) for n in names)}); ignored"
+                msg=f"WARNING: {params_path}: sections {unmatched} match no omni_base node in "
+                f"namespace '{namespace or '/'}' (launched: "
+                f"{', '.join(fully_qualified_name(namespace, n) for n in names)}); ignored"
             )
         )
     for name in names:

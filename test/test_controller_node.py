@@ -352,6 +352,9 @@ def test_send_goal_and_send_trajectory_wait_until_reached(rclpy: Any) -> None:
             *("--x-do", "0.2", "--y-do", "0.1", "--wait", "--timeout", "20"),
         )
         assert code == 0 and "trajectory reached" in out, out
+        # The graph check ran meanwhile (every 2 s): the matching endpoints of sim_driver and
+        # of the tools raised no false alarm (a freshly made profile vs. the graph's once did).
+        assert base.controller._graph.warned == frozenset()
     finally:
         base.close()
 

@@ -12,7 +12,6 @@ import pytest
 from omni_base.nodes import parameter_spec as ps
 from omni_base.nodes.params_file import (
     WILDCARD,
-    fully_qualified_name,
     launch_parameters,
     load,
     node_parameters,
@@ -103,8 +102,7 @@ def test_every_section_form_rcl_accepts_applies_to_a_namespaced_node(key):
 def test_sections_for_other_nodes_do_not_apply_and_are_reported(key):
     doc = {key: {"ros__parameters": {"kp": [6.0, 6.0, 6.0]}}}
     assert node_parameters(doc, "controller", "/robot1/") == {}
-    fqns = [fully_qualified_name("robot1", n) for n in ("controller", "driver")]
-    assert unmatched_sections(doc, fqns) == [key]
+    assert unmatched_sections(doc, "robot1", ("controller", "driver")) == [key]
 
 
 def test_specific_sections_override_general_ones_whatever_their_order_in_the_file():
@@ -115,6 +113,15 @@ def test_specific_sections_override_general_ones_whatever_their_order_in_the_fil
     }
     assert node_parameters(doc, "controller", "robot1") == {"a": 3.0, "b": 2.0, "c": 1.0}
     assert node_parameters(doc, "controller") == {"a": 2.0, "b": 2.0, "c": 1.0}
+
+
+def test_the_default_file_has_no_section_for_an_unknown_node():
+    """Its driver: and board_emulator: sections are for nodes that are not always launched."""
+    document = load(CONFIG)
+    nodes = ("controller", "sim_driver", "driver", "board_emulator", "board_check")
+    assert unmatched_sections(document, "", nodes) == []
+    assert unmatched_sections(document, "robot1", nodes) == []
+    assert unmatched_sections(document, "", ("controller", "sim_driver")) != []
 
 
 def test_launch_parameters_prefix_frames_per_namespace_and_apply_launch_arguments():

@@ -98,7 +98,7 @@ class ControllerNode(Node):
 
         # The graph check below reports type and QoS mismatches; rclpy's per-endpoint QoS event
         # handlers would report QoS ones too, at ~35 µs per handler on every executor wake-up.
-        self._endpoints: list[tuple[Endpoint, Any]] = []
+        self._endpoints: list[Endpoint] = []
         self._wheel_pub = self._publisher(
             Float64MultiArray, topics.WHEEL_COMMANDS, topics.COMMAND_QOS, overridable()
         )
@@ -147,7 +147,7 @@ class ControllerNode(Node):
             qos_overriding_options=overrides,
             event_callbacks=PublisherEventCallbacks(use_default_callbacks=False),
         )
-        self._remember(publisher.topic_name, msg_type, True, publisher.qos_profile)
+        self._remember(publisher.topic_name, msg_type, publishes=True)
         return publisher
 
     def _subscription(
@@ -161,13 +161,13 @@ class ControllerNode(Node):
             qos_overriding_options=overrides,
             event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False),
         )
-        self._remember(subscription.topic_name, msg_type, False, subscription.qos_profile)
+        self._remember(subscription.topic_name, msg_type, publishes=False)
         return subscription
 
-    def _remember(self, topic: str, msg_type: Any, publishes: bool, qos: Any) -> None:
+    def _remember(self, topic: str, msg_type: Any, publishes: bool) -> None:
         module = msg_type.__module__.split(".")[0]  # geometry_msgs.msg._twist → geometry_msgs
         endpoint = Endpoint(topic, f"{module}/msg/{msg_type.__name__}", publishes)
-        self._endpoints.append((endpoint, qos))
+        self._endpoints.append(endpoint)
 
     # --- time --------------------------------------------------------------------------------
     def _now_s(self) -> float:
@@ -260,14 +260,26 @@ class ControllerNode(Node):
     @fail_safe
     def _on_graph_check(self) -> None:
         me = self.get_fully_qualified_name()
-        for endpoint, our_qos in self._endpoints:
-            infos = (
-                self.get_subscriptions_info_by_topic(endpoint.topic)
+        for endpoint in self._endpoints:
+            publishers = self.get_publishers_info_by_topic(endpoint.topic)
+            subscriptions = self.get_subscriptions_info_by_topic(endpoint.topic)
+            ours, theirs = (
+                (publishers, subscriptions)
                 if endpoint.publishes
-                else self.get_publishers_info_by_topic(endpoint.topic)
+                else (
+                    subscriptions,
+                    publishers,
+                )
             )
+            # Our QoS as the graph reports it, so both sides of the check come from one source
+            # (a profile as created leaves deadline and lease "unspecified", which the check
+            # takes for a mismatch with the graph's "infinite").
+            mine = [i for i in ours if _node_name(i.node_namespace, i.node_name) == me]
+            if not mine:
+                continue
+            our_qos = mine[0].qos_profile
             remotes = []
-            for info in infos:
+            for info in theirs:
                 node = _node_name(info.node_namespace, info.node_name)
                 if node == me:
                     continue

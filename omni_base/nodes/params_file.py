@@ -72,9 +72,14 @@ def node_parameters(document: Mapping[str, Any], node_name: str, namespace: str 
     return merged
 
 
-def unmatched_sections(document: Mapping[str, Any], fqns: Iterable[str]) -> list[str]:
-    """Section keys that apply to none of the launched nodes (a typo, or another robot's)."""
-    names = list(fqns)
+def unmatched_sections(
+    document: Mapping[str, Any], namespace: str, node_names: Iterable[str]
+) -> list[str]:
+    """Section keys that apply to none of ``node_names`` in ``namespace`` (a typo in a name, or
+    another namespace's section). ``node_names`` are all the nodes the file may configure, not
+    only those launched this time: the default file's ``driver:`` section is not a mistake when
+    the simulated driver runs instead."""
+    names = [fully_qualified_name(namespace, n) for n in node_names]
     return [str(k) for k in document if not any(key_matches(str(k), n) for n in names)]
 
 
