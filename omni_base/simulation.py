@@ -28,6 +28,11 @@ PLANT_KINDS: tuple[str, ...] = ("ideal", "realistic")
 
 # Noise is drawn this many steps at a time: one numpy call per block instead of per step.
 _NOISE_BLOCK_STEPS = 1024
+# A wheel with a zero command whose coasting speed falls below this is held by static friction:
+# from then on it is exactly at rest (no ripple, no turn, no encoder count) until commanded again.
+# At τ = 50 ms a 1 rad/s wheel gets there 0.35 s after its command went to zero, having turned
+# at most τ·1e-3 = 5e-5 rad (0.01 count) more than the unclamped lag would.
+REST_SPEED_RAD_S = 1e-3
 
 _ORIGIN = Pose2D(0.0, 0.0, 0.0)
 _sin = math.sin
@@ -286,7 +291,10 @@ class RealisticPlant(_PlantState):
        a stalled wheel's command and speed are 0;
     2. the speed follows the clipped command through the exactly discretized lag
        ω ← c + (ω − c)·exp(−dt/τ); the wheel turns by the exact integral of that lag over the
-       step, plus ripple·dt, the mean speed being clipped to the limit as well;
+       step, plus ripple·dt, the mean speed being clipped to the limit as well. The ripple comes
+       from the drive, so a wheel commanded exactly 0 has none: it coasts down the lag and, once
+       below ``REST_SPEED_RAD_S``, static friction holds it exactly at rest (a base with zero
+       commands does not creep, as the board's zero command is no output);
     3. the ground sees the wheel turn × (1 − slip); the body displacement from those turns
        (eq. 12 in the body frame) moves the true pose along the exact arc;
     4. the encoder counts the full (unslipped) wheel turn: ``encoder_counts`` are
@@ -418,14 +426,24 @@ class RealisticPlant(_PlantState):
             offset = lag[i] - c
             mean = c + offset * mean_factor
             speed = c + offset * decay
-            lag[i] = speed
-            if row is not None:
-                ripple = row[i]
-                mean += ripple
-                speed += ripple
-                ground_fraction = row[n + i]
+            if c == 0.0:
+                # No drive: no ripple; below the rest speed static friction holds the wheel.
+                if -REST_SPEED_RAD_S < speed < REST_SPEED_RAD_S:
+                    speed = 0.0
+                    if offset == 0.0:
+                        lag[i] = 0.0
+                        continue  # at rest: no turn, no ground motion, nothing to count
+                lag[i] = speed
+                ground_fraction = 1.0 if row is None else row[n + i]
             else:
-                ground_fraction = 1.0
+                lag[i] = speed
+                if row is not None:
+                    ripple = row[i]
+                    mean += ripple
+                    speed += ripple
+                    ground_fraction = row[n + i]
+                else:
+                    ground_fraction = 1.0
             if mean > limit:
                 mean = limit
             elif mean < -limit:

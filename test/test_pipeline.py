@@ -124,9 +124,23 @@ def test_a_nan_goal_is_rejected_and_causes_no_motion():
     before = base.plant.pose
     base.run(2.0)
     after = base.plant.pose
-    # Only the plant's speed ripple around a zero command moves it (~0.2 mm in 2 s).
-    assert math.hypot(after.x - before.x, after.y - before.y) < 1e-3
+    # Zero commands on wheels at rest: no ripple, no creep (issue 8).
+    assert math.hypot(after.x - before.x, after.y - before.y) < 1e-4
+    assert abs(after.theta - before.theta) < math.radians(0.01)
     assert base.supervisor.mode.value == "idle"
+
+
+def test_an_idle_bringup_base_and_its_odometry_stay_still_for_10_s():
+    """Issue 8: no target, zero wheel commands: odometry and true pose change < 0.1 mm, 0.01°."""
+    base = Bringup()
+    base.run(0.1)
+    odom_before, true_before = base.odom_pose(), base.plant.pose
+    base.run(10.0)
+    odom_after, true_after = base.odom_pose(), base.plant.pose
+    assert math.dist(odom_after[:2], odom_before[:2]) < 1e-4
+    assert math.dist(true_after[:2], true_before[:2]) < 1e-4
+    assert abs(math.remainder(odom_after[2] - odom_before[2], 2 * math.pi)) < math.radians(0.01)
+    assert abs(true_after.theta - true_before.theta) < math.radians(0.01)
 
 
 def test_silence_stops_the_wheels_within_the_command_timeout():

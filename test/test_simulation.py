@@ -282,6 +282,46 @@ def test_realistic_odometry_drift_over_10_s_is_bounded() -> None:
     assert drift_m > 0.002 * path_m, report
 
 
+def _odometry_change_over(plant: RealisticPlant, seconds: float) -> tuple[float, float, float]:
+    """Zero commands at 1 kHz, odometry at 50 Hz: (odometry m, true pose m, worst of both deg)."""
+    odom = WheelOdometry(GEOMETRY, plant.config.encoder, pose=plant.pose)
+    odom_start = odom.update(plant.t_s, plant.encoder_counts).pose
+    true_start = plant.pose
+    t0 = plant.t_s
+    for k in range(1, round(seconds * 1000) + 1):
+        plant.step((0.0, 0.0, 0.0), 0.001)
+        if k % 20 == 0:
+            estimate = odom.update(t0 + k * 0.001, plant.encoder_counts)
+    end, truth = estimate.pose, plant.pose
+    heading_deg = max(
+        abs(math.degrees(angle_difference(end.theta, odom_start.theta))),
+        abs(math.degrees(angle_difference(truth.theta, true_start.theta))),
+    )
+    return math.dist(end[:2], odom_start[:2]), math.dist(truth[:2], true_start[:2]), heading_deg
+
+
+def test_a_still_base_with_zero_commands_does_not_creep() -> None:
+    """Issue 8: ripple is the drive's; a motor commanded 0 and at rest stays at rest."""
+    plant = RealisticPlant(GEOMETRY, PlantConfig(seed=5))  # default ripple and slip
+    odom_m, true_m, heading_deg = _odometry_change_over(plant, 10.0)
+    assert odom_m < 1e-4 and true_m < 1e-4 and heading_deg < 0.01, (odom_m, true_m, heading_deg)
+    assert plant.wheel_speeds_rad_s == (0.0, 0.0, 0.0)
+
+
+def test_a_stopped_base_coasts_to_rest_then_holds() -> None:
+    plant = RealisticPlant(GEOMETRY, PlantConfig(seed=2))
+    for _ in range(500):
+        plant.step(GEOMETRY.wheel_speeds_from_body(0.2, -0.1, 0.5), 0.001)
+    for _ in range(1000):  # the lag (τ = 50 ms) brings the wheels below the rest speed
+        plant.step((0.0, 0.0, 0.0), 0.001)
+    assert plant.wheel_speeds_rad_s == (0.0, 0.0, 0.0)
+    odom_m, true_m, heading_deg = _odometry_change_over(plant, 10.0)
+    assert odom_m < 1e-4 and true_m < 1e-4 and heading_deg < 0.01, (odom_m, true_m, heading_deg)
+    # A non-zero command still carries the ripple.
+    plant.step((1.0, 1.0, 1.0), 0.001)
+    assert plant.wheel_speeds_rad_s != pytest.approx((1.0 * (1 - math.exp(-0.02)),) * 3, abs=1e-9)
+
+
 def test_stall_hook_blocks_one_wheel() -> None:
     plant = RealisticPlant(GEOMETRY, CLEAN)
     plant.step((5.0, 5.0, 5.0), 0.01)
