@@ -1,8 +1,8 @@
 """Controller, reference and plant wired in-process: one closed-loop run per scenario case.
 
 With the ideal plant the controller sees the true pose (the paper's assumption that the pose is
-measured). With the realistic plant it sees odometry computed by the core from the plant's
-encoder counts, as the real base would, and the true pose is kept for evaluation.
+measured). With the realistic and dynamic plants it sees odometry computed by the core from the
+plant's encoder counts, as the real base would, and the true pose is kept for evaluation.
 """
 
 from __future__ import annotations
@@ -15,6 +15,7 @@ import numpy as np
 
 from omni_base.angles import wrap_angles
 from omni_base.control import ControllerConfig, PoseController
+from omni_base.dynamics import DynamicPlantConfig
 from omni_base.kinematics import BaseGeometry, Pose2D
 from omni_base.odometry import WheelOdometry
 from omni_base.scenarios import Scenario
@@ -85,16 +86,16 @@ def run_case(
     goal: Pose2D | None = None,
     trajectory: Trajectory | None = None,
     plant: str = "ideal",
-    plant_config: PlantConfig | None = None,
+    plant_config: PlantConfig | DynamicPlantConfig | None = None,
     rate_hz: float = 1000.0,
     duration_s: float = 10.0,
     case: int = 0,
 ) -> CaseResult:
     """Run one closed loop from ``start`` towards ``goal`` or along ``trajectory``.
 
-    With a realistic plant and no wheel limit in ``controller_config``, the controller is given
-    the plant's motor limit: its common scale factor then acts before a motor clips one wheel
-    alone, which would bend the path (errata 8) and wind up the integral.
+    With a realistic or dynamic plant and no wheel limit in ``controller_config``, the controller
+    is given the plant's motor limit: its common scale factor then acts before a motor clips one
+    wheel alone, which would bend the path (errata 8) and wind up the integral.
     """
     if (goal is None) == (trajectory is None):
         raise ValueError("give exactly one of goal or trajectory")
@@ -180,7 +181,7 @@ def run_scenario(
     controller_config: ControllerConfig | None = None,
     *,
     plant: str = "ideal",
-    plant_config: PlantConfig | None = None,
+    plant_config: PlantConfig | DynamicPlantConfig | None = None,
     rate_hz: float = 1000.0,
     duration_s: float | None = None,
 ) -> list[CaseResult]:

@@ -1,7 +1,7 @@
 """``omni-base-sim``: run the paper's scenarios, or any goal, in the in-process simulator.
 
     omni-base-sim list
-    omni-base-sim run sim-5.1 [--plant ideal|realistic] [--rate HZ] [--duration S]
+    omni-base-sim run sim-5.1 [--plant ideal|realistic|dynamic] [--rate HZ] [--duration S]
                               [--law pi|saturated] [--csv FILE] [--plot FILE.png]
     omni-base-sim goal X Y THETA [--start X Y THETA] [same options]
 
@@ -22,6 +22,7 @@ from omni_base.closed_loop import CaseResult, CaseSummary, run_case, run_scenari
 from omni_base.control import LAWS, ControllerConfig
 from omni_base.kinematics import BaseGeometry, Pose2D
 from omni_base.scenarios import PAPER_BASE_RADIUS_M, SCENARIOS, Scenario
+from omni_base.simulation import PLANT_KINDS
 
 CSV_HEADER = (
     "case",
@@ -81,7 +82,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="start pose (default 0 0 0)",
     )
     for p in (run, goal):
-        p.add_argument("--plant", choices=("ideal", "realistic"), default="ideal")
+        p.add_argument("--plant", choices=PLANT_KINDS, default="ideal")
         p.add_argument("--rate", type=_positive, default=1000.0, help="control rate in Hz")
         p.add_argument("--duration", type=_positive, help="seconds per case (default: paper's)")
         p.add_argument("--law", choices=LAWS, default="pi", help="point-stabilization law")
@@ -138,7 +139,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         except ImportError:
             parser.error("--plot needs matplotlib: pip install 'omni_base[plot]'")
     geometry = BaseGeometry(base_radius_m=PAPER_BASE_RADIUS_M)
-    # With the realistic plant, run_case gives the controller the motors' wheel-speed limit.
+    # With the realistic or dynamic plant, run_case gives the controller the motors' limit.
     config = ControllerConfig(law=args.law)
     common = dict(plant=args.plant, rate_hz=args.rate)
     if args.command == "run":

@@ -17,14 +17,17 @@ import math
 import numbers
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
 from omni_base.kinematics import BaseGeometry, Pose2D, Velocity2D
 from omni_base.odometry import EncoderConfig
 
-PLANT_KINDS: tuple[str, ...] = ("ideal", "realistic")
+if TYPE_CHECKING:  # dynamics imports this module
+    from omni_base.dynamics import DynamicPlant, DynamicPlantConfig
+
+PLANT_KINDS: tuple[str, ...] = ("ideal", "realistic", "dynamic")
 
 # Noise is drawn this many steps at a time: one numpy call per block instead of per step.
 _NOISE_BLOCK_STEPS = 1024
@@ -478,15 +481,20 @@ def make_plant(
     kind: str,
     geometry: BaseGeometry,
     pose: Pose2D = _ORIGIN,
-    config: PlantConfig | None = None,
-) -> IdealPlant | RealisticPlant:
-    """Build a plant by name: "ideal" (eq. 6 exactly) or "realistic".
+    config: PlantConfig | DynamicPlantConfig | None = None,
+) -> IdealPlant | RealisticPlant | DynamicPlant:
+    """Build a plant by name: "ideal" (eq. 6 exactly), "realistic" or "dynamic".
 
     For "ideal" only ``config.encoder`` is used (for its ``encoder_counts``); the lag, limits and
-    noise of a config apply to "realistic" alone.
+    noise of a ``PlantConfig`` apply to "realistic" alone. "dynamic" (``omni_base.dynamics``) takes
+    a ``DynamicPlantConfig``, its defaults when None.
     """
     if kind == "ideal":
         return IdealPlant(geometry, pose, encoder=None if config is None else config.encoder)
     if kind == "realistic":
         return RealisticPlant(geometry, config, pose)
+    if kind == "dynamic":
+        from omni_base.dynamics import DynamicPlant
+
+        return DynamicPlant(geometry, config, pose)
     raise ValueError(f"unknown plant kind {kind!r}; allowed kinds: {', '.join(PLANT_KINDS)}")

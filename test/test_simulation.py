@@ -404,7 +404,7 @@ def test_plant_config_allows_no_limit_and_no_lag() -> None:
 
 
 def test_make_plant() -> None:
-    assert PLANT_KINDS == ("ideal", "realistic")
+    assert PLANT_KINDS == ("ideal", "realistic", "dynamic")
     start = Pose2D(1.0, 2.0, 3.0)
     ideal = make_plant("ideal", GEOMETRY, start)
     assert isinstance(ideal, IdealPlant) and ideal.pose == start
@@ -413,5 +413,5 @@ def test_make_plant() -> None:
     realistic = make_plant("realistic", GEOMETRY, start, config)
     assert isinstance(realistic, RealisticPlant) and realistic.config is config
     assert realistic.pose == start
-    with pytest.raises(ValueError, match=r"ideal.*realistic"):
+    with pytest.raises(ValueError, match=r"ideal.*realistic.*dynamic"):
         make_plant("gazebo", GEOMETRY, start)

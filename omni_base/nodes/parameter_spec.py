@@ -16,6 +16,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from omni_base.control import ControllerConfig
+from omni_base.dynamics import DynamicPlantConfig
 from omni_base.kinematics import BaseGeometry, Pose2D
 from omni_base.nodes.conversions import FrameIds, OdometryCovariance
 from omni_base.odometry import EncoderConfig
@@ -273,7 +274,8 @@ SIM_DRIVER_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec(
         "plant",
         "realistic",
-        "Plant model: ideal (eq. 6) or realistic.",
+        "Plant model: ideal (eq. 6), realistic (lag, ripple, slip) or dynamic (mass, 12 V "
+        "motors, friction, the board's velocity loop; omni_base.dynamics defaults).",
         read_only=True,
         constraints=" or ".join(PLANT_KINDS),
     ),
@@ -283,7 +285,7 @@ SIM_DRIVER_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec(
         "plant_max_wheel_speed_rad_s",
         30.0,
-        "Motor speed limit of the plant (rad/s).",
+        "Motor speed limit of the plant (rad/s); dynamic: the board's target clamp.",
         0.01,
         1000.0,
         read_only=True,
@@ -387,9 +389,15 @@ def controller_config_from_values(values: Mapping[str, Any]) -> ControllerConfig
     )
 
 
-def plant_config_from_values(values: Mapping[str, Any]) -> PlantConfig:
+def plant_config_from_values(values: Mapping[str, Any]) -> PlantConfig | DynamicPlantConfig:
+    """The plant's config; "dynamic" takes the encoder and speed limit, the rest its defaults."""
     if values["plant"] not in PLANT_KINDS:
         raise ValueError(f"plant must be one of {PLANT_KINDS}, got {values['plant']!r}")
+    if values["plant"] == "dynamic":
+        return DynamicPlantConfig(
+            max_wheel_speed_rad_s=float(values["plant_max_wheel_speed_rad_s"]),
+            encoder=encoder_from_values(values),
+        )
     return PlantConfig(
         motor_time_constant_s=float(values["motor_time_constant_s"]),
         max_wheel_speed_rad_s=float(values["plant_max_wheel_speed_rad_s"]),

@@ -1,8 +1,9 @@
 """sim_driver node: the core's plant behind the same topics as the hardware driver.
 
-wheel_commands in; at ``rate_hz`` the plant steps, its encoder counts go through the core's
-``WheelOdometry`` and ``OdometryOutput`` publishes odom, /tf and joint_states (exactly what the
-hardware driver publishes). ``~/ground_truth`` carries the plant's true pose for evaluation.
+wheel_commands in; at ``rate_hz`` the plant (``plant``: ideal, realistic or dynamic) steps, its
+encoder counts go through the core's ``WheelOdometry`` and ``OdometryOutput`` publishes odom, /tf
+and joint_states (exactly what the hardware driver publishes). ``~/ground_truth`` carries the
+plant's true pose for evaluation.
 Commands older than ``command_timeout_s`` stop the wheels (``CommandWatchdog``).
 """
 

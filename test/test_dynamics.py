@@ -1,0 +1,273 @@
+"""The dynamic plant (omni_base.dynamics): conservation, friction, stiction, steady state, eq. (6).
+
+Equation numbers (D1)–(D9) are those of docs/design.md, "Dynamic plant".
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from omni_base.dynamics import ArrayVelocityLoop, DynamicPlant, DynamicPlantConfig
+from omni_base.kinematics import BaseGeometry, Pose2D
+from omni_base.simulation import IdealPlant, make_plant
+from omni_base.velocity_loop import VelocityLoopGains, WheelVelocityLoop
+
+GEOMETRY = BaseGeometry(wheel_radius_m=0.05, base_radius_m=0.23)
+VECTORS = Path(__file__).resolve().parent / "vectors" / "velocity_loop.json"
+FRICTIONLESS = DynamicPlantConfig(
+    viscous_friction_nm_s_per_rad=0.0, coulomb_friction_nm=0.0, static_friction_nm=0.0
+)
+
+
+def _launch(plant: DynamicPlant, twist: tuple[float, float, float]) -> None:
+    """Give the base an initial body twist (m/s, m/s, rad/s), wheels rolling with it."""
+    core = plant.core
+    core.twist[0] = twist
+    core.wheel_speeds[0] = core.G[0] @ core.twist[0]
+    core.stuck[:] = False
+
+
+def _world_momentum(plant: DynamicPlant) -> np.ndarray:
+    vx, vy, wz = plant.body_twist
+    c, s = math.cos(plant.pose.theta), math.sin(plant.pose.theta)
+    m, j = plant.config.mass_kg, plant.config.yaw_inertia_kg_m2
+    return np.array([m * (c * vx - s * vy), m * (s * vx + c * vy), j * wz])
+
+
+def test_no_input_no_friction_massless_wheels_conserve_momentum_and_energy() -> None:
+    """Without wheel inertia the ground forces vanish: a free rigid body (D6 with J_w = 0)."""
+    config = replace(FRICTIONLESS, rotor_inertia_kg_m2=0.0, wheel_inertia_kg_m2=0.0)
+    plant = DynamicPlant(GEOMETRY, config, Pose2D(0.5, -0.2, 0.3))
+    plant.set_driver_enabled(False)  # H-bridge off: no current, no torque
+    _launch(plant, (0.4, -0.1, 1.5))
+    p0, e0 = _world_momentum(plant), plant.kinetic_energy_j
+    for _ in range(2000):
+        plant.step((0.0, 0.0, 0.0), 0.001)
+    # The Coriolis step is a Cayley rotation: its phase error is (h·ωz)³/12 per substep.
+    assert np.abs(_world_momentum(plant) - p0).max() < 1e-6 * np.abs(p0).max()
+    assert plant.kinetic_energy_j == pytest.approx(e0, rel=1e-12)
+
+
+def test_no_input_no_friction_with_wheel_inertia_conserves_energy_and_spin() -> None:
+    plant = DynamicPlant(GEOMETRY, FRICTIONLESS)
+    plant.set_driver_enabled(False)
+    _launch(plant, (0.3, 0.1, 1.0))
+    e0 = plant.kinetic_energy_j
+    for _ in range(2000):
+        plant.step((0.0, 0.0, 0.0), 0.001)
+    assert plant.kinetic_energy_j == pytest.approx(e0, rel=1e-12)
+    assert plant.body_twist.theta_dot == pytest.approx(1.0, rel=1e-12)
+    # Pure translation: world momentum (body plus reflected wheel mass) is conserved too.
+    plant = DynamicPlant(GEOMETRY, FRICTIONLESS, Pose2D(0.0, 0.0, 0.7))
+    plant.set_driver_enabled(False)
+    _launch(plant, (0.2, -0.3, 0.0))
+    p0 = _world_momentum(plant)
+    for _ in range(1000):
+        plant.step((0.0, 0.0, 0.0), 0.001)
+    assert np.abs(_world_momentum(plant) - p0).max() < 1e-12
+
+
+@pytest.mark.parametrize("enabled", [False, True])
+def test_with_friction_kinetic_energy_never_rises_and_the_base_comes_to_rest(
+    enabled: bool,
+) -> None:
+    # Default viscous, Coulomb and static friction; 5 ms substeps (the property holds for any).
+    plant = DynamicPlant(GEOMETRY, DynamicPlantConfig(substep_s=0.005))
+    plant.set_driver_enabled(enabled)  # enabled at zero command: back-EMF braking as well
+    _launch(plant, (0.5, 0.2, -2.0))
+    energy = plant.kinetic_energy_j
+    for _ in range(2000):  # 10 s
+        plant.step((0.0, 0.0, 0.0), 0.005)
+        now = plant.kinetic_energy_j
+        assert now <= energy + 1e-15, (energy, now)
+        energy = now
+    assert energy == 0.0 and plant.stuck_wheels == (True, True, True)
+    assert plant.wheel_speeds_rad_s == (0.0, 0.0, 0.0)
+
+
+@pytest.mark.parametrize("duties", [(0.05, 0.05, 0.05), (0.06, -0.03, 0.0), (0.0, 0.069, 0.0)])
+def test_stiction_holds_the_base_still_under_a_small_push(duties) -> None:
+    """Below breakaway (τ_s = 0.08 N·m = 7.0 % duty at 12 V) nothing moves, exactly (D5)."""
+    plant = DynamicPlant(GEOMETRY, pose=Pose2D(1.0, 2.0, 0.5))
+    plant.set_duty_override(duties)
+    counts = plant.encoder_counts
+    for _ in range(2000):
+        plant.step((0.0, 0.0, 0.0), 0.001)
+        assert plant.stuck_wheels == (True, True, True)
+    assert plant.pose == Pose2D(1.0, 2.0, 0.5)
+    assert plant.encoder_counts == counts and plant.kinetic_energy_j == 0.0
+    # Above it the wheel breaks away.
+    plant.set_duty_override((0.0, 0.08, 0.0))
+    for _ in range(200):
+        plant.step((0.0, 0.0, 0.0), 0.001)
+    assert plant.wheel_speeds_rad_s[1] > 0.1
+
+
+def test_small_wheel_command_stays_still_until_the_integral_breaks_away() -> None:
+    """Through the board's loop: kff·0.5 + kp·0.5 = 2.7 % duty does not start a wheel at once."""
+    plant = DynamicPlant(GEOMETRY)
+    for _ in range(20):
+        plant.step((0.5, 0.0, 0.0), 0.001)
+    assert plant.pose == Pose2D(0.0, 0.0, 0.0) and plant.stuck_wheels[0]
+    for _ in range(500):  # ki·0.5 rad/s adds 0.25 duty per second: breakaway after ~0.17 s
+        plant.step((0.5, 0.0, 0.0), 0.001)
+    assert not plant.stuck_wheels[0] and plant.wheel_speeds_rad_s[0] > 0.1
+
+
+def test_zero_commands_on_a_still_base_move_nothing() -> None:
+    """Issue 8 for the dynamic plant: zero target = zero duty, friction holds, no creep."""
+    plant = DynamicPlant(GEOMETRY, DynamicPlantConfig(substep_s=0.004), Pose2D(0.1, 0.2, 0.3))
+    counts = plant.encoder_counts
+    for _ in range(10):
+        plant.step((0.0, 0.0, 0.0), 1.0)
+    assert plant.pose == Pose2D(0.1, 0.2, 0.3) and plant.encoder_counts == counts
+
+
+@pytest.mark.parametrize(
+    ("duties", "config"),
+    [
+        ((0.0, 0.5, -0.5), DynamicPlantConfig()),  # pure translation along x
+        ((0.4, 0.4, 0.4), DynamicPlantConfig()),  # pure rotation
+        (
+            (0.0, 0.9, -0.9),
+            DynamicPlantConfig(mass_kg=4.0, coulomb_friction_nm=0.1, static_friction_nm=0.1),
+        ),
+    ],
+)
+def test_steady_wheel_speed_at_constant_voltage_is_the_analytic_value(duties, config) -> None:
+    """ω = (N·k_t·V/R_a − τ_c) / (N²·k_t·k_e/R_a + b) for each driven wheel (D9)."""
+    # Substeps of 10 ms: the trapezoidal rule has the exact equilibrium at any step size.
+    plant = DynamicPlant(GEOMETRY, replace(config, substep_s=0.01))
+    plant.set_duty_override(duties)
+    for _ in range(20):
+        plant.step((0.0, 0.0, 0.0), 1.0)
+    expected = [config.steady_wheel_speed_rad_s(d * config.supply_voltage_v) for d in duties]
+    assert plant.wheel_speeds_rad_s == pytest.approx(expected, abs=1e-6)
+
+
+def _stiff(mass_kg: float) -> DynamicPlantConfig:
+    """No friction, light body, pure feed-forward kff = N·k_e/V: the motor speed is the target."""
+    base = FRICTIONLESS
+    kff = base.gear_ratio * base.back_emf_v_s_per_rad / base.supply_voltage_v
+    return replace(
+        base,
+        mass_kg=mass_kg,
+        yaw_inertia_kg_m2=mass_kg * 0.04,
+        rotor_inertia_kg_m2=0.0,
+        wheel_inertia_kg_m2=0.0,
+        velocity_gains=VelocityLoopGains(kff=kff, kp=0.0, ki=0.0),
+        loop_rate_hz=2000.0,
+        substep_s=5e-4,
+        max_wheel_speed_rad_s=1000.0,
+    )
+
+
+def test_stiff_motors_without_friction_converge_to_eq_6() -> None:
+    """As the mechanical time constant → 0 the dynamic plant becomes the kinematic model."""
+    commands = [
+        GEOMETRY.wheel_speeds_from_body(0.3, -0.2, 0.8 * math.sin(k * 0.01)) for k in range(500)
+    ]
+
+    def deviation(mass_kg: float) -> float:
+        dynamic = DynamicPlant(GEOMETRY, _stiff(mass_kg))
+        ideal = IdealPlant(GEOMETRY)
+        worst = 0.0
+        for command in commands:
+            dynamic.step(command, 0.002)
+            ideal.step(command, 0.002)
+            worst = max(worst, math.dist(dynamic.pose[:2], ideal.pose[:2]))
+        return worst
+
+    coarse, fine = deviation(1.0), deviation(0.1)
+    # The lag τ_m is ∝ mass here, and so is the largest position error (measured: 17 → 1.7 mm).
+    assert fine < 2.5e-3 and fine < 0.2 * coarse, (coarse, fine)
+
+
+def test_array_loop_replays_the_firmware_vectors() -> None:
+    vectors = json.loads(VECTORS.read_text())
+    for case in vectors["cases"]:
+        loop = ArrayVelocityLoop(
+            (1,), VelocityLoopGains.from_wire(*case["gains_e4"]), vectors["dt_s"]
+        )
+        for step in case["steps"]:
+            if "gains_e4" in step:
+                loop.set_gains(VelocityLoopGains.from_wire(*step["gains_e4"]))
+            duty, saturated = loop.step(
+                np.array([step["target_rad_s"]]), np.array([step["measured_rad_s"]])
+            )
+            assert duty[0] == pytest.approx(step["duty"], abs=1e-12), case["name"]
+            assert bool(saturated[0]) == step["saturated"]
+            assert loop.integral[0] == pytest.approx(step["integral"], abs=1e-12)
+
+
+@settings(derandomize=True, max_examples=30, deadline=None)
+@given(
+    st.lists(
+        st.tuples(st.sampled_from([0.0, 0.5, -3.0, 12.0, 40.0]), st.floats(-50.0, 50.0)),
+        min_size=1,
+        max_size=40,
+    )
+)
+def test_array_loop_equals_the_scalar_loop(pairs) -> None:
+    gains = VelocityLoopGains(kff=0.05, kp=0.03, ki=2.0)
+    scalar = [WheelVelocityLoop(gains) for _ in range(2)]
+    array = ArrayVelocityLoop((2,), gains)
+    for target, measured in pairs:
+        targets, measures = np.array([target, -target]), np.array([measured, 0.5 * measured])
+        duty, saturated = array.step(targets, measures)
+        for i in range(2):
+            d, s = scalar[i].step(float(targets[i]), float(measures[i]))
+            assert duty[i] == d and bool(saturated[i]) == s
+            assert array.integral[i] == scalar[i].integral
+
+
+def test_board_clamps_and_rounds_targets() -> None:
+    plant = DynamicPlant(GEOMETRY)
+    plant.step((100.0, -0.00049, 1.23456), 0.0)
+    assert plant.core.targets[0].tolist() == [30.0, -0.0, 1.235]
+
+
+def test_config_validation_and_factory() -> None:
+    for bad in (
+        {"mass_kg": 0.0},
+        {"supply_voltage_v": math.nan},
+        {"coulomb_friction_nm": -1.0},
+        {"static_friction_nm": 0.01},  # below Coulomb
+        {"speed_window_ticks": 0},
+        {"encoder": 1200},
+    ):
+        with pytest.raises(ValueError):
+            DynamicPlantConfig(**bad)
+    config = DynamicPlantConfig()
+    assert config.electrical_time_constant_s < 1e-3  # why L_a is neglected (design.md)
+    assert 28.0 < config.steady_wheel_speed_rad_s(12.0) < 30.0
+    plant = make_plant("dynamic", GEOMETRY, Pose2D(1.0, 0.0, 0.0))
+    assert isinstance(plant, DynamicPlant) and plant.pose == Pose2D(1.0, 0.0, 0.0)
+    with pytest.raises(TypeError):
+        DynamicPlant(GEOMETRY, object())
+    with pytest.raises(ValueError):
+        plant.step((math.nan, 0.0, 0.0), 0.01)
+
+
+def test_sim_driver_builds_the_dynamic_plant_from_its_parameters() -> None:
+    """sim_driver's `plant: dynamic`: shared encoder and speed limit, other values the defaults."""
+    from omni_base.nodes import parameter_spec as ps
+
+    values = dict(ps.defaults(ps.SIM_DRIVER_NODE_PARAMS))
+    values.update(plant="dynamic", plant_max_wheel_speed_rad_s=20.0, encoder_gear_ratio=2.0)
+    config = ps.plant_config_from_values(values)
+    assert isinstance(config, DynamicPlantConfig)
+    assert config.encoder == ps.encoder_from_values(values)
+    assert config.max_wheel_speed_rad_s == 20.0
+    assert config.mass_kg == DynamicPlantConfig().mass_kg
+    plant = make_plant(values["plant"], ps.geometry_from_values(values), config=config)
+    plant.step((0.0, 0.0, 0.0), 0.02)
+    assert plant.encoder_counts == (0, 0, 0)
