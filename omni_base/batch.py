@@ -561,3 +561,110 @@ class ProgressBar:
         if done >= total:
             self.stream.write("\n")
         self.stream.flush()
+
+
+SWEEP_METRICS: dict[str, str] = {
+    "tracking_rms_m": "tracking RMS [m]",
+    "final_position_error_m": "final position error [m]",
+    "time_to_band_s": "time into the 1 % band [s]",
+    "overshoot_fraction": "overshoot [fraction of |e0|]",
+}
+
+
+@dataclass(frozen=True)
+class SweepResult:
+    """A K_p × K_I grid (same gain on x, y and θ): each metric as a len(kp) × len(ki) array.
+
+    Over the cases and seeds of one pair, ``time_to_band_s`` is the worst (NaN if any run never
+    stays in the band) and the others are the mean.
+    """
+
+    kp_values: np.ndarray
+    ki_values: np.ndarray
+    metrics: dict[str, np.ndarray]
+    runs: int
+
+    def best(self, metric: str) -> tuple[float, float, tuple[int, int]]:
+        """The pair with the smallest ``metric`` (a NaN cell never wins): (kp, ki, (i, j))."""
+        grid = self.metrics[metric]
+        if np.all(np.isnan(grid)):
+            raise ValueError(f"{metric} is undefined for every pair (NaN)")
+        i, j = np.unravel_index(np.nanargmin(grid), grid.shape)
+        return float(self.kp_values[i]), float(self.ki_values[j]), (int(i), int(j))
+
+
+def sweep(
+    scenario: Scenario,
+    geometry: BaseGeometry,
+    controller_config: ControllerConfig,
+    kp_values: Sequence[float],
+    ki_values: Sequence[float],
+    *,
+    seeds: int = 1,
+    **kwargs,
+) -> SweepResult:
+    """Every (kp, ki) pair × every case of ``scenario`` × ``seeds`` noise draws, as one batch."""
+    kp_values, ki_values = np.asarray(kp_values, float), np.asarray(ki_values, float)
+    if seeds < 1:
+        raise ValueError(f"seeds must be >= 1, got {seeds!r}")
+    cases = scenario.n_cases
+    grid_kp, grid_ki = np.meshgrid(kp_values, ki_values, indexing="ij")
+    pairs = np.column_stack([grid_kp.ravel(), grid_ki.ravel()])
+    per_pair = cases * seeds
+    repeated = np.repeat(pairs, per_pair, axis=0)
+    case_index = np.tile(np.arange(cases), len(pairs) * seeds)
+    result = scenario_batch(
+        scenario,
+        geometry,
+        controller_config,
+        np.repeat(repeated[:, :1], 3, axis=1),
+        np.repeat(repeated[:, 1:], 3, axis=1),
+        cases=case_index if scenario.goals else None,
+        **kwargs,
+    )
+    shape = (len(kp_values), len(ki_values))
+    metrics = {}
+    for name in SWEEP_METRICS:
+        values = getattr(result, name).reshape(len(pairs), per_pair)
+        if name == "time_to_band_s":
+            metrics[name] = np.where(
+                np.isnan(values).any(axis=1), np.nan, np.nanmax(values, axis=1, initial=0.0)
+            ).reshape(shape)
+        else:
+            metrics[name] = values.mean(axis=1).reshape(shape)
+    return SweepResult(kp_values, ki_values, metrics, result.runs)
+
+
+def montecarlo(
+    scenario: Scenario,
+    geometry: BaseGeometry,
+    controller_config: ControllerConfig,
+    *,
+    runs: int,
+    perturb: float,
+    plant: str = "realistic",
+    plant_config: PlantConfig | DynamicPlantConfig | None = None,
+    seed: int = 0,
+    **kwargs,
+) -> BatchResult:
+    """``runs`` runs of ``scenario`` (cases in turn) with the config's gains, the plant's
+    parameters each × (1 + U(−perturb, perturb)) per run (``PERTURBED[plant]``) and, on the
+    realistic plant, its own noise."""
+    if runs < 1:
+        raise ValueError(f"runs must be >= 1, got {runs!r}")
+    if plant_config is None:
+        plant_config = DynamicPlantConfig() if plant == "dynamic" else PlantConfig()
+    rng = np.random.default_rng(seed)
+    values = perturbation_values(plant, geometry, plant_config, runs, perturb, rng)
+    return scenario_batch(
+        scenario,
+        geometry,
+        controller_config,
+        np.tile(controller_config.kp, (runs, 1)),
+        np.tile(controller_config.ki, (runs, 1)),
+        plant=plant,
+        plant_config=plant_config,
+        parameters=values,
+        seed=seed + 1,
+        **kwargs,
+    )

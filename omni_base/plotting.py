@@ -1,4 +1,5 @@
-"""PNG figures of closed-loop runs, in the manner of the paper's figures 4–7 (needs matplotlib)."""
+"""PNG figures (needs matplotlib): closed-loop runs in the manner of the paper's figures 4–7, gain
+sweep heat maps and Monte Carlo histograms."""
 
 from __future__ import annotations
 
@@ -6,6 +7,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from omni_base.batch import SWEEP_METRICS, BatchResult, SweepResult
 from omni_base.closed_loop import CaseResult
 from omni_base.scenarios import Scenario
 
@@ -53,6 +55,67 @@ def plot_results(path: str, scenario: Scenario, results: Sequence[CaseResult]) -
     ax_err.set_xlabel("t [s]")
     ax_err.grid(True, which="both", alpha=0.3)
     fig.suptitle(scenario.title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")  # files only; no display is needed or wanted
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def plot_sweep(path: str, scenario: Scenario, result: SweepResult, metric: str) -> None:
+    """One heat map per metric over (K_I, K_p); the best pair by ``metric`` starred."""
+    plt = _pyplot()
+    names = [m for m in SWEEP_METRICS if not np.all(np.isnan(result.metrics[m]))]
+    fig, axes = plt.subplots(1, len(names), figsize=(4.6 * len(names), 4.2), squeeze=False)
+    kp, ki, _ = result.best(metric)
+    for ax, name in zip(axes[0], names):
+        grid = np.ma.masked_invalid(result.metrics[name])
+        dk = np.diff(result.ki_values).mean() / 2 if len(result.ki_values) > 1 else 0.5
+        dp = np.diff(result.kp_values).mean() / 2 if len(result.kp_values) > 1 else 0.5
+        extent = (
+            result.ki_values[0] - dk,
+            result.ki_values[-1] + dk,
+            result.kp_values[0] - dp,
+            result.kp_values[-1] + dp,
+        )
+        image = ax.imshow(grid, origin="lower", aspect="auto", extent=extent, cmap="viridis_r")
+        fig.colorbar(image, ax=ax)
+        ax.plot(ki, kp, "*", color="red", ms=12, label=f"best by {metric}")
+        ax.set_title(SWEEP_METRICS[name] + (" (white: never)" if name == "time_to_band_s" else ""))
+        ax.set_xlabel("K_I [1/s²]")
+        ax.set_ylabel("K_p [1/s]")
+    axes[0][0].legend(loc="upper right", fontsize=8)
+    fig.suptitle(f"{scenario.name}: {result.runs} runs; best K_p = {kp:g}, K_I = {ki:g}")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def plot_montecarlo(path: str, scenario: Scenario, result: BatchResult, perturb: float) -> None:
+    """Histograms of the final position and heading errors (and tracking RMS) over the runs."""
+    plt = _pyplot()
+    series = [
+        ("final position error [mm]", 1e3 * result.final_position_error_m),
+        ("final heading error [deg]", np.degrees(result.final_heading_error_rad)),
+    ]
+    if not np.all(np.isnan(result.tracking_rms_m)):
+        series.append(("tracking RMS [mm]", 1e3 * result.tracking_rms_m))
+    fig, axes = plt.subplots(1, len(series), figsize=(4.6 * len(series), 3.8), squeeze=False)
+    for ax, (label, values) in zip(axes[0], series):
+        ax.hist(values, bins=40, color="tab:blue", alpha=0.8)
+        ax.axvline(np.percentile(values, 95), color="tab:red", ls="--", label="95th percentile")
+        ax.set_xlabel(label)
+        ax.set_ylabel("runs")
+        ax.grid(True, alpha=0.3)
+    axes[0][0].legend(fontsize=8)
+    fig.suptitle(f"{scenario.name}: {result.runs} runs, plant parameters ±{100 * perturb:g} %")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -4,6 +4,9 @@
     omni-base-sim run sim-5.1 [--plant ideal|realistic|dynamic] [--rate HZ] [--duration S]
                               [--law pi|saturated] [--csv FILE] [--plot FILE.png]
     omni-base-sim goal X Y THETA [--start X Y THETA] [same options]
+    omni-base-sim sweep exp-6.3 --kp 1:10:19 --ki 0:1:11 [--plant realistic|dynamic|ideal]
+                              [--seeds K] [--metric NAME] [--plot heat.png]
+    omni-base-sim montecarlo exp-6.3 --perturb 5% --runs 1000 [--plant ...] [--plot hist.png]
 
 Everything is SI (metres, radians, seconds). Bad arguments end with one line on stderr and exit
 code 2.
@@ -18,6 +21,9 @@ import sys
 from collections.abc import Sequence
 from typing import NoReturn
 
+import numpy as np
+
+from omni_base.batch import PERTURBED, SWEEP_METRICS, ProgressBar, montecarlo, sweep
 from omni_base.closed_loop import CaseResult, CaseSummary, run_case, run_scenario
 from omni_base.control import LAWS, ControllerConfig
 from omni_base.kinematics import BaseGeometry, Pose2D
@@ -88,7 +94,159 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--law", choices=LAWS, default="pi", help="point-stabilization law")
         p.add_argument("--csv", metavar="FILE", help="write one row per control step")
         p.add_argument("--plot", metavar="FILE.png", help="draw paths and errors to a PNG")
+    _add_batch_commands(sub)
     return parser
+
+
+# --- sweep and montecarlo: many runs at once (omni_base.batch) ------------------------------------
+def _grid(text: str) -> np.ndarray:
+    """``START:STOP:COUNT`` (COUNT values, both ends included) or one number."""
+    parts = text.split(":")
+    if len(parts) == 1:
+        return np.array([_finite(text)])
+    if len(parts) != 3:
+        raise argparse.ArgumentTypeError(f"expected START:STOP:COUNT or a number, got {text!r}")
+    start, stop = _finite(parts[0]), _finite(parts[1])
+    try:
+        count = int(parts[2])
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"COUNT must be an integer, got {parts[2]!r}") from None
+    if not 1 <= count <= 1000:
+        raise argparse.ArgumentTypeError(f"COUNT must be in [1, 1000], got {count}")
+    return np.linspace(start, stop, count)
+
+
+def _fraction(text: str) -> float:
+    """``5%`` or ``0.05``."""
+    value = _finite(text[:-1]) / 100.0 if text.endswith("%") else _finite(text)
+    if not 0.0 <= value < 1.0:
+        raise argparse.ArgumentTypeError(f"must be in [0, 100) %, got {text!r}")
+    return value
+
+
+def _count(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {text!r}")
+    return value
+
+
+def _add_batch_commands(sub: argparse._SubParsersAction) -> None:
+    sweep = sub.add_parser("sweep", help="a K_p x K_I grid on one scenario, all runs at once")
+    sweep.add_argument("scenario", help="a name from `omni-base-sim list`")
+    sweep.add_argument("--kp", type=_grid, default=_grid("1:10:19"), help="START:STOP:COUNT")
+    sweep.add_argument("--ki", type=_grid, default=_grid("0:1:11"), help="START:STOP:COUNT")
+    sweep.add_argument("--seeds", type=_count, default=1, help="noise draws per pair")
+    sweep.add_argument(
+        "--metric",
+        choices=SWEEP_METRICS,
+        help="what 'best' minimizes (default: tracking RMS, final error for point goals)",
+    )
+    sweep.add_argument("--plot", metavar="FILE.png", help="heat maps of the metrics")
+    mc = sub.add_parser("montecarlo", help="perturbed plant parameters: final error distribution")
+    mc.add_argument("scenario", help="a name from `omni-base-sim list`")
+    mc.add_argument("--perturb", type=_fraction, default=0.05, help="e.g. 5%% (uniform ±)")
+    mc.add_argument("--runs", type=_count, default=1000)
+    mc.add_argument("--plot", metavar="FILE.png", help="histograms of the final errors")
+    for p in (sweep, mc):
+        p.add_argument("--plant", choices=PLANT_KINDS, default="realistic")
+        p.add_argument("--rate", type=_positive, default=1000.0, help="control rate in Hz")
+        p.add_argument("--duration", type=_positive, help="seconds per case (default: paper's)")
+        p.add_argument("--law", choices=LAWS, default="pi", help="point-stabilization law")
+        p.add_argument("--seed", type=int, default=0, help="seed of noise and perturbations")
+
+
+def _run_sweep(args: argparse.Namespace, scenario: Scenario, geometry: BaseGeometry) -> int:
+    if np.any(args.kp <= 0.0) or np.any(args.ki < 0.0):
+        raise ValueError("--kp values must be > 0 and --ki values >= 0")
+    metric = args.metric or (
+        "tracking_rms_m" if scenario.trajectory is not None else "final_position_error_m"
+    )
+    runs = len(args.kp) * len(args.ki) * scenario.n_cases * args.seeds
+    result = sweep(
+        scenario,
+        geometry,
+        ControllerConfig(law=args.law),
+        args.kp,
+        args.ki,
+        seeds=args.seeds,
+        plant=args.plant,
+        seed=args.seed,
+        rate_hz=args.rate,
+        duration_s=args.duration,
+        progress=ProgressBar(sys.stderr, f"{runs} runs"),
+    )
+    kp, ki, (i, j) = result.best(metric)
+    print(
+        f"{scenario.name}: {len(args.kp)} K_p x {len(args.ki)} K_I, {scenario.n_cases} case(s), "
+        f"{args.seeds} seed(s) = {result.runs} runs ({args.plant} plant, {args.rate:g} Hz)"
+    )
+    print(f"best by {SWEEP_METRICS[metric]}: K_p = {kp:g}, K_I = {ki:g}")
+    for name, label in SWEEP_METRICS.items():
+        print(f"  {label:>30}: {result.metrics[name][i, j]:.4g}")
+    if args.plot:
+        from omni_base.plotting import plot_sweep
+
+        plot_sweep(args.plot, scenario, result, metric)
+        print(f"wrote {args.plot}")
+    return 0
+
+
+def _run_montecarlo(args: argparse.Namespace, scenario: Scenario, geometry: BaseGeometry) -> int:
+    result = montecarlo(
+        scenario,
+        geometry,
+        ControllerConfig(law=args.law),
+        runs=args.runs,
+        perturb=args.perturb,
+        plant=args.plant,
+        seed=args.seed,
+        rate_hz=args.rate,
+        duration_s=args.duration,
+        progress=ProgressBar(sys.stderr, f"{args.runs} runs"),
+    )
+    print(
+        f"{scenario.name}: {result.runs} runs, {args.plant} plant parameters ±"
+        f"{100 * args.perturb:g} % ({', '.join(PERTURBED[args.plant])}), {args.rate:g} Hz"
+    )
+    rows = [
+        ("final pos err [m]", result.final_position_error_m),
+        ("final head err [deg]", np.degrees(result.final_heading_error_rad)),
+        ("odom drift [m]", result.odometry_drift_m),
+    ]
+    if scenario.trajectory is not None:
+        rows.append(("track RMS [m]", result.tracking_rms_m))
+    print(f"{'':>20}  {'mean':>9}  {'std':>9}  {'p50':>9}  {'p95':>9}  {'p99':>9}  {'max':>9}")
+    for label, values in rows:
+        p50, p95, p99 = np.percentile(values, [50, 95, 99])
+        print(
+            f"{label:>20}  {values.mean():9.3g}  {values.std():9.3g}  {p50:9.3g}  {p95:9.3g}  "
+            f"{p99:9.3g}  {values.max():9.3g}"
+        )
+    never = int(np.isnan(result.time_to_band_s).sum())
+    print(f"runs that never stay in the 1 % band: {never} of {result.runs}")
+    if args.plot:
+        from omni_base.plotting import plot_montecarlo
+
+        plot_montecarlo(args.plot, scenario, result, args.perturb)
+        print(f"wrote {args.plot}")
+    return 0
+
+
+def run_batch_command(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
+    """``sweep`` and ``montecarlo``: bad values end as one line and exit 2, like the rest."""
+    scenario = SCENARIOS.get(args.scenario)
+    if scenario is None:
+        parser.error(f"unknown scenario {args.scenario!r}; choose from {', '.join(SCENARIOS)}")
+    geometry = BaseGeometry(base_radius_m=PAPER_BASE_RADIUS_M)
+    command = _run_sweep if args.command == "sweep" else _run_montecarlo
+    try:
+        return command(args, scenario, geometry)
+    except ValueError as exc:
+        parser.error(str(exc))
 
 
 def write_csv(path: str, results: Sequence[CaseResult]) -> None:
@@ -138,6 +296,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             import matplotlib  # noqa: F401
         except ImportError:
             parser.error("--plot needs matplotlib: pip install 'omni_base[plot]'")
+    if args.command in ("sweep", "montecarlo"):
+        return run_batch_command(args, parser)
     geometry = BaseGeometry(base_radius_m=PAPER_BASE_RADIUS_M)
     # With the realistic or dynamic plant, run_case gives the controller the motors' limit.
     config = ControllerConfig(law=args.law)

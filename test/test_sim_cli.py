@@ -91,6 +91,11 @@ def test_plot_writes_a_png(tmp_path):
         ("goal", "nan", "0", "0"),
         ("goal", "1", "2"),
         ("run", "sim-5.1", "--plant", "wobbly"),
+        ("sweep", "exp-6.3", "--kp", "1:2"),
+        ("sweep", "exp-6.3", "--kp", "0:2:3", "--duration", "0.1"),  # K_p = 0 is no controller
+        ("sweep", "sim-9.9"),
+        ("montecarlo", "exp-6.3", "--perturb", "150%"),
+        ("montecarlo", "exp-6.3", "--runs", "0"),
         (),
     ],
 )
@@ -100,3 +105,38 @@ def test_bad_arguments_give_one_line_and_exit_2(args):
     assert len(out.stderr.strip().splitlines()) == 1, out.stderr
     assert "error" in out.stderr
     assert "Traceback" not in out.stderr
+
+
+def test_run_on_the_dynamic_plant():
+    out = sim("run", "exp-6.2", "--plant", "dynamic", "--rate", "50", "--duration", "2")
+    assert out.returncode == 0, out.stderr
+    assert "dynamic plant" in out.stdout
+
+
+def test_sweep_prints_the_best_pair_and_draws_heat_maps(tmp_path):
+    pytest.importorskip("matplotlib")
+    path = tmp_path / "heat.png"
+    out = sim(
+        "sweep", "exp-6.3", "--kp", "2:8:3", "--ki", "0:0.4:2", "--seeds", "2",
+        "--rate", "50", "--duration", "4", "--plot", str(path),
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    assert "3 K_p x 2 K_I, 1 case(s), 2 seed(s) = 12 runs" in out.stdout
+    best = next(line for line in out.stdout.splitlines() if line.startswith("best by"))
+    assert "tracking RMS" in best and "K_p = " in best
+    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_montecarlo_prints_the_distribution_and_draws_histograms(tmp_path):
+    pytest.importorskip("matplotlib")
+    path = tmp_path / "mc.png"
+    out = sim(
+        "montecarlo", "exp-6.1", "--perturb", "5%", "--runs", "40", "--rate", "50",
+        "--duration", "3", "--plot", str(path),
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    assert "40 runs, realistic plant parameters ±5 %" in out.stdout
+    row = next(line for line in out.stdout.splitlines() if "final pos err" in line).split()
+    mean, std = float(row[4]), float(row[5])
+    assert 0.0 < mean < 0.1 and std > 0.0
+    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
