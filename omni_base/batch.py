@@ -35,6 +35,7 @@ from omni_base.dynamics import (
     DynamicsCore,
 )
 from omni_base.kinematics import BaseGeometry, Pose2D
+from omni_base.odometry import EncoderConfig
 from omni_base.scenarios import Scenario
 from omni_base.simulation import PLANT_KINDS, REST_SPEED_RAD_S, PlantConfig
 from omni_base.trajectory import Trajectory
@@ -72,15 +73,19 @@ class BatchResult:
 
 
 def _wrap(a: np.ndarray) -> np.ndarray:
-    """Wrap into (−π, π] exactly as ``angles.wrap_angle`` does for values already inside."""
-    out = np.remainder(a + _PI, 2.0 * _PI) - _PI
-    out[out == -_PI] = _PI
-    inside = (a > -_PI) & (a <= _PI)
-    return np.where(inside, a, out)
+    """Wrap into (−π, π] as ``PoseController`` does: values already inside are left as they are."""
+    outside = (a > _PI) | (a <= -_PI)
+    if outside.any():
+        return np.where(outside, wrap_angles(a), a)
+    return a
 
 
 class _Controller:
-    """``PoseController.step`` for many runs: per-run gains and goals, one trajectory or none."""
+    """``PoseController.step`` for many runs: per-run gains and goals, one trajectory or none.
+
+    Per-axis quantities are 3×runs arrays and wheel speeds n×runs, so each step is a few dozen
+    numpy operations whatever the number of runs.
+    """
 
     def __init__(
         self,
@@ -92,104 +97,118 @@ class _Controller:
         trajectory: Trajectory | None,
     ) -> None:
         runs = kp.shape[0]
-        self.rows = [tuple(float(v) for v in r) for r in geometry._motor_rows]
-        self.kp = [kp[:, k].copy() for k in range(3)]
-        self.ki = [ki[:, k].copy() for k in range(3)]
-        self.limits = config.integral_limit
-        self.saturation = config.saturation
+        self.rows = np.array([list(r) for r in geometry._motor_rows])  # n×3: (vx, vy, ωz) → ω
+        self.kp, self.ki = kp.T.copy(), ki.T.copy()
+        self.limits = np.array(config.integral_limit)[:, None]
+        self.saturation = np.array(config.saturation)[:, None]
         self.max_speed = config.max_wheel_speed_rad_s
         self.saturated_law = config.law == "saturated" and trajectory is None
-        self.goals = None if goals is None else [goals[:, k].copy() for k in range(3)]
+        self.goals = None if goals is None else goals.T.copy()
         self.trajectory = trajectory
-        self.integral = [np.zeros(runs) for _ in range(3)]
-        self.last_error = [np.zeros(runs) for _ in range(3)]
+        self.integral = np.zeros((3, runs))
+        self.last_error = np.zeros((3, runs))
         self.limited = np.zeros(runs, dtype=bool)
         self.last_t: float | None = None
+        self._u = np.empty((3, runs))
 
-    def _speeds(
-        self, heading: np.ndarray, ux: np.ndarray, uy: np.ndarray, ut: np.ndarray
-    ) -> list[np.ndarray]:
+    def _speeds(self, heading: np.ndarray, u: np.ndarray) -> np.ndarray:
         c, s = np.cos(heading), np.sin(heading)
-        vx = c * ux + s * uy
-        vy = c * uy - s * ux
-        return [a * vx + b * vy + w * ut for a, b, w in self.rows]
+        body = np.empty_like(u)
+        np.add(c * u[0], s * u[1], out=body[0])
+        np.subtract(c * u[1], s * u[0], out=body[1])
+        body[2] = u[2]
+        return self.rows @ body
 
     def step(
         self, x: np.ndarray, y: np.ndarray, theta: np.ndarray, t_s: float, hold_s: float
-    ) -> tuple[list[np.ndarray], tuple]:
+    ) -> tuple[np.ndarray, tuple]:
+        """Wheel speeds (n×runs) for the measured poses, and the reference (xd, yd, θd)."""
         if self.trajectory is not None:
-            (xd, yd, thd), (ffx, ffy, fft) = self.trajectory.sample(t_s)
+            reference, feed_forward = self.trajectory.sample(t_s)
+            xd, yd, thd = reference
+            ff = np.array(feed_forward)[:, None]
         else:
             xd, yd, thd = self.goals
-            ffx = ffy = fft = 0.0
+            ff = 0.0
         dt = 0.0 if self.last_t is None else t_s - self.last_t
         self.last_t = t_s
-        ex, ey, et = x - xd, y - yd, _wrap(theta - thd)
+        error = np.empty_like(self.last_error)
+        np.subtract(x, xd, out=error[0])
+        np.subtract(y, yd, out=error[1])
+        error[2] = _wrap(theta - thd)
         if dt > 0.0 and not self.saturated_law:
-            keep = ~self.limited
-            half_dt = 0.5 * dt
-            for k, e in enumerate((ex, ey, et)):
-                lim = self.limits[k]
-                updated = np.clip(self.integral[k] + (self.last_error[k] + e) * half_dt, -lim, lim)
-                self.integral[k] = np.where(keep, updated, self.integral[k])
-        self.last_error = [ex, ey, et]
+            updated = self.integral + (self.last_error + error) * (0.5 * dt)
+            np.clip(updated, -self.limits, self.limits, out=updated)
+            if self.limited.any():
+                updated = np.where(self.limited, self.integral, updated)
+            self.integral = updated
+        self.last_error = error
         if self.saturated_law:
-            sx, sy, st = self.saturation
-            ux = -self.kp[0] * np.clip(ex, -sx, sx)
-            uy = -self.kp[1] * np.clip(ey, -sy, sy)
-            ut = -self.kp[2] * np.clip(et, -st, st)
+            u = -self.kp * np.clip(error, -self.saturation, self.saturation)
         else:
-            ux = ffx - self.kp[0] * ex - self.ki[0] * self.integral[0]
-            uy = ffy - self.kp[1] * ey - self.ki[1] * self.integral[1]
-            ut = fft - self.kp[2] * et - self.ki[2] * self.integral[2]
+            u = ff - self.kp * error - self.ki * self.integral
         half_hold = 0.5 * hold_s
-        speeds = self._speeds(theta + ut * half_hold, ux, uy, ut)
+        speeds = self._speeds(theta + u[2] * half_hold, u)
         max_speed = self.max_speed
         if max_speed != math.inf:
-            peak = np.maximum.reduce([np.abs(w) for w in speeds])
+            peak = np.abs(speeds).max(axis=0)
             over = peak > max_speed
             if over.any():
                 factor = np.where(over, max_speed / np.where(over, peak, 1.0), 1.0)
-                again = self._speeds(theta + factor * ut * half_hold, ux, uy, ut)
-                peak2 = np.maximum.reduce([np.abs(w) for w in again])
+                again = self._speeds(theta + factor * u[2] * half_hold, u)
+                peak2 = np.abs(again).max(axis=0)
                 scale = np.where(over & (peak2 > max_speed), max_speed / peak2, 1.0)
-                speeds = [np.where(over, w2 * scale, w) for w, w2 in zip(speeds, again)]
+                speeds = np.where(over, again * scale, speeds)
                 self.limited = scale < 1.0
-            else:
+            elif self.limited.any():
                 self.limited = np.zeros_like(over)
         return speeds, (xd, yd, thd)
 
 
-def _arc(
-    x: np.ndarray, y: np.ndarray, theta: np.ndarray, dx: np.ndarray, dy: np.ndarray, dth: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``integrate_body_twist`` for a body displacement (a twist held for 1 s), on arrays."""
+def _arc(pose: np.ndarray, displacement: np.ndarray) -> np.ndarray:
+    """``integrate_body_twist`` for body displacements (3×runs: a twist held for 1 s)."""
+    dth = displacement[2]
     half = 0.5 * dth
     small = np.abs(half) < 1e-4
-    safe = np.where(small, 1.0, half)
-    scale = np.where(small, 1.0 - half * half / 6.0, np.sin(safe) / safe)
-    heading = theta + half
+    if small.all():
+        scale = 1.0 - half * half / 6.0
+    else:
+        safe = np.where(small, 1.0, half)
+        scale = np.where(small, 1.0 - half * half / 6.0, np.sin(safe) / safe)
+    heading = pose[2] + half
     c, s = np.cos(heading), np.sin(heading)
-    dx_b, dy_b = dx * scale, dy * scale
-    return x + c * dx_b - s * dy_b, y + s * dx_b + c * dy_b, theta + dth
+    dx_b, dy_b = displacement[0] * scale, displacement[1] * scale
+    out = np.empty_like(pose)
+    np.add(pose[0], c * dx_b - s * dy_b, out=out[0])
+    np.add(pose[1], s * dx_b + c * dy_b, out=out[1])
+    np.add(pose[2], dth, out=out[2])
+    return out
 
 
-def _columns(geometries: Sequence[BaseGeometry]) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
-    """Per wheel j: the body twist of 1 rad/s on wheel j alone, one value per run."""
-    n = geometries[0].n_wheels
-    per_run = []
-    for g in geometries:
-        cols = []
-        for j in range(n):
-            unit = [0.0] * n
-            unit[j] = 1.0
-            cols.append(tuple(float(v) for v in g.body_twist_from_wheels(unit)))
-        per_run.append(cols)
-    return [tuple(np.array([r[j][k] for r in per_run]) for k in range(3)) for j in range(n)]
+def _columns(geometries: Sequence[BaseGeometry]) -> np.ndarray:
+    """The body inverse (eq. 12 in the body frame, signs and R folded in) per run: runs×3×n.
+
+    Column j is the body twist of 1 rad/s on wheel j alone.
+    """
+    return np.array([np.array(g._twist_rows) for g in geometries])
+
+
+class _Displacement:
+    """Wheel turns (n×runs) → body displacement (3×runs), shared or per-run geometry."""
+
+    def __init__(self, geometries: Sequence[BaseGeometry]) -> None:
+        self.shared = all(g is geometries[0] for g in geometries)
+        columns = _columns(geometries[:1] if self.shared else geometries)
+        self.matrix = columns[0] if self.shared else np.ascontiguousarray(columns)
+
+    def __call__(self, turns: np.ndarray) -> np.ndarray:
+        if self.shared:
+            return self.matrix @ turns
+        return np.einsum("bkn,nb->kb", self.matrix, turns)
 
 
 class _KinematicPlants:
-    """``IdealPlant`` (noisy=False, no lag) and ``RealisticPlant`` on arrays, per-run parameters."""
+    """``IdealPlant`` and ``RealisticPlant`` on arrays (wheels n×runs), per-run parameters."""
 
     def __init__(
         self,
@@ -202,10 +221,10 @@ class _KinematicPlants:
     ) -> None:
         self.kind = kind
         self.runs, self.n = len(geometries), geometries[0].n_wheels
-        self.columns = _columns(geometries)
-        self.x, self.y, self.theta = (start[:, k].copy() for k in range(3))
-        self.angles = [np.zeros(self.runs) for _ in range(self.n)]
-        self.lag = [np.zeros(self.runs) for _ in range(self.n)]
+        self.displacement = _Displacement(geometries)
+        self.pose = start.T.copy()
+        self.angles = np.zeros((self.n, self.runs))
+        self.lag = np.zeros((self.n, self.runs))
         self.limit = config.max_wheel_speed_rad_s
         self.tau = tau
         self.config = config
@@ -218,14 +237,14 @@ class _KinematicPlants:
         self._cached_dt = math.nan
         self.k = config.encoder.counts_per_wheel_rev / (2.0 * math.pi)
 
-    def counts(self) -> list[np.ndarray]:
-        offset = self.config.initial_encoder_count
-        return [np.floor(a * self.k) + offset for a in self.angles]
+    def counts(self) -> np.ndarray:
+        return np.floor(self.angles * self.k) + self.config.initial_encoder_count
 
     def _noise(self) -> np.ndarray:
         if self._block_index >= _NOISE_BLOCK_STEPS:
             cfg, shape = self.config, (_NOISE_BLOCK_STEPS, 2, self.n, self.runs)
-            block = self.rng.standard_normal(shape)
+            # float32 draws: faster, and 7 digits are plenty for noise (the state stays float64).
+            block = self.rng.standard_normal(shape, dtype=np.float32)
             block[:, 0] *= cfg.wheel_speed_noise_std
             block[:, 1] = 1.0 - np.minimum(np.abs(block[:, 1]) * cfg.slip_std, 1.0)
             self._block, self._block_index = block, 0
@@ -233,15 +252,10 @@ class _KinematicPlants:
         self._block_index += 1
         return row
 
-    def step(self, commands: list[np.ndarray], dt: float) -> None:
+    def step(self, commands: np.ndarray, dt: float) -> None:
         if self.kind == "ideal":
-            vx = vy = wz = 0.0
-            for (cx, cy, cw), w, i in zip(self.columns, commands, range(self.n)):
-                vx = vx + cx * w
-                vy = vy + cy * w
-                wz = wz + cw * w
-                self.angles[i] = self.angles[i] + w * dt
-            self.x, self.y, self.theta = _arc(self.x, self.y, self.theta, vx * dt, vy * dt, wz * dt)
+            self.angles += commands * dt
+            self.pose = _arc(self.pose, self.displacement(commands) * dt)
             return
         if dt != self._cached_dt:
             positive = self.tau > 0.0
@@ -249,31 +263,25 @@ class _KinematicPlants:
             self.decay = np.where(positive, np.exp(-dt / safe), 0.0)
             self.mean_factor = np.where(positive, safe * (1.0 - self.decay) / dt, 0.0)
             self._cached_dt = dt
-        noise = self._noise() if self.noisy else None
         limit = self.limit
-        vx = vy = wz = 0.0
-        for i in range(self.n):
-            c = np.clip(commands[i], -limit, limit)
-            offset = self.lag[i] - c
-            mean = c + offset * self.mean_factor
-            speed = c + offset * self.decay
-            zero = c == 0.0
-            speed = np.where(zero & (np.abs(speed) < REST_SPEED_RAD_S), 0.0, speed)
-            self.lag[i] = speed
-            if noise is not None:
-                ripple = np.where(zero, 0.0, noise[0, i])
-                mean = mean + ripple
-                fraction = noise[1, i]
-            else:
-                fraction = 1.0
-            turn = np.clip(mean, -limit, limit) * dt
-            self.angles[i] = self.angles[i] + turn
-            ground = turn * fraction
-            cx, cy, cw = self.columns[i]
-            vx = vx + cx * ground
-            vy = vy + cy * ground
-            wz = wz + cw * ground
-        self.x, self.y, self.theta = _arc(self.x, self.y, self.theta, vx, vy, wz)
+        c = np.clip(commands, -limit, limit)
+        offset = self.lag - c
+        mean = c + offset * self.mean_factor
+        speed = c + offset * self.decay
+        # A zero command has no drive: no ripple, and static friction holds a wheel at rest.
+        zero = c == 0.0
+        if zero.any():
+            speed[zero & (np.abs(speed) < REST_SPEED_RAD_S)] = 0.0
+        self.lag = speed
+        if self.noisy:
+            noise = self._noise()
+            mean += np.where(zero, 0.0, noise[0]) if zero.any() else noise[0]
+        turn = np.clip(mean, -limit, limit, out=mean)
+        turn *= dt
+        self.angles += turn
+        if self.noisy:
+            turn *= noise[1]  # the ground sees the turn less the slip
+        self.pose = _arc(self.pose, self.displacement(turn))
 
 
 class _DynamicPlants:
@@ -292,48 +300,32 @@ class _DynamicPlants:
         self.core = DynamicsCore(
             geometries[0], config, start, lambda t, m: loop.step(t, m)[0], parameters, rows
         )
-        self.n = n
-        self._k = config.encoder.counts_per_wheel_rev / (2.0 * math.pi)
 
     @property
-    def x(self) -> np.ndarray:
-        return self.core.pose[:, 0]
+    def pose(self) -> np.ndarray:
+        return self.core.pose.T
 
-    @property
-    def y(self) -> np.ndarray:
-        return self.core.pose[:, 1]
+    def counts(self) -> np.ndarray:
+        return self.core.counts().T
 
-    @property
-    def theta(self) -> np.ndarray:
-        return self.core.pose[:, 2]
-
-    def counts(self) -> list[np.ndarray]:
-        counts = self.core.counts()
-        return [counts[:, i] for i in range(self.n)]
-
-    def step(self, commands: list[np.ndarray], dt: float) -> None:
-        self.core.set_targets(np.stack(commands, axis=1))
+    def step(self, commands: np.ndarray, dt: float) -> None:
+        self.core.set_targets(commands.T)
         self.core.advance(dt)
 
 
 class _Odometry:
     """``WheelOdometry.update`` on arrays (pose only: the controller needs nothing else)."""
 
-    def __init__(self, geometry: BaseGeometry, config_encoder, start: np.ndarray) -> None:
-        self.columns = _columns([geometry])
-        self.per_count = config_encoder.radians_per_count
-        self.x, self.y, self.theta = (start[:, k].copy() for k in range(3))
-        self.last: list[np.ndarray] | None = None
+    def __init__(self, geometry: BaseGeometry, encoder: EncoderConfig, start: np.ndarray) -> None:
+        self.displacement = _Displacement([geometry])
+        self.per_count = encoder.radians_per_count
+        self.pose = start.T.copy()
+        self.last: np.ndarray | None = None
 
-    def update(self, counts: list[np.ndarray]) -> None:
+    def update(self, counts: np.ndarray) -> None:
         if self.last is not None:
-            dx = dy = dth = 0.0
-            for (cx, cy, cw), c, p in zip(self.columns, counts, self.last):
-                d = (c - p) * self.per_count
-                dx = dx + cx[0] * d
-                dy = dy + cy[0] * d
-                dth = dth + cw[0] * d
-            self.x, self.y, self.theta = _arc(self.x, self.y, self.theta, dx, dy, dth)
+            turns = (counts - self.last) * self.per_count
+            self.pose = _arc(self.pose, self.displacement(turns))
         self.last = counts
 
 
@@ -455,19 +447,19 @@ def run_batch(
     band_pos = band_head = initial = direction = None
     for k in range(n_steps):
         t = k * dt
-        x, y, theta = sim.x.copy(), sim.y.copy(), sim.theta.copy()
+        x, y, theta = sim.pose
         if odometry is None:
             mx, my, mth = x, y, theta
         else:
             odometry.update(sim.counts())
-            mx, my, mth = odometry.x, odometry.y, odometry.theta
+            mx, my, mth = odometry.pose
         wheels, (xd, yd, thd) = controller.step(mx, my, mth, t, dt)
+        x, y, theta = x.copy(), y.copy(), theta.copy()  # the plant may update in place
         sim.step(wheels, dt)
         ex, ey = x - xd, y - yd
         pos = np.hypot(ex, ey)
-        # As CaseResult: both headings wrapped, then their difference.
-        thd_runs = np.broadcast_to(np.asarray(thd, dtype=float), (runs,))
-        head = np.abs(wrap_angles(wrap_angles(theta) - wrap_angles(thd_runs)))
+        # CaseResult wraps both headings, then their difference: the same to rounding.
+        head = np.abs(wrap_angles(theta - thd))
         if k == 0:
             initial = pos.copy()
             band_pos = np.maximum(BAND_FRACTION * pos, BAND_FLOOR_M)
@@ -484,9 +476,8 @@ def run_batch(
     t_band = np.where(last_outside < 0, 0.0, (last_outside + 1) * dt)
     t_band = np.where(last_outside == n_steps - 1, np.nan, t_band)
     rms = np.sqrt(sum_sq / (n_steps - half)) if trajectory is not None else np.full(runs, np.nan)
-    drift = (
-        np.zeros(runs) if odometry is None else np.hypot(x - mx, y - my)
-    )  # the last sample's true and measured poses
+    # The last sample's true and measured poses.
+    drift = np.zeros(runs) if odometry is None else np.hypot(x - mx, y - my)
     return BatchResult(
         pos,
         head,

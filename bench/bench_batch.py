@@ -1,0 +1,93 @@
+"""Batch closed loops against the scalar loop, measured in the same run (no pass/fail here).
+
+1000 runs of exp-6.3 (the §6.3 circle, 40 s) at 1 kHz on the realistic plant (noise on, one seed
+per run) through ``omni_base.batch``, against ``closed_loop.run_case`` on the same scenario, plant
+and rate. Target: the per-run cost of the batch at least 50× below the scalar loop's. Printed:
+runs/s of both, the ratio, and the batch's memory peak (tracemalloc: numpy reports its buffers
+there) beside the process's peak RSS.
+
+Run: python bench/bench_batch.py [RUNS]
+"""
+
+from __future__ import annotations
+
+import resource
+import sys
+import time
+import tracemalloc
+
+import numpy as np
+
+from omni_base.batch import scenario_batch
+from omni_base.closed_loop import run_case
+from omni_base.control import ControllerConfig
+from omni_base.kinematics import BaseGeometry
+from omni_base.scenarios import PAPER_BASE_RADIUS_M, SCENARIOS
+from omni_base.simulation import PlantConfig
+
+GEOMETRY = BaseGeometry(base_radius_m=PAPER_BASE_RADIUS_M)
+SCALAR_RUNS = 3
+
+
+def main() -> None:
+    runs = int(sys.argv[1]) if len(sys.argv) > 1 else 1000
+    scenario = SCENARIOS["exp-6.3"]
+    config = ControllerConfig()
+    print(f"exp-6.3, {scenario.duration_s:.0f} s at 1 kHz, realistic plant (ripple and slip on)")
+
+    start = time.perf_counter()
+    for seed in range(SCALAR_RUNS):
+        run_case(
+            GEOMETRY,
+            config,
+            scenario.start,
+            trajectory=scenario.trajectory,
+            plant="realistic",
+            plant_config=PlantConfig(seed=seed),
+            rate_hz=1000.0,
+            duration_s=scenario.duration_s,
+        )
+    scalar_s = (time.perf_counter() - start) / SCALAR_RUNS
+    print(f"  scalar closed loop : {scalar_s:8.3f} s per run   ({1.0 / scalar_s:8.2f} runs/s)")
+
+    def batch(duration_s: float):
+        return scenario_batch(
+            scenario,
+            GEOMETRY,
+            config,
+            np.tile(config.kp, (runs, 1)),
+            np.tile(config.ki, (runs, 1)),
+            plant="realistic",
+            seed=0,
+            rate_hz=1000.0,
+            duration_s=duration_s,
+        )
+
+    start = time.perf_counter()
+    result = batch(scenario.duration_s)
+    batch_s = time.perf_counter() - start
+    # tracemalloc slows every numpy allocation, so the memory peak has a run of its own; a short
+    # one suffices, as a batch keeps no time series (its state does not grow with duration).
+    tracemalloc.start()
+    batch(2.0)
+    _, peak_bytes = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    per_run = batch_s / runs
+    print(
+        f"  batch, {runs} runs  : {batch_s:8.3f} s in all, {per_run * 1e3:.2f} ms per run "
+        f"({runs / batch_s:8.1f} runs/s)"
+    )
+    print(f"  per-run speed-up   : {scalar_s / per_run:8.1f}×   (target ≥ 50×)")
+    print(
+        f"  memory peak        : {peak_bytes / 2**20:8.1f} MiB traced in the batch (2 s run); "
+        f"process max RSS {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MiB"
+    )
+    rms = result.tracking_rms_m
+    print(
+        f"  check              : tracking RMS over the runs {1e3 * rms.mean():.2f} ± "
+        f"{1e3 * rms.std():.2f} mm (the scalar runs' README figure: 3.2 mm at 100 Hz)"
+    )
+
+
+if __name__ == "__main__":
+    main()
