@@ -33,6 +33,7 @@ from omni_base.dynamics import (
     ArrayVelocityLoop,
     DynamicPlantConfig,
     DynamicsCore,
+    tuned_velocity_gains,
 )
 from omni_base.kinematics import BaseGeometry, Pose2D
 from omni_base.odometry import EncoderConfig
@@ -66,6 +67,7 @@ class BatchResult:
     odometry_drift_m: np.ndarray
     overshoot_fraction: np.ndarray  # furthest travel past the goal along the initial error / |e0|
     final_pose: np.ndarray  # true pose at the last sample, runs×3 (heading unwrapped)
+    pwm_saturated_fraction: np.ndarray  # dynamic plant: share of board ticks with a wheel at ±1
 
     @property
     def runs(self) -> int:
@@ -487,6 +489,11 @@ def run_batch(
         drift,
         np.where(initial > 0.0, overshoot, 0.0),
         np.column_stack([x, y, theta]),
+        (
+            sim.core.saturated_ticks / max(sim.core.ticks, 1)
+            if plant == "dynamic"
+            else np.full(runs, np.nan)
+        ),
     )
 
 
@@ -659,3 +666,120 @@ def montecarlo(
         seed=seed + 1,
         **kwargs,
     )
+
+
+@dataclass(frozen=True)
+class ComparisonRow:
+    """One scenario, law and plant: the worst case of the scenario's cases."""
+
+    scenario: str
+    law: str  # "15", "16" or "18"
+    plant: str
+    final_position_error_m: float
+    final_heading_error_rad: float
+    time_to_band_s: float  # NaN: some case never stays in the 1 % band
+    tracking_rms_m: float  # NaN for point goals
+    overshoot_fraction: float
+    pwm_saturated_fraction: float  # NaN except on the dynamic plant
+
+
+COMPARISON_PLANTS: tuple[str, ...] = ("ideal", "realistic", "dynamic", "dynamic+tuned")
+"""Plants of ``compare_plants``: "dynamic+tuned" is the dynamic plant with the board's loop gains
+placed on its model (``tuned_velocity_gains``), the dynamics-aware variant."""
+
+
+def comparison_plant(
+    name: str, geometry: BaseGeometry
+) -> tuple[str, PlantConfig | DynamicPlantConfig | None]:
+    """(plant kind, plant config) of a ``COMPARISON_PLANTS`` name."""
+    if name == "dynamic+tuned":
+        config = DynamicPlantConfig()
+        return "dynamic", replace(config, velocity_gains=tuned_velocity_gains(geometry, config))
+    if name not in PLANT_KINDS:
+        raise ValueError(f"unknown plant {name!r}; choose from {', '.join(COMPARISON_PLANTS)}")
+    return name, None
+
+
+def compare_plants(
+    geometry: BaseGeometry,
+    scenarios: Sequence[Scenario],
+    plants: Sequence[str] = COMPARISON_PLANTS,
+    *,
+    rate_hz: float = 1000.0,
+    progress: Callable[[str], None] | None = None,
+) -> list[ComparisonRow]:
+    """Every scenario on every plant with the paper's gains: law (15) and (16) for point goals,
+    (18) for trajectories; all cases of a scenario in one batch, noise seed 0."""
+    rows = []
+    for scenario in scenarios:
+        laws = ("pi", "saturated") if scenario.goals else ("pi",)
+        for law in laws:
+            config = ControllerConfig(law=law)
+            runs = scenario.n_cases
+            for name in plants:
+                kind, plant_config = comparison_plant(name, geometry)
+                if progress is not None:
+                    progress(f"{scenario.name} law {law} {name}")
+                r = scenario_batch(
+                    scenario,
+                    geometry,
+                    config,
+                    np.tile(config.kp, (runs, 1)),
+                    np.tile(config.ki, (runs, 1)),
+                    plant=kind,
+                    plant_config=plant_config,
+                    rate_hz=rate_hz,
+                )
+                band = r.time_to_band_s
+                rows.append(
+                    ComparisonRow(
+                        scenario.name,
+                        "18"
+                        if scenario.trajectory is not None
+                        else ("15" if law == "pi" else "16"),
+                        name,
+                        float(r.final_position_error_m.max()),
+                        float(r.final_heading_error_rad.max()),
+                        float("nan") if np.isnan(band).any() else float(band.max()),
+                        float(r.tracking_rms_m.max()),
+                        float(r.overshoot_fraction.max()),
+                        float(r.pwm_saturated_fraction.max()) if kind == "dynamic" else math.nan,
+                    )
+                )
+    return rows
+
+
+def comparison_table(rows: Sequence[ComparisonRow]) -> str:
+    """Markdown: one line per scenario and law, one column per plant.
+
+    A cell is the worst case's final position error, then its tracking RMS (trajectories) or
+    its time into the 1 % band (point goals; "never"), then on dynamic plants the share of board
+    ticks with a wheel at full duty.
+    """
+    plants = list(dict.fromkeys(r.plant for r in rows))
+    keys = list(dict.fromkeys((r.scenario, r.law) for r in rows))
+    by_key = {(r.scenario, r.law, r.plant): r for r in rows}
+    lines = [
+        "| scenario | law | " + " | ".join(plants) + " |",
+        "|---|---|" + "---|" * len(plants),
+    ]
+    for scenario, law in keys:
+        cells = []
+        for plant in plants:
+            r = by_key[(scenario, law, plant)]
+            if math.isnan(r.tracking_rms_m):
+                band = "never" if math.isnan(r.time_to_band_s) else f"{r.time_to_band_s:.2g} s"
+                second = f"band {band}"
+            else:
+                second = f"RMS {_mm(r.tracking_rms_m)}"
+            cell = f"{_mm(r.final_position_error_m)}, {second}"
+            if not math.isnan(r.pwm_saturated_fraction):
+                cell += f", PWM sat {100 * r.pwm_saturated_fraction:.0f} %"
+            cells.append(cell)
+        lines.append(f"| {scenario} | ({law}) | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def _mm(metres: float) -> str:
+    mm = 1e3 * metres
+    return f"{mm:.2g} mm" if mm < 1000 else f"{metres:.3g} m"

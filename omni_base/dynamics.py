@@ -185,6 +185,34 @@ class DynamicPlantConfig:
         return math.copysign((push - self.coulomb_friction_nm) / damping, voltage_v)
 
 
+def tuned_velocity_gains(
+    geometry: BaseGeometry,
+    config: DynamicPlantConfig,
+    bandwidth_rad_s: float = 12.0,
+    damping: float = 0.7,
+) -> VelocityLoopGains:
+    """Board loop gains placed on the dynamic model (the dynamics-aware variant, design.md D10).
+
+    Per wheel, with the heaviest wheel-space inertia J (largest eigenvalue of G⁻ᵀ·M·G⁻¹), the
+    torque per unit duty g = N·k_t·V/R_a and the damping D = N²·k_t·k_e/R_a + b, the PI loop
+    gives J·s² + (D + g·kp)·s + g·ki: kp = (2ζω_n·J − D)/g, ki = ω_n²·J/g; kff = N·k_e/V (the
+    duty that holds a frictionless wheel at its target). Rounded to the wire's 1e-4 (SET_GAINS).
+    """
+    if not (math.isfinite(bandwidth_rad_s) and bandwidth_rad_s > 0.0):
+        raise ValueError(f"bandwidth_rad_s must be > 0, got {bandwidth_rad_s!r}")
+    if not (math.isfinite(damping) and damping > 0.0):
+        raise ValueError(f"damping must be > 0, got {damping!r}")
+    core = DynamicsCore(geometry, config, np.zeros((1, 3)), lambda t, m: np.zeros_like(t))
+    g_inverse = np.linalg.pinv(core.G[0])
+    inertia = float(np.linalg.eigvalsh(g_inverse.T @ core.M[0] @ g_inverse).max())
+    gain = config.stall_torque_nm
+    damping_nm = config.back_emf_damping_nm_s_per_rad + config.viscous_friction_nm_s_per_rad
+    kp = max((2.0 * damping * bandwidth_rad_s * inertia - damping_nm) / gain, 0.0)
+    ki = bandwidth_rad_s**2 * inertia / gain
+    kff = config.gear_ratio * config.back_emf_v_s_per_rad / config.supply_voltage_v
+    return VelocityLoopGains.from_wire(*VelocityLoopGains(kff=kff, kp=kp, ki=ki).to_wire())
+
+
 class ArrayVelocityLoop:
     """``omni_base.velocity_loop.WheelVelocityLoop`` on arrays: one loop per element.
 
@@ -300,6 +328,8 @@ class DynamicsCore:
         self.duty = np.zeros((runs, n))
         self.duty_override: np.ndarray | None = None
         self.targets = np.zeros((runs, n))
+        self.saturated_ticks = np.zeros(runs, dtype=int)  # board ticks with any wheel at ±1 duty
+        self.ticks = 0
         self.t_s = 0.0
         self._tick = 0
         self._tick_s = 1.0 / config.loop_rate_hz
@@ -333,6 +363,8 @@ class DynamicsCore:
         measured = (counts - oldest) * self._speed_per_count
         duty = self._law(self.targets, measured)
         self.duty = duty if self.duty_override is None else self.duty_override
+        self.saturated_ticks += (np.abs(self.duty) >= 1.0).any(axis=1)
+        self.ticks += 1
 
     # --- time ----------------------------------------------------------------------------------
     def advance(self, dt_s: float) -> None:

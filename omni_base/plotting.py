@@ -119,3 +119,39 @@ def plot_montecarlo(path: str, scenario: Scenario, result: BatchResult, perturb:
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def plot_plant_comparison(
+    path: str, panels: Sequence[tuple[Scenario, dict[str, CaseResult]]], rate_hz: float
+) -> None:
+    """Where the kinematic design holds and where it breaks: one panel per scenario case.
+
+    Point goals and trajectories: position error against time (log); a trajectory whose error
+    never falls below 1 cm (the infeasible sim-5.2): its paths against the reference instead.
+    """
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, len(panels), figsize=(5.4 * len(panels), 4.4), squeeze=False)
+    for ax, (scenario, results) in zip(axes[0], panels):
+        infeasible = all(r.position_error_m[-1] > 0.01 for r in results.values())
+        for name, r in results.items():
+            if infeasible:
+                ax.plot(r.pose[:, 0], r.pose[:, 1], lw=1.2, label=name)
+            else:
+                ax.semilogy(r.t_s, np.maximum(r.position_error_m, 1e-6), lw=1.0, label=name)
+        if infeasible:
+            ref = next(iter(results.values())).reference
+            ax.plot(ref[:, 0], ref[:, 1], "k--", lw=0.8, label="reference")
+            ax.set_aspect("equal", adjustable="datalim")
+            ax.set_xlabel("x [m]")
+            ax.set_ylabel("y [m]")
+            ax.set_title(f"{scenario.name}: paths (the motors cannot keep up)")
+        else:
+            ax.set_xlabel("t [s]")
+            ax.set_ylabel("position error [m]")
+            ax.set_title(f"{scenario.name}: position error")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.suptitle(f"kinematic laws (15)/(18), paper gains, {rate_hz:g} Hz: ideal to dynamic plant")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

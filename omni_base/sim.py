@@ -7,6 +7,7 @@
     omni-base-sim sweep exp-6.3 --kp 1:10:19 --ki 0:1:11 [--plant realistic|dynamic|ideal]
                               [--seeds K] [--metric NAME] [--plot heat.png]
     omni-base-sim montecarlo exp-6.3 --perturb 5% --runs 1000 [--plant ...] [--plot hist.png]
+    omni-base-sim compare [--rate HZ] [--plot FILE.png]
 
 Everything is SI (metres, radians, seconds). Bad arguments end with one line on stderr and exit
 code 2.
@@ -23,7 +24,17 @@ from typing import NoReturn
 
 import numpy as np
 
-from omni_base.batch import PERTURBED, SWEEP_METRICS, ProgressBar, montecarlo, sweep
+from omni_base.batch import (
+    COMPARISON_PLANTS,
+    PERTURBED,
+    SWEEP_METRICS,
+    ProgressBar,
+    compare_plants,
+    comparison_plant,
+    comparison_table,
+    montecarlo,
+    sweep,
+)
 from omni_base.closed_loop import CaseResult, CaseSummary, run_case, run_scenario
 from omni_base.control import LAWS, ControllerConfig
 from omni_base.kinematics import BaseGeometry, Pose2D
@@ -151,6 +162,13 @@ def _add_batch_commands(sub: argparse._SubParsersAction) -> None:
     mc.add_argument("--perturb", type=_fraction, default=0.05, help="e.g. 5%% (uniform ±)")
     mc.add_argument("--runs", type=_count, default=1000)
     mc.add_argument("--plot", metavar="FILE.png", help="histograms of the final errors")
+    compare = sub.add_parser(
+        "compare", help="every scenario on the ideal, realistic and dynamic plants (a table)"
+    )
+    compare.add_argument("--rate", type=_positive, default=1000.0, help="control rate in Hz")
+    compare.add_argument(
+        "--plot", metavar="FILE.png", help="also draw exp-6.1, exp-6.3 and sim-5.2 on each plant"
+    )
     for p in (sweep, mc):
         p.add_argument("--plant", choices=PLANT_KINDS, default="realistic")
         p.add_argument("--rate", type=_positive, default=1000.0, help="control rate in Hz")
@@ -236,8 +254,50 @@ def _run_montecarlo(args: argparse.Namespace, scenario: Scenario, geometry: Base
     return 0
 
 
+def _run_compare(args: argparse.Namespace) -> int:
+    geometry = BaseGeometry(base_radius_m=PAPER_BASE_RADIUS_M)
+
+    def report(label: str) -> None:
+        print(f"  {label}", file=sys.stderr, flush=True)
+
+    rows = compare_plants(geometry, list(SCENARIOS.values()), rate_hz=args.rate, progress=report)
+    print(
+        f"Worst case of each scenario, paper gains, {args.rate:g} Hz: final position error, "
+        "then tracking RMS or time into the 1 % band, then (dynamic) PWM saturation"
+    )
+    print(comparison_table(rows))
+    if args.plot:
+        from omni_base.plotting import plot_plant_comparison
+
+        panels = []
+        for name, case in (("exp-6.1", 0), ("exp-6.3", 0), ("sim-5.2", 0)):
+            scenario = SCENARIOS[name]
+            goal = scenario.goals[case] if scenario.goals else None
+            results = {}
+            for plant in COMPARISON_PLANTS:
+                report(f"figure: {name} {plant}")
+                kind, plant_config = comparison_plant(plant, geometry)
+                results[plant] = run_case(
+                    geometry,
+                    ControllerConfig(),
+                    scenario.start,
+                    goal=goal,
+                    trajectory=scenario.trajectory,
+                    plant=kind,
+                    plant_config=plant_config,
+                    rate_hz=args.rate,
+                    duration_s=scenario.duration_s,
+                )
+            panels.append((scenario, results))
+        plot_plant_comparison(args.plot, panels, args.rate)
+        print(f"wrote {args.plot}")
+    return 0
+
+
 def run_batch_command(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
-    """``sweep`` and ``montecarlo``: bad values end as one line and exit 2, like the rest."""
+    """``sweep``, ``montecarlo``, ``compare``: bad values end as one line and exit 2."""
+    if args.command == "compare":
+        return _run_compare(args)
     scenario = SCENARIOS.get(args.scenario)
     if scenario is None:
         parser.error(f"unknown scenario {args.scenario!r}; choose from {', '.join(SCENARIOS)}")
@@ -296,7 +356,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             import matplotlib  # noqa: F401
         except ImportError:
             parser.error("--plot needs matplotlib: pip install 'omni_base[plot]'")
-    if args.command in ("sweep", "montecarlo"):
+    if args.command in ("sweep", "montecarlo", "compare"):
         return run_batch_command(args, parser)
     geometry = BaseGeometry(base_radius_m=PAPER_BASE_RADIUS_M)
     # With the realistic or dynamic plant, run_case gives the controller the motors' limit.

@@ -200,3 +200,26 @@ def test_bad_batch_arguments_are_rejected():
         )
     with pytest.raises(ValueError):
         perturbation_values("ideal", GEOMETRY, PlantConfig(), 3, 1.5, np.random.default_rng())
+
+
+def test_compare_plants_table_has_every_plant_and_the_variant():
+    from omni_base.batch import COMPARISON_PLANTS, compare_plants, comparison_table
+    from omni_base.scenarios import Scenario
+
+    short = [
+        Scenario(
+            "exp-6.1", "two goals", Pose2D(0, 0, 0), 0.5, goals=SCENARIOS["exp-6.1"].goals[:2]
+        ),
+        Scenario(
+            "exp-6.3", "circle", Pose2D(0, 0, 0), 0.5, trajectory=SCENARIOS["exp-6.3"].trajectory
+        ),
+    ]
+    rows = compare_plants(GEOMETRY, short, rate_hz=50.0)
+    assert len(rows) == (2 + 1) * len(COMPARISON_PLANTS)  # laws 15, 16 and 18
+    assert {r.plant for r in rows} == set(COMPARISON_PLANTS)
+    dynamic = [r for r in rows if r.plant.startswith("dynamic")]
+    assert all(0.0 <= r.pwm_saturated_fraction <= 1.0 for r in dynamic)
+    table = comparison_table(rows).splitlines()
+    assert table[0] == "| scenario | law | ideal | realistic | dynamic | dynamic+tuned |"
+    assert [line.split("|")[2].strip() for line in table[2:]] == ["(15)", "(16)", "(18)"]
+    assert "RMS" in table[-1] and "band" in table[2] and "PWM sat" in table[2]

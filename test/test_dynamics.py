@@ -271,3 +271,31 @@ def test_sim_driver_builds_the_dynamic_plant_from_its_parameters() -> None:
     plant = make_plant(values["plant"], ps.geometry_from_values(values), config=config)
     plant.step((0.0, 0.0, 0.0), 0.02)
     assert plant.encoder_counts == (0, 0, 0)
+
+
+def test_tuned_board_gains_place_the_model_poles_and_damp_the_wheel_step() -> None:
+    """The dynamics-aware variant (D10): kp, ki from the heaviest wheel-space inertia."""
+    from omni_base.dynamics import tuned_velocity_gains
+
+    config = DynamicPlantConfig()
+    gains = tuned_velocity_gains(GEOMETRY, config, bandwidth_rad_s=12.0, damping=0.7)
+    assert gains.to_wire() == VelocityLoopGains.from_wire(*gains.to_wire()).to_wire()
+    g = config.stall_torque_nm
+    d = config.back_emf_damping_nm_s_per_rad + config.viscous_friction_nm_s_per_rad
+    # Heaviest mode of this base: pure translation, J = R²·m/1.5 + J_w (paper layout).
+    inertia = GEOMETRY.wheel_radius_m**2 * config.mass_kg / 1.5 + config.wheel_shaft_inertia_kg_m2
+    omega_n = math.sqrt(g * gains.ki / inertia)
+    zeta = (d + g * gains.kp) / (2.0 * omega_n * inertia)
+    assert omega_n == pytest.approx(12.0, rel=1e-3) and zeta == pytest.approx(0.7, rel=1e-3)
+
+    def overshoot(velocity_gains: VelocityLoopGains) -> float:
+        plant = DynamicPlant(GEOMETRY, replace(config, velocity_gains=velocity_gains))
+        command = GEOMETRY.wheel_speeds_from_body(0.3, 0.0, 0.0)
+        peak = 0.0
+        for _ in range(300):
+            plant.step(command, 0.005)
+            peak = max(peak, plant.body_twist.x_dot)
+        return peak / 0.3 - 1.0
+
+    firmware, tuned = overshoot(VelocityLoopGains()), overshoot(gains)
+    assert firmware > 0.3 and tuned < 0.15, (firmware, tuned)  # ζ ≈ 0.3 against 0.7
