@@ -3,8 +3,9 @@
 1000 runs of exp-6.3 (the §6.3 circle, 40 s) at 1 kHz on the realistic plant (noise on, one seed
 per run) through ``omni_base.batch``, against ``closed_loop.run_case`` on the same scenario, plant
 and rate. Target: the per-run cost of the batch at least 50× below the scalar loop's. Printed:
-runs/s of both, the ratio, and the batch's memory peak (tracemalloc: numpy reports its buffers
-there) beside the process's peak RSS.
+runs/s of both and the ratio, in CPU time of this process (steady on a shared machine, where
+wall time swings with the other processes) and in wall time, and the batch's memory peak
+(tracemalloc: numpy reports its buffers there) beside the process's peak RSS.
 
 Run: python bench/bench_batch.py [RUNS]
 """
@@ -35,9 +36,10 @@ def main() -> None:
     config = ControllerConfig()
     print(f"exp-6.3, {scenario.duration_s:.0f} s at 1 kHz, realistic plant (ripple and slip on)")
 
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
+    scalar_rms = []
     for seed in range(SCALAR_RUNS):
-        run_case(
+        case = run_case(
             GEOMETRY,
             config,
             scenario.start,
@@ -47,8 +49,13 @@ def main() -> None:
             rate_hz=1000.0,
             duration_s=scenario.duration_s,
         )
+        scalar_rms.append(case.summary(is_trajectory=True).tracking_rms_m)
     scalar_s = (time.perf_counter() - start) / SCALAR_RUNS
-    print(f"  scalar closed loop : {scalar_s:8.3f} s per run   ({1.0 / scalar_s:8.2f} runs/s)")
+    scalar_cpu = (time.process_time() - cpu) / SCALAR_RUNS
+    print(
+        f"  scalar closed loop : {scalar_cpu:8.3f} s CPU per run ({1.0 / scalar_cpu:8.2f} runs/s); "
+        f"wall {scalar_s:.3f} s"
+    )
 
     def batch(duration_s: float):
         return scenario_batch(
@@ -63,21 +70,25 @@ def main() -> None:
             duration_s=duration_s,
         )
 
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     result = batch(scenario.duration_s)
     batch_s = time.perf_counter() - start
+    batch_cpu = time.process_time() - cpu
     # tracemalloc slows every numpy allocation, so the memory peak has a run of its own; a short
     # one suffices, as a batch keeps no time series (its state does not grow with duration).
     tracemalloc.start()
     batch(2.0)
     _, peak_bytes = tracemalloc.get_traced_memory()
     tracemalloc.stop()
-    per_run = batch_s / runs
+    per_run, per_run_cpu = batch_s / runs, batch_cpu / runs
     print(
-        f"  batch, {runs} runs  : {batch_s:8.3f} s in all, {per_run * 1e3:.2f} ms per run "
-        f"({runs / batch_s:8.1f} runs/s)"
+        f"  batch, {runs} runs  : {batch_cpu:8.3f} s CPU in all, {per_run_cpu * 1e3:.2f} ms per "
+        f"run ({runs / batch_cpu:8.1f} runs/s); wall {batch_s:.3f} s"
     )
-    print(f"  per-run speed-up   : {scalar_s / per_run:8.1f}×   (target ≥ 50×)")
+    print(
+        f"  per-run speed-up   : {scalar_cpu / per_run_cpu:8.1f}× CPU, "
+        f"{scalar_s / per_run:.1f}× wall   (target ≥ 50×)"
+    )
     print(
         f"  memory peak        : {peak_bytes / 2**20:8.1f} MiB traced in the batch (2 s run); "
         f"process max RSS {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MiB"
@@ -85,7 +96,9 @@ def main() -> None:
     rms = result.tracking_rms_m
     print(
         f"  check              : tracking RMS over the runs {1e3 * rms.mean():.2f} ± "
-        f"{1e3 * rms.std():.2f} mm (the scalar runs' README figure: 3.2 mm at 100 Hz)"
+        f"{1e3 * rms.std():.2f} mm; the scalar runs: "
+        + ", ".join(f"{1e3 * v:.2f}" for v in scalar_rms)
+        + " mm"
     )
 
 

@@ -86,7 +86,8 @@ class _Controller:
     """``PoseController.step`` for many runs: per-run gains and goals, one trajectory or none.
 
     Per-axis quantities are 3×runs arrays and wheel speeds n×runs, so each step is a few dozen
-    numpy operations whatever the number of runs.
+    numpy operations whatever the number of runs; they write into buffers allocated once (a
+    fresh temporary costs several times the arithmetic on arrays of a few thousand floats).
     """
 
     def __init__(
@@ -98,7 +99,7 @@ class _Controller:
         goals: np.ndarray | None,
         trajectory: Trajectory | None,
     ) -> None:
-        runs = kp.shape[0]
+        runs, n = kp.shape[0], geometry.n_wheels
         self.rows = np.array([list(r) for r in geometry._motor_rows])  # n×3: (vx, vy, ωz) → ω
         self.kp, self.ki = kp.T.copy(), ki.T.copy()
         self.limits = np.array(config.integral_limit)[:, None]
@@ -111,80 +112,135 @@ class _Controller:
         self.last_error = np.zeros((3, runs))
         self.limited = np.zeros(runs, dtype=bool)
         self.last_t: float | None = None
-        self._u = np.empty((3, runs))
+        self._error = np.zeros((3, runs))
+        self._spare = np.zeros((3, runs))
+        self._u = np.zeros((3, runs))
+        self._tmp = np.zeros((3, runs))
+        self._body = np.zeros((3, runs))
+        self._speeds_out = np.zeros((n, runs))
+        self._abs = np.zeros((n, runs))
+        self._peak = np.zeros(runs)
+        self._heading = np.zeros(runs)
+        self._c = np.zeros(runs)
+        self._s = np.zeros(runs)
+        self._t1 = np.zeros(runs)
+        self._mask = np.zeros(runs, dtype=bool)
+        self._ff = np.zeros((3, 1))
 
-    def _speeds(self, heading: np.ndarray, u: np.ndarray) -> np.ndarray:
-        c, s = np.cos(heading), np.sin(heading)
-        body = np.empty_like(u)
-        np.add(c * u[0], s * u[1], out=body[0])
-        np.subtract(c * u[1], s * u[0], out=body[1])
+    def _speeds(self, heading: np.ndarray, u: np.ndarray, out: np.ndarray) -> np.ndarray:
+        c, s, t1, body = self._c, self._s, self._t1, self._body
+        np.cos(heading, out=c)
+        np.sin(heading, out=s)
+        np.multiply(c, u[0], out=body[0])
+        np.multiply(s, u[1], out=t1)
+        body[0] += t1
+        np.multiply(c, u[1], out=body[1])
+        np.multiply(s, u[0], out=t1)
+        body[1] -= t1
         body[2] = u[2]
-        return self.rows @ body
+        return np.matmul(self.rows, body, out=out)
 
     def step(
         self, x: np.ndarray, y: np.ndarray, theta: np.ndarray, t_s: float, hold_s: float
     ) -> tuple[np.ndarray, tuple]:
-        """Wheel speeds (n×runs) for the measured poses, and the reference (xd, yd, θd)."""
+        """Wheel speeds (n×runs, a buffer reused next step) and the reference (xd, yd, θd)."""
         if self.trajectory is not None:
             reference, feed_forward = self.trajectory.sample(t_s)
             xd, yd, thd = reference
-            ff = np.array(feed_forward)[:, None]
+            ff = self._ff
+            ff[:, 0] = feed_forward
         else:
             xd, yd, thd = self.goals
             ff = 0.0
         dt = 0.0 if self.last_t is None else t_s - self.last_t
         self.last_t = t_s
-        error = np.empty_like(self.last_error)
+        error = self._error
         np.subtract(x, xd, out=error[0])
         np.subtract(y, yd, out=error[1])
-        error[2] = _wrap(theta - thd)
+        np.subtract(theta, thd, out=error[2])
+        outside = (error[2] > _PI) | (error[2] <= -_PI)
+        if outside.any():
+            error[2] = np.where(outside, wrap_angles(error[2]), error[2])
         if dt > 0.0 and not self.saturated_law:
-            updated = self.integral + (self.last_error + error) * (0.5 * dt)
-            np.clip(updated, -self.limits, self.limits, out=updated)
+            updated = self._spare
+            np.add(self.last_error, error, out=updated)
+            updated *= 0.5 * dt
+            updated += self.integral
+            np.maximum(updated, -self.limits, out=updated)
+            np.minimum(updated, self.limits, out=updated)
             if self.limited.any():
-                updated = np.where(self.limited, self.integral, updated)
-            self.integral = updated
-        self.last_error = error
+                np.copyto(updated, self.integral, where=self.limited)
+            self._spare, self.integral = self.integral, updated
+        # The error becomes last_error; the old last_error's buffer takes the next error.
+        self._error, self.last_error = self.last_error, error
+        u, tmp = self._u, self._tmp
         if self.saturated_law:
-            u = -self.kp * np.clip(error, -self.saturation, self.saturation)
+            np.maximum(error, -self.saturation, out=tmp)
+            np.minimum(tmp, self.saturation, out=tmp)
+            np.multiply(self.kp, tmp, out=u)
+            np.negative(u, out=u)
         else:
-            u = ff - self.kp * error - self.ki * self.integral
+            np.multiply(self.kp, error, out=u)
+            np.subtract(ff, u, out=u)
+            np.multiply(self.ki, self.integral, out=tmp)
+            u -= tmp
         half_hold = 0.5 * hold_s
-        speeds = self._speeds(theta + u[2] * half_hold, u)
+        heading = self._heading
+        np.multiply(u[2], half_hold, out=heading)
+        heading += theta
+        speeds = self._speeds(heading, u, self._speeds_out)
         max_speed = self.max_speed
         if max_speed != math.inf:
-            peak = np.abs(speeds).max(axis=0)
-            over = peak > max_speed
+            peak = np.abs(speeds, out=self._abs).max(axis=0, out=self._peak)
+            over = np.greater(peak, max_speed, out=self._mask)
             if over.any():
                 factor = np.where(over, max_speed / np.where(over, peak, 1.0), 1.0)
-                again = self._speeds(theta + factor * u[2] * half_hold, u)
+                again = self._speeds(theta + factor * u[2] * half_hold, u, np.empty_like(speeds))
                 peak2 = np.abs(again).max(axis=0)
                 scale = np.where(over & (peak2 > max_speed), max_speed / peak2, 1.0)
-                speeds = np.where(over, again * scale, speeds)
+                np.copyto(speeds, again * scale, where=over)
                 self.limited = scale < 1.0
             elif self.limited.any():
                 self.limited = np.zeros_like(over)
         return speeds, (xd, yd, thd)
 
 
-def _arc(pose: np.ndarray, displacement: np.ndarray) -> np.ndarray:
-    """``integrate_body_twist`` for body displacements (3×runs: a twist held for 1 s)."""
-    dth = displacement[2]
-    half = 0.5 * dth
-    small = np.abs(half) < 1e-4
-    if small.all():
-        scale = 1.0 - half * half / 6.0
-    else:
-        safe = np.where(small, 1.0, half)
-        scale = np.where(small, 1.0 - half * half / 6.0, np.sin(safe) / safe)
-    heading = pose[2] + half
-    c, s = np.cos(heading), np.sin(heading)
-    dx_b, dy_b = displacement[0] * scale, displacement[1] * scale
-    out = np.empty_like(pose)
-    np.add(pose[0], c * dx_b - s * dy_b, out=out[0])
-    np.add(pose[1], s * dx_b + c * dy_b, out=out[1])
-    np.add(pose[2], dth, out=out[2])
-    return out
+class _Arc:
+    """``integrate_body_twist`` for body displacements (3×runs, a twist held for 1 s), applied
+    in place to a 3×runs pose, with buffers allocated once."""
+
+    def __init__(self, runs: int) -> None:
+        self.half, self.abs, self.scale = np.zeros(runs), np.zeros(runs), np.zeros(runs)
+        self.heading, self.c, self.s = np.zeros(runs), np.zeros(runs), np.zeros(runs)
+        self.dx, self.dy, self.t1, self.t2 = (np.zeros(runs) for _ in range(4))
+        self.small = np.zeros(runs, dtype=bool)
+
+    def __call__(self, pose: np.ndarray, displacement: np.ndarray) -> None:
+        dth = displacement[2]
+        half, scale = self.half, self.scale
+        np.multiply(dth, 0.5, out=half)
+        np.less(np.abs(half, out=self.abs), 1e-4, out=self.small)
+        np.multiply(half, half, out=scale)
+        scale /= 6.0
+        np.subtract(1.0, scale, out=scale)
+        if not self.small.all():
+            safe = np.where(self.small, 1.0, half)
+            np.copyto(scale, np.sin(safe) / safe, where=~self.small)
+        np.add(pose[2], half, out=self.heading)
+        c, s, t1, t2 = self.c, self.s, self.t1, self.t2
+        np.cos(self.heading, out=c)
+        np.sin(self.heading, out=s)
+        dx = np.multiply(displacement[0], scale, out=self.dx)
+        dy = np.multiply(displacement[1], scale, out=self.dy)
+        np.multiply(c, dx, out=t1)
+        np.multiply(s, dy, out=t2)
+        t1 -= t2
+        pose[0] += t1
+        np.multiply(s, dx, out=t1)
+        np.multiply(c, dy, out=t2)
+        t1 += t2
+        pose[1] += t1
+        pose[2] += dth
 
 
 def _columns(geometries: Sequence[BaseGeometry]) -> np.ndarray:
@@ -202,11 +258,12 @@ class _Displacement:
         self.shared = all(g is geometries[0] for g in geometries)
         columns = _columns(geometries[:1] if self.shared else geometries)
         self.matrix = columns[0] if self.shared else np.ascontiguousarray(columns)
+        self.out = np.zeros((3, len(geometries)))
 
     def __call__(self, turns: np.ndarray) -> np.ndarray:
         if self.shared:
-            return self.matrix @ turns
-        return np.einsum("bkn,nb->kb", self.matrix, turns)
+            return np.matmul(self.matrix, turns, out=self.out)
+        return np.einsum("bkn,nb->kb", self.matrix, turns, out=self.out)
 
 
 class _KinematicPlants:
@@ -224,9 +281,15 @@ class _KinematicPlants:
         self.kind = kind
         self.runs, self.n = len(geometries), geometries[0].n_wheels
         self.displacement = _Displacement(geometries)
+        self.arc = _Arc(self.runs)
         self.pose = start.T.copy()
-        self.angles = np.zeros((self.n, self.runs))
-        self.lag = np.zeros((self.n, self.runs))
+        shape = (self.n, self.runs)
+        self.angles = np.zeros(shape)
+        self.lag = np.zeros(shape)
+        self._speed, self._c, self._offset, self._mean = (np.zeros(shape) for _ in range(4))
+        self._zero = np.zeros(shape, dtype=bool)
+        self._counts = np.zeros(shape)
+        self._seen = np.zeros(shape)
         self.limit = config.max_wheel_speed_rad_s
         self.tau = tau
         self.config = config
@@ -238,9 +301,13 @@ class _KinematicPlants:
         self._block_index = _NOISE_BLOCK_STEPS
         self._cached_dt = math.nan
         self.k = config.encoder.counts_per_wheel_rev / (2.0 * math.pi)
+        self.odometry: _Odometry | None = None  # updated together with the plant, see step
 
-    def counts(self) -> np.ndarray:
-        return np.floor(self.angles * self.k) + self.config.initial_encoder_count
+    def counts(self, out: np.ndarray | None = None) -> np.ndarray:
+        counts = np.multiply(self.angles, self.k, out=out)
+        np.floor(counts, out=counts)
+        counts += self.config.initial_encoder_count
+        return counts
 
     def _noise(self) -> np.ndarray:
         if self._block_index >= _NOISE_BLOCK_STEPS:
@@ -256,8 +323,9 @@ class _KinematicPlants:
 
     def step(self, commands: np.ndarray, dt: float) -> None:
         if self.kind == "ideal":
-            self.angles += commands * dt
-            self.pose = _arc(self.pose, self.displacement(commands) * dt)
+            turn = np.multiply(commands, dt, out=self._mean)
+            self.angles += turn
+            self.arc(self.pose, self.displacement(turn))
             return
         if dt != self._cached_dt:
             positive = self.tau > 0.0
@@ -266,24 +334,36 @@ class _KinematicPlants:
             self.mean_factor = np.where(positive, safe * (1.0 - self.decay) / dt, 0.0)
             self._cached_dt = dt
         limit = self.limit
-        c = np.clip(commands, -limit, limit)
-        offset = self.lag - c
-        mean = c + offset * self.mean_factor
-        speed = c + offset * self.decay
+        c = np.maximum(commands, -limit, out=self._c)
+        np.minimum(c, limit, out=c)
+        offset = np.subtract(self.lag, c, out=self._offset)
+        mean = np.multiply(offset, self.mean_factor, out=self._mean)
+        mean += c
+        speed = np.multiply(offset, self.decay, out=self._speed)
+        speed += c
         # A zero command has no drive: no ripple, and static friction holds a wheel at rest.
-        zero = c == 0.0
-        if zero.any():
+        zero = np.equal(c, 0.0, out=self._zero)
+        any_zero = zero.any()
+        if any_zero:
             speed[zero & (np.abs(speed) < REST_SPEED_RAD_S)] = 0.0
-        self.lag = speed
+        self._speed, self.lag = self.lag, speed
         if self.noisy:
             noise = self._noise()
-            mean += np.where(zero, 0.0, noise[0]) if zero.any() else noise[0]
-        turn = np.clip(mean, -limit, limit, out=mean)
+            mean += np.where(zero, 0.0, noise[0]) if any_zero else noise[0]
+        turn = np.maximum(mean, -limit, out=mean)
+        np.minimum(turn, limit, out=turn)
         turn *= dt
         self.angles += turn
         if self.noisy:
             turn *= noise[1]  # the ground sees the turn less the slip
-        self.pose = _arc(self.pose, self.displacement(turn))
+        self.arc(self.pose, self.displacement(turn))
+        odometry = self.odometry
+        if odometry is not None:  # its next update reads these counts: done here, in place
+            counts = self.counts(self._counts)
+            seen = np.subtract(counts, odometry.last, out=self._seen)
+            seen *= odometry.per_count
+            self._counts, odometry.last = odometry.last, counts
+            odometry.arc(odometry.pose, odometry.displacement(seen))
 
 
 class _DynamicPlants:
@@ -319,7 +399,8 @@ class _Odometry:
     """``WheelOdometry.update`` on arrays (pose only: the controller needs nothing else)."""
 
     def __init__(self, geometry: BaseGeometry, encoder: EncoderConfig, start: np.ndarray) -> None:
-        self.displacement = _Displacement([geometry])
+        self.displacement = _Displacement([geometry] * start.shape[0])
+        self.arc = _Arc(start.shape[0])
         self.per_count = encoder.radians_per_count
         self.pose = start.T.copy()
         self.last: np.ndarray | None = None
@@ -327,8 +408,8 @@ class _Odometry:
     def update(self, counts: np.ndarray) -> None:
         if self.last is not None:
             turns = (counts - self.last) * self.per_count
-            self.pose = _arc(self.pose, self.displacement(turns))
-        self.last = counts
+            self.arc(self.pose, self.displacement(turns))
+        self.last = counts.copy()
 
 
 def perturbation_values(
@@ -430,7 +511,8 @@ def run_batch(
             for r in range(runs)
         ]
     start_array = np.tile(np.array([float(v) for v in start]), (runs, 1))
-    rng = np.random.default_rng(seed)
+    # SFC64: the fastest of numpy's bit generators; the noise is a third of a noisy step.
+    rng = np.random.Generator(np.random.SFC64(seed))
     if plant == "dynamic":
         sim = _DynamicPlants(geometries, plant_config, parameters, start_array)
     else:
@@ -439,6 +521,10 @@ def run_batch(
         sim = _KinematicPlants(plant, geometries, plant_config, tau, start_array, rng)
     controller = _Controller(geometry, controller_config, kp, ki, goals, trajectory)
     odometry = None if plant == "ideal" else _Odometry(geometry, plant_config.encoder, start_array)
+    if odometry is not None:
+        odometry.update(sim.counts())  # the first reading: the counters' origin
+        if isinstance(sim, _KinematicPlants):
+            sim.odometry = odometry  # from now on the plant's step updates it
 
     dt = 1.0 / rate_hz
     n_steps = round(duration_s * rate_hz) + 1
@@ -446,40 +532,59 @@ def run_batch(
     sum_sq = np.zeros(runs)
     last_outside = np.full(runs, -1)
     overshoot = np.zeros(runs)
-    band_pos = band_head = initial = direction = None
+    band_pos = band_head = initial = toward_x = toward_y = None
+    true_pose = np.zeros((3, runs))
+    ex_buf, ey_buf, pos_buf, head_buf, tmp_a, tmp_b = (np.zeros(runs) for _ in range(6))
+    mask_a, mask_b = np.zeros(runs, dtype=bool), np.zeros(runs, dtype=bool)
+    measured_last = None
     for k in range(n_steps):
         t = k * dt
         x, y, theta = sim.pose
         if odometry is None:
             mx, my, mth = x, y, theta
         else:
-            odometry.update(sim.counts())
+            if k > 0 and isinstance(sim, _DynamicPlants):
+                odometry.update(sim.counts())
             mx, my, mth = odometry.pose
         wheels, (xd, yd, thd) = controller.step(mx, my, mth, t, dt)
-        x, y, theta = x.copy(), y.copy(), theta.copy()  # the plant may update in place
+        # The plant (and with it the odometry) updates in place: keep this sample's poses.
+        np.copyto(true_pose, sim.pose)
+        if k == n_steps - 1 and odometry is not None:
+            measured_last = odometry.pose.copy()
+        x, y, theta = true_pose
         sim.step(wheels, dt)
-        ex, ey = x - xd, y - yd
-        pos = np.hypot(ex, ey)
-        # CaseResult wraps both headings, then their difference: the same to rounding.
-        head = np.abs(wrap_angles(theta - thd))
+        ex, ey = np.subtract(x, xd, out=ex_buf), np.subtract(y, yd, out=ey_buf)
+        pos = np.hypot(ex, ey, out=pos_buf)
+        np.subtract(theta, thd, out=head_buf)
+        head = np.abs(_wrap(head_buf), out=head_buf)  # final value: wrapped as CaseResult below
         if k == 0:
             initial = pos.copy()
             band_pos = np.maximum(BAND_FRACTION * pos, BAND_FLOOR_M)
             band_head = np.maximum(BAND_FRACTION * head, BAND_FLOOR_RAD)
             safe = np.where(pos > 0.0, pos, 1.0)
-            direction = (ex / safe, ey / safe, safe)
-        last_outside[(pos > band_pos) | (head > band_head)] = k
-        past = -(ex * direction[0] + ey * direction[1]) / direction[2]
-        np.maximum(overshoot, past, out=overshoot)
+            toward_x, toward_y = -ex / (safe * safe), -ey / (safe * safe)
+        outside = np.greater(pos, band_pos, out=mask_a)
+        outside |= np.greater(head, band_head, out=mask_b)
+        last_outside[outside] = k
+        np.multiply(ex, toward_x, out=tmp_a)
+        np.multiply(ey, toward_y, out=tmp_b)
+        tmp_a += tmp_b
+        np.maximum(overshoot, tmp_a, out=overshoot)
         if k >= half:
-            sum_sq += pos * pos
+            np.multiply(pos, pos, out=tmp_a)
+            sum_sq += tmp_a
         if progress is not None and (k % 500 == 0 or k == n_steps - 1):
             progress(k + 1, n_steps)
+    # CaseResult wraps both headings, then their difference (the same to rounding).
+    head = np.abs(wrap_angles(wrap_angles(theta) - wrap_angles(np.broadcast_to(thd, (runs,)))))
     t_band = np.where(last_outside < 0, 0.0, (last_outside + 1) * dt)
     t_band = np.where(last_outside == n_steps - 1, np.nan, t_band)
     rms = np.sqrt(sum_sq / (n_steps - half)) if trajectory is not None else np.full(runs, np.nan)
     # The last sample's true and measured poses.
-    drift = np.zeros(runs) if odometry is None else np.hypot(x - mx, y - my)
+    if odometry is None:
+        drift = np.zeros(runs)
+    else:
+        drift = np.hypot(x - measured_last[0], y - measured_last[1])
     return BatchResult(
         pos,
         head,
