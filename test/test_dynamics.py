@@ -79,13 +79,13 @@ def test_no_input_no_friction_with_wheel_inertia_conserves_energy_and_spin() -> 
 def test_with_friction_kinetic_energy_never_rises_and_the_base_comes_to_rest(
     enabled: bool,
 ) -> None:
-    # Default viscous, Coulomb and static friction; 5 ms substeps (the property holds for any).
-    plant = DynamicPlant(GEOMETRY, DynamicPlantConfig(substep_s=0.005))
+    # Default viscous, Coulomb and static friction; 10 ms substeps (the property holds for any).
+    plant = DynamicPlant(GEOMETRY, DynamicPlantConfig(substep_s=0.01, loop_rate_hz=100.0))
     plant.set_driver_enabled(enabled)  # enabled at zero command: back-EMF braking as well
     _launch(plant, (0.5, 0.2, -2.0))
     energy = plant.kinetic_energy_j
-    for _ in range(2000):  # 10 s
-        plant.step((0.0, 0.0, 0.0), 0.005)
+    for _ in range(1000):  # 10 s
+        plant.step((0.0, 0.0, 0.0), 0.01)
         now = plant.kinetic_energy_j
         assert now <= energy + 1e-15, (energy, now)
         energy = now
@@ -96,18 +96,18 @@ def test_with_friction_kinetic_energy_never_rises_and_the_base_comes_to_rest(
 @pytest.mark.parametrize("duties", [(0.05, 0.05, 0.05), (0.06, -0.03, 0.0), (0.0, 0.069, 0.0)])
 def test_stiction_holds_the_base_still_under_a_small_push(duties) -> None:
     """Below breakaway (τ_s = 0.08 N·m = 7.0 % duty at 12 V) nothing moves, exactly (D5)."""
-    plant = DynamicPlant(GEOMETRY, pose=Pose2D(1.0, 2.0, 0.5))
+    plant = DynamicPlant(GEOMETRY, DynamicPlantConfig(substep_s=0.004), Pose2D(1.0, 2.0, 0.5))
     plant.set_duty_override(duties)
     counts = plant.encoder_counts
-    for _ in range(2000):
-        plant.step((0.0, 0.0, 0.0), 0.001)
+    for _ in range(500):  # 2 s
+        plant.step((0.0, 0.0, 0.0), 0.004)
         assert plant.stuck_wheels == (True, True, True)
     assert plant.pose == Pose2D(1.0, 2.0, 0.5)
     assert plant.encoder_counts == counts and plant.kinetic_energy_j == 0.0
     # Above it the wheel breaks away.
     plant.set_duty_override((0.0, 0.08, 0.0))
-    for _ in range(200):
-        plant.step((0.0, 0.0, 0.0), 0.001)
+    for _ in range(50):
+        plant.step((0.0, 0.0, 0.0), 0.004)
     assert plant.wheel_speeds_rad_s[1] > 0.1
 
 
@@ -144,8 +144,9 @@ def test_zero_commands_on_a_still_base_move_nothing() -> None:
 )
 def test_steady_wheel_speed_at_constant_voltage_is_the_analytic_value(duties, config) -> None:
     """ω = (N·k_t·V/R_a − τ_c) / (N²·k_t·k_e/R_a + b) for each driven wheel (D9)."""
-    # Substeps of 10 ms: the trapezoidal rule has the exact equilibrium at any step size.
-    plant = DynamicPlant(GEOMETRY, replace(config, substep_s=0.01))
+    # Substeps of 40 ms (the trapezoidal rule has the exact equilibrium at any step size) and a
+    # slow board tick, which bounds the substep and does nothing under a duty override.
+    plant = DynamicPlant(GEOMETRY, replace(config, substep_s=0.04, loop_rate_hz=25.0))
     plant.set_duty_override(duties)
     for _ in range(20):
         plant.step((0.0, 0.0, 0.0), 1.0)

@@ -7,7 +7,7 @@ import sys
 
 import pytest
 
-from omni_base.sim import CSV_HEADER
+from omni_base.sim import CSV_HEADER, build_parser
 
 
 def sim(*args: str, cwd=None) -> subprocess.CompletedProcess:
@@ -91,11 +91,7 @@ def test_plot_writes_a_png(tmp_path):
         ("goal", "nan", "0", "0"),
         ("goal", "1", "2"),
         ("run", "sim-5.1", "--plant", "wobbly"),
-        ("sweep", "exp-6.3", "--kp", "1:2"),
         ("sweep", "exp-6.3", "--kp", "0:2:3", "--duration", "0.1"),  # K_p = 0 is no controller
-        ("sweep", "sim-9.9"),
-        ("montecarlo", "exp-6.3", "--perturb", "150%"),
-        ("montecarlo", "exp-6.3", "--runs", "0"),
         (),
     ],
 )
@@ -113,30 +109,59 @@ def test_run_on_the_dynamic_plant():
     assert "dynamic plant" in out.stdout
 
 
-def test_sweep_prints_the_best_pair_and_draws_heat_maps(tmp_path):
-    pytest.importorskip("matplotlib")
-    path = tmp_path / "heat.png"
+@pytest.mark.parametrize(
+    "args",
+    [
+        ("sweep", "exp-6.3", "--kp", "1:2"),
+        ("sweep", "exp-6.3", "--ki", "0:1:x"),
+        ("montecarlo", "exp-6.3", "--perturb", "150%"),
+        ("montecarlo", "exp-6.3", "--runs", "0"),
+        ("compare", "--rate", "0"),
+    ],
+)
+def test_bad_batch_arguments_exit_2(args, capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        build_parser().parse_args(list(args))
+    assert exit_info.value.code == 2
+    assert len(capsys.readouterr().err.strip().splitlines()) == 1
+
+
+def test_sweep_prints_the_best_pair():
     out = sim(
         "sweep", "exp-6.3", "--kp", "2:8:3", "--ki", "0:0.4:2", "--seeds", "2",
-        "--rate", "50", "--duration", "4", "--plot", str(path),
+        "--rate", "50", "--duration", "4",
     )  # fmt: skip
     assert out.returncode == 0, out.stderr
     assert "3 K_p x 2 K_I, 1 case(s), 2 seed(s) = 12 runs" in out.stdout
     best = next(line for line in out.stdout.splitlines() if line.startswith("best by"))
     assert "tracking RMS" in best and "K_p = " in best
-    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
-def test_montecarlo_prints_the_distribution_and_draws_histograms(tmp_path):
-    pytest.importorskip("matplotlib")
-    path = tmp_path / "mc.png"
+def test_montecarlo_prints_the_distribution():
     out = sim(
         "montecarlo", "exp-6.1", "--perturb", "5%", "--runs", "40", "--rate", "50",
-        "--duration", "3", "--plot", str(path),
+        "--duration", "3",
     )  # fmt: skip
     assert out.returncode == 0, out.stderr
     assert "40 runs, realistic plant parameters ±5 %" in out.stdout
     row = next(line for line in out.stdout.splitlines() if "final pos err" in line).split()
     mean, std = float(row[4]), float(row[5])
     assert 0.0 < mean < 0.1 and std > 0.0
-    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_sweep_and_montecarlo_figures(tmp_path):
+    pytest.importorskip("matplotlib")
+    from omni_base.batch import montecarlo, sweep
+    from omni_base.control import ControllerConfig
+    from omni_base.kinematics import BaseGeometry
+    from omni_base.plotting import plot_montecarlo, plot_sweep
+    from omni_base.scenarios import SCENARIOS
+
+    scenario, geometry = SCENARIOS["exp-6.3"], BaseGeometry(base_radius_m=0.23)
+    common = dict(rate_hz=20.0, duration_s=2.0)
+    grid = sweep(scenario, geometry, ControllerConfig(), [2.0, 5.0], [0.0, 0.2], **common)
+    plot_sweep(str(tmp_path / "heat.png"), scenario, grid, "tracking_rms_m")
+    runs = montecarlo(scenario, geometry, ControllerConfig(), runs=20, perturb=0.05, **common)
+    plot_montecarlo(str(tmp_path / "mc.png"), scenario, runs, 0.05)
+    for name in ("heat.png", "mc.png"):
+        assert (tmp_path / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
