@@ -36,7 +36,8 @@ sim_driver:
   ros__parameters:
     rate_hz: 50.0                   # plant and odometry rate
     command_timeout_s: 0.5          # wheels stop when commands are older; 0 disables
-    plant: realistic                # ideal (eq. 6 exactly) or realistic
+    plant: realistic                # ideal (eq. 6 exactly), realistic or dynamic
+    board_velocity_loop: firmware   # dynamic plant: firmware's wheel loop gains or tuned
     motor_time_constant_s: 0.05     # motor lag τ
     plant_max_wheel_speed_rad_s: 30.0
     wheel_speed_noise_std: 0.02     # rad/s ripple

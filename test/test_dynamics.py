@@ -300,3 +300,17 @@ def test_tuned_board_gains_place_the_model_poles_and_damp_the_wheel_step() -> No
 
     firmware, tuned = overshoot(VelocityLoopGains()), overshoot(gains)
     assert firmware > 0.3 and tuned < 0.15, (firmware, tuned)  # ζ ≈ 0.3 against 0.7
+
+
+def test_sim_driver_board_velocity_loop_choice() -> None:
+    from omni_base.dynamics import tuned_velocity_gains
+    from omni_base.nodes import parameter_spec as ps
+
+    values = dict(ps.defaults(ps.SIM_DRIVER_NODE_PARAMS), plant="dynamic")
+    assert ps.plant_config_from_values(values).velocity_gains == VelocityLoopGains()
+    values["board_velocity_loop"] = "tuned"
+    config = ps.plant_config_from_values(values)
+    assert config.velocity_gains == tuned_velocity_gains(ps.geometry_from_values(values), config)
+    values["board_velocity_loop"] = "fast"
+    with pytest.raises(ValueError, match="board_velocity_loop"):
+        ps.plant_config_from_values(values)

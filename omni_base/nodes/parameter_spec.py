@@ -12,15 +12,17 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 from omni_base.control import ControllerConfig
-from omni_base.dynamics import DynamicPlantConfig
+from omni_base.dynamics import DynamicPlantConfig, tuned_velocity_gains
 from omni_base.kinematics import BaseGeometry, Pose2D
 from omni_base.nodes.conversions import FrameIds, OdometryCovariance
 from omni_base.odometry import EncoderConfig
 from omni_base.simulation import PLANT_KINDS, PlantConfig
+
+BOARD_VELOCITY_LOOPS = ("firmware", "tuned")
 
 Scalar = bool | int | float | str
 Value = Scalar | tuple[bool, ...] | tuple[int, ...] | tuple[float, ...] | tuple[str, ...]
@@ -280,6 +282,14 @@ SIM_DRIVER_PARAMS: tuple[ParamSpec, ...] = (
         constraints=" or ".join(PLANT_KINDS),
     ),
     ParamSpec(
+        "board_velocity_loop",
+        "firmware",
+        "plant dynamic: the simulated board's wheel loop gains, the firmware's defaults or "
+        "tuned to the model (omni_base.dynamics.tuned_velocity_gains).",
+        read_only=True,
+        constraints=" or ".join(BOARD_VELOCITY_LOOPS),
+    ),
+    ParamSpec(
         "motor_time_constant_s", 0.05, "Motor lag τ (s); 0 = none.", 0.0, 5.0, read_only=True
     ),
     ParamSpec(
@@ -393,11 +403,18 @@ def plant_config_from_values(values: Mapping[str, Any]) -> PlantConfig | Dynamic
     """The plant's config; "dynamic" takes the encoder and speed limit, the rest its defaults."""
     if values["plant"] not in PLANT_KINDS:
         raise ValueError(f"plant must be one of {PLANT_KINDS}, got {values['plant']!r}")
+    loop = values["board_velocity_loop"]
+    if loop not in BOARD_VELOCITY_LOOPS:
+        raise ValueError(f"board_velocity_loop must be one of {BOARD_VELOCITY_LOOPS}, got {loop!r}")
     if values["plant"] == "dynamic":
-        return DynamicPlantConfig(
+        config = DynamicPlantConfig(
             max_wheel_speed_rad_s=float(values["plant_max_wheel_speed_rad_s"]),
             encoder=encoder_from_values(values),
         )
+        if loop == "tuned":
+            gains = tuned_velocity_gains(geometry_from_values(values), config)
+            config = replace(config, velocity_gains=gains)
+        return config
     return PlantConfig(
         motor_time_constant_s=float(values["motor_time_constant_s"]),
         max_wheel_speed_rad_s=float(values["plant_max_wheel_speed_rad_s"]),
