@@ -33,6 +33,8 @@ from omni_base.dynamics import (
     ArrayVelocityLoop,
     DynamicPlantConfig,
     DynamicsCore,
+    body_matrix,
+    motor_matrix,
     tuned_velocity_gains,
 )
 from omni_base.kinematics import BaseGeometry, Pose2D
@@ -100,7 +102,7 @@ class _Controller:
         trajectory: Trajectory | None,
     ) -> None:
         runs, n = kp.shape[0], geometry.n_wheels
-        self.rows = np.array([list(r) for r in geometry._motor_rows])  # n×3: (vx, vy, ωz) → ω
+        self.rows = motor_matrix(geometry)  # n×3: (vx, vy, ωz) → ω
         self.kp, self.ki = kp.T.copy(), ki.T.copy()
         self.limits = np.array(config.integral_limit)[:, None]
         self.saturation = np.array(config.saturation)[:, None]
@@ -248,7 +250,7 @@ def _columns(geometries: Sequence[BaseGeometry]) -> np.ndarray:
 
     Column j is the body twist of 1 rad/s on wheel j alone.
     """
-    return np.array([np.array(g._twist_rows) for g in geometries])
+    return np.array([body_matrix(g) for g in geometries])
 
 
 class _Displacement:
@@ -377,7 +379,7 @@ class _DynamicPlants:
         start: np.ndarray,
     ) -> None:
         runs, n = len(geometries), geometries[0].n_wheels
-        rows = np.array([[list(r) for r in g._motor_rows] for g in geometries])
+        rows = np.array([motor_matrix(g) for g in geometries])
         loop = ArrayVelocityLoop((runs, n), config.velocity_gains, 1.0 / config.loop_rate_hz)
         self.core = DynamicsCore(
             geometries[0], config, start, lambda t, m: loop.step(t, m)[0], parameters, rows

@@ -255,6 +255,17 @@ class ArrayVelocityLoop:
 VelocityLaw = Callable[[np.ndarray, np.ndarray], np.ndarray]
 
 
+def motor_matrix(geometry: BaseGeometry) -> np.ndarray:
+    """G of (D1), n×3: wheel speeds (rad/s, motor sign) = G · body twist (eq. 6 at θ = 0)."""
+    return np.array([geometry.wheel_speeds_from_body(*unit) for unit in np.eye(3)]).T
+
+
+def body_matrix(geometry: BaseGeometry) -> np.ndarray:
+    """3×n: body twist = this · wheel speeds (eq. 12 in the body frame, least squares)."""
+    n = geometry.n_wheels
+    return np.array([geometry.body_twist_from_wheels(unit) for unit in np.eye(n)]).T
+
+
 def _per_run(value: object, runs: int, name: str) -> np.ndarray:
     array = np.broadcast_to(np.asarray(value, dtype=float), (runs,)).copy()
     if not np.all(np.isfinite(array)):
@@ -299,8 +310,7 @@ class DynamicsCore:
         if np.any(p["static_friction_nm"] < p["coulomb_friction_nm"]):
             raise ValueError("static_friction_nm must be >= coulomb_friction_nm in every run")
         if motor_rows is None:
-            rows = np.array([[a, b, c] for a, b, c in geometry._motor_rows])
-            motor_rows = np.broadcast_to(rows, (runs, n, 3))
+            motor_rows = np.broadcast_to(motor_matrix(geometry), (runs, n, 3))
         self.G = np.array(motor_rows, dtype=float)
         self.GT = np.transpose(self.G, (0, 2, 1))
         gtg = self.GT @ self.G
