@@ -150,7 +150,9 @@ def _add_batch_commands(sub: argparse._SubParsersAction) -> None:
     sweep.add_argument("scenario", help="a name from `omni-base-sim list`")
     sweep.add_argument("--kp", type=_grid, default=_grid("1:10:19"), help="START:STOP:COUNT")
     sweep.add_argument("--ki", type=_grid, default=_grid("0:1:11"), help="START:STOP:COUNT")
-    sweep.add_argument("--seeds", type=_count, default=1, help="noise draws per pair")
+    sweep.add_argument(
+        "--seeds", type=_count, default=1, help="noise draws per pair (realistic plant)"
+    )
     sweep.add_argument(
         "--metric",
         choices=SWEEP_METRICS,
