@@ -1,13 +1,17 @@
 """``omni-base-sim``: run the paper's scenarios, or any goal, in the in-process simulator.
 
     omni-base-sim list
-    omni-base-sim run sim-5.1 [--plant ideal|realistic] [--rate HZ] [--duration S]
+    omni-base-sim run sim-5.1 [--plant ideal|realistic|dynamic] [--rate HZ] [--duration S]
                               [--law pi|saturated] [--csv FILE] [--plot FILE.png]
     omni-base-sim goal X Y THETA [--start X Y THETA] [same options]
     omni-base-sim urdf [--params FILE] [--node NAME] [--frame-prefix P] > base.urdf
     omni-base-sim report RUN.csv [--compare OTHER.csv] [--plot FILE.png]
     omni-base-sim calibrate --samples FILE.csv | --tape SPIN_ODOM SPIN_MEAS X_ODOM X_MEAS
                             Y_ODOM Y_MEAS | --simulate  [--params FILE]
+    omni-base-sim sweep exp-6.3 --kp 1:10:19 --ki 0:1:11 [--plant realistic|dynamic|ideal]
+                              [--seeds K] [--metric NAME] [--plot heat.png]
+    omni-base-sim montecarlo exp-6.3 --perturb 5% --runs 1000 [--plant ...] [--plot hist.png]
+    omni-base-sim compare [--rate HZ] [--plot FILE.png]
 
 Everything is SI (metres, radians, seconds). Bad arguments end with one line on stderr and exit
 code 2.
@@ -22,11 +26,25 @@ from collections.abc import Sequence
 from dataclasses import replace
 from typing import NoReturn
 
+import numpy as np
+
+from omni_base.batch import (
+    COMPARISON_PLANTS,
+    PERTURBED,
+    SWEEP_METRICS,
+    ProgressBar,
+    compare_plants,
+    comparison_plant,
+    comparison_table,
+    montecarlo,
+    sweep,
+)
 from omni_base.closed_loop import CaseResult, CaseSummary, run_case, run_scenario
 from omni_base.control import LAWS, ControllerConfig
 from omni_base.kinematics import BaseGeometry, Pose2D
 from omni_base.run_report import CSV_HEADER, RunFileError, write_run_csv  # noqa: F401
 from omni_base.scenarios import PAPER_BASE_RADIUS_M, SCENARIOS, Scenario
+from omni_base.simulation import PLANT_KINDS
 
 EXIT_USAGE = 2
 # CSV_HEADER (imported above) is re-exported: the format belongs to run_report.
@@ -111,13 +129,216 @@ def build_parser() -> argparse.ArgumentParser:
         "--slip", type=_finite, default=0.0, help="--simulate: the plant's slip_std (default 0)"
     )
     for p in (run, goal):
-        p.add_argument("--plant", choices=("ideal", "realistic"), default="ideal")
+        p.add_argument("--plant", choices=PLANT_KINDS, default="ideal")
         p.add_argument("--rate", type=_positive, default=1000.0, help="control rate in Hz")
         p.add_argument("--duration", type=_positive, help="seconds per case (default: paper's)")
         p.add_argument("--law", choices=LAWS, default="pi", help="point-stabilization law")
         p.add_argument("--csv", metavar="FILE", help="write one row per control step")
         p.add_argument("--plot", metavar="FILE.png", help="draw paths and errors to a PNG")
+    _add_batch_commands(sub)
     return parser
+
+
+# --- sweep and montecarlo: many runs at once (omni_base.batch) ------------------------------------
+def _grid(text: str) -> np.ndarray:
+    """``START:STOP:COUNT`` (COUNT values, both ends included) or one number."""
+    parts = text.split(":")
+    if len(parts) == 1:
+        return np.array([_finite(text)])
+    if len(parts) != 3:
+        raise argparse.ArgumentTypeError(f"expected START:STOP:COUNT or a number, got {text!r}")
+    start, stop = _finite(parts[0]), _finite(parts[1])
+    try:
+        count = int(parts[2])
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"COUNT must be an integer, got {parts[2]!r}") from None
+    if not 1 <= count <= 1000:
+        raise argparse.ArgumentTypeError(f"COUNT must be in [1, 1000], got {count}")
+    return np.linspace(start, stop, count)
+
+
+def _fraction(text: str) -> float:
+    """``5%`` or ``0.05``."""
+    value = _finite(text[:-1]) / 100.0 if text.endswith("%") else _finite(text)
+    if not 0.0 <= value < 1.0:
+        raise argparse.ArgumentTypeError(f"must be in [0, 100) %, got {text!r}")
+    return value
+
+
+def _count(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {text!r}")
+    return value
+
+
+def _add_batch_commands(sub: argparse._SubParsersAction) -> None:
+    sweep = sub.add_parser("sweep", help="a K_p x K_I grid on one scenario, all runs at once")
+    sweep.add_argument("scenario", help="a name from `omni-base-sim list`")
+    sweep.add_argument("--kp", type=_grid, default=_grid("1:10:19"), help="START:STOP:COUNT")
+    sweep.add_argument("--ki", type=_grid, default=_grid("0:1:11"), help="START:STOP:COUNT")
+    sweep.add_argument(
+        "--seeds", type=_count, default=1, help="noise draws per pair (realistic plant)"
+    )
+    sweep.add_argument(
+        "--metric",
+        choices=SWEEP_METRICS,
+        help="what 'best' minimizes (default: tracking RMS, final error for point goals)",
+    )
+    sweep.add_argument("--plot", metavar="FILE.png", help="heat maps of the metrics")
+    mc = sub.add_parser("montecarlo", help="perturbed plant parameters: final error distribution")
+    mc.add_argument("scenario", help="a name from `omni-base-sim list`")
+    mc.add_argument("--perturb", type=_fraction, default=0.05, help="e.g. 5%% (uniform ±)")
+    mc.add_argument("--runs", type=_count, default=1000)
+    mc.add_argument("--plot", metavar="FILE.png", help="histograms of the final errors")
+    compare = sub.add_parser(
+        "compare", help="every scenario on the ideal, realistic and dynamic plants (a table)"
+    )
+    compare.add_argument("--rate", type=_positive, default=1000.0, help="control rate in Hz")
+    compare.add_argument(
+        "--plot", metavar="FILE.png", help="also draw exp-6.1, exp-6.3 and sim-5.2 on each plant"
+    )
+    for p in (sweep, mc):
+        p.add_argument("--plant", choices=PLANT_KINDS, default="realistic")
+        p.add_argument("--rate", type=_positive, default=1000.0, help="control rate in Hz")
+        p.add_argument("--duration", type=_positive, help="seconds per case (default: paper's)")
+        p.add_argument("--law", choices=LAWS, default="pi", help="point-stabilization law")
+        p.add_argument("--seed", type=int, default=0, help="seed of noise and perturbations")
+
+
+def _run_sweep(args: argparse.Namespace, scenario: Scenario, geometry: BaseGeometry) -> int:
+    if np.any(args.kp <= 0.0) or np.any(args.ki < 0.0):
+        raise ValueError("--kp values must be > 0 and --ki values >= 0")
+    metric = args.metric or (
+        "tracking_rms_m" if scenario.trajectory is not None else "final_position_error_m"
+    )
+    runs = len(args.kp) * len(args.ki) * scenario.n_cases * args.seeds
+    result = sweep(
+        scenario,
+        geometry,
+        ControllerConfig(law=args.law),
+        args.kp,
+        args.ki,
+        seeds=args.seeds,
+        plant=args.plant,
+        seed=args.seed,
+        rate_hz=args.rate,
+        duration_s=args.duration,
+        progress=ProgressBar(sys.stderr, f"{runs} runs"),
+    )
+    kp, ki, (i, j) = result.best(metric)
+    print(
+        f"{scenario.name}: {len(args.kp)} K_p x {len(args.ki)} K_I, {scenario.n_cases} case(s), "
+        f"{args.seeds} seed(s) = {result.runs} runs ({args.plant} plant, {args.rate:g} Hz)"
+    )
+    print(f"best by {SWEEP_METRICS[metric]}: K_p = {kp:g}, K_I = {ki:g}")
+    for name, label in SWEEP_METRICS.items():
+        print(f"  {label:>30}: {result.metrics[name][i, j]:.4g}")
+    if args.plot:
+        from omni_base.plotting import plot_sweep
+
+        plot_sweep(args.plot, scenario, result, metric)
+        print(f"wrote {args.plot}")
+    return 0
+
+
+def _run_montecarlo(args: argparse.Namespace, scenario: Scenario, geometry: BaseGeometry) -> int:
+    result = montecarlo(
+        scenario,
+        geometry,
+        ControllerConfig(law=args.law),
+        runs=args.runs,
+        perturb=args.perturb,
+        plant=args.plant,
+        seed=args.seed,
+        rate_hz=args.rate,
+        duration_s=args.duration,
+        progress=ProgressBar(sys.stderr, f"{args.runs} runs"),
+    )
+    print(
+        f"{scenario.name}: {result.runs} runs, {args.plant} plant parameters ±"
+        f"{100 * args.perturb:g} % ({', '.join(PERTURBED[args.plant])}), {args.rate:g} Hz"
+    )
+    rows = [
+        ("final pos err [m]", result.final_position_error_m),
+        ("final head err [deg]", np.degrees(result.final_heading_error_rad)),
+        ("odom drift [m]", result.odometry_drift_m),
+    ]
+    if scenario.trajectory is not None:
+        rows.append(("track RMS [m]", result.tracking_rms_m))
+    print(f"{'':>20}  {'mean':>9}  {'std':>9}  {'p50':>9}  {'p95':>9}  {'p99':>9}  {'max':>9}")
+    for label, values in rows:
+        p50, p95, p99 = np.percentile(values, [50, 95, 99])
+        print(
+            f"{label:>20}  {values.mean():9.3g}  {values.std():9.3g}  {p50:9.3g}  {p95:9.3g}  "
+            f"{p99:9.3g}  {values.max():9.3g}"
+        )
+    never = int(np.isnan(result.time_to_band_s).sum())
+    print(f"runs that never stay in the 1 % band: {never} of {result.runs}")
+    if args.plot:
+        from omni_base.plotting import plot_montecarlo
+
+        plot_montecarlo(args.plot, scenario, result, args.perturb)
+        print(f"wrote {args.plot}")
+    return 0
+
+
+def _run_compare(args: argparse.Namespace) -> int:
+    geometry = BaseGeometry(base_radius_m=PAPER_BASE_RADIUS_M)
+
+    def report(label: str) -> None:
+        print(f"  {label}", file=sys.stderr, flush=True)
+
+    rows = compare_plants(geometry, list(SCENARIOS.values()), rate_hz=args.rate, progress=report)
+    print(
+        f"Worst case of each scenario, paper gains, {args.rate:g} Hz: final position error, "
+        "then tracking RMS or time into the 1 % band, then (dynamic) PWM saturation"
+    )
+    print(comparison_table(rows))
+    if args.plot:
+        from omni_base.plotting import plot_plant_comparison
+
+        panels = []
+        for name, case in (("exp-6.1", 0), ("exp-6.3", 0), ("sim-5.2", 0)):
+            scenario = SCENARIOS[name]
+            goal = scenario.goals[case] if scenario.goals else None
+            results = {}
+            for plant in COMPARISON_PLANTS:
+                report(f"figure: {name} {plant}")
+                kind, plant_config = comparison_plant(plant, geometry)
+                results[plant] = run_case(
+                    geometry,
+                    ControllerConfig(),
+                    scenario.start,
+                    goal=goal,
+                    trajectory=scenario.trajectory,
+                    plant=kind,
+                    plant_config=plant_config,
+                    rate_hz=args.rate,
+                    duration_s=scenario.duration_s,
+                )
+            panels.append((scenario, results))
+        plot_plant_comparison(args.plot, panels, args.rate)
+        print(f"wrote {args.plot}")
+    return 0
+
+
+def run_batch_command(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
+    """``sweep``, ``montecarlo``, ``compare``: bad values end as one line and exit 2."""
+    if args.command == "compare":
+        return _run_compare(args)
+    scenario = SCENARIOS.get(args.scenario)
+    if scenario is None:
+        parser.error(f"unknown scenario {args.scenario!r}; choose from {', '.join(SCENARIOS)}")
+    geometry = BaseGeometry(base_radius_m=PAPER_BASE_RADIUS_M)
+    command = _run_sweep if args.command == "sweep" else _run_montecarlo
+    try:
+        return command(args, scenario, geometry)
+    except ValueError as exc:
+        parser.error(str(exc))
 
 
 def write_csv(path: str, results: Sequence[CaseResult]) -> None:
@@ -225,8 +446,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             parser.error("--plot needs matplotlib: pip install 'omni_base[plot]'")
     if args.command == "report":
         return _report(parser, args)
+    if args.command in ("sweep", "montecarlo", "compare"):
+        return run_batch_command(args, parser)
     geometry = BaseGeometry(base_radius_m=PAPER_BASE_RADIUS_M)
-    # With the realistic plant, run_case gives the controller the motors' wheel-speed limit.
+    # With the realistic or dynamic plant, run_case gives the controller the motors' limit.
     config = ControllerConfig(law=args.law)
     common = dict(plant=args.plant, rate_hz=args.rate)
     if args.command == "run":
