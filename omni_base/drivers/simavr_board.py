@@ -1,0 +1,414 @@
+"""The real firmware as a board: the ELF a user flashes, run by simavr under our harness.
+
+``firmware/sim/omni_base_sim`` (C on libsimavr) runs the ATmega2560 at 16 MHz with USART0 on a
+pseudo-terminal and three modelled motors + encoders on the firmware's pins. ``SimavrBoard`` starts
+it in lock-step mode and offers the surface the serial-driver tests use on ``BoardEmulator``:
+``step(now_s)`` runs the chip up to that time, and the firmware's own state (targets, counters,
+fault flags) is read from its RAM by symbol name, the motors' from the model.
+
+For hardware in the loop from a shell run the harness itself in real time (README, "Hardware in
+the loop with the real firmware"); this module is for tests and scripts that want simulated time.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import struct
+import subprocess
+from collections.abc import Iterable
+from dataclasses import dataclass
+from pathlib import Path
+
+from omni_base.drivers import protocol as p
+from omni_base.kinematics import BaseGeometry, Pose2D
+from omni_base.simulation import IdealPlant
+
+REPO_ROOT = Path(__file__).resolve().parents[2]
+HARNESS_ENV = "OMNI_BASE_SIM"  # path of the omni_base_sim binary
+FIRMWARE_ENV = "OMNI_BASE_FIRMWARE"  # path of the firmware ELF
+DEFAULT_HARNESS = REPO_ROOT / "firmware" / "sim" / "build" / "omni_base_sim"
+DEFAULT_FIRMWARE = REPO_ROOT / "firmware" / "build" / "omni_base.elf"
+AVR_DATA_OFFSET = 0x800000  # avr-ld puts SRAM addresses at 0x800000 + address
+US_PER_S = 1_000_000
+COUNT_MASK = 0xFFFFFFFF
+
+# The firmware variables the board reads (FIRMWARE-DESIGN.md, "Requests from simavr"):
+# name -> struct format of the whole object.
+FIRMWARE_SYMBOLS = {
+    "enc_count": "<3i",
+    "target_mrad_s": "<3i",
+    "fault_flags": "<H",
+    "configured": "<B",
+    "rx_error_count": "<H",
+    "boot_id": "<I",
+    "tick_overruns": "<H",
+    "reports_dropped": "<H",
+    "encoder_errors": "<H",
+}
+
+
+class SimavrUnavailableError(RuntimeError):
+    """The harness or the firmware cannot be found or built here (the message says why)."""
+
+
+@dataclass(frozen=True)
+class Symbol:
+    address: int  # data-space address (SRAM)
+    size: int
+
+
+def read_data_symbols(elf_path: str | os.PathLike[str]) -> dict[str, Symbol]:
+    """Data objects of an AVR ELF32 by name, from its symbol table (no libelf needed)."""
+    data = Path(elf_path).read_bytes()
+    if data[:4] != b"\x7fELF" or data[4] != 1 or data[5] != 1:
+        raise ValueError(f"{elf_path}: not a little-endian ELF32 file")
+    shoff = struct.unpack_from("<I", data, 0x20)[0]
+    shentsize, shnum = struct.unpack_from("<HH", data, 0x2E)
+    sections = [struct.unpack_from("<10I", data, shoff + i * shentsize) for i in range(shnum)]
+    symbols: dict[str, Symbol] = {}
+    for sh in sections:
+        if sh[1] != 2:  # SHT_SYMTAB
+            continue
+        offset, size, link, entsize = sh[4], sh[5], sh[6], sh[9]
+        strtab_offset = sections[link][4]
+        for k in range(size // entsize):
+            name_off, value, sym_size, info, _other, _shndx = struct.unpack_from(
+                "<IIIBBH", data, offset + k * entsize
+            )
+            if info & 0xF != 1 or value < AVR_DATA_OFFSET:  # STT_OBJECT in SRAM only
+                continue
+            end = data.index(b"\0", strtab_offset + name_off)
+            name = data[strtab_offset + name_off : end].decode()
+            symbols[name] = Symbol(value - AVR_DATA_OFFSET, sym_size)
+    return symbols
+
+
+def _tool(env: str, default: Path, what: str) -> Path:
+    path = Path(os.environ.get(env) or default)
+    if not path.is_file():
+        why = _MADE.get(default.parent.parent)  # the directory make ran in
+        raise SimavrUnavailableError(f"no {what} at {path} ({why or f'build it, or set {env}'})")
+    return path
+
+
+def locate_harness(build: bool = True) -> Path:
+    """The omni_base_sim binary, (re)built once per process with ``make -C firmware/sim``."""
+    if build and not os.environ.get(HARNESS_ENV):
+        _make(REPO_ROOT / "firmware" / "sim", ("cc", "avr-gcc"), "/usr/include/simavr/sim_avr.h")
+    return _tool(HARNESS_ENV, DEFAULT_HARNESS, "simavr harness")
+
+
+def locate_firmware(build: bool = True) -> Path:
+    """The firmware ELF, (re)built once per process with ``make -C firmware``."""
+    if build and not os.environ.get(FIRMWARE_ENV):
+        _make(REPO_ROOT / "firmware", ("avr-gcc",), None)
+    return _tool(FIRMWARE_ENV, DEFAULT_FIRMWARE, "firmware ELF")
+
+
+_MADE: dict[Path, str | None] = {}  # directory -> None (built) or why it could not be
+
+
+def _make(directory: Path, tools: Iterable[str], header: str | None) -> None:
+    """make (a no-op when up to date) when the tools are here; a missing tool is not an error
+    as long as an earlier build exists (``_tool`` then finds it)."""
+    if directory not in _MADE:
+        missing = [t for t in ("make", *tools) if shutil.which(t) is None]
+        if header is not None and not Path(header).is_file():
+            missing.append(header)
+        if not (directory / "Makefile").is_file():
+            missing.append(f"{directory}/Makefile")
+        if missing:
+            _MADE[directory] = f"cannot build {directory}: missing {', '.join(missing)}"
+        else:
+            result = subprocess.run(
+                ["make", "-s", "-C", str(directory)], capture_output=True, text=True, check=False
+            )
+            failed = f"make -C {directory} failed:\n{result.stderr[-2000:]}"
+            _MADE[directory] = None if result.returncode == 0 else failed
+    reason = _MADE[directory]
+    if reason is not None and reason.startswith("make "):
+        raise SimavrUnavailableError(reason)
+
+
+@dataclass
+class ModelState:
+    """One ``state`` line of the harness: the motors, the encoders and the CPU's accounting."""
+
+    t_us: float
+    cycles: int
+    slept_cycles: int
+    speeds_rad_s: tuple[float, ...]
+    angles_rad: tuple[float, ...]
+    edges: tuple[int, ...]
+    duty: tuple[float, ...]
+    direction: tuple[int, ...]
+    enabled: tuple[int, ...]
+    load_worst: float
+    load_mean: float
+    tx_bytes: int
+    rx_bytes: int
+    tx_dropped: int
+
+    @classmethod
+    def parse(cls, line: str) -> ModelState:
+        fields = dict(item.split("=", 1) for item in line.split()[1:])
+
+        def floats(key: str) -> tuple[float, ...]:
+            return tuple(float(v) for v in fields[key].split(","))
+
+        def ints(key: str) -> tuple[int, ...]:
+            return tuple(int(v) for v in fields[key].split(","))
+
+        return cls(
+            t_us=float(fields["t_us"]),
+            cycles=int(fields["cycles"]),
+            slept_cycles=int(fields["slept"]),
+            speeds_rad_s=floats("speed"),
+            angles_rad=floats("angle"),
+            edges=ints("edges"),
+            duty=floats("duty"),
+            direction=ints("dir"),
+            enabled=ints("enabled"),
+            load_worst=float(fields["load_worst"]),
+            load_mean=float(fields["load_mean"]),
+            tx_bytes=int(fields["tx_bytes"]),
+            rx_bytes=int(fields["rx_bytes"]),
+            tx_dropped=int(fields["tx_dropped"]),
+        )
+
+
+class SimavrBoard:
+    """The firmware in simavr, in lock-step with the caller's clock (see the module docstring)."""
+
+    def __init__(
+        self,
+        link_path: str | None = None,
+        geometry: BaseGeometry | None = None,
+        harness: str | os.PathLike[str] | None = None,
+        firmware: str | os.PathLike[str] | None = None,
+        reversed_motors: Iterable[int] = (),
+        swapped_encoders: Iterable[int] = (),
+    ) -> None:
+        harness = harness or locate_harness()
+        firmware = firmware or locate_firmware()
+        self.harness = Path(harness)
+        self.firmware = Path(firmware)
+        self.link_path = link_path
+        self.geometry = geometry or BaseGeometry()
+        self.reversed_motors = tuple(reversed_motors)
+        self.swapped_encoders = tuple(swapped_encoders)
+        self._symbols = read_data_symbols(self.firmware)
+        missing = [n for n in FIRMWARE_SYMBOLS if n not in self._symbols]
+        if missing:
+            raise SimavrUnavailableError(f"{self.firmware} lacks the symbols {', '.join(missing)}")
+        for name, fmt in FIRMWARE_SYMBOLS.items():
+            if self._symbols[name].size != struct.calcsize(fmt):
+                raise SimavrUnavailableError(
+                    f"{name} in {self.firmware} is {self._symbols[name].size} bytes, "
+                    f"expected {struct.calcsize(fmt)} ({fmt})"
+                )
+        args = [str(self.harness), "--lockstep"]
+        if link_path:
+            args += ["--link", link_path]
+        for i in self.reversed_motors:
+            args += ["--reverse-motor", str(i + 1)]
+        for i in self.swapped_encoders:
+            args += ["--swap-encoder", str(i + 1)]
+        args.append(str(self.firmware))
+        self._proc = subprocess.Popen(
+            args, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, bufsize=1
+        )
+        assert self._proc.stdout is not None
+        self._slave_name = self._proc.stdout.readline().strip()
+        if not self._slave_name:
+            self._proc.wait(timeout=5)
+            raise SimavrUnavailableError(f"{self.harness} exited with {self._proc.returncode}")
+        self._t0_s: float | None = None
+        self._sim_us = 0.0
+        self._connected = True
+        self.reboots = 0
+        # The bodies' pose, integrated from the modelled wheel angles step by step (slip-free).
+        self._body = IdealPlant(self.geometry)
+        self._last_angles: tuple[float, ...] = (0.0, 0.0, 0.0)
+        self.model = self._state()
+
+    # --- harness channel -----------------------------------------------------------------------
+    def _command(self, line: str) -> str:
+        proc = self._proc
+        if proc.poll() is not None:
+            raise RuntimeError(f"omni_base_sim exited with {proc.returncode}")
+        assert proc.stdin is not None and proc.stdout is not None
+        proc.stdin.write(line + "\n")
+        proc.stdin.flush()
+        answer = proc.stdout.readline().strip()
+        if not answer or answer.startswith("error"):
+            raise RuntimeError(f"omni_base_sim: {line!r} -> {answer or 'no answer'}")
+        return answer
+
+    def _state(self) -> ModelState:
+        return ModelState.parse(self._command("state"))
+
+    def peek(self, name: str) -> tuple[int, ...]:
+        """A firmware variable by name (see FIRMWARE_SYMBOLS), decoded."""
+        sym = self._symbols[name]
+        raw = bytes.fromhex(self._command(f"peek {sym.address:x} {sym.size}").split()[1])
+        return struct.unpack(FIRMWARE_SYMBOLS[name], raw)
+
+    def poke(self, name: str, *values: int) -> None:
+        sym = self._symbols[name]
+        raw = struct.pack(FIRMWARE_SYMBOLS[name], *values)
+        self._command(f"poke {sym.address:x} {raw.hex()}")
+
+    # --- the board surface the tests share with BoardEmulator ----------------------------------
+    @property
+    def port_path(self) -> str:
+        return self.link_path or self._slave_name
+
+    @property
+    def pty_path(self) -> str:
+        return self._slave_name
+
+    @property
+    def connected(self) -> bool:
+        return self._connected
+
+    @property
+    def targets_rad_s(self) -> tuple[float, ...]:
+        return tuple(v / p.MRAD_PER_RAD for v in self.peek("target_mrad_s"))
+
+    @property
+    def encoder_counts(self) -> tuple[int, ...]:
+        return tuple(c & COUNT_MASK for c in self.peek("enc_count"))
+
+    @property
+    def fault_flags(self) -> p.Fault:
+        return p.Fault(self.peek("fault_flags")[0])
+
+    @property
+    def configured(self) -> bool:
+        return bool(self.peek("configured")[0])
+
+    @property
+    def rx_errors(self) -> int:
+        return self.peek("rx_error_count")[0]
+
+    @property
+    def boot_id(self) -> int:
+        return self.peek("boot_id")[0]
+
+    @property
+    def wheel_speeds_rad_s(self) -> tuple[float, ...]:
+        """The modelled motors' speeds at the last step."""
+        return self.model.speeds_rad_s
+
+    @property
+    def model_edges(self) -> tuple[int, ...]:
+        """Edges the modelled encoders produced (what a lossless counter shows), unwrapped."""
+        return self.model.edges
+
+    @property
+    def pose(self) -> Pose2D:
+        """Where the (slip-free) base is, from the modelled wheel angles."""
+        return self._body.pose
+
+    def set_encoder_counts(self, counts: Iterable[int]) -> None:
+        """Preset the firmware's counters (before any motion: the counter-wrap tests)."""
+        self.poke("enc_count", *(((c + 2**31) & COUNT_MASK) - 2**31 for c in counts))
+
+    def step(self, now_s: float) -> None:
+        """Run the firmware and its motors up to ``now_s`` (the first call is its time 0)."""
+        if self._t0_s is None:
+            self._t0_s = now_s
+        target_us = (now_s - self._t0_s) * US_PER_S
+        if target_us > self._sim_us:
+            self._command(f"run {target_us:.3f}")
+            self._sim_us = target_us
+        self._update_model()
+
+    def _update_model(self) -> None:
+        previous_us = self.model.t_us
+        self.model = state = self._state()
+        dt_s = (state.t_us - previous_us) / US_PER_S
+        if dt_s > 0.0:
+            speeds = [(a - b) / dt_s for a, b in zip(state.angles_rad, self._last_angles)]
+            self._body.step(speeds, dt_s)
+        self._last_angles = state.angles_rad
+
+    def stall_wheel(self, index: int, stalled: bool = True) -> None:
+        self._command(f"stall {index + 1} {int(stalled)}")
+
+    def set_byte_faults(
+        self, drop_tx: float = 0.0, garble_tx: float = 0.0, drop_rx: float = 0.0, garble_rx=0.0
+    ) -> None:
+        self._command(f"faults {drop_tx} {garble_tx} {drop_rx} {garble_rx}")
+
+    @property
+    def faults(self):  # the ByteFaults interface of BoardEmulator
+        raise AttributeError("write-only here: assign a ByteFaults")
+
+    @faults.setter
+    def faults(self, value) -> None:
+        self.set_byte_faults(value.drop_tx, value.garble_tx, value.drop_rx, value.garble_rx)
+
+    def reboot(self, same_boot_id: bool = False) -> None:
+        """Reset the chip (counters and board time from 0). ``same_boot_id``: as if the
+        firmware's boot-counter write had been lost, so it derives the previous boot id again."""
+        self._command("reset same-boot" if same_boot_id else "reset")
+        self.reboots += 1
+
+    def vanish(self) -> None:
+        """Pull the USB cable: the pty closes, the board keeps running."""
+        self._command("unplug")
+        self._connected = False
+
+    def come_back(self) -> None:
+        self._slave_name = self._command("replug").split()[1]
+        self._connected = True
+
+    def inject(self, data: bytes) -> None:
+        """Raw bytes to the host (garbage, partial frames), as if the line had produced them."""
+        if data:
+            self._command(f"inject {data.hex()}")
+
+    def feed(self, data: bytes) -> None:
+        """Raw bytes to the firmware's UART, as if the host had sent them."""
+        if data:
+            self._command(f"feed {data.hex()}")
+
+    def stop_reading(self) -> None:
+        """The board stops reading its input (the host's queue towards it fills up)."""
+        self._command("deaf 1")
+
+    def power_cycled(self) -> SimavrBoard:
+        """Switch off and on: a new chip (RAM, EEPROM and counters as at the first power-up,
+        hence the same boot id as that boot) on the same link; this one is closed."""
+        self.close()
+        return SimavrBoard(
+            self.link_path,
+            self.geometry,
+            self.harness,
+            self.firmware,
+            self.reversed_motors,
+            self.swapped_encoders,
+        )
+
+    def close(self) -> None:
+        proc = self._proc
+        if proc.poll() is None:
+            try:
+                self._command("quit")
+                proc.wait(timeout=5)
+            except (RuntimeError, OSError, subprocess.TimeoutExpired):
+                proc.kill()
+                proc.wait()
+        for stream in (proc.stdin, proc.stdout):
+            if stream is not None:
+                stream.close()
+        self._connected = False
+
+    def __enter__(self) -> SimavrBoard:
+        return self
+
+    def __exit__(self, *_exc: object) -> None:
+        self.close()

@@ -1,0 +1,205 @@
+"""The simavr harness (firmware/sim/omni_base_sim) on its own AVR test program.
+
+firmware/sim/test_board.c decodes the encoders on the firmware's pins and sets PWM/DIR/EN from
+4-byte commands on USART0, so the harness's model and wiring are checked without the firmware:
+counts equal the model's edges, the motor is the reference first-order one, the wiring faults
+turn or count the way they should, and the real-time mode links its pty and stops on SIGTERM.
+Each test skips (with the reason) where simavr or avr-gcc is missing.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import os
+import signal
+import struct
+import subprocess
+import time
+import tty
+from pathlib import Path
+
+import pytest
+
+from omni_base.drivers.simavr_board import (
+    REPO_ROOT,
+    ModelState,
+    SimavrUnavailableError,
+    locate_harness,
+)
+
+TEST_PROGRAM = REPO_ROOT / "firmware" / "sim" / "build" / "test_board.elf"
+EDGES_PER_RAD = 1200 / (2 * math.pi)
+
+
+def harness_or_skip() -> Path:
+    try:
+        harness = locate_harness()
+    except SimavrUnavailableError as exc:
+        pytest.skip(str(exc))
+    if not TEST_PROGRAM.is_file():
+        pytest.skip(f"no {TEST_PROGRAM} (make -C firmware/sim needs avr-gcc)")
+    return harness
+
+
+class LockStep:
+    """The harness in --lockstep on the test program, with the host end of its pty."""
+
+    def __init__(self, tmp_path: Path, *options: str) -> None:
+        harness = harness_or_skip()
+        self.link = tmp_path / "board"
+        self.proc = subprocess.Popen(
+            [str(harness), "--lockstep", "--link", str(self.link), *options, str(TEST_PROGRAM)],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            text=True,
+            bufsize=1,
+        )
+        self.pty = self.proc.stdout.readline().strip()
+        self.fd = os.open(self.link, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
+        tty.setraw(self.fd)
+        self.t_us = 0.0
+
+    def command(self, line: str) -> str:
+        self.proc.stdin.write(line + "\n")
+        self.proc.stdin.flush()
+        answer = self.proc.stdout.readline().strip()
+        assert not answer.startswith("error"), answer
+        return answer
+
+    def run(self, seconds: float) -> None:
+        self.t_us += seconds * 1e6
+        self.command(f"run {self.t_us:.3f}")
+
+    def state(self) -> ModelState:
+        return ModelState.parse(self.command("state"))
+
+    def send(self, data: bytes) -> None:
+        os.write(self.fd, data)
+        time.sleep(0.005)  # the kernel hands pty bytes on asynchronously
+
+    def set_duty_percent(self, *duties: int) -> None:
+        self.send(b"P" + struct.pack("3b", *duties))
+        self.run(0.001)  # 4 bytes at 115200 Bd
+
+    def counts(self) -> tuple[tuple[int, int, int], int]:
+        self.send(b"Cxxx")
+        reply = b""
+        for _ in range(100):
+            self.run(0.001)
+            time.sleep(0.001)
+            with contextlib.suppress(BlockingIOError):
+                reply += os.read(self.fd, 64)
+            if len(reply) >= 15:
+                break
+        assert reply[:1] == b"c", reply
+        *counts, errors = struct.unpack("<3iH", reply[1:15])
+        return tuple(counts), errors
+
+    def close(self) -> None:
+        os.close(self.fd)
+        self.command("quit")
+        self.proc.wait(timeout=5)
+
+
+@pytest.fixture
+def sim(tmp_path: Path):
+    board = LockStep(tmp_path)
+    yield board
+    board.close()
+
+
+def test_the_pty_is_linked_and_the_idle_chip_sleeps(sim: LockStep) -> None:
+    assert os.readlink(sim.link) == sim.pty
+    sim.run(0.1)
+    state = sim.state()
+    assert state.t_us == pytest.approx(100_000, abs=1)
+    assert state.cycles == pytest.approx(1_600_000, abs=20)  # 16 MHz
+    assert state.slept_cycles > 0.95 * state.cycles  # idle, in SLEEP
+    assert state.enabled == (1, 1, 1) and state.duty == (0.0, 0.0, 0.0)
+
+
+def test_the_motor_is_first_order_and_every_edge_is_counted(sim: LockStep) -> None:
+    sim.set_duty_percent(50, 100, -30)
+    start = sim.state()
+    assert start.duty == (0.5, 1.0, 0.3) and start.direction == (1, 1, -1)
+    sim.run(0.05)  # one time constant
+    # The duties took effect within the last millisecond: each wheel is on the first-order step
+    # response, 1 - exp(-t/τ) with t = 50 … 51 ms, τ = 50 ms.
+    for w, w_ss in zip(sim.state().speeds_rad_s, (15.0, 30.0, -9.0)):
+        assert 1 - math.exp(-1.0) <= w / w_ss <= 1 - math.exp(-51 / 50)
+    sim.run(0.95)
+    assert sim.state().speeds_rad_s == pytest.approx((15.0, 30.0, -9.0), abs=1e-6)
+    sim.set_duty_percent(0, 0, 0)
+    sim.run(1.0)  # 20 time constants: standing still
+    state = sim.state()
+    assert max(map(abs, state.speeds_rad_s)) < 1e-6
+    counts, errors = sim.counts()
+    assert errors == 0
+    assert counts == state.edges  # no edge lost, none invented
+    for angle, edges in zip(state.angles_rad, state.edges):
+        assert edges == math.floor(angle * EDGES_PER_RAD + 0.5)  # cells start mid-edge
+    # The area under a first-order response: w_ss · (t_on) after it settles and coasts out.
+    assert state.angles_rad[1] == pytest.approx(30.0 * 1.001, abs=0.01)
+
+
+def test_wiring_faults_reverse_the_motor_or_the_count(tmp_path: Path) -> None:
+    sim = LockStep(tmp_path, "--reverse-motor", "1", "--swap-encoder", "2")
+    try:
+        sim.set_duty_percent(50, 50, 50)
+        sim.run(0.5)
+        sim.set_duty_percent(0, 0, 0)
+        sim.run(1.0)
+        state = sim.state()
+        counts, errors = sim.counts()
+        assert errors == 0
+        assert state.speeds_rad_s[0] == pytest.approx(0.0, abs=1e-6)
+        assert state.edges[0] < -1000 and counts[0] == state.edges[0]  # turns backwards
+        assert state.edges[1] > 1000 and counts[1] == -state.edges[1]  # counts backwards
+        assert state.edges[2] > 1000 and counts[2] == state.edges[2]
+    finally:
+        sim.close()
+
+
+def test_a_stalled_wheel_stands_still_and_unplug_closes_the_link(sim: LockStep) -> None:
+    sim.command("stall 3 1")
+    sim.set_duty_percent(50, 50, 50)
+    sim.run(0.2)
+    state = sim.state()
+    assert state.edges[2] == 0 and state.edges[0] > 100
+    sim.command("unplug")
+    assert not sim.link.exists()
+    pty = sim.command("replug").split()[1]
+    assert os.readlink(sim.link) == pty
+
+
+def test_real_time_mode_links_the_pty_and_stops_on_sigterm(tmp_path: Path) -> None:
+    harness = harness_or_skip()
+    link = tmp_path / "board"
+    proc = subprocess.Popen(
+        [str(harness), "--link", str(link), str(TEST_PROGRAM)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        pty = proc.stdout.readline().strip()
+        assert os.readlink(link) == pty
+        fd = os.open(link, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
+        tty.setraw(fd)
+        try:
+            os.write(fd, b"Cxxx")
+            reply = b""
+            deadline = time.monotonic() + 5.0
+            while len(reply) < 15 and time.monotonic() < deadline:
+                time.sleep(0.01)
+                with contextlib.suppress(BlockingIOError):
+                    reply += os.read(fd, 64)
+            assert reply[:1] == b"c" and len(reply) == 15
+        finally:
+            os.close(fd)
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=5)
+    assert proc.returncode == 0, err
+    assert not link.exists()
