@@ -312,9 +312,12 @@ class SerialBackend:
         port, self._port = self._port, None
         if port is not None:
             # Discard unsent output first: closing a tty waits for it to drain (up to 30 s on a
-            # USB serial port whose device stopped reading).
+            # USB serial port whose device stopped reading). Only when some is still queued:
+            # with an empty queue the discard would only hit bytes the kernel is still handing
+            # on (a pty does that asynchronously), such as the STOP that close() just sent.
             with contextlib.suppress(*_FLUSH_ERRORS):
-                port.reset_output_buffer()
+                if port.out_waiting:
+                    port.reset_output_buffer()
             with contextlib.suppress(serial.SerialException, OSError):
                 port.close()
 
