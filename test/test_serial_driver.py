@@ -1,18 +1,24 @@
-"""Closed loop: BaseDriver + SerialBackend (host) ↔ BoardEmulator, over a real pty and pyserial.
+"""Closed loop: BaseDriver + SerialBackend (host) ↔ a board, over a real pty and pyserial.
 
-Host and board run in lock-step on one fake clock (5 ms ticks), so a second of robot time costs a
-few milliseconds and the results are deterministic; only the bytes travel through the kernel's pty.
+Two boards, one set of tests (the ``board_kind`` parameter): ``emulator`` is the Python
+BoardEmulator; ``firmware`` is the real firmware ELF in simavr under firmware/sim/omni_base_sim
+(SimavrBoard), with modelled motors and encoders on its pins. The firmware parameter skips, with
+the reason, where avr-gcc or simavr is missing. Host and board run in lock-step on one fake clock
+(5 ms ticks), so a second of robot time costs milliseconds (emulator) or tens of milliseconds
+(firmware) and the results are deterministic; only the bytes travel through the kernel's pty.
 """
 
 from __future__ import annotations
 
+import bisect
 import contextlib
 import itertools
 import math
 import os
 import signal
+import subprocess
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import pytest
@@ -22,6 +28,12 @@ from omni_base.drivers.backend import LinkState
 from omni_base.drivers.base_driver import ERROR, OK, WARN, BaseDriver, DriverConfig
 from omni_base.drivers.emulator import BoardEmulator, ByteFaults, EmulatorConfig
 from omni_base.drivers.serial_backend import SerialBackend, SerialConfig
+from omni_base.drivers.simavr_board import (
+    SimavrBoard,
+    SimavrUnavailableError,
+    locate_firmware,
+    locate_harness,
+)
 from omni_base.kinematics import BaseGeometry, Pose2D
 from omni_base.odometry import EncoderConfig
 from omni_base.simulation import PlantConfig
@@ -29,16 +41,22 @@ from omni_base.simulation import PlantConfig
 DT_S = 0.005
 COUNTS_PER_RAD = 1200 / (2 * math.pi)  # 300 ppr × 4 (quadrature), gear ratio 1
 GEOMETRY = BaseGeometry()
+BOARDS = ["emulator", "firmware"]
+# Heading the odometry may lose across a reboot while turning at 0.87 rad/s: one report period
+# (10 ms); the firmware also takes 4.5 ms to boot and its new clock mapping starts coarse.
+REBOOT_HEADING_DEG = {"emulator": 1.0, "firmware": 1.5}
 
 
 @dataclass
 class Loop:
-    emulator: BoardEmulator
+    board: BoardEmulator | SimavrBoard
     backend: SerialBackend
     driver: BaseDriver
     t_s: float = 0.0
     host_clock_offset_s: float = 0.0  # a step of the host's node clock (the board's runs on)
     monotonic: bool = False  # also give the driver a monotonic clock (t_s), as the node does
+    kind: str = "emulator"
+    history: list[tuple[float, Pose2D]] = field(default_factory=list)  # (t_s, true pose)
 
     @property
     def host_t_s(self) -> float:
@@ -54,7 +72,8 @@ class Loop:
             self.t_s += DT_S
             if command is not None:
                 self.driver.set_wheel_command(command, self.host_t_s, self.mono_s)
-            self.emulator.step(self.t_s)
+            self.board.step(self.t_s)
+            self.history.append((self.t_s, self.board.pose))
             self.driver.update(self.host_t_s, self.mono_s)
             if check is not None:
                 check(self)
@@ -63,11 +82,31 @@ class Loop:
         """The host is frozen (no update calls): only the board's clock moves."""
         for _ in range(round(duration_s / DT_S)):
             self.t_s += DT_S
-            self.emulator.step(self.t_s)
+            self.board.step(self.t_s)
 
     def close(self) -> None:
         self.driver.close()
-        self.emulator.close()
+        self.board.close()
+
+    def true_pose_at(self, t_s: float) -> Pose2D:
+        """The board's true pose at loop time ``t_s``, linear between the recorded steps."""
+        history = self.history
+        k = bisect.bisect_left(history, t_s, key=lambda item: item[0])
+        if k == 0 or k >= len(history):
+            return history[min(k, len(history) - 1)][1] if history else self.board.pose
+        (t0, a), (t1, b) = history[k - 1], history[k]
+        f = (t_s - t0) / (t1 - t0)
+        d_theta = math.remainder(b.theta - a.theta, 2 * math.pi)
+        return Pose2D(a.x + f * (b.x - a.x), a.y + f * (b.y - a.y), a.theta + f * d_theta)
+
+    def odometry_error(self) -> tuple[float, float]:
+        """Distance and heading between the odometry and where the base was at the instant of
+        its newest sample. The host dates a sample by the board clock plus the smallest transport
+        delay it saw, which for the firmware includes the report's time on the 115200 Bd line
+        (2.6 ms, the board knows it); the emulator's bytes appear in the pty at once."""
+        estimate = self.driver.estimate
+        latched_s = estimate.t_s - self.host_clock_offset_s - self.board.report_line_time_s
+        return pose_error(estimate.pose, self.true_pose_at(latched_s))
 
     def connect(self) -> None:
         self.run(0.1)
@@ -85,39 +124,71 @@ def _close_loops():
         _OPEN_LOOPS.pop().close()
 
 
+def make_board(
+    tmp_path: Path, board_kind: str, counter_bits: int = 32, initial_count: int = 0
+) -> BoardEmulator | SimavrBoard:
+    link = str(tmp_path / "board")
+    if board_kind == "firmware":
+        if counter_bits != 32:
+            pytest.skip("the firmware is built with 32-bit counters")
+        try:
+            board = SimavrBoard(link, GEOMETRY)
+        except SimavrUnavailableError as exc:
+            pytest.skip(f"firmware board unavailable: {exc}")
+        if initial_count:
+            board.set_encoder_counts((initial_count,) * 3)
+        return board
+    plant = PlantConfig(
+        encoder=EncoderConfig(counter_bits=counter_bits),
+        wheel_speed_noise_std=0.0,
+        slip_std=0.0,
+        initial_encoder_count=initial_count,
+    )
+    return BoardEmulator(EmulatorConfig(GEOMETRY, plant), link_path=link)
+
+
 def make_loop(
     tmp_path: Path,
+    board_kind: str = "emulator",
     counter_bits: int = 32,
     initial_count: int = 0,
     driver_config: DriverConfig | None = None,
     host_bits: int | None = None,
-    noise: bool = False,
 ) -> Loop:
-    encoder = EncoderConfig(counter_bits=counter_bits)
-    plant = PlantConfig(
-        encoder=encoder,
-        wheel_speed_noise_std=0.02 if noise else 0.0,
-        slip_std=0.0,
-        initial_encoder_count=initial_count,
-    )
-    link = str(tmp_path / "board")
-    emulator = BoardEmulator(EmulatorConfig(GEOMETRY, plant), link_path=link)
+    board = make_board(tmp_path, board_kind, counter_bits, initial_count)
     bits = counter_bits if host_bits is None else host_bits
-    backend = SerialBackend(SerialConfig(port=link, counter_bits=bits))
+    backend = SerialBackend(SerialConfig(port=board.port_path, counter_bits=bits))
     driver = BaseDriver(
         backend,
         GEOMETRY,
         EncoderConfig(counter_bits=bits),
         driver_config or DriverConfig(max_wheel_speed_rad_s=20.0),
     )
-    lp = Loop(emulator, backend, driver)
+    lp = Loop(board, backend, driver, kind=board_kind)
     _OPEN_LOOPS.append(lp)
     return lp
 
 
+@pytest.fixture(params=BOARDS)
+def board_kind(request) -> str:
+    return request.param
+
+
 @pytest.fixture
-def loop(tmp_path: Path):
-    return make_loop(tmp_path)
+def loop(tmp_path: Path, board_kind: str):
+    return make_loop(tmp_path, board_kind)
+
+
+@pytest.fixture
+def emulator_loop(tmp_path: Path):
+    """For host checks against a deliberately misbehaving board: only the emulator can be
+    told to misbehave that way."""
+    return make_loop(tmp_path, "emulator")
+
+
+def wrapped(count_delta: int) -> int:
+    """A 32-bit counter difference as a signed number."""
+    return (count_delta + 2**31) % 2**32 - 2**31
 
 
 def pose_error(a: Pose2D, b: Pose2D) -> tuple[float, float]:
@@ -127,20 +198,25 @@ def pose_error(a: Pose2D, b: Pose2D) -> tuple[float, float]:
 
 def test_commands_produce_the_expected_encoder_counts_and_odometry(loop: Loop) -> None:
     loop.connect()
-    start_counts = loop.emulator.encoder_counts
+    start_counts, start_edges = loop.board.encoder_counts, loop.board.model_edges
     command = (4.0, -2.0, 1.0)
     loop.run(1.0, command)
     # Mid-run the odometry's windowed wheel speeds match the command (lag τ = 50 ms has settled).
     speeds = loop.driver.estimate.wheel_speeds_rad_s
     assert speeds == pytest.approx(command, abs=0.05)
     loop.run(0.5, (0.0, 0.0, 0.0))  # stop and let the motors settle
-    # The board held each command for exactly 1.0 s; a first-order lag conserves the area, so
-    # every wheel turned c·1.0 rad: counts = c · 1200/2π, ±1 for the floor of the counter edges.
-    for c, before, after in zip(command, start_counts, loop.emulator.encoder_counts):
-        delta = (after - before + 2**31) % 2**32 - 2**31
-        assert delta == pytest.approx(c * 1.0 * COUNTS_PER_RAD, abs=1.0)
+    # The board held each command for exactly 1.0 s. The emulator's motor is a first-order lag
+    # of the target, which conserves the area: every wheel turned c·1.0 rad, counts = c·1200/2π
+    # ±1 for the floor of the counter edges. The firmware's PI loop drives its motor ahead of
+    # that lag, and the motor coasts τ·c after the zero (duty 0 is no drive): about +6 %.
+    area_rel = {"emulator": 0.0, "firmware": 0.08}[loop.kind]
+    edges = loop.board.model_edges
+    for i, (c, before, after) in enumerate(zip(command, start_counts, loop.board.encoder_counts)):
+        delta = wrapped(after - before)
+        assert delta == wrapped(edges[i] - start_edges[i])  # every edge made was counted
+        assert delta == pytest.approx(c * 1.0 * COUNTS_PER_RAD, rel=area_rel, abs=1.0)
     # Odometry from those counts is where the (slip-free) plant really is.
-    distance_err, heading_err = pose_error(loop.driver.estimate.pose, loop.emulator.plant.pose)
+    distance_err, heading_err = loop.odometry_error()
     assert distance_err < 1e-3
     assert heading_err < math.radians(0.2)
     assert loop.driver.estimate.wheel_speeds_rad_s == pytest.approx((0, 0, 0), abs=1e-9)
@@ -155,8 +231,8 @@ def test_host_watchdog_zeroes_the_output_and_the_wheels_stop(loop: Loop) -> None
     assert loop.driver.output_wheel_speeds == (0.0, 0.0, 0.0)
     assert loop.driver.diagnostics(loop.t_s).values["command_timed_out"] == "true"
     loop.run(0.4)
-    assert loop.emulator.targets_rad_s == (0.0, 0.0, 0.0)
-    assert max(map(abs, loop.emulator.plant.wheel_speeds_rad_s)) < 1e-3
+    assert loop.board.targets_rad_s == (0.0, 0.0, 0.0)
+    assert max(map(abs, loop.board.wheel_speeds_rad_s)) < 1e-3
 
 
 @pytest.mark.parametrize("step_s", [10.0, -10.0])
@@ -176,7 +252,7 @@ def test_node_clock_steps_neither_stall_the_stamps_nor_disturb_link_or_odometry(
         # (without the monotonic mapping: 10 s in the past for hours, or refused as stale).
         assert lp.host_t_s - 0.02 < lp.driver.estimate.t_s <= lp.host_t_s
         assert lp.backend.state is LinkState.CONNECTED
-        assert lp.emulator.targets_rad_s == command  # a command re-sent every tick stays fresh
+        assert lp.board.targets_rad_s == command  # a command re-sent every tick stays fresh
 
     loop.run(1.0, command, check=follows_the_node_clock)
     diag = loop.driver.diagnostics(loop.host_t_s, loop.mono_s)
@@ -185,62 +261,62 @@ def test_node_clock_steps_neither_stall_the_stamps_nor_disturb_link_or_odometry(
     assert float(diag.values["loop_rate_hz"]) == pytest.approx(200.0, rel=0.01)
     assert loop.backend.status().reboots == 0 and loop.backend.status().reconnects == 0
     assert loop.driver.estimate.wheel_speeds_rad_s == pytest.approx(command, abs=0.05)
-    distance_err, heading_err = pose_error(loop.driver.estimate.pose, loop.emulator.plant.pose)
+    distance_err, heading_err = loop.odometry_error()
     assert distance_err < 1e-3 and heading_err < math.radians(0.2)
 
 
 @pytest.mark.parametrize("timeout_s", [0.5, 0.0])
 def test_a_backward_clock_step_expires_the_command_instead_of_holding_it(
-    tmp_path: Path, timeout_s: float
+    tmp_path: Path, board_kind: str, timeout_s: float
 ) -> None:
-    loop = make_loop(tmp_path, driver_config=DriverConfig(command_timeout_s=timeout_s))
+    loop = make_loop(tmp_path, board_kind, driver_config=DriverConfig(command_timeout_s=timeout_s))
     loop.connect()
     loop.driver.set_wheel_command((5.0, 5.0, 5.0), loop.host_t_s)  # once, never refreshed
     loop.run(0.1)
-    assert loop.emulator.targets_rad_s == (5.0, 5.0, 5.0)
+    assert loop.board.targets_rad_s == (5.0, 5.0, 5.0)
     loop.host_clock_offset_s = -10.0  # the host clock jumps 10 s back (NTP, RTC fix)
     loop.run(DT_S)
     assert loop.driver.output_wheel_speeds == (0.0, 0.0, 0.0)
     assert "clock stepped back" in loop.driver.last_warning
     loop.run(2.0)  # without the fix: held (and the board watchdog fed) for the next 10 s
-    assert loop.emulator.targets_rad_s == (0.0, 0.0, 0.0)
+    assert loop.board.targets_rad_s == (0.0, 0.0, 0.0)
     assert loop.driver.diagnostics(loop.host_t_s).values["command_timed_out"] == "true"
     loop.run(0.1, (1.0, 1.0, 1.0))  # fresh commands on the new clock drive again
-    assert loop.emulator.targets_rad_s == (1.0, 1.0, 1.0)
+    assert loop.board.targets_rad_s == (1.0, 1.0, 1.0)
 
 
-def test_zero_command_timeout_disables_the_host_watchdog(tmp_path: Path) -> None:
-    lp = make_loop(tmp_path, driver_config=DriverConfig(command_timeout_s=0.0))
+def test_zero_command_timeout_disables_the_host_watchdog(tmp_path: Path, board_kind: str) -> None:
+    lp = make_loop(tmp_path, board_kind, driver_config=DriverConfig(command_timeout_s=0.0))
     lp.connect()
     lp.driver.set_wheel_command((2.0, 0.0, -2.0), lp.t_s)
     lp.run(2.0)
     assert lp.driver.output_wheel_speeds == (2.0, 0.0, -2.0)
-    assert lp.emulator.targets_rad_s == (2.0, 0.0, -2.0)
+    assert lp.board.targets_rad_s == (2.0, 0.0, -2.0)
 
 
 def test_board_watchdog_stops_the_wheels_when_the_host_falls_silent(loop: Loop) -> None:
     loop.connect()
     loop.run(0.5, (6.0, -6.0, 3.0))
-    assert loop.emulator.targets_rad_s == (6.0, -6.0, 3.0)
+    assert loop.board.targets_rad_s == (6.0, -6.0, 3.0)
     loop.run_board_only(0.19)  # watchdog 200 ms (asked for in HELLO)
-    assert loop.emulator.targets_rad_s == (6.0, -6.0, 3.0)
+    assert loop.board.targets_rad_s == (6.0, -6.0, 3.0)
     loop.run_board_only(0.02)
-    assert loop.emulator.targets_rad_s == (0.0, 0.0, 0.0)
-    assert loop.emulator.fault_flags & p.Fault.WATCHDOG
+    assert loop.board.targets_rad_s == (0.0, 0.0, 0.0)
+    assert loop.board.fault_flags & p.Fault.WATCHDOG
     loop.run_board_only(0.5)
-    assert max(map(abs, loop.emulator.plant.wheel_speeds_rad_s)) < 1e-3
+    assert max(map(abs, loop.board.wheel_speeds_rad_s)) < 1e-3
     # The host wakes up: it sees the WATCHDOG fault, and its next command clears it.
     loop.run(0.05, (1.0, 1.0, 1.0))
     assert "WATCHDOG" in loop.driver.diagnostics(loop.t_s).values["last_board_fault"]
-    assert not loop.emulator.fault_flags & p.Fault.WATCHDOG
-    assert loop.emulator.targets_rad_s == (1.0, 1.0, 1.0)
+    assert not loop.board.fault_flags & p.Fault.WATCHDOG
+    assert loop.board.targets_rad_s == (1.0, 1.0, 1.0)
 
 
 def test_unplug_and_replug_recovers_within_1_s_with_zero_output_meanwhile(loop: Loop) -> None:
     loop.connect()
     command = (5.0, -3.0, 2.0)
     loop.run(0.5, command)
-    loop.emulator.vanish()
+    loop.board.vanish()
     unplugged_at = loop.t_s
     pose_at_unplug = loop.driver.estimate.pose
 
@@ -250,15 +326,15 @@ def test_unplug_and_replug_recovers_within_1_s_with_zero_output_meanwhile(loop: 
         assert twist == (0.0, 0.0, 0.0)  # motors considered stopped
         assert lp.driver.estimate.pose == pose_at_unplug  # no reports, no motion, no jump
         if lp.t_s - unplugged_at > 0.2 + DT_S:  # the board watchdog has cut the motors
-            assert lp.emulator.targets_rad_s == (0.0, 0.0, 0.0)
+            assert lp.board.targets_rad_s == (0.0, 0.0, 0.0)
 
     loop.run(0.6, command, check=zero_meanwhile)
     diag = loop.driver.diagnostics(loop.t_s)
     assert diag.level == ERROR and diag.message.startswith("disconnected: cannot open")
     assert diag.values["board_state"] == "unknown"
-    assert max(map(abs, loop.emulator.plant.wheel_speeds_rad_s)) < 0.01  # 8 τ after the cut
+    assert max(map(abs, loop.board.wheel_speeds_rad_s)) < 0.01  # 8 τ after the cut
 
-    loop.emulator.come_back()
+    loop.board.come_back()
     replugged_at = loop.t_s
     while loop.backend.state is not LinkState.CONNECTED:
         loop.run(DT_S, command)
@@ -268,11 +344,11 @@ def test_unplug_and_replug_recovers_within_1_s_with_zero_output_meanwhile(loop: 
     # The board kept counting while unplugged (it coasted to a stop under its watchdog), so the
     # first report after the handshake brings the pose up to the truth in one step, no jump back.
     loop.run(0.02, command)
-    distance_err, heading_err = pose_error(loop.driver.estimate.pose, loop.emulator.plant.pose)
+    distance_err, heading_err = loop.odometry_error()
     assert distance_err < 2e-3 and heading_err < math.radians(0.3)
     loop.run(0.3, command)
-    assert loop.emulator.targets_rad_s == command  # driving again after the handshake
-    distance_err, heading_err = pose_error(loop.driver.estimate.pose, loop.emulator.plant.pose)
+    assert loop.board.targets_rad_s == command  # driving again after the handshake
+    distance_err, heading_err = loop.odometry_error()
     assert distance_err < 3e-3 and heading_err < math.radians(0.5)
 
 
@@ -280,25 +356,23 @@ def test_garbage_crc_errors_and_partial_frames_cause_no_motion_and_no_jump(loop:
     loop.connect()
     loop.run(0.2, (0.0, 0.0, 0.0))
     pose0 = loop.driver.estimate.pose
-    bad_report = bytearray(
-        p.encode_message(p.EncoderReport(loop.emulator.boot_id, 0, (9999,) * 3), 1)
-    )
+    bad_report = bytearray(p.encode_message(p.EncoderReport(loop.board.boot_id, 0, (9999,) * 3), 1))
     bad_report[10] ^= 0xFF  # CRC no longer matches
     wrong_boot = p.encode_message(p.EncoderReport(1, 0, (5000, 5000, 5000)), 2)
     injections = [
         b"\x00\xff\xa5\x5a\xa5\x13\x37 line noise \xa5",
         bytes(bad_report),
-        p.encode_message(p.EncoderReport(loop.emulator.boot_id, 0, (777,) * 3), 3)[:15],
+        p.encode_message(p.EncoderReport(loop.board.boot_id, 0, (777,) * 3), 3)[:15],
         b"\xa5\x5a\x01\x40",  # a header promising 64 bytes that never come complete
         wrong_boot[:-1] + bytes([wrong_boot[-1] ^ 1]),
     ]
 
     def still(lp: Loop) -> None:
-        assert lp.emulator.targets_rad_s == (0.0, 0.0, 0.0)
+        assert lp.board.targets_rad_s == (0.0, 0.0, 0.0)
         assert lp.driver.estimate.pose == pose0
 
     for junk in injections:
-        loop.emulator.inject(junk)
+        loop.board.inject(junk)
         loop.run(0.05, (0.0, 0.0, 0.0), check=still)
     status = loop.backend.status()
     assert status.state is LinkState.CONNECTED
@@ -309,22 +383,20 @@ def test_garbage_crc_errors_and_partial_frames_cause_no_motion_and_no_jump(loop:
 
 def test_noisy_link_both_ways_leaves_no_unintended_motion(loop: Loop) -> None:
     loop.connect()
-    loop.emulator.faults = ByteFaults(
-        drop_tx=0.003, garble_tx=0.003, drop_rx=0.003, garble_rx=0.003
-    )
+    loop.board.faults = ByteFaults(drop_tx=0.003, garble_tx=0.003, drop_rx=0.003, garble_rx=0.003)
     command = (3.0, 3.0, -1.5)
     allowed = {(0.0, 0.0, 0.0), command}
 
     def only_commanded(lp: Loop) -> None:
         # A garbled command never reaches the motors: the board applies exactly what was sent.
-        assert lp.emulator.targets_rad_s in allowed
+        assert lp.board.targets_rad_s in allowed
 
     loop.run(2.0, command, check=only_commanded)
     status = loop.backend.status()
     assert status.frame_errors + status.frames_lost > 0
-    assert loop.emulator.rx_errors > 0
+    assert loop.board.rx_errors > 0
     assert loop.backend.state is LinkState.CONNECTED
-    distance_err, heading_err = pose_error(loop.driver.estimate.pose, loop.emulator.plant.pose)
+    distance_err, heading_err = loop.odometry_error()
     assert distance_err < 3e-3 and heading_err < math.radians(0.5)  # lost reports, no jumps
 
 
@@ -332,78 +404,75 @@ def test_board_reboot_is_detected_and_odometry_continues_without_a_jump(loop: Lo
     loop.connect()
     command = (4.0, 4.0, 4.0)  # pure rotation, ≈ 0.87 rad/s
     loop.run(0.6, command)
-    counts_before = loop.emulator.encoder_counts
-    loop.emulator.reboot()
-    assert loop.emulator.encoder_counts == (0, 0, 0)
+    counts_before = loop.board.encoder_counts
+    loop.board.reboot()
     assert max(counts_before) > 400  # without detection the odometry would jump back by this
 
     def no_jump(lp: Loop) -> None:
-        # At most one report's worth of motion (10 ms) goes unseen across the reboot.
-        d, h = pose_error(lp.driver.estimate.pose, lp.emulator.plant.pose)
-        assert d < 1e-3 and h < math.radians(1.0)
+        # At most one report's worth of motion (10 ms) goes unseen across the reboot, plus the
+        # real firmware's boot (4.5 ms until its first report: ADC entropy, EEPROM counter).
+        d, h = lp.odometry_error()
+        assert d < 1e-3 and h < math.radians(REBOOT_HEADING_DEG[lp.kind])
 
     def unconfigured_board_stays_still(lp: Loop) -> None:
         no_jump(lp)
-        if not lp.emulator.configured:  # commands sent before the host noticed are ignored
-            assert lp.emulator.targets_rad_s == (0.0, 0.0, 0.0)
+        if not lp.board.configured:  # commands sent before the host noticed are ignored
+            assert lp.board.targets_rad_s == (0.0, 0.0, 0.0)
 
     loop.run(DT_S, command, check=unconfigured_board_stays_still)
-    assert not loop.emulator.configured
+    assert not loop.board.configured
+    assert max(loop.board.encoder_counts) < 50  # counting from 0 again (the wheels coast)
     loop.run(0.3, command, check=unconfigured_board_stays_still)
     status = loop.backend.status()
     assert status.reboots == 1
     assert loop.backend.state is LinkState.CONNECTED
-    assert loop.emulator.targets_rad_s == command
+    assert loop.board.targets_rad_s == command
 
 
 def test_a_restarted_board_with_an_unchanged_boot_id_is_detected_as_a_reboot(loop: Loop) -> None:
     """A firmware without an entropy source: every boot sends the same boot id."""
     loop.connect()
     loop.run(0.6, (4.0, 4.0, 4.0))
-    old = loop.emulator
-    old.close()  # power cycle: the port goes away ...
-    loop.emulator = BoardEmulator(old.config, link_path=old.link_path)  # ... the board is back
-    loop.emulator.boot_id = old.boot_id
-    try:
-        loop.run(0.05)  # the host notices the dead port
-        pose = loop.driver.estimate.pose
-        assert max(old.encoder_counts) > 400  # the new board counts from 0 again
+    old_boot_id, old_counts = loop.board.boot_id, loop.board.encoder_counts
+    assert max(old_counts) > 400  # the new board counts from 0 again
+    # Power cycle: the port goes away, the board is back with the same boot id.
+    loop.board = loop.board.power_cycled()
+    loop.run(0.05)  # the host notices the dead port
+    assert loop.board.boot_id == old_boot_id
+    pose = loop.driver.estimate.pose
 
-        def no_jump(lp: Loop) -> None:
-            assert lp.driver.estimate.pose == pose  # the new board stands still
+    def no_jump(lp: Loop) -> None:
+        assert lp.driver.estimate.pose == pose  # the new board stands still
 
-        loop.run(1.0, (0.0, 0.0, 0.0), check=no_jump)
-        status = loop.backend.status()
-        assert loop.backend.state is LinkState.CONNECTED
-        assert status.reboots == 1 and status.reconnects == 1
-        assert status.details["boot_id"] == f"0x{old.boot_id:08x}"
-        loop.run(0.5, (2.0, 2.0, 2.0))  # odometry goes on from there, rotating in place
-        d, h = pose_error(loop.driver.estimate.pose, pose)
-        turned = loop.emulator.plant.pose.theta  # the new plant started at the origin
-        assert turned > 0.15
-        assert d < 1e-3 and h == pytest.approx(turned, abs=0.01)
-    finally:
-        loop.emulator.close()
-        loop.emulator = old
+    loop.run(1.0, (0.0, 0.0, 0.0), check=no_jump)
+    status = loop.backend.status()
+    assert loop.backend.state is LinkState.CONNECTED
+    assert status.reboots == 1 and status.reconnects == 1
+    assert status.details["boot_id"] == f"0x{old_boot_id:08x}"
+    loop.run(0.5, (2.0, 2.0, 2.0))  # odometry goes on from there, rotating in place
+    d, h = pose_error(loop.driver.estimate.pose, pose)
+    turned = loop.board.pose.theta  # the new base started at the origin
+    assert turned > 0.15
+    assert d < 1e-3 and h == pytest.approx(turned, abs=0.01)
 
 
 def test_a_reboot_with_an_unchanged_boot_id_is_caught_by_the_board_clock(loop: Loop) -> None:
     loop.connect()
     command = (4.0, 4.0, 4.0)
     loop.run(0.6, command)
-    boot_id = loop.emulator.boot_id
-    loop.emulator.reboot()
-    loop.emulator.boot_id = boot_id
+    boot_id = loop.board.boot_id
+    loop.board.reboot_keeping_boot_id()
 
     def no_jump(lp: Loop) -> None:
-        d, h = pose_error(lp.driver.estimate.pose, lp.emulator.plant.pose)
-        assert d < 1e-3 and h < math.radians(1.0)
+        d, h = lp.odometry_error()  # as in the test above
+        assert d < 1e-3 and h < math.radians(REBOOT_HEADING_DEG[lp.kind])
 
     loop.run(0.3, command, check=no_jump)
+    assert loop.board.boot_id == boot_id
     status = loop.backend.status()
     assert status.reboots == 1 and status.frames_lost == 0  # board seq restarted, not lost
     assert loop.backend.state is LinkState.CONNECTED
-    assert loop.emulator.targets_rad_s == command  # handshaken again
+    assert loop.board.targets_rad_s == command  # handshaken again
 
 
 def test_reboot_while_standing_still_keeps_the_pose_exactly(loop: Loop) -> None:
@@ -411,7 +480,7 @@ def test_reboot_while_standing_still_keeps_the_pose_exactly(loop: Loop) -> None:
     loop.run(0.3, (2.0, -1.0, 0.5))
     loop.run(0.5, (0.0, 0.0, 0.0))
     pose = loop.driver.estimate.pose
-    loop.emulator.reboot()
+    loop.board.reboot()
     loop.run(0.5, (0.0, 0.0, 0.0))
     assert loop.backend.status().reboots == 1
     assert loop.driver.estimate.pose == pose
@@ -419,19 +488,26 @@ def test_reboot_while_standing_still_keeps_the_pose_exactly(loop: Loop) -> None:
 
 @pytest.mark.parametrize("bits", [16, 32])
 @pytest.mark.parametrize("direction", [1.0, -1.0])
-def test_counter_wraparound_is_continuous(tmp_path: Path, bits: int, direction: float) -> None:
+def test_counter_wraparound_is_continuous(
+    tmp_path: Path, board_kind: str, bits: int, direction: float
+) -> None:
     # Start 500 counts from the wrap point in the direction of travel; 8 rad/s crosses it in ~0.4 s.
     start = 2**bits - 500 if direction > 0 else 500
-    lp = make_loop(tmp_path, counter_bits=bits, initial_count=start)
+    lp = make_loop(tmp_path, board_kind, counter_bits=bits, initial_count=start)
     lp.connect()
     command = (8.0 * direction, -4.0 * direction, 4.0 * direction)
     lp.run(1.0, command)
     lp.run(0.3, (0.0, 0.0, 0.0))
-    raw = lp.emulator.encoder_counts[0]
+    raw = lp.board.encoder_counts[0]
     assert (raw < start) if direction > 0 else (raw > start)  # the counter really wrapped
+    # The host's unwrapped angle is the wheel's true one (±2.5 counts: floor and report lag);
+    # for the emulator's first-order motor that is the command's area, 8 rad.
     angles = lp.driver.estimate.wheel_angles_rad
-    assert angles[0] == pytest.approx(8.0 * direction * 1.0, abs=2.5 / COUNTS_PER_RAD)
-    d, h = pose_error(lp.driver.estimate.pose, lp.emulator.plant.pose)
+    assert angles[0] == pytest.approx(lp.board.wheel_angles_rad[0], abs=2.5 / COUNTS_PER_RAD)
+    assert abs(angles[0]) == pytest.approx(
+        8.0, rel={"emulator": 0.0, "firmware": 0.08}[lp.kind], abs=2.5 / COUNTS_PER_RAD
+    )
+    d, h = lp.odometry_error()
     assert d < 1e-3 and h < math.radians(0.2)
 
 
@@ -439,7 +515,7 @@ def test_speed_limit_keeps_the_direction(loop: Loop) -> None:
     loop.connect()
     loop.run(0.1, (40.0, 20.0, -10.0))
     assert loop.driver.output_wheel_speeds == pytest.approx((20.0, 10.0, -5.0), abs=1e-12)
-    assert loop.emulator.targets_rad_s == (20.0, 10.0, -5.0)
+    assert loop.board.targets_rad_s == (20.0, 10.0, -5.0)
     assert loop.driver.diagnostics(loop.t_s).values["speed_limit_scale"] == "0.500"
 
 
@@ -449,13 +525,13 @@ def test_estop_latches_zero_until_released(loop: Loop) -> None:
     loop.driver.set_estop(True)
     loop.run(0.3, (3.0, 3.0, 3.0))  # the controller keeps commanding
     assert loop.driver.output_wheel_speeds == (0.0, 0.0, 0.0)
-    assert loop.emulator.targets_rad_s == (0.0, 0.0, 0.0)
+    assert loop.board.targets_rad_s == (0.0, 0.0, 0.0)
     assert loop.driver.diagnostics(loop.t_s).level == WARN
     loop.driver.set_estop(False)
     loop.run(0.01)  # no fresh command after the release: still zero
     assert loop.driver.output_wheel_speeds == (0.0, 0.0, 0.0)
     loop.run(0.05, (1.0, 2.0, 3.0))
-    assert loop.emulator.targets_rad_s == (1.0, 2.0, 3.0)
+    assert loop.board.targets_rad_s == (1.0, 2.0, 3.0)
 
 
 def test_bad_commands_are_rejected_with_zero_motion(loop: Loop) -> None:
@@ -464,7 +540,7 @@ def test_bad_commands_are_rejected_with_zero_motion(loop: Loop) -> None:
     reason = loop.driver.set_wheel_command((1.0, float("nan"), 1.0), loop.t_s)
     assert reason is not None and "finite" in reason
     loop.run(0.05)
-    assert loop.emulator.targets_rad_s == (0.0, 0.0, 0.0)
+    assert loop.board.targets_rad_s == (0.0, 0.0, 0.0)
     reason = loop.driver.set_wheel_command((1.0, 2.0), loop.t_s)
     assert reason is not None and "expected 3" in reason
     assert loop.driver.diagnostics(loop.t_s).values["rejected_commands"] == "2"
@@ -491,16 +567,19 @@ def test_diagnostics_report_loop_rate_frame_errors_and_board_faults(loop: Loop) 
     assert float(diag.values["loop_rate_hz"]) == pytest.approx(200.0, rel=0.01)  # 5 ms ticks
     assert diag.values["connection"] == "connected"
     assert diag.values["counter_bits"] == "32"
-    loop.emulator.stall_wheel(1)
+    loop.board.stall_wheel(1)
     loop.run(0.5, (0.0, 5.0, 0.0))
     diag = loop.driver.diagnostics(loop.t_s)
     assert diag.level == WARN and "STALL" in diag.message
-    assert diag.values["last_board_fault"] == "STALL"
-    loop.emulator.stall_wheel(1, False)
+    # The firmware's PI loop also saturates against the stalled wheel: PWM_SATURATED (bit 7,
+    # which this host names BIT7).
+    assert "STALL" in diag.values["last_board_fault"].split()
+    loop.board.stall_wheel(1, False)
     loop.run(0.3, (0.0, 5.0, 0.0))
     diag = loop.driver.diagnostics(loop.t_s)
     assert diag.values["board_faults_now"] == "none"
-    assert diag.values["last_board_fault"] == "STALL"  # kept for the operator
+    kept = set(diag.values["last_board_fault"].split())  # kept for the operator
+    assert kept == {"STALL"} if loop.kind == "emulator" else kept and kept <= {"STALL", "BIT7"}
 
 
 def test_counter_width_mismatch_is_refused_with_the_parameter_name(tmp_path: Path) -> None:
@@ -509,10 +588,11 @@ def test_counter_width_mismatch_is_refused_with_the_parameter_name(tmp_path: Pat
     status = lp.backend.status()
     assert status.state is LinkState.DISCONNECTED
     assert "16-bit counters but parameter 'encoder_counter_bits' is 32" in status.message
-    assert lp.emulator.targets_rad_s == (0.0, 0.0, 0.0)
+    assert lp.board.targets_rad_s == (0.0, 0.0, 0.0)
 
 
-def test_encoder_ppr_and_applied_watchdog_are_checked_at_handshake(loop: Loop) -> None:
+def test_encoder_ppr_and_applied_watchdog_are_checked_at_handshake(emulator_loop: Loop) -> None:
+    loop = emulator_loop
     cfg = loop.backend.config
     loop.backend.config = SerialConfig(port=cfg.port, encoder_ppr=500)
     loop.run(0.2)
@@ -521,27 +601,28 @@ def test_encoder_ppr_and_applied_watchdog_are_checked_at_handshake(loop: Loop) -
     assert "300 ppr encoders but parameter 'encoder_ppr' is 500" in status.message
     # A firmware that ignores the watchdog asked for (applies its 200 ms default to a 100 ms ask).
     loop.backend.config = SerialConfig(port=cfg.port, encoder_ppr=300, board_watchdog_s=0.1)
-    on_hello = loop.emulator._on_hello
-    loop.emulator._on_hello = lambda hello, now: on_hello(p.Hello(1, 0, 10), now)
+    on_hello = loop.board._on_hello
+    loop.board._on_hello = lambda hello, now: on_hello(p.Hello(1, 0, 10), now)
     loop.run(1.0)
     status = loop.backend.status()
     assert status.state is LinkState.DISCONNECTED
     assert "200 ms watchdog but parameter 'serial.board_watchdog_s' asks for 100 ms" in (
         status.message
     )
-    assert loop.emulator.targets_rad_s == (0.0, 0.0, 0.0)
+    assert loop.board.targets_rad_s == (0.0, 0.0, 0.0)
 
 
-def test_a_board_that_lost_its_configuration_is_greeted_again(loop: Loop) -> None:
+def test_a_board_that_lost_its_configuration_is_greeted_again(emulator_loop: Loop) -> None:
+    loop = emulator_loop
     loop.connect()
     loop.run(0.1, (1.0, 1.0, 1.0))
-    with loop.emulator._lock:  # same boot id, same clock, but back to "waiting for HELLO"
-        loop.emulator.configured = False
-        loop.emulator.targets_rad_s = (0.0, 0.0, 0.0)
-        loop.emulator._set_flag(p.Fault.NOT_CONFIGURED, True)
+    with loop.board._lock:  # same boot id, same clock, but back to "waiting for HELLO"
+        loop.board.configured = False
+        loop.board.targets_rad_s = (0.0, 0.0, 0.0)
+        loop.board._set_flag(p.Fault.NOT_CONFIGURED, True)
     loop.run(0.3, (1.0, 1.0, 1.0))
-    assert loop.emulator.configured
-    assert loop.emulator.targets_rad_s == (1.0, 1.0, 1.0)
+    assert loop.board.configured
+    assert loop.board.targets_rad_s == (1.0, 1.0, 1.0)
     assert loop.backend.state is LinkState.CONNECTED
     assert loop.backend.status().reboots == 0
 
@@ -553,11 +634,11 @@ def test_close_stops_the_motors_before_releasing_the_port(loop: Loop) -> None:
     # The kernel hands pty bytes on asynchronously: give the board up to 50 steps of 1 ms of its
     # time (well inside its 0.2 s watchdog, so only the STOP can zero it) and 2 ms of real time.
     for k in range(1, 51):
-        loop.emulator.step(loop.t_s + 0.001 * k)
-        if loop.emulator.targets_rad_s == (0.0, 0.0, 0.0):
+        loop.board.step(loop.t_s + 0.001 * k)
+        if loop.board.targets_rad_s == (0.0, 0.0, 0.0):
             break
         time.sleep(0.002)
-    assert loop.emulator.targets_rad_s == (0.0, 0.0, 0.0)
+    assert loop.board.targets_rad_s == (0.0, 0.0, 0.0)
     assert loop.backend.state is LinkState.DISCONNECTED
 
 
@@ -583,11 +664,35 @@ def test_missing_port_is_retried_with_back_off(tmp_path: Path) -> None:
     assert gaps == pytest.approx(expected, abs=DT_S + 1e-9)
 
 
-def test_real_time_threaded_emulator_and_polling_host(tmp_path: Path) -> None:
-    """The way the node runs: board in its own thread, host polled from a timer, real clock."""
+@contextlib.contextmanager
+def real_time_board(tmp_path: Path, board_kind: str):
+    """A board on its own real clock, as a user runs it: the emulator's thread, or the harness
+    process in real time (its command-line contract: --link, the pty on stdout, SIGTERM)."""
     link = str(tmp_path / "board")
-    with BoardEmulator(link_path=link) as emulator:
-        emulator.start()
+    if board_kind == "emulator":
+        with BoardEmulator(link_path=link) as emulator:
+            emulator.start()
+            yield link
+        return
+    try:
+        harness, firmware = locate_harness(), locate_firmware()
+    except SimavrUnavailableError as exc:
+        pytest.skip(f"firmware board unavailable: {exc}")
+    proc = subprocess.Popen(
+        [str(harness), "--link", link, str(firmware)], stdout=subprocess.PIPE, text=True
+    )
+    try:
+        assert proc.stdout is not None and proc.stdout.readline().strip() == os.readlink(link)
+        yield link
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=5) == 0
+    assert not os.path.lexists(link)
+
+
+def test_real_time_board_and_polling_host(tmp_path: Path, board_kind: str) -> None:
+    """The way the node runs: board on its own clock, host polled from a timer, real clock."""
+    with real_time_board(tmp_path, board_kind) as link:
         backend = SerialBackend(SerialConfig(port=link))
         driver = BaseDriver(backend, GEOMETRY)
         try:
@@ -634,8 +739,8 @@ def test_a_board_that_stops_reading_never_blocks_the_timer_and_the_link_is_lost(
     loop.run(0.1, command)
     # The firmware stops reading its USB endpoint but keeps reporting; the kernel's queue towards
     # it fills up (here at once, with bytes written through a second handle on the same pty).
-    loop.emulator._read_input = lambda: b""
-    fd = os.open(loop.emulator.pty_path, os.O_WRONLY | os.O_NONBLOCK | os.O_NOCTTY)
+    loop.board.stop_reading()
+    fd = os.open(loop.board.pty_path, os.O_WRONLY | os.O_NONBLOCK | os.O_NOCTTY)
     try:
 
         def fill() -> None:
@@ -660,7 +765,7 @@ def test_a_board_that_stops_reading_never_blocks_the_timer_and_the_link_is_lost(
         worst_s = 0.0
         for _ in range(round(1.0 / DT_S)):
             loop.t_s += DT_S
-            loop.emulator.step(loop.t_s)
+            loop.board.step(loop.t_s)
             fill()  # the board never drains it
             start = time.monotonic()
             with interrupted_after(1.0):

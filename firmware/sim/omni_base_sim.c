@@ -125,9 +125,10 @@ static double load_worst, load_sum;
 static uint64_t load_windows;
 static uint64_t tx_bytes, rx_bytes, tx_dropped;
 
-/* eeprom image before the current boot (for a reboot that keeps the boot id) */
+/* EEPROM and SRAM before the current boot (for a reboot that keeps the boot id) */
 static uint8_t eeprom_before_boot[4096];
 static uint32_t eeprom_size;
+static uint8_t *sram_before_boot;
 
 static volatile sig_atomic_t stop_requested;
 
@@ -597,22 +598,29 @@ static void run_until(avr_cycle_count_t target)
 	}
 }
 
-static void snapshot_eeprom(void)
+static void snapshot_before_boot(void)
 {
 	avr_eeprom_desc_t d = {.ee = eeprom_before_boot, .offset = 0, .size = eeprom_size};
 	if (eeprom_size)
 		avr_ioctl(avr, AVR_IOCTL_EEPROM_GET, &d);
+	if (!sram_before_boot)
+		sram_before_boot = malloc((size_t)avr->ramend + 1);
+	memcpy(sram_before_boot, avr->data, (size_t)avr->ramend + 1);
 }
 
 static void reset_board(bool same_boot)
 {
-	if (same_boot && eeprom_size) {
-		/* the EEPROM as it was before the current boot: a firmware whose boot counter write was
-		 * lost derives the same boot id again */
+	if (same_boot) {
+		/* EEPROM and RAM as they were before the current boot: the firmware meets exactly the
+		 * state it booted from last time and derives the same boot id again (a board whose
+		 * boot-counter write was lost, with no entropy source) */
 		avr_eeprom_desc_t d = {.ee = eeprom_before_boot, .offset = 0, .size = eeprom_size};
-		avr_ioctl(avr, AVR_IOCTL_EEPROM_SET, &d);
+		if (eeprom_size)
+			avr_ioctl(avr, AVR_IOCTL_EEPROM_SET, &d);
+		size_t io_end = (size_t)avr->ioend + 1;
+		memcpy(avr->data + io_end, sram_before_boot + io_end, (size_t)avr->ramend + 1 - io_end);
 	} else {
-		snapshot_eeprom();
+		snapshot_before_boot();
 	}
 	avr_reset(avr);
 	uart_rx_ready = false;
@@ -873,6 +881,7 @@ int main(int argc, char **argv)
 	avr->sleep = count_sleep;
 	avr_load_firmware(avr, &fw);
 	avr->frequency = (uint32_t)F_CPU_HZ; /* the board's crystal, whatever the ELF says */
+	avr->vcc = avr->avcc = avr->aref = 5000; /* mV: the Mega's 5 V rail (the ADC needs them) */
 	eeprom_size = avr->e2end + 1 <= sizeof eeprom_before_boot ? avr->e2end + 1 : 0;
 
 	uint32_t flags = 0; /* no console echo, no sleeping in status polls: we keep time ourselves */
@@ -887,7 +896,7 @@ int main(int argc, char **argv)
 		wheels[i].reverse_motor = reverse[i];
 		wheels[i].swap_encoder = swap[i];
 	}
-	snapshot_eeprom();
+	snapshot_before_boot();
 	start_model_timers();
 
 	struct sigaction sa;

@@ -31,7 +31,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 from omni_base.drivers import protocol as p
-from omni_base.kinematics import BaseGeometry
+from omni_base.kinematics import BaseGeometry, Pose2D
 from omni_base.odometry import EncoderConfig
 from omni_base.simulation import PlantConfig, RealisticPlant
 
@@ -463,6 +463,49 @@ class BoardEmulator:
         self._set_flag(p.Fault.RX_ERRORS, False)
         self._last_sent_flags = int(self._flags)
         self._next_status_s = now_s + STATUS_PERIOD_S
+
+    # --- board-neutral views (the same surface as drivers.simavr_board.SimavrBoard) ----------
+    @property
+    def pose(self) -> Pose2D:
+        """Where the base really is (the plant's pose)."""
+        return self.plant.pose
+
+    @property
+    def wheel_speeds_rad_s(self) -> tuple[float, ...]:
+        return self.plant.wheel_speeds_rad_s
+
+    @property
+    def wheel_angles_rad(self) -> tuple[float, ...]:
+        return self.plant.wheel_angles_rad
+
+    @property
+    def report_line_time_s(self) -> float:
+        """An ENCODER_REPORT is in the pty the moment its counters are latched."""
+        return 0.0
+
+    @property
+    def model_edges(self) -> tuple[int, ...]:
+        """Encoder edges the motors produced: here the plant's own (lossless) counters."""
+        return self.plant.encoder_counts
+
+    def reboot_keeping_boot_id(self) -> None:
+        """A reboot after which the board sends its previous boot id again (no entropy source)."""
+        with self._lock:
+            boot_id = self.boot_id
+            self.reboot()
+            self.boot_id = boot_id
+
+    def power_cycled(self) -> BoardEmulator:
+        """Switch off and on: this board closes, a new one with the same configuration, link and
+        boot id (a firmware without an entropy source) starts from zero."""
+        self.close()
+        board = BoardEmulator(self.config, link_path=self.link_path)
+        board.boot_id = self.boot_id
+        return board
+
+    def stop_reading(self) -> None:
+        """The firmware stops reading its input: the host's queue towards it fills up."""
+        self._read_input = lambda: b""  # type: ignore[method-assign]
 
     # --- real-time thread ----------------------------------------------------------------------
     def start(self, period_s: float = 0.001) -> None:

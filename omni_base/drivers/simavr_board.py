@@ -30,22 +30,51 @@ FIRMWARE_ENV = "OMNI_BASE_FIRMWARE"  # path of the firmware ELF
 DEFAULT_HARNESS = REPO_ROOT / "firmware" / "sim" / "build" / "omni_base_sim"
 DEFAULT_FIRMWARE = REPO_ROOT / "firmware" / "build" / "omni_base.elf"
 AVR_DATA_OFFSET = 0x800000  # avr-ld puts SRAM addresses at 0x800000 + address
+AVR_EEPROM_OFFSET = 0x810000
 US_PER_S = 1_000_000
 COUNT_MASK = 0xFFFFFFFF
+# An ENCODER_REPORT frame (28 bytes) on USART0 at UBRR0 = 16 with U2X0: simavr counts 11 bit
+# times of 8 * (16 + 1) cycles per byte (it includes a parity slot even in 8N1).
+REPORT_LINE_TIME_S = 28 * 11 * 8 * (16 + 1) / 16e6
 
-# The firmware variables the board reads (FIRMWARE-DESIGN.md, "Requests from simavr"):
-# name -> struct format of the whole object.
-FIRMWARE_SYMBOLS = {
-    "enc_count": "<3i",
-    "target_mrad_s": "<3i",
-    "fault_flags": "<H",
-    "configured": "<B",
-    "rx_error_count": "<H",
-    "boot_id": "<I",
-    "tick_overruns": "<H",
-    "reports_dropped": "<H",
-    "encoder_errors": "<H",
-}
+# The firmware's diagnostics global (firmware/src/avr/hal.h, FIRMWARE-DESIGN.md): field name and
+# struct code, in order; AVR structs have no padding. The last three fields came later: an ELF
+# without them is refused with a clear message.
+DIAG_SYMBOL = "omni_diag"
+DIAG_MAGIC = 0x4F4D4E49
+DIAG_FIELDS = (
+    ("magic", "I"),
+    ("control_ticks", "I"),
+    ("tick_overruns", "I"),
+    ("encoder_errors", "3I"),
+    ("reports_sent", "I"),
+    ("reports_dropped", "I"),
+    ("status_sent", "I"),
+    ("frames_dropped", "I"),
+    ("rx_overflows", "I"),
+    ("rx_errors", "I"),
+    ("max_loop_us", "H"),
+    ("reset_flags", "B"),
+    ("state", "B"),
+    ("boot_id", "I"),
+    ("reset_counter", "I"),
+    ("target_mrad_s", "3i"),
+    ("faults", "H"),
+    ("configured", "B"),
+)
+DIAG_FORMAT = "<" + "".join(code for _, code in DIAG_FIELDS)
+COUNTS_SYMBOL = "counts"  # encoders.c: the live counters, u32 x 3 in the 32-bit build
+
+
+def decode_diag(raw: bytes) -> dict[str, int | tuple[int, ...]]:
+    """``omni_diag``'s bytes as a field -> value map (arrays as tuples)."""
+    values = list(struct.unpack(DIAG_FORMAT, raw))
+    out: dict[str, int | tuple[int, ...]] = {}
+    for name, code in DIAG_FIELDS:
+        n = int(code[:-1]) if len(code) > 1 else 1
+        taken, values = values[:n], values[n:]
+        out[name] = tuple(taken) if n > 1 else taken[0]
+    return out
 
 
 class SimavrUnavailableError(RuntimeError):
@@ -76,7 +105,8 @@ def read_data_symbols(elf_path: str | os.PathLike[str]) -> dict[str, Symbol]:
             name_off, value, sym_size, info, _other, _shndx = struct.unpack_from(
                 "<IIIBBH", data, offset + k * entsize
             )
-            if info & 0xF != 1 or value < AVR_DATA_OFFSET:  # STT_OBJECT in SRAM only
+            # STT_OBJECT in SRAM only (EEPROM variables sit at 0x810000)
+            if info & 0xF != 1 or not AVR_DATA_OFFSET <= value < AVR_EEPROM_OFFSET:
                 continue
             end = data.index(b"\0", strtab_offset + name_off)
             name = data[strtab_offset + name_off : end].decode()
@@ -199,14 +229,13 @@ class SimavrBoard:
         self.reversed_motors = tuple(reversed_motors)
         self.swapped_encoders = tuple(swapped_encoders)
         self._symbols = read_data_symbols(self.firmware)
-        missing = [n for n in FIRMWARE_SYMBOLS if n not in self._symbols]
-        if missing:
-            raise SimavrUnavailableError(f"{self.firmware} lacks the symbols {', '.join(missing)}")
-        for name, fmt in FIRMWARE_SYMBOLS.items():
-            if self._symbols[name].size != struct.calcsize(fmt):
+        for name, size in ((DIAG_SYMBOL, struct.calcsize(DIAG_FORMAT)), (COUNTS_SYMBOL, 12)):
+            found = self._symbols.get(name)
+            if found is None or found.size != size:
+                have = "missing" if found is None else f"{found.size} bytes"
                 raise SimavrUnavailableError(
-                    f"{name} in {self.firmware} is {self._symbols[name].size} bytes, "
-                    f"expected {struct.calcsize(fmt)} ({fmt})"
+                    f"{self.firmware}: symbol {name!r} is {have}, this board reads {size} bytes "
+                    "(layout in FIRMWARE-DESIGN.md)"
                 )
         args = [str(self.harness), "--lockstep"]
         if link_path:
@@ -249,16 +278,20 @@ class SimavrBoard:
     def _state(self) -> ModelState:
         return ModelState.parse(self._command("state"))
 
-    def peek(self, name: str) -> tuple[int, ...]:
-        """A firmware variable by name (see FIRMWARE_SYMBOLS), decoded."""
+    def peek(self, name: str) -> bytes:
+        """The raw bytes of a firmware variable, by symbol name."""
         sym = self._symbols[name]
-        raw = bytes.fromhex(self._command(f"peek {sym.address:x} {sym.size}").split()[1])
-        return struct.unpack(FIRMWARE_SYMBOLS[name], raw)
+        return bytes.fromhex(self._command(f"peek {sym.address:x} {sym.size}").split()[1])
 
-    def poke(self, name: str, *values: int) -> None:
+    def poke(self, name: str, raw: bytes) -> None:
         sym = self._symbols[name]
-        raw = struct.pack(FIRMWARE_SYMBOLS[name], *values)
+        if len(raw) != sym.size:
+            raise ValueError(f"{name} is {sym.size} bytes, got {len(raw)}")
         self._command(f"poke {sym.address:x} {raw.hex()}")
+
+    def diag(self) -> dict[str, int | tuple[int, ...]]:
+        """The firmware's ``omni_diag`` now (as of its last main-loop pass)."""
+        return decode_diag(self.peek(DIAG_SYMBOL))
 
     # --- the board surface the tests share with BoardEmulator ----------------------------------
     @property
@@ -275,32 +308,43 @@ class SimavrBoard:
 
     @property
     def targets_rad_s(self) -> tuple[float, ...]:
-        return tuple(v / p.MRAD_PER_RAD for v in self.peek("target_mrad_s"))
+        return tuple(v / p.MRAD_PER_RAD for v in self.diag()["target_mrad_s"])  # type: ignore[union-attr]
 
     @property
     def encoder_counts(self) -> tuple[int, ...]:
-        return tuple(c & COUNT_MASK for c in self.peek("enc_count"))
+        return struct.unpack("<3I", self.peek(COUNTS_SYMBOL))
 
     @property
     def fault_flags(self) -> p.Fault:
-        return p.Fault(self.peek("fault_flags")[0])
+        return p.Fault(self.diag()["faults"])
 
     @property
     def configured(self) -> bool:
-        return bool(self.peek("configured")[0])
+        return bool(self.diag()["configured"])
 
     @property
     def rx_errors(self) -> int:
-        return self.peek("rx_error_count")[0]
+        return int(self.diag()["rx_errors"])  # type: ignore[arg-type]
 
     @property
     def boot_id(self) -> int:
-        return self.peek("boot_id")[0]
+        return int(self.diag()["boot_id"])  # type: ignore[arg-type]
+
+    @property
+    def report_line_time_s(self) -> float:
+        """How long an ENCODER_REPORT spends on the serial line after its counters were latched
+        (the part of the transport delay a host cannot tell from the board clock)."""
+        return REPORT_LINE_TIME_S
 
     @property
     def wheel_speeds_rad_s(self) -> tuple[float, ...]:
         """The modelled motors' speeds at the last step."""
         return self.model.speeds_rad_s
+
+    @property
+    def wheel_angles_rad(self) -> tuple[float, ...]:
+        """The modelled wheels' angles since power-up (continuous, not counted)."""
+        return self.model.angles_rad
 
     @property
     def model_edges(self) -> tuple[int, ...]:
@@ -314,7 +358,7 @@ class SimavrBoard:
 
     def set_encoder_counts(self, counts: Iterable[int]) -> None:
         """Preset the firmware's counters (before any motion: the counter-wrap tests)."""
-        self.poke("enc_count", *(((c + 2**31) & COUNT_MASK) - 2**31 for c in counts))
+        self.poke(COUNTS_SYMBOL, struct.pack("<3I", *(c & COUNT_MASK for c in counts)))
 
     def step(self, now_s: float) -> None:
         """Run the firmware and its motors up to ``now_s`` (the first call is its time 0)."""
@@ -351,10 +395,15 @@ class SimavrBoard:
     def faults(self, value) -> None:
         self.set_byte_faults(value.drop_tx, value.garble_tx, value.drop_rx, value.garble_rx)
 
-    def reboot(self, same_boot_id: bool = False) -> None:
-        """Reset the chip (counters and board time from 0). ``same_boot_id``: as if the
-        firmware's boot-counter write had been lost, so it derives the previous boot id again."""
-        self._command("reset same-boot" if same_boot_id else "reset")
+    def reboot(self) -> None:
+        """Reset the chip: the firmware starts again (counters and board time from 0)."""
+        self._command("reset")
+        self.reboots += 1
+
+    def reboot_keeping_boot_id(self) -> None:
+        """A reset with the EEPROM as it was before the current boot, as if the firmware's
+        boot-counter write had been lost: it derives the previous boot id again."""
+        self._command("reset same-boot")
         self.reboots += 1
 
     def vanish(self) -> None:
