@@ -425,6 +425,10 @@ class SimavrBoard:
         if data:
             self._command(f"feed {data.hex()}")
 
+    def reset_load_figures(self) -> None:
+        """Start the CPU-load figures (``model.load_worst``/``load_mean``) afresh from now."""
+        self._command("load-reset")
+
     def stop_reading(self) -> None:
         """The board stops reading its input (the host's queue towards it fills up)."""
         self._command("deaf 1")

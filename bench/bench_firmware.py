@@ -1,0 +1,188 @@
+"""Firmware budgets, measured on the ELF a user flashes, run in simavr (figures only, no pass/fail).
+
+1. Size (avr-size): flash = text + data against 32 KiB, RAM = data + bss against 2 KiB (of the
+   ATmega2560's 8 KiB).
+2. All three wheels commanded at 30 rad/s (full speed: ~5.7 kHz of encoder edges per wheel at
+   x4) for 10 s of simulated time, by the real host stack (BaseDriver + SerialBackend over the
+   pty, 5 ms ticks, in lock-step), then STOP and 1 s to stand still:
+   - encoder edges lost: the firmware's counters against the edges the harness's encoder model
+     made (exact, cycle-timed edges), and the firmware's own impossible-transition count;
+   - control-tick overruns and dropped reports: the firmware's omni_diag counters, and the
+     reports the host received against 100 Hz x the run time;
+   - CPU load: cycles not spent in SLEEP, worst 4 ms window and mean (simavr counts cycles at
+     16 MHz); a firmware that never sleeps reads 100 %; plus the firmware's longest loop pass;
+   - simulated / real time of the harness alone (its `run` commands), and of the whole loop.
+
+Run: python bench/bench_firmware.py   (needs avr-gcc and simavr: .ci/run installs them)
+"""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from omni_base.drivers.backend import LinkState
+from omni_base.drivers.base_driver import BaseDriver, DriverConfig
+from omni_base.drivers.serial_backend import SerialBackend, SerialConfig
+from omni_base.drivers.simavr_board import SimavrBoard, SimavrUnavailableError, locate_firmware
+from omni_base.kinematics import BaseGeometry
+
+FLASH_BUDGET_B = 32 * 1024
+RAM_BUDGET_B = 2 * 1024
+RAM_TOTAL_B = 8 * 1024
+SPEED_RAD_S = 30.0
+RUN_S = 10.0
+SETTLE_S = 1.0
+DT_S = 0.005
+REPORT_RATE_HZ = 100.0
+
+
+def avr_size(elf: Path) -> tuple[int, int, int]:
+    """(text, data, bss) in bytes, from avr-size's Berkeley format."""
+    tool = shutil.which("avr-size")
+    if tool is None:
+        raise SimavrUnavailableError("avr-size (binutils-avr) is not installed")
+    out = subprocess.run([tool, "-B", str(elf)], capture_output=True, text=True, check=True)
+    text, data, bss = (int(v) for v in out.stdout.splitlines()[1].split()[:3])
+    return text, data, bss
+
+
+class TimedBoard(SimavrBoard):
+    """Adds up the wall time the harness spends simulating (its `run` commands)."""
+
+    sim_wall_s = 0.0
+
+    def _command(self, line: str) -> str:
+        if not line.startswith("run "):
+            return super()._command(line)
+        start = time.perf_counter()
+        try:
+            return super()._command(line)
+        finally:
+            self.sim_wall_s += time.perf_counter() - start
+
+
+def full_speed_run(firmware: Path) -> dict[str, float]:
+    geometry = BaseGeometry()
+    with tempfile.TemporaryDirectory() as tmp:
+        link = str(Path(tmp) / "board")
+        board = TimedBoard(link, geometry, firmware=firmware)
+        backend = SerialBackend(SerialConfig(port=link))
+        driver = BaseDriver(backend, geometry, None, DriverConfig(max_wheel_speed_rad_s=30.0))
+        reports = 0
+        on_report = backend.poll
+
+        def counting_poll(now_s, *args, **kwargs):
+            nonlocal reports
+            samples = on_report(now_s, *args, **kwargs)
+            reports += len(samples)
+            return samples
+
+        backend.poll = counting_poll  # type: ignore[method-assign]
+        t_s = 0.0
+        wall0 = time.perf_counter()
+        try:
+            while backend.state is not LinkState.CONNECTED and t_s < 1.0:
+                t_s += DT_S
+                board.step(t_s)
+                driver.update(t_s)
+            if backend.state is not LinkState.CONNECTED:
+                raise RuntimeError(f"no handshake: {backend.status().message}")
+            start_diag, reports = board.diag(), 0
+            board.reset_load_figures()
+            command = (SPEED_RAD_S,) * 3
+            for _ in range(round(RUN_S / DT_S)):
+                t_s += DT_S
+                driver.set_wheel_command(command, t_s)
+                board.step(t_s)
+                driver.update(t_s)
+            moving = board.model
+            end_diag, received = board.diag(), reports
+            for _ in range(round(SETTLE_S / DT_S)):
+                t_s += DT_S
+                driver.set_wheel_command((0.0, 0.0, 0.0), t_s)
+                board.step(t_s)
+                driver.update(t_s)
+            wall_s = time.perf_counter() - wall0
+            counts, edges, state = board.encoder_counts, board.model_edges, board.model
+            final_diag = board.diag()
+            status = backend.status()
+        finally:
+            driver.close()
+            board.close()
+    lost = [abs(((e & 0xFFFFFFFF) - c + 2**31) % 2**32 - 2**31) for c, e in zip(counts, edges)]
+    return {
+        "wheel_speed_rad_s": min(moving.speeds_rad_s),
+        "edge_rate_hz": min(moving.speeds_rad_s) * 1200 / (2 * 3.141592653589793),
+        "edges_per_wheel": min(abs(e) for e in edges),
+        "edges_lost": max(lost),
+        "encoder_errors": sum(final_diag["encoder_errors"]),  # type: ignore[arg-type]
+        "tick_overruns": end_diag["tick_overruns"] - start_diag["tick_overruns"],  # type: ignore[operator]
+        "control_ticks": end_diag["control_ticks"] - start_diag["control_ticks"],  # type: ignore[operator]
+        "reports_dropped": end_diag["reports_dropped"] - start_diag["reports_dropped"],  # type: ignore[operator]
+        "reports_received": received,
+        "frames_lost_host": status.frames_lost,
+        "load_worst": moving.load_worst,
+        "load_mean": moving.load_mean,
+        "slept_fraction": state.slept_cycles / state.cycles if state.cycles else 0.0,
+        "max_loop_us": final_diag["max_loop_us"],
+        "harness_ratio": (state.cycles / 16e6) / board.sim_wall_s,
+        "loop_ratio": (state.cycles / 16e6) / wall_s,
+    }
+
+
+def main() -> int:
+    try:
+        firmware = locate_firmware()
+        text, data, bss = avr_size(firmware)
+    except SimavrUnavailableError as exc:
+        print(f"cannot run: {exc}")
+        return 1
+    flash, ram = text + data, data + bss
+    print(f"firmware: {firmware}")
+    print(
+        f"flash (text + data): {flash:6d} B = {flash / 1024:5.1f} KiB of a 32 KiB budget "
+        f"({100 * flash / FLASH_BUDGET_B:4.1f} %)"
+    )
+    print(
+        f"RAM (data + bss):    {ram:6d} B = {ram / 1024:5.2f} KiB of a 2 KiB budget "
+        f"({100 * ram / RAM_BUDGET_B:4.1f} %; {100 * ram / RAM_TOTAL_B:4.1f} % of 8 KiB)"
+    )
+    try:
+        r = full_speed_run(firmware)
+    except SimavrUnavailableError as exc:
+        print(f"simulation: cannot run: {exc}")
+        return 1
+    expected_reports = round(RUN_S * REPORT_RATE_HZ)
+    print(
+        f"\n{RUN_S:.0f} s simulated, all wheels commanded at {SPEED_RAD_S:.0f} rad/s "
+        f"(reached {r['wheel_speed_rad_s']:.2f} rad/s: {r['edge_rate_hz']:.0f} edges/s per wheel)"
+    )
+    print(f"encoder edges lost:        {r['edges_lost']} (of {r['edges_per_wheel']} per wheel)")
+    print(f"impossible transitions:    {r['encoder_errors']}")
+    print(f"control-tick overruns:     {r['tick_overruns']} (of {r['control_ticks']} ticks)")
+    print(
+        f"reports dropped (board):   {r['reports_dropped']}; host received "
+        f"{r['reports_received']} of {expected_reports} at 100 Hz, {r['frames_lost_host']} lost"
+    )
+    if r["slept_fraction"] == 0.0:
+        print("CPU load:                  100 % (the firmware never executes SLEEP)")
+    else:
+        print(
+            f"CPU load (ISR + loop):     worst {100 * r['load_worst']:.1f} % of a 4 ms window, "
+            f"mean {100 * r['load_mean']:.1f} %"
+        )
+    print(f"longest main-loop pass:    {r['max_loop_us']} us (firmware's own measure)")
+    print(
+        f"simulated / real time:     {r['harness_ratio']:.2f}x for the harness alone, "
+        f"{r['loop_ratio']:.2f}x with the Python host in lock-step"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
