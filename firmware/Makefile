@@ -3,6 +3,7 @@
 #   make                       build/omni_base.elf and build/omni_base.hex (avr-gcc, -Os)
 #   make size                  avr-size of the ELF (flash = text + data, RAM = data + bss)
 #   make flash PORT=/dev/ttyACM0   write the hex through the Arduino bootloader (avrdude)
+#   make arduino-sketch        build/omni_base_fw/: the same sources as one flat Arduino IDE sketch
 #   make host-test             build the portable modules and their unit tests with the host gcc
 #                              and run them on the shared vectors (test/vectors/*.json)
 #   make DEFINES="-DGEAR_RATIO_MILLI=19200 -DMOTOR_INVERT_MASK=0x2"   compile-time configuration
@@ -21,7 +22,7 @@ AVRDUDE     ?= avrdude
 HOST_CC     ?= gcc
 PYTHON      ?= python3
 
-BUILD    := build
+BUILD    ?= build
 PORTABLE := src/crc16.c src/frame.c src/messages.c src/quadrature.c src/velocity_loop.c \
             src/board.c src/boot_id.c
 AVR_SRC  := $(PORTABLE) src/avr/main.c src/avr/clock.c src/avr/uart.c src/avr/encoders.c \
@@ -36,7 +37,7 @@ AVR_LDFLAGS := -mmcu=$(MCU) -Wl,--gc-sections
 ELF := $(BUILD)/omni_base.elf
 HEX := $(BUILD)/omni_base.hex
 
-.PHONY: all size flash host-test clean
+.PHONY: all size flash host-test arduino-sketch clean
 all: $(HEX)
 
 $(ELF): $(AVR_SRC) $(HEADERS) Makefile
@@ -53,10 +54,24 @@ size: $(ELF)
 flash: $(HEX)
 	$(AVRDUDE) -c wiring -p m2560 -P $(PORT) -b $(BAUD) -D -U flash:w:$(HEX):i
 
+# --- Arduino IDE -------------------------------------------------------------------------------
+# The IDE compiles every .c file of a sketch folder and links the Arduino core as an archive; our
+# main() and ISRs then keep the core's main(), millis() and Serial out of the link. The .ino is
+# only there because the IDE wants one (named like its folder).
+SKETCH := $(BUILD)/omni_base_fw
+arduino-sketch: $(AVR_SRC) $(HEADERS)
+	@rm -rf $(SKETCH) && mkdir -p $(SKETCH)
+	cp $(AVR_SRC) $(HEADERS) $(SKETCH)/
+	printf '%s\n' '// omni_base motor board: the firmware is plain C (main() in main.c).' \
+	  '// Board: Arduino Mega or Mega 2560; Upload as usual. Options: config.h.' > $(SKETCH)/omni_base_fw.ino
+	@echo "sketch in $(SKETCH): open omni_base_fw.ino in the Arduino IDE"
+
 # --- host unit tests ---------------------------------------------------------------------------
-SANITIZE := $(shell echo 'int main(void){return 0;}' | \
-              $(HOST_CC) -x c -fsanitize=address,undefined -o /dev/null - 2>/dev/null && \
-              echo -fsanitize=address,undefined -fno-omit-frame-pointer)
+# The sanitizers when this gcc has them and their binaries run here (some containers forbid it).
+SANITIZE ?= $(shell t=$$(mktemp) && echo 'int main(void){return 0;}' | \
+              $(HOST_CC) -x c -fsanitize=address,undefined -o $$t - 2>/dev/null && \
+              ASAN_OPTIONS=detect_leaks=0 $$t && echo -fsanitize=address,undefined \
+              -fno-sanitize-recover=all -fno-omit-frame-pointer; rm -f $$t)
 HOST_FLAGS := -std=c99 -O1 -g -Wall -Wextra -Werror -Wshadow -Wconversion -pedantic \
               -Iinclude -Itest -I$(BUILD)/host $(SANITIZE) $(DEFINES)
 VECTORS  := ../test/vectors/protocol_v1.json ../test/vectors/velocity_loop.json
@@ -71,7 +86,7 @@ $(HOST_BIN): $(PORTABLE) $(TEST_SRC) $(HEADERS) test/check.h $(BUILD)/host/vecto
 	$(HOST_CC) $(HOST_FLAGS) $(PORTABLE) $(TEST_SRC) -lm -o $@
 
 host-test: $(HOST_BIN)
-	./$(HOST_BIN)
+	$(HOST_BIN)
 
 clean:
 	rm -rf $(BUILD)
