@@ -38,8 +38,8 @@ COUNT_MASK = 0xFFFFFFFF
 REPORT_LINE_TIME_S = 28 * 11 * 8 * (16 + 1) / 16e6
 
 # The firmware's diagnostics global (firmware/src/avr/hal.h, FIRMWARE-DESIGN.md): field name and
-# struct code, in order; AVR structs have no padding. The last three fields came later: an ELF
-# without them is refused with a clear message.
+# struct code, in order; AVR structs have no padding (79 bytes). The size is checked, so an ELF
+# with another layout is refused with a clear message instead of being misread.
 DIAG_SYMBOL = "omni_diag"
 DIAG_MAGIC = 0x4F4D4E49
 DIAG_FIELDS = (
@@ -58,6 +58,8 @@ DIAG_FIELDS = (
     ("state", "B"),
     ("boot_id", "I"),
     ("reset_counter", "I"),
+    ("max_tick_us", "H"),
+    ("max_poll_us", "H"),
     ("target_mrad_s", "3i"),
     ("faults", "H"),
     ("configured", "B"),
