@@ -10,7 +10,8 @@
    - control-tick overruns and dropped reports: the firmware's omni_diag counters, and the
      reports the host received against 100 Hz x the run time;
    - CPU load: cycles not spent in SLEEP, worst 4 ms window and mean (simavr counts cycles at
-     16 MHz); a firmware that never sleeps reads 100 %; plus the firmware's longest loop pass;
+     16 MHz); a firmware that never sleeps reads 100 %; plus the firmware's longest loop pass
+     and the functions the awake cycles went to (the harness's --profile);
    - simulated / real time of the harness alone (its `run` commands), and of the whole loop.
 
 Run: python bench/bench_firmware.py   (needs avr-gcc and simavr: .ci/run installs them)
@@ -28,7 +29,12 @@ from pathlib import Path
 from omni_base.drivers.backend import LinkState
 from omni_base.drivers.base_driver import BaseDriver, DriverConfig
 from omni_base.drivers.serial_backend import SerialBackend, SerialConfig
-from omni_base.drivers.simavr_board import SimavrBoard, SimavrUnavailableError, locate_firmware
+from omni_base.drivers.simavr_board import (
+    SimavrBoard,
+    SimavrUnavailableError,
+    locate_firmware,
+    profile_by_function,
+)
 from omni_base.kinematics import BaseGeometry
 
 FLASH_BUDGET_B = 32 * 1024
@@ -70,7 +76,8 @@ def full_speed_run(firmware: Path) -> dict[str, float]:
     geometry = BaseGeometry()
     with tempfile.TemporaryDirectory() as tmp:
         link = str(Path(tmp) / "board")
-        board = TimedBoard(link, geometry, firmware=firmware)
+        profile = Path(tmp) / "profile.txt"
+        board = TimedBoard(link, geometry, firmware=firmware, profile_path=profile)
         backend = SerialBackend(SerialConfig(port=link))
         driver = BaseDriver(backend, geometry, None, DriverConfig(max_wheel_speed_rad_s=30.0))
         reports = 0
@@ -102,6 +109,8 @@ def full_speed_run(firmware: Path) -> dict[str, float]:
                 driver.update(t_s)
             moving = board.model
             end_diag, received = board.diag(), reports
+            board.write_profile(profile)
+            hot = profile_by_function(profile, firmware)
             for _ in range(round(SETTLE_S / DT_S)):
                 t_s += DT_S
                 driver.set_wheel_command((0.0, 0.0, 0.0), t_s)
@@ -132,6 +141,9 @@ def full_speed_run(firmware: Path) -> dict[str, float]:
         "max_loop_us": final_diag["max_loop_us"],
         "harness_ratio": (state.cycles / 16e6) / board.sim_wall_s,
         "loop_ratio": (state.cycles / 16e6) / wall_s,
+        "hot": hot,
+        "awake_cycles": sum(c for _, c in hot),
+        "run_cycles": moving.cycles,
     }
 
 
@@ -177,6 +189,9 @@ def main() -> int:
             f"mean {100 * r['load_mean']:.1f} %"
         )
     print(f"longest main-loop pass:    {r['max_loop_us']} us (firmware's own measure)")
+    print("where the awake cycles went (from power-up to the end of the run):")
+    for name, cycles in r["hot"][:8]:
+        print(f"  {100 * cycles / r['run_cycles']:5.1f} % of all cycles  {name}")
     print(
         f"simulated / real time:     {r['harness_ratio']:.2f}x for the harness alone, "
         f"{r['loop_ratio']:.2f}x with the Python host in lock-step"

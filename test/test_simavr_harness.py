@@ -26,6 +26,7 @@ from omni_base.drivers.simavr_board import (
     ModelState,
     SimavrUnavailableError,
     locate_harness,
+    profile_by_function,
 )
 
 TEST_PROGRAM = REPO_ROOT / "firmware" / "sim" / "build" / "test_board.elf"
@@ -203,3 +204,23 @@ def test_real_time_mode_links_the_pty_and_stops_on_sigterm(tmp_path: Path) -> No
         _, err = proc.communicate(timeout=5)
     assert proc.returncode == 0, err
     assert not link.exists()
+
+
+def test_the_profile_attributes_awake_cycles_to_functions(tmp_path: Path) -> None:
+    profile = tmp_path / "profile.txt"
+    sim = LockStep(tmp_path, "--profile", str(profile))
+    try:
+        sim.set_duty_percent(100, 100, 100)
+        sim.run(0.2)
+        state = sim.state()
+        sim.command(f"profile {profile}")
+    finally:
+        sim.close()
+    by_function = dict(profile_by_function(profile, TEST_PROGRAM))
+    awake = state.cycles - state.slept_cycles
+    # Every awake cycle is attributed (the last instruction's can fall after the snapshot).
+    assert sum(by_function.values()) == pytest.approx(awake, rel=1e-3)
+    # The encoder ISRs (INT4 = __vector_5, INT0 = __vector_1, INT2 = __vector_3) did the work.
+    for isr in ("__vector_5", "__vector_1", "__vector_3"):
+        (cycles,) = [c for name, c in by_function.items() if isr in name.split(" / ")]
+        assert cycles > 0.05 * awake

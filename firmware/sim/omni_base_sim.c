@@ -69,7 +69,7 @@
 enum {
 	R_PINA = 0x20, R_DDRA = 0x21, R_PORTA = 0x22,
 	R_TCCR4A = 0xA0, R_TCCR4B = 0xA1, R_ICR4L = 0xA6, R_OCR4AL = 0xA8,
-	R_DDRH = 0x101,
+	R_DDRH = 0x101, R_MCUSR = 0x54,
 };
 
 typedef struct wheel_t {
@@ -131,6 +131,10 @@ static uint32_t eeprom_size;
 static uint8_t *sram_before_boot;
 
 static volatile sig_atomic_t stop_requested;
+
+/* --profile: cycles spent at each flash word address while awake */
+static uint64_t *profile_cycles;
+static const char *profile_path;
 
 static double rand01(void)
 {
@@ -594,8 +598,30 @@ static void run_until(avr_cycle_count_t target)
 			read_host();
 			next_service = avr->cycle + SERVICE_CYCLES;
 		}
-		avr_run(avr);
+		if (profile_cycles && avr->state == cpu_Running) {
+			avr_flashaddr_t pc = avr->pc;
+			avr_cycle_count_t before = avr->cycle, slept = sleep_cycles;
+			avr_run(avr);
+			/* what the instruction (and an interrupt entry) took, minus any sleep */
+			avr_cycle_count_t spent = avr->cycle - before - (sleep_cycles - slept);
+			if (pc / 2 <= (avr_flashaddr_t)(avr->flashend / 2))
+				profile_cycles[pc / 2] += spent;
+		} else {
+			avr_run(avr);
+		}
 	}
+}
+
+static int write_profile(const char *path)
+{
+	FILE *f = fopen(path, "w");
+	if (!f)
+		return -1;
+	/* byte address of the instruction, cycles spent there while awake */
+	for (uint32_t w = 0; w <= (uint32_t)(avr->flashend / 2); w++)
+		if (profile_cycles[w])
+			fprintf(f, "%06x %llu\n", w * 2, (unsigned long long)profile_cycles[w]);
+	return fclose(f);
 }
 
 static void snapshot_before_boot(void)
@@ -623,6 +649,7 @@ static void reset_board(bool same_boot)
 		snapshot_before_boot();
 	}
 	avr_reset(avr);
+	avr->data[R_MCUSR] |= 0x02; /* EXTRF: what the reset button (or DTR auto-reset) leaves */
 	uart_rx_ready = false;
 	uint32_t flags = 0;
 	avr_ioctl(avr, AVR_IOCTL_UART_SET_FLAGS('0'), &flags);
@@ -803,6 +830,13 @@ static void run_lockstep(void)
 			win_start_sleep = sleep_cycles;
 			avr_cycle_timer_register(avr, LOAD_WINDOW_CYCLES, load_timer, NULL);
 			reply("ok");
+		} else if (!strcmp(cmd, "profile") && sscanf(line, "profile %s", arg) == 1) {
+			if (!profile_cycles)
+				reply("error profile: start the harness with --profile PATH");
+			else if (write_profile(arg) != 0)
+				reply("error profile: cannot write %s: %s", arg, strerror(errno));
+			else
+				reply("ok");
 		} else if (!strcmp(cmd, "quit")) {
 			reply("ok");
 			break;
@@ -815,17 +849,20 @@ static void run_lockstep(void)
 static void usage(FILE *out)
 {
 	fputs("usage: omni_base_sim [--link PATH] [--lockstep] [--reverse-motor N] [--swap-encoder N]\n"
-	      "                     FIRMWARE.elf\n"
+	      "                     [--profile PATH] FIRMWARE.elf\n"
 	      "Runs the omni_base motor-board firmware on a simulated ATmega2560 (16 MHz): USART0 on a\n"
 	      "pseudo-terminal (its path is printed on stdout), three modelled motors and encoders on the\n"
 	      "board's pins. Real time until SIGINT/SIGTERM, unless --lockstep.\n"
 	      "  --link PATH        also make PATH a symlink to the pty (re-made on replug)\n"
 	      "  --reverse-motor N  wheel N (1..3): motor leads swapped, it turns against DIR\n"
 	      "  --swap-encoder N   wheel N (1..3): encoder A and B swapped, it counts backwards\n"
+	      "  --profile PATH     count the awake cycles per instruction address; written to PATH\n"
+	      "                     (\"address cycles\" lines) at exit\n"
 	      "  --lockstep         simulated time moves only on commands, one line each on stdin:\n"
 	      "      run T_US | state | peek ADDR LEN | poke ADDR HEX | inject HEX (to the host)\n"
 	      "      feed HEX (to the firmware) | unplug | replug | reset [same-boot] | stall N 0|1\n"
-	      "      faults DROP_TX GARBLE_TX DROP_RX GARBLE_RX | deaf 0|1 | load-reset | quit\n"
+	      "      faults DROP_TX GARBLE_TX DROP_RX GARBLE_RX | deaf 0|1 | load-reset\n"
+	      "      profile PATH (with --profile) | quit\n"
 	      "    each answered by one line on stdout (\"ok ...\", \"state ...\" or \"error ...\").\n",
 	      out);
 }
@@ -846,6 +883,8 @@ int main(int argc, char **argv)
 	for (int i = 1; i < argc; i++) {
 		if (!strcmp(argv[i], "--link") && i + 1 < argc)
 			link_path = argv[++i];
+		else if (!strcmp(argv[i], "--profile") && i + 1 < argc)
+			profile_path = argv[++i];
 		else if (!strcmp(argv[i], "--lockstep"))
 			lockstep = true;
 		else if (!strcmp(argv[i], "--reverse-motor") && i + 1 < argc)
@@ -891,6 +930,8 @@ int main(int argc, char **argv)
 	avr_irq_register_notify(avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUT_XON), uart_xon, NULL);
 	avr_irq_register_notify(avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUT_XOFF), uart_xoff, NULL);
 
+	if (profile_path)
+		profile_cycles = calloc((size_t)avr->flashend / 2 + 1, sizeof *profile_cycles);
 	wire_wheels();
 	for (int i = 0; i < N_WHEELS; i++) {
 		wheels[i].reverse_motor = reverse[i];
@@ -920,5 +961,7 @@ int main(int argc, char **argv)
 		fprintf(stderr, "omni_base_sim: the CPU stopped (state %d) at %.6f s\n", avr->state,
 			cycles_to_s(avr->cycle));
 	close_pty();
+	if (profile_path && write_profile(profile_path) != 0)
+		fprintf(stderr, "omni_base_sim: cannot write %s: %s\n", profile_path, strerror(errno));
 	return rc;
 }

@@ -12,6 +12,7 @@ the loop with the real firmware"); this module is for tests and scripts that wan
 
 from __future__ import annotations
 
+import bisect
 import os
 import shutil
 import struct
@@ -89,15 +90,14 @@ class Symbol:
     size: int
 
 
-def read_data_symbols(elf_path: str | os.PathLike[str]) -> dict[str, Symbol]:
-    """Data objects of an AVR ELF32 by name, from its symbol table (no libelf needed)."""
+def _elf_symbols(elf_path: str | os.PathLike[str]):
+    """(name, value, size, type) of every symbol in an ELF32 little-endian file."""
     data = Path(elf_path).read_bytes()
     if data[:4] != b"\x7fELF" or data[4] != 1 or data[5] != 1:
         raise ValueError(f"{elf_path}: not a little-endian ELF32 file")
     shoff = struct.unpack_from("<I", data, 0x20)[0]
     shentsize, shnum = struct.unpack_from("<HH", data, 0x2E)
     sections = [struct.unpack_from("<10I", data, shoff + i * shentsize) for i in range(shnum)]
-    symbols: dict[str, Symbol] = {}
     for sh in sections:
         if sh[1] != 2:  # SHT_SYMTAB
             continue
@@ -107,13 +107,53 @@ def read_data_symbols(elf_path: str | os.PathLike[str]) -> dict[str, Symbol]:
             name_off, value, sym_size, info, _other, _shndx = struct.unpack_from(
                 "<IIIBBH", data, offset + k * entsize
             )
-            # STT_OBJECT in SRAM only (EEPROM variables sit at 0x810000)
-            if info & 0xF != 1 or not AVR_DATA_OFFSET <= value < AVR_EEPROM_OFFSET:
-                continue
             end = data.index(b"\0", strtab_offset + name_off)
-            name = data[strtab_offset + name_off : end].decode()
-            symbols[name] = Symbol(value - AVR_DATA_OFFSET, sym_size)
-    return symbols
+            yield data[strtab_offset + name_off : end].decode(), value, sym_size, info & 0xF
+
+
+def read_data_symbols(elf_path: str | os.PathLike[str]) -> dict[str, Symbol]:
+    """Data objects of an AVR ELF by name, at their data-space (SRAM) address."""
+    return {
+        name: Symbol(value - AVR_DATA_OFFSET, size)
+        for name, value, size, kind in _elf_symbols(elf_path)
+        # STT_OBJECT in SRAM only (EEPROM variables sit at 0x810000)
+        if kind == 1 and AVR_DATA_OFFSET <= value < AVR_EEPROM_OFFSET
+    }
+
+
+def read_code_symbols(elf_path: str | os.PathLike[str]) -> dict[str, Symbol]:
+    """Functions of an AVR ELF by name, at their flash byte address."""
+    return {
+        name: Symbol(value, size)
+        for name, value, size, kind in _elf_symbols(elf_path)
+        if kind == 2 and value < AVR_DATA_OFFSET  # STT_FUNC
+    }
+
+
+def profile_by_function(
+    profile_path: str | os.PathLike[str], elf_path: str | os.PathLike[str]
+) -> list[tuple[str, int]]:
+    """A harness --profile file summed per function, most cycles first. Aliases (one address,
+    several names, e.g. ISR_ALIASOF) are reported as one, their names joined with " / "."""
+    by_address: dict[int, tuple[int, list[str]]] = {}
+    for name, sym in read_code_symbols(elf_path).items():
+        size, names = by_address.setdefault(sym.address, (sym.size, []))
+        names.append(name)
+        by_address[sym.address] = (max(size, sym.size), names)
+    functions = sorted(
+        (address, size, " / ".join(sorted(names))) for address, (size, names) in by_address.items()
+    )
+    starts = [f[0] for f in functions]
+    totals: dict[str, int] = {}
+    for line in Path(profile_path).read_text().splitlines():
+        address_hex, cycles = line.split()
+        address = int(address_hex, 16)
+        k = bisect.bisect_right(starts, address) - 1
+        name = "?"
+        if k >= 0 and address < functions[k][0] + max(functions[k][1], 2):
+            name = functions[k][2]
+        totals[name] = totals.get(name, 0) + int(cycles)
+    return sorted(totals.items(), key=lambda item: -item[1])
 
 
 def _tool(env: str, default: Path, what: str) -> Path:
@@ -221,6 +261,7 @@ class SimavrBoard:
         firmware: str | os.PathLike[str] | None = None,
         reversed_motors: Iterable[int] = (),
         swapped_encoders: Iterable[int] = (),
+        profile_path: str | os.PathLike[str] | None = None,
     ) -> None:
         harness = harness or locate_harness()
         firmware = firmware or locate_firmware()
@@ -246,6 +287,8 @@ class SimavrBoard:
             args += ["--reverse-motor", str(i + 1)]
         for i in self.swapped_encoders:
             args += ["--swap-encoder", str(i + 1)]
+        if profile_path is not None:
+            args += ["--profile", str(profile_path)]
         args.append(str(self.firmware))
         self._proc = subprocess.Popen(
             args, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, bufsize=1
@@ -426,6 +469,11 @@ class SimavrBoard:
         """Raw bytes to the firmware's UART, as if the host had sent them."""
         if data:
             self._command(f"feed {data.hex()}")
+
+    def write_profile(self, path: str | os.PathLike[str]) -> None:
+        """The awake cycles per instruction so far (needs ``profile_path``), see
+        ``profile_by_function``."""
+        self._command(f"profile {path}")
 
     def reset_load_figures(self) -> None:
         """Start the CPU-load figures (``model.load_worst``/``load_mean``) afresh from now."""
