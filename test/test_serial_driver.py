@@ -129,10 +129,9 @@ def make_board(
 ) -> BoardEmulator | SimavrBoard:
     link = str(tmp_path / "board")
     if board_kind == "firmware":
-        if counter_bits != 32:
-            pytest.skip("the firmware is built with 32-bit counters")
-        try:
-            board = SimavrBoard(link, GEOMETRY)
+        try:  # the 16-bit build is made on demand (firmware/build/counter16/)
+            firmware = locate_firmware(counter_bits=counter_bits)
+            board = SimavrBoard(link, GEOMETRY, firmware=firmware)
         except SimavrUnavailableError as exc:
             pytest.skip(f"firmware board unavailable: {exc}")
         if initial_count:
@@ -582,8 +581,10 @@ def test_diagnostics_report_loop_rate_frame_errors_and_board_faults(loop: Loop) 
     assert kept == {"STALL"} if loop.kind == "emulator" else kept and kept <= {"STALL", "BIT7"}
 
 
-def test_counter_width_mismatch_is_refused_with_the_parameter_name(tmp_path: Path) -> None:
-    lp = make_loop(tmp_path, counter_bits=16, host_bits=32)
+def test_counter_width_mismatch_is_refused_with_the_parameter_name(
+    tmp_path: Path, board_kind: str
+) -> None:
+    lp = make_loop(tmp_path, board_kind, counter_bits=16, host_bits=32)
     lp.run(0.2)
     status = lp.backend.status()
     assert status.state is LinkState.DISCONNECTED

@@ -30,10 +30,10 @@ HARNESS_ENV = "OMNI_BASE_SIM"  # path of the omni_base_sim binary
 FIRMWARE_ENV = "OMNI_BASE_FIRMWARE"  # path of the firmware ELF
 DEFAULT_HARNESS = REPO_ROOT / "firmware" / "sim" / "build" / "omni_base_sim"
 DEFAULT_FIRMWARE = REPO_ROOT / "firmware" / "build" / "omni_base.elf"
+FIRMWARE_16_BIT = REPO_ROOT / "firmware" / "build" / "counter16" / "omni_base.elf"
 AVR_DATA_OFFSET = 0x800000  # avr-ld puts SRAM addresses at 0x800000 + address
 AVR_EEPROM_OFFSET = 0x810000
 US_PER_S = 1_000_000
-COUNT_MASK = 0xFFFFFFFF
 # An ENCODER_REPORT frame (28 bytes) on USART0 at UBRR0 = 16 with U2X0: simavr counts 11 bit
 # times of 8 * (16 + 1) cycles per byte (it includes a parity slot even in 8N1).
 REPORT_LINE_TIME_S = 28 * 11 * 8 * (16 + 1) / 16e6
@@ -156,10 +156,11 @@ def profile_by_function(
     return sorted(totals.items(), key=lambda item: -item[1])
 
 
-def _tool(env: str, default: Path, what: str) -> Path:
-    path = Path(os.environ.get(env) or default)
+def _tool(env: str, default: Path, what: str, make_args: tuple[str, ...] = ()) -> Path:
+    path = Path((env and os.environ.get(env)) or default)
     if not path.is_file():
-        why = _MADE.get(default.parent.parent)  # the directory make ran in
+        directory = REPO_ROOT / "firmware" / ("sim" if "harness" in what else "")
+        why = _MADE.get((directory.resolve(), make_args))
         raise SimavrUnavailableError(f"no {what} at {path} ({why or f'build it, or set {env}'})")
     return path
 
@@ -171,34 +172,50 @@ def locate_harness(build: bool = True) -> Path:
     return _tool(HARNESS_ENV, DEFAULT_HARNESS, "simavr harness")
 
 
-def locate_firmware(build: bool = True) -> Path:
-    """The firmware ELF, (re)built once per process with ``make -C firmware``."""
+def locate_firmware(build: bool = True, counter_bits: int = 32) -> Path:
+    """The firmware ELF, (re)built once per process with ``make -C firmware``. The 16-bit-counter
+    variant (``COUNTER_BITS=16``) is built beside it, in firmware/build/counter16/; the
+    environment's OMNI_BASE_FIRMWARE names the default (32-bit) build only."""
+    if counter_bits == 16:
+        make_args = ("BUILD=build/counter16", "DEFINES=-DCOUNTER_BITS=16")
+        if build:
+            _make(REPO_ROOT / "firmware", ("avr-gcc",), None, make_args)
+        return _tool("", FIRMWARE_16_BIT, "16-bit-counter firmware ELF", make_args)
+    if counter_bits != 32:
+        raise ValueError(f"the firmware has 16- or 32-bit counters, not {counter_bits}")
     if build and not os.environ.get(FIRMWARE_ENV):
         _make(REPO_ROOT / "firmware", ("avr-gcc",), None)
     return _tool(FIRMWARE_ENV, DEFAULT_FIRMWARE, "firmware ELF")
 
 
-_MADE: dict[Path, str | None] = {}  # directory -> None (built) or why it could not be
+# (directory, make arguments) -> None (built) or why it could not be
+_MADE: dict[tuple[Path, tuple[str, ...]], str | None] = {}
 
 
-def _make(directory: Path, tools: Iterable[str], header: str | None) -> None:
+def _make(
+    directory: Path, tools: Iterable[str], header: str | None, make_args: tuple[str, ...] = ()
+) -> None:
     """make (a no-op when up to date) when the tools are here; a missing tool is not an error
     as long as an earlier build exists (``_tool`` then finds it)."""
-    if directory not in _MADE:
+    key = (directory, make_args)
+    if key not in _MADE:
         missing = [t for t in ("make", *tools) if shutil.which(t) is None]
         if header is not None and not Path(header).is_file():
             missing.append(header)
         if not (directory / "Makefile").is_file():
             missing.append(f"{directory}/Makefile")
         if missing:
-            _MADE[directory] = f"cannot build {directory}: missing {', '.join(missing)}"
+            _MADE[key] = f"cannot build {directory}: missing {', '.join(missing)}"
         else:
             result = subprocess.run(
-                ["make", "-s", "-C", str(directory)], capture_output=True, text=True, check=False
+                ["make", "-s", "-C", str(directory), *make_args],
+                capture_output=True,
+                text=True,
+                check=False,
             )
-            failed = f"make -C {directory} failed:\n{result.stderr[-2000:]}"
-            _MADE[directory] = None if result.returncode == 0 else failed
-    reason = _MADE[directory]
+            failed = f"make -C {directory} {' '.join(make_args)} failed:\n{result.stderr[-2000:]}"
+            _MADE[key] = None if result.returncode == 0 else failed
+    reason = _MADE[key]
     if reason is not None and reason.startswith("make "):
         raise SimavrUnavailableError(reason)
 
@@ -272,14 +289,18 @@ class SimavrBoard:
         self.reversed_motors = tuple(reversed_motors)
         self.swapped_encoders = tuple(swapped_encoders)
         self._symbols = read_data_symbols(self.firmware)
-        for name, size in ((DIAG_SYMBOL, struct.calcsize(DIAG_FORMAT)), (COUNTS_SYMBOL, 12)):
+        expected = {DIAG_SYMBOL: (struct.calcsize(DIAG_FORMAT),), COUNTS_SYMBOL: (6, 12)}
+        for name, sizes in expected.items():
             found = self._symbols.get(name)
-            if found is None or found.size != size:
+            if found is None or found.size not in sizes:
                 have = "missing" if found is None else f"{found.size} bytes"
                 raise SimavrUnavailableError(
-                    f"{self.firmware}: symbol {name!r} is {have}, this board reads {size} bytes "
-                    "(layout in FIRMWARE-DESIGN.md)"
+                    f"{self.firmware}: symbol {name!r} is {have}, this board reads "
+                    f"{' or '.join(map(str, sizes))} bytes (layout in FIRMWARE-DESIGN.md)"
                 )
+        # The counters' width is the firmware's COUNTER_BITS (6 bytes: three u16).
+        self.counter_bits = 16 if self._symbols[COUNTS_SYMBOL].size == 6 else 32
+        self._counts_format = "<3H" if self.counter_bits == 16 else "<3I"
         args = [str(self.harness), "--lockstep"]
         if link_path:
             args += ["--link", link_path]
@@ -357,7 +378,7 @@ class SimavrBoard:
 
     @property
     def encoder_counts(self) -> tuple[int, ...]:
-        return struct.unpack("<3I", self.peek(COUNTS_SYMBOL))
+        return struct.unpack(self._counts_format, self.peek(COUNTS_SYMBOL))
 
     @property
     def fault_flags(self) -> p.Fault:
@@ -403,7 +424,8 @@ class SimavrBoard:
 
     def set_encoder_counts(self, counts: Iterable[int]) -> None:
         """Preset the firmware's counters (before any motion: the counter-wrap tests)."""
-        self.poke(COUNTS_SYMBOL, struct.pack("<3I", *(c & COUNT_MASK for c in counts)))
+        mask = (1 << self.counter_bits) - 1
+        self.poke(COUNTS_SYMBOL, struct.pack(self._counts_format, *(c & mask for c in counts)))
 
     def step(self, now_s: float) -> None:
         """Run the firmware and its motors up to ``now_s`` (the first call is its time 0)."""
