@@ -144,8 +144,15 @@ def test_the_motor_is_first_order_and_every_edge_is_counted(sim: LockStep) -> No
     assert state.angles_rad[1] == pytest.approx(30.0 * 1.001, abs=0.01)
 
 
-def test_wiring_faults_reverse_the_motor_or_the_count(tmp_path: Path) -> None:
-    sim = LockStep(tmp_path, "--reverse-motor", "1", "--swap-encoder", "2")
+@pytest.mark.parametrize(
+    "options",
+    [
+        ("--reverse-motor", "1", "--swap-encoder", "2"),  # wheel numbers, issue 9's spelling
+        ("--reversed-motor", "0", "--swapped-encoder", "1"),  # indices, the emulator's spelling
+    ],
+)
+def test_wiring_faults_reverse_the_motor_or_the_count(tmp_path: Path, options) -> None:
+    sim = LockStep(tmp_path, *options)
     try:
         sim.set_duty_percent(50, 50, 50)
         sim.run(0.5)

@@ -849,6 +849,7 @@ static void run_lockstep(void)
 static void usage(FILE *out)
 {
 	fputs("usage: omni_base_sim [--link PATH] [--lockstep] [--reverse-motor N] [--swap-encoder N]\n"
+	      "                     [--reversed-motor I] [--swapped-encoder I] [--stall-wheel I]\n"
 	      "                     [--profile PATH] FIRMWARE.elf\n"
 	      "Runs the omni_base motor-board firmware on a simulated ATmega2560 (16 MHz): USART0 on a\n"
 	      "pseudo-terminal (its path is printed on stdout), three modelled motors and encoders on the\n"
@@ -856,6 +857,9 @@ static void usage(FILE *out)
 	      "  --link PATH        also make PATH a symlink to the pty (re-made on replug)\n"
 	      "  --reverse-motor N  wheel N (1..3): motor leads swapped, it turns against DIR\n"
 	      "  --swap-encoder N   wheel N (1..3): encoder A and B swapped, it counts backwards\n"
+	      "  --reversed-motor I, --swapped-encoder I, --stall-wheel I\n"
+	      "                     the same (and a blocked wheel) by wheel INDEX 0..2, spelt as the\n"
+	      "                     Python emulator's options; all repeatable\n"
 	      "  --profile PATH     count the awake cycles per instruction address; written to PATH\n"
 	      "                     (\"address cycles\" lines) at exit\n"
 	      "  --lockstep         simulated time moves only on commands, one line each on stdin:\n"
@@ -867,19 +871,22 @@ static void usage(FILE *out)
 	      out);
 }
 
-static int wheel_arg(const char *s)
+/* Wheel NUMBER 1..3 (issue 9's --reverse-motor/--swap-encoder) or INDEX 0..2 (the spelling of
+ * the Python emulator's --reversed-motor/--swapped-encoder/--stall-wheel); returns the index. */
+static int wheel_arg(const char *s, int first)
 {
-	int n = atoi(s);
-	if (n < 1 || n > N_WHEELS)
-		die("wheel number must be 1..%d, got '%s'", N_WHEELS, s);
-	return n - 1;
+	char *end;
+	long n = strtol(s, &end, 10);
+	if (*s == 0 || *end != 0 || n < first || n >= first + N_WHEELS)
+		die("wheel must be %d..%d, got '%s'", first, first + N_WHEELS - 1, s);
+	return (int)n - first;
 }
 
 int main(int argc, char **argv)
 {
 	const char *elf = NULL;
 	bool lockstep = false;
-	bool reverse[N_WHEELS] = {0}, swap[N_WHEELS] = {0};
+	bool reverse[N_WHEELS] = {0}, swap[N_WHEELS] = {0}, stall[N_WHEELS] = {0};
 	for (int i = 1; i < argc; i++) {
 		if (!strcmp(argv[i], "--link") && i + 1 < argc)
 			link_path = argv[++i];
@@ -888,9 +895,15 @@ int main(int argc, char **argv)
 		else if (!strcmp(argv[i], "--lockstep"))
 			lockstep = true;
 		else if (!strcmp(argv[i], "--reverse-motor") && i + 1 < argc)
-			reverse[wheel_arg(argv[++i])] = true;
+			reverse[wheel_arg(argv[++i], 1)] = true;
 		else if (!strcmp(argv[i], "--swap-encoder") && i + 1 < argc)
-			swap[wheel_arg(argv[++i])] = true;
+			swap[wheel_arg(argv[++i], 1)] = true;
+		else if (!strcmp(argv[i], "--reversed-motor") && i + 1 < argc)
+			reverse[wheel_arg(argv[++i], 0)] = true;
+		else if (!strcmp(argv[i], "--swapped-encoder") && i + 1 < argc)
+			swap[wheel_arg(argv[++i], 0)] = true;
+		else if (!strcmp(argv[i], "--stall-wheel") && i + 1 < argc)
+			stall[wheel_arg(argv[++i], 0)] = true;
 		else if (!strcmp(argv[i], "-h") || !strcmp(argv[i], "--help")) {
 			usage(stdout);
 			return 0;
@@ -936,6 +949,7 @@ int main(int argc, char **argv)
 	for (int i = 0; i < N_WHEELS; i++) {
 		wheels[i].reverse_motor = reverse[i];
 		wheels[i].swap_encoder = swap[i];
+		wheels[i].stalled = stall[i];
 	}
 	snapshot_before_boot();
 	start_model_timers();
