@@ -59,6 +59,11 @@ class Loop:
     history: list[tuple[float, Pose2D]] = field(default_factory=list)  # (t_s, true pose)
 
     @property
+    def emulator(self) -> BoardEmulator | SimavrBoard:
+        """The board's name from when the emulator was the only one (emulator-only tests)."""
+        return self.board
+
+    @property
     def host_t_s(self) -> float:
         return self.t_s + self.host_clock_offset_s
 
