@@ -45,6 +45,9 @@ BOARDS = ["emulator", "firmware"]
 # Heading the odometry may lose across a reboot while turning at 0.87 rad/s: one report period
 # (10 ms); the firmware also takes 4.5 ms to boot and its new clock mapping starts coarse.
 REBOOT_HEADING_DEG = {"emulator": 1.0, "firmware": 1.5}
+# Age of the host's newest sample: a report period plus a tick; the firmware's reports also take
+# 2.6 ms on the line and are handed on by the kernel a tick later now and then on a busy machine.
+SAMPLE_AGE_S = {"emulator": 0.02, "firmware": 0.03}
 
 
 @dataclass
@@ -254,7 +257,7 @@ def test_node_clock_steps_neither_stall_the_stamps_nor_disturb_link_or_odometry(
     def follows_the_node_clock(lp: Loop) -> None:
         # The newest sample is at most a report period plus a tick old, on the new clock at once
         # (without the monotonic mapping: 10 s in the past for hours, or refused as stale).
-        assert lp.host_t_s - 0.02 < lp.driver.estimate.t_s <= lp.host_t_s
+        assert lp.host_t_s - SAMPLE_AGE_S[lp.kind] < lp.driver.estimate.t_s <= lp.host_t_s
         assert lp.backend.state is LinkState.CONNECTED
         assert lp.board.targets_rad_s == command  # a command re-sent every tick stays fresh
 
