@@ -231,3 +231,21 @@ def test_the_profile_attributes_awake_cycles_to_functions(tmp_path: Path) -> Non
     for isr in ("__vector_5", "__vector_1", "__vector_3"):
         (cycles,) = [c for name, c in by_function.items() if isr in name.split(" / ")]
         assert cycles > 0.05 * awake
+
+
+def test_a_watchdog_reset_keeps_the_motors_and_encoders_modelled(sim: LockStep) -> None:
+    sim.set_duty_percent(50, 50, 50)
+    sim.run(0.2)
+    sim.send(b"Wxxx")  # the program hangs; its watchdog resets the chip 15 ms later
+    sim.run(0.05)
+    coasting = sim.state()
+    assert coasting.duty == (0.0, 0.0, 0.0)  # the restarted program set no duty yet
+    assert 0 < coasting.speeds_rad_s[0] < 15.0 * math.exp(-0.02 / 0.05)  # coasting down
+    sim.set_duty_percent(100, 100, 100)  # the restarted program drives again
+    sim.run(0.5)
+    state = sim.state()
+    assert state.speeds_rad_s == pytest.approx((30.0, 30.0, 30.0), rel=1e-3)
+    counts, errors = sim.counts()
+    assert errors == 0
+    # The restarted program counts from 0: exactly the edges made since it started.
+    assert counts[0] > 0.45 * 30.0 * EDGES_PER_RAD

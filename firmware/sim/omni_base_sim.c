@@ -590,6 +590,15 @@ static bool cpu_alive(void)
 	return avr->state == cpu_Running || avr->state == cpu_Sleeping;
 }
 
+/* avr_cycle_timer_status() reads 0 for a timer that is due but not yet run: walk the list. */
+static bool timer_scheduled(avr_cycle_timer_t timer, void *param)
+{
+	for (avr_cycle_timer_slot_p t = avr->cycle_timers.timer; t; t = t->next)
+		if (t->timer == timer && t->param == param)
+			return true;
+	return false;
+}
+
 static void run_until(avr_cycle_count_t target)
 {
 	static avr_cycle_count_t next_service;
@@ -597,6 +606,13 @@ static void run_until(avr_cycle_count_t target)
 		if (avr->cycle >= next_service) {
 			read_host();
 			next_service = avr->cycle + SERVICE_CYCLES;
+			/* a reset from inside (the watchdog) drops every cycle timer: the motors and
+			 * encoders must not freeze with it */
+			if (!timer_scheduled(model_timer, NULL)) {
+				/* (not uart_rx_ready: the restarted firmware may have said XON already) */
+				rx_head = rx_len = 0;
+				start_model_timers();
+			}
 		}
 		if (profile_cycles && avr->state == cpu_Running) {
 			avr_flashaddr_t pc = avr->pc;
@@ -651,6 +667,7 @@ static void reset_board(bool same_boot)
 	avr_reset(avr);
 	avr->data[R_MCUSR] |= 0x02; /* EXTRF: what the reset button (or DTR auto-reset) leaves */
 	uart_rx_ready = false;
+	rx_head = rx_len = 0; /* bytes arriving while the chip is held in reset are lost */
 	uint32_t flags = 0;
 	avr_ioctl(avr, AVR_IOCTL_UART_SET_FLAGS('0'), &flags);
 	start_model_timers();

@@ -6,10 +6,12 @@
  * Line protocol on USART0, 4-byte commands:
  *   'P' d1 d2 d3   set duties, signed percent (-100..100): DIR from the sign, EN high
  *   'C' x x x      reply 'c' + three int32 little-endian counts + u16 table errors
+ *   'W' x x x      hang with the watchdog on (15 ms): the chip resets itself
  */
 #include <avr/interrupt.h>
 #include <avr/io.h>
 #include <avr/sleep.h>
+#include <avr/wdt.h>
 #include <stdint.h>
 
 static volatile int32_t counts[3];
@@ -79,6 +81,8 @@ static void set_duty(uint8_t w, int8_t percent)
 
 int main(void)
 {
+	MCUSR = 0; /* after a watchdog reset WDE stays on until WDRF is cleared */
+	wdt_disable();
 	UBRR0 = 16;
 	UCSR0A = 1 << U2X0;
 	UCSR0B = (1 << RXEN0) | (1 << TXEN0) | (1 << RXCIE0);
@@ -111,6 +115,10 @@ int main(void)
 		if (c == 'P') {
 			for (uint8_t w = 0; w < 3; w++)
 				set_duty(w, (int8_t)rx_buf[1 + w]);
+		} else if (c == 'W') {
+			wdt_enable(WDTO_15MS);
+			for (;;) {
+			}
 		} else if (c == 'C') {
 			int32_t snap[3];
 			uint16_t err;
