@@ -388,6 +388,37 @@ def test_garbage_crc_errors_and_partial_frames_cause_no_motion_and_no_jump(loop:
     assert float(loop.driver.diagnostics(loop.t_s).values["frame_error_rate"]) > 0.0
 
 
+def test_corrupt_input_to_the_board_is_counted_and_it_resyncs_on_the_next_frame(
+    loop: Loop,
+) -> None:
+    """Host → board corruption, written straight into the board's input (a second handle on the
+    pty): a garbage run, a header promising 64 bytes, a CRC-failing command, then a good one."""
+    loop.connect()
+    loop.run(0.1, (1.0, 1.0, 1.0))
+    errors_before = loop.board.rx_errors
+    good = p.encode_message(p.SetWheelVelocities.from_rad_s((2.0, -2.0, 0.5)), 200)
+    bad = bytearray(p.encode_message(p.SetWheelVelocities.from_rad_s((9.0, 9.0, 9.0)), 201))
+    bad[8] ^= 0xFF  # the CRC no longer matches: never applied
+    fd = os.open(loop.board.pty_path, os.O_WRONLY | os.O_NONBLOCK | os.O_NOCTTY)
+    try:
+        os.write(fd, b"\x00\xff line noise " + b"\xa5\x5a\x01\x40" + bytes(bad) + good)
+    finally:
+        os.close(fd)
+    applied = []
+    # Only the board runs, 50 ms in 1 ms steps: the bytes take 6 ms at 115200 Bd, and the
+    # 64-byte header holds what follows until 20 ms without a byte drop it (inter-byte timeout).
+    for k in range(1, 51):
+        loop.board.step(loop.t_s + 0.001 * k)
+        applied.append(loop.board.targets_rad_s)
+    loop.t_s += 0.05
+    assert (9.0, 9.0, 9.0) not in applied
+    assert applied[-1] == (2.0, -2.0, 0.5)
+    assert loop.board.rx_errors >= errors_before + 2  # the garbage run and the bad frame at least
+    loop.run(0.1, (1.0, 1.0, 1.0))  # the host's own commands go on being applied
+    assert loop.board.targets_rad_s == (1.0, 1.0, 1.0)
+    assert loop.backend.state is LinkState.CONNECTED
+
+
 def test_noisy_link_both_ways_leaves_no_unintended_motion(loop: Loop) -> None:
     loop.connect()
     loop.board.faults = ByteFaults(drop_tx=0.003, garble_tx=0.003, drop_rx=0.003, garble_rx=0.003)
