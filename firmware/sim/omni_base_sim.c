@@ -5,11 +5,12 @@
  *   - USART0 bridged to a pseudo-terminal (raw, non-blocking), a symlink to it at --link PATH;
  *     host bytes reach the UART one at a time, only when its receiver has room (simavr's XON),
  *     so the firmware sees the line's own byte timing;
- *   - three motors with quadrature encoders wired to the pins of docs/FIRMWARE pin map: duty from
- *     Timer4's OCR4A/B/C over ICR4 (when COM4x1 connects the pin and it is an output), direction
- *     from PA0..PA2, driver enable from PA3; each motor is first order, dw/dt = (30 rad/s * duty *
- *     dir - w) / 0.05 s, and its encoder (300 ppr x4, one edge per 2*pi/1200 rad) toggles the A/B
- *     pins at the exact cycle the model angle crosses an edge (a cycle timer per wheel).
+ *   - three motors with quadrature encoders wired to the firmware's pins (firmware/include/
+ *     pins.h): duty from Timer4's OCR4A/B/C over ICR4 (when COM4x1 connects the pin and it is an
+ *     output), direction from PA0..PA2, driver enable from PA3; each motor is first order,
+ *     dw/dt = (30 rad/s * duty * dir - w) / 0.05 s, and its encoder (300 ppr x4, one edge per
+ *     2*pi/1200 rad) toggles the A/B pins at the exact cycle the model angle crosses an edge (a
+ *     cycle timer per wheel). docs/firmware-sim.md has the details.
  *
  * Two ways to run:
  *   real time (default): prints the pty path, runs until SIGINT/SIGTERM, never ahead of the wall
@@ -25,7 +26,6 @@
 #include <errno.h>
 #include <fcntl.h>
 #include <math.h>
-#include <poll.h>
 #include <pty.h>
 #include <signal.h>
 #include <stdarg.h>
@@ -67,35 +67,35 @@
 
 /* ATmega2560 data-space addresses (avr-libc iomxx0_1.h). */
 enum {
-	R_PINA = 0x20, R_DDRA = 0x21, R_PORTA = 0x22,
-	R_TCCR4A = 0xA0, R_TCCR4B = 0xA1, R_ICR4L = 0xA6, R_OCR4AL = 0xA8,
-	R_DDRH = 0x101, R_MCUSR = 0x54,
+    R_PINA = 0x20, R_DDRA = 0x21, R_PORTA = 0x22,
+    R_TCCR4A = 0xA0, R_TCCR4B = 0xA1, R_ICR4L = 0xA6, R_OCR4AL = 0xA8,
+    R_DDRH = 0x101, R_MCUSR = 0x54,
 };
 
 typedef struct wheel_t {
-	int index;
-	/* wiring */
-	char enc_port;            /* 'E' or 'D' */
-	int pin_a, pin_b;         /* bit numbers in enc_port */
-	int pwm_bit_h;            /* PH3..PH5 */
-	int com_shift;            /* COM4x1 bit in TCCR4A */
-	int ocr_addr;             /* OCR4xL */
-	int dir_bit;              /* PA0..PA2 */
-	bool reverse_motor;       /* motor leads swapped: it turns against DIR */
-	bool swap_encoder;        /* A and B swapped: the encoder counts the wrong way */
-	bool stalled;
-	/* state at seg_start */
-	double w;                 /* rad/s */
-	double theta;             /* rad */
-	double w_inf;             /* speed the input drives towards in this segment */
-	avr_cycle_count_t seg_start;
-	int64_t pos;              /* edges: floor(theta / EDGE_RAD) as last signalled on the pins */
-	double t_next;            /* time of the next scheduled edge, s; < 0: none */
-	/* latest sampled inputs */
-	double duty;
-	int dir;
-	int enabled;
-	avr_irq_t *irq_a, *irq_b;
+    int index;
+    /* wiring */
+    char enc_port;            /* 'E' or 'D' */
+    int pin_a, pin_b;         /* bit numbers in enc_port */
+    int pwm_bit_h;            /* PH3..PH5 */
+    int com_shift;            /* COM4x1 bit in TCCR4A */
+    int ocr_addr;             /* OCR4xL */
+    int dir_bit;              /* PA0..PA2 */
+    bool reverse_motor;       /* motor leads swapped: it turns against DIR */
+    bool swap_encoder;        /* A and B swapped: the encoder counts the wrong way */
+    bool stalled;
+    /* state at seg_start */
+    double w;                 /* rad/s */
+    double theta;             /* rad */
+    double w_inf;             /* speed the input drives towards in this segment */
+    avr_cycle_count_t seg_start;
+    int64_t pos;              /* edges: floor(theta / EDGE_RAD) as last signalled on the pins */
+    double t_next;            /* time of the next scheduled edge, s; < 0: none */
+    /* latest sampled inputs */
+    double duty;
+    int dir;
+    int enabled;
+    avr_irq_t *irq_a, *irq_b;
 } wheel_t;
 
 static avr_t *avr;
@@ -138,50 +138,50 @@ static const char *profile_path;
 
 static double rand01(void)
 {
-	/* xorshift64*: deterministic fault injection, same sequence every run */
-	rng_state ^= rng_state >> 12;
-	rng_state ^= rng_state << 25;
-	rng_state ^= rng_state >> 27;
-	return (double)((rng_state * 0x2545F4914F6CDD1Dull) >> 11) / 9007199254740992.0;
+    /* xorshift64*: deterministic fault injection, same sequence every run */
+    rng_state ^= rng_state >> 12;
+    rng_state ^= rng_state << 25;
+    rng_state ^= rng_state >> 27;
+    return (double)((rng_state * 0x2545F4914F6CDD1Dull) >> 11) / 9007199254740992.0;
 }
 
 static double cycles_to_s(avr_cycle_count_t c)
 {
-	return (double)c / F_CPU_HZ;
+    return (double)c / F_CPU_HZ;
 }
 
 static void die(const char *fmt, ...)
 {
-	va_list ap;
-	va_start(ap, fmt);
-	fputs("omni_base_sim: ", stderr);
-	vfprintf(stderr, fmt, ap);
-	fputc('\n', stderr);
-	va_end(ap);
-	if (link_path)
-		unlink(link_path);
-	exit(2);
+    va_list ap;
+    va_start(ap, fmt);
+    fputs("omni_base_sim: ", stderr);
+    vfprintf(stderr, fmt, ap);
+    fputc('\n', stderr);
+    va_end(ap);
+    if (link_path)
+        unlink(link_path);
+    exit(2);
 }
 
 static void quiet_logger(avr_t *a, const int level, const char *format, va_list ap)
 {
-	(void)a;
-	/* simavr's own messages go to stderr, never to the stdout the controller reads */
-	static bool told_unsupported;
-	if (level > LOG_WARNING)
-		return;
-	if (strstr(format, "UNSUPPORTED")) {
-		/* simavr 1.6 has no phase-correct PWM on its 16-bit timers and says so at every OCR
-		 * write; the model reads OCR4x / ICR4 itself, so say it once */
-		if (told_unsupported)
-			return;
-		told_unsupported = true;
-		fputs("omni_base_sim: note: simavr does not run this timer mode (Timer4 mode 10); "
-		      "the motor model reads OCR4A/B/C and ICR4 directly\n", stderr);
-		return;
-	}
-	fputs("simavr: ", stderr);
-	vfprintf(stderr, format, ap);
+    (void)a;
+    /* simavr's own messages go to stderr, never to the stdout the controller reads */
+    static bool told_unsupported;
+    if (level > LOG_WARNING)
+        return;
+    if (strstr(format, "UNSUPPORTED")) {
+        /* simavr 1.6 has no phase-correct PWM on its 16-bit timers and says so at every OCR
+         * write; the model reads OCR4x / ICR4 itself, so say it once */
+        if (told_unsupported)
+            return;
+        told_unsupported = true;
+        fputs("omni_base_sim: note: simavr does not run this timer mode (Timer4 mode 10); "
+              "the motor model reads OCR4A/B/C and ICR4 directly\n", stderr);
+        return;
+    }
+    fputs("simavr: ", stderr);
+    vfprintf(stderr, format, ap);
 }
 
 /* ------------------------------------------------------------------------------------------ */
@@ -189,269 +189,270 @@ static void quiet_logger(avr_t *a, const int level, const char *format, va_list 
 
 static double angle_at(const wheel_t *wh, double t)
 {
-	/* closed form of the first-order motor over a segment with constant input */
-	double dw = wh->w - wh->w_inf;
-	return wh->theta + wh->w_inf * t + dw * MOTOR_TIME_CONSTANT_S * (1.0 - exp(-t / MOTOR_TIME_CONSTANT_S));
+    /* closed form of the first-order motor over a segment with constant input */
+    double dw = wh->w - wh->w_inf;
+    double tau = MOTOR_TIME_CONSTANT_S;
+    return wh->theta + wh->w_inf * t + dw * tau * (1.0 - exp(-t / tau));
 }
 
 static double speed_at(const wheel_t *wh, double t)
 {
-	return wh->w_inf + (wh->w - wh->w_inf) * exp(-t / MOTOR_TIME_CONSTANT_S);
+    return wh->w_inf + (wh->w - wh->w_inf) * exp(-t / MOTOR_TIME_CONSTANT_S);
 }
 
 /* Is the angle at t (from seg start) outside the current edge cell [pos, pos+1) * EDGE_RAD? */
 static int cell_exit(const wheel_t *wh, double t)
 {
-	double a = angle_at(wh, t);
-	if (a >= (double)(wh->pos + 1) * EDGE_RAD)
-		return 1;
-	if (a < (double)wh->pos * EDGE_RAD)
-		return -1;
-	return 0;
+    double a = angle_at(wh, t);
+    if (a >= (double)(wh->pos + 1) * EDGE_RAD)
+        return 1;
+    if (a < (double)wh->pos * EDGE_RAD)
+        return -1;
+    return 0;
 }
 
 /* First time in (t0, t1] (seconds from seg start) the angle leaves the current cell; < 0: none.
  * The angle is monotonic on each side of the speed's zero, so split there and bisect. */
 static double next_exit(const wheel_t *wh, double t0, double t1)
 {
-	double bounds[3] = {t0, t1, t1};
-	int n = 2;
-	double dw = wh->w - wh->w_inf;
-	if (wh->w_inf != 0.0 && dw != 0.0) {
-		double ratio = -wh->w_inf / dw; /* exp(-t/tau) at the zero of the speed */
-		if (ratio > 0.0 && ratio < 1.0) {
-			double tz = -MOTOR_TIME_CONSTANT_S * log(ratio);
-			if (tz > t0 && tz < t1) {
-				bounds[1] = tz;
-				bounds[2] = t1;
-				n = 3;
-			}
-		}
-	}
-	for (int k = 0; k + 1 < n; k++) {
-		double lo = bounds[k], hi = bounds[k + 1];
-		if (!cell_exit(wh, hi))
-			continue;
-		for (int it = 0; it < 40 && hi - lo > 1e-10; it++) {
-			double mid = 0.5 * (lo + hi);
-			if (cell_exit(wh, mid))
-				hi = mid;
-			else
-				lo = mid;
-		}
-		return hi;
-	}
-	return -1.0;
+    double bounds[3] = {t0, t1, t1};
+    int n = 2;
+    double dw = wh->w - wh->w_inf;
+    if (wh->w_inf != 0.0 && dw != 0.0) {
+        double ratio = -wh->w_inf / dw; /* exp(-t/tau) at the zero of the speed */
+        if (ratio > 0.0 && ratio < 1.0) {
+            double tz = -MOTOR_TIME_CONSTANT_S * log(ratio);
+            if (tz > t0 && tz < t1) {
+                bounds[1] = tz;
+                bounds[2] = t1;
+                n = 3;
+            }
+        }
+    }
+    for (int k = 0; k + 1 < n; k++) {
+        double lo = bounds[k], hi = bounds[k + 1];
+        if (!cell_exit(wh, hi))
+            continue;
+        for (int it = 0; it < 40 && hi - lo > 1e-10; it++) {
+            double mid = 0.5 * (lo + hi);
+            if (cell_exit(wh, mid))
+                hi = mid;
+            else
+                lo = mid;
+        }
+        return hi;
+    }
+    return -1.0;
 }
 
 static void update_ext_pull(wheel_t *wh)
 {
-	/* The encoder drives its pins: make that the port's external level too, so a firmware write
-	 * to PORTx/DDRx (pull-ups) does not override the model's levels in simavr. */
-	uint8_t mask = 0, value = 0;
-	for (int i = 0; i < N_WHEELS; i++) {
-		wheel_t *o = &wheels[i];
-		if (o->enc_port != wh->enc_port)
-			continue;
-		int st = (int)(o->pos & 3);
-		int a = (st == 1 || st == 2), b = (st >= 2);
-		if (o->swap_encoder) {
-			int t = a;
-			a = b;
-			b = t;
-		}
-		mask |= (1 << o->pin_a) | (1 << o->pin_b);
-		value |= (a << o->pin_a) | (b << o->pin_b);
-	}
-	avr_ioport_external_t ext = {.name = wh->enc_port, .mask = mask, .value = value};
-	avr_ioctl(avr, AVR_IOCTL_IOPORT_SET_EXTERNAL(wh->enc_port), &ext);
+    /* The encoder drives its pins: make that the port's external level too, so a firmware write
+     * to PORTx/DDRx (pull-ups) does not override the model's levels in simavr. */
+    uint8_t mask = 0, value = 0;
+    for (int i = 0; i < N_WHEELS; i++) {
+        wheel_t *o = &wheels[i];
+        if (o->enc_port != wh->enc_port)
+            continue;
+        int st = (int)(o->pos & 3);
+        int a = (st == 1 || st == 2), b = (st >= 2);
+        if (o->swap_encoder) {
+            int t = a;
+            a = b;
+            b = t;
+        }
+        mask |= (1 << o->pin_a) | (1 << o->pin_b);
+        value |= (a << o->pin_a) | (b << o->pin_b);
+    }
+    avr_ioport_external_t ext = {.name = wh->enc_port, .mask = mask, .value = value};
+    avr_ioctl(avr, AVR_IOCTL_IOPORT_SET_EXTERNAL(wh->enc_port), &ext);
 }
 
 static void drive_pins(wheel_t *wh, bool force)
 {
-	/* quadrature: pos & 3 = 0,1,2,3 -> (A,B) = 00,10,11,01; counting up = A leads B */
-	int st = (int)(wh->pos & 3);
-	int a = (st == 1 || st == 2), b = (st >= 2);
-	if (wh->swap_encoder) {
-		int t = a;
-		a = b;
-		b = t;
-	}
-	update_ext_pull(wh);
-	if (force || wh->irq_a->value != (uint32_t)a)
-		avr_raise_irq(wh->irq_a, a);
-	if (force || wh->irq_b->value != (uint32_t)b)
-		avr_raise_irq(wh->irq_b, b);
+    /* quadrature: pos & 3 = 0,1,2,3 -> (A,B) = 00,10,11,01; counting up = A leads B */
+    int st = (int)(wh->pos & 3);
+    int a = (st == 1 || st == 2), b = (st >= 2);
+    if (wh->swap_encoder) {
+        int t = a;
+        a = b;
+        b = t;
+    }
+    update_ext_pull(wh);
+    if (force || wh->irq_a->value != (uint32_t)a)
+        avr_raise_irq(wh->irq_a, a);
+    if (force || wh->irq_b->value != (uint32_t)b)
+        avr_raise_irq(wh->irq_b, b);
 }
 
 static avr_cycle_count_t edge_timer(avr_t *a, avr_cycle_count_t when, void *param);
 
 static void schedule_next_edge(wheel_t *wh, double from_t, double seg_len)
 {
-	double t = next_exit(wh, from_t, seg_len);
-	wh->t_next = t;
-	if (t < 0.0) {
-		avr_cycle_timer_cancel(avr, edge_timer, wh);
-		return;
-	}
-	avr_cycle_count_t at = wh->seg_start + (avr_cycle_count_t)ceil(t * F_CPU_HZ);
-	if (at <= avr->cycle)
-		at = avr->cycle + 1;
-	avr_cycle_timer_register(avr, at - avr->cycle, edge_timer, wh);
+    double t = next_exit(wh, from_t, seg_len);
+    wh->t_next = t;
+    if (t < 0.0) {
+        avr_cycle_timer_cancel(avr, edge_timer, wh);
+        return;
+    }
+    avr_cycle_count_t at = wh->seg_start + (avr_cycle_count_t)ceil(t * F_CPU_HZ);
+    if (at <= avr->cycle)
+        at = avr->cycle + 1;
+    avr_cycle_timer_register(avr, at - avr->cycle, edge_timer, wh);
 }
 
 static void apply_edge(wheel_t *wh, double t)
 {
-	wh->pos += cell_exit(wh, t);
-	drive_pins(wh, false);
+    wh->pos += cell_exit(wh, t);
+    drive_pins(wh, false);
 }
 
 static avr_cycle_count_t edge_timer(avr_t *a, avr_cycle_count_t when, void *param)
 {
-	(void)a;
-	(void)when;
-	wheel_t *wh = param;
-	if (wh->t_next < 0.0)
-		return 0;
-	double t = wh->t_next;
-	apply_edge(wh, t);
-	double seg_len = MODEL_STEP_CYCLES / F_CPU_HZ;
-	double nt = next_exit(wh, t, seg_len);
-	wh->t_next = nt;
-	if (nt < 0.0)
-		return 0;
-	avr_cycle_count_t at = wh->seg_start + (avr_cycle_count_t)ceil(nt * F_CPU_HZ);
-	return at <= avr->cycle ? avr->cycle + 1 : at;
+    (void)a;
+    (void)when;
+    wheel_t *wh = param;
+    if (wh->t_next < 0.0)
+        return 0;
+    double t = wh->t_next;
+    apply_edge(wh, t);
+    double seg_len = MODEL_STEP_CYCLES / F_CPU_HZ;
+    double nt = next_exit(wh, t, seg_len);
+    wh->t_next = nt;
+    if (nt < 0.0)
+        return 0;
+    avr_cycle_count_t at = wh->seg_start + (avr_cycle_count_t)ceil(nt * F_CPU_HZ);
+    return at <= avr->cycle ? avr->cycle + 1 : at;
 }
 
 static uint16_t rd16(int addr)
 {
-	return (uint16_t)(avr->data[addr] | (avr->data[addr + 1] << 8));
+    return (uint16_t)(avr->data[addr] | (avr->data[addr + 1] << 8));
 }
 
 static void sample_inputs(wheel_t *wh)
 {
-	uint8_t porta = avr->data[R_PORTA], ddra = avr->data[R_DDRA];
-	/* EN is an input with an external pull-down at reset: enabled only when driven high */
-	wh->enabled = (ddra & (1 << 3)) && (porta & (1 << 3));
-	wh->dir = ((ddra & (1 << wh->dir_bit)) && (porta & (1 << wh->dir_bit))) ? 1 : -1;
-	uint16_t top = rd16(R_ICR4L);
-	uint16_t ocr = rd16(wh->ocr_addr);
-	bool connected = (avr->data[R_TCCR4A] & (1 << wh->com_shift)) &&
-			 (avr->data[R_DDRH] & (1 << wh->pwm_bit_h)) &&
-			 (avr->data[R_TCCR4B] & 0x07); /* the timer clock is on */
-	double duty = 0.0;
-	if (connected && top > 0)
-		duty = ocr >= top ? 1.0 : (double)ocr / (double)top;
-	wh->duty = duty;
+    uint8_t porta = avr->data[R_PORTA], ddra = avr->data[R_DDRA];
+    /* EN is an input with an external pull-down at reset: enabled only when driven high */
+    wh->enabled = (ddra & (1 << 3)) && (porta & (1 << 3));
+    wh->dir = ((ddra & (1 << wh->dir_bit)) && (porta & (1 << wh->dir_bit))) ? 1 : -1;
+    uint16_t top = rd16(R_ICR4L);
+    uint16_t ocr = rd16(wh->ocr_addr);
+    bool connected = (avr->data[R_TCCR4A] & (1 << wh->com_shift)) &&
+             (avr->data[R_DDRH] & (1 << wh->pwm_bit_h)) &&
+             (avr->data[R_TCCR4B] & 0x07); /* the timer clock is on */
+    double duty = 0.0;
+    if (connected && top > 0)
+        duty = ocr >= top ? 1.0 : (double)ocr / (double)top;
+    wh->duty = duty;
 }
 
 static void advance_segment(wheel_t *wh, avr_cycle_count_t now)
 {
-	double t = cycles_to_s(now - wh->seg_start);
-	wh->theta = angle_at(wh, t);
-	wh->w = speed_at(wh, t);
-	wh->seg_start = now;
+    double t = cycles_to_s(now - wh->seg_start);
+    wh->theta = angle_at(wh, t);
+    wh->w = speed_at(wh, t);
+    wh->seg_start = now;
 }
 
 static void start_segment(wheel_t *wh)
 {
-	sample_inputs(wh);
-	double sign = wh->reverse_motor ? -1.0 : 1.0;
-	wh->w_inf = wh->enabled ? MOTOR_MAX_SPEED_RAD_S * wh->duty * wh->dir * sign : 0.0;
-	if (wh->stalled) {
-		wh->w = 0.0;
-		wh->w_inf = 0.0;
-	}
-	/* an edge due at (or numerically just before) the boundary is signalled now */
-	int guard = 0;
-	while (cell_exit(wh, 0.0) && guard++ < 4)
-		apply_edge(wh, 0.0);
-	schedule_next_edge(wh, 0.0, MODEL_STEP_CYCLES / F_CPU_HZ);
+    sample_inputs(wh);
+    double sign = wh->reverse_motor ? -1.0 : 1.0;
+    wh->w_inf = wh->enabled ? MOTOR_MAX_SPEED_RAD_S * wh->duty * wh->dir * sign : 0.0;
+    if (wh->stalled) {
+        wh->w = 0.0;
+        wh->w_inf = 0.0;
+    }
+    /* an edge due at (or numerically just before) the boundary is signalled now */
+    int guard = 0;
+    while (cell_exit(wh, 0.0) && guard++ < 4)
+        apply_edge(wh, 0.0);
+    schedule_next_edge(wh, 0.0, MODEL_STEP_CYCLES / F_CPU_HZ);
 }
 
 static avr_cycle_count_t model_timer(avr_t *a, avr_cycle_count_t when, void *param)
 {
-	(void)a;
-	(void)param;
-	for (int i = 0; i < N_WHEELS; i++) {
-		advance_segment(&wheels[i], when);
-		start_segment(&wheels[i]);
-	}
-	model_seg_start = when;
-	return when + MODEL_STEP_CYCLES;
+    (void)a;
+    (void)param;
+    for (int i = 0; i < N_WHEELS; i++) {
+        advance_segment(&wheels[i], when);
+        start_segment(&wheels[i]);
+    }
+    model_seg_start = when;
+    return when + MODEL_STEP_CYCLES;
 }
 
 static avr_cycle_count_t load_timer(avr_t *a, avr_cycle_count_t when, void *param)
 {
-	(void)a;
-	(void)param;
-	avr_cycle_count_t total = when - win_start_cycle;
-	avr_cycle_count_t slept = sleep_cycles - win_start_sleep;
-	if (total > 0) {
-		double load = 1.0 - (double)slept / (double)total;
-		if (load < 0.0)
-			load = 0.0;
-		if (load > load_worst)
-			load_worst = load;
-		load_sum += load;
-		load_windows++;
-	}
-	win_start_cycle = when;
-	win_start_sleep = sleep_cycles;
-	return when + LOAD_WINDOW_CYCLES;
+    (void)a;
+    (void)param;
+    avr_cycle_count_t total = when - win_start_cycle;
+    avr_cycle_count_t slept = sleep_cycles - win_start_sleep;
+    if (total > 0) {
+        double load = 1.0 - (double)slept / (double)total;
+        if (load < 0.0)
+            load = 0.0;
+        if (load > load_worst)
+            load_worst = load;
+        load_sum += load;
+        load_windows++;
+    }
+    win_start_cycle = when;
+    win_start_sleep = sleep_cycles;
+    return when + LOAD_WINDOW_CYCLES;
 }
 
 static void wire_wheels(void)
 {
-	static const struct {
-		char port;
-		int a, b, pwm_h, com, ocr, dir;
-	} map[N_WHEELS] = {
-		/* encoder A/B, PWM OC4x on PH3..5 (COM4A1/B1/C1 = bits 7/5/3), DIR PA0..2 */
-		{'E', 4, 5, 3, 7, R_OCR4AL, 0},
-		{'D', 0, 1, 4, 5, R_OCR4AL + 2, 1},
-		{'D', 2, 3, 5, 3, R_OCR4AL + 4, 2},
-	};
-	for (int i = 0; i < N_WHEELS; i++) {
-		wheel_t *wh = &wheels[i];
-		wh->index = i;
-		wh->enc_port = map[i].port;
-		wh->pin_a = map[i].a;
-		wh->pin_b = map[i].b;
-		wh->pwm_bit_h = map[i].pwm_h;
-		wh->com_shift = map[i].com;
-		wh->ocr_addr = map[i].ocr;
-		wh->dir_bit = map[i].dir;
-		wh->theta = 0.5 * EDGE_RAD; /* mid-cell: not sitting on an edge at power-up */
-		wh->pos = 0;
-		wh->t_next = -1.0;
-		wh->irq_a = avr_io_getirq(avr, AVR_IOCTL_IOPORT_GETIRQ(wh->enc_port), wh->pin_a);
-		wh->irq_b = avr_io_getirq(avr, AVR_IOCTL_IOPORT_GETIRQ(wh->enc_port), wh->pin_b);
-		if (!wh->irq_a || !wh->irq_b)
-			die("no IO port %c in this core", wh->enc_port);
-	}
+    static const struct {
+        char port;
+        int a, b, pwm_h, com, ocr, dir;
+    } map[N_WHEELS] = {
+        /* encoder A/B, PWM OC4x on PH3..5 (COM4A1/B1/C1 = bits 7/5/3), DIR PA0..2 */
+        {'E', 4, 5, 3, 7, R_OCR4AL, 0},
+        {'D', 0, 1, 4, 5, R_OCR4AL + 2, 1},
+        {'D', 2, 3, 5, 3, R_OCR4AL + 4, 2},
+    };
+    for (int i = 0; i < N_WHEELS; i++) {
+        wheel_t *wh = &wheels[i];
+        wh->index = i;
+        wh->enc_port = map[i].port;
+        wh->pin_a = map[i].a;
+        wh->pin_b = map[i].b;
+        wh->pwm_bit_h = map[i].pwm_h;
+        wh->com_shift = map[i].com;
+        wh->ocr_addr = map[i].ocr;
+        wh->dir_bit = map[i].dir;
+        wh->theta = 0.5 * EDGE_RAD; /* mid-cell: not sitting on an edge at power-up */
+        wh->pos = 0;
+        wh->t_next = -1.0;
+        wh->irq_a = avr_io_getirq(avr, AVR_IOCTL_IOPORT_GETIRQ(wh->enc_port), wh->pin_a);
+        wh->irq_b = avr_io_getirq(avr, AVR_IOCTL_IOPORT_GETIRQ(wh->enc_port), wh->pin_b);
+        if (!wh->irq_a || !wh->irq_b)
+            die("no IO port %c in this core", wh->enc_port);
+    }
 }
 
 /* After power-up or reset: pins at the model's levels, timers (avr_reset drops them) again. */
 static void start_model_timers(void)
 {
-	/* simavr polls a low pin every cycle in level mode (the reset default) and keeps raising the
-	 * interrupt even after the firmware selected "any edge": the encoders are edge sources */
-	for (int n = 0; n < 8; n++)
-		avr_extint_set_strict_lvl_trig(avr, (uint8_t)n, 0);
-	for (int i = 0; i < N_WHEELS; i++) {
-		wheel_t *wh = &wheels[i];
-		advance_segment(wh, avr->cycle);
-		drive_pins(wh, true);
-	}
-	for (int i = 0; i < N_WHEELS; i++)
-		start_segment(&wheels[i]);
-	model_seg_start = avr->cycle;
-	avr_cycle_timer_register(avr, MODEL_STEP_CYCLES, model_timer, NULL);
-	win_start_cycle = avr->cycle;
-	win_start_sleep = sleep_cycles;
-	avr_cycle_timer_register(avr, LOAD_WINDOW_CYCLES, load_timer, NULL);
+    /* simavr polls a low pin every cycle in level mode (the reset default) and keeps raising the
+     * interrupt even after the firmware selected "any edge": the encoders are edge sources */
+    for (int n = 0; n < 8; n++)
+        avr_extint_set_strict_lvl_trig(avr, (uint8_t)n, 0);
+    for (int i = 0; i < N_WHEELS; i++) {
+        wheel_t *wh = &wheels[i];
+        advance_segment(wh, avr->cycle);
+        drive_pins(wh, true);
+    }
+    for (int i = 0; i < N_WHEELS; i++)
+        start_segment(&wheels[i]);
+    model_seg_start = avr->cycle;
+    avr_cycle_timer_register(avr, MODEL_STEP_CYCLES, model_timer, NULL);
+    win_start_cycle = avr->cycle;
+    win_start_sleep = sleep_cycles;
+    avr_cycle_timer_register(avr, LOAD_WINDOW_CYCLES, load_timer, NULL);
 }
 
 /* ------------------------------------------------------------------------------------------ */
@@ -459,120 +460,120 @@ static void start_model_timers(void)
 
 static void feed_uart(void)
 {
-	while (uart_rx_ready && rx_len > 0) {
-		uint8_t byte = rx_queue[rx_head];
-		rx_head = (rx_head + 1) % sizeof rx_queue;
-		rx_len--;
-		if (drop_rx > 0.0 && rand01() < drop_rx)
-			continue;
-		if (garble_rx > 0.0 && rand01() < garble_rx)
-			byte = (uint8_t)(rand01() * 256.0);
-		uart_rx_ready = false; /* one byte in flight; the UART says XON when it has room again */
-		rx_bytes++;
-		avr_raise_irq(uart_in_irq, byte);
-	}
+    while (uart_rx_ready && rx_len > 0) {
+        uint8_t byte = rx_queue[rx_head];
+        rx_head = (rx_head + 1) % sizeof rx_queue;
+        rx_len--;
+        if (drop_rx > 0.0 && rand01() < drop_rx)
+            continue;
+        if (garble_rx > 0.0 && rand01() < garble_rx)
+            byte = (uint8_t)(rand01() * 256.0);
+        uart_rx_ready = false; /* one byte in flight; the UART says XON when it has room again */
+        rx_bytes++;
+        avr_raise_irq(uart_in_irq, byte);
+    }
 }
 
 static void queue_rx(const uint8_t *data, size_t n)
 {
-	for (size_t i = 0; i < n && rx_len < sizeof rx_queue; i++) {
-		rx_queue[(rx_head + rx_len) % sizeof rx_queue] = data[i];
-		rx_len++;
-	}
-	feed_uart();
+    for (size_t i = 0; i < n && rx_len < sizeof rx_queue; i++) {
+        rx_queue[(rx_head + rx_len) % sizeof rx_queue] = data[i];
+        rx_len++;
+    }
+    feed_uart();
 }
 
 static void uart_xon(avr_irq_t *irq, uint32_t value, void *param)
 {
-	(void)irq;
-	(void)param;
-	if (value) {
-		uart_rx_ready = true;
-		feed_uart();
-	}
+    (void)irq;
+    (void)param;
+    if (value) {
+        uart_rx_ready = true;
+        feed_uart();
+    }
 }
 
 static void uart_xoff(avr_irq_t *irq, uint32_t value, void *param)
 {
-	(void)irq;
-	(void)param;
-	if (value)
-		uart_rx_ready = false;
+    (void)irq;
+    (void)param;
+    if (value)
+        uart_rx_ready = false;
 }
 
 static void write_host(const uint8_t *data, size_t n)
 {
-	if (pty_master < 0) {
-		tx_dropped += n;
-		return;
-	}
-	ssize_t w = write(pty_master, data, n);
-	/* EIO: nobody has the port open; EAGAIN: the host does not read. The USB bridge drops it. */
-	if (w < 0)
-		tx_dropped += n;
-	else if ((size_t)w < n)
-		tx_dropped += n - (size_t)w;
+    if (pty_master < 0) {
+        tx_dropped += n;
+        return;
+    }
+    ssize_t w = write(pty_master, data, n);
+    /* EIO: nobody has the port open; EAGAIN: the host does not read. The USB bridge drops it. */
+    if (w < 0)
+        tx_dropped += n;
+    else if ((size_t)w < n)
+        tx_dropped += n - (size_t)w;
 }
 
 static void uart_out(avr_irq_t *irq, uint32_t value, void *param)
 {
-	(void)irq;
-	(void)param;
-	uint8_t byte = (uint8_t)value;
-	tx_bytes++;
-	if (drop_tx > 0.0 && rand01() < drop_tx)
-		return;
-	if (garble_tx > 0.0 && rand01() < garble_tx)
-		byte = (uint8_t)(rand01() * 256.0);
-	write_host(&byte, 1);
+    (void)irq;
+    (void)param;
+    uint8_t byte = (uint8_t)value;
+    tx_bytes++;
+    if (drop_tx > 0.0 && rand01() < drop_tx)
+        return;
+    if (garble_tx > 0.0 && rand01() < garble_tx)
+        byte = (uint8_t)(rand01() * 256.0);
+    write_host(&byte, 1);
 }
 
 static void read_host(void)
 {
-	if (pty_master < 0 || deaf)
-		return;
-	uint8_t buf[512];
-	for (;;) {
-		size_t room = sizeof rx_queue - rx_len;
-		if (room == 0)
-			break;
-		ssize_t n = read(pty_master, buf, room < sizeof buf ? room : sizeof buf);
-		if (n <= 0)
-			break; /* EAGAIN: nothing; EIO: no host has the port open */
-		queue_rx(buf, (size_t)n);
-	}
+    if (pty_master < 0 || deaf)
+        return;
+    uint8_t buf[512];
+    for (;;) {
+        size_t room = sizeof rx_queue - rx_len;
+        if (room == 0)
+            break;
+        ssize_t n = read(pty_master, buf, room < sizeof buf ? room : sizeof buf);
+        if (n <= 0)
+            break; /* EAGAIN: nothing; EIO: no host has the port open */
+        queue_rx(buf, (size_t)n);
+    }
 }
 
 static void open_pty(void)
 {
-	int master, slave;
-	if (openpty(&master, &slave, pty_name, NULL, NULL) < 0)
-		die("openpty: %s", strerror(errno));
-	struct termios tio;
-	tcgetattr(slave, &tio);
-	cfmakeraw(&tio); /* before any host opens it: no echo, no CR/LF mangling */
-	tcsetattr(slave, TCSANOW, &tio);
-	close(slave);
-	fcntl(master, F_SETFL, fcntl(master, F_GETFL) | O_NONBLOCK);
-	pty_master = master;
-	if (link_path) {
-		char tmp[4096];
-		snprintf(tmp, sizeof tmp, "%s.tmp%d", link_path, (int)getpid());
-		unlink(tmp);
-		if (symlink(pty_name, tmp) < 0 || rename(tmp, link_path) < 0)
-			die("cannot link %s -> %s: %s", link_path, pty_name, strerror(errno));
-	}
+    int master, slave;
+    if (openpty(&master, &slave, pty_name, NULL, NULL) < 0)
+        die("openpty: %s", strerror(errno));
+    struct termios tio;
+    tcgetattr(slave, &tio);
+    cfmakeraw(&tio); /* before any host opens it: no echo, no CR/LF mangling */
+    tcsetattr(slave, TCSANOW, &tio);
+    close(slave);
+    fcntl(master, F_SETFL, fcntl(master, F_GETFL) | O_NONBLOCK);
+    pty_master = master;
+    if (link_path) {
+        char tmp[4096];
+        snprintf(tmp, sizeof tmp, "%s.tmp%d", link_path, (int)getpid());
+        unlink(tmp);
+        if (symlink(pty_name, tmp) < 0 || rename(tmp, link_path) < 0)
+            die("cannot link %s -> %s: %s", link_path, pty_name, strerror(errno));
+    }
 }
 
 static void close_pty(void)
 {
-	if (pty_master >= 0) {
-		close(pty_master);
-		pty_master = -1;
-	}
-	if (link_path)
-		unlink(link_path);
-	rx_head = rx_len = 0;
+    if (pty_master >= 0) {
+        close(pty_master);
+        pty_master = -1;
+    }
+    if (link_path)
+        unlink(link_path);
+    rx_head = rx_len = 0;
 }
 
 /* ------------------------------------------------------------------------------------------ */
@@ -580,419 +581,434 @@ static void close_pty(void)
 
 static void count_sleep(avr_t *a, avr_cycle_count_t how_long)
 {
-	(void)a;
-	/* simavr's default sleeps the process; we throttle ourselves and only count idle cycles */
-	sleep_cycles += how_long + 1;
+    (void)a;
+    /* simavr's default sleeps the process; we throttle ourselves and only count idle cycles */
+    sleep_cycles += how_long + 1;
 }
 
 static bool cpu_alive(void)
 {
-	return avr->state == cpu_Running || avr->state == cpu_Sleeping;
+    return avr->state == cpu_Running || avr->state == cpu_Sleeping;
 }
 
 /* avr_cycle_timer_status() reads 0 for a timer that is due but not yet run: walk the list. */
 static bool timer_scheduled(avr_cycle_timer_t timer, void *param)
 {
-	for (avr_cycle_timer_slot_p t = avr->cycle_timers.timer; t; t = t->next)
-		if (t->timer == timer && t->param == param)
-			return true;
-	return false;
+    for (avr_cycle_timer_slot_p t = avr->cycle_timers.timer; t; t = t->next)
+        if (t->timer == timer && t->param == param)
+            return true;
+    return false;
 }
 
 static void run_until(avr_cycle_count_t target)
 {
-	static avr_cycle_count_t next_service;
-	while (avr->cycle < target && cpu_alive()) {
-		if (avr->cycle >= next_service) {
-			read_host();
-			next_service = avr->cycle + SERVICE_CYCLES;
-			/* a reset from inside (the watchdog) drops every cycle timer: the motors and
-			 * encoders must not freeze with it */
-			if (!timer_scheduled(model_timer, NULL)) {
-				/* (not uart_rx_ready: the restarted firmware may have said XON already) */
-				rx_head = rx_len = 0;
-				start_model_timers();
-			}
-		}
-		if (profile_cycles && avr->state == cpu_Running) {
-			avr_flashaddr_t pc = avr->pc;
-			avr_cycle_count_t before = avr->cycle, slept = sleep_cycles;
-			avr_run(avr);
-			/* what the instruction (and an interrupt entry) took, minus any sleep */
-			avr_cycle_count_t spent = avr->cycle - before - (sleep_cycles - slept);
-			if (pc / 2 <= (avr_flashaddr_t)(avr->flashend / 2))
-				profile_cycles[pc / 2] += spent;
-		} else {
-			avr_run(avr);
-		}
-	}
+    static avr_cycle_count_t next_service;
+    while (avr->cycle < target && cpu_alive()) {
+        if (avr->cycle >= next_service) {
+            read_host();
+            next_service = avr->cycle + SERVICE_CYCLES;
+            /* a reset from inside (the watchdog) drops every cycle timer: the motors and
+             * encoders must not freeze with it */
+            if (!timer_scheduled(model_timer, NULL)) {
+                /* (not uart_rx_ready: the restarted firmware may have said XON already) */
+                rx_head = rx_len = 0;
+                start_model_timers();
+            }
+        }
+        if (profile_cycles && avr->state == cpu_Running) {
+            avr_flashaddr_t pc = avr->pc;
+            avr_cycle_count_t before = avr->cycle, slept = sleep_cycles;
+            avr_run(avr);
+            /* what the instruction (and an interrupt entry) took, minus any sleep */
+            avr_cycle_count_t spent = avr->cycle - before - (sleep_cycles - slept);
+            if (pc / 2 <= (avr_flashaddr_t)(avr->flashend / 2))
+                profile_cycles[pc / 2] += spent;
+        } else {
+            avr_run(avr);
+        }
+    }
 }
 
 static int write_profile(const char *path)
 {
-	FILE *f = fopen(path, "w");
-	if (!f)
-		return -1;
-	/* byte address of the instruction, cycles spent there while awake */
-	for (uint32_t w = 0; w <= (uint32_t)(avr->flashend / 2); w++)
-		if (profile_cycles[w])
-			fprintf(f, "%06x %llu\n", w * 2, (unsigned long long)profile_cycles[w]);
-	return fclose(f);
+    FILE *f = fopen(path, "w");
+    if (!f)
+        return -1;
+    /* byte address of the instruction, cycles spent there while awake */
+    for (uint32_t w = 0; w <= (uint32_t)(avr->flashend / 2); w++)
+        if (profile_cycles[w])
+            fprintf(f, "%06x %llu\n", w * 2, (unsigned long long)profile_cycles[w]);
+    return fclose(f);
 }
 
 static void snapshot_before_boot(void)
 {
-	avr_eeprom_desc_t d = {.ee = eeprom_before_boot, .offset = 0, .size = eeprom_size};
-	if (eeprom_size)
-		avr_ioctl(avr, AVR_IOCTL_EEPROM_GET, &d);
-	if (!sram_before_boot)
-		sram_before_boot = malloc((size_t)avr->ramend + 1);
-	memcpy(sram_before_boot, avr->data, (size_t)avr->ramend + 1);
+    avr_eeprom_desc_t d = {.ee = eeprom_before_boot, .offset = 0, .size = eeprom_size};
+    if (eeprom_size)
+        avr_ioctl(avr, AVR_IOCTL_EEPROM_GET, &d);
+    if (!sram_before_boot)
+        sram_before_boot = malloc((size_t)avr->ramend + 1);
+    memcpy(sram_before_boot, avr->data, (size_t)avr->ramend + 1);
 }
 
 static void reset_board(bool same_boot)
 {
-	if (same_boot) {
-		/* EEPROM and RAM as they were before the current boot: the firmware meets exactly the
-		 * state it booted from last time and derives the same boot id again (a board whose
-		 * boot-counter write was lost, with no entropy source) */
-		avr_eeprom_desc_t d = {.ee = eeprom_before_boot, .offset = 0, .size = eeprom_size};
-		if (eeprom_size)
-			avr_ioctl(avr, AVR_IOCTL_EEPROM_SET, &d);
-		size_t io_end = (size_t)avr->ioend + 1;
-		memcpy(avr->data + io_end, sram_before_boot + io_end, (size_t)avr->ramend + 1 - io_end);
-	} else {
-		snapshot_before_boot();
-	}
-	avr_reset(avr);
-	avr->data[R_MCUSR] |= 0x02; /* EXTRF: what the reset button (or DTR auto-reset) leaves */
-	uart_rx_ready = false;
-	rx_head = rx_len = 0; /* bytes arriving while the chip is held in reset are lost */
-	uint32_t flags = 0;
-	avr_ioctl(avr, AVR_IOCTL_UART_SET_FLAGS('0'), &flags);
-	start_model_timers();
+    if (same_boot) {
+        /* EEPROM and RAM as they were before the current boot: the firmware meets exactly the
+         * state it booted from last time and derives the same boot id again (a board whose
+         * boot-counter write was lost, with no entropy source) */
+        avr_eeprom_desc_t d = {.ee = eeprom_before_boot, .offset = 0, .size = eeprom_size};
+        if (eeprom_size)
+            avr_ioctl(avr, AVR_IOCTL_EEPROM_SET, &d);
+        size_t io_end = (size_t)avr->ioend + 1;
+        memcpy(avr->data + io_end, sram_before_boot + io_end, (size_t)avr->ramend + 1 - io_end);
+    } else {
+        snapshot_before_boot();
+    }
+    avr_reset(avr);
+    avr->data[R_MCUSR] |= 0x02; /* EXTRF: what the reset button (or DTR auto-reset) leaves */
+    uart_rx_ready = false;
+    rx_head = rx_len = 0; /* bytes arriving while the chip is held in reset are lost */
+    uint32_t flags = 0;
+    avr_ioctl(avr, AVR_IOCTL_UART_SET_FLAGS('0'), &flags);
+    start_model_timers();
 }
 
 static double now_real_s(void)
 {
-	struct timespec ts;
-	clock_gettime(CLOCK_MONOTONIC, &ts);
-	return ts.tv_sec + ts.tv_nsec * 1e-9;
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return ts.tv_sec + ts.tv_nsec * 1e-9;
 }
 
 static void on_signal(int sig)
 {
-	(void)sig;
-	stop_requested = 1;
+    (void)sig;
+    stop_requested = 1;
 }
 
 static void run_real_time(void)
 {
-	double real0 = now_real_s();
-	avr_cycle_count_t cycle0 = avr->cycle;
-	double last_warning = -1e9, worst_lag = 0.0;
-	while (!stop_requested && cpu_alive()) {
-		avr_cycle_count_t target = avr->cycle + SLICE_CYCLES;
-		double target_s = cycles_to_s(target - cycle0);
-		double now = now_real_s() - real0;
-		if (now < target_s) {
-			/* wait until real time has reached the slice's end: never ahead of the clock */
-			struct timespec d = {0, (long)((target_s - now) * 1e9)};
-			nanosleep(&d, NULL);
-			continue;
-		}
-		double lag = now - target_s;
-		if (lag > worst_lag)
-			worst_lag = lag;
-		if (lag > 0.02 && now - last_warning > 1.0) {
-			fprintf(stderr, "omni_base_sim: behind real time by %.0f ms (worst %.0f ms)\n",
-				lag * 1e3, worst_lag * 1e3);
-			last_warning = now;
-		}
-		run_until(target);
-	}
+    double real0 = now_real_s();
+    avr_cycle_count_t cycle0 = avr->cycle;
+    double last_warning = -1e9, worst_lag = 0.0;
+    while (!stop_requested && cpu_alive()) {
+        avr_cycle_count_t target = avr->cycle + SLICE_CYCLES;
+        double target_s = cycles_to_s(target - cycle0);
+        double now = now_real_s() - real0;
+        if (now < target_s) {
+            /* wait until real time has reached the slice's end: never ahead of the clock */
+            struct timespec d = {0, (long)((target_s - now) * 1e9)};
+            nanosleep(&d, NULL);
+            continue;
+        }
+        double lag = now - target_s;
+        if (lag > worst_lag)
+            worst_lag = lag;
+        if (lag > 0.02 && now - last_warning > 1.0) {
+            fprintf(stderr, "omni_base_sim: behind real time by %.0f ms (worst %.0f ms)\n",
+                lag * 1e3, worst_lag * 1e3);
+            last_warning = now;
+        }
+        run_until(target);
+    }
 }
 
 static void reply(const char *fmt, ...)
 {
-	va_list ap;
-	va_start(ap, fmt);
-	vfprintf(stdout, fmt, ap);
-	va_end(ap);
-	fputc('\n', stdout);
-	fflush(stdout);
+    va_list ap;
+    va_start(ap, fmt);
+    vfprintf(stdout, fmt, ap);
+    va_end(ap);
+    fputc('\n', stdout);
+    fflush(stdout);
 }
 
 static int hex_decode(const char *s, uint8_t *out, size_t cap)
 {
-	size_t n = 0;
-	while (s[0] && s[1] && n < cap) {
-		unsigned v;
-		if (sscanf(s, "%2x", &v) != 1)
-			return -1;
-		out[n++] = (uint8_t)v;
-		s += 2;
-	}
-	return (int)n;
+    size_t n = 0;
+    while (s[0] && s[1] && n < cap) {
+        unsigned v;
+        if (sscanf(s, "%2x", &v) != 1)
+            return -1;
+        out[n++] = (uint8_t)v;
+        s += 2;
+    }
+    return (int)n;
 }
 
 static void reply_state(void)
 {
-	char buf[2048];
-	int n = snprintf(buf, sizeof buf, "state t_us=%.3f cycles=%llu slept=%llu",
-			 cycles_to_s(avr->cycle) * 1e6, (unsigned long long)avr->cycle,
-			 (unsigned long long)sleep_cycles);
-	const char *keys[] = {"speed", "angle", "edges", "duty", "dir", "enabled"};
-	for (int k = 0; k < 6; k++) {
-		n += snprintf(buf + n, sizeof buf - n, " %s=", keys[k]);
-		for (int i = 0; i < N_WHEELS; i++) {
-			wheel_t *wh = &wheels[i];
-			double t = cycles_to_s(avr->cycle - wh->seg_start);
-			const char *sep = i ? "," : "";
-			switch (k) {
-			case 0: n += snprintf(buf + n, sizeof buf - n, "%s%.9g", sep, speed_at(wh, t)); break;
-			case 1: n += snprintf(buf + n, sizeof buf - n, "%s%.12g", sep, angle_at(wh, t) - 0.5 * EDGE_RAD); break;
-			case 2: n += snprintf(buf + n, sizeof buf - n, "%s%lld", sep, (long long)wh->pos); break;
-			case 3: n += snprintf(buf + n, sizeof buf - n, "%s%.6f", sep, wh->duty); break;
-			case 4: n += snprintf(buf + n, sizeof buf - n, "%s%d", sep, wh->dir); break;
-			case 5: n += snprintf(buf + n, sizeof buf - n, "%s%d", sep, wh->enabled); break;
-			}
-		}
-	}
-	snprintf(buf + n, sizeof buf - n,
-		 " pc=0x%05x cpu=%s load_worst=%.6f load_mean=%.6f tx_bytes=%llu rx_bytes=%llu tx_dropped=%llu",
-		 (unsigned)avr->pc, avr->state == cpu_Running ? "running" : avr->state == cpu_Sleeping ? "sleeping" : "stopped",
-		 load_worst, load_windows ? load_sum / load_windows : 0.0,
-		 (unsigned long long)tx_bytes, (unsigned long long)rx_bytes,
-		 (unsigned long long)tx_dropped);
-	reply("%s", buf);
+    char buf[2048];
+    int n = snprintf(buf, sizeof buf, "state t_us=%.3f cycles=%llu slept=%llu",
+             cycles_to_s(avr->cycle) * 1e6, (unsigned long long)avr->cycle,
+             (unsigned long long)sleep_cycles);
+    const char *keys[] = {"speed", "angle", "edges", "duty", "dir", "enabled"};
+    for (int k = 0; k < 6; k++) {
+        n += snprintf(buf + n, sizeof buf - n, " %s=", keys[k]);
+        for (int i = 0; i < N_WHEELS; i++) {
+            wheel_t *wh = &wheels[i];
+            double t = cycles_to_s(avr->cycle - wh->seg_start);
+            const char *sep = i ? "," : "";
+            switch (k) {
+            case 0: n += snprintf(buf + n, sizeof buf - n, "%s%.9g", sep, speed_at(wh, t)); break;
+            case 1: /* from the power-up angle (the cells start mid-edge) */
+                n += snprintf(buf + n, sizeof buf - n, "%s%.12g", sep,
+                              angle_at(wh, t) - 0.5 * EDGE_RAD);
+                break;
+            case 2:
+                n += snprintf(buf + n, sizeof buf - n, "%s%lld", sep, (long long)wh->pos);
+                break;
+            case 3: n += snprintf(buf + n, sizeof buf - n, "%s%.6f", sep, wh->duty); break;
+            case 4: n += snprintf(buf + n, sizeof buf - n, "%s%d", sep, wh->dir); break;
+            case 5: n += snprintf(buf + n, sizeof buf - n, "%s%d", sep, wh->enabled); break;
+            }
+        }
+    }
+    snprintf(buf + n, sizeof buf - n,
+         " pc=0x%05x cpu=%s load_worst=%.6f load_mean=%.6f tx_bytes=%llu rx_bytes=%llu"
+         " tx_dropped=%llu",
+         (unsigned)avr->pc,
+         avr->state == cpu_Running    ? "running"
+         : avr->state == cpu_Sleeping ? "sleeping"
+                                      : "stopped",
+         load_worst, load_windows ? load_sum / load_windows : 0.0,
+         (unsigned long long)tx_bytes, (unsigned long long)rx_bytes,
+         (unsigned long long)tx_dropped);
+    reply("%s", buf);
 }
 
 static void run_lockstep(void)
 {
-	char line[1 << 16];
-	while (!stop_requested && fgets(line, sizeof line, stdin)) {
-		char cmd[32] = "";
-		char arg[sizeof line] = "";
-		double x = 0;
-		unsigned addr = 0, len = 0;
-		int i = 0, on = 0;
-		line[strcspn(line, "\r\n")] = 0;
-		if (sscanf(line, "%31s", cmd) != 1)
-			continue;
-		if (!strcmp(cmd, "run") && sscanf(line, "run %lf", &x) == 1) {
-			avr_cycle_count_t target = (avr_cycle_count_t)llround(x * F_CPU_HZ / 1e6);
-			read_host();
-			run_until(target);
-			if (!cpu_alive())
-				reply("error cpu stopped (state %d) at t_us=%.3f", avr->state, cycles_to_s(avr->cycle) * 1e6);
-			else
-				reply("ok %.3f", cycles_to_s(avr->cycle) * 1e6);
-		} else if (!strcmp(cmd, "state")) {
-			reply_state();
-		} else if (!strcmp(cmd, "peek") && sscanf(line, "peek %x %u", &addr, &len) == 2) {
-			if (addr + len > (unsigned)avr->ramend + 1 || len > 1024) {
-				reply("error peek out of range");
-				continue;
-			}
-			char out[2100];
-			for (unsigned k = 0; k < len; k++)
-				sprintf(out + 2 * k, "%02x", avr->data[addr + k]);
-			out[2 * len] = 0;
-			reply("ok %s", out);
-		} else if (!strcmp(cmd, "poke") && sscanf(line, "poke %x %s", &addr, arg) == 2) {
-			uint8_t data[1024];
-			int n = hex_decode(arg, data, sizeof data);
-			if (n < 0 || addr + (unsigned)n > (unsigned)avr->ramend + 1) {
-				reply("error poke");
-				continue;
-			}
-			memcpy(avr->data + addr, data, (size_t)n);
-			reply("ok");
-		} else if (!strcmp(cmd, "inject") && sscanf(line, "inject %s", arg) == 1) {
-			uint8_t data[4096];
-			int n = hex_decode(arg, data, sizeof data);
-			if (n > 0)
-				write_host(data, (size_t)n);
-			reply("ok");
-		} else if (!strcmp(cmd, "feed") && sscanf(line, "feed %s", arg) == 1) {
-			uint8_t data[4096];
-			int n = hex_decode(arg, data, sizeof data);
-			if (n > 0)
-				queue_rx(data, (size_t)n);
-			reply("ok");
-		} else if (!strcmp(cmd, "unplug")) {
-			close_pty();
-			reply("ok");
-		} else if (!strcmp(cmd, "replug")) {
-			if (pty_master < 0)
-				open_pty();
-			reply("ok %s", pty_name);
-		} else if (!strcmp(cmd, "reset")) {
-			reset_board(strstr(line, "same-boot") != NULL);
-			reply("ok");
-		} else if (!strcmp(cmd, "stall") && sscanf(line, "stall %d %d", &i, &on) == 2 && i >= 1 && i <= N_WHEELS) {
-			wheels[i - 1].stalled = on != 0;
-			reply("ok");
-		} else if (!strcmp(cmd, "faults") &&
-			   sscanf(line, "faults %lf %lf %lf %lf", &drop_tx, &garble_tx, &drop_rx, &garble_rx) == 4) {
-			reply("ok");
-		} else if (!strcmp(cmd, "deaf") && sscanf(line, "deaf %d", &on) == 1) {
-			deaf = on != 0;
-			reply("ok");
-		} else if (!strcmp(cmd, "load-reset")) {
-			load_worst = load_sum = 0.0;
-			load_windows = 0;
-			win_start_cycle = avr->cycle;
-			win_start_sleep = sleep_cycles;
-			avr_cycle_timer_register(avr, LOAD_WINDOW_CYCLES, load_timer, NULL);
-			reply("ok");
-		} else if (!strcmp(cmd, "profile") && sscanf(line, "profile %s", arg) == 1) {
-			if (!profile_cycles)
-				reply("error profile: start the harness with --profile PATH");
-			else if (write_profile(arg) != 0)
-				reply("error profile: cannot write %s: %s", arg, strerror(errno));
-			else
-				reply("ok");
-		} else if (!strcmp(cmd, "quit")) {
-			reply("ok");
-			break;
-		} else {
-			reply("error unknown command: %s", line);
-		}
-	}
+    char line[1 << 16];
+    while (!stop_requested && fgets(line, sizeof line, stdin)) {
+        char cmd[32] = "";
+        char arg[sizeof line] = "";
+        double x = 0;
+        unsigned addr = 0, len = 0;
+        int i = 0, on = 0;
+        line[strcspn(line, "\r\n")] = 0;
+        if (sscanf(line, "%31s", cmd) != 1)
+            continue;
+        if (!strcmp(cmd, "run") && sscanf(line, "run %lf", &x) == 1) {
+            avr_cycle_count_t target = (avr_cycle_count_t)llround(x * F_CPU_HZ / 1e6);
+            read_host();
+            run_until(target);
+            if (!cpu_alive())
+                reply("error cpu stopped (state %d) at t_us=%.3f", avr->state,
+                      cycles_to_s(avr->cycle) * 1e6);
+            else
+                reply("ok %.3f", cycles_to_s(avr->cycle) * 1e6);
+        } else if (!strcmp(cmd, "state")) {
+            reply_state();
+        } else if (!strcmp(cmd, "peek") && sscanf(line, "peek %x %u", &addr, &len) == 2) {
+            if (addr + len > (unsigned)avr->ramend + 1 || len > 1024) {
+                reply("error peek out of range");
+                continue;
+            }
+            char out[2100];
+            for (unsigned k = 0; k < len; k++)
+                sprintf(out + 2 * k, "%02x", avr->data[addr + k]);
+            out[2 * len] = 0;
+            reply("ok %s", out);
+        } else if (!strcmp(cmd, "poke") && sscanf(line, "poke %x %s", &addr, arg) == 2) {
+            uint8_t data[1024];
+            int n = hex_decode(arg, data, sizeof data);
+            if (n < 0 || addr + (unsigned)n > (unsigned)avr->ramend + 1) {
+                reply("error poke");
+                continue;
+            }
+            memcpy(avr->data + addr, data, (size_t)n);
+            reply("ok");
+        } else if (!strcmp(cmd, "inject") && sscanf(line, "inject %s", arg) == 1) {
+            uint8_t data[4096];
+            int n = hex_decode(arg, data, sizeof data);
+            if (n > 0)
+                write_host(data, (size_t)n);
+            reply("ok");
+        } else if (!strcmp(cmd, "feed") && sscanf(line, "feed %s", arg) == 1) {
+            uint8_t data[4096];
+            int n = hex_decode(arg, data, sizeof data);
+            if (n > 0)
+                queue_rx(data, (size_t)n);
+            reply("ok");
+        } else if (!strcmp(cmd, "unplug")) {
+            close_pty();
+            reply("ok");
+        } else if (!strcmp(cmd, "replug")) {
+            if (pty_master < 0)
+                open_pty();
+            reply("ok %s", pty_name);
+        } else if (!strcmp(cmd, "reset")) {
+            reset_board(strstr(line, "same-boot") != NULL);
+            reply("ok");
+        } else if (!strcmp(cmd, "stall") && sscanf(line, "stall %d %d", &i, &on) == 2 &&
+                   i >= 1 && i <= N_WHEELS) {
+            wheels[i - 1].stalled = on != 0;
+            reply("ok");
+        } else if (!strcmp(cmd, "faults") &&
+                   sscanf(line, "faults %lf %lf %lf %lf", &drop_tx, &garble_tx, &drop_rx,
+                          &garble_rx) == 4) {
+            reply("ok");
+        } else if (!strcmp(cmd, "deaf") && sscanf(line, "deaf %d", &on) == 1) {
+            deaf = on != 0;
+            reply("ok");
+        } else if (!strcmp(cmd, "load-reset")) {
+            load_worst = load_sum = 0.0;
+            load_windows = 0;
+            win_start_cycle = avr->cycle;
+            win_start_sleep = sleep_cycles;
+            avr_cycle_timer_register(avr, LOAD_WINDOW_CYCLES, load_timer, NULL);
+            reply("ok");
+        } else if (!strcmp(cmd, "profile") && sscanf(line, "profile %s", arg) == 1) {
+            if (!profile_cycles)
+                reply("error profile: start the harness with --profile PATH");
+            else if (write_profile(arg) != 0)
+                reply("error profile: cannot write %s: %s", arg, strerror(errno));
+            else
+                reply("ok");
+        } else if (!strcmp(cmd, "quit")) {
+            reply("ok");
+            break;
+        } else {
+            reply("error unknown command: %s", line);
+        }
+    }
 }
 
 static void usage(FILE *out)
 {
-	fputs("usage: omni_base_sim [--link PATH] [--lockstep] [--reverse-motor N] [--swap-encoder N]\n"
-	      "                     [--reversed-motor I] [--swapped-encoder I] [--stall-wheel I]\n"
-	      "                     [--profile PATH] FIRMWARE.elf\n"
-	      "Runs the omni_base motor-board firmware on a simulated ATmega2560 (16 MHz): USART0 on a\n"
-	      "pseudo-terminal (its path is printed on stdout), three modelled motors and encoders on the\n"
-	      "board's pins. Real time until SIGINT/SIGTERM, unless --lockstep.\n"
-	      "  --link PATH        also make PATH a symlink to the pty (re-made on replug)\n"
-	      "  --reverse-motor N  wheel N (1..3): motor leads swapped, it turns against DIR\n"
-	      "  --swap-encoder N   wheel N (1..3): encoder A and B swapped, it counts backwards\n"
-	      "  --reversed-motor I, --swapped-encoder I, --stall-wheel I\n"
-	      "                     the same (and a blocked wheel) by wheel INDEX 0..2, spelt as the\n"
-	      "                     Python emulator's options; all repeatable\n"
-	      "  --profile PATH     count the awake cycles per instruction address; written to PATH\n"
-	      "                     (\"address cycles\" lines) at exit\n"
-	      "  --lockstep         simulated time moves only on commands, one line each on stdin:\n"
-	      "      run T_US | state | peek ADDR LEN | poke ADDR HEX | inject HEX (to the host)\n"
-	      "      feed HEX (to the firmware) | unplug | replug | reset [same-boot] | stall N 0|1\n"
-	      "      faults DROP_TX GARBLE_TX DROP_RX GARBLE_RX | deaf 0|1 | load-reset\n"
-	      "      profile PATH (with --profile) | quit\n"
-	      "    each answered by one line on stdout (\"ok ...\", \"state ...\" or \"error ...\").\n",
-	      out);
+    fputs("usage: omni_base_sim [--link PATH] [--lockstep] [--reverse-motor N] [--swap-encoder N]\n"
+          "                     [--reversed-motor I] [--swapped-encoder I] [--stall-wheel I]\n"
+          "                     [--profile PATH] FIRMWARE.elf\n"
+          "Runs the omni_base motor-board firmware on a simulated ATmega2560 (16 MHz):\n"
+          "USART0 on a pseudo-terminal (its path is printed on stdout), three modelled\n"
+          "motors and encoders on the board's pins. Real time until SIGINT/SIGTERM,\n"
+          "unless --lockstep.\n"
+          "  --link PATH        also make PATH a symlink to the pty (re-made on replug)\n"
+          "  --reverse-motor N  wheel N (1..3): motor leads swapped, it turns against DIR\n"
+          "  --swap-encoder N   wheel N (1..3): encoder A and B swapped, it counts backwards\n"
+          "  --reversed-motor I, --swapped-encoder I, --stall-wheel I\n"
+          "                     the same (and a blocked wheel) by wheel INDEX 0..2, spelt as the\n"
+          "                     Python emulator's options; all repeatable\n"
+          "  --profile PATH     count the awake cycles per instruction address; written to PATH\n"
+          "                     (\"address cycles\" lines) at exit\n"
+          "  --lockstep         simulated time moves only on commands, one line each on stdin:\n"
+          "      run T_US | state | peek ADDR LEN | poke ADDR HEX | inject HEX (to the host)\n"
+          "      feed HEX (to the firmware) | unplug | replug | reset [same-boot] | stall N 0|1\n"
+          "      faults DROP_TX GARBLE_TX DROP_RX GARBLE_RX | deaf 0|1 | load-reset\n"
+          "      profile PATH (with --profile) | quit\n"
+          "    each answered by one line on stdout (\"ok ...\", \"state ...\" or \"error ...\").\n",
+          out);
 }
 
 /* Wheel NUMBER 1..3 (issue 9's --reverse-motor/--swap-encoder) or INDEX 0..2 (the spelling of
  * the Python emulator's --reversed-motor/--swapped-encoder/--stall-wheel); returns the index. */
 static int wheel_arg(const char *s, int first)
 {
-	char *end;
-	long n = strtol(s, &end, 10);
-	if (*s == 0 || *end != 0 || n < first || n >= first + N_WHEELS)
-		die("wheel must be %d..%d, got '%s'", first, first + N_WHEELS - 1, s);
-	return (int)n - first;
+    char *end;
+    long n = strtol(s, &end, 10);
+    if (*s == 0 || *end != 0 || n < first || n >= first + N_WHEELS)
+        die("wheel must be %d..%d, got '%s'", first, first + N_WHEELS - 1, s);
+    return (int)n - first;
 }
 
 int main(int argc, char **argv)
 {
-	const char *elf = NULL;
-	bool lockstep = false;
-	bool reverse[N_WHEELS] = {0}, swap[N_WHEELS] = {0}, stall[N_WHEELS] = {0};
-	for (int i = 1; i < argc; i++) {
-		if (!strcmp(argv[i], "--link") && i + 1 < argc)
-			link_path = argv[++i];
-		else if (!strcmp(argv[i], "--profile") && i + 1 < argc)
-			profile_path = argv[++i];
-		else if (!strcmp(argv[i], "--lockstep"))
-			lockstep = true;
-		else if (!strcmp(argv[i], "--reverse-motor") && i + 1 < argc)
-			reverse[wheel_arg(argv[++i], 1)] = true;
-		else if (!strcmp(argv[i], "--swap-encoder") && i + 1 < argc)
-			swap[wheel_arg(argv[++i], 1)] = true;
-		else if (!strcmp(argv[i], "--reversed-motor") && i + 1 < argc)
-			reverse[wheel_arg(argv[++i], 0)] = true;
-		else if (!strcmp(argv[i], "--swapped-encoder") && i + 1 < argc)
-			swap[wheel_arg(argv[++i], 0)] = true;
-		else if (!strcmp(argv[i], "--stall-wheel") && i + 1 < argc)
-			stall[wheel_arg(argv[++i], 0)] = true;
-		else if (!strcmp(argv[i], "-h") || !strcmp(argv[i], "--help")) {
-			usage(stdout);
-			return 0;
-		} else if (argv[i][0] != '-' && !elf)
-			elf = argv[i];
-		else {
-			usage(stderr);
-			return 2;
-		}
-	}
-	if (!elf) {
-		usage(stderr);
-		return 2;
-	}
+    const char *elf = NULL;
+    bool lockstep = false;
+    bool reverse[N_WHEELS] = {0}, swap[N_WHEELS] = {0}, stall[N_WHEELS] = {0};
+    for (int i = 1; i < argc; i++) {
+        if (!strcmp(argv[i], "--link") && i + 1 < argc)
+            link_path = argv[++i];
+        else if (!strcmp(argv[i], "--profile") && i + 1 < argc)
+            profile_path = argv[++i];
+        else if (!strcmp(argv[i], "--lockstep"))
+            lockstep = true;
+        else if (!strcmp(argv[i], "--reverse-motor") && i + 1 < argc)
+            reverse[wheel_arg(argv[++i], 1)] = true;
+        else if (!strcmp(argv[i], "--swap-encoder") && i + 1 < argc)
+            swap[wheel_arg(argv[++i], 1)] = true;
+        else if (!strcmp(argv[i], "--reversed-motor") && i + 1 < argc)
+            reverse[wheel_arg(argv[++i], 0)] = true;
+        else if (!strcmp(argv[i], "--swapped-encoder") && i + 1 < argc)
+            swap[wheel_arg(argv[++i], 0)] = true;
+        else if (!strcmp(argv[i], "--stall-wheel") && i + 1 < argc)
+            stall[wheel_arg(argv[++i], 0)] = true;
+        else if (!strcmp(argv[i], "-h") || !strcmp(argv[i], "--help")) {
+            usage(stdout);
+            return 0;
+        } else if (argv[i][0] != '-' && !elf)
+            elf = argv[i];
+        else {
+            usage(stderr);
+            return 2;
+        }
+    }
+    if (!elf) {
+        usage(stderr);
+        return 2;
+    }
 
-	avr_global_logger_set(quiet_logger);
-	elf_firmware_t fw;
-	memset(&fw, 0, sizeof fw);
-	if (elf_read_firmware(elf, &fw) != 0)
-		die("cannot read firmware %s", elf);
-	avr = avr_make_mcu_by_name("atmega2560");
-	if (!avr)
-		die("simavr has no atmega2560 core");
-	avr_init(avr);
-	avr->frequency = (uint32_t)F_CPU_HZ;
-	avr->log = LOG_WARNING;
-	avr->sleep = count_sleep;
-	avr_load_firmware(avr, &fw);
-	avr->frequency = (uint32_t)F_CPU_HZ; /* the board's crystal, whatever the ELF says */
-	avr->vcc = avr->avcc = avr->aref = 5000; /* mV: the Mega's 5 V rail (the ADC needs them) */
-	eeprom_size = avr->e2end + 1 <= sizeof eeprom_before_boot ? avr->e2end + 1 : 0;
+    avr_global_logger_set(quiet_logger);
+    elf_firmware_t fw;
+    memset(&fw, 0, sizeof fw);
+    if (elf_read_firmware(elf, &fw) != 0)
+        die("cannot read firmware %s", elf);
+    avr = avr_make_mcu_by_name("atmega2560");
+    if (!avr)
+        die("simavr has no atmega2560 core");
+    avr_init(avr);
+    avr->frequency = (uint32_t)F_CPU_HZ;
+    avr->log = LOG_WARNING;
+    avr->sleep = count_sleep;
+    avr_load_firmware(avr, &fw);
+    avr->frequency = (uint32_t)F_CPU_HZ; /* the board's crystal, whatever the ELF says */
+    avr->vcc = avr->avcc = avr->aref = 5000; /* mV: the Mega's 5 V rail (the ADC needs them) */
+    eeprom_size = avr->e2end + 1 <= sizeof eeprom_before_boot ? avr->e2end + 1 : 0;
 
-	uint32_t flags = 0; /* no console echo, no sleeping in status polls: we keep time ourselves */
-	avr_ioctl(avr, AVR_IOCTL_UART_SET_FLAGS('0'), &flags);
-	uart_in_irq = avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_INPUT);
-	avr_irq_register_notify(avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUTPUT), uart_out, NULL);
-	avr_irq_register_notify(avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUT_XON), uart_xon, NULL);
-	avr_irq_register_notify(avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUT_XOFF), uart_xoff, NULL);
+    uint32_t flags = 0; /* no console echo, no sleeping in status polls: we keep time ourselves */
+    avr_ioctl(avr, AVR_IOCTL_UART_SET_FLAGS('0'), &flags);
+    
+    uint32_t uart0 = AVR_IOCTL_UART_GETIRQ('0');
+    uart_in_irq = avr_io_getirq(avr, uart0, UART_IRQ_INPUT);
+    avr_irq_register_notify(avr_io_getirq(avr, uart0, UART_IRQ_OUTPUT), uart_out, NULL);
+    avr_irq_register_notify(avr_io_getirq(avr, uart0, UART_IRQ_OUT_XON), uart_xon, NULL);
+    avr_irq_register_notify(avr_io_getirq(avr, uart0, UART_IRQ_OUT_XOFF), uart_xoff, NULL);
 
-	if (profile_path)
-		profile_cycles = calloc((size_t)avr->flashend / 2 + 1, sizeof *profile_cycles);
-	wire_wheels();
-	for (int i = 0; i < N_WHEELS; i++) {
-		wheels[i].reverse_motor = reverse[i];
-		wheels[i].swap_encoder = swap[i];
-		wheels[i].stalled = stall[i];
-	}
-	snapshot_before_boot();
-	start_model_timers();
+    if (profile_path)
+        profile_cycles = calloc((size_t)avr->flashend / 2 + 1, sizeof *profile_cycles);
+    wire_wheels();
+    for (int i = 0; i < N_WHEELS; i++) {
+        wheels[i].reverse_motor = reverse[i];
+        wheels[i].swap_encoder = swap[i];
+        wheels[i].stalled = stall[i];
+    }
+    snapshot_before_boot();
+    start_model_timers();
 
-	struct sigaction sa;
-	memset(&sa, 0, sizeof sa);
-	sa.sa_handler = on_signal;
-	sigaction(SIGINT, &sa, NULL);
-	sigaction(SIGTERM, &sa, NULL);
-	signal(SIGPIPE, SIG_IGN);
+    struct sigaction sa;
+    memset(&sa, 0, sizeof sa);
+    sa.sa_handler = on_signal;
+    sigaction(SIGINT, &sa, NULL);
+    sigaction(SIGTERM, &sa, NULL);
+    signal(SIGPIPE, SIG_IGN);
 
-	open_pty();
-	printf("%s\n", pty_name);
-	fflush(stdout);
+    open_pty();
+    printf("%s\n", pty_name);
+    fflush(stdout);
 
-	if (lockstep)
-		run_lockstep();
-	else
-		run_real_time();
+    if (lockstep)
+        run_lockstep();
+    else
+        run_real_time();
 
-	int rc = cpu_alive() ? 0 : 1;
-	if (!cpu_alive())
-		fprintf(stderr, "omni_base_sim: the CPU stopped (state %d) at %.6f s\n", avr->state,
-			cycles_to_s(avr->cycle));
-	close_pty();
-	if (profile_path && write_profile(profile_path) != 0)
-		fprintf(stderr, "omni_base_sim: cannot write %s: %s\n", profile_path, strerror(errno));
-	return rc;
+    int rc = cpu_alive() ? 0 : 1;
+    if (!cpu_alive())
+        fprintf(stderr, "omni_base_sim: the CPU stopped (state %d) at %.6f s\n", avr->state,
+            cycles_to_s(avr->cycle));
+    close_pty();
+    if (profile_path && write_profile(profile_path) != 0)
+        fprintf(stderr, "omni_base_sim: cannot write %s: %s\n", profile_path, strerror(errno));
+    return rc;
 }

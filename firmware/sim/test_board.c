@@ -26,12 +26,12 @@ static const int8_t step_table[16] = {0, -1, 1, 2, 1, 0, 2, -1, -1, 2, 0, 1, 2, 
 
 static inline void decode(uint8_t w, uint8_t ab)
 {
-	int8_t s = step_table[(last_ab[w] << 2) | ab];
-	last_ab[w] = ab;
-	if (s == 2)
-		errors++;
-	else
-		counts[w] += s;
+    int8_t s = step_table[(last_ab[w] << 2) | ab];
+    last_ab[w] = ab;
+    if (s == 2)
+        errors++;
+    else
+        counts[w] += s;
 }
 
 static inline uint8_t ab_wheel0(void) { return ((PINE >> 4) & 1) << 1 | ((PINE >> 5) & 1); }
@@ -47,93 +47,93 @@ ISR(INT3_vect, ISR_ALIASOF(INT2_vect));
 
 ISR(USART0_RX_vect)
 {
-	uint8_t b = UDR0;
-	if (command_ready)
-		return;
-	rx_buf[rx_n++] = b;
-	if (rx_n == 4) {
-		rx_n = 0;
-		command_ready = 1;
-	}
+    uint8_t b = UDR0;
+    if (command_ready)
+        return;
+    rx_buf[rx_n++] = b;
+    if (rx_n == 4) {
+        rx_n = 0;
+        command_ready = 1;
+    }
 }
 
 static void put(uint8_t b)
 {
-	while (!(UCSR0A & (1 << UDRE0)))
-		;
-	UDR0 = b;
+    while (!(UCSR0A & (1 << UDRE0)))
+        ;
+    UDR0 = b;
 }
 
 static void set_duty(uint8_t w, int8_t percent)
 {
-	volatile uint16_t *ocr[3] = {&OCR4A, &OCR4B, &OCR4C};
-	if (percent > 100)
-		percent = 100;
-	if (percent < -100)
-		percent = -100;
-	uint16_t mag = (uint16_t)(percent < 0 ? -percent : percent) * 4;
-	*ocr[w] = mag;
-	if (percent >= 0)
-		PORTA |= (uint8_t)(1 << w);
-	else
-		PORTA &= (uint8_t)~(1 << w);
+    volatile uint16_t *ocr[3] = {&OCR4A, &OCR4B, &OCR4C};
+    if (percent > 100)
+        percent = 100;
+    if (percent < -100)
+        percent = -100;
+    uint16_t mag = (uint16_t)(percent < 0 ? -percent : percent) * 4;
+    *ocr[w] = mag;
+    if (percent >= 0)
+        PORTA |= (uint8_t)(1 << w);
+    else
+        PORTA &= (uint8_t)~(1 << w);
 }
 
 int main(void)
 {
-	MCUSR = 0; /* after a watchdog reset WDE stays on until WDRF is cleared */
-	wdt_disable();
-	UBRR0 = 16;
-	UCSR0A = 1 << U2X0;
-	UCSR0B = (1 << RXEN0) | (1 << TXEN0) | (1 << RXCIE0);
-	UCSR0C = (1 << UCSZ01) | (1 << UCSZ00);
-	DDRA = 0x0F;
-	PORTA = 0x08;
-	DDRH = (1 << PH3) | (1 << PH4) | (1 << PH5);
-	ICR4 = 400;
-	TCCR4A = (1 << COM4A1) | (1 << COM4B1) | (1 << COM4C1) | (1 << WGM41);
-	TCCR4B = (1 << WGM43) | (1 << CS40);
-	last_ab[0] = ab_wheel0();
-	last_ab[1] = ab_wheel1();
-	last_ab[2] = ab_wheel2();
-	EICRA = 0x55; /* INT0..3 any edge */
-	EICRB = 0x05; /* INT4..5 any edge */
-	EIMSK = 0x3F;
-	set_sleep_mode(SLEEP_MODE_IDLE);
-	sei();
-	for (;;) {
-		cli();
-		if (!command_ready) {
-			sleep_enable();
-			sei();
-			sleep_cpu();
-			sleep_disable();
-			continue;
-		}
-		sei();
-		uint8_t c = rx_buf[0];
-		if (c == 'P') {
-			for (uint8_t w = 0; w < 3; w++)
-				set_duty(w, (int8_t)rx_buf[1 + w]);
-		} else if (c == 'W') {
-			wdt_enable(WDTO_15MS);
-			for (;;) {
-			}
-		} else if (c == 'C') {
-			int32_t snap[3];
-			uint16_t err;
-			cli();
-			for (uint8_t w = 0; w < 3; w++)
-				snap[w] = counts[w];
-			err = errors;
-			sei();
-			put('c');
-			for (uint8_t w = 0; w < 3; w++)
-				for (uint8_t k = 0; k < 4; k++)
-					put((uint8_t)((uint32_t)snap[w] >> (8 * k)));
-			put((uint8_t)err);
-			put((uint8_t)(err >> 8));
-		}
-		command_ready = 0;
-	}
+    MCUSR = 0; /* after a watchdog reset WDE stays on until WDRF is cleared */
+    wdt_disable();
+    UBRR0 = 16;
+    UCSR0A = 1 << U2X0;
+    UCSR0B = (1 << RXEN0) | (1 << TXEN0) | (1 << RXCIE0);
+    UCSR0C = (1 << UCSZ01) | (1 << UCSZ00);
+    DDRA = 0x0F;
+    PORTA = 0x08;
+    DDRH = (1 << PH3) | (1 << PH4) | (1 << PH5);
+    ICR4 = 400;
+    TCCR4A = (1 << COM4A1) | (1 << COM4B1) | (1 << COM4C1) | (1 << WGM41);
+    TCCR4B = (1 << WGM43) | (1 << CS40);
+    last_ab[0] = ab_wheel0();
+    last_ab[1] = ab_wheel1();
+    last_ab[2] = ab_wheel2();
+    EICRA = 0x55; /* INT0..3 any edge */
+    EICRB = 0x05; /* INT4..5 any edge */
+    EIMSK = 0x3F;
+    set_sleep_mode(SLEEP_MODE_IDLE);
+    sei();
+    for (;;) {
+        cli();
+        if (!command_ready) {
+            sleep_enable();
+            sei();
+            sleep_cpu();
+            sleep_disable();
+            continue;
+        }
+        sei();
+        uint8_t c = rx_buf[0];
+        if (c == 'P') {
+            for (uint8_t w = 0; w < 3; w++)
+                set_duty(w, (int8_t)rx_buf[1 + w]);
+        } else if (c == 'W') {
+            wdt_enable(WDTO_15MS);
+            for (;;) {
+            }
+        } else if (c == 'C') {
+            int32_t snap[3];
+            uint16_t err;
+            cli();
+            for (uint8_t w = 0; w < 3; w++)
+                snap[w] = counts[w];
+            err = errors;
+            sei();
+            put('c');
+            for (uint8_t w = 0; w < 3; w++)
+                for (uint8_t k = 0; k < 4; k++)
+                    put((uint8_t)((uint32_t)snap[w] >> (8 * k)));
+            put((uint8_t)err);
+            put((uint8_t)(err >> 8));
+        }
+        command_ready = 0;
+    }
 }
