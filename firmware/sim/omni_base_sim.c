@@ -969,7 +969,6 @@ int main(int argc, char **argv)
 
     uint32_t flags = 0; /* no console echo, no sleeping in status polls: we keep time ourselves */
     avr_ioctl(avr, AVR_IOCTL_UART_SET_FLAGS('0'), &flags);
-    
     uint32_t uart0 = AVR_IOCTL_UART_GETIRQ('0');
     uart_in_irq = avr_io_getirq(avr, uart0, UART_IRQ_INPUT);
     avr_irq_register_notify(avr_io_getirq(avr, uart0, UART_IRQ_OUTPUT), uart_out, NULL);
