@@ -39,9 +39,18 @@ def _need(*tools: str) -> None:
         pytest.skip(f"needs {', '.join(missing)} (not installed)")
 
 
-def test_portable_modules_pass_their_c_unit_tests(tmp_path):
+# The default build, and one with every base-dependent option changed (the tests that compare
+# with the example frames then check field by field).
+OTHER_BASE = (
+    "-DCOUNTER_BITS=16 -DGEAR_RATIO_MILLI=19200 -DENCODER_PPR=500 "
+    "-DMAX_WHEEL_SPEED_MRAD_S=12000 -DDEFAULT_WATCHDOG_MS=500 -DDEFAULT_REPORT_PERIOD_MS=20"
+)
+
+
+@pytest.mark.parametrize("defines", ["", OTHER_BASE], ids=["default", "other-base"])
+def test_portable_modules_pass_their_c_unit_tests(tmp_path, defines):
     _need("make", "gcc")
-    result = _make(tmp_path, "host-test")
+    result = _make(tmp_path, "host-test", f"DEFINES={defines}")
     report = f"--- stdout\n{result.stdout}\n--- stderr\n{result.stderr}"
     assert result.returncode == 0, f"firmware host tests failed\n{report}"
     summary = re.search(
@@ -50,7 +59,7 @@ def test_portable_modules_pass_their_c_unit_tests(tmp_path):
     assert summary, f"no summary line from the C tests\n{report}"
     tests, checks, failed_checks, failed_tests = map(int, summary.groups())
     assert (failed_checks, failed_tests) == (0, 0), report
-    assert tests >= 32 and checks > 10_000, report
+    assert tests >= 33 and checks > 10_000, report
     # Every test ran checks (the runner prints "ok <name> (<n> checks)").
     assert "no checks ran" not in result.stderr, report
     assert len(re.findall(r"^ok test_", result.stdout, re.MULTILINE)) == tests, report
@@ -108,3 +117,19 @@ def test_arduino_sketch_is_the_same_firmware_flattened(tmp_path):
         check=False,
     )
     assert build.returncode == 0, build.stderr
+
+
+@pytest.mark.parametrize(
+    "defines",
+    [
+        "-DCOUNTER_BITS=16",
+        "-DGEAR_RATIO_MILLI=19200 -DENCODER_INVERT_MASK=0x5 -DMOTOR_INVERT_MASK=0x2",
+        "-DMAX_WHEEL_SPEED_MRAD_S=12000 -DDEFAULT_WATCHDOG_MS=500 -DDEFAULT_REPORT_PERIOD_MS=20",
+        "-DDEBUG_HANG_TYPE=0x7E",
+    ],
+)
+def test_avr_build_with_compile_time_options(tmp_path, defines):
+    """The README's compile-time options build warning-free (-Werror) for the AVR."""
+    _need("make", "avr-gcc", "avr-objcopy")
+    result = _make(tmp_path, "all", f"DEFINES={defines}")
+    assert result.returncode == 0, f"{defines}\n{result.stdout}\n{result.stderr}"

@@ -1,4 +1,4 @@
-/* The board's protocol state machine (docs/serial-protocol.md §5) and its per-wheel velocity
+/* The board's protocol state machine (docs/serial-protocol.md §6) and its per-wheel velocity
  * loops, as pure C99 on one state struct. Every input carries its time (board microseconds, a
  * wrapping u32); output frames go through the tx callbacks. The AVR layer (src/avr) feeds it
  * received bytes, the 250 Hz control tick with the counters latched at the tick, and a poll from
@@ -87,8 +87,8 @@ typedef struct {
 
 void board_init(board_t *b, uint32_t boot_id, uint32_t now_us, board_tx_t tx,
                 board_tx_room_t tx_room, void *tx_ctx);
-/* One received byte. */
-void board_rx_byte(board_t *b, uint8_t byte, uint32_t now_us);
+/* One received byte and its arrival time (it may be a little older than the last poll). */
+void board_rx_byte(board_t *b, uint8_t byte, uint32_t arrival_us);
 /* Main-loop work at now_us: inter-byte timeout, command watchdog, encoder report (counts latched
  * at now_us), periodic and pending STATUS. */
 void board_poll(board_t *b, uint32_t now_us, const uint32_t counts[3]);
@@ -96,7 +96,7 @@ void board_poll(board_t *b, uint32_t now_us, const uint32_t counts[3]);
  * stall faults. Writes what the motor drivers get. */
 void board_control_tick(board_t *b, const uint32_t counts[3], board_drive_t *out);
 
-/* rx_error_count of §4 (all receive errors since boot, not saturated). */
+/* rx_error_count of §2 and §5 (all receive errors since boot, not saturated). */
 uint32_t board_rx_errors(const board_t *b);
 uint8_t board_state(const board_t *b);
 

@@ -294,10 +294,13 @@ void board_init(board_t *b, uint32_t boot_id, uint32_t now_us, board_tx_t tx,
     b->gains = vl_gains_from_wire(DEFAULT_KFF_E4, DEFAULT_KP_E4, DEFAULT_KI_E4);
 }
 
-void board_rx_byte(board_t *b, uint8_t byte, uint32_t now_us)
+void board_rx_byte(board_t *b, uint8_t byte, uint32_t arrival_us)
 {
-    b->now_us = now_us;
-    frame_parser_feed(&b->parser, byte, now_us, on_frame, b);
+    /* The parser measures the inter-byte timeout between arrivals; what the frame causes is
+     * stamped no earlier than the board's latest time, so board time never runs backwards. */
+    if (due(arrival_us, b->now_us))
+        b->now_us = arrival_us;
+    frame_parser_feed(&b->parser, byte, arrival_us, on_frame, b);
 }
 
 void board_poll(board_t *b, uint32_t now_us, const uint32_t counts[3])
@@ -380,11 +383,14 @@ void board_control_tick(board_t *b, const uint32_t counts[3], board_drive_t *out
 
         int32_t target = b->target_mrad_s[i];
         int32_t abs_target = target < 0 ? -target : target;
-        float measured_mrad_s = b->measured_rad_s[i] * 1000.0f;
-        if (measured_mrad_s < 0.0f)
-            measured_mrad_s = -measured_mrad_s;
-        if (b->motors_enabled && abs_target > STALL_MIN_TARGET_MRAD_S &&
-            measured_mrad_s < 0.1f * (float)abs_target) {
+        bool stall_candidate = b->motors_enabled && abs_target > STALL_MIN_TARGET_MRAD_S;
+        if (stall_candidate) { /* float work only for a commanded wheel */
+            float measured_mrad_s = b->measured_rad_s[i] * 1000.0f;
+            if (measured_mrad_s < 0.0f)
+                measured_mrad_s = -measured_mrad_s;
+            stall_candidate = measured_mrad_s < 0.1f * (float)abs_target;
+        }
+        if (stall_candidate) {
             if (b->stall_ticks[i] < STALL_TICKS)
                 b->stall_ticks[i]++;
         } else {

@@ -46,7 +46,10 @@ void encoders_read_locked(uint32_t counts[3]); /* interrupts disabled */
 /* The control tick latches the counters in its ISR; the main loop takes the sample. */
 bool control_tick_take(uint32_t counts[3]);
 bool control_tick_pending_locked(void);
-/* Idle until the next interrupt (at the latest the 1 kHz wake-up) unless work is waiting. */
+/* True once per millisecond (Timer0), then false until the next one. */
+bool wake_ms_take(void);
+/* Idle until the next interrupt (at the latest the 1 kHz wake-up) unless work is waiting.
+ * The *_pending_locked tests read single bytes: also safe with interrupts enabled. */
 void clock_idle(void);
 
 /* motors.c: Timer4 PWM, DIR and EN. */
@@ -55,7 +58,8 @@ void motors_apply(const board_drive_t *drive);
 
 /* uart.c: USART0 with interrupt-driven rings. */
 void uart_init(void);
-bool uart_getc(uint8_t *byte);
+/* A byte and its arrival (board time, 4 us steps); `now` is a recent clock_us() (within 131 ms). */
+bool uart_getc(uint8_t *byte, uint32_t now, uint32_t *arrival_us);
 bool uart_rx_pending_locked(void);
 bool uart_send_frame(void *ctx, const uint8_t *frame, uint8_t length);
 uint16_t uart_tx_room(void *ctx);

@@ -37,6 +37,14 @@ static void update_diag(uint32_t loop_start_us)
     omni_diag.configured = board.configured;
 }
 
+static void debug_hang_check(void)
+{
+#ifdef DEBUG_HANG_TYPE
+    while (board.debug_hang) { /* a hung main loop, for testing the hardware watchdog */
+    }
+#endif
+}
+
 int main(void)
 {
     /* A hung main loop resets the board after 60 ms (the loop runs in well under 5 ms). */
@@ -61,11 +69,21 @@ int main(void)
     uint32_t blink_us = 0;
     for (;;) {
         wdt_reset();
+        /* Most wake-ups are encoder edges, which need nothing from the loop: a pass runs only
+         * for the 1 ms schedule, received bytes or a control tick, and only the 1 ms one runs
+         * the schedule (replies to frames go out from the byte handling itself). */
+        bool ms = wake_ms_take();
+        if (!ms && !uart_rx_pending_locked() && !control_tick_pending_locked()) {
+            clock_idle();
+            continue;
+        }
         uint32_t loop_start = clock_us();
 
         uint8_t byte;
-        for (uint8_t i = 0; i < RX_BYTES_PER_PASS && uart_getc(&byte); i++)
-            board_rx_byte(&board, byte, clock_us());
+        uint32_t arrival_us;
+        for (uint8_t i = 0; i < RX_BYTES_PER_PASS && uart_getc(&byte, loop_start, &arrival_us);
+             i++)
+            board_rx_byte(&board, byte, arrival_us);
 
         uint32_t counts[3];
         if (control_tick_take(counts)) {
@@ -74,6 +92,11 @@ int main(void)
             board_control_tick(&board, counts, &drive);
             motors_apply(&drive);
             note_max(&omni_diag.max_tick_us, clock_us() - tick_start);
+        }
+        if (!ms) {
+            debug_hang_check();
+            clock_idle();
+            continue;
         }
 
         uint32_t now;
@@ -95,10 +118,7 @@ int main(void)
             LED_PORT ^= _BV(LED_BIT);
         }
         update_diag(loop_start);
-#ifdef DEBUG_HANG_TYPE
-        while (board.debug_hang) { /* a hung main loop, for testing the hardware watchdog */
-        }
-#endif
+        debug_hang_check();
         clock_idle();
     }
 }
