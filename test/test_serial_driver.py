@@ -914,6 +914,10 @@ def test_a_clamped_report_period_is_logged_and_used(tmp_path: Path) -> None:
 
 def test_a_final_truncated_frame_is_dropped_after_the_inter_byte_timeout(loop: Loop) -> None:
     loop.connect()
+    for _ in range(20):  # the firmware may be in the middle of a frame when a step ends
+        if not loop.backend._parser.holding:
+            break
+        loop.run(DT_S)
     report = p.encode_message(p.EncoderReport(loop.emulator.boot_id, 0, (1, 2, 3)), 9)
     errors = loop.backend.status().frame_errors
     loop.emulator.inject(report[:10])
