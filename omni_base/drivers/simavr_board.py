@@ -22,6 +22,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from omni_base.drivers import protocol as p
+from omni_base.drivers.emulator import ByteFaults
 from omni_base.kinematics import BaseGeometry, Pose2D
 from omni_base.simulation import IdealPlant
 
@@ -319,6 +320,7 @@ class SimavrBoard:
         if not self._slave_name:
             self._proc.wait(timeout=5)
             raise SimavrUnavailableError(f"{self.harness} exited with {self._proc.returncode}")
+        self._faults = ByteFaults()
         self._t0_s: float | None = None
         self._sim_us = 0.0
         self._connected = True
@@ -449,18 +451,15 @@ class SimavrBoard:
     def stall_wheel(self, index: int, stalled: bool = True) -> None:
         self._command(f"stall {index + 1} {int(stalled)}")
 
-    def set_byte_faults(
-        self, drop_tx: float = 0.0, garble_tx: float = 0.0, drop_rx: float = 0.0, garble_rx=0.0
-    ) -> None:
-        self._command(f"faults {drop_tx} {garble_tx} {drop_rx} {garble_rx}")
-
     @property
-    def faults(self):  # the ByteFaults interface of BoardEmulator
-        raise AttributeError("write-only here: assign a ByteFaults")
+    def faults(self) -> ByteFaults:
+        """Byte faults on the line, per byte and direction (as ``BoardEmulator.faults``)."""
+        return self._faults
 
     @faults.setter
-    def faults(self, value) -> None:
-        self.set_byte_faults(value.drop_tx, value.garble_tx, value.drop_rx, value.garble_rx)
+    def faults(self, value: ByteFaults) -> None:
+        self._command(f"faults {value.drop_tx} {value.garble_tx} {value.drop_rx} {value.garble_rx}")
+        self._faults = value
 
     def reboot(self) -> None:
         """Reset the chip: the firmware starts again (counters and board time from 0)."""
