@@ -182,6 +182,9 @@ def test_a_stalled_wheel_stands_still_and_unplug_closes_the_link(sim: LockStep) 
 
 
 def test_real_time_mode_links_the_pty_and_stops_on_sigterm(tmp_path: Path) -> None:
+    """Also: never ahead of the wall clock. Wheel 1 at full duty for a wall-clock interval
+    cannot have turned more than 30 rad/s times it (it even starts from rest); a harness running
+    faster than real time would count more. (Lagging on a busy machine only counts less.)"""
     harness = harness_or_skip()
     link = tmp_path / "board"
     proc = subprocess.Popen(
@@ -196,6 +199,9 @@ def test_real_time_mode_links_the_pty_and_stops_on_sigterm(tmp_path: Path) -> No
         fd = os.open(link, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
         tty.setraw(fd)
         try:
+            os.write(fd, b"P" + struct.pack("3b", 100, 0, 0))
+            started = time.monotonic()
+            time.sleep(0.5)
             os.write(fd, b"Cxxx")
             reply = b""
             deadline = time.monotonic() + 5.0
@@ -203,7 +209,10 @@ def test_real_time_mode_links_the_pty_and_stops_on_sigterm(tmp_path: Path) -> No
                 time.sleep(0.01)
                 with contextlib.suppress(BlockingIOError):
                     reply += os.read(fd, 64)
+            elapsed_s = time.monotonic() - started
             assert reply[:1] == b"c" and len(reply) == 15
+            count = struct.unpack("<i", reply[1:5])[0]
+            assert 0 < count <= 30.0 * elapsed_s * EDGES_PER_RAD, (count, elapsed_s)
         finally:
             os.close(fd)
     finally:
