@@ -17,6 +17,7 @@ import os
 import shutil
 import struct
 import subprocess
+import sys
 from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
@@ -536,3 +537,26 @@ class SimavrBoard:
 
     def __exit__(self, *_exc: object) -> None:
         self.close()
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m omni_base.drivers.simavr_board [harness options]``: build what is missing,
+    then run the harness on the firmware in real time (it replaces this process)."""
+    args = sys.argv[1:] if argv is None else argv
+    if any(a in ("-h", "--help") for a in args):
+        print(__doc__.strip().splitlines()[0])
+        print("usage: python -m omni_base.drivers.simavr_board [omni_base_sim options], e.g.")
+        print("       --link /tmp/omni_base_board; the firmware ELF is found (or built) for you.")
+    try:
+        harness, firmware = locate_harness(), locate_firmware()
+    except SimavrUnavailableError as exc:
+        print(f"cannot run the firmware board: {exc}", file=sys.stderr)
+        return 2
+    if any(a in ("-h", "--help") for a in args):
+        return subprocess.call([str(harness), "--help"])
+    os.execv(harness, [str(harness), *args, str(firmware)])
+    return 0  # not reached
+
+
+if __name__ == "__main__":
+    sys.exit(main())
