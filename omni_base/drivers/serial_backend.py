@@ -248,10 +248,14 @@ class SerialBackend:
     def close(self) -> None:
         """STOP the motors (best effort) and release the port."""
         if self._port is not None:
+            drained = True
             if self._state is LinkState.CONNECTED:
                 self._send(p.Stop(), self._last_rx_s)
-                self._drain(_CLOSE_DRAIN_S)  # let the STOP out before unsent output is dropped
-            self._close_port()
+                # Let the STOP out before unsent output is dropped.
+                drained = self._drain(_CLOSE_DRAIN_S)
+            # Flushing output that has left discards, on a pty, what the other end has not read
+            # yet: flush only when something is stuck (a board that stopped reading).
+            self._close_port(discard_output=not drained)
         self._state = LinkState.DISCONNECTED
         self._message = "closed"
 
@@ -335,21 +339,25 @@ class SerialBackend:
         self._next_attempt_s = now_s + self._backoff_s
         self._backoff_s = min(self._backoff_s * 2.0, self.config.reconnect_max_s)
 
-    def _drain(self, timeout_s: float) -> None:
+    def _drain(self, timeout_s: float) -> bool:
+        """Wait up to ``timeout_s`` for the output queue to empty; True if it did."""
         deadline = time.monotonic() + timeout_s
-        with contextlib.suppress(*_FLUSH_ERRORS, NotImplementedError):
-            while self._port.out_waiting and time.monotonic() < deadline:
+        try:
+            while self._port.out_waiting:
+                if time.monotonic() >= deadline:
+                    return False
                 time.sleep(0.002)
+        except (*_FLUSH_ERRORS, NotImplementedError):
+            return False
+        return True
 
-    def _close_port(self) -> None:
+    def _close_port(self, discard_output: bool = True) -> None:
         port, self._port = self._port, None
         if port is not None:
             # Discard unsent output first: closing a tty waits for it to drain (up to 30 s on a
-            # USB serial port whose device stopped reading). Only when some is still queued:
-            # with an empty queue the discard would only hit bytes the kernel is still handing
-            # on (a pty does that asynchronously), such as the STOP that close() just sent.
-            with contextlib.suppress(*_FLUSH_ERRORS):
-                if port.out_waiting:
+            # USB serial port whose device stopped reading).
+            if discard_output:
+                with contextlib.suppress(*_FLUSH_ERRORS):
                     port.reset_output_buffer()
             with contextlib.suppress(serial.SerialException, OSError):
                 port.close()
