@@ -24,9 +24,11 @@ import pytest
 from omni_base.drivers.simavr_board import (
     REPO_ROOT,
     ModelState,
+    SimavrBoard,
     SimavrUnavailableError,
     locate_harness,
     profile_by_function,
+    read_data_symbols,
 )
 
 TEST_PROGRAM = REPO_ROOT / "firmware" / "sim" / "build" / "test_board.elf"
@@ -258,3 +260,11 @@ def test_a_watchdog_reset_keeps_the_motors_and_encoders_modelled(sim: LockStep) 
     assert errors == 0
     # The restarted program counts from 0: exactly the edges made since it started.
     assert counts[0] > 0.45 * 30.0 * EDGES_PER_RAD
+
+
+def test_a_board_refuses_an_elf_without_the_firmware_s_diagnostics(tmp_path: Path) -> None:
+    harness = harness_or_skip()
+    with pytest.raises(SimavrUnavailableError, match="symbol 'omni_diag' is missing"):
+        SimavrBoard(str(tmp_path / "board"), harness=harness, firmware=TEST_PROGRAM)
+    symbols = read_data_symbols(TEST_PROGRAM)  # the test program's own variables, by name
+    assert symbols["counts"].size == 12 and symbols["errors"].size == 2
