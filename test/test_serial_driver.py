@@ -48,6 +48,10 @@ REBOOT_HEADING_DEG = {"emulator": 1.0, "firmware": 1.5}
 # Age of the host's newest sample: a report period plus a tick; the firmware's reports also take
 # 2.6 ms on the line and are handed on by the kernel a tick later now and then on a busy machine.
 SAMPLE_AGE_S = {"emulator": 0.02, "firmware": 0.03}
+# How closely the odometry's wheel speeds follow a settled command: the emulator's plant follows
+# it exactly; the firmware's PI loop measures speed over 16 ms, where one count is 0.33 rad/s,
+# so its wheel dithers around the target by up to ~0.06 rad/s.
+SPEED_TOLERANCE_RAD_S = {"emulator": 0.05, "firmware": 0.1}
 
 
 @dataclass
@@ -210,7 +214,7 @@ def test_commands_produce_the_expected_encoder_counts_and_odometry(loop: Loop) -
     loop.run(1.0, command)
     # Mid-run the odometry's windowed wheel speeds match the command (lag τ = 50 ms has settled).
     speeds = loop.driver.estimate.wheel_speeds_rad_s
-    assert speeds == pytest.approx(command, abs=0.05)
+    assert speeds == pytest.approx(command, abs=SPEED_TOLERANCE_RAD_S[loop.kind])
     loop.run(0.5, (0.0, 0.0, 0.0))  # stop and let the motors settle
     # The board held each command for exactly 1.0 s. The emulator's motor is a first-order lag
     # of the target, which conserves the area: every wheel turned c·1.0 rad, counts = c·1200/2π
@@ -267,7 +271,9 @@ def test_node_clock_steps_neither_stall_the_stamps_nor_disturb_link_or_odometry(
     assert diag.values["command_timed_out"] == "false"
     assert float(diag.values["loop_rate_hz"]) == pytest.approx(200.0, rel=0.01)
     assert loop.backend.status().reboots == 0 and loop.backend.status().reconnects == 0
-    assert loop.driver.estimate.wheel_speeds_rad_s == pytest.approx(command, abs=0.05)
+    assert loop.driver.estimate.wheel_speeds_rad_s == pytest.approx(
+        command, abs=SPEED_TOLERANCE_RAD_S[loop.kind]
+    )
     distance_err, heading_err = loop.odometry_error()
     assert distance_err < 1e-3 and heading_err < math.radians(0.2)
 
