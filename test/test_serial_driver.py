@@ -444,6 +444,43 @@ def test_noisy_link_both_ways_leaves_no_unintended_motion(loop: Loop) -> None:
     assert distance_err < 3e-3 and heading_err < math.radians(0.5)  # lost reports, no jumps
 
 
+def test_a_board_that_resets_when_its_port_opens_reconnects_through_a_reboot(
+    tmp_path: Path,
+) -> None:
+    """The real firmware on an Arduino Mega, whose USB chip resets the AVR when the host opens
+    the port (DTR): the first connection meets a fresh boot, a reconnect is a reboot that the
+    host detects, and odometry goes on from where it was without a jump. What the wheels turned
+    while unplugged is lost with the board's counters: the reset comes before any report."""
+    try:
+        board = SimavrBoard(str(tmp_path / "board"), GEOMETRY, reset_on_open=True)
+    except SimavrUnavailableError as exc:
+        pytest.skip(f"firmware board unavailable: {exc}")
+    backend = SerialBackend(SerialConfig(port=board.port_path))
+    loop = Loop(board, backend, BaseDriver(backend, GEOMETRY), kind="firmware")
+    _OPEN_LOOPS.append(loop)
+    command = (3.0, 3.0, 3.0)  # turning on the spot
+    loop.connect()
+    assert backend.status().reboots == 0  # the reset at the first open is before any handshake
+    loop.run(0.5, command)
+    heading_at_unplug = loop.driver.estimate.pose.theta
+    board.vanish()
+    loop.run(0.3, command)  # the board's watchdog stops the wheels
+    board.come_back()
+    while backend.state is not LinkState.CONNECTED:
+        loop.run(DT_S, command)
+        assert loop.t_s < 3.0, backend.status().message
+    estimate_0, truth_0 = loop.driver.estimate.pose.theta, board.pose.theta
+    assert estimate_0 == pytest.approx(heading_at_unplug, abs=math.radians(0.5))  # no jump
+    assert truth_0 - estimate_0 > 0.1  # the turn made while unplugged is not counted
+    loop.run(0.3, command)
+    status = backend.status()
+    assert status.reboots == 1 and status.reconnects == 1
+    assert board.targets_rad_s == command
+    turned = loop.driver.estimate.pose.theta - estimate_0
+    assert turned > 0.15
+    assert turned == pytest.approx(board.pose.theta - truth_0, abs=math.radians(1.0))
+
+
 def test_board_reboot_is_detected_and_odometry_continues_without_a_jump(loop: Loop) -> None:
     loop.connect()
     command = (4.0, 4.0, 4.0)  # pure rotation, ≈ 0.87 rad/s

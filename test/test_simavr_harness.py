@@ -268,3 +268,26 @@ def test_a_board_refuses_an_elf_without_the_firmware_s_diagnostics(tmp_path: Pat
         SimavrBoard(str(tmp_path / "board"), harness=harness, firmware=TEST_PROGRAM)
     symbols = read_data_symbols(TEST_PROGRAM)  # the test program's own variables, by name
     assert symbols["counts"].size == 12 and symbols["errors"].size == 2
+
+
+def test_reset_on_open_resets_the_chip_whenever_a_host_opens_the_port(tmp_path: Path) -> None:
+    """An Arduino Mega resets when the host opens its port (DTR): --reset-on-open plays that."""
+    sim = LockStep(tmp_path, "--reset-on-open")  # opens the port: a reset at the next run
+    try:
+        sim.run(0.01)
+        sim.set_duty_percent(100, 0, 0)
+        sim.run(0.2)
+        assert sim.state().duty[0] == 1.0  # the program runs and drives
+        os.close(sim.fd)  # the host closes the port: nothing happens ...
+        sim.run(0.05)
+        assert sim.state().duty[0] == 1.0
+        sim.fd = os.open(sim.link, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)  # ... it reopens:
+        tty.setraw(sim.fd)
+        sim.run(0.01)
+        state = sim.state()
+        assert state.duty[0] == 0.0  # the restarted program drives nothing yet
+        assert 0.0 < state.speeds_rad_s[0] < 30.0  # the wheel coasts
+        counts, _ = sim.counts()
+        assert 0 <= counts[0] < state.edges[0] / 10  # counting from 0 again
+    finally:
+        sim.close()

@@ -26,6 +26,7 @@
 #include <errno.h>
 #include <fcntl.h>
 #include <math.h>
+#include <poll.h>
 #include <pty.h>
 #include <signal.h>
 #include <stdarg.h>
@@ -107,6 +108,8 @@ static int pty_master = -1;
 static char pty_name[256];
 static const char *link_path;
 static bool deaf;          /* the board stops reading its input (the host's queue fills) */
+static bool reset_on_open; /* an Arduino Mega's auto-reset: opening the port pulses DTR */
+static bool host_has_port; /* some process has the pty's slave side open */
 
 /* host -> firmware queue */
 static uint8_t rx_queue[8192];
@@ -528,9 +531,24 @@ static void uart_out(avr_irq_t *irq, uint32_t value, void *param)
     write_host(&byte, 1);
 }
 
+static void reset_board(bool same_boot);
+
+static void watch_host_open(void)
+{
+    /* the master reads POLLHUP while no process has the slave open */
+    struct pollfd pfd = {.fd = pty_master, .events = POLLIN};
+    bool open_now = poll(&pfd, 1, 0) >= 0 && !(pfd.revents & POLLHUP);
+    if (open_now && !host_has_port && reset_on_open)
+        reset_board(false); /* DTR falls when the host opens the port: the board resets */
+    host_has_port = open_now;
+}
+
 static void read_host(void)
 {
-    if (pty_master < 0 || deaf)
+    if (pty_master < 0)
+        return;
+    watch_host_open();
+    if (deaf)
         return;
     uint8_t buf[512];
     for (;;) {
@@ -556,6 +574,7 @@ static void open_pty(void)
     close(slave);
     fcntl(master, F_SETFL, fcntl(master, F_GETFL) | O_NONBLOCK);
     pty_master = master;
+    host_has_port = false;
     if (link_path) {
         char tmp[4096];
         snprintf(tmp, sizeof tmp, "%s.tmp%d", link_path, (int)getpid());
@@ -880,7 +899,7 @@ static void usage(FILE *out)
 {
     fputs("usage: omni_base_sim [--link PATH] [--lockstep] [--reverse-motor N] [--swap-encoder N]\n"
           "                     [--reversed-motor I] [--swapped-encoder I] [--stall-wheel I]\n"
-          "                     [--profile PATH] FIRMWARE.elf\n"
+          "                     [--reset-on-open] [--profile PATH] FIRMWARE.elf\n"
           "Runs the omni_base motor-board firmware on a simulated ATmega2560 (16 MHz):\n"
           "USART0 on a pseudo-terminal (its path is printed on stdout), three modelled\n"
           "motors and encoders on the board's pins. Real time until SIGINT/SIGTERM,\n"
@@ -891,6 +910,8 @@ static void usage(FILE *out)
           "  --reversed-motor I, --swapped-encoder I, --stall-wheel I\n"
           "                     the same (and a blocked wheel) by wheel INDEX 0..2, spelt as the\n"
           "                     Python emulator's options; all repeatable\n"
+          "  --reset-on-open    reset the chip whenever a host opens the port, as an Arduino\n"
+          "                     Mega's DTR auto-reset does\n"
           "  --profile PATH     count the awake cycles per instruction address; written to PATH\n"
           "                     (\"address cycles\" lines) at exit\n"
           "  --lockstep         simulated time moves only on commands, one line each on stdin:\n"
@@ -923,6 +944,8 @@ int main(int argc, char **argv)
             link_path = argv[++i];
         else if (!strcmp(argv[i], "--profile") && i + 1 < argc)
             profile_path = argv[++i];
+        else if (!strcmp(argv[i], "--reset-on-open"))
+            reset_on_open = true;
         else if (!strcmp(argv[i], "--lockstep"))
             lockstep = true;
         else if (!strcmp(argv[i], "--reverse-motor") && i + 1 < argc)

@@ -281,6 +281,7 @@ class SimavrBoard:
         reversed_motors: Iterable[int] = (),
         swapped_encoders: Iterable[int] = (),
         profile_path: str | os.PathLike[str] | None = None,
+        reset_on_open: bool = False,
     ) -> None:
         harness = harness or locate_harness()
         firmware = firmware or locate_firmware()
@@ -312,6 +313,9 @@ class SimavrBoard:
             args += ["--swap-encoder", str(i + 1)]
         if profile_path is not None:
             args += ["--profile", str(profile_path)]
+        if reset_on_open:  # an Arduino Mega's DTR auto-reset
+            args.append("--reset-on-open")
+        self.reset_on_open = reset_on_open
         args.append(str(self.firmware))
         self._proc = subprocess.Popen(
             args, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, bufsize=1
@@ -516,6 +520,7 @@ class SimavrBoard:
             self.firmware,
             self.reversed_motors,
             self.swapped_encoders,
+            reset_on_open=self.reset_on_open,
         )
 
     def close(self) -> None:
