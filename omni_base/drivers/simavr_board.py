@@ -1,0 +1,567 @@
+"""The real firmware as a board: the ELF a user flashes, run by simavr under our harness.
+
+``firmware/sim/omni_base_sim`` (C on libsimavr) runs the ATmega2560 at 16 MHz with USART0 on a
+pseudo-terminal and three modelled motors + encoders on the firmware's pins. ``SimavrBoard`` starts
+it in lock-step mode and offers the surface the serial-driver tests use on ``BoardEmulator``:
+``step(now_s)`` runs the chip up to that time, and the firmware's own state (targets, counters,
+fault flags) is read from its RAM by symbol name, the motors' from the model.
+
+For hardware in the loop from a shell run the harness itself in real time (README, "Hardware in
+the loop with the real firmware"); this module is for tests and scripts that want simulated time.
+"""
+
+from __future__ import annotations
+
+import bisect
+import os
+import shutil
+import struct
+import subprocess
+import sys
+from collections.abc import Iterable
+from dataclasses import dataclass
+from pathlib import Path
+
+from omni_base.drivers import protocol as p
+from omni_base.drivers.emulator import ByteFaults
+from omni_base.kinematics import BaseGeometry, Pose2D
+from omni_base.simulation import IdealPlant
+
+REPO_ROOT = Path(__file__).resolve().parents[2]
+HARNESS_ENV = "OMNI_BASE_SIM"  # path of the omni_base_sim binary
+FIRMWARE_ENV = "OMNI_BASE_FIRMWARE"  # path of the firmware ELF
+DEFAULT_HARNESS = REPO_ROOT / "firmware" / "sim" / "build" / "omni_base_sim"
+DEFAULT_FIRMWARE = REPO_ROOT / "firmware" / "build" / "omni_base.elf"
+FIRMWARE_16_BIT = REPO_ROOT / "firmware" / "build" / "counter16" / "omni_base.elf"
+AVR_DATA_OFFSET = 0x800000  # avr-ld puts SRAM addresses at 0x800000 + address
+AVR_EEPROM_OFFSET = 0x810000
+US_PER_S = 1_000_000
+# An ENCODER_REPORT frame (28 bytes) on USART0 at UBRR0 = 16 with U2X0: simavr counts 11 bit
+# times of 8 * (16 + 1) cycles per byte (it includes a parity slot even in 8N1).
+REPORT_LINE_TIME_S = 28 * 11 * 8 * (16 + 1) / 16e6
+
+# The firmware's diagnostics global (firmware/src/avr/hal.h, FIRMWARE-DESIGN.md): field name and
+# struct code, in order; AVR structs have no padding (79 bytes). The size is checked, so an ELF
+# with another layout is refused with a clear message instead of being misread.
+DIAG_SYMBOL = "omni_diag"
+DIAG_MAGIC = 0x4F4D4E49
+DIAG_FIELDS = (
+    ("magic", "I"),
+    ("control_ticks", "I"),
+    ("tick_overruns", "I"),
+    ("encoder_errors", "3I"),
+    ("reports_sent", "I"),
+    ("reports_dropped", "I"),
+    ("status_sent", "I"),
+    ("frames_dropped", "I"),
+    ("rx_overflows", "I"),
+    ("rx_errors", "I"),
+    ("max_loop_us", "H"),
+    ("reset_flags", "B"),
+    ("state", "B"),
+    ("boot_id", "I"),
+    ("reset_counter", "I"),
+    ("max_tick_us", "H"),
+    ("max_poll_us", "H"),
+    ("target_mrad_s", "3i"),
+    ("faults", "H"),
+    ("configured", "B"),
+)
+DIAG_FORMAT = "<" + "".join(code for _, code in DIAG_FIELDS)
+COUNTS_SYMBOL = "counts"  # encoders.c: the live counters, u32 x 3 in the 32-bit build
+
+
+def decode_diag(raw: bytes) -> dict[str, int | tuple[int, ...]]:
+    """``omni_diag``'s bytes as a field -> value map (arrays as tuples)."""
+    values = list(struct.unpack(DIAG_FORMAT, raw))
+    out: dict[str, int | tuple[int, ...]] = {}
+    for name, code in DIAG_FIELDS:
+        n = int(code[:-1]) if len(code) > 1 else 1
+        taken, values = values[:n], values[n:]
+        out[name] = tuple(taken) if n > 1 else taken[0]
+    return out
+
+
+class SimavrUnavailableError(RuntimeError):
+    """The harness or the firmware cannot be found or built here (the message says why)."""
+
+
+@dataclass(frozen=True)
+class Symbol:
+    address: int  # data-space address (SRAM)
+    size: int
+
+
+def _elf_symbols(elf_path: str | os.PathLike[str]):
+    """(name, value, size, type) of every symbol in an ELF32 little-endian file."""
+    data = Path(elf_path).read_bytes()
+    if data[:4] != b"\x7fELF" or data[4] != 1 or data[5] != 1:
+        raise ValueError(f"{elf_path}: not a little-endian ELF32 file")
+    shoff = struct.unpack_from("<I", data, 0x20)[0]
+    shentsize, shnum = struct.unpack_from("<HH", data, 0x2E)
+    sections = [struct.unpack_from("<10I", data, shoff + i * shentsize) for i in range(shnum)]
+    for sh in sections:
+        if sh[1] != 2:  # SHT_SYMTAB
+            continue
+        offset, size, link, entsize = sh[4], sh[5], sh[6], sh[9]
+        strtab_offset = sections[link][4]
+        for k in range(size // entsize):
+            name_off, value, sym_size, info, _other, _shndx = struct.unpack_from(
+                "<IIIBBH", data, offset + k * entsize
+            )
+            end = data.index(b"\0", strtab_offset + name_off)
+            yield data[strtab_offset + name_off : end].decode(), value, sym_size, info & 0xF
+
+
+def read_data_symbols(elf_path: str | os.PathLike[str]) -> dict[str, Symbol]:
+    """Data objects of an AVR ELF by name, at their data-space (SRAM) address."""
+    return {
+        name: Symbol(value - AVR_DATA_OFFSET, size)
+        for name, value, size, kind in _elf_symbols(elf_path)
+        # STT_OBJECT in SRAM only (EEPROM variables sit at 0x810000)
+        if kind == 1 and AVR_DATA_OFFSET <= value < AVR_EEPROM_OFFSET
+    }
+
+
+def read_code_symbols(elf_path: str | os.PathLike[str]) -> dict[str, Symbol]:
+    """Functions of an AVR ELF by name, at their flash byte address."""
+    return {
+        name: Symbol(value, size)
+        for name, value, size, kind in _elf_symbols(elf_path)
+        if kind == 2 and value < AVR_DATA_OFFSET  # STT_FUNC
+    }
+
+
+def profile_by_function(
+    profile_path: str | os.PathLike[str], elf_path: str | os.PathLike[str]
+) -> list[tuple[str, int]]:
+    """A harness --profile file summed per function, most cycles first. Aliases (one address,
+    several names, e.g. ISR_ALIASOF) are reported as one, their names joined with " / "."""
+    by_address: dict[int, tuple[int, list[str]]] = {}
+    for name, sym in read_code_symbols(elf_path).items():
+        size, names = by_address.setdefault(sym.address, (sym.size, []))
+        names.append(name)
+        by_address[sym.address] = (max(size, sym.size), names)
+    functions = sorted(
+        (address, size, " / ".join(sorted(names))) for address, (size, names) in by_address.items()
+    )
+    starts = [f[0] for f in functions]
+    totals: dict[str, int] = {}
+    for line in Path(profile_path).read_text().splitlines():
+        address_hex, cycles = line.split()
+        address = int(address_hex, 16)
+        k = bisect.bisect_right(starts, address) - 1
+        name = "?"
+        if k >= 0 and address < functions[k][0] + max(functions[k][1], 2):
+            name = functions[k][2]
+        totals[name] = totals.get(name, 0) + int(cycles)
+    return sorted(totals.items(), key=lambda item: -item[1])
+
+
+def _tool(env: str, default: Path, what: str, make_args: tuple[str, ...] = ()) -> Path:
+    path = Path((env and os.environ.get(env)) or default)
+    if not path.is_file():
+        directory = REPO_ROOT / "firmware" / ("sim" if "harness" in what else "")
+        why = _MADE.get((directory.resolve(), make_args))
+        raise SimavrUnavailableError(f"no {what} at {path} ({why or f'build it, or set {env}'})")
+    return path
+
+
+def locate_harness(build: bool = True) -> Path:
+    """The omni_base_sim binary, (re)built once per process with ``make -C firmware/sim``."""
+    if build and not os.environ.get(HARNESS_ENV):
+        _make(REPO_ROOT / "firmware" / "sim", ("cc", "avr-gcc"), "/usr/include/simavr/sim_avr.h")
+    return _tool(HARNESS_ENV, DEFAULT_HARNESS, "simavr harness")
+
+
+def locate_firmware(build: bool = True, counter_bits: int = 32) -> Path:
+    """The firmware ELF, (re)built once per process with ``make -C firmware``. The 16-bit-counter
+    variant (``COUNTER_BITS=16``) is built beside it, in firmware/build/counter16/; the
+    environment's OMNI_BASE_FIRMWARE names the default (32-bit) build only."""
+    if counter_bits == 16:
+        make_args = ("BUILD=build/counter16", "DEFINES=-DCOUNTER_BITS=16")
+        if build:
+            _make(REPO_ROOT / "firmware", ("avr-gcc",), None, make_args)
+        return _tool("", FIRMWARE_16_BIT, "16-bit-counter firmware ELF", make_args)
+    if counter_bits != 32:
+        raise ValueError(f"the firmware has 16- or 32-bit counters, not {counter_bits}")
+    if build and not os.environ.get(FIRMWARE_ENV):
+        _make(REPO_ROOT / "firmware", ("avr-gcc",), None)
+    return _tool(FIRMWARE_ENV, DEFAULT_FIRMWARE, "firmware ELF")
+
+
+# (directory, make arguments) -> None (built) or why it could not be
+_MADE: dict[tuple[Path, tuple[str, ...]], str | None] = {}
+
+
+def _make(
+    directory: Path, tools: Iterable[str], header: str | None, make_args: tuple[str, ...] = ()
+) -> None:
+    """make (a no-op when up to date) when the tools are here; a missing tool is not an error
+    as long as an earlier build exists (``_tool`` then finds it)."""
+    key = (directory, make_args)
+    if key not in _MADE:
+        missing = [t for t in ("make", *tools) if shutil.which(t) is None]
+        if header is not None and not Path(header).is_file():
+            missing.append(header)
+        if not (directory / "Makefile").is_file():
+            missing.append(f"{directory}/Makefile")
+        if missing:
+            _MADE[key] = f"cannot build {directory}: missing {', '.join(missing)}"
+        else:
+            result = subprocess.run(
+                ["make", "-s", "-C", str(directory), *make_args],
+                capture_output=True,
+                text=True,
+                check=False,
+            )
+            failed = f"make -C {directory} {' '.join(make_args)} failed:\n{result.stderr[-2000:]}"
+            _MADE[key] = None if result.returncode == 0 else failed
+    reason = _MADE[key]
+    if reason is not None and reason.startswith("make "):
+        raise SimavrUnavailableError(reason)
+
+
+@dataclass
+class ModelState:
+    """One ``state`` line of the harness: the motors, the encoders and the CPU's accounting."""
+
+    t_us: float
+    cycles: int
+    slept_cycles: int
+    speeds_rad_s: tuple[float, ...]
+    angles_rad: tuple[float, ...]
+    edges: tuple[int, ...]
+    duty: tuple[float, ...]
+    direction: tuple[int, ...]
+    enabled: tuple[int, ...]
+    load_worst: float
+    load_mean: float
+    tx_bytes: int
+    rx_bytes: int
+    tx_dropped: int
+
+    @classmethod
+    def parse(cls, line: str) -> ModelState:
+        fields = dict(item.split("=", 1) for item in line.split()[1:])
+
+        def floats(key: str) -> tuple[float, ...]:
+            return tuple(float(v) for v in fields[key].split(","))
+
+        def ints(key: str) -> tuple[int, ...]:
+            return tuple(int(v) for v in fields[key].split(","))
+
+        return cls(
+            t_us=float(fields["t_us"]),
+            cycles=int(fields["cycles"]),
+            slept_cycles=int(fields["slept"]),
+            speeds_rad_s=floats("speed"),
+            angles_rad=floats("angle"),
+            edges=ints("edges"),
+            duty=floats("duty"),
+            direction=ints("dir"),
+            enabled=ints("enabled"),
+            load_worst=float(fields["load_worst"]),
+            load_mean=float(fields["load_mean"]),
+            tx_bytes=int(fields["tx_bytes"]),
+            rx_bytes=int(fields["rx_bytes"]),
+            tx_dropped=int(fields["tx_dropped"]),
+        )
+
+
+class SimavrBoard:
+    """The firmware in simavr, in lock-step with the caller's clock (see the module docstring)."""
+
+    def __init__(
+        self,
+        link_path: str | None = None,
+        geometry: BaseGeometry | None = None,
+        harness: str | os.PathLike[str] | None = None,
+        firmware: str | os.PathLike[str] | None = None,
+        reversed_motors: Iterable[int] = (),
+        swapped_encoders: Iterable[int] = (),
+        profile_path: str | os.PathLike[str] | None = None,
+        reset_on_open: bool = False,
+    ) -> None:
+        harness = harness or locate_harness()
+        firmware = firmware or locate_firmware()
+        self.harness = Path(harness)
+        self.firmware = Path(firmware)
+        self.link_path = link_path
+        self.geometry = geometry or BaseGeometry()
+        self.reversed_motors = tuple(reversed_motors)
+        self.swapped_encoders = tuple(swapped_encoders)
+        self._symbols = read_data_symbols(self.firmware)
+        expected = {DIAG_SYMBOL: (struct.calcsize(DIAG_FORMAT),), COUNTS_SYMBOL: (6, 12)}
+        for name, sizes in expected.items():
+            found = self._symbols.get(name)
+            if found is None or found.size not in sizes:
+                have = "missing" if found is None else f"{found.size} bytes"
+                raise SimavrUnavailableError(
+                    f"{self.firmware}: symbol {name!r} is {have}, this board reads "
+                    f"{' or '.join(map(str, sizes))} bytes (layout in FIRMWARE-DESIGN.md)"
+                )
+        # The counters' width is the firmware's COUNTER_BITS (6 bytes: three u16).
+        self.counter_bits = 16 if self._symbols[COUNTS_SYMBOL].size == 6 else 32
+        self._counts_format = "<3H" if self.counter_bits == 16 else "<3I"
+        args = [str(self.harness), "--lockstep"]
+        if link_path:
+            args += ["--link", link_path]
+        for i in self.reversed_motors:
+            args += ["--reverse-motor", str(i + 1)]
+        for i in self.swapped_encoders:
+            args += ["--swap-encoder", str(i + 1)]
+        if profile_path is not None:
+            args += ["--profile", str(profile_path)]
+        if reset_on_open:  # an Arduino Mega's DTR auto-reset
+            args.append("--reset-on-open")
+        self.reset_on_open = reset_on_open
+        args.append(str(self.firmware))
+        self._proc = subprocess.Popen(
+            args, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, bufsize=1
+        )
+        assert self._proc.stdout is not None
+        self._slave_name = self._proc.stdout.readline().strip()
+        if not self._slave_name:
+            self._proc.wait(timeout=5)
+            raise SimavrUnavailableError(f"{self.harness} exited with {self._proc.returncode}")
+        self._faults = ByteFaults()
+        self._t0_s: float | None = None
+        self._sim_us = 0.0
+        self._connected = True
+        self.reboots = 0
+        # The bodies' pose, integrated from the modelled wheel angles step by step (slip-free).
+        self._body = IdealPlant(self.geometry)
+        self._last_angles: tuple[float, ...] = (0.0, 0.0, 0.0)
+        self.model = self._state()
+
+    # --- harness channel -----------------------------------------------------------------------
+    def _command(self, line: str) -> str:
+        proc = self._proc
+        if proc.poll() is not None:
+            raise RuntimeError(f"omni_base_sim exited with {proc.returncode}")
+        assert proc.stdin is not None and proc.stdout is not None
+        proc.stdin.write(line + "\n")
+        proc.stdin.flush()
+        answer = proc.stdout.readline().strip()
+        if not answer or answer.startswith("error"):
+            raise RuntimeError(f"omni_base_sim: {line!r} -> {answer or 'no answer'}")
+        return answer
+
+    def _state(self) -> ModelState:
+        return ModelState.parse(self._command("state"))
+
+    def peek(self, name: str) -> bytes:
+        """The raw bytes of a firmware variable, by symbol name."""
+        sym = self._symbols[name]
+        return bytes.fromhex(self._command(f"peek {sym.address:x} {sym.size}").split()[1])
+
+    def poke(self, name: str, raw: bytes) -> None:
+        sym = self._symbols[name]
+        if len(raw) != sym.size:
+            raise ValueError(f"{name} is {sym.size} bytes, got {len(raw)}")
+        self._command(f"poke {sym.address:x} {raw.hex()}")
+
+    def diag(self) -> dict[str, int | tuple[int, ...]]:
+        """The firmware's ``omni_diag`` now (as of its last main-loop pass)."""
+        return decode_diag(self.peek(DIAG_SYMBOL))
+
+    # --- the board surface the tests share with BoardEmulator ----------------------------------
+    @property
+    def port_path(self) -> str:
+        return self.link_path or self._slave_name
+
+    @property
+    def pty_path(self) -> str:
+        return self._slave_name
+
+    @property
+    def connected(self) -> bool:
+        return self._connected
+
+    @property
+    def targets_rad_s(self) -> tuple[float, ...]:
+        return tuple(v / p.MRAD_PER_RAD for v in self.diag()["target_mrad_s"])  # type: ignore[union-attr]
+
+    @property
+    def encoder_counts(self) -> tuple[int, ...]:
+        return struct.unpack(self._counts_format, self.peek(COUNTS_SYMBOL))
+
+    @property
+    def fault_flags(self) -> p.Fault:
+        return p.Fault(self.diag()["faults"])
+
+    @property
+    def configured(self) -> bool:
+        return bool(self.diag()["configured"])
+
+    @property
+    def rx_errors(self) -> int:
+        return int(self.diag()["rx_errors"])  # type: ignore[arg-type]
+
+    @property
+    def boot_id(self) -> int:
+        return int(self.diag()["boot_id"])  # type: ignore[arg-type]
+
+    @property
+    def report_line_time_s(self) -> float:
+        """How long an ENCODER_REPORT spends on the serial line after its counters were latched
+        (the part of the transport delay a host cannot tell from the board clock)."""
+        return REPORT_LINE_TIME_S
+
+    @property
+    def wheel_speeds_rad_s(self) -> tuple[float, ...]:
+        """The modelled motors' speeds at the last step."""
+        return self.model.speeds_rad_s
+
+    @property
+    def wheel_angles_rad(self) -> tuple[float, ...]:
+        """The modelled wheels' angles since power-up (continuous, not counted)."""
+        return self.model.angles_rad
+
+    @property
+    def model_edges(self) -> tuple[int, ...]:
+        """Edges the modelled encoders produced (what a lossless counter shows), unwrapped."""
+        return self.model.edges
+
+    @property
+    def pose(self) -> Pose2D:
+        """Where the (slip-free) base is, from the modelled wheel angles."""
+        return self._body.pose
+
+    def set_encoder_counts(self, counts: Iterable[int]) -> None:
+        """Preset the firmware's counters (before any motion: the counter-wrap tests)."""
+        mask = (1 << self.counter_bits) - 1
+        self.poke(COUNTS_SYMBOL, struct.pack(self._counts_format, *(c & mask for c in counts)))
+
+    def step(self, now_s: float) -> None:
+        """Run the firmware and its motors up to ``now_s`` (the first call is its time 0)."""
+        if self._t0_s is None:
+            self._t0_s = now_s
+        target_us = (now_s - self._t0_s) * US_PER_S
+        if target_us > self._sim_us:
+            self._command(f"run {target_us:.3f}")
+            self._sim_us = target_us
+        self._update_model()
+
+    def _update_model(self) -> None:
+        previous_us = self.model.t_us
+        self.model = state = self._state()
+        dt_s = (state.t_us - previous_us) / US_PER_S
+        if dt_s > 0.0:
+            speeds = [(a - b) / dt_s for a, b in zip(state.angles_rad, self._last_angles)]
+            self._body.step(speeds, dt_s)
+        self._last_angles = state.angles_rad
+
+    def stall_wheel(self, index: int, stalled: bool = True) -> None:
+        self._command(f"stall {index + 1} {int(stalled)}")
+
+    @property
+    def faults(self) -> ByteFaults:
+        """Byte faults on the line, per byte and direction (as ``BoardEmulator.faults``)."""
+        return self._faults
+
+    @faults.setter
+    def faults(self, value: ByteFaults) -> None:
+        self._command(f"faults {value.drop_tx} {value.garble_tx} {value.drop_rx} {value.garble_rx}")
+        self._faults = value
+
+    def reboot(self) -> None:
+        """Reset the chip: the firmware starts again (counters and board time from 0)."""
+        self._command("reset")
+        self.reboots += 1
+
+    def reboot_keeping_boot_id(self) -> None:
+        """A reset with the EEPROM as it was before the current boot, as if the firmware's
+        boot-counter write had been lost: it derives the previous boot id again."""
+        self._command("reset same-boot")
+        self.reboots += 1
+
+    def vanish(self) -> None:
+        """Pull the USB cable: the pty closes, the board keeps running."""
+        self._command("unplug")
+        self._connected = False
+
+    def come_back(self) -> None:
+        self._slave_name = self._command("replug").split()[1]
+        self._connected = True
+
+    def inject(self, data: bytes) -> None:
+        """Raw bytes to the host (garbage, partial frames), as if the line had produced them."""
+        if data:
+            self._command(f"inject {data.hex()}")
+
+    def feed(self, data: bytes) -> None:
+        """Raw bytes to the firmware's UART, as if the host had sent them."""
+        if data:
+            self._command(f"feed {data.hex()}")
+
+    def write_profile(self, path: str | os.PathLike[str]) -> None:
+        """The awake cycles per instruction so far (needs ``profile_path``), see
+        ``profile_by_function``."""
+        self._command(f"profile {path}")
+
+    def reset_load_figures(self) -> None:
+        """Start the CPU-load figures (``model.load_worst``/``load_mean``) afresh from now."""
+        self._command("load-reset")
+
+    def stop_reading(self) -> None:
+        """The board stops reading its input (the host's queue towards it fills up)."""
+        self._command("deaf 1")
+
+    def power_cycled(self) -> SimavrBoard:
+        """Switch off and on: a new chip (RAM, EEPROM and counters as at the first power-up,
+        hence the same boot id as that boot) on the same link; this one is closed."""
+        self.close()
+        return SimavrBoard(
+            self.link_path,
+            self.geometry,
+            self.harness,
+            self.firmware,
+            self.reversed_motors,
+            self.swapped_encoders,
+            reset_on_open=self.reset_on_open,
+        )
+
+    def close(self) -> None:
+        proc = self._proc
+        if proc.poll() is None:
+            try:
+                self._command("quit")
+                proc.wait(timeout=5)
+            except (RuntimeError, OSError, subprocess.TimeoutExpired):
+                proc.kill()
+                proc.wait()
+        for stream in (proc.stdin, proc.stdout):
+            if stream is not None:
+                stream.close()
+        self._connected = False
+
+    def __enter__(self) -> SimavrBoard:
+        return self
+
+    def __exit__(self, *_exc: object) -> None:
+        self.close()
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m omni_base.drivers.simavr_board [harness options]``: build what is missing,
+    then run the harness on the firmware in real time (it replaces this process)."""
+    args = sys.argv[1:] if argv is None else argv
+    if any(a in ("-h", "--help") for a in args):
+        print(__doc__.strip().splitlines()[0])
+        print("usage: python -m omni_base.drivers.simavr_board [omni_base_sim options], e.g.")
+        print("       --link /tmp/omni_base_board; the firmware ELF is found (or built) for you.")
+    try:
+        harness, firmware = locate_harness(), locate_firmware()
+    except SimavrUnavailableError as exc:
+        print(f"cannot run the firmware board: {exc}", file=sys.stderr)
+        return 2
+    if any(a in ("-h", "--help") for a in args):
+        return subprocess.call([str(harness), "--help"])
+    os.execv(harness, [str(harness), *args, str(firmware)])
+    return 0  # not reached
+
+
+if __name__ == "__main__":
+    sys.exit(main())
