@@ -652,15 +652,14 @@ def test_diagnostics_report_loop_rate_frame_errors_and_board_faults(loop: Loop) 
     loop.run(0.5, (0.0, 5.0, 0.0))
     diag = loop.driver.diagnostics(loop.t_s)
     assert diag.level == WARN and "STALL" in diag.message
-    # The firmware's PI loop also saturates against the stalled wheel: PWM_SATURATED (bit 7,
-    # named BIT7 by a host that does not know it yet).
+    # The firmware's PI loop also saturates against the stalled wheel: PWM_SATURATED (bit 7).
     assert "STALL" in diag.values["last_board_fault"].split()
     loop.board.stall_wheel(1, False)
     loop.run(0.3, (0.0, 5.0, 0.0))
     diag = loop.driver.diagnostics(loop.t_s)
     assert diag.values["board_faults_now"] == "none"
     kept = set(diag.values["last_board_fault"].split())  # kept for the operator
-    saturated = {"BIT7", "PWM_SATURATED"}
+    saturated = {"PWM_SATURATED"}
     assert kept == {"STALL"} if loop.kind == "emulator" else kept and kept <= {"STALL", *saturated}
 
 

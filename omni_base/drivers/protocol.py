@@ -73,6 +73,7 @@ class Fault(enum.IntFlag):
     UNDERVOLTAGE = 0x0010  # supply below the drivers' minimum
     RX_ERRORS = 0x0020  # rx_error_count rose since the last STATUS sent
     SPEED_CLAMPED = 0x0040  # a command exceeded the board's speed limit and was clamped
+    PWM_SATURATED = 0x0080  # a wheel's velocity loop held full duty for 0.1 s (firmware)
 
 
 class BoardState(enum.IntEnum):
