@@ -243,7 +243,8 @@ def _start(module: str, *args: str) -> subprocess.Popen:
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
         text=True,
-        env=dict(os.environ, PYTHONPATH=path),
+        # A crash (one SIGSEGV in ~300 Ctrl-C exits was seen under colcon test) shows its stack.
+        env=dict(os.environ, PYTHONPATH=path, PYTHONFAULTHANDLER="1"),
     )
 
 
