@@ -12,9 +12,10 @@ prefix robot1/ (robot1/odom, robot1/base_footprint), so several bases share one 
 import os
 import tempfile
 
-from ament_index_python.packages import get_package_share_directory
+import launch.logging
+from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, LogInfo, OpaqueFunction
+from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
@@ -58,12 +59,10 @@ def _nodes(context):
     actions = []
     unmatched = unmatched_sections(document, namespace, CONFIGURABLE_NODES)
     if unmatched:
-        actions.append(
-            LogInfo(
-                msg=f"WARNING: {params_path}: sections {unmatched} match no omni_base node in "
-                f"namespace '{namespace or '/'}' (launched: "
-                f"{', '.join(fully_qualified_name(namespace, n) for n in names)}); ignored"
-            )
+        launch.logging.get_logger("omni_base.bringup").warning(
+            f"{params_path}: sections {unmatched} match no omni_base node in namespace "
+            f"'{namespace or '/'}' (launched: "
+            f"{', '.join(fully_qualified_name(namespace, n) for n in names)}); ignored"
         )
     for name in names:
         parameters = launch_parameters(
@@ -104,6 +103,22 @@ def _visualization(context):
     frame_prefix = driver_values.pop("frame_prefix")
     common = {k: v for k, v in driver_values.items() if k == "use_sim_time"}
     actions = []
+    wanted = [
+        (flag, package)
+        for flag, package in (("robot_description", "robot_state_publisher"), ("rviz", "rviz2"))
+        if LaunchConfiguration(flag).perform(context) == "true"
+    ]
+    for flag, package in wanted:
+        try:
+            get_package_share_directory(package)
+        except PackageNotFoundError:
+            # Raising here would end the launch after the base's nodes started, and leave them
+            # running without a parent: start the base, say what is missing instead.
+            launch.logging.get_logger("omni_base.bringup").warning(
+                f"{package} is not installed: not started (install it, e.g. with rosdep, or "
+                f"launch with {flag}:=false)"
+            )
+            context.launch_configurations[flag] = "false"
     if LaunchConfiguration("robot_description").perform(context) == "true":
         actions.append(
             Node(
@@ -161,8 +176,9 @@ def generate_launch_description():
             DeclareLaunchArgument(
                 "frame_prefix",
                 default_value=AUTO,
-                description="prefix of every frame (e.g. robot1/); auto: '<namespace>/' when a "
-                "namespace is given (else the params file's frame_prefix, else none)",
+                description="prefix of every frame (e.g. robot1/); auto: the params file's "
+                "frame_prefix when it sets one, else '<namespace>/' when a namespace is given, "
+                "else none",
             ),
             DeclareLaunchArgument(
                 "use_sim_time",

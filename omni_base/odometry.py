@@ -304,6 +304,19 @@ class WheelOdometry:
         if self._estimate is not None:
             self._estimate = self._estimate._replace(pose=self.pose)
 
+    def restart_timeline(self, t_s: float) -> None:
+        """The clock restarted behind the last update (a simulation reset, a bag played again).
+
+        The next update continues from the same pose and wheel angles, as if the last sample had
+        been taken at ``t_s``; the velocity history starts anew.
+        """
+        if not math.isfinite(t_s):
+            raise ValueError(f"t_s must be finite, got {t_s!r}")
+        if self._history:
+            angles = self._history[-1][1]
+            self._history.clear()
+            self._history.append((float(t_s), angles))
+
     def rebase_counters(self) -> None:
         """After a board reboot (counters restarted): the next raw counts are the new origin.
 

@@ -312,8 +312,10 @@ class ControllerSupervisor:
         statuses = self._finish(ABORTED, "e-stop engaged")
         self._to_idle()
         text = "e-stop engaged: targets are rejected until it is released"
-        if was is not Mode.IDLE:
+        if statuses:
             text = f"e-stop engaged: {was.value} cancelled; send a new target after the release"
+        elif was is not Mode.IDLE:  # a reached goal or a finished path, held until now
+            text = f"e-stop engaged: no longer holding the {was.value}'s end pose"
         return Decision(
             wheel_speeds_rad_s=self._zeros,
             goal_reached=self._publish_reached(False),
@@ -396,7 +398,7 @@ class ControllerSupervisor:
         if self.estop_engaged:
             return "the e-stop is engaged; release it first"
         if self._odometry.never:
-            return "no odometry received yet (is a driver running?)"
+            return "no odometry received yet (is a driver running? with use_sim_time, is /clock?)"
         if self._odometry.expired(now_s, steady_s, self.config.odom_timeout_s):
             age = self._odometry.age_s(steady_s, now_s)
             return f"odometry is {age:.2f} s old > odom_timeout_s"

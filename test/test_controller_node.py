@@ -297,25 +297,47 @@ def test_a_bad_parameter_is_one_fatal_line_naming_the_node(rclpy: Any) -> None:
 class Bringup:
     """controller + sim_driver spinning in a background thread, as bringup.launch.py runs them."""
 
-    def __init__(self, rclpy: Any) -> None:
+    def __init__(self, rclpy: Any, sim_time_from_s: float | None = None) -> None:
+        """``sim_time_from_s``: both nodes on sim time, a /clock from there at real-time rate."""
         import threading
 
         from rclpy.executors import MultiThreadedExecutor
+        from rclpy.parameter import Parameter
 
         from omni_base.nodes.controller import ControllerNode
         from omni_base.nodes.sim_driver import SimDriverNode
 
-        self.controller, self.sim = ControllerNode(), SimDriverNode()
-        self.executor = MultiThreadedExecutor(num_threads=2)
+        overrides = []
+        if sim_time_from_s is not None:
+            overrides = [Parameter("use_sim_time", value=True)]
+        self.controller = ControllerNode(parameter_overrides=overrides)
+        self.sim = SimDriverNode(parameter_overrides=overrides)
+        self.executor = MultiThreadedExecutor(num_threads=3)
         self.executor.add_node(self.controller)
         self.executor.add_node(self.sim)
+        if sim_time_from_s is not None:
+            from rosgraph_msgs.msg import Clock as ClockMsg
+
+            self.clock_node = rclpy.create_node("test_clock")
+            clock_pub = self.clock_node.create_publisher(ClockMsg, "/clock", 10)
+            start = time.monotonic()
+
+            def tick() -> None:
+                msg = ClockMsg()
+                t_ns = round((sim_time_from_s + time.monotonic() - start) * 1e9)
+                msg.clock.sec, msg.clock.nanosec = divmod(t_ns, 1_000_000_000)
+                clock_pub.publish(msg)
+
+            self.clock_node.create_timer(0.005, tick)
+            self.executor.add_node(self.clock_node)
         self.thread = threading.Thread(target=self.executor.spin, daemon=True)
         self.thread.start()
 
     def close(self) -> None:
+        nodes = self.executor.get_nodes()
         self.executor.shutdown(timeout_sec=2.0)
-        self.controller.destroy_node()
-        self.sim.destroy_node()
+        for node in nodes:
+            node.destroy_node()
 
 
 def test_send_goal_learns_a_rejection_and_its_reason_within_a_second(rclpy: Any) -> None:
@@ -393,3 +415,65 @@ def test_two_namespaced_bases_publish_two_tf_trees(rclpy: Any) -> None:
         executor.shutdown()
         for node in (*bases, listener):
             node.destroy_node()
+
+
+def test_send_trajectory_on_sim_time_stamps_on_the_clock_the_controller_uses(rclpy: Any) -> None:
+    """Review: the tool stamped from 0 before the first /clock, so the path was 'in the past'."""
+    base = Bringup(rclpy, sim_time_from_s=200.0)
+    try:
+        code, out = _run(
+            "omni_base.nodes.send_trajectory",
+            *("line", "--v-x", "0.05", "--v-y", "0", "--theta-d", "0", "--duration", "2"),
+            *("--wait", "--timeout", "20", "--ros-args", "-p", "use_sim_time:=true"),
+        )
+        assert code == 0 and "trajectory reached" in out, out
+    finally:
+        base.close()
+
+
+def test_the_sim_driver_goes_on_when_its_clock_goes_back(rclpy: Any) -> None:
+    """Review: after /clock jumped back, sim_driver stayed silent until it passed its maximum."""
+    from nav_msgs.msg import Odometry
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+    from rosgraph_msgs.msg import Clock as ClockMsg
+
+    from omni_base.nodes.sim_driver import SimDriverNode
+
+    sim = SimDriverNode(parameter_overrides=[Parameter("use_sim_time", value=True)])
+    probe = rclpy.create_node("clock_jump_probe")
+    clock_pub = probe.create_publisher(ClockMsg, "/clock", 10)
+    stamps: list[float] = []
+    probe.create_subscription(
+        Odometry,
+        "odom",
+        lambda m: stamps.append(m.header.stamp.sec + m.header.stamp.nanosec * 1e-9),
+        10,
+    )
+    executor = SingleThreadedExecutor()
+    executor.add_node(sim)
+    executor.add_node(probe)
+
+    def clock_from(t0_s: float):
+        start = time.monotonic()
+
+        def publish() -> None:
+            msg = ClockMsg()
+            t_ns = round((t0_s + time.monotonic() - start) * 1e9)
+            msg.clock.sec, msg.clock.nanosec = divmod(t_ns, 1_000_000_000)
+            clock_pub.publish(msg)
+
+        return publish
+
+    try:
+        spin_for(executor, 1.5, clock_from(500.0))
+        assert stamps and stamps[-1] > 500.0, stamps[-3:]
+        later = clock_from(100.0)
+        assert spin_until(executor, lambda: (later(), bool(stamps) and stamps[-1] < 200.0)[1], 3.0)
+        count = len(stamps)
+        spin_for(executor, 0.5, later)
+        assert len(stamps) > count + 5 and all(100.0 < t < 200.0 for t in stamps[count:])
+    finally:
+        executor.shutdown()
+        sim.destroy_node()
+        probe.destroy_node()

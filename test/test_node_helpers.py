@@ -12,7 +12,9 @@ def test_throttle_lets_one_line_per_key_per_period_and_counts_the_rest():
     # 33 warnings in 3.3 s from one sender (issue 7.8) → one line a second.
     logged = [t.admit("cmd_vel rejected", "bad frame", 0.1 * k) for k in range(1, 33)]
     lines = [line for line in logged if line is not None]
-    assert len(lines) == 3 and lines[0] == "bad frame (+9 more like it in the last 1.0 s)"
+    assert (
+        len(lines) == 3 and lines[0] == "bad frame (+9 more 'cmd_vel rejected' in the last 1.0 s)"
+    )
     assert t.admit("goal rejected", "far away", 3.25) == "far away"  # another key: shown
     assert t.admit(None, "never throttled", 3.25) == "never throttled"
     assert t.admit(None, "never throttled", 3.25) == "never throttled"

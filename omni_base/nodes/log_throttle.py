@@ -26,4 +26,4 @@ class KeyedThrottle:
             return None
         self._last_s[key] = now_s
         held = self._held.pop(key, 0)
-        return f"{text} (+{held} more like it in the last {now_s - last:.1f} s)" if held else text
+        return f"{text} (+{held} more '{key}' in the last {now_s - last:.1f} s)" if held else text

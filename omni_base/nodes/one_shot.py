@@ -42,14 +42,14 @@ def default_frame(namespace: str, frame: str = "odom") -> str:
 class StatusWaiter:
     """Follows ~/goal_status for one sent message (matched by kind, stamp and frame)."""
 
-    def __init__(self, tag: TargetTag, wait_until_done: bool) -> None:
+    def __init__(self, tag: TargetTag | None, wait_until_done: bool) -> None:
         self.tag = tag
         self.wait_until_done = wait_until_done
         self.accepted = False
         self.last: TargetStatus | None = None
 
     def on_status(self, status: TargetStatus | None) -> None:
-        if status is None or status.tag != self.tag:
+        if status is None or self.tag is None or status.tag != self.tag:
             return  # another sender's, or an earlier goal's latched status
         self.last = status
         if status.state == ACCEPTED:
@@ -108,6 +108,18 @@ def await_outcome(executor: Any, node: Any, waiter: StatusWaiter, timeout_s: flo
     else:
         log.error(f"{kind} not reached within {timeout_s:.1f} s")
     return EXIT_NOT_DONE
+
+
+def wait_for_clock(executor: Any, node: Any, timeout_s: float = 5.0) -> float | None:
+    """The node's time (s) once its clock runs: at once, or with use_sim_time when the first
+    /clock has arrived; None (and one error line) if none arrives within ``timeout_s``."""
+    deadline = time.monotonic() + timeout_s
+    while (now_ns := node.get_clock().now().nanoseconds) == 0 and time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.05)
+    if now_ns == 0:
+        node.get_logger().error(f"use_sim_time is set but no /clock arrived within {timeout_s} s")
+        return None
+    return now_ns * 1e-9
 
 
 def wait_for_controller(executor: Any, node: Any, publisher: Any, timeout_s: float = 5.0) -> bool:

@@ -24,12 +24,14 @@ from omni_base.kinematics import Pose2D
 from omni_base.nodes import topics
 from omni_base.nodes.one_shot import (
     EXIT_NO_CONTROLLER,
+    EXIT_NOT_DONE,
     StatusWaiter,
     await_outcome,
     default_frame,
     run_tool,
     subscribe_status,
     tool_main,
+    wait_for_clock,
     wait_for_controller,
 )
 
@@ -80,17 +82,19 @@ def _send(request: GoalRequest, executor: Any, node: Any) -> int:
 
     frame = request.frame_id or default_frame(node.get_namespace())
     publisher = node.create_publisher(PoseStamped, topics.GOAL_POSE, profile(topics.TARGET_QOS))
-    stamp_s = node.get_clock().now().nanoseconds * 1e-9
-    msg = build_pose_stamped(rclpy_kit(), stamp_s, frame, request.pose)
-    # The status echoes the header as sent: match on exactly that.
-    waiter = StatusWaiter(target_tag_from_header("goal", msg.header), request.wait)
+    waiter = StatusWaiter(None, request.wait)
     subscribe_status(node, request.controller, waiter)
     if not wait_for_controller(executor, node, publisher):
         return EXIT_NO_CONTROLLER
+    now_s = wait_for_clock(executor, node)
+    if now_s is None:
+        return EXIT_NOT_DONE
+    msg = build_pose_stamped(rclpy_kit(), now_s, frame, request.pose)
+    waiter.tag = target_tag_from_header("goal", msg.header)  # the status echoes it exactly
     publisher.publish(msg)
     p = request.pose
     node.get_logger().info(
-        f"goal x={p.x:.3f} m y={p.y:.3f} m θ={math.degrees(p.theta):.1f}° in '{frame}' sent"
+        f"goal x={p.x:.4g} m y={p.y:.4g} m θ={math.degrees(p.theta):.1f}° in '{frame}' sent"
     )
     return await_outcome(executor, node, waiter, request.timeout_s)
 

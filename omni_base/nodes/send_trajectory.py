@@ -27,12 +27,14 @@ from omni_base.kinematics import Pose2D
 from omni_base.nodes import topics
 from omni_base.nodes.one_shot import (
     EXIT_NO_CONTROLLER,
+    EXIT_NOT_DONE,
     StatusWaiter,
     await_outcome,
     default_frame,
     run_tool,
     subscribe_status,
     tool_main,
+    wait_for_clock,
     wait_for_controller,
 )
 from omni_base.trajectory import CircleTrajectory, EllipseTrajectory, LineTrajectory, Trajectory
@@ -153,12 +155,18 @@ def _send(request: TrajectoryRequest, executor: Any, node: Any) -> int:
     frame = request.frame_id or default_frame(node.get_namespace())
     publisher = node.create_publisher(Path, topics.TRAJECTORY, profile(topics.TARGET_QOS))
     times, poses = sample(request.trajectory, request.duration_s, request.dt_s)
-    start_s = node.get_clock().now().nanoseconds * 1e-9 + request.start_delay_s
-    msg = build_path(rclpy_kit(), start_s, frame, [start_s + t for t in times], poses)
-    waiter = StatusWaiter(target_tag_from_header("trajectory", msg.header), request.wait)
+    waiter = StatusWaiter(None, request.wait)
     subscribe_status(node, request.controller, waiter)
     if not wait_for_controller(executor, node, publisher):
         return EXIT_NO_CONTROLLER
+    # Stamped only now, on the clock the controller uses (sim time once /clock arrives): a path
+    # stamped before a slow discovery would start in the past and be rejected.
+    now_s = wait_for_clock(executor, node)
+    if now_s is None:
+        return EXIT_NOT_DONE
+    start_s = now_s + request.start_delay_s
+    msg = build_path(rclpy_kit(), start_s, frame, [start_s + t for t in times], poses)
+    waiter.tag = target_tag_from_header("trajectory", msg.header)  # the status echoes it
     publisher.publish(msg)
     node.get_logger().info(f"trajectory of {len(poses)} poses over {request.duration_s:.1f} s sent")
     return await_outcome(executor, node, waiter, request.timeout_s)

@@ -16,6 +16,7 @@ from collections.abc import Mapping
 from typing import Any
 
 from nav_msgs.msg import Odometry
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 
@@ -40,6 +41,8 @@ from omni_base.nodes.safety_endpoints import SafetyEndpoints
 from omni_base.odometry import WheelOdometry
 from omni_base.simulation import make_plant
 from omni_base.supervision import CommandWatchdog
+
+CLOCK_CHECK_S = 2.0  # how long use_sim_time may wait for a /clock before the driver says so
 
 
 def validate_sim_driver_values(values: Mapping[str, Any]) -> None:
@@ -87,6 +90,11 @@ class SimDriverNode(Node):
         )
         self._safety = SafetyEndpoints(self, self._frames.odom, self._set_estop, self._set_pose)
         self.create_timer(self._period_s, self._on_timer)
+        # With use_sim_time the plant steps on /clock; say so when none arrives (steady timer:
+        # the ROS clock is the one standing still).
+        self._clock_check = self.create_timer(
+            CLOCK_CHECK_S, self._on_clock_check, clock=Clock(clock_type=ClockType.STEADY_TIME)
+        )
         self.get_logger().info(
             f"sim_driver ready: {values['plant']} plant at {values['rate_hz']:.0f} Hz, "
             f"command timeout {values['command_timeout_s']:.2f} s"
@@ -121,12 +129,34 @@ class SimDriverNode(Node):
     def _on_timer(self) -> None:
         self._step(self._now_s())
 
+    @fail_safe
+    def _on_clock_check(self) -> None:
+        if self._now_s() > 0.0:
+            self._clock_check.cancel()
+            return
+        self.get_logger().warning(
+            "use_sim_time is true but no /clock has arrived: the simulation waits for it and "
+            "publishes no odometry (start the clock, or use_sim_time:=false)",
+            throttle_duration_sec=30.0,
+        )
+
     def _fail_safe(self) -> None:
         """After an unexpected error: the simulated motors get a zero command."""
         self._watchdog.on_command((0.0,) * self._n, self._now_s(), time.monotonic())
 
     def _step(self, now_s: float) -> None:
         last = self._last_step_s
+        if last is not None and now_s < last - self._period_s:
+            # The clock went back (a simulation or bag reset): go on from here on the new
+            # timeline (the controller sees its odometry stamps jump back and drops its target)
+            # instead of waiting, silent, until the clock passes its old maximum.
+            self.get_logger().warning(
+                f"clock went back from {last:.3f} s to {now_s:.3f} s: odometry continues from "
+                "the same pose on the new timeline"
+            )
+            self._odometry.restart_timeline(now_s)
+            self._last_step_s = now_s
+            return
         if last is not None and now_s <= last:
             return  # the clock did not advance (e.g. paused sim time): nothing to integrate
         self._last_step_s = now_s
