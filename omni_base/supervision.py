@@ -14,14 +14,17 @@ tests run it with a fake clock. Three times are involved and kept apart on purpo
 Rules (issues 4 and 7):
 - The newest target wins: a goal, a trajectory or a cmd_vel replaces whatever was active (the
   integral resets); ``cancel`` stops and holds.
-- A target is accepted only with fresh odometry (a goal or path needs to know where the base is),
-  within ``max_goal_distance_m`` of the base, and a path only if its first stamp lies between
-  ``max_path_lag_s`` in the past and ``max_path_lead_s`` in the future. While the e-stop is
-  engaged every target (cmd_vel too) is rejected.
+- A target is accepted within ``max_goal_distance_m`` of the base (of the odom origin before any
+  odometry), and a path only if its first stamp lies between ``max_path_lag_s`` in the past and
+  ``max_path_lead_s`` in the future. While the e-stop is engaged every target (cmd_vel too) is
+  rejected.
 - Goal and trajectory modes run the law once per odometry message. Odometry older than
   ``odom_timeout_s`` *drops* the target: zero wheels, one warning, and the base stays still until
   a new target arrives after the odometry is back (a replugged cable must not make it lunge
-  after an old trajectory). A simulator reset (odometry time jumping back) drops it too.
+  after an old trajectory). A simulator reset (odometry time jumping back) drops it too. A
+  target that arrives without fresh odometry (a goal sent the moment the nodes start) waits for
+  it at most ``odom_timeout_s`` from its own arrival, then is dropped the same way: it never
+  starts later than that.
 - cmd_vel mode needs no odometry; its command is repeated by the watchdog until ``cmd_vel`` is older
   than ``cmd_vel_timeout_s``, then the wheels get zeros and the controller goes idle.
 - An odometry stamp older than the previous one is rejected (a duplicate stamp is ignored).
@@ -213,6 +216,7 @@ class ControllerSupervisor:
         self._zeros = (0.0,) * self._n
         self._stamps = StampGuard()
         self._odometry = Arrival()
+        self._accepted = Arrival()  # when the active goal or path arrived
         self._pose: Pose2D | None = None
         self._velocity: Velocity2D | None = None
         self._cmd_vel = Arrival()
@@ -232,6 +236,7 @@ class ControllerSupervisor:
         if reason is not None:
             return self.reject(tag, reason)
         replaced = self._replace(tag, "goal")
+        self._accepted.mark(now_s, steady_s)
         self.controller.set_goal(goal)
         self.mode, self._end_s = Mode.GOAL, math.inf
         # Always false on a new goal, even if it already was: tools waiting for this goal take the
@@ -256,6 +261,7 @@ class ControllerSupervisor:
         if reason is not None:
             return self.reject(tag, reason)
         replaced = self._replace(tag, "trajectory")
+        self._accepted.mark(now_s, steady_s)
         self.controller.set_trajectory(trajectory)
         self.mode = Mode.TRAJECTORY
         self._end_s = trajectory.times_s[-1] if isinstance(trajectory, SampledPath) else math.inf
@@ -397,16 +403,11 @@ class ControllerSupervisor:
         """Why no goal or path can be taken now (None: it can)."""
         if self.estop_engaged:
             return "the e-stop is engaged; release it first"
-        if self._odometry.never:
-            return "no odometry received yet (is a driver running? with use_sim_time, is /clock?)"
-        if self._odometry.expired(now_s, steady_s, self.config.odom_timeout_s):
-            age = self._odometry.age_s(steady_s, now_s)
-            return f"odometry is {age:.2f} s old > odom_timeout_s"
         return None
 
     def _too_far(self, what: str, poses: Sequence[Pose2D]) -> str | None:
         limit = self.config.max_goal_distance_m
-        here = self._pose
+        here = self._pose or Pose2D(0.0, 0.0, 0.0)
         for i, p in enumerate(poses):
             distance = math.hypot(p.x - here.x, p.y - here.y)
             if not distance <= limit:
@@ -429,14 +430,27 @@ class ControllerSupervisor:
         return None
 
     def _odometry_lost(self, now_s: float, steady_s: float | None) -> str | None:
-        if not self._odometry.expired(now_s, steady_s, self.config.odom_timeout_s):
+        """Why the active target must go for want of odometry (None: it may stay).
+
+        Fresh odometry, or a target younger than the timeout still waiting for its first
+        odometry, keeps it; anything else (no odometry, a stale one, a clock stepped back behind
+        the last one) does not.
+        """
+        timeout = self.config.odom_timeout_s
+        if not self._odometry.expired(now_s, steady_s, timeout):
+            return None
+        waiting = not self._accepted.expired(now_s, steady_s, timeout)
+        if waiting and (self._odometry.never or self._odometry_older_than_target()):
             return None
         if self._odometry.never:
-            return "no odometry"
-        age = self._odometry.age_s(steady_s, now_s)
+            return f"no odometry within odom_timeout_s={timeout:g} s of the target"
         if now_s < self._odometry.now_s:
             return f"clock stepped back {self._odometry.now_s - now_s:.2f} s"
+        age = self._odometry.age_s(steady_s, now_s)
         return f"odometry lost for {age:.2f} s > odom_timeout_s"
+
+    def _odometry_older_than_target(self) -> bool:
+        return self._odometry.steady_s < self._accepted.steady_s
 
     def _drop(self, reason: str) -> Decision:
         """A fault: zero wheels and forget the target (it is never resumed)."""

@@ -336,6 +336,7 @@ class Bringup:
     def close(self) -> None:
         nodes = self.executor.get_nodes()
         self.executor.shutdown(timeout_sec=2.0)
+        self.thread.join(timeout=5.0)  # its last spin done before the nodes go
         for node in nodes:
             node.destroy_node()
 

@@ -38,19 +38,23 @@ def supervisor(**config) -> ControllerSupervisor:
 
 
 def test_goal_needs_odometry_then_drives_latches_reached_once_and_reports_its_status():
-    sup = supervisor()
+    sup = supervisor(odom_timeout_s=0.5)
     tag = TargetTag("goal", 5 * NS, "odom")
+    # Sent the moment the nodes start: it waits for odometry, at most odom_timeout_s.
     d = sup.on_goal(Pose2D(0.5, 0.0, 0.0), now_s=0.0, tag=tag)
-    assert d.statuses == (TargetStatus(tag, REJECTED, d.statuses[0].reason),)
-    assert "no odometry" in d.statuses[0].reason and "goal rejected" in d.warning
-    assert sup.mode is Mode.IDLE
+    assert d.statuses == (TargetStatus(tag, ACCEPTED),) and d.goal_reached is False
+    assert sup.on_watchdog(0.45) == NOTHING
+    d = sup.on_watchdog(0.55)
+    assert d.wheel_speeds_rad_s == ZEROS and sup.mode is Mode.IDLE
+    assert d.statuses[0].state == ABORTED and "no odometry within" in d.statuses[0].reason
+    # The next one gets its odometry in time and drives.
     plant, dt = IdealPlant(GEOMETRY), 0.02
-    sup.on_odometry(0, plant.pose, now_s=0.0)
-    d = sup.on_goal(Pose2D(0.5, 0.0, 0.0), now_s=0.0, tag=tag)
+    d = sup.on_goal(Pose2D(0.5, 0.0, 0.0), now_s=1.0, tag=tag)
     assert d.goal_reached is False and d.statuses == (TargetStatus(tag, ACCEPTED),)
+    assert sup.on_watchdog(1.3) == NOTHING
     reached_changes, statuses = [], []
     for k in range(1, 500):
-        t = k * dt
+        t = 1.3 + k * dt
         d = sup.on_odometry(round(t * NS), plant.pose, now_s=t)
         assert d.wheel_speeds_rad_s is not None
         if d.goal_reached is not None:

@@ -159,10 +159,19 @@ def test_launch_actions_start_rsp_and_rviz_in_the_namespace(tmp_path, monkeypatc
         robot_description="true",
         rviz="true",
     )
+    from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
+
+    def installed(package: str) -> bool:
+        try:
+            get_package_share_directory(package)
+        except PackageNotFoundError:
+            return False
+        return True
+
     actions = module._visualization(context)
+    # What is not installed is not started (the launch logs it) instead of ending the launch.
     assert [(a.node_package, a.node_executable) for a in actions] == [
-        ("robot_state_publisher", "robot_state_publisher"),
-        ("rviz2", "rviz2"),
+        (package, package) for package in ("robot_state_publisher", "rviz2") if installed(package)
     ]
     # launch_ros evaluates string parameters as YAML: the URDF must come through as the text.
     from launch_ros.utilities import evaluate_parameters, normalize_parameters
