@@ -1,9 +1,9 @@
 """board_check against boards with deliberately miswired models.
 
-The board under test is the fixture ``make_board`` (a factory taking a ``Wiring``): today the Python
-emulator; another board (the firmware under simavr) is one more entry in its ``params`` and one
-more class with the same four members (``port``, ``advance``, ``rim_turn_rad``, ``close``). Host
-and board run in lock-step on one fake clock: the check's ``sleep(dt)`` advances the board.
+The board under test is the fixture ``make_board`` (a factory taking a ``Wiring``), once the Python
+emulator and once the firmware under simavr (its harness miswires the model the same ways); each
+board is a class with four members (``port``, ``advance``, ``rim_turn_rad``, ``close``). Host and
+board run in lock-step on one fake clock: the check's ``sleep(dt)`` advances the board.
 """
 
 from __future__ import annotations
@@ -69,12 +69,48 @@ class EmulatedBoard:
         self.emulator.close()
 
 
-@pytest.fixture(params=["emulator"])
+class FirmwareBoard:
+    """The motor-board firmware in simavr, wired to the harness's motor model."""
+
+    def __init__(self, wiring: Wiring, tmp_path: Path) -> None:
+        from omni_base.drivers.simavr_board import SimavrBoard, SimavrUnavailableError
+
+        if wiring.gear_ratio != 1.0:
+            pytest.skip("the firmware's gear ratio is compiled in (GEAR_RATIO_MILLI)")
+        signs = tuple(-1 if i in wiring.mounted_reversed else 1 for i in range(3))
+        try:
+            self.board = SimavrBoard(
+                str(tmp_path / "fw-board"),
+                BaseGeometry(wheel_signs=signs),
+                reversed_motors=wiring.reversed_motors,
+                swapped_encoders=wiring.swapped_encoders,
+            )
+        except SimavrUnavailableError as exc:
+            pytest.skip(f"firmware board unavailable: {exc}")
+        self.port = self.board.port_path
+        self.t_s = 0.0
+        self._signs = signs
+
+    def advance(self, dt_s: float) -> None:
+        self.t_s += dt_s
+        self.board.step(self.t_s)
+
+    def rim_turn_rad(self, wheel: int) -> float:
+        return self._signs[wheel] * self.board.wheel_angles_rad[wheel]
+
+    def close(self) -> None:
+        self.board.close()
+
+
+BOARDS = {"emulator": EmulatedBoard, "firmware": FirmwareBoard}
+
+
+@pytest.fixture(params=list(BOARDS))
 def make_board(request, tmp_path: Path):
     boards = []
 
     def make(wiring: Wiring = Wiring()):
-        board = EmulatedBoard(wiring, tmp_path)
+        board = BOARDS[request.param](wiring, tmp_path)
         boards.append(board)
         return board
 
