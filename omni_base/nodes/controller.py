@@ -307,12 +307,14 @@ class ControllerNode(Node):
             self._watchdog.reset()
 
     def _publish(self, decision: Decision, odom: Odometry | None = None) -> None:
-        self._arm_watchdog(odom is not None)
         kit = self._kit
-        if decision.log is not None:
-            self._log(decision.log)
+        # The wheels first: everything else (log, latched state, status, diagnostics) can wait
+        # the few hundred microseconds it takes, the motors should not (bench_ros_latency.py).
         if decision.wheel_speeds_rad_s is not None:
             self._wheel_pub.publish(cv.build_wheel_commands(kit, decision.wheel_speeds_rad_s))
+        self._arm_watchdog(odom is not None)
+        if decision.log is not None:
+            self._log(decision.log)
         if decision.goal_reached is not None:
             self._reached_pub.publish(Bool(data=decision.goal_reached))
         for status in decision.statuses:
