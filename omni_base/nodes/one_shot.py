@@ -145,7 +145,9 @@ def run_tool(node_name: str, ros_args: Sequence[str] | None, body: Callable[...,
     import rclpy
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
-    rclpy.init(args=ros_args)
+    from omni_base.nodes.runtime import init_without_signal_handlers
+
+    init_without_signal_handlers(ros_args)  # Ctrl-C as KeyboardInterrupt (runtime.spin_node)
     executor = SingleThreadedExecutor()
     node = None
     try:

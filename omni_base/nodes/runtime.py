@@ -14,6 +14,7 @@ from __future__ import annotations
 import contextlib
 import functools
 import math
+import signal
 import time
 import traceback
 from collections.abc import Callable, Iterator
@@ -24,9 +25,11 @@ from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.logging import get_logger
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 
 F = TypeVar("F", bound=Callable[..., Any])
 LOG_EVERY_S = 1.0
+SPIN_TIMEOUT_S = 0.1  # longest a Ctrl-C waits to be seen (no rclpy signal handler wakes us)
 # What a bad params file raises while a node is built: rclpy's descriptor checks, and our own
 # validation (ValueError, which DaqConfigError and the other config errors derive from).
 CONFIG_ERRORS: tuple[type[Exception], ...] = (ValueError, ParameterException)
@@ -95,20 +98,23 @@ def spin_node(
     the params file is rclpy's ParameterException; our own checks raise ValueError) end the
     program with one fatal line, under the node's name, and exit code 1.
 
-    Ctrl-C shuts the context down wherever the program is. The executor is built before the
-    node, while the context is surely valid: rclpy.spin would build its global executor after the
-    node, and one built on a context that Ctrl-C has just shut down fails half-way, printing an
-    "Exception ignored in Executor.__del__" traceback. Any exception once the context is shut
-    down is such a race (e.g. RCLError "the given context is not valid" from a wait set), not a
-    fault, and ends the program as quietly as Ctrl-C does (exit code 0).
+    Ctrl-C and SIGTERM end the spin as a KeyboardInterrupt in the main thread, between two
+    Python statements, never inside an rcl call. rclpy's own handlers (Jazzy,
+    src/rclpy/signal_handler.cpp) shut the contexts down from a separate thread while the main
+    thread may be taking a message or publishing one: 1 Ctrl-C in 50 of the launched controller,
+    which takes odometry at 50 Hz, died of SIGSEGV. So they are not installed
+    (``SignalHandlerOptions.NO``), and the executor spins with a timeout so the interrupt is seen
+    within ``SPIN_TIMEOUT_S``. Any exception once the context is shut down is a shutdown race, not
+    a fault, and ends the program as quietly as Ctrl-C does (exit code 0).
     """
-    rclpy.init(args=args)
+    init_without_signal_handlers(args)
     executor = SingleThreadedExecutor()
     node = None
     try:
         node = make_node()
         executor.add_node(node)
-        executor.spin()
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except config_errors as exc:
@@ -129,3 +135,15 @@ def spin_node(
                 node.destroy_node()
         finally:
             rclpy.try_shutdown()  # even when destroying the node raised
+
+
+def _interrupt(signum: int, frame: Any) -> None:
+    raise KeyboardInterrupt
+
+
+def init_without_signal_handlers(args: list[str] | None) -> None:
+    """rclpy.init without rclpy's signal handlers: SIGINT and SIGTERM raise KeyboardInterrupt
+    in the main thread (see spin_node for why)."""
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    signal.signal(signal.SIGINT, _interrupt)
+    signal.signal(signal.SIGTERM, _interrupt)
