@@ -73,7 +73,6 @@ ACCEPTED, REJECTED, REACHED, CANCELLED, ABORTED = (
     "cancelled",
     "aborted",
 )
-FINAL_STATES = (REJECTED, REACHED, CANCELLED, ABORTED)
 
 
 class TargetStatus(NamedTuple):
@@ -232,7 +231,7 @@ class ControllerSupervisor:
         steady_s: float | None = None,
         tag: TargetTag = GOAL_TAG,
     ) -> Decision:
-        reason = self._admission(now_s, steady_s) or self._too_far("goal", (goal,))
+        reason = self._admission() or self._too_far("goal", (goal,))
         if reason is not None:
             return self.reject(tag, reason)
         replaced = self._replace(tag, "goal")
@@ -253,7 +252,7 @@ class ControllerSupervisor:
         steady_s: float | None = None,
         tag: TargetTag = TRAJECTORY_TAG,
     ) -> Decision:
-        reason = self._admission(now_s, steady_s)
+        reason = self._admission()
         if reason is None and isinstance(trajectory, SampledPath):
             reason = self._path_timing(trajectory, now_s) or self._too_far(
                 "path pose", trajectory.poses
@@ -399,7 +398,7 @@ class ControllerSupervisor:
         self.config = config
 
     # --- internals -------------------------------------------------------------------------
-    def _admission(self, now_s: float, steady_s: float | None) -> str | None:
+    def _admission(self) -> str | None:
         """Why no goal or path can be taken now (None: it can)."""
         if self.estop_engaged:
             return "the e-stop is engaged; release it first"

@@ -43,6 +43,7 @@ from omni_base.nodes.ros_messages import rclpy_kit
 from omni_base.nodes.runtime import fail_safe, spin_node
 from omni_base.nodes.topics import QosSpec
 from omni_base.supervision import (
+    ACCEPTED,
     ControllerSupervisor,
     Decision,
     Log,
@@ -196,7 +197,7 @@ class ControllerNode(Node):
             return
         now_s = self._now_s()
         decision = self._supervisor.on_goal(goal, now_s, time.monotonic(), tag)
-        if decision.statuses and decision.statuses[-1].state == "accepted":
+        if decision.statuses and decision.statuses[-1].state == ACCEPTED:
             self.get_logger().info(
                 f"new goal x={goal.x:.3f} m y={goal.y:.3f} m θ={math.degrees(goal.theta):.1f}°"
             )
@@ -214,7 +215,7 @@ class ControllerNode(Node):
             self._publish(self._supervisor.reject(tag, str(exc)))
             return
         decision = self._supervisor.on_trajectory(path, now_s, time.monotonic(), tag)
-        if decision.statuses and decision.statuses[-1].state == "accepted":
+        if decision.statuses and decision.statuses[-1].state == ACCEPTED:
             self.get_logger().info(
                 f"new trajectory: {len(path.poses)} poses over {path.duration_s:.2f} s, "
                 f"starting {path.times_s[0] - now_s:+.2f} s from now"

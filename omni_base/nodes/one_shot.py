@@ -138,35 +138,25 @@ def wait_for_controller(executor: Any, node: Any, publisher: Any, timeout_s: flo
 def run_tool(node_name: str, ros_args: Sequence[str] | None, body: Callable[..., int]) -> int:
     """init, one node and its executor, ``body(executor, node)``, clean shutdown; the exit code.
 
-    The executor is built before the node, while the context is valid (see runtime.spin_node:
-    one built after Ctrl-C prints a traceback); Ctrl-C or a shutdown race ends with
-    EXIT_NOT_DONE and no traceback.
+    The session (runtime.ros_session) is the nodes' own: Ctrl-C is a KeyboardInterrupt, and it
+    or a shutdown race ends with EXIT_NOT_DONE and no traceback.
     """
     import rclpy
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.executors import ExternalShutdownException
 
-    from omni_base.nodes.runtime import init_without_signal_handlers
+    from omni_base.nodes.runtime import ros_session
 
-    init_without_signal_handlers(ros_args)  # Ctrl-C as KeyboardInterrupt (runtime.spin_node)
-    executor = SingleThreadedExecutor()
-    node = None
-    try:
-        node = rclpy.create_node(node_name)
-        executor.add_node(node)
-        return body(executor, node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        return EXIT_NOT_DONE
-    except Exception:
-        if rclpy.ok():
-            raise
-        return EXIT_NOT_DONE
-    finally:
+    with ros_session(ros_args) as executor:
         try:
-            executor.shutdown(timeout_sec=1.0)
-            if node is not None:
-                node.destroy_node()
-        finally:
-            rclpy.try_shutdown()
+            node = rclpy.create_node(node_name)
+            executor.add_node(node)
+            return body(executor, node)
+        except (KeyboardInterrupt, ExternalShutdownException):
+            return EXIT_NOT_DONE
+        except Exception:
+            if rclpy.ok():
+                raise
+            return EXIT_NOT_DONE
 
 
 def tool_main(

@@ -107,34 +107,46 @@ def spin_node(
     within ``SPIN_TIMEOUT_S``. Any exception once the context is shut down is a shutdown race, not
     a fault, and ends the program as quietly as Ctrl-C does (exit code 0).
     """
+    with ros_session(args) as executor:
+        node = None
+        try:
+            node = make_node()
+            executor.add_node(node)
+            while rclpy.ok():
+                executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
+        except (KeyboardInterrupt, ExternalShutdownException):
+            pass
+        except config_errors as exc:
+            if node is not None:  # raised while spinning: a bug, not a configuration problem
+                if not rclpy.ok():
+                    return
+                raise
+            name = getattr(exc, "node_name", None) or getattr(make_node, "__name__", "omni_base")
+            get_logger(name.strip("/").replace("/", ".")).fatal(str(exc))
+            raise SystemExit(1) from exc
+        except Exception:
+            if rclpy.ok():
+                raise
+
+
+@contextlib.contextmanager
+def ros_session(args: list[str] | None) -> Iterator[SingleThreadedExecutor]:
+    """rclpy.init without its signal handlers, and the executor, built before any node (one
+    built after Ctrl-C shut the context down prints an ``Executor.__del__`` traceback). At the
+    end every node added to the executor is destroyed and rclpy shut down, even when destroying
+    a node raised. Shared by every node (spin_node) and tool (one_shot.run_tool)."""
     init_without_signal_handlers(args)
     executor = SingleThreadedExecutor()
-    node = None
     try:
-        node = make_node()
-        executor.add_node(node)
-        while rclpy.ok():
-            executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except config_errors as exc:
-        if node is not None:  # raised while spinning: a bug, not a configuration problem
-            if not rclpy.ok():
-                return
-            raise
-        name = getattr(exc, "node_name", None) or getattr(make_node, "__name__", "omni_base")
-        get_logger(name.strip("/").replace("/", ".")).fatal(str(exc))
-        raise SystemExit(1) from exc
-    except Exception:
-        if rclpy.ok():
-            raise
+        yield executor
     finally:
+        nodes = executor.get_nodes()
         try:
             executor.shutdown(timeout_sec=1.0)
-            if node is not None:
+            for node in nodes:
                 node.destroy_node()
         finally:
-            rclpy.try_shutdown()  # even when destroying the node raised
+            rclpy.try_shutdown()
 
 
 def _interrupt(signum: int, frame: Any) -> None:
