@@ -30,7 +30,7 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
-            "omni-base-sim = omni_base.sim:main",
+            "omni-base-sim = omni_base.tools.sim_cli:main",
             "controller = omni_base.nodes.controller:main",
             "sim_driver = omni_base.nodes.sim_driver:main",
             "driver = omni_base.nodes.driver:main",

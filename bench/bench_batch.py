@@ -1,7 +1,8 @@
 """Batch closed loops against the scalar loop, measured in the same run (no pass/fail here).
 
 1000 runs of exp-6.3 (the §6.3 circle, 40 s) at 1 kHz on the realistic plant (noise on, one seed
-per run) through ``omni_base.batch``, against ``closed_loop.run_case`` on the same scenario, plant
+per run) through ``omni_base.sim.batch``, against ``closed_loop.run_case`` on the same scenario,
+plant
 and rate. Target: the per-run cost of the batch at least 50× below the scalar loop's. Printed:
 runs/s of both and the ratio, in CPU time of this process (steady on a shared machine, where
 wall time swings with the other processes) and in wall time, and the batch's memory peak
@@ -19,12 +20,12 @@ import tracemalloc
 
 import numpy as np
 
-from omni_base.batch import scenario_batch
-from omni_base.closed_loop import run_case
 from omni_base.control import ControllerConfig
 from omni_base.kinematics import BaseGeometry
-from omni_base.scenarios import PAPER_BASE_RADIUS_M, SCENARIOS
-from omni_base.simulation import PlantConfig
+from omni_base.sim.batch import scenario_batch
+from omni_base.sim.closed_loop import run_case
+from omni_base.sim.scenarios import PAPER_BASE_RADIUS_M, SCENARIOS
+from omni_base.sim.simulation import PlantConfig
 
 GEOMETRY = BaseGeometry(base_radius_m=PAPER_BASE_RADIUS_M)
 SCALAR_RUNS = 3

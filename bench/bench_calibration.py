@@ -18,9 +18,9 @@ from __future__ import annotations
 
 import time
 
-from omni_base.calibration import simulated_study
 from omni_base.kinematics import BaseGeometry
-from omni_base.simulation import PlantConfig
+from omni_base.sim.simulation import PlantConfig
+from omni_base.tools.calibration import simulated_study
 
 TRUE = BaseGeometry(wheel_radius_m=0.0515, base_radius_m=0.236)
 CONFIGURED = BaseGeometry(wheel_radius_m=0.05, base_radius_m=0.23)

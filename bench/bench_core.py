@@ -16,10 +16,10 @@ import timeit
 
 import numpy as np
 
-from omni_base.closed_loop import run_scenario
 from omni_base.control import ControllerConfig, PoseController
 from omni_base.kinematics import BaseGeometry, Pose2D
-from omni_base.scenarios import SCENARIOS
+from omni_base.sim.closed_loop import run_scenario
+from omni_base.sim.scenarios import SCENARIOS
 
 GEOMETRY = BaseGeometry(wheel_radius_m=0.05, base_radius_m=0.23)
 REPEATS = 7

@@ -19,13 +19,13 @@ from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
-from omni_base.nodes.params_file import (
+from omni_base.nodes.plumbing.params_file import (
     fully_qualified_name,
     launch_parameters,
     load,
     unmatched_sections,
 )
-from omni_base.nodes.visualization import (
+from omni_base.nodes.plumbing.visualization import (
     RVIZ_CONFIG,
     robot_state_publisher_parameters,
     rviz_config_for,

@@ -4,7 +4,7 @@ The experimental base has 300 pulses-per-revolution encoders on its motors (pape
 counter decodes quadrature and the motor-to-wheel gear ratio are hardware parameters (errata 9), so
 they live in ``EncoderConfig``.
 
-Sign convention, shared with ``omni_base.simulation``: a *wheel angle* here is the wheel shaft
+Sign convention, shared with ``omni_base.sim.simulation``: a *wheel angle* here is the wheel shaft
 angle seen with the motor's mounting sign, i.e. the motor angle divided by the gear ratio. Its time
 derivative is exactly the signed wheel speed ω_i that ``BaseGeometry`` uses (the wheel signs
 are already inside ``body_twist_from_wheels``), so a plant's encoder counts fed to

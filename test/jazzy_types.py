@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from omni_base.nodes import conversions as cv
+from omni_base.nodes.plumbing import conversions as cv
 
 
 @cache

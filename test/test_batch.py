@@ -1,4 +1,5 @@
-"""omni_base.batch: closed loops as arrays equal the scalar loop run by run, and in distribution."""
+"""omni_base.sim.batch: closed loops as arrays equal the scalar loop run by run, and in
+distribution."""
 
 from __future__ import annotations
 
@@ -8,18 +9,18 @@ import math
 import numpy as np
 import pytest
 
-from omni_base.batch import (
+from omni_base.control import ControllerConfig
+from omni_base.kinematics import BaseGeometry, Pose2D
+from omni_base.sim.batch import (
     PERTURBED,
     ProgressBar,
     perturbation_values,
     run_batch,
     scenario_batch,
 )
-from omni_base.closed_loop import run_case
-from omni_base.control import ControllerConfig
-from omni_base.kinematics import BaseGeometry, Pose2D
-from omni_base.scenarios import SCENARIOS
-from omni_base.simulation import PlantConfig
+from omni_base.sim.closed_loop import run_case
+from omni_base.sim.scenarios import SCENARIOS
+from omni_base.sim.simulation import PlantConfig
 
 GEOMETRY = BaseGeometry(base_radius_m=0.23)
 CLEAN = PlantConfig(wheel_speed_noise_std=0.0, slip_std=0.0)
@@ -161,7 +162,7 @@ def test_perturbations_are_bounded_and_change_the_runs():
 
 
 def DynamicPlantConfigDefaults():  # noqa: N802 - a factory read as the class it returns
-    from omni_base.dynamics import DynamicPlantConfig
+    from omni_base.sim.dynamics import DynamicPlantConfig
 
     return DynamicPlantConfig()
 
@@ -203,8 +204,8 @@ def test_bad_batch_arguments_are_rejected():
 
 
 def test_compare_plants_table_has_every_plant_and_the_variant():
-    from omni_base.batch import COMPARISON_PLANTS, compare_plants, comparison_table
-    from omni_base.scenarios import Scenario
+    from omni_base.sim.batch import COMPARISON_PLANTS, compare_plants, comparison_table
+    from omni_base.sim.scenarios import Scenario
 
     short = [
         Scenario(

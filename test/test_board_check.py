@@ -20,7 +20,7 @@ from omni_base.drivers.serial_backend import SerialBackend
 from omni_base.drivers.wiring_check import CheckConfig, CheckReport, Rim, WheelFinding, run_check
 from omni_base.kinematics import BaseGeometry
 from omni_base.odometry import EncoderConfig
-from omni_base.simulation import PlantConfig
+from omni_base.sim.simulation import PlantConfig
 
 CONFIG = CheckConfig(speed_rad_s=1.0, hold_s=0.6, settle_s=0.25, coast_s=0.3)
 

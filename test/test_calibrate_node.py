@@ -11,8 +11,8 @@ from pathlib import Path
 
 import pytest
 
-from omni_base.calibration import parse_measurement
 from omni_base.nodes.calibrate import ask, parse_args
+from omni_base.tools.calibration import parse_measurement
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -12,10 +12,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from omni_base import calibration as cal
 from omni_base.kinematics import BaseGeometry
-from omni_base.nodes import parameter_spec as ps
-from omni_base.simulation import PlantConfig
+from omni_base.nodes.plumbing import parameter_spec as ps
+from omni_base.sim.simulation import PlantConfig
+from omni_base.tools import calibration as cal
 
 ROOT = Path(__file__).resolve().parents[1]
 TRUE = BaseGeometry(0.0515, 0.236)
@@ -163,7 +163,7 @@ def test_the_snippet_is_a_params_file_the_nodes_accept(routine_run, tmp_path):
 
 def sim(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run(
-        [sys.executable, "-m", "omni_base.sim", *args],
+        [sys.executable, "-m", "omni_base.tools.sim_cli", *args],
         capture_output=True,
         text=True,
         timeout=120,

@@ -7,7 +7,8 @@ import math
 
 import pytest
 
-from omni_base.nodes import one_shot, send_goal, send_trajectory
+from omni_base.nodes import send_goal, send_trajectory
+from omni_base.nodes.plumbing import one_shot
 from omni_base.supervision import (
     ABORTED,
     ACCEPTED,

@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 
 from omni_base.angles import wrap_angle
-from omni_base.closed_loop import run_case, run_scenario
 from omni_base.control import ControllerConfig
 from omni_base.kinematics import BaseGeometry, Pose2D
-from omni_base.scenarios import SCENARIOS
-from omni_base.simulation import PlantConfig
+from omni_base.sim.closed_loop import run_case, run_scenario
+from omni_base.sim.scenarios import SCENARIOS
+from omni_base.sim.simulation import PlantConfig
 
 GEOMETRY = BaseGeometry(base_radius_m=0.23)
 KP, KI = 5.0, 0.2

@@ -37,9 +37,9 @@ class Probe:
         from rclpy.qos import DurabilityPolicy, QoSProfile
         from std_msgs.msg import Bool, Float64MultiArray
 
-        from omni_base.nodes import conversions as cv
         from omni_base.nodes.controller import ControllerNode
-        from omni_base.nodes.ros_messages import rclpy_kit
+        from omni_base.nodes.plumbing import conversions as cv
+        from omni_base.nodes.plumbing.ros_messages import rclpy_kit
 
         self.cv, self.kit = cv, rclpy_kit()
         self.controller = ControllerNode(**controller_kwargs)
@@ -389,7 +389,7 @@ def test_two_namespaced_bases_publish_two_tf_trees(rclpy: Any) -> None:
     from rclpy.parameter import Parameter
     from tf2_msgs.msg import TFMessage
 
-    from omni_base.nodes.params_file import launch_parameters, load
+    from omni_base.nodes.plumbing.params_file import launch_parameters, load
     from omni_base.nodes.sim_driver import SimDriverNode
 
     document = load(ROOT / "config" / "omni_base.yaml")

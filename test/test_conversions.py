@@ -10,7 +10,7 @@ from jazzy_types import kit
 from jazzy_types import over_dds as round_trip
 
 from omni_base.kinematics import Pose2D, Velocity2D
-from omni_base.nodes import conversions as cv
+from omni_base.nodes.plumbing import conversions as cv
 from omni_base.supervision import ACCEPTED, REJECTED, TargetStatus, TargetTag
 
 NS_PER_S = 1_000_000_000

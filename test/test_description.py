@@ -14,15 +14,15 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from omni_base.description import (
+from omni_base.kinematics import BaseGeometry
+from omni_base.nodes.plumbing import parameter_spec as ps
+from omni_base.tools.description import (
     BODY_LINK,
     ROOT_LINK,
     description_from_params_file,
     robot_description,
     wheel_axis,
 )
-from omni_base.kinematics import BaseGeometry
-from omni_base.nodes import parameter_spec as ps
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "config" / "omni_base.yaml"
@@ -187,7 +187,7 @@ def test_the_description_follows_an_edited_params_file(tmp_path):
 
 def test_cli_prints_the_urdf_without_ros():
     out = subprocess.run(
-        [sys.executable, "-m", "omni_base.sim", "urdf", "--params", str(CONFIG)],
+        [sys.executable, "-m", "omni_base.tools.sim_cli", "urdf", "--params", str(CONFIG)],
         capture_output=True,
         text=True,
         timeout=60,
@@ -196,7 +196,7 @@ def test_cli_prints_the_urdf_without_ros():
     assert out.returncode == 0, out.stderr
     assert out.stdout == description_from_params_file(str(CONFIG))
     bad = subprocess.run(
-        [sys.executable, "-m", "omni_base.sim", "urdf", "--params", "/nonexistent.yaml"],
+        [sys.executable, "-m", "omni_base.tools.sim_cli", "urdf", "--params", "/nonexistent.yaml"],
         capture_output=True,
         text=True,
         timeout=60,

@@ -7,8 +7,8 @@ from pathlib import Path
 import pytest
 
 from omni_base.drivers.daq_backend import DaqConfigError
-from omni_base.nodes import parameter_spec as ps
-from omni_base.nodes.driver_parameters import (
+from omni_base.nodes.plumbing import parameter_spec as ps
+from omni_base.nodes.plumbing.driver_parameters import (
     DRIVER_NODE_PARAMS,
     backend_from_values,
     check_backend_values,
@@ -16,7 +16,7 @@ from omni_base.nodes.driver_parameters import (
     driver_config_from_values,
     serial_config_from_values,
 )
-from omni_base.nodes.params_file import load, node_parameters
+from omni_base.nodes.plumbing.params_file import load, node_parameters
 
 CONFIG = Path(__file__).resolve().parents[1] / "config" / "omni_base.yaml"
 

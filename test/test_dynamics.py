@@ -1,4 +1,5 @@
-"""The dynamic plant (omni_base.dynamics): conservation, friction, stiction, steady state, eq. (6).
+"""The dynamic plant (omni_base.sim.dynamics): conservation, friction, stiction, steady state, eq.
+(6).
 
 Equation numbers (D1)–(D9) are those of docs/design.md, "Dynamic plant".
 """
@@ -15,9 +16,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from omni_base.dynamics import ArrayVelocityLoop, DynamicPlant, DynamicPlantConfig
 from omni_base.kinematics import BaseGeometry, Pose2D
-from omni_base.simulation import IdealPlant, make_plant
+from omni_base.sim.dynamics import ArrayVelocityLoop, DynamicPlant, DynamicPlantConfig
+from omni_base.sim.simulation import IdealPlant, make_plant
 from omni_base.velocity_loop import VelocityLoopGains, WheelVelocityLoop
 
 GEOMETRY = BaseGeometry(wheel_radius_m=0.05, base_radius_m=0.23)
@@ -260,7 +261,7 @@ def test_config_validation_and_factory() -> None:
 
 def test_sim_driver_builds_the_dynamic_plant_from_its_parameters() -> None:
     """sim_driver's `plant: dynamic`: shared encoder and speed limit, other values the defaults."""
-    from omni_base.nodes import parameter_spec as ps
+    from omni_base.nodes.plumbing import parameter_spec as ps
 
     values = dict(ps.defaults(ps.SIM_DRIVER_NODE_PARAMS))
     values.update(plant="dynamic", plant_max_wheel_speed_rad_s=20.0, encoder_gear_ratio=2.0)
@@ -276,7 +277,7 @@ def test_sim_driver_builds_the_dynamic_plant_from_its_parameters() -> None:
 
 def test_tuned_board_gains_place_the_model_poles_and_damp_the_wheel_step() -> None:
     """The dynamics-aware variant (D10): kp, ki from the heaviest wheel-space inertia."""
-    from omni_base.dynamics import tuned_velocity_gains
+    from omni_base.sim.dynamics import tuned_velocity_gains
 
     config = DynamicPlantConfig()
     gains = tuned_velocity_gains(GEOMETRY, config, bandwidth_rad_s=12.0, damping=0.7)
@@ -303,8 +304,8 @@ def test_tuned_board_gains_place_the_model_poles_and_damp_the_wheel_step() -> No
 
 
 def test_sim_driver_board_velocity_loop_choice() -> None:
-    from omni_base.dynamics import tuned_velocity_gains
-    from omni_base.nodes import parameter_spec as ps
+    from omni_base.nodes.plumbing import parameter_spec as ps
+    from omni_base.sim.dynamics import tuned_velocity_gains
 
     values = dict(ps.defaults(ps.SIM_DRIVER_NODE_PARAMS), plant="dynamic")
     assert ps.plant_config_from_values(values).velocity_gains == VelocityLoopGains()

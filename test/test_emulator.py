@@ -18,7 +18,7 @@ import serial
 from omni_base.drivers import protocol as p
 from omni_base.drivers.emulator import BoardEmulator, EmulatorConfig
 from omni_base.odometry import EncoderConfig
-from omni_base.simulation import PlantConfig
+from omni_base.sim.simulation import PlantConfig
 
 DT_S = 0.005
 

@@ -14,7 +14,7 @@ import unittest
 
 import pytest
 
-from omni_base.nodes.conversions import orientation_to_yaw
+from omni_base.nodes.plumbing.conversions import orientation_to_yaw
 
 # launch_testing's plugin imports this module while collecting, on machines with and without ROS:
 # it must import everywhere. Without ROS the test cases below skip one by one.

@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from omni_base.nodes.graph_check import TWIST, TWIST_STAMPED, Endpoint, GraphCheck, Remote
-from omni_base.nodes.log_throttle import KeyedThrottle
+from omni_base.nodes.plumbing.graph_check import TWIST, TWIST_STAMPED, Endpoint, GraphCheck, Remote
+from omni_base.nodes.plumbing.log_throttle import KeyedThrottle
 
 
 def test_throttle_lets_one_line_per_key_per_period_and_counts_the_rest():

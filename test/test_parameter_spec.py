@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from omni_base.nodes import parameter_spec as ps
+from omni_base.nodes.plumbing import parameter_spec as ps
 
 
 def all_values() -> dict:

@@ -14,10 +14,10 @@ from jazzy_types import kit, over_dds
 
 from omni_base.control import PoseController
 from omni_base.kinematics import Pose2D
-from omni_base.nodes import conversions as cv
-from omni_base.nodes import parameter_spec as ps
+from omni_base.nodes.plumbing import conversions as cv
+from omni_base.nodes.plumbing import parameter_spec as ps
 from omni_base.odometry import WheelOdometry
-from omni_base.simulation import make_plant
+from omni_base.sim.simulation import make_plant
 from omni_base.supervision import CommandWatchdog, ControllerSupervisor, SupervisorConfig
 
 NS = 1_000_000_000

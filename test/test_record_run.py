@@ -51,10 +51,10 @@ def test_records_a_live_sim_run_into_the_report(tmp_path):
     from rclpy.executors import SingleThreadedExecutor
 
     from omni_base.nodes.controller import ControllerNode
-    from omni_base.nodes.conversions import build_path
-    from omni_base.nodes.ros_messages import rclpy_kit
+    from omni_base.nodes.plumbing.conversions import build_path
+    from omni_base.nodes.plumbing.ros_messages import rclpy_kit
     from omni_base.nodes.sim_driver import SimDriverNode
-    from omni_base.run_report import read_run_csv
+    from omni_base.tools.run_report import read_run_csv
     from omni_base.trajectory import CircleTrajectory, sample_poses
 
     rclpy.init()

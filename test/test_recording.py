@@ -8,13 +8,13 @@ import math
 import numpy as np
 import pytest
 
-from omni_base import calibration as cal
-from omni_base.closed_loop import run_scenario
 from omni_base.kinematics import BaseGeometry, Pose2D
-from omni_base.recording import RecordingError, RunRecorder, write_report
-from omni_base.run_report import read_run_csv
-from omni_base.scenarios import SCENARIOS
-from omni_base.simulation import PlantConfig
+from omni_base.sim.closed_loop import run_scenario
+from omni_base.sim.scenarios import SCENARIOS
+from omni_base.sim.simulation import PlantConfig
+from omni_base.tools import calibration as cal
+from omni_base.tools.recording import RecordingError, RunRecorder, write_report
+from omni_base.tools.run_report import read_run_csv
 
 RATE_HZ = 50.0
 LATENCY_S = 0.002  # a wheel command arrives this long after the odometry it answers

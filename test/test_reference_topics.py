@@ -10,8 +10,8 @@ import pytest
 
 from omni_base.control import ControllerConfig, PoseController
 from omni_base.kinematics import BaseGeometry, Pose2D, Velocity2D
-from omni_base.nodes import conversions as cv
-from omni_base.nodes import topics
+from omni_base.nodes.plumbing import conversions as cv
+from omni_base.nodes.plumbing import topics
 from omni_base.supervision import ControllerSupervisor
 from omni_base.trajectory import LineTrajectory, SampledPath, sample_poses
 
@@ -87,7 +87,7 @@ def test_controller_node_publishes_the_target_and_the_reference():
     from rclpy.qos import DurabilityPolicy, QoSProfile
 
     from omni_base.nodes.controller import ControllerNode
-    from omni_base.nodes.ros_messages import rclpy_kit
+    from omni_base.nodes.plumbing.ros_messages import rclpy_kit
 
     rclpy.init()
     node = ControllerNode()

@@ -4,16 +4,18 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from omni_base.nodes import driver_parameters as dp
-from omni_base.nodes import parameter_spec as ps
-from omni_base.nodes import ros_docs, topics
+from omni_base.nodes.plumbing import driver_parameters as dp
+from omni_base.nodes.plumbing import parameter_spec as ps
+from omni_base.nodes.plumbing import ros_docs, topics
 
 DOC = Path(__file__).resolve().parents[1] / "README.md"
 
 
 def test_ros_doc_tables_match_the_code():
     text = DOC.read_text(encoding="utf-8")
-    assert ros_docs.render(text) == text, "run: python -m omni_base.nodes.ros_docs README.md"
+    assert ros_docs.render(text) == text, (
+        "run: python -m omni_base.nodes.plumbing.ros_docs README.md"
+    )
 
 
 def test_every_declared_parameter_and_topic_is_documented():

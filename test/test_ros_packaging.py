@@ -9,8 +9,8 @@ from pathlib import Path
 
 import pytest
 
-from omni_base.nodes import parameter_spec as ps
-from omni_base.nodes.params_file import (
+from omni_base.nodes.plumbing import parameter_spec as ps
+from omni_base.nodes.plumbing.params_file import (
     WILDCARD,
     launch_parameters,
     load,

@@ -10,8 +10,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from omni_base.closed_loop import run_scenario
-from omni_base.run_report import (
+from omni_base.sim.closed_loop import run_scenario
+from omni_base.sim.scenarios import SCENARIOS
+from omni_base.tools.run_report import (
     CSV_HEADER,
     RunFileError,
     comparison_lines,
@@ -19,8 +20,7 @@ from omni_base.run_report import (
     read_run_csv,
     write_run_csv,
 )
-from omni_base.scenarios import SCENARIOS
-from omni_base.sim import CSV_HEADER as SIM_CSV_HEADER
+from omni_base.tools.sim_cli import CSV_HEADER as SIM_CSV_HEADER
 
 ROOT = Path(__file__).resolve().parents[1]
 RATE_HZ = 50.0
@@ -28,7 +28,7 @@ RATE_HZ = 50.0
 
 def sim(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run(
-        [sys.executable, "-m", "omni_base.sim", *args],
+        [sys.executable, "-m", "omni_base.tools.sim_cli", *args],
         capture_output=True,
         text=True,
         timeout=120,

@@ -7,7 +7,7 @@ def test_a_failing_callback_stops_and_does_not_raise(rclpy: Any) -> None:
     from rclpy.node import Node
     from std_srvs.srv import Trigger
 
-    from omni_base.nodes.runtime import fail_safe
+    from omni_base.nodes.plumbing.runtime import fail_safe
 
     class Exploding(Node):
         def __init__(self) -> None:

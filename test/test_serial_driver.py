@@ -36,7 +36,7 @@ from omni_base.drivers.simavr_board import (
 )
 from omni_base.kinematics import BaseGeometry, Pose2D
 from omni_base.odometry import EncoderConfig
-from omni_base.simulation import PlantConfig
+from omni_base.sim.simulation import PlantConfig
 
 DT_S = 0.005
 COUNTS_PER_RAD = 1200 / (2 * math.pi)  # 300 ppr × 4 (quadrature), gear ratio 1

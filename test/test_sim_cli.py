@@ -7,12 +7,12 @@ import sys
 
 import pytest
 
-from omni_base.sim import CSV_HEADER, build_parser
+from omni_base.tools.sim_cli import CSV_HEADER, build_parser
 
 
 def sim(*args: str, cwd=None) -> subprocess.CompletedProcess:
     return subprocess.run(
-        [sys.executable, "-m", "omni_base.sim", *args],
+        [sys.executable, "-m", "omni_base.tools.sim_cli", *args],
         capture_output=True,
         text=True,
         timeout=120,
@@ -151,11 +151,11 @@ def test_montecarlo_prints_the_distribution():
 
 def test_sweep_and_montecarlo_figures(tmp_path):
     pytest.importorskip("matplotlib")
-    from omni_base.batch import montecarlo, sweep
     from omni_base.control import ControllerConfig
     from omni_base.kinematics import BaseGeometry
-    from omni_base.plotting import plot_montecarlo, plot_sweep
-    from omni_base.scenarios import SCENARIOS
+    from omni_base.sim.batch import montecarlo, sweep
+    from omni_base.sim.scenarios import SCENARIOS
+    from omni_base.tools.plotting import plot_montecarlo, plot_sweep
 
     scenario, geometry = SCENARIOS["exp-6.3"], BaseGeometry(base_radius_m=0.23)
     common = dict(rate_hz=20.0, duration_s=2.0)

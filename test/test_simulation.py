@@ -1,4 +1,4 @@
-"""Tests for omni_base.simulation: the ideal plant (eq. 6) and the realistic plant."""
+"""Tests for omni_base.sim.simulation: the ideal plant (eq. 6) and the realistic plant."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 from omni_base.angles import angle_difference
 from omni_base.kinematics import BaseGeometry, Pose2D, integrate_body_twist
 from omni_base.odometry import EncoderConfig, WheelOdometry
-from omni_base.simulation import (
+from omni_base.sim.simulation import (
     PLANT_KINDS,
     IdealPlant,
     PlantConfig,

@@ -8,7 +8,7 @@ import pytest
 
 from omni_base.control import ControllerConfig, PoseController
 from omni_base.kinematics import BaseGeometry, Pose2D, Velocity2D
-from omni_base.simulation import IdealPlant
+from omni_base.sim.simulation import IdealPlant
 from omni_base.supervision import (
     ABORTED,
     ACCEPTED,

@@ -13,14 +13,14 @@ from pathlib import Path
 
 import pytest
 
-from omni_base.description import description_from_params_file
-from omni_base.nodes import topics
-from omni_base.nodes.params_file import launch_parameters, load
-from omni_base.nodes.visualization import (
+from omni_base.nodes.plumbing import topics
+from omni_base.nodes.plumbing.params_file import launch_parameters, load
+from omni_base.nodes.plumbing.visualization import (
     RVIZ_CONFIG,
     robot_state_publisher_parameters,
     rviz_config_for,
 )
+from omni_base.tools.description import description_from_params_file
 
 ROOT = Path(__file__).resolve().parents[1]
 RVIZ = ROOT / "rviz" / RVIZ_CONFIG

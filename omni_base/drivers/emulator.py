@@ -33,7 +33,7 @@ from dataclasses import dataclass, field
 from omni_base.drivers import protocol as p
 from omni_base.kinematics import BaseGeometry, Pose2D
 from omni_base.odometry import EncoderConfig
-from omni_base.simulation import PlantConfig, RealisticPlant
+from omni_base.sim.simulation import PlantConfig, RealisticPlant
 
 FIRMWARE_VERSION = (1, 1)
 DEFAULT_WATCHDOG_MS = 200

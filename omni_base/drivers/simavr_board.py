@@ -25,7 +25,7 @@ from pathlib import Path
 from omni_base.drivers import protocol as p
 from omni_base.drivers.emulator import ByteFaults
 from omni_base.kinematics import BaseGeometry, Pose2D
-from omni_base.simulation import IdealPlant
+from omni_base.sim.simulation import IdealPlant
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 HARNESS_ENV = "OMNI_BASE_SIM"  # path of the omni_base_sim binary

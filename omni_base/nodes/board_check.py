@@ -23,10 +23,14 @@ from rclpy.node import Node
 from omni_base.drivers.board_check import check_serial_config, parse_rim_answers, run_and_report
 from omni_base.drivers.serial_backend import SerialBackend
 from omni_base.drivers.wiring_check import CheckConfig
-from omni_base.nodes.driver_parameters import DRIVER_NODE_PARAMS
-from omni_base.nodes.parameter_spec import ParamSpec, encoder_from_values, geometry_from_values
-from omni_base.nodes.parameters import declare
-from omni_base.nodes.runtime import CONFIG_ERRORS
+from omni_base.nodes.plumbing.driver_parameters import DRIVER_NODE_PARAMS
+from omni_base.nodes.plumbing.parameter_spec import (
+    ParamSpec,
+    encoder_from_values,
+    geometry_from_values,
+)
+from omni_base.nodes.plumbing.parameters import declare
+from omni_base.nodes.plumbing.runtime import CONFIG_ERRORS
 
 BOARD_CHECK_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec(

@@ -16,15 +16,15 @@ from rclpy.node import Node
 from std_srvs.srv import SetBool, Trigger
 
 from omni_base.drivers.emulator import BoardEmulator, ByteFaults, EmulatorConfig
-from omni_base.nodes.parameter_spec import (
+from omni_base.nodes.plumbing.parameter_spec import (
     SHARED_PARAMS,
     ParamSpec,
     encoder_from_values,
     geometry_from_values,
 )
-from omni_base.nodes.parameters import LiveParameters
-from omni_base.nodes.runtime import fail_safe, spin_node
-from omni_base.simulation import PlantConfig
+from omni_base.nodes.plumbing.parameters import LiveParameters
+from omni_base.nodes.plumbing.runtime import fail_safe, spin_node
+from omni_base.sim.simulation import PlantConfig
 
 BOARD_EMULATOR_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec(

@@ -1,6 +1,6 @@
 """calibrate: estimate R and L (and flag a reversed wheel) on a live base; print a params snippet.
 
-Drives the routine of ``omni_base.calibration.Routine`` through the controller's ``cmd_vel``
+Drives the routine of ``omni_base.tools.calibration.Routine`` through the controller's ``cmd_vel``
 (spin ``--turns`` in place, ``--distance`` along body x, then along body y, pausing between),
 while recording ``odom``, ``joint_states`` and a ground truth (default the sim driver's
 ``sim_driver/ground_truth``; ``--ground-truth-type pose`` for a tracker's PoseStamped).
@@ -26,9 +26,8 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
-from omni_base.calibration import Routine
-from omni_base.nodes import topics
-from omni_base.nodes.one_shot import (
+from omni_base.nodes.plumbing import topics
+from omni_base.nodes.plumbing.one_shot import (
     EXIT_NO_CONTROLLER,
     EXIT_NOT_DONE,
     EXIT_OK,
@@ -37,6 +36,7 @@ from omni_base.nodes.one_shot import (
     wait_for_controller,
 )
 from omni_base.nodes.record_run import DEFAULT_GROUND_TRUTH, GROUND_TRUTH_TYPES, RECORDER_DEPTH
+from omni_base.tools.calibration import Routine
 
 CMD_VEL_PERIOD_S = 0.05  # well inside the controller's cmd_vel_timeout_s (0.5 s)
 
@@ -103,7 +103,7 @@ def parse_args(argv: Sequence[str]) -> CalibrateRequest:
 
 def ask(prompt: str, kind: str, read: Callable[[str], str] = input) -> float:
     """Ask until the answer parses (a distance or a turn, SI out)."""
-    from omni_base.calibration import parse_measurement
+    from omni_base.tools.calibration import parse_measurement
 
     while True:
         try:
@@ -124,10 +124,10 @@ def _calibrate(request: CalibrateRequest, executor: Any, node: Any) -> int:
     from rclpy.executors import ExternalShutdownException
     from sensor_msgs.msg import JointState
 
-    from omni_base import calibration as cal
-    from omni_base.nodes import conversions as cv
-    from omni_base.nodes.qos import profile
-    from omni_base.recording import RunRecorder
+    from omni_base.nodes.plumbing import conversions as cv
+    from omni_base.nodes.plumbing.qos import profile
+    from omni_base.tools import calibration as cal
+    from omni_base.tools.recording import RunRecorder
 
     configured = cal.configured_geometry(str(request.params) if request.params else None)
     log = node.get_logger()

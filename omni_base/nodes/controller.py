@@ -27,21 +27,21 @@ from std_srvs.srv import Trigger
 
 from omni_base.control import PoseController
 from omni_base.kinematics import Pose2D
-from omni_base.nodes import conversions as cv
-from omni_base.nodes import topics
-from omni_base.nodes.graph_check import Endpoint, GraphCheck, Remote
-from omni_base.nodes.log_throttle import KeyedThrottle
-from omni_base.nodes.parameter_spec import (
+from omni_base.nodes.plumbing import conversions as cv
+from omni_base.nodes.plumbing import topics
+from omni_base.nodes.plumbing.graph_check import Endpoint, GraphCheck, Remote
+from omni_base.nodes.plumbing.log_throttle import KeyedThrottle
+from omni_base.nodes.plumbing.parameter_spec import (
     CONTROLLER_NODE_PARAMS,
     controller_config_from_values,
     frames_from_values,
     geometry_from_values,
 )
-from omni_base.nodes.parameters import LiveParameters
-from omni_base.nodes.qos import overridable, profile
-from omni_base.nodes.ros_messages import rclpy_kit
-from omni_base.nodes.runtime import fail_safe, spin_node
-from omni_base.nodes.topics import QosSpec
+from omni_base.nodes.plumbing.parameters import LiveParameters
+from omni_base.nodes.plumbing.qos import overridable, profile
+from omni_base.nodes.plumbing.ros_messages import rclpy_kit
+from omni_base.nodes.plumbing.runtime import fail_safe, spin_node
+from omni_base.nodes.plumbing.topics import QosSpec
 from omni_base.supervision import (
     ACCEPTED,
     ControllerSupervisor,

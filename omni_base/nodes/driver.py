@@ -29,9 +29,9 @@ from std_msgs.msg import Float64MultiArray
 from omni_base.drivers.base_driver import ERROR, OK, WARN, BaseDriver
 from omni_base.drivers.daq_backend import DaqBackend, DaqDeviceError
 from omni_base.drivers.serial_backend import SerialBackend
-from omni_base.nodes import conversions as cv
-from omni_base.nodes import topics
-from omni_base.nodes.driver_parameters import (
+from omni_base.nodes.plumbing import conversions as cv
+from omni_base.nodes.plumbing import topics
+from omni_base.nodes.plumbing.driver_parameters import (
     DRIVER_NODE_PARAMS,
     backend_from_values,
     check_backend_values,
@@ -39,16 +39,21 @@ from omni_base.nodes.driver_parameters import (
     driver_config_from_values,
     serial_config_from_values,
 )
-from omni_base.nodes.odometry_output import OdometryOutput
-from omni_base.nodes.parameter_spec import (
+from omni_base.nodes.plumbing.odometry_output import OdometryOutput
+from omni_base.nodes.plumbing.parameter_spec import (
     encoder_from_values,
     frames_from_values,
     geometry_from_values,
 )
-from omni_base.nodes.parameters import LiveParameters
-from omni_base.nodes.qos import overridable, profile
-from omni_base.nodes.runtime import CONFIG_ERRORS, fail_safe, naming_config_errors, spin_node
-from omni_base.nodes.safety_endpoints import SafetyEndpoints
+from omni_base.nodes.plumbing.parameters import LiveParameters
+from omni_base.nodes.plumbing.qos import overridable, profile
+from omni_base.nodes.plumbing.runtime import (
+    CONFIG_ERRORS,
+    fail_safe,
+    naming_config_errors,
+    spin_node,
+)
+from omni_base.nodes.plumbing.safety_endpoints import SafetyEndpoints
 
 DIAGNOSTICS = topics.DIAGNOSTICS
 _LEVELS = {OK: DiagnosticStatus.OK, WARN: DiagnosticStatus.WARN, ERROR: DiagnosticStatus.ERROR}

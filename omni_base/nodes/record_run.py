@@ -3,7 +3,7 @@
 Subscribes (names relative, so a namespace applies) to ``odom``, the ground truth (default
 ``sim_driver/ground_truth``, nav_msgs/Odometry; ``--ground-truth-type pose`` for a tracker's
 geometry_msgs/PoseStamped), ``controller/reference``, ``wheel_commands`` and ``joint_states``.
-After ``--duration`` seconds (or Ctrl-C) it writes to DIR, through ``omni_base.recording``:
+After ``--duration`` seconds (or Ctrl-C) it writes to DIR, through ``omni_base.tools.recording``:
 run.csv (the format of ``omni-base-sim run --csv``), summary.txt (the simulator's metrics, also
 printed), run.png (path vs reference, errors, wheel speeds; needs matplotlib) and, when ground
 truth and joint_states arrived, calibration_samples.csv for ``omni-base-sim calibrate --samples``.
@@ -21,8 +21,8 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
-from omni_base.nodes import topics
-from omni_base.nodes.one_shot import EXIT_NOT_DONE, EXIT_OK, run_tool, tool_main
+from omni_base.nodes.plumbing import topics
+from omni_base.nodes.plumbing.one_shot import EXIT_NOT_DONE, EXIT_OK, run_tool, tool_main
 
 GROUND_TRUTH_TYPES = ("odometry", "pose")
 DEFAULT_GROUND_TRUTH = f"{topics.SIM_DRIVER}/ground_truth"
@@ -88,9 +88,9 @@ def _record(request: RecordRequest, executor: Any, node: Any) -> int:
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
 
-    from omni_base.nodes import conversions as cv
-    from omni_base.nodes.qos import profile
-    from omni_base.recording import RecordingError, RunRecorder, write_report
+    from omni_base.nodes.plumbing import conversions as cv
+    from omni_base.nodes.plumbing.qos import profile
+    from omni_base.tools.recording import RecordingError, RunRecorder, write_report
 
     log = node.get_logger()
     recorder = RunRecorder(request.n_wheels)

@@ -21,8 +21,8 @@ from dataclasses import dataclass
 from typing import Any
 
 from omni_base.kinematics import Pose2D
-from omni_base.nodes import topics
-from omni_base.nodes.one_shot import (
+from omni_base.nodes.plumbing import topics
+from omni_base.nodes.plumbing.one_shot import (
     EXIT_NO_CONTROLLER,
     EXIT_NOT_DONE,
     StatusWaiter,
@@ -76,9 +76,9 @@ def run(request: GoalRequest, ros_args: Sequence[str] | None) -> int:
 def _send(request: GoalRequest, executor: Any, node: Any) -> int:
     from geometry_msgs.msg import PoseStamped
 
-    from omni_base.nodes.conversions import build_pose_stamped, target_tag_from_header
-    from omni_base.nodes.qos import profile
-    from omni_base.nodes.ros_messages import rclpy_kit
+    from omni_base.nodes.plumbing.conversions import build_pose_stamped, target_tag_from_header
+    from omni_base.nodes.plumbing.qos import profile
+    from omni_base.nodes.plumbing.ros_messages import rclpy_kit
 
     frame = request.frame_id or default_frame(node.get_namespace())
     publisher = node.create_publisher(PoseStamped, topics.GOAL_POSE, profile(topics.TARGET_QOS))

@@ -24,8 +24,8 @@ from dataclasses import dataclass
 from typing import Any
 
 from omni_base.kinematics import Pose2D
-from omni_base.nodes import topics
-from omni_base.nodes.one_shot import (
+from omni_base.nodes.plumbing import topics
+from omni_base.nodes.plumbing.one_shot import (
     EXIT_NO_CONTROLLER,
     EXIT_NOT_DONE,
     StatusWaiter,
@@ -148,9 +148,9 @@ def run(request: TrajectoryRequest, ros_args: Sequence[str] | None) -> int:
 def _send(request: TrajectoryRequest, executor: Any, node: Any) -> int:
     from nav_msgs.msg import Path
 
-    from omni_base.nodes.conversions import build_path, target_tag_from_header
-    from omni_base.nodes.qos import profile
-    from omni_base.nodes.ros_messages import rclpy_kit
+    from omni_base.nodes.plumbing.conversions import build_path, target_tag_from_header
+    from omni_base.nodes.plumbing.qos import profile
+    from omni_base.nodes.plumbing.ros_messages import rclpy_kit
 
     frame = request.frame_id or default_frame(node.get_namespace())
     publisher = node.create_publisher(Path, topics.TRAJECTORY, profile(topics.TARGET_QOS))

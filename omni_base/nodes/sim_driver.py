@@ -22,10 +22,10 @@ from std_msgs.msg import Float64MultiArray
 
 from omni_base.angles import wrap_angle
 from omni_base.kinematics import Pose2D
-from omni_base.nodes import conversions as cv
-from omni_base.nodes import topics
-from omni_base.nodes.odometry_output import OdometryOutput
-from omni_base.nodes.parameter_spec import (
+from omni_base.nodes.plumbing import conversions as cv
+from omni_base.nodes.plumbing import topics
+from omni_base.nodes.plumbing.odometry_output import OdometryOutput
+from omni_base.nodes.plumbing.parameter_spec import (
     SIM_DRIVER_NODE_PARAMS,
     encoder_from_values,
     frames_from_values,
@@ -33,13 +33,13 @@ from omni_base.nodes.parameter_spec import (
     initial_pose_from_values,
     plant_config_from_values,
 )
-from omni_base.nodes.parameters import LiveParameters
-from omni_base.nodes.qos import overridable, profile
-from omni_base.nodes.ros_messages import rclpy_kit
-from omni_base.nodes.runtime import fail_safe, spin_node
-from omni_base.nodes.safety_endpoints import SafetyEndpoints
+from omni_base.nodes.plumbing.parameters import LiveParameters
+from omni_base.nodes.plumbing.qos import overridable, profile
+from omni_base.nodes.plumbing.ros_messages import rclpy_kit
+from omni_base.nodes.plumbing.runtime import fail_safe, spin_node
+from omni_base.nodes.plumbing.safety_endpoints import SafetyEndpoints
 from omni_base.odometry import WheelOdometry
-from omni_base.simulation import make_plant
+from omni_base.sim.simulation import make_plant
 from omni_base.supervision import CommandWatchdog
 
 CLOCK_CHECK_S = 2.0  # how long use_sim_time may wait for a /clock before the driver says so

@@ -17,10 +17,10 @@ from std_msgs.msg import Bool
 from std_srvs.srv import SetBool, Trigger
 
 from omni_base.kinematics import Pose2D
-from omni_base.nodes import conversions as cv
-from omni_base.nodes import topics
-from omni_base.nodes.qos import profile
-from omni_base.nodes.runtime import fail_safe
+from omni_base.nodes.plumbing import conversions as cv
+from omni_base.nodes.plumbing import topics
+from omni_base.nodes.plumbing.qos import profile
+from omni_base.nodes.plumbing.runtime import fail_safe
 
 ORIGIN = Pose2D(0.0, 0.0, 0.0)
 

@@ -1,6 +1,7 @@
 """Every topic and service of the omni_base nodes with its type and QoS, in one table (no rclpy).
 
-Nodes create their endpoints from these specs (``omni_base.nodes.qos.profile``), and the README's
+Nodes create their endpoints from these specs (``omni_base.nodes.plumbing.qos.profile``), and the
+README's
 table is generated from them, so names, types and QoS cannot drift apart. Names are relative (or
 ``~/`` private) so ``--ros-args -r __ns:=/robot1`` moves a whole base; only /tf is absolute.
 

@@ -17,7 +17,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
-from omni_base.description import description_from_values
+from omni_base.tools.description import description_from_values
 
 RVIZ_CONFIG = "omni_base.rviz"
 PUBLISH_FREQUENCY_HZ = 50.0  # the drivers' joint_states rate: every message moves the wheels
@@ -31,7 +31,11 @@ def robot_state_publisher_parameters(
     """Parameters for robot_state_publisher: the URDF of the driver's parameter values (its
     sections of the params file, as the launch file merges them), unprefixed: robot_state_publisher
     puts ``frame_prefix`` in front of every frame itself."""
-    from omni_base.nodes.parameter_spec import ODOMETRY_OUTPUT_PARAMS, SHARED_PARAMS, defaults
+    from omni_base.nodes.plumbing.parameter_spec import (
+        ODOMETRY_OUTPUT_PARAMS,
+        SHARED_PARAMS,
+        defaults,
+    )
 
     values = {**defaults(SHARED_PARAMS + ODOMETRY_OUTPUT_PARAMS), **driver_values}
     return {

@@ -2,7 +2,8 @@
 sweep heat maps and Monte Carlo histograms.
 
 ``plot_results`` draws a simulated scenario; ``plot_runs`` draws any runs (simulated or recorded
-on a live base, see ``omni_base.run_report``) one row each: path, errors and wheel speeds. Both
+on a live base, see ``omni_base.tools.run_report``) one row each: path, errors and wheel speeds.
+Both
 use the same panel functions, so a live run and its simulation look alike.
 """
 
@@ -13,9 +14,9 @@ from typing import Any
 
 import numpy as np
 
-from omni_base.batch import SWEEP_METRICS, BatchResult, SweepResult
-from omni_base.closed_loop import CaseResult
-from omni_base.scenarios import Scenario
+from omni_base.sim.batch import SWEEP_METRICS, BatchResult, SweepResult
+from omni_base.sim.closed_loop import CaseResult
+from omni_base.sim.scenarios import Scenario
 
 HEADING_MARKS = 12  # heading arrows drawn along each path
 

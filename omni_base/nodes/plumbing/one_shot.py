@@ -12,7 +12,7 @@ import time
 from collections.abc import Callable, Sequence
 from typing import Any, NoReturn
 
-from omni_base.nodes import topics
+from omni_base.nodes.plumbing import topics
 from omni_base.supervision import (
     ABORTED,
     ACCEPTED,
@@ -74,8 +74,8 @@ def subscribe_status(node: Any, controller: str, waiter: StatusWaiter) -> None:
     """Subscribe to <namespace>/<controller>/goal_status, the controller's ~/goal_status."""
     from diagnostic_msgs.msg import DiagnosticArray
 
-    from omni_base.nodes.conversions import target_status_from_msg
-    from omni_base.nodes.qos import profile
+    from omni_base.nodes.plumbing.conversions import target_status_from_msg
+    from omni_base.nodes.plumbing.qos import profile
 
     node.create_subscription(
         DiagnosticArray,
@@ -144,7 +144,7 @@ def run_tool(node_name: str, ros_args: Sequence[str] | None, body: Callable[...,
     import rclpy
     from rclpy.executors import ExternalShutdownException
 
-    from omni_base.nodes.runtime import ros_session
+    from omni_base.nodes.plumbing.runtime import ros_session
 
     with ros_session(ros_args) as executor:
         try:

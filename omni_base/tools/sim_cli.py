@@ -28,7 +28,9 @@ from typing import NoReturn
 
 import numpy as np
 
-from omni_base.batch import (
+from omni_base.control import LAWS, ControllerConfig
+from omni_base.kinematics import BaseGeometry, Pose2D
+from omni_base.sim.batch import (
     COMPARISON_PLANTS,
     PERTURBED,
     SWEEP_METRICS,
@@ -39,12 +41,15 @@ from omni_base.batch import (
     montecarlo,
     sweep,
 )
-from omni_base.closed_loop import CaseResult, CaseSummary, run_case, run_scenario
-from omni_base.control import LAWS, ControllerConfig
-from omni_base.kinematics import BaseGeometry, Pose2D
-from omni_base.run_report import CSV_HEADER, RunFileError, write_run_csv  # noqa: F401
-from omni_base.scenarios import PAPER_BASE_RADIUS_M, SCENARIOS, Scenario
-from omni_base.simulation import PLANT_KINDS
+from omni_base.sim.closed_loop import CaseResult, run_case, run_scenario
+from omni_base.sim.scenarios import PAPER_BASE_RADIUS_M, SCENARIOS, Scenario
+from omni_base.sim.simulation import PLANT_KINDS
+from omni_base.tools.run_report import (  # noqa: F401
+    CSV_HEADER,
+    RunFileError,
+    format_summary,
+    write_run_csv,
+)
 
 EXIT_USAGE = 2
 # CSV_HEADER (imported above) is re-exported: the format belongs to run_report.
@@ -139,7 +144,8 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-# --- sweep and montecarlo: many runs at once (omni_base.batch) ------------------------------------
+# --- sweep and montecarlo: many runs at once (omni_base.sim.batch)
+# ------------------------------------
 def _grid(text: str) -> np.ndarray:
     """``START:STOP:COUNT`` (COUNT values, both ends included) or one number."""
     parts = text.split(":")
@@ -238,7 +244,7 @@ def _run_sweep(args: argparse.Namespace, scenario: Scenario, geometry: BaseGeome
     for name, label in SWEEP_METRICS.items():
         print(f"  {label:>30}: {result.metrics[name][i, j]:.4g}")
     if args.plot:
-        from omni_base.plotting import plot_sweep
+        from omni_base.tools.plotting import plot_sweep
 
         plot_sweep(args.plot, scenario, result, metric)
         print(f"wrote {args.plot}")
@@ -279,7 +285,7 @@ def _run_montecarlo(args: argparse.Namespace, scenario: Scenario, geometry: Base
     never = int(np.isnan(result.time_to_band_s).sum())
     print(f"runs that never stay in the 1 % band: {never} of {result.runs}")
     if args.plot:
-        from omni_base.plotting import plot_montecarlo
+        from omni_base.tools.plotting import plot_montecarlo
 
         plot_montecarlo(args.plot, scenario, result, args.perturb)
         print(f"wrote {args.plot}")
@@ -299,7 +305,7 @@ def _run_compare(args: argparse.Namespace) -> int:
     )
     print(comparison_table(rows))
     if args.plot:
-        from omni_base.plotting import plot_plant_comparison
+        from omni_base.tools.plotting import plot_plant_comparison
 
         panels = []
         for name, case in (("exp-6.1", 0), ("exp-6.3", 0), ("sim-5.2", 0)):
@@ -346,26 +352,8 @@ def write_csv(path: str, results: Sequence[CaseResult]) -> None:
     write_run_csv(path, results)
 
 
-def format_summary(title: str, summaries: Sequence[CaseSummary]) -> str:
-    lines = [
-        title,
-        f"{'case':>4}  {'final pos err [m]':>17}  {'final head err [deg]':>20}  "
-        f"{'1% band [s]':>11}  {'track RMS [m]':>13}  {'odom drift [m]':>14}",
-    ]
-    for s in summaries:
-        band = "never" if math.isnan(s.time_to_band_s) else f"{s.time_to_band_s:.3f}"
-        rms = "-" if math.isnan(s.tracking_rms_m) else f"{s.tracking_rms_m:.3g}"
-        drift = "-" if math.isnan(s.odometry_drift_m) else f"{s.odometry_drift_m:.3g}"
-        lines.append(
-            f"{s.case:>4}  {s.final_position_error_m:>17.3g}  "
-            f"{math.degrees(s.final_heading_error_rad):>20.3g}  {band:>11}  {rms:>13}  "
-            f"{drift:>14}"
-        )
-    return "\n".join(lines)
-
-
 def _print_urdf(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
-    from omni_base.description import description_from_params_file
+    from omni_base.tools.description import description_from_params_file
 
     try:
         text = description_from_params_file(args.params, args.node, args.frame_prefix)
@@ -378,7 +366,7 @@ def _print_urdf(parser: argparse.ArgumentParser, args: argparse.Namespace) -> in
 
 
 def _report(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
-    from omni_base.run_report import comparison_lines, format_run, plot_report, read_run_csv
+    from omni_base.tools.run_report import comparison_lines, format_run, plot_report, read_run_csv
 
     try:
         runs = [read_run_csv(args.csv_file)]
@@ -397,8 +385,8 @@ def _report(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
 
 
 def _calibrate(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
-    from omni_base import calibration as cal
-    from omni_base.simulation import PlantConfig
+    from omni_base.sim.simulation import PlantConfig
+    from omni_base.tools import calibration as cal
 
     try:
         configured = cal.configured_geometry(args.params)
@@ -489,7 +477,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         write_csv(args.csv, results)
         print(f"wrote {args.csv}")
     if args.plot:
-        from omni_base.plotting import plot_results
+        from omni_base.tools.plotting import plot_results
 
         plot_results(args.plot, scenario, results)
         print(f"wrote {args.plot}")

@@ -1,4 +1,5 @@
-"""QoSSpec (plain data, ``omni_base.nodes.topics``) → rclpy QoSProfile, overridable by parameters.
+"""QoSSpec (plain data, ``omni_base.nodes.plumbing.topics``) → rclpy QoSProfile, overridable by
+parameters.
 
 Each endpoint gets a fresh profile: rclpy's QoS override machinery writes into the profile it is
 given (rclpy/rclpy/qos_overriding_options.py, ``_declare_qos_parameters``).
@@ -9,7 +10,7 @@ from __future__ import annotations
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.qos_overriding_options import QoSOverridingOptions
 
-from omni_base.nodes.topics import QosSpec
+from omni_base.nodes.plumbing.topics import QosSpec
 
 
 def profile(spec: QosSpec) -> QoSProfile:

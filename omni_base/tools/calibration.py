@@ -39,7 +39,7 @@ import numpy as np
 from omni_base.angles import wrap_angles
 from omni_base.kinematics import BaseGeometry, Pose2D, Velocity2D
 from omni_base.odometry import WheelOdometry
-from omni_base.simulation import PlantConfig, make_plant
+from omni_base.sim.simulation import PlantConfig, make_plant
 
 DEFAULT_WINDOW_S = 0.2  # intervals of the fit: long against encoder steps, short against turns
 # A fit is refused when its regressors are this close to collinear (no rotation, no translation)
@@ -132,8 +132,12 @@ def read_samples_csv(path: str | Path) -> CalibrationSamples:
 def configured_geometry(params_path: str | None) -> BaseGeometry:
     """The geometry the nodes would use: a params file's ``/**`` section over the defaults."""
     # Imported here: the parameter table lives with the nodes; the fit itself needs only numbers.
-    from omni_base.nodes.parameter_spec import SHARED_PARAMS, defaults, geometry_from_values
-    from omni_base.nodes.params_file import WILDCARD, load, node_parameters
+    from omni_base.nodes.plumbing.parameter_spec import (
+        SHARED_PARAMS,
+        defaults,
+        geometry_from_values,
+    )
+    from omni_base.nodes.plumbing.params_file import WILDCARD, load, node_parameters
 
     values = dict(defaults(SHARED_PARAMS))
     if params_path is not None:
@@ -502,8 +506,8 @@ def simulated_study(
     routine: Routine | None = None,
 ) -> StudyResult:
     """Calibrate a mis-configured simulated base, then run ``scenario`` before and after."""
-    from omni_base.closed_loop import run_scenario
-    from omni_base.scenarios import SCENARIOS
+    from omni_base.sim.closed_loop import run_scenario
+    from omni_base.sim.scenarios import SCENARIOS
 
     run = simulate_routine(
         routine or Routine(), true_geometry, configured, "realistic", plant_config, rate_hz

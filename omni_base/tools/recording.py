@@ -26,9 +26,9 @@ from pathlib import Path
 import numpy as np
 
 from omni_base.angles import wrap_angles
-from omni_base.calibration import CalibrationSamples, write_samples_csv
-from omni_base.closed_loop import CaseResult
 from omni_base.kinematics import Pose2D
+from omni_base.sim.closed_loop import CaseResult
+from omni_base.tools.calibration import CalibrationSamples, write_samples_csv
 
 
 class RecordingError(ValueError):
@@ -190,7 +190,13 @@ class ReportFiles:
 def write_report(recorder: RunRecorder, directory: str | Path, label: str = "run") -> ReportFiles:
     """run.csv (the simulator's format), summary.txt, run.png (when matplotlib is installed)
     and, with ground truth and joint_states, calibration_samples.csv for ``calibrate``."""
-    from omni_base.run_report import Run, format_run, is_trajectory, plot_report, write_run_csv
+    from omni_base.tools.run_report import (
+        Run,
+        format_run,
+        is_trajectory,
+        plot_report,
+        write_run_csv,
+    )
 
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)

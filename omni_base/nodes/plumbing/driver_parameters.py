@@ -1,6 +1,6 @@
 """Parameters of the hardware ``driver`` node and how their values become driver configs (no rclpy).
 
-Built on the shared table (``omni_base.nodes.parameter_spec``): the driver declares
+Built on the shared table (``omni_base.nodes.plumbing.parameter_spec``): the driver declares
 ``SHARED_PARAMS + ODOMETRY_OUTPUT_PARAMS + DRIVER_PARAMS``. Backend parameters are namespaced
 (``serial.port``, ``daq.port_device``; nested under ``serial:``/``daq:`` in YAML), and the
 backends' error messages name them.
@@ -14,7 +14,7 @@ from typing import Any
 from omni_base.drivers.base_driver import DriverConfig
 from omni_base.drivers.daq_backend import DaqConfig, DaqConfigError
 from omni_base.drivers.serial_backend import SerialConfig
-from omni_base.nodes.parameter_spec import (
+from omni_base.nodes.plumbing.parameter_spec import (
     ODOMETRY_OUTPUT_PARAMS,
     SHARED_PARAMS,
     ParamSpec,

@@ -1,6 +1,7 @@
 """Every ROS parameter of the omni_base nodes, in one table, and how values become core configs.
 
-This module is pure Python (no rclpy): ``omni_base.nodes.parameters`` declares from these specs,
+This module is pure Python (no rclpy): ``omni_base.nodes.plumbing.parameters`` declares from these
+specs,
 the nodes validate live changes by building the config from the merged values (a bad value raises
 ValueError, whose text becomes the rejection reason), and the README's tables are generated from
 the same specs (test/test_ros_docs.py keeps them equal).
@@ -16,11 +17,11 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 from omni_base.control import ControllerConfig
-from omni_base.dynamics import DynamicPlantConfig, tuned_velocity_gains
 from omni_base.kinematics import BaseGeometry, Pose2D
-from omni_base.nodes.conversions import FrameIds, OdometryCovariance
+from omni_base.nodes.plumbing.conversions import FrameIds, OdometryCovariance
 from omni_base.odometry import EncoderConfig
-from omni_base.simulation import PLANT_KINDS, PlantConfig
+from omni_base.sim.dynamics import DynamicPlantConfig, tuned_velocity_gains
+from omni_base.sim.simulation import PLANT_KINDS, PlantConfig
 
 BOARD_VELOCITY_LOOPS = ("firmware", "tuned")
 
@@ -338,7 +339,7 @@ SIM_DRIVER_PARAMS: tuple[ParamSpec, ...] = (
         "plant",
         "realistic",
         "Plant model: ideal (eq. 6), realistic (lag, ripple, slip) or dynamic (mass, 12 V "
-        "motors, friction, the board's velocity loop; omni_base.dynamics defaults).",
+        "motors, friction, the board's velocity loop; omni_base.sim.dynamics defaults).",
         read_only=True,
         constraints=" or ".join(PLANT_KINDS),
     ),
@@ -346,7 +347,7 @@ SIM_DRIVER_PARAMS: tuple[ParamSpec, ...] = (
         "board_velocity_loop",
         "firmware",
         "plant dynamic: the simulated board's wheel loop gains, the firmware's defaults or "
-        "tuned to the model (omni_base.dynamics.tuned_velocity_gains).",
+        "tuned to the model (omni_base.sim.dynamics.tuned_velocity_gains).",
         read_only=True,
         constraints=" or ".join(BOARD_VELOCITY_LOOPS),
     ),

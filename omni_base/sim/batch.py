@@ -1,6 +1,6 @@
 """N closed-loop runs advanced together as numpy arrays: gain sweeps and Monte Carlo.
 
-The same laws and plants as ``omni_base.closed_loop`` (``PoseController`` with law (15), (16) or
+The same laws and plants as ``omni_base.sim.closed_loop`` (``PoseController`` with law (15), (16) or
 (18); the ideal, realistic and dynamic plants; odometry from the encoder counts for the latter
 two), but one numpy operation per quantity and step for all runs, so a thousand runs cost little
 more than one. Each run has its own gains (K_p, K_I per axis), goal and plant parameters; the
@@ -26,9 +26,11 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from omni_base.angles import wrap_angles
-from omni_base.closed_loop import BAND_FLOOR_M, BAND_FLOOR_RAD, BAND_FRACTION
 from omni_base.control import ControllerConfig
-from omni_base.dynamics import (
+from omni_base.kinematics import BaseGeometry, Pose2D
+from omni_base.odometry import EncoderConfig
+from omni_base.sim.closed_loop import BAND_FLOOR_M, BAND_FLOOR_RAD, BAND_FRACTION
+from omni_base.sim.dynamics import (
     PHYSICAL_PARAMETERS,
     ArrayVelocityLoop,
     DynamicPlantConfig,
@@ -37,10 +39,8 @@ from omni_base.dynamics import (
     motor_matrix,
     tuned_velocity_gains,
 )
-from omni_base.kinematics import BaseGeometry, Pose2D
-from omni_base.odometry import EncoderConfig
-from omni_base.scenarios import Scenario
-from omni_base.simulation import PLANT_KINDS, REST_SPEED_RAD_S, PlantConfig
+from omni_base.sim.scenarios import Scenario
+from omni_base.sim.simulation import PLANT_KINDS, REST_SPEED_RAD_S, PlantConfig
 from omni_base.trajectory import Trajectory
 
 _NOISE_BLOCK_STEPS = 256

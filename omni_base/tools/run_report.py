@@ -1,6 +1,7 @@
 """Run reports: read a run CSV (simulated or recorded live), its metrics, figure and comparison.
 
-The CSV is the one ``omni-base-sim run --csv`` writes (``omni_base.sim.CSV_HEADER``: case, t,
+The CSV is the one ``omni-base-sim run --csv`` writes (``omni_base.tools.sim_cli.CSV_HEADER``:
+case, t,
 pose x, y, θ, reference x_d, y_d, θ_d, wheel commands ω_1..ω_3, SI units); ``record_run`` writes
 the same from a live base. The metrics are the simulator's (``CaseResult.summary``), so a live
 exp-6.3 and its simulation are measured by one rule. A CSV holds the pose the evaluation trusts
@@ -19,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from omni_base.angles import wrap_angles
-from omni_base.closed_loop import CaseResult, CaseSummary
+from omni_base.sim.closed_loop import CaseResult, CaseSummary
 
 CSV_HEADER = (
     "case",
@@ -137,10 +138,27 @@ def read_run_csv(path: str | Path) -> Run:
     return Run(path.name, tuple(cases), is_trajectory(cases))
 
 
+def format_summary(title: str, summaries: Sequence[CaseSummary]) -> str:
+    """The simulator's table of case summaries (``omni-base-sim run``, ``report``)."""
+    lines = [
+        title,
+        f"{'case':>4}  {'final pos err [m]':>17}  {'final head err [deg]':>20}  "
+        f"{'1% band [s]':>11}  {'track RMS [m]':>13}  {'odom drift [m]':>14}",
+    ]
+    for s in summaries:
+        band = "never" if math.isnan(s.time_to_band_s) else f"{s.time_to_band_s:.3f}"
+        rms = "-" if math.isnan(s.tracking_rms_m) else f"{s.tracking_rms_m:.3g}"
+        drift = "-" if math.isnan(s.odometry_drift_m) else f"{s.odometry_drift_m:.3g}"
+        lines.append(
+            f"{s.case:>4}  {s.final_position_error_m:>17.3g}  "
+            f"{math.degrees(s.final_heading_error_rad):>20.3g}  {band:>11}  {rms:>13}  "
+            f"{drift:>14}"
+        )
+    return "\n".join(lines)
+
+
 def format_run(run: Run) -> str:
     """The simulator's summary table for a run."""
-    from omni_base.sim import format_summary
-
     kind = "trajectory (law 18)" if run.is_trajectory else "point goal(s)"
     return format_summary(f"{run.label}: {len(run.cases)} case(s), {kind}", run.summaries())
 
@@ -165,7 +183,7 @@ def comparison_lines(run: Run, other: Run) -> list[str]:
 
 def plot_report(path: str | Path, runs: Sequence[Run]) -> None:
     """A paper-style figure, one row per run: path vs reference, errors, wheel speeds."""
-    from omni_base.plotting import plot_runs
+    from omni_base.tools.plotting import plot_runs
 
     plot_runs(
         str(path),

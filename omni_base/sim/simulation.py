@@ -25,7 +25,7 @@ from omni_base.kinematics import BaseGeometry, Pose2D, Velocity2D
 from omni_base.odometry import EncoderConfig
 
 if TYPE_CHECKING:  # dynamics imports this module
-    from omni_base.dynamics import DynamicPlant, DynamicPlantConfig
+    from omni_base.sim.dynamics import DynamicPlant, DynamicPlantConfig
 
 PLANT_KINDS: tuple[str, ...] = ("ideal", "realistic", "dynamic")
 
@@ -486,7 +486,8 @@ def make_plant(
     """Build a plant by name: "ideal" (eq. 6 exactly), "realistic" or "dynamic".
 
     For "ideal" only ``config.encoder`` is used (for its ``encoder_counts``); the lag, limits and
-    noise of a ``PlantConfig`` apply to "realistic" alone. "dynamic" (``omni_base.dynamics``) takes
+    noise of a ``PlantConfig`` apply to "realistic" alone. "dynamic" (``omni_base.sim.dynamics``)
+    takes
     a ``DynamicPlantConfig``, its defaults when None.
     """
     if kind == "ideal":
@@ -494,7 +495,7 @@ def make_plant(
     if kind == "realistic":
         return RealisticPlant(geometry, config, pose)
     if kind == "dynamic":
-        from omni_base.dynamics import DynamicPlant
+        from omni_base.sim.dynamics import DynamicPlant
 
         return DynamicPlant(geometry, config, pose)
     raise ValueError(f"unknown plant kind {kind!r}; allowed kinds: {', '.join(PLANT_KINDS)}")

@@ -1,6 +1,6 @@
 """The generated parts of the README (topic and parameter tables), from the code's own tables.
 
-``python -m omni_base.nodes.ros_docs README.md`` rewrites the blocks between the markers;
+``python -m omni_base.nodes.plumbing.ros_docs README.md`` rewrites the blocks between the markers;
 test/test_ros_docs.py fails when the file differs from what this would write.
 """
 
@@ -10,9 +10,9 @@ import re
 import sys
 from pathlib import Path
 
-from omni_base.nodes import driver_parameters as dp
-from omni_base.nodes import parameter_spec as ps
-from omni_base.nodes import topics
+from omni_base.nodes.plumbing import driver_parameters as dp
+from omni_base.nodes.plumbing import parameter_spec as ps
+from omni_base.nodes.plumbing import topics
 
 SECTIONS = {
     "topics": lambda: topics.markdown_table(),

@@ -15,11 +15,11 @@ import numpy as np
 
 from omni_base.angles import wrap_angles
 from omni_base.control import ControllerConfig, PoseController
-from omni_base.dynamics import DynamicPlantConfig
 from omni_base.kinematics import BaseGeometry, Pose2D
 from omni_base.odometry import WheelOdometry
-from omni_base.scenarios import Scenario
-from omni_base.simulation import Plant, PlantConfig, make_plant
+from omni_base.sim.dynamics import DynamicPlantConfig
+from omni_base.sim.scenarios import Scenario
+from omni_base.sim.simulation import Plant, PlantConfig, make_plant
 from omni_base.trajectory import Trajectory
 
 BAND_FRACTION = 0.01  # "time to enter the 1 % band" of the initial error ...

@@ -24,8 +24,12 @@ from rclpy.exceptions import InvalidParameterTypeException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from omni_base.nodes.parameter_spec import ParamSpec, integers_as_declared_double, specs_by_name
-from omni_base.nodes.runtime import naming_config_errors
+from omni_base.nodes.plumbing.parameter_spec import (
+    ParamSpec,
+    integers_as_declared_double,
+    specs_by_name,
+)
+from omni_base.nodes.plumbing.runtime import naming_config_errors
 
 # Validates the complete set of values (raising ValueError with the reason) ...
 Validator = Callable[[Mapping[str, Any]], None]

@@ -10,7 +10,7 @@ import array
 from collections.abc import Sequence
 from functools import cache
 
-from omni_base.nodes.conversions import MessageKit
+from omni_base.nodes.plumbing.conversions import MessageKit
 
 
 def _float64_sequence(values: Sequence[float]) -> array.array:

@@ -26,15 +26,15 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from tf2_ros import TransformBroadcaster
 
-from omni_base.nodes import topics
-from omni_base.nodes.conversions import build_joint_state, build_odometry, build_transform
-from omni_base.nodes.parameter_spec import (
+from omni_base.nodes.plumbing import topics
+from omni_base.nodes.plumbing.conversions import build_joint_state, build_odometry, build_transform
+from omni_base.nodes.plumbing.parameter_spec import (
     covariance_from_values,
     frames_from_values,
     joint_names_from_values,
 )
-from omni_base.nodes.qos import overridable, profile
-from omni_base.nodes.ros_messages import rclpy_kit
+from omni_base.nodes.plumbing.qos import overridable, profile
+from omni_base.nodes.plumbing.ros_messages import rclpy_kit
 from omni_base.odometry import OdometryEstimate
 
 

@@ -1,0 +1,2 @@
+"""Tools a user runs without ROS: the simulator CLI, reports, calibration, the robot description,
+recording and plotting (pure, no rclpy)."""
