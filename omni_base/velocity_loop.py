@@ -16,12 +16,18 @@ Per wheel, at ``CONTROL_RATE_HZ``, in wheel rad/s (duty is the signed PWM fracti
 
 The board raises the PWM_SATURATED fault when any wheel stays saturated for 0.1 s; that timing is
 the board's state machine, not this law.
+
+``WheelVelocityLoop`` is one wheel in Python floats (the sim's ``DynamicPlant``, the firmware's
+vectors); ``ArrayVelocityLoop`` is the same law on numpy arrays, for many wheels of many bases at
+once (``omni_base.sim.batch``). Both live here so the law has one home; they are tested equal.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+
+import numpy as np
 
 CONTROL_RATE_HZ = 250.0
 """Rate of the board's control tick (Timer1); dt = 4 ms."""
@@ -111,6 +117,46 @@ class WheelVelocityLoop:
             return u, False
         self.integral = _clamp(self.integral, _INTEGRAL_LIMIT)
         return _clamp(u, _DUTY_LIMIT), True
+
+
+class ArrayVelocityLoop:
+    """:class:`WheelVelocityLoop` on numpy arrays: one loop per element (the batch's B×n wheels).
+
+    The same law, step for step and in the same operation order (zero target: no output and
+    integral reset; conditional integration; integral clamped to ±1), so each element equals the
+    scalar loop bit for bit (tested); only the branches become masks.
+    """
+
+    def __init__(
+        self, shape: tuple[int, ...], gains: VelocityLoopGains, dt_s: float = 1.0 / CONTROL_RATE_HZ
+    ) -> None:
+        WheelVelocityLoop(gains, dt_s)  # validates gains and dt exactly as the scalar loop
+        self.kff, self.kp, self.ki = gains.kff, gains.kp, gains.ki
+        self.dt_s = float(dt_s)
+        self.integral = np.zeros(shape)
+
+    def reset(self) -> None:
+        """Forget every integral."""
+        self.integral[...] = 0.0
+
+    def set_gains(self, gains: VelocityLoopGains) -> None:
+        """New gains from the next step on; the integrals are kept (as on the board)."""
+        self.kff, self.kp, self.ki = gains.kff, gains.kp, gains.ki
+
+    def step(self, targets: np.ndarray, measured: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """One tick for every element: (duty, saturated)."""
+        zero = targets == 0.0
+        error = targets - measured
+        integral_step = self.ki * error * self.dt_s
+        u = self.kff * targets + self.kp * error + self.integral + integral_step
+        inside = np.abs(u) <= _DUTY_LIMIT
+        integral = np.where(inside, self.integral + integral_step, self.integral)
+        np.clip(integral, -_INTEGRAL_LIMIT, _INTEGRAL_LIMIT, out=integral)
+        integral[zero] = 0.0
+        self.integral = integral
+        duty = np.clip(u, -_DUTY_LIMIT, _DUTY_LIMIT)
+        duty[zero] = 0.0
+        return duty, ~inside & ~zero
 
 
 def _clamp(value: float, limit: float) -> float:

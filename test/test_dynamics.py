@@ -6,23 +6,18 @@ Equation numbers (D1)–(D9) are those of docs/design.md, "Dynamic plant".
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import replace
-from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
 
 from omni_base.kinematics import BaseGeometry, Pose2D
-from omni_base.sim.dynamics import ArrayVelocityLoop, DynamicPlant, DynamicPlantConfig
+from omni_base.sim.dynamics import DynamicPlant, DynamicPlantConfig
 from omni_base.sim.simulation import IdealPlant, make_plant
-from omni_base.velocity_loop import VelocityLoopGains, WheelVelocityLoop
+from omni_base.velocity_loop import VelocityLoopGains
 
 GEOMETRY = BaseGeometry(wheel_radius_m=0.05, base_radius_m=0.23)
-VECTORS = Path(__file__).resolve().parent / "vectors" / "velocity_loop.json"
 FRICTIONLESS = DynamicPlantConfig(
     viscous_friction_nm_s_per_rad=0.0, coulomb_friction_nm=0.0, static_friction_nm=0.0
 )
@@ -191,44 +186,6 @@ def test_stiff_motors_without_friction_converge_to_eq_6() -> None:
     coarse, fine = deviation(1.0), deviation(0.1)
     # The lag τ_m is ∝ mass here, and so is the largest position error (measured: 17 → 1.7 mm).
     assert fine < 2.5e-3 and fine < 0.2 * coarse, (coarse, fine)
-
-
-def test_array_loop_replays_the_firmware_vectors() -> None:
-    vectors = json.loads(VECTORS.read_text())
-    for case in vectors["cases"]:
-        loop = ArrayVelocityLoop(
-            (1,), VelocityLoopGains.from_wire(*case["gains_e4"]), vectors["dt_s"]
-        )
-        for step in case["steps"]:
-            if "gains_e4" in step:
-                loop.set_gains(VelocityLoopGains.from_wire(*step["gains_e4"]))
-            duty, saturated = loop.step(
-                np.array([step["target_rad_s"]]), np.array([step["measured_rad_s"]])
-            )
-            assert duty[0] == pytest.approx(step["duty"], abs=1e-12), case["name"]
-            assert bool(saturated[0]) == step["saturated"]
-            assert loop.integral[0] == pytest.approx(step["integral"], abs=1e-12)
-
-
-@settings(derandomize=True, max_examples=30, deadline=None)
-@given(
-    st.lists(
-        st.tuples(st.sampled_from([0.0, 0.5, -3.0, 12.0, 40.0]), st.floats(-50.0, 50.0)),
-        min_size=1,
-        max_size=40,
-    )
-)
-def test_array_loop_equals_the_scalar_loop(pairs) -> None:
-    gains = VelocityLoopGains(kff=0.05, kp=0.03, ki=2.0)
-    scalar = [WheelVelocityLoop(gains) for _ in range(2)]
-    array = ArrayVelocityLoop((2,), gains)
-    for target, measured in pairs:
-        targets, measures = np.array([target, -target]), np.array([measured, 0.5 * measured])
-        duty, saturated = array.step(targets, measures)
-        for i in range(2):
-            d, s = scalar[i].step(float(targets[i]), float(measures[i]))
-            assert duty[i] == d and bool(saturated[i]) == s
-            assert array.integral[i] == scalar[i].integral
 
 
 def test_board_clamps_and_rounds_targets() -> None:

@@ -5,11 +5,17 @@ import json
 import math
 from pathlib import Path
 
+import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from omni_base.velocity_loop import CONTROL_RATE_HZ, VelocityLoopGains, WheelVelocityLoop
+from omni_base.velocity_loop import (
+    CONTROL_RATE_HZ,
+    ArrayVelocityLoop,
+    VelocityLoopGains,
+    WheelVelocityLoop,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 VECTORS = ROOT / "test" / "vectors" / "velocity_loop.json"
@@ -131,3 +137,41 @@ def test_vectors_replay():
     assert any(s["target_rad_s"] < 0.0 for s in all_steps)
     assert any("gains_e4" in s for s in all_steps)
     assert "sign_changes" in names
+
+
+def test_array_loop_replays_the_firmware_vectors() -> None:
+    vectors = json.loads(VECTORS.read_text())
+    for case in vectors["cases"]:
+        loop = ArrayVelocityLoop(
+            (1,), VelocityLoopGains.from_wire(*case["gains_e4"]), vectors["dt_s"]
+        )
+        for step in case["steps"]:
+            if "gains_e4" in step:
+                loop.set_gains(VelocityLoopGains.from_wire(*step["gains_e4"]))
+            duty, saturated = loop.step(
+                np.array([step["target_rad_s"]]), np.array([step["measured_rad_s"]])
+            )
+            assert duty[0] == pytest.approx(step["duty"], abs=1e-12), case["name"]
+            assert bool(saturated[0]) == step["saturated"]
+            assert loop.integral[0] == pytest.approx(step["integral"], abs=1e-12)
+
+
+@settings(derandomize=True, max_examples=30, deadline=None)
+@given(
+    st.lists(
+        st.tuples(st.sampled_from([0.0, 0.5, -3.0, 12.0, 40.0]), st.floats(-50.0, 50.0)),
+        min_size=1,
+        max_size=40,
+    )
+)
+def test_array_loop_equals_the_scalar_loop(pairs) -> None:
+    gains = VelocityLoopGains(kff=0.05, kp=0.03, ki=2.0)
+    scalar = [WheelVelocityLoop(gains) for _ in range(2)]
+    array = ArrayVelocityLoop((2,), gains)
+    for target, measured in pairs:
+        targets, measures = np.array([target, -target]), np.array([measured, 0.5 * measured])
+        duty, saturated = array.step(targets, measures)
+        for i in range(2):
+            d, s = scalar[i].step(float(targets[i]), float(measures[i]))
+            assert duty[i] == d and bool(saturated[i]) == s
+            assert array.integral[i] == scalar[i].integral

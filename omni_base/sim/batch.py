@@ -32,7 +32,6 @@ from omni_base.odometry import EncoderConfig
 from omni_base.sim.closed_loop import BAND_FLOOR_M, BAND_FLOOR_RAD, BAND_FRACTION
 from omni_base.sim.dynamics import (
     PHYSICAL_PARAMETERS,
-    ArrayVelocityLoop,
     DynamicPlantConfig,
     DynamicsCore,
     body_matrix,
@@ -42,6 +41,7 @@ from omni_base.sim.dynamics import (
 from omni_base.sim.scenarios import Scenario
 from omni_base.sim.simulation import PLANT_KINDS, REST_SPEED_RAD_S, PlantConfig
 from omni_base.trajectory import Trajectory
+from omni_base.velocity_loop import ArrayVelocityLoop
 
 _NOISE_BLOCK_STEPS = 256
 _PI = math.pi

@@ -19,8 +19,7 @@ derivation, its assumptions and the default parameters (each with its source) ar
 Between the wheel commands and the voltages sits the motor board: every 1/``loop_rate_hz`` it
 measures each wheel speed from encoder count differences over ``speed_window_ticks`` ticks and
 runs the board's velocity loop, ``omni_base.velocity_loop`` (the one definition, mirrored by the
-firmware's C). ``ArrayVelocityLoop`` is that law on numpy arrays for the batch runner, tested equal
-to ``WheelVelocityLoop`` on the firmware's shared vectors.
+firmware's C), whose ``ArrayVelocityLoop`` is the same law on numpy arrays for the batch runner.
 
 ``DynamicsCore`` advances B bases at once as numpy arrays (per-run parameters); ``DynamicPlant`` is
 one base (B = 1) behind the same ``Plant`` interface as the kinematic plants.
@@ -211,45 +210,6 @@ def tuned_velocity_gains(
     ki = bandwidth_rad_s**2 * inertia / gain
     kff = config.gear_ratio * config.back_emf_v_s_per_rad / config.supply_voltage_v
     return VelocityLoopGains.from_wire(*VelocityLoopGains(kff=kff, kp=kp, ki=ki).to_wire())
-
-
-class ArrayVelocityLoop:
-    """``omni_base.velocity_loop.WheelVelocityLoop`` on arrays: one loop per element.
-
-    The same law, step for step (zero target: no output and integral reset; conditional
-    integration; integral clamped to ±1), for the batch runner's B×n wheels. Gains may be scalars
-    or arrays broadcasting against the targets.
-    """
-
-    def __init__(
-        self, shape: tuple[int, ...], gains: VelocityLoopGains, dt_s: float = 1.0 / CONTROL_RATE_HZ
-    ) -> None:
-        WheelVelocityLoop(gains, dt_s)  # the scalar law validates gains and dt the same way
-        self.kff, self.kp, self.ki = gains.kff, gains.kp, gains.ki
-        self.dt_s = float(dt_s)
-        self.integral = np.zeros(shape)
-
-    def reset(self) -> None:
-        self.integral[...] = 0.0
-
-    def set_gains(self, gains: VelocityLoopGains) -> None:
-        """New gains from the next step on; the integrals are kept (as on the board)."""
-        self.kff, self.kp, self.ki = gains.kff, gains.kp, gains.ki
-
-    def step(self, targets: np.ndarray, measured: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """One tick for every element: (duty, saturated)."""
-        zero = targets == 0.0
-        error = targets - measured
-        integral_step = self.ki * error * self.dt_s
-        u = self.kff * targets + self.kp * error + self.integral + integral_step
-        inside = np.abs(u) <= 1.0
-        integral = np.where(inside, self.integral + integral_step, self.integral)
-        np.clip(integral, -1.0, 1.0, out=integral)
-        integral[zero] = 0.0
-        self.integral = integral
-        duty = np.clip(u, -1.0, 1.0)
-        duty[zero] = 0.0
-        return duty, ~inside & ~zero
 
 
 VelocityLaw = Callable[[np.ndarray, np.ndarray], np.ndarray]
