@@ -18,9 +18,10 @@ setup(
         (f"share/{PACKAGE}/rviz", glob("rviz/*.rviz")),
     ],
     python_requires=">=3.10",
-    install_requires=["setuptools", "numpy>=1.26", "pyserial>=3.5"],
+    # PyYAML reads params files (--params FILE, the launch file): python3-yaml in package.xml.
+    install_requires=["setuptools", "numpy>=1.26", "pyserial>=3.5", "pyyaml"],
     extras_require={
-        "test": ["pytest", "hypothesis", "rosbags", "ruff", "pyyaml"],
+        "test": ["pytest", "hypothesis", "rosbags", "ruff"],
         "plot": ["matplotlib"],
     },
     zip_safe=True,
