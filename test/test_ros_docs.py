@@ -1,4 +1,4 @@
-"""The README's topic and parameter tables are exactly what the code's tables generate."""
+"""The ROS guide's topic and parameter tables are exactly what the code's tables generate."""
 
 from __future__ import annotations
 
@@ -8,13 +8,13 @@ from omni_base.nodes.plumbing import driver_parameters as dp
 from omni_base.nodes.plumbing import parameter_spec as ps
 from omni_base.nodes.plumbing import ros_docs, topics
 
-DOC = Path(__file__).resolve().parents[1] / "README.md"
+DOC = Path(__file__).resolve().parents[1] / ros_docs.DEFAULT_DOC
 
 
 def test_ros_doc_tables_match_the_code():
     text = DOC.read_text(encoding="utf-8")
     assert ros_docs.render(text) == text, (
-        "run: python -m omni_base.nodes.plumbing.ros_docs README.md"
+        "run: python -m omni_base.nodes.plumbing.ros_docs docs/ros.md"
     )
 
 

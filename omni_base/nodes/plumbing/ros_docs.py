@@ -1,7 +1,8 @@
-"""The generated parts of the README (topic and parameter tables), from the code's own tables.
+"""The generated parts of the ROS guide (topic and parameter tables), from the code's own tables.
 
-``python -m omni_base.nodes.plumbing.ros_docs README.md`` rewrites the blocks between the markers;
-test/test_ros_docs.py fails when the file differs from what this would write.
+``python -m omni_base.nodes.plumbing.ros_docs`` rewrites the blocks between the markers in
+``docs/ros.md`` (or in the file given as its argument); test/test_ros_docs.py fails when the guide
+differs from what this would write.
 """
 
 from __future__ import annotations
@@ -40,8 +41,12 @@ def render(text: str) -> str:
     return text
 
 
+DEFAULT_DOC = Path("docs") / "ros.md"
+"""The guide holding the tables, relative to the repository root."""
+
+
 def main(argv: list[str] | None = None) -> int:
-    path = Path((argv or sys.argv[1:] or ["README.md"])[0])
+    path = Path((argv or sys.argv[1:] or [str(DEFAULT_DOC)])[0])
     path.write_text(render(path.read_text(encoding="utf-8")), encoding="utf-8")
     return 0
 
