@@ -11,6 +11,7 @@ with e = q − q_d and θ_e wrapped into (−π, π] (errata 7). The wheel speed
 common factor so the direction of motion is kept (errata 8).
 
 Two details of running the continuous laws at a sampling rate:
+
 - The wheel speeds are held until the next sample, during which θ moves; P is evaluated at the
   heading predicted for the middle of that interval so the held command drives along u, not along
   a direction rotated by θ̇·dt/2 (at 50 m/s and 7 rad/s that rotation alone costs 4 % of the path).

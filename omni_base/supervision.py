@@ -12,6 +12,7 @@ tests run it with a fake clock. Three times are involved and kept apart on purpo
   evaluated at it, so a command follows its pose, whatever the transport delay.
 
 Rules (issues 4 and 7):
+
 - The newest target wins: a goal, a trajectory or a cmd_vel replaces whatever was active (the
   integral resets); ``cancel`` stops and holds.
 - A target is accepted within ``max_goal_distance_m`` of the base (of the odom origin before any

@@ -7,7 +7,7 @@ derivation, its assumptions and the default parameters (each with its source) ar
 - body twist v = [vx vy ωz] in base_link; wheel speeds ω = G·v with G = P(0)·diag(sign)/R
   (rigid traction: no slip along each drive direction, free rollers across it) (D1);
 - motor i, inductance neglected: torque at the wheel shaft τ_i = N·k_t·(V_i − N·k_e·ω_i)/R_a,
-  V_i = duty_i·V_supply with |duty_i| ≤ 1 (the H-bridge's saturation) (D3, D4);
+  V_i = duty_i·V_supply with ``|duty_i| ≤ 1`` (the H-bridge's saturation) (D3, D4);
 - wheel friction f_i = b·ω_i + τ_c·sign(ω_i) while turning; at rest the wheel sticks while the
   torque needed to hold it stays within the breakaway torque τ_s (D5);
 - (M_b + J_w·GᵀG)·v̇ + M_b·c(v) = Gᵀ·(τ − f), M_b = diag(m, m, J), c = ωz·[−vy, vx, 0]; the

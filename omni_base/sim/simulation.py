@@ -234,11 +234,11 @@ class PlantConfig:
     encoder: the encoders on the motors (ppr, quadrature factor, gear ratio, counter width).
     wheel_speed_noise_std: std (rad/s) of a speed ripple drawn independently each step and wheel.
     slip_std: scale of the fraction of wheel motion lost to slip; each step and wheel loses
-        |N(0, slip_std)| (half-normal, mean ≈ 0.8·slip_std, clipped to [0, 1]). Slip only ever
-        loses motion, so odometry overestimates travel, as on a real floor.
+    ``|N(0, slip_std)|`` (half-normal, mean ≈ 0.8·slip_std, clipped to [0, 1]). Slip only ever
+    loses motion, so odometry overestimates travel, as on a real floor.
     seed: seed of the numpy Generator; the same seed and commands reproduce a run exactly.
     initial_encoder_count: the raw counter value (counts) every wheel shows at power-up, e.g. near
-        2**counter_bits to exercise wrap-around.
+    2**counter_bits to exercise wrap-around.
     """
 
     motor_time_constant_s: float = 0.05

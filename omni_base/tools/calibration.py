@@ -532,7 +532,7 @@ def simulated_study(
 
 
 def mean_slip(config: PlantConfig) -> float:
-    """E[slip] of ``RealisticPlant``: the mean of |N(0, slip_std)|, slip_std·√(2/π)."""
+    """E[slip] of ``RealisticPlant``: the mean of ``|N(0, slip_std)|``, slip_std·√(2/π)."""
     return config.slip_std * math.sqrt(2.0 / math.pi)
 
 

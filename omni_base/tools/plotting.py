@@ -60,7 +60,7 @@ def draw_paths(ax: Any, results: Sequence[CaseResult], goals: bool, title: str) 
 
 
 def draw_errors(ax: Any, results: Sequence[CaseResult]) -> None:
-    """Position error [m] solid and |heading error| [rad] dotted, log scale, against time."""
+    """Position error [m] solid and abs(heading error) [rad] dotted, log scale, against time."""
     for i, r in enumerate(results):
         color = f"C{i % 10}"
         ax.semilogy(r.t_s, np.maximum(r.position_error_m, 1e-12), color=color, lw=1.0)

@@ -1,5 +1,7 @@
 """``omni-base-sim``: run the paper's scenarios, or any goal, in the in-process simulator.
 
+Usage::
+
     omni-base-sim list
     omni-base-sim run sim-5.1 [--plant ideal|realistic|dynamic] [--rate HZ] [--duration S]
                               [--law pi|saturated] [--csv FILE] [--plot FILE.png]

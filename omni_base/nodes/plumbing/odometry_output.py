@@ -13,7 +13,8 @@ Usage in a driver node::
     self._output.publish(estimate)
 
 Parameters it reads (declare them: ``SHARED_PARAMS + ODOMETRY_OUTPUT_PARAMS``):
-odom_frame_id, base_frame_id, enable_odom_tf, pose_/twist_covariance_diagonal, wheel_joint_names.
+odom_frame_id, base_frame_id, enable_odom_tf, pose_covariance_diagonal, twist_covariance_diagonal,
+wheel_joint_names.
 """
 
 from __future__ import annotations
