@@ -40,5 +40,7 @@
 
   <export>
     <build_type>ament_python</build_type>
+    <!-- rosdoc2: the guides of docs/ and the API reference (see rosdoc2.yaml) -->
+    <rosdoc2>rosdoc2.yaml</rosdoc2>
   </export>
 </package>
