@@ -33,6 +33,10 @@ from omni_base.drivers.simavr_board import (
 
 TEST_PROGRAM = REPO_ROOT / "firmware" / "sim" / "build" / "test_board.elf"
 EDGES_PER_RAD = 1200 / (2 * math.pi)
+# USART0 as the firmware sets it: UBRR0 = 16 with U2X0 is 16 MHz / (8 * 17) = 117 647 Bd, and an
+# 8N1 byte is 10 bit periods on the wire.
+LINK_BAUD = 16e6 / (8 * (16 + 1))
+LINK_BYTES_PER_S = LINK_BAUD / 10
 
 
 def harness_or_skip() -> Path:
@@ -144,6 +148,30 @@ def test_the_motor_is_first_order_and_every_edge_is_counted(sim: LockStep) -> No
         assert edges == math.floor(angle * EDGES_PER_RAD + 0.5)  # cells start mid-edge
     # The area under a first-order response: w_ss · (t_on) after it settles and coasts out.
     assert state.angles_rad[1] == pytest.approx(30.0 * 1.001, abs=0.01)
+
+
+def test_the_link_carries_the_configured_baud_rate_both_ways(sim: LockStep) -> None:
+    """Bytes per second of simulated time on USART0, in lock-step, against the rate the UART's
+    registers configure (within 2 %): simavr alone counts 11 bit periods per 8N1 byte and reads
+    U2X0 only when UBRR0 is written; the harness gives the byte the silicon's 10."""
+    # Board -> host: the program sends 3000 bytes back to back (255 ms of line).
+    sim.send(b"S" + struct.pack("<H", 3000) + b"x")
+    sim.run(0.01)
+    first = sim.state()
+    sim.run(0.1)
+    second = sim.state()
+    sent = second.tx_bytes - first.tx_bytes
+    assert sent / 0.1 == pytest.approx(LINK_BYTES_PER_S, rel=0.02), sent
+    sim.run(0.2)  # the stream ends
+    # Host -> board: 3000 bytes queued at once reach the UART at the line's rate, whatever the
+    # program does with them.
+    sim.command("feed " + ("78" * 3000))
+    sim.run(0.01)
+    first = sim.state()
+    sim.run(0.1)
+    second = sim.state()
+    received = second.rx_bytes - first.rx_bytes
+    assert received / 0.1 == pytest.approx(LINK_BYTES_PER_S, rel=0.02), received
 
 
 @pytest.mark.parametrize(

@@ -71,6 +71,7 @@ enum {
     R_PINA = 0x20, R_DDRA = 0x21, R_PORTA = 0x22,
     R_TCCR4A = 0xA0, R_TCCR4B = 0xA1, R_ICR4L = 0xA6, R_OCR4AL = 0xA8,
     R_DDRH = 0x101, R_MCUSR = 0x54,
+    R_UCSR0A = 0xC0, R_UCSR0B = 0xC1, R_UCSR0C = 0xC2, R_UBRR0L = 0xC4, R_UBRR0H = 0xC5,
 };
 
 typedef struct wheel_t {
@@ -114,8 +115,9 @@ static bool host_has_port; /* some process has the pty's slave side open */
 /* host -> firmware queue */
 static uint8_t rx_queue[8192];
 static size_t rx_head, rx_len;
-static bool uart_rx_ready; /* the UART's receive fifo is empty: it can take one byte */
+static bool rx_line_busy;  /* the line timer is delivering queued bytes, one per byte time */
 static avr_irq_t *uart_in_irq;
+static avr_uart_t *uart0;  /* simavr's USART0, for its byte time (uart_timing_write) */
 
 /* byte faults */
 static double drop_tx, garble_tx, drop_rx, garble_rx;
@@ -461,20 +463,68 @@ static void start_model_timers(void)
 /* ------------------------------------------------------------------------------------------ */
 /* UART <-> pty                                                                                */
 
-static void feed_uart(void)
+/* The byte time silicon has, written into simavr's USART0 after each write to a register it
+ * depends on. simavr 1.6 computes it only when UBRR0L is written, from the U2X0 it sees then,
+ * and always counts a parity bit: 11 bit periods for 8N1 instead of 10. A real USART sends
+ * start + data + parity (if enabled) + stop bits, whatever order the registers were written in. */
+static void uart_timing_write(avr_t *a, avr_io_addr_t addr, uint8_t v, void *param)
 {
-    while (uart_rx_ready && rx_len > 0) {
+    (void)param;
+    if (addr == R_UCSR0C || addr == R_UBRR0H)
+        avr_core_watch_write(a, addr, v); /* only this hook is on them: store the value */
+    if (!uart0)
+        return;
+    uint8_t ucsra = a->data[R_UCSR0A], ucsrb = a->data[R_UCSR0B], ucsrc = a->data[R_UCSR0C];
+    uint32_t ubrr = a->data[R_UBRR0L] | ((uint32_t)(a->data[R_UBRR0H] & 0x0F) << 8);
+    static const int data_bits[8] = {5, 6, 7, 8, 8, 8, 8, 9};
+    int bits = 1 + data_bits[((ucsrc >> 1) & 3) | ((ucsrb & (1 << 2)) ? 4 : 0)] +
+               ((ucsrc & 0x20) ? 1 : 0) /* UPM01: parity on */ + ((ucsrc & 0x08) ? 2 : 1);
+    uint32_t cycles_per_bit = (ubrr + 1) * ((ucsra & 0x02) ? 8u : 16u); /* U2X0 */
+    uart0->cycles_per_byte = (avr_cycle_count_t)cycles_per_bit * (avr_cycle_count_t)bits;
+}
+
+static avr_uart_t *find_uart0(void)
+{
+    for (avr_io_t *io = avr->io_port; io; io = io->next)
+        if (io->kind && !strcmp(io->kind, "uart") && ((avr_uart_t *)io)->name == '0')
+            return (avr_uart_t *)io;
+    return NULL;
+}
+
+static bool receiver_on(void)
+{
+    return (avr->data[R_UCSR0B] & 0x10) != 0; /* RXEN0 */
+}
+
+/* Host bytes reach the UART at the line's byte rate, one per byte time whatever the firmware
+ * does, as on a wire (simavr's own receive FIFO holds them until the firmware reads). Bytes
+ * written while the receiver is off wait for it (see docs/firmware-sim.md). */
+static avr_cycle_count_t rx_line_timer(avr_t *a, avr_cycle_count_t when, void *param)
+{
+    (void)a;
+    (void)param;
+    while (rx_len > 0 && receiver_on()) {
         uint8_t byte = rx_queue[rx_head];
         rx_head = (rx_head + 1) % sizeof rx_queue;
         rx_len--;
         if (drop_rx > 0.0 && rand01() < drop_rx)
-            continue;
+            continue; /* lost on the line: the next byte takes its place in time */
         if (garble_rx > 0.0 && rand01() < garble_rx)
             byte = (uint8_t)(rand01() * 256.0);
-        uart_rx_ready = false; /* one byte in flight; the UART says XON when it has room again */
         rx_bytes++;
         avr_raise_irq(uart_in_irq, byte);
+        return when + (uart0 ? uart0->cycles_per_byte : 1360);
     }
+    rx_line_busy = false;
+    return 0;
+}
+
+static void start_rx_line(void)
+{
+    if (rx_line_busy || rx_len == 0 || !receiver_on())
+        return;
+    rx_line_busy = true;
+    avr_cycle_timer_register(avr, 1, rx_line_timer, NULL);
 }
 
 static void queue_rx(const uint8_t *data, size_t n)
@@ -483,25 +533,15 @@ static void queue_rx(const uint8_t *data, size_t n)
         rx_queue[(rx_head + rx_len) % sizeof rx_queue] = data[i];
         rx_len++;
     }
-    feed_uart();
+    start_rx_line();
 }
 
 static void uart_xon(avr_irq_t *irq, uint32_t value, void *param)
 {
     (void)irq;
     (void)param;
-    if (value) {
-        uart_rx_ready = true;
-        feed_uart();
-    }
-}
-
-static void uart_xoff(avr_irq_t *irq, uint32_t value, void *param)
-{
-    (void)irq;
-    (void)param;
     if (value)
-        uart_rx_ready = false;
+        start_rx_line(); /* the receiver was (re)enabled */
 }
 
 static void write_host(const uint8_t *data, size_t n)
@@ -629,7 +669,7 @@ static void run_until(avr_cycle_count_t target)
             /* a reset from inside (the watchdog) drops every cycle timer: the motors and
              * encoders must not freeze with it */
             if (!timer_scheduled(model_timer, NULL)) {
-                /* (not uart_rx_ready: the restarted firmware may have said XON already) */
+                rx_line_busy = false;
                 rx_head = rx_len = 0;
                 start_model_timers();
             }
@@ -686,7 +726,7 @@ static void reset_board(bool same_boot)
     }
     avr_reset(avr);
     avr->data[R_MCUSR] |= 0x02; /* EXTRF: what the reset button (or DTR auto-reset) leaves */
-    uart_rx_ready = false;
+    rx_line_busy = false; /* avr_reset dropped its timer */
     rx_head = rx_len = 0; /* bytes arriving while the chip is held in reset are lost */
     uint32_t flags = 0;
     avr_ioctl(avr, AVR_IOCTL_UART_SET_FLAGS('0'), &flags);
@@ -992,11 +1032,17 @@ int main(int argc, char **argv)
 
     uint32_t flags = 0; /* no console echo, no sleeping in status polls: we keep time ourselves */
     avr_ioctl(avr, AVR_IOCTL_UART_SET_FLAGS('0'), &flags);
-    uint32_t uart0 = AVR_IOCTL_UART_GETIRQ('0');
-    uart_in_irq = avr_io_getirq(avr, uart0, UART_IRQ_INPUT);
-    avr_irq_register_notify(avr_io_getirq(avr, uart0, UART_IRQ_OUTPUT), uart_out, NULL);
-    avr_irq_register_notify(avr_io_getirq(avr, uart0, UART_IRQ_OUT_XON), uart_xon, NULL);
-    avr_irq_register_notify(avr_io_getirq(avr, uart0, UART_IRQ_OUT_XOFF), uart_xoff, NULL);
+    uint32_t uart_ioctl = AVR_IOCTL_UART_GETIRQ('0');
+    uart_in_irq = avr_io_getirq(avr, uart_ioctl, UART_IRQ_INPUT);
+    avr_irq_register_notify(avr_io_getirq(avr, uart_ioctl, UART_IRQ_OUTPUT), uart_out, NULL);
+    avr_irq_register_notify(avr_io_getirq(avr, uart_ioctl, UART_IRQ_OUT_XON), uart_xon, NULL);
+    uart0 = find_uart0();
+    if (!uart0)
+        die("simavr has no USART0 in this core");
+    avr_register_io_write(avr, R_UCSR0A, uart_timing_write, NULL);
+    avr_register_io_write(avr, R_UCSR0C, uart_timing_write, NULL);
+    avr_register_io_write(avr, R_UBRR0L, uart_timing_write, NULL);
+    avr_register_io_write(avr, R_UBRR0H, uart_timing_write, NULL);
 
     if (profile_path)
         profile_cycles = calloc((size_t)avr->flashend / 2 + 1, sizeof *profile_cycles);

@@ -7,6 +7,8 @@
  *   'P' d1 d2 d3   set duties, signed percent (-100..100): DIR from the sign, EN high
  *   'C' x x x      reply 'c' + three int32 little-endian counts + u16 table errors
  *   'W' x x x      hang with the watchdog on (15 ms): the chip resets itself
+ *   'S' n0 n1 x    send n = n0 + 256 n1 bytes 0x55 back to back (the link's byte rate)
+ * Any other command is ignored (a stream of them measures the receive rate).
  */
 #include <avr/interrupt.h>
 #include <avr/io.h>
@@ -83,10 +85,10 @@ int main(void)
 {
     MCUSR = 0; /* after a watchdog reset WDE stays on until WDRF is cleared */
     wdt_disable();
-    UBRR0 = 16;
-    UCSR0A = 1 << U2X0;
-    UCSR0B = (1 << RXEN0) | (1 << TXEN0) | (1 << RXCIE0);
+    UCSR0A = 1 << U2X0; /* before UBRR0, as the firmware does (docs/firmware-sim.md) */
     UCSR0C = (1 << UCSZ01) | (1 << UCSZ00);
+    UBRR0 = 16;
+    UCSR0B = (1 << RXEN0) | (1 << TXEN0) | (1 << RXCIE0);
     DDRA = 0x0F;
     PORTA = 0x08;
     DDRH = (1 << PH3) | (1 << PH4) | (1 << PH5);
@@ -119,6 +121,10 @@ int main(void)
             wdt_enable(WDTO_15MS);
             for (;;) {
             }
+        } else if (c == 'S') {
+            uint16_t n = (uint16_t)(rx_buf[1] | (uint16_t)rx_buf[2] << 8);
+            while (n--)
+                put(0x55);
         } else if (c == 'C') {
             int32_t snap[3];
             uint16_t err;

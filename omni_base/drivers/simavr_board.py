@@ -36,9 +36,10 @@ FIRMWARE_16_BIT = REPO_ROOT / "firmware" / "build" / "counter16" / "omni_base.el
 AVR_DATA_OFFSET = 0x800000  # avr-ld puts SRAM addresses at 0x800000 + address
 AVR_EEPROM_OFFSET = 0x810000
 US_PER_S = 1_000_000
-# An ENCODER_REPORT frame (28 bytes) on USART0 at UBRR0 = 16 with U2X0: simavr counts 11 bit
-# times of 8 * (16 + 1) cycles per byte (it includes a parity slot even in 8N1).
-REPORT_LINE_TIME_S = 28 * 11 * 8 * (16 + 1) / 16e6
+# An ENCODER_REPORT frame (28 bytes) on USART0 at UBRR0 = 16 with U2X0: 10 bit periods (8N1) of
+# 8 * (16 + 1) cycles per byte, as on silicon (the harness corrects simavr's 11, see
+# docs/firmware-sim.md).
+REPORT_LINE_TIME_S = 28 * 10 * 8 * (16 + 1) / 16e6
 
 # The firmware's diagnostics global (firmware/src/avr/hal.h, FIRMWARE-DESIGN.md): field name and
 # struct code, in order; AVR structs have no padding (79 bytes). The size is checked, so an ELF

@@ -45,9 +45,12 @@ ISR(USART0_UDRE_vect)
 
 void uart_init(void)
 {
-    UBRR0 = UART_UBRR;
+    /* Mode and frame format before the baud register, as the Arduino core does: on silicon the
+     * order does not matter, but simavr computes the byte time when UBRR0 is written, from the
+     * U2X0 and UCSZ0 it sees then (written the other way round, its link ran at half speed). */
     UCSR0A = _BV(U2X0);
     UCSR0C = _BV(UCSZ01) | _BV(UCSZ00); /* 8N1 */
+    UBRR0 = UART_UBRR;
     UCSR0B = _BV(RXEN0) | _BV(TXEN0) | _BV(RXCIE0);
 }
 
