@@ -4,6 +4,7 @@
 #   make size                  avr-size of the ELF (flash = text + data, RAM = data + bss)
 #   make flash PORT=/dev/ttyACM0   write the hex through the Arduino bootloader (avrdude)
 #   make arduino-sketch        build/omni_base_fw/: the same sources as one flat Arduino IDE sketch
+#   make unit-cycles           compile each unit alone (-c) and fail on a circle between units
 #   make host-test             build the portable modules and their unit tests with the host gcc
 #                              and run them on the shared vectors (test/vectors/*.json)
 #   make DEFINES="-DGEAR_RATIO_MILLI=19200 -DMOTOR_INVERT_MASK=0x2"   compile-time configuration
@@ -17,6 +18,7 @@ DEFINES  ?=
 
 AVR_CC      ?= avr-gcc
 AVR_OBJCOPY ?= avr-objcopy
+AVR_NM      ?= avr-nm
 AVR_SIZE    ?= avr-size
 AVRDUDE     ?= avrdude
 HOST_CC     ?= gcc
@@ -25,8 +27,8 @@ PYTHON      ?= python3
 BUILD    ?= build
 PORTABLE := src/crc16.c src/frame.c src/messages.c src/quadrature.c src/velocity_loop.c \
             src/board.c src/boot_id.c
-AVR_SRC  := $(PORTABLE) src/avr/main.c src/avr/clock.c src/avr/uart.c src/avr/encoders.c \
-            src/avr/motors.c src/avr/boot.c
+AVR_SRC  := $(PORTABLE) src/avr/main.c src/avr/idle.c src/avr/clock.c src/avr/uart.c \
+            src/avr/encoders.c src/avr/motors.c src/avr/boot.c src/avr/diag.c
 HEADERS  := $(wildcard include/*.h src/avr/*.h)
 
 WARN      := -Wall -Wextra -Werror -Wshadow -Wstrict-prototypes -Wundef
@@ -37,7 +39,7 @@ AVR_LDFLAGS := -mmcu=$(MCU) -Wl,--gc-sections
 ELF := $(BUILD)/omni_base.elf
 HEX := $(BUILD)/omni_base.hex
 
-.PHONY: all size flash host-test arduino-sketch clean
+.PHONY: all size flash host-test arduino-sketch unit-cycles clean
 all: $(HEX)
 
 $(ELF): $(AVR_SRC) $(HEADERS) Makefile
@@ -53,6 +55,18 @@ size: $(ELF)
 
 flash: $(HEX)
 	$(AVRDUDE) -c wiring -p m2560 -P $(PORT) -b $(BAUD) -D -U flash:w:$(HEX):i
+
+# --- no circles between translation units -----------------------------------------------------
+# The portable modules sit above nothing AVR; in src/avr, state shared by several units lives in a
+# unit of its own (diag.c), and what asks several units (idle.c) sits above them.
+OBJ_DIR := $(BUILD)/obj
+AVR_OBJ := $(patsubst src/%.c,$(OBJ_DIR)/%.o,$(AVR_SRC))
+$(OBJ_DIR)/%.o: src/%.c $(HEADERS) Makefile
+	@mkdir -p $(dir $@)
+	$(AVR_CC) $(AVR_FLAGS) -c $< -o $@
+
+unit-cycles: $(AVR_OBJ)
+	$(PYTHON) tools/unit_cycles.py --nm $(AVR_NM) $(AVR_OBJ)
 
 # --- Arduino IDE -------------------------------------------------------------------------------
 # The IDE compiles every .c file of a sketch folder and links the Arduino core as an archive; our

@@ -133,3 +133,15 @@ def test_avr_build_with_compile_time_options(tmp_path, defines):
     _need("make", "avr-gcc", "avr-objcopy")
     result = _make(tmp_path, "all", f"DEFINES={defines}")
     assert result.returncode == 0, f"{defines}\n{result.stdout}\n{result.stderr}"
+
+
+def test_no_circle_between_the_firmware_s_translation_units(tmp_path):
+    """``make unit-cycles``: each unit compiled alone, its symbols read with avr-nm; a circle (two
+    units using each other, directly or round a loop) fails with the symbols that tie it."""
+    _need("make", "avr-gcc", "avr-nm")
+    result = _make(tmp_path, "unit-cycles")
+    report = f"{result.stdout}\n{result.stderr}"
+    assert result.returncode == 0, report
+    match = re.search(r"unit cycles: (\d+) \((\d+) units\)", result.stdout)
+    assert match, report
+    assert int(match.group(1)) == 0 and int(match.group(2)) >= 15, report

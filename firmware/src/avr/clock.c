@@ -75,16 +75,9 @@ bool wake_ms_take(void)
     return set;
 }
 
-void clock_idle(void)
+bool wake_ms_pending_locked(void)
 {
-    cli();
-    if (!tick_pending && !wake_ms && !uart_rx_pending_locked()) {
-        sleep_enable();
-        sei(); /* the instruction after SEI runs first: no wake-up is lost in between */
-        sleep_cpu();
-        sleep_disable();
-    }
-    sei();
+    return wake_ms;
 }
 
 uint32_t clock_us_locked(void)

@@ -32,7 +32,7 @@ typedef struct {
     uint16_t faults;          /* fault_flags as STATUS would send them now */
     uint8_t configured;       /* 1 after an accepted HELLO */
 } omni_diag_t;
-extern volatile omni_diag_t omni_diag;
+extern volatile omni_diag_t omni_diag; /* diag.c */
 
 /* clock.c: free-running microsecond clock (Timer5) and the 250 Hz control tick (Timer1). */
 void clock_init(void);
@@ -48,7 +48,9 @@ bool control_tick_take(uint32_t counts[3]);
 bool control_tick_pending_locked(void);
 /* True once per millisecond (Timer0), then false until the next one. */
 bool wake_ms_take(void);
-/* Idle until the next interrupt (at the latest the 1 kHz wake-up) unless work is waiting.
+bool wake_ms_pending_locked(void);
+
+/* idle.c: idle until the next interrupt (at the latest the 1 kHz wake-up) unless work is waiting.
  * The *_pending_locked tests read single bytes: also safe with interrupts enabled. */
 void clock_idle(void);
 

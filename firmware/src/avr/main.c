@@ -9,7 +9,6 @@
 #include "hal.h"
 #include "pins.h"
 
-volatile omni_diag_t omni_diag;
 static board_t board;
 
 /* Bytes handled per loop pass: a flood of input cannot starve the control tick. */
