@@ -27,11 +27,21 @@ typedef struct {
 /* Diagnostics the protocol does not carry (read by the simavr harness and the host tests). */
 typedef struct {
     uint32_t reports_sent;
-    uint32_t reports_dropped; /* report due but no room in the transmit queue, or late */
+    uint32_t reports_dropped; /* report due but the line busy with replies or a backlog, or late */
     uint32_t status_sent;
-    uint32_t frames_dropped; /* other frames that did not fit the transmit queue */
+    uint32_t frames_dropped; /* replies refused: the reply queue was full (also an rx error) */
     uint32_t control_ticks;
 } board_diag_t;
+
+/* A reply the protocol promises (HELLO_ACK, GAINS, a STATUS answering HEARTBEAT, STOP or an
+ * ignored velocity command), waiting for room in the transmit queue. Replies go out in the order
+ * of their requests and before any report or unrequested STATUS. HELLO_ACK and GAINS are
+ * encoded when the request is handled; a STATUS when it is sent (it carries the state then). */
+typedef struct {
+    uint8_t type;
+    uint8_t length;
+    uint8_t payload[HELLO_ACK_V1_1_SIZE];
+} board_reply_t;
 
 typedef struct {
     /* identity and transport */
@@ -42,6 +52,8 @@ typedef struct {
     uint8_t tx_seq;
     frame_parser_t parser;
     uint32_t decode_errors;   /* good-CRC frames rejected: type, length, direction, minor */
+    uint32_t lost_errors;     /* runs of received bytes lost (full buffer) and refused replies */
+    uint16_t tx_capacity;     /* the transmit queue's room when empty (read at board_init) */
     uint32_t errors_reported; /* rx error total carried by the last STATUS sent */
     uint32_t now_us;          /* time of the input being handled */
 
@@ -62,7 +74,9 @@ typedef struct {
     /* schedule */
     uint32_t next_report_us;
     uint32_t next_status_us;
-    bool status_pending; /* a reply STATUS waiting for room in the transmit queue */
+    bool status_pending; /* an unrequested STATUS (periodic, fault change) waiting for the line */
+    board_reply_t replies[REPLY_QUEUE_LEN];
+    uint8_t reply_head, reply_count;
     bool not_configured_reply_sent;
     uint32_t not_configured_reply_us;
 
@@ -87,8 +101,15 @@ typedef struct {
 
 void board_init(board_t *b, uint32_t boot_id, uint32_t now_us, board_tx_t tx,
                 board_tx_room_t tx_room, void *tx_ctx);
-/* One received byte and its arrival time (it may be a little older than the last poll). */
+/* One received byte and its arrival time (it may be a little older than the last poll). Feed a
+ * byte only while board_rx_ready(): a request is taken only when its replies can be queued. */
 void board_rx_byte(board_t *b, uint8_t byte, uint32_t arrival_us);
+/* False while replies wait for room in the transmit queue: leave received bytes where they are
+ * (the receive buffer) until then. */
+bool board_rx_ready(const board_t *b);
+/* `runs` runs of received bytes were lost before the next byte (receive buffer full): each is an
+ * rx error (docs/serial-protocol.md §2.1). */
+void board_rx_lost(board_t *b, uint8_t runs);
 /* Main-loop work at now_us: inter-byte timeout, command watchdog, encoder report (counts latched
  * at now_us), periodic and pending STATUS. */
 void board_poll(board_t *b, uint32_t now_us, const uint32_t counts[3]);
@@ -104,5 +125,6 @@ uint8_t board_state(const board_t *b);
 #define COUNTS_PER_WHEEL_REV \
     ((float)ENCODER_PPR * (float)DECODING_FACTOR * (float)GEAR_RATIO_MILLI / 1000.0f)
 #define CONTROL_DT_S (1.0f / (float)CONTROL_RATE_HZ)
+
 
 #endif

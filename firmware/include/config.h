@@ -59,6 +59,16 @@
 #define STATUS_PERIOD_MS 100
 #define NOT_CONFIGURED_STATUS_INTERVAL_MS 100
 
+/* --- transmit scheduling (docs/firmware.md, "Replies first") ------------------------------- */
+/* Replies waiting for room in the transmit queue: those of one request (HELLO_ACK + GAINS) and
+ * of the few frames one byte can release when the parser resynchronises. The board takes no
+ * received byte while one waits; a reply beyond this is refused and counted as an rx error. */
+#define REPLY_QUEUE_LEN 4
+/* A report or an unrequested STATUS is queued only while at most this many bytes wait in the
+ * transmit queue (about one frame), so a reply never waits behind a backlog of reports: at most
+ * this plus one STATUS (34 B) is ahead of it. */
+#define TX_BACKLOG_MAX_BYTES 40
+
 /* --- velocity loop (omni_base/velocity_loop.py) ---------------------------------------------- */
 #define CONTROL_RATE_HZ 250
 /* Speed is measured from the count change over this many control ticks (16 ms at 250 Hz). */

@@ -47,7 +47,7 @@ static void stop_targets(board_t *b)
 
 uint32_t board_rx_errors(const board_t *b)
 {
-    return frame_parser_errors(&b->parser) + b->decode_errors;
+    return frame_parser_errors(&b->parser) + b->decode_errors + b->lost_errors;
 }
 
 uint8_t board_state(const board_t *b)
@@ -81,14 +81,23 @@ static bool room_for(board_t *b, uint16_t bytes)
 #define REPORT_FRAME_SIZE (ENCODER_REPORT_SIZE + FRAME_OVERHEAD)
 #define STATUS_FRAME_SIZE (STATUS_SIZE + FRAME_OVERHEAD)
 
-/* STATUS now if the queue can take it and still one encoder report (reports never wait for a
- * STATUS); otherwise it stays pending and goes out from the next poll. */
-static void send_status(board_t *b)
+/* Bytes waiting in the transmit queue. */
+static uint16_t tx_backlog(board_t *b)
 {
-    if (!room_for(b, STATUS_FRAME_SIZE + REPORT_FRAME_SIZE)) {
-        b->status_pending = true;
-        return;
-    }
+    uint16_t room = b->tx_room(b->tx_ctx);
+    return room >= b->tx_capacity ? 0u : (uint16_t)(b->tx_capacity - room);
+}
+
+/* Replies first: a report or an unrequested STATUS goes only when no reply waits and the
+ * transmit queue holds at most about one frame, so a reply is never queued behind more. */
+static bool background_may_send(board_t *b, uint16_t bytes)
+{
+    return b->reply_count == 0 && tx_backlog(b) <= TX_BACKLOG_MAX_BYTES && room_for(b, bytes);
+}
+
+/* A STATUS with the state of now, if the transmit queue takes it. */
+static bool status_now(board_t *b)
+{
     uint32_t errors = board_rx_errors(b);
     if (errors > b->errors_reported)
         set_fault(b, FAULT_RX_ERRORS, true);
@@ -103,29 +112,67 @@ static void send_status(board_t *b)
         m.speeds_mrad_s[i] = b->target_mrad_s[i];
     uint8_t payload[STATUS_SIZE];
     msg_encode_status(payload, &m);
-    if (!send(b, MSG_STATUS, payload, STATUS_SIZE)) {
-        b->status_pending = true;
-        return;
-    }
+    if (!send(b, MSG_STATUS, payload, STATUS_SIZE))
+        return false;
     b->diag.status_sent++;
-    b->status_pending = false;
+    b->status_pending = false; /* any STATUS carries what an unrequested one would have */
     b->errors_reported = errors;
     set_fault(b, FAULT_RX_ERRORS, false); /* carried once: cleared after this STATUS */
     b->faults_sent = b->faults;
     b->next_status_us = b->now_us + STATUS_PERIOD_MS * US_PER_MS;
+    return true;
 }
 
-static void send_or_count(board_t *b, uint8_t type, const uint8_t *payload, uint8_t length)
+/* An unrequested STATUS (periodic, fault change, watchdog): now if the line is free of replies
+ * and backlog, otherwise it stays pending and goes out from a later poll. */
+static void send_status(board_t *b)
 {
-    if (!send(b, type, payload, length))
+    if (!background_may_send(b, STATUS_FRAME_SIZE) || !status_now(b))
+        b->status_pending = true;
+}
+
+/* Queued replies into the transmit queue, in order, as far as it has room. */
+static void flush_replies(board_t *b)
+{
+    while (b->reply_count > 0) {
+        const board_reply_t *r = &b->replies[b->reply_head];
+        bool sent = r->type == MSG_STATUS ? status_now(b) : send(b, r->type, r->payload, r->length);
+        if (!sent)
+            return;
+        b->reply_head = (uint8_t)((b->reply_head + 1u) % REPLY_QUEUE_LEN);
+        b->reply_count--;
+    }
+}
+
+/* A reply the protocol promises: sent now if it can be, else queued. A full queue (only when one
+ * byte released several frames at once) refuses it visibly: an rx error. */
+static void reply(board_t *b, uint8_t type, const uint8_t *payload, uint8_t length)
+{
+    flush_replies(b);
+    if (b->reply_count >= REPLY_QUEUE_LEN) {
         b->diag.frames_dropped++;
+        b->lost_errors++;
+        return;
+    }
+    board_reply_t *r = &b->replies[(b->reply_head + b->reply_count) % REPLY_QUEUE_LEN];
+    r->type = type;
+    r->length = length;
+    if (length)
+        memcpy(r->payload, payload, length);
+    b->reply_count++;
+    flush_replies(b);
+}
+
+static void reply_status(board_t *b)
+{
+    reply(b, MSG_STATUS, NULL, 0);
 }
 
 static void send_gains(board_t *b)
 {
     uint8_t payload[GAINS_SIZE];
     msg_encode_gains(payload, &b->gains_wire);
-    send_or_count(b, MSG_GAINS, payload, GAINS_SIZE);
+    reply(b, MSG_GAINS, payload, GAINS_SIZE);
 }
 
 /* --- receiving ---------------------------------------------------------------------------- */
@@ -169,7 +216,7 @@ static void on_hello(board_t *b, const msg_hello_t *h)
     a.max_wheel_speed_mrad_s = MAX_WHEEL_SPEED_MRAD_S;
     uint8_t payload[HELLO_ACK_V1_1_SIZE];
     uint8_t n = msg_encode_hello_ack(payload, &a);
-    send_or_count(b, MSG_HELLO_ACK, payload, n);
+    reply(b, MSG_HELLO_ACK, payload, n);
     if (accepted && a.extended && b->minor >= 1)
         send_gains(b);
 }
@@ -183,7 +230,7 @@ static void on_set_wheel_velocities(board_t *b, const frame_t *f, const int32_t 
                 b->not_configured_reply_us + NOT_CONFIGURED_STATUS_INTERVAL_MS * US_PER_MS)) {
             b->not_configured_reply_sent = true;
             b->not_configured_reply_us = b->now_us;
-            send_status(b);
+            reply_status(b);
         }
         return;
     }
@@ -210,7 +257,7 @@ static void on_stop(board_t *b, const frame_t *f)
 {
     stop_targets(b);
     b->last_command_seq = f->seq;
-    send_status(b);
+    reply_status(b);
 }
 
 static void on_set_gains(board_t *b, const msg_gains_t *g)
@@ -248,7 +295,7 @@ static void on_frame(void *ctx, const frame_t *f)
         uint32_t host_time_ms;
         ok = msg_decode_heartbeat(f, &host_time_ms);
         if (ok)
-            send_status(b);
+            reply_status(b);
         break;
     }
     case MSG_SET_GAINS: {
@@ -292,6 +339,17 @@ void board_init(board_t *b, uint32_t boot_id, uint32_t now_us, board_tx_t tx,
     b->gains_wire.kp_e4 = DEFAULT_KP_E4;
     b->gains_wire.ki_e4 = DEFAULT_KI_E4;
     b->gains = vl_gains_from_wire(DEFAULT_KFF_E4, DEFAULT_KP_E4, DEFAULT_KI_E4);
+    b->tx_capacity = tx_room(tx_ctx); /* the queue is empty now */
+}
+
+bool board_rx_ready(const board_t *b)
+{
+    return b->reply_count == 0;
+}
+
+void board_rx_lost(board_t *b, uint8_t runs)
+{
+    b->lost_errors += runs;
 }
 
 void board_rx_byte(board_t *b, uint8_t byte, uint32_t arrival_us)
@@ -306,6 +364,7 @@ void board_rx_byte(board_t *b, uint8_t byte, uint32_t arrival_us)
 void board_poll(board_t *b, uint32_t now_us, const uint32_t counts[3])
 {
     b->now_us = now_us;
+    flush_replies(b);
     frame_parser_expire(&b->parser, now_us, on_frame, b);
 
     /* Command watchdog: only a velocity command keeps non-zero targets alive. */
@@ -318,7 +377,7 @@ void board_poll(board_t *b, uint32_t now_us, const uint32_t counts[3])
     }
 
     if (due(now_us, b->next_report_us)) {
-        if (room_for(b, REPORT_FRAME_SIZE)) {
+        if (background_may_send(b, REPORT_FRAME_SIZE)) {
             msg_encoder_report_t r;
             r.boot_id = b->boot_id;
             r.board_time_us = now_us;

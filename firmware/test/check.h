@@ -77,6 +77,9 @@ void check_fail(const char *file, int line, const char *what);
     X(test_board_control_loop)                \
     X(test_board_saturation_and_stall)        \
     X(test_board_tx_back_pressure)            \
+    X(test_board_replies_first_none_dropped)  \
+    X(test_board_reply_queue_overflow_is_an_rx_error) \
+    X(test_board_lost_bytes_are_rx_errors)    \
     X(test_board_late_bytes_keep_board_time_monotonic) \
     X(test_board_time_wrap)
 

@@ -25,9 +25,16 @@ typedef struct {
 static struct {
     sent_t frames[4096];
     unsigned n;
-    uint16_t room; /* what tx_room reports */
+    uint16_t room; /* what tx_room reports (a fixed room unless `line` is on) */
     unsigned crc_failures;
+    /* A transmit queue of `room` bytes drained by a 115200-baud line (line_ms): */
+    bool line;
+    uint16_t queued;       /* bytes in it */
+    uint32_t line_us;      /* time the line has left over from the last drain */
 } out;
+
+/* One byte on the line: UBRR0 = 16 with U2X0 is 117 647 Bd, 10 bit periods per byte: 85 us. */
+#define LINE_BYTE_US 85u
 
 static board_t b;
 static uint32_t now_us;
@@ -38,8 +45,10 @@ static board_drive_t drive;
 static bool cap_tx(void *ctx, const uint8_t *frame, uint8_t length)
 {
     (void)ctx;
-    if (length > out.room)
+    if (length > (out.line ? (uint16_t)(out.room - out.queued) : out.room))
         return false;
+    if (out.line)
+        out.queued = (uint16_t)(out.queued + length);
     if (out.n >= sizeof out.frames / sizeof out.frames[0])
         return true;
     uint16_t crc = crc16(frame + 2, (size_t)length - 4u);
@@ -58,7 +67,7 @@ static bool cap_tx(void *ctx, const uint8_t *frame, uint8_t length)
 static uint16_t cap_room(void *ctx)
 {
     (void)ctx;
-    return out.room;
+    return out.line ? (uint16_t)(out.room - out.queued) : out.room;
 }
 
 static void start(void)
@@ -99,6 +108,39 @@ static void run_ms(unsigned ms)
             board_control_tick(&b, counts, &drive);
         poll();
     }
+}
+
+/* 1 ms steps with the transmit queue drained at the line's rate and `feed` bytes of host input
+ * handed over only while the board takes them (as the AVR main loop does). */
+static const uint8_t *line_input;
+static size_t line_input_n;
+static void line_ms(unsigned ms)
+{
+    for (unsigned i = 0; i < ms; i++) {
+        now_us += 1000u;
+        out.line_us += 1000u;
+        uint16_t sent = (uint16_t)(out.line_us / LINE_BYTE_US);
+        if (sent > out.queued)
+            sent = out.queued;
+        out.queued = (uint16_t)(out.queued - sent);
+        out.line_us = out.queued ? out.line_us % LINE_BYTE_US : 0u;
+        /* the host's bytes arrive at the line rate too: about 11 per ms */
+        for (unsigned k = 0; k < 11u && line_input_n > 0 && board_rx_ready(&b); k++) {
+            board_rx_byte(&b, *line_input++, now_us);
+            line_input_n--;
+        }
+        if ((now_us / 1000u) % 4u == 0u)
+            board_control_tick(&b, counts, &drive);
+        poll();
+    }
+}
+
+static void start_line(void)
+{
+    start();
+    out.line = true;
+    out.room = 255; /* the AVR's ring */
+    board_init(&b, BOOT_ID, now_us, cap_tx, cap_room, NULL);
 }
 
 static void hello(uint16_t watchdog_ms, uint16_t report_ms, int minor)
@@ -798,18 +840,142 @@ void test_board_tx_back_pressure(void)
     CHECK_EQ(out.n, 0);
     CHECK_EQ(b.diag.reports_dropped, 1);
     CHECK(b.status_pending);
-    /* Room for a report but not for a STATUS plus a report: the report goes, STATUS waits. */
-    out.room = 40;
+    /* A backlog of more than about one frame: reports and unrequested STATUS wait (replies
+     * first, so they never queue behind reports). */
+    out.room = (uint16_t)(1000u - TX_BACKLOG_MAX_BYTES - 1u);
     run_ms(DEFAULT_REPORT_PERIOD_MS);
-    CHECK_EQ(count_type(MSG_ENCODER_REPORT, 0), 1);
-    CHECK_EQ(count_type(MSG_STATUS, 0), 0);
+    CHECK_EQ(out.n, 0);
     out.room = 1000;
     poll();
     CHECK_EQ(count_type(MSG_STATUS, 0), 1);
     CHECK(!b.status_pending);
+    run_ms(DEFAULT_REPORT_PERIOD_MS);
+    CHECK_EQ(count_type(MSG_ENCODER_REPORT, 0), 1);
     /* Only frames that left advance the seq: the host sees no gap. */
     check_seq_consecutive();
     CHECK_EQ(out.frames[0].seq, 0);
+}
+
+/* Frames of a host burst, back to back, as one byte string. */
+static size_t burst(uint8_t *buf, uint8_t type, const uint8_t *payload, uint8_t length, int n)
+{
+    size_t k = 0;
+    for (int i = 0; i < n; i++)
+        k += frame_encode(buf + k, type, host_seq++, payload, length);
+    return k;
+}
+
+void test_board_replies_first_none_dropped(void)
+{
+    /* Reports at the shortest period on a draining 115200 line: every promised reply comes, one
+     * per request, in order, before the reports that were due meanwhile. */
+    start_line();
+    hello(200, 3, 1);
+    CHECK_EQ(out.frames[out.n - 2].type, MSG_HELLO_ACK);
+    CHECK_EQ(out.frames[out.n - 1].type, MSG_GAINS);
+    CHECK_EQ(b.report_period_ms, REPORT_PERIOD_MS_MIN);
+    line_ms(200);
+    unsigned reports_before = count_type(MSG_ENCODER_REPORT, 0);
+    CHECK(reports_before >= 200u / REPORT_PERIOD_MS_MIN - 2u);
+    for (int round = 0; round < 5; round++) {
+        /* 10 HEARTBEATs back to back (340 B of replies: more than the transmit queue holds),
+         * then a HELLO: 10 STATUS, then HELLO_ACK and GAINS. */
+        static uint8_t input[20 * FRAME_MAX_SIZE];
+        uint8_t hb[4] = {1, 2, 3, 4};
+        uint8_t hp[6] = {1, 200, 0, 3, 0, 1};
+        size_t n = burst(input, MSG_HEARTBEAT, hb, 4, 10);
+        n += burst(input + n, MSG_HELLO, hp, 6, 1);
+        line_input = input;
+        line_input_n = n;
+        unsigned from = out.n;
+        uint32_t t0 = now_us;
+        line_ms(60);
+        CHECK_EQ(line_input_n, 0);
+        unsigned replies = 0, acks = 0, gains = 0, reports_between = 0;
+        uint32_t last_reply_us = 0;
+        for (unsigned i = from; i < out.n; i++) {
+            uint8_t type = out.frames[i].type;
+            if (type == MSG_STATUS && acks == 0) {
+                replies++;
+                last_reply_us = out.frames[i].at_us;
+            } else if (type == MSG_HELLO_ACK) {
+                CHECK_EQ(replies, 10);
+                acks++;
+                last_reply_us = out.frames[i].at_us;
+            } else if (type == MSG_GAINS) {
+                CHECK_EQ(acks, 1);
+                gains++;
+            } else if (type == MSG_ENCODER_REPORT && acks == 0) {
+                reports_between++;
+            }
+        }
+        CHECK_EQ(replies, 10);
+        CHECK_EQ(acks, 1);
+        CHECK_EQ(gains, 1);
+        /* Queued as fast as the line drains: 11 replies of 34 B (+ 32 B) in about 35 ms. */
+        CHECK(last_reply_us - t0 <= 40000u);
+        CHECK(reports_between <= 3);
+        CHECK_EQ(b.diag.frames_dropped, 0);
+        CHECK_EQ(board_rx_errors(&b), 0);
+        line_ms(40);
+    }
+    /* Reports resume at the period. */
+    unsigned from = out.n;
+    line_ms(90);
+    CHECK(count_type(MSG_ENCODER_REPORT, from) >= 90u / REPORT_PERIOD_MS_MIN - 2u);
+    check_seq_consecutive();
+}
+
+void test_board_reply_queue_overflow_is_an_rx_error(void)
+{
+    /* One byte can release several frames: a candidate whose corrupted length (64) held the
+     * frames behind it is rejected at its 72nd byte, and the parser finds them all. With the
+     * transmit queue full, the replies beyond the queue's REPLY_QUEUE_LEN are refused, each
+     * counted as an rx error the next STATUS carries (RX_ERRORS): none is dropped silently. */
+    start();
+    hello(200, 10, 1);
+    run_ms(5);
+    static uint8_t input[FRAME_MAX_SIZE * 8];
+    uint8_t head[4] = {0xA5, 0x5A, 0x01, 64};
+    memcpy(input, head, 4);
+    uint8_t hb[4] = {0};
+    size_t n = 4 + burst(input + 4, MSG_HEARTBEAT, hb, 4, REPLY_QUEUE_LEN + 1); /* 64 B */
+    while (n < 72u) /* pad to the claimed frame end */
+        input[n++] = 0x00;
+    uint32_t errors = board_rx_errors(&b);
+    out.room = 0; /* the line is busy */
+    unsigned from = out.n;
+    for (size_t i = 0; i < n; i++) {
+        CHECK(board_rx_ready(&b)); /* nothing queued until the 72nd byte */
+        board_rx_byte(&b, input[i], now_us);
+    }
+    CHECK(!board_rx_ready(&b));
+    CHECK_EQ(b.reply_count, REPLY_QUEUE_LEN);
+    CHECK_EQ(b.diag.frames_dropped, 1);
+    /* the CRC rejection and the refused reply (and the padding skipped after the frames) */
+    CHECK(board_rx_errors(&b) >= errors + 2u);
+    out.room = 1000;
+    poll();
+    CHECK(board_rx_ready(&b));
+    CHECK_EQ(count_type(MSG_STATUS, from), REPLY_QUEUE_LEN);
+    msg_status_t first = status_of(&out.frames[from]);
+    CHECK(first.fault_flags & FAULT_RX_ERRORS);
+    CHECK(first.rx_error_count >= errors + 2u);
+    check_seq_consecutive();
+}
+
+void test_board_lost_bytes_are_rx_errors(void)
+{
+    start();
+    hello(200, 10, -1);
+    run_ms(5);
+    uint32_t errors = board_rx_errors(&b);
+    board_rx_lost(&b, 3);
+    CHECK_EQ(board_rx_errors(&b), errors + 3u);
+    heartbeat();
+    msg_status_t st = last_status();
+    CHECK(st.fault_flags & FAULT_RX_ERRORS);
+    CHECK_EQ(st.rx_error_count, errors + 3u);
 }
 
 void test_board_late_bytes_keep_board_time_monotonic(void)

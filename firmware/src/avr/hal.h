@@ -50,9 +50,10 @@ bool control_tick_pending_locked(void);
 bool wake_ms_take(void);
 bool wake_ms_pending_locked(void);
 
-/* idle.c: idle until the next interrupt (at the latest the 1 kHz wake-up) unless work is waiting.
+/* idle.c: idle until the next interrupt (at the latest the 1 kHz wake-up) unless work is waiting;
+ * received bytes count as work only if rx_wakes (the board may be holding them back).
  * The *_pending_locked tests read single bytes: also safe with interrupts enabled. */
-void clock_idle(void);
+void clock_idle(bool rx_wakes);
 
 /* motors.c: Timer4 PWM, DIR and EN. */
 void motors_init(void);
@@ -63,6 +64,8 @@ void uart_init(void);
 /* A byte and its arrival (board time, 4 us steps); `now` is a recent clock_us() (within 131 ms). */
 bool uart_getc(uint8_t *byte, uint32_t now, uint32_t *arrival_us);
 bool uart_rx_pending_locked(void);
+/* Runs of received bytes lost (receive ring full, or a USART data overrun) since the last call. */
+uint8_t uart_take_lost_runs(void);
 bool uart_send_frame(void *ctx, const uint8_t *frame, uint8_t length);
 uint16_t uart_tx_room(void *ctx);
 

@@ -6,11 +6,11 @@
 
 #include "hal.h"
 
-void clock_idle(void)
+void clock_idle(bool rx_wakes)
 {
     cli();
     if (!control_tick_pending_locked() && !wake_ms_pending_locked() &&
-        !uart_rx_pending_locked()) {
+        !(rx_wakes && uart_rx_pending_locked())) {
         sleep_enable();
         sei(); /* the instruction after SEI runs first: no wake-up is lost in between */
         sleep_cpu();

@@ -71,16 +71,23 @@ int main(void)
         /* Most wake-ups are encoder edges, which need nothing from the loop: a pass runs only
          * for the 1 ms schedule, received bytes or a control tick, and only the 1 ms one runs
          * the schedule (replies to frames go out from the byte handling itself). */
+        /* Received bytes wait in the ring while replies wait for the line (board_rx_ready):
+         * a request is taken only when its replies can be queued, none is dropped. */
         bool ms = wake_ms_take();
-        if (!ms && !uart_rx_pending_locked() && !control_tick_pending_locked()) {
-            clock_idle();
+        bool rx = board_rx_ready(&board);
+        if (!ms && !(rx && uart_rx_pending_locked()) && !control_tick_pending_locked()) {
+            clock_idle(rx);
             continue;
         }
         uint32_t loop_start = clock_us();
 
+        uint8_t lost = uart_take_lost_runs();
+        if (lost)
+            board_rx_lost(&board, lost);
         uint8_t byte;
         uint32_t arrival_us;
-        for (uint8_t i = 0; i < RX_BYTES_PER_PASS && uart_getc(&byte, loop_start, &arrival_us);
+        for (uint8_t i = 0; i < RX_BYTES_PER_PASS && board_rx_ready(&board) &&
+                            uart_getc(&byte, loop_start, &arrival_us);
              i++)
             board_rx_byte(&board, byte, arrival_us);
 
@@ -94,7 +101,7 @@ int main(void)
         }
         if (!ms) {
             debug_hang_check();
-            clock_idle();
+            clock_idle(board_rx_ready(&board));
             continue;
         }
 
@@ -118,6 +125,6 @@ int main(void)
         }
         update_diag(loop_start);
         debug_hang_check();
-        clock_idle();
+        clock_idle(board_rx_ready(&board));
     }
 }

@@ -12,6 +12,8 @@
 static uint8_t rx_ring[RX_RING];
 static uint16_t rx_time[RX_RING];          /* arrival, board time / 4 us, low 16 bits */
 static volatile uint8_t rx_head, rx_tail; /* head: ISR writes; tail: main loop */
+static volatile uint8_t rx_lost_runs;     /* runs of bytes lost, not yet taken (ISR counts) */
+static bool rx_losing;                    /* the ISR is inside a run of lost bytes */
 static uint8_t tx_ring[256];
 static volatile uint8_t tx_head, tx_tail; /* head: main loop; tail: ISR */
 
@@ -19,14 +21,21 @@ ISR(USART0_RX_vect)
 {
     uint8_t status = UCSR0A;
     uint8_t byte = UDR0;
-    if (status & _BV(DOR0))
+    if (status & _BV(DOR0)) { /* the USART lost a byte before this one */
         omni_diag.rx_overflows++;
+        if (!rx_losing && rx_lost_runs < 255u)
+            rx_lost_runs++;
+    }
     uint8_t head = rx_head;
     uint8_t next = (uint8_t)((head + 1u) % RX_RING);
     if (next == rx_tail) {
         omni_diag.rx_overflows++;
+        if (!rx_losing && rx_lost_runs < 255u)
+            rx_lost_runs++;
+        rx_losing = true;
         return;
     }
+    rx_losing = false;
     rx_ring[head] = byte;
     rx_time[head] = (uint16_t)(clock_us_locked() >> 2);
     rx_head = next;
@@ -66,6 +75,16 @@ bool uart_getc(uint8_t *byte, uint32_t now, uint32_t *arrival_us)
     *arrival_us = now - (uint32_t)((int32_t)age_4us * 4);
     rx_tail = (uint8_t)((tail + 1u) % RX_RING);
     return true;
+}
+
+uint8_t uart_take_lost_runs(void)
+{
+    uint8_t sreg = SREG;
+    __asm__ __volatile__("cli" ::: "memory");
+    uint8_t runs = rx_lost_runs;
+    rx_lost_runs = 0;
+    SREG = sreg;
+    return runs;
 }
 
 bool uart_rx_pending_locked(void)
