@@ -214,3 +214,44 @@ def test_a_flood_beyond_the_receive_buffer_is_refused_visibly(host: Host) -> Non
     assert diag["rx_overflows"] > 0 and diag["frames_dropped"] == 0
     assert host.board.rx_errors > errors
     assert any(m.faults & p.Fault.RX_ERRORS for m in statuses)
+
+
+def _boot(board: SimavrBoard) -> tuple[int, int]:
+    board.step(0.0)  # the board's time 0
+    board.step(0.05)  # booted: the id is derived and the counter written
+    diag = board.diag()
+    return int(diag["boot_id"]), int(diag["reset_counter"])  # type: ignore[arg-type]
+
+
+def test_a_restarted_harness_is_a_power_cycle_of_the_same_board(tmp_path: Path) -> None:
+    """The EEPROM is kept beside the link (``--link PATH`` → ``PATH.eeprom``): a new run of the
+    harness finds the reset counter where the last one left it, so every start is a new boot id
+    (as on a Mega) and a reconnecting host sees the reboot by boot id."""
+    try:
+        board = SimavrBoard(str(tmp_path / "board"))
+    except SimavrUnavailableError as exc:
+        pytest.skip(str(exc))
+    ids = []
+    try:
+        for expected_counter in (1, 2, 3):
+            boot_id, counter = _boot(board)
+            assert counter == expected_counter
+            ids.append(boot_id)
+            board = board.restarted()
+    finally:
+        board.close()
+    assert len(set(ids)) == 3 and 0 not in ids
+    assert (tmp_path / "board.eeprom").stat().st_size == 4096
+    # An explicit file, without a link, does the same; "-" is a blank chip at every start.
+    kept = tmp_path / "kept.eeprom"
+    first = SimavrBoard(eeprom_path=kept)
+    try:
+        a = _boot(first)
+        first = first.restarted()
+        b = _boot(first)
+        first = first.power_cycled()  # blank: the counter restarts, the first id comes back
+        c = _boot(first)
+    finally:
+        first.close()
+    assert (a[1], b[1], c[1]) == (1, 2, 1)
+    assert a[0] != b[0] and c[0] == a[0]

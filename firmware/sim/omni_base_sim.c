@@ -135,6 +135,13 @@ static uint8_t eeprom_before_boot[4096];
 static uint32_t eeprom_size;
 static uint8_t *sram_before_boot;
 
+/* --eeprom FILE: the chip's EEPROM kept across runs, so a restart of the harness is a power cycle
+ * of the same board (its reset counter goes on) */
+static const char *eeprom_path;
+static uint8_t eeprom_saved[4096];
+static unsigned eeprom_checks;
+static void save_eeprom(void);
+
 static volatile sig_atomic_t stop_requested;
 
 /* --profile: cycles spent at each flash word address while awake */
@@ -666,6 +673,8 @@ static void run_until(avr_cycle_count_t target)
         if (avr->cycle >= next_service) {
             read_host();
             next_service = avr->cycle + SERVICE_CYCLES;
+            if (++eeprom_checks % 100 == 0) /* every 10 ms */
+                save_eeprom();
             /* a reset from inside (the watchdog) drops every cycle timer: the motors and
              * encoders must not freeze with it */
             if (!timer_scheduled(model_timer, NULL)) {
@@ -698,6 +707,54 @@ static int write_profile(const char *path)
         if (profile_cycles[w])
             fprintf(f, "%06x %llu\n", w * 2, (unsigned long long)profile_cycles[w]);
     return fclose(f);
+}
+
+/* The EEPROM into its file when it changed since the last save (tmp + rename: a killed harness
+ * leaves the old or the new content, never half of it). */
+static void save_eeprom(void)
+{
+    if (!eeprom_path || !eeprom_size)
+        return;
+    uint8_t now[sizeof eeprom_saved];
+    avr_eeprom_desc_t d = {.ee = now, .offset = 0, .size = eeprom_size};
+    avr_ioctl(avr, AVR_IOCTL_EEPROM_GET, &d);
+    if (!memcmp(now, eeprom_saved, eeprom_size))
+        return;
+    char tmp[4096];
+    snprintf(tmp, sizeof tmp, "%s.tmp%d", eeprom_path, (int)getpid());
+    FILE *f = fopen(tmp, "wb");
+    if (!f || fwrite(now, 1, eeprom_size, f) != eeprom_size || fclose(f) != 0 ||
+        rename(tmp, eeprom_path) != 0) {
+        fprintf(stderr, "omni_base_sim: cannot write %s: %s\n", eeprom_path, strerror(errno));
+        unlink(tmp);
+        eeprom_path = NULL; /* say it once */
+        return;
+    }
+    memcpy(eeprom_saved, now, eeprom_size);
+}
+
+/* The EEPROM from its file, if there is one of the chip's size; else it stays as the ELF left it
+ * (blank: a new board). */
+static void load_eeprom(void)
+{
+    avr_eeprom_desc_t d = {.ee = eeprom_saved, .offset = 0, .size = eeprom_size};
+    if (eeprom_size)
+        avr_ioctl(avr, AVR_IOCTL_EEPROM_GET, &d);
+    if (!eeprom_path || !eeprom_size)
+        return;
+    FILE *f = fopen(eeprom_path, "rb");
+    if (!f)
+        return;
+    uint8_t buf[sizeof eeprom_saved];
+    size_t n = fread(buf, 1, sizeof buf, f);
+    fclose(f);
+    if (n != eeprom_size) {
+        fprintf(stderr, "omni_base_sim: %s is %zu bytes, not this chip's %u: ignored\n",
+                eeprom_path, n, eeprom_size);
+        return;
+    }
+    memcpy(eeprom_saved, buf, n);
+    avr_ioctl(avr, AVR_IOCTL_EEPROM_SET, &d);
 }
 
 static void snapshot_before_boot(void)
@@ -939,7 +996,7 @@ static void usage(FILE *out)
 {
     fputs("usage: omni_base_sim [--link PATH] [--lockstep] [--reverse-motor N] [--swap-encoder N]\n"
           "                     [--reversed-motor I] [--swapped-encoder I] [--stall-wheel I]\n"
-          "                     [--reset-on-open] [--profile PATH] FIRMWARE.elf\n"
+          "                     [--reset-on-open] [--profile PATH] [--eeprom FILE|-] FIRMWARE.elf\n"
           "Runs the omni_base motor-board firmware on a simulated ATmega2560 (16 MHz):\n"
           "USART0 on a pseudo-terminal (its path is printed on stdout), three modelled\n"
           "motors and encoders on the board's pins. Real time until SIGINT/SIGTERM,\n"
@@ -952,6 +1009,10 @@ static void usage(FILE *out)
           "                     Python emulator's options; all repeatable\n"
           "  --reset-on-open    reset the chip whenever a host opens the port, as an Arduino\n"
           "                     Mega's DTR auto-reset does\n"
+          "  --eeprom FILE      keep the chip's EEPROM in FILE across runs: a restart is a power\n"
+          "                     cycle of the same board (its boot counter goes on); default\n"
+          "                     PATH.eeprom with --link PATH, none without; '-': none (every\n"
+          "                     start is a new, blank chip)\n"
           "  --profile PATH     count the awake cycles per instruction address; written to PATH\n"
           "                     (\"address cycles\" lines) at exit\n"
           "  --lockstep         simulated time moves only on commands, one line each on stdin:\n"
@@ -978,12 +1039,17 @@ int main(int argc, char **argv)
 {
     const char *elf = NULL;
     bool lockstep = false;
+    bool eeprom_default = true;
     bool reverse[N_WHEELS] = {0}, swap[N_WHEELS] = {0}, stall[N_WHEELS] = {0};
     for (int i = 1; i < argc; i++) {
         if (!strcmp(argv[i], "--link") && i + 1 < argc)
             link_path = argv[++i];
         else if (!strcmp(argv[i], "--profile") && i + 1 < argc)
             profile_path = argv[++i];
+        else if (!strcmp(argv[i], "--eeprom") && i + 1 < argc) {
+            eeprom_path = argv[++i];
+            eeprom_default = false;
+        }
         else if (!strcmp(argv[i], "--reset-on-open"))
             reset_on_open = true;
         else if (!strcmp(argv[i], "--lockstep"))
@@ -1012,6 +1078,13 @@ int main(int argc, char **argv)
         usage(stderr);
         return 2;
     }
+    static char default_eeprom[4096];
+    if (eeprom_default && link_path) { /* the board at --link PATH keeps its EEPROM beside it */
+        snprintf(default_eeprom, sizeof default_eeprom, "%s.eeprom", link_path);
+        eeprom_path = default_eeprom;
+    }
+    if (eeprom_path && !strcmp(eeprom_path, "-"))
+        eeprom_path = NULL;
 
     avr_global_logger_set(quiet_logger);
     elf_firmware_t fw;
@@ -1029,6 +1102,7 @@ int main(int argc, char **argv)
     avr->frequency = (uint32_t)F_CPU_HZ; /* the board's crystal, whatever the ELF says */
     avr->vcc = avr->avcc = avr->aref = 5000; /* mV: the Mega's 5 V rail (the ADC needs them) */
     eeprom_size = avr->e2end + 1 <= sizeof eeprom_before_boot ? avr->e2end + 1 : 0;
+    load_eeprom();
 
     uint32_t flags = 0; /* no console echo, no sleeping in status polls: we keep time ourselves */
     avr_ioctl(avr, AVR_IOCTL_UART_SET_FLAGS('0'), &flags);
@@ -1075,6 +1149,7 @@ int main(int argc, char **argv)
     if (!cpu_alive())
         fprintf(stderr, "omni_base_sim: the CPU stopped (state %d) at %.6f s\n", avr->state,
             cycles_to_s(avr->cycle));
+    save_eeprom();
     close_pty();
     if (profile_path && write_profile(profile_path) != 0)
         fprintf(stderr, "omni_base_sim: cannot write %s: %s\n", profile_path, strerror(errno));

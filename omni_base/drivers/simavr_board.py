@@ -283,7 +283,10 @@ class SimavrBoard:
         swapped_encoders: Iterable[int] = (),
         profile_path: str | os.PathLike[str] | None = None,
         reset_on_open: bool = False,
+        eeprom_path: str | os.PathLike[str] | None = None,
     ) -> None:
+        """``eeprom_path``: the file the chip's EEPROM is kept in across harness runs (None: the
+        harness's default, ``link_path + ".eeprom"`` when linked; ``"-"``: none, a blank chip)."""
         harness = harness or locate_harness()
         firmware = firmware or locate_firmware()
         self.harness = Path(harness)
@@ -316,7 +319,10 @@ class SimavrBoard:
             args += ["--profile", str(profile_path)]
         if reset_on_open:  # an Arduino Mega's DTR auto-reset
             args.append("--reset-on-open")
+        if eeprom_path is not None:
+            args += ["--eeprom", str(eeprom_path)]
         self.reset_on_open = reset_on_open
+        self.eeprom_path = eeprom_path
         args.append(str(self.firmware))
         self._proc = subprocess.Popen(
             args, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, bufsize=1
@@ -511,8 +517,17 @@ class SimavrBoard:
         self._command("deaf 1")
 
     def power_cycled(self) -> SimavrBoard:
-        """Switch off and on: a new chip (RAM, EEPROM and counters as at the first power-up,
-        hence the same boot id as that boot) on the same link; this one is closed."""
+        """Switch off and on a board that keeps nothing: a new, blank chip (RAM, EEPROM and
+        counters as at the first power-up, hence the same boot id as that boot: a firmware whose
+        boot-counter write was lost) on the same link; this one is closed."""
+        return self._restart("-")
+
+    def restarted(self) -> SimavrBoard:
+        """Switch off and on the same board: the harness runs again with this chip's EEPROM
+        (its reset counter goes on, so the boot id is a new one); this one is closed."""
+        return self._restart(self.eeprom_path)
+
+    def _restart(self, eeprom_path: str | os.PathLike[str] | None) -> SimavrBoard:
         self.close()
         return SimavrBoard(
             self.link_path,
@@ -522,6 +537,7 @@ class SimavrBoard:
             self.reversed_motors,
             self.swapped_encoders,
             reset_on_open=self.reset_on_open,
+            eeprom_path=eeprom_path,
         )
 
     def close(self) -> None:
