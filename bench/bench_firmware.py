@@ -13,6 +13,9 @@
      16 MHz); a firmware that never sleeps reads 100 %; plus the firmware's longest loop pass
      and the functions the awake cycles went to (the harness's --profile);
    - simulated / real time of the harness alone (its `run` commands), and of the whole loop.
+3. The same with encoders of twice the resolution (600 ppr: the firmware built with
+   -DENCODER_PPR=600, the harness run with --encoder-ppr 600), i.e. twice the edge rate: the
+   headroom for finer encoders (issue 17).
 
 Run: python bench/bench_firmware.py   (needs avr-gcc and simavr: .ci/run installs them)
 """
@@ -33,9 +36,11 @@ from omni_base.drivers.simavr_board import (
     SimavrBoard,
     SimavrUnavailableError,
     locate_firmware,
+    locate_firmware_variant,
     profile_by_function,
 )
 from omni_base.kinematics import BaseGeometry
+from omni_base.odometry import EncoderConfig
 
 FLASH_BUDGET_B = 32 * 1024
 RAM_BUDGET_B = 2 * 1024
@@ -72,14 +77,16 @@ class TimedBoard(SimavrBoard):
             self.sim_wall_s += time.perf_counter() - start
 
 
-def full_speed_run(firmware: Path) -> dict[str, float]:
+def full_speed_run(firmware: Path, ppr: int = 300) -> dict[str, float]:
     geometry = BaseGeometry()
     with tempfile.TemporaryDirectory() as tmp:
         link = str(Path(tmp) / "board")
         profile = Path(tmp) / "profile.txt"
-        board = TimedBoard(link, geometry, firmware=firmware, profile_path=profile)
-        backend = SerialBackend(SerialConfig(port=link))
-        driver = BaseDriver(backend, geometry, None, DriverConfig(max_wheel_speed_rad_s=30.0))
+        board = TimedBoard(link, geometry, firmware=firmware, profile_path=profile, encoder_ppr=ppr)
+        backend = SerialBackend(SerialConfig(port=link, encoder_ppr=ppr))
+        driver = BaseDriver(
+            backend, geometry, EncoderConfig(ppr=ppr), DriverConfig(max_wheel_speed_rad_s=30.0)
+        )
         reports = 0
         on_report = backend.poll
 
@@ -126,7 +133,7 @@ def full_speed_run(firmware: Path) -> dict[str, float]:
     lost = [abs(((e & 0xFFFFFFFF) - c + 2**31) % 2**32 - 2**31) for c, e in zip(counts, edges)]
     return {
         "wheel_speed_rad_s": min(moving.speeds_rad_s),
-        "edge_rate_hz": min(moving.speeds_rad_s) * 1200 / (2 * 3.141592653589793),
+        "edge_rate_hz": min(moving.speeds_rad_s) * 4 * ppr / (2 * 3.141592653589793),
         "edges_per_wheel": min(abs(e) for e in edges),
         "edges_lost": max(lost),
         "encoder_errors": sum(final_diag["encoder_errors"]),  # type: ignore[arg-type]
@@ -169,9 +176,21 @@ def main() -> int:
     except SimavrUnavailableError as exc:
         print(f"simulation: cannot run: {exc}")
         return 1
+    report(r, "300 ppr encoders (the paper's)", profile=True)
+    try:
+        fine = locate_firmware_variant("ppr600", "-DENCODER_PPR=600")
+        r2 = full_speed_run(fine, ppr=600)
+    except SimavrUnavailableError as exc:
+        print(f"600 ppr: cannot run: {exc}")
+        return 1
+    report(r2, "600 ppr encoders (twice the edge rate)", profile=True)
+    return 0
+
+
+def report(r: dict, title: str, profile: bool) -> None:
     expected_reports = round(RUN_S * REPORT_RATE_HZ)
     print(
-        f"\n{RUN_S:.0f} s simulated, all wheels commanded at {SPEED_RAD_S:.0f} rad/s "
+        f"\n== {title}: {RUN_S:.0f} s simulated, all wheels commanded at {SPEED_RAD_S:.0f} rad/s "
         f"(reached {r['wheel_speed_rad_s']:.2f} rad/s: {r['edge_rate_hz']:.0f} edges/s per wheel)"
     )
     print(f"encoder edges lost:        {r['edges_lost']} (of {r['edges_per_wheel']} per wheel)")
@@ -189,14 +208,14 @@ def main() -> int:
             f"mean {100 * r['load_mean']:.1f} %"
         )
     print(f"longest main-loop pass:    {r['max_loop_us']} us (firmware's own measure)")
-    print("where the awake cycles went (from power-up to the end of the run):")
-    for name, cycles in r["hot"][:8]:
-        print(f"  {100 * cycles / r['run_cycles']:5.1f} % of all cycles  {name}")
+    if profile:
+        print("where the awake cycles went (from power-up to the end of the run):")
+        for name, cycles in r["hot"][:8]:
+            print(f"  {100 * cycles / r['run_cycles']:5.1f} % of all cycles  {name}")
     print(
         f"simulated / real time:     {r['harness_ratio']:.2f}x for the harness alone, "
         f"{r['loop_ratio']:.2f}x with the Python host in lock-step"
     )
-    return 0
 
 
 if __name__ == "__main__":

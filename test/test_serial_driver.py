@@ -46,7 +46,7 @@ BOARDS = ["emulator", "firmware"]
 # (10 ms); the firmware also takes 4.5 ms to boot and its new clock mapping starts coarse.
 REBOOT_HEADING_DEG = {"emulator": 1.0, "firmware": 1.5}
 # Age of the host's newest sample: a report period plus a tick; the firmware's reports also take
-# 2.6 ms on the line and are handed on by the kernel a tick later now and then on a busy machine.
+# 2.4 ms on the line and are handed on by the kernel a tick later now and then on a busy machine.
 SAMPLE_AGE_S = {"emulator": 0.02, "firmware": 0.03}
 # How closely the odometry's wheel speeds follow a settled command: the emulator's plant follows
 # it exactly; the firmware's PI loop measures speed over 16 ms, where one count is 0.33 rad/s,

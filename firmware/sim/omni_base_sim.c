@@ -54,8 +54,9 @@
 /* Reference motor and encoder (FIRMWARE-DESIGN.md). */
 #define MOTOR_MAX_SPEED_RAD_S 30.0
 #define MOTOR_TIME_CONSTANT_S 0.05
-#define EDGES_PER_REV 1200.0 /* 300 ppr x4, gear 1 */
-#define EDGE_RAD (2.0 * M_PI / EDGES_PER_REV)
+#define ENCODER_PPR_DEFAULT 300 /* x4 decoding, gear 1: 1200 edges per revolution */
+static double edge_rad = 2.0 * M_PI / (4.0 * ENCODER_PPR_DEFAULT); /* --encoder-ppr */
+#define EDGE_RAD edge_rad
 
 /* The model samples its inputs every 100 us: 5 PWM periods, 1/500 of the motor's time constant. */
 #define MODEL_STEP_CYCLES 1600
@@ -996,7 +997,8 @@ static void usage(FILE *out)
 {
     fputs("usage: omni_base_sim [--link PATH] [--lockstep] [--reverse-motor N] [--swap-encoder N]\n"
           "                     [--reversed-motor I] [--swapped-encoder I] [--stall-wheel I]\n"
-          "                     [--reset-on-open] [--profile PATH] [--eeprom FILE|-] FIRMWARE.elf\n"
+          "                     [--reset-on-open] [--profile PATH] [--eeprom FILE|-]\n"
+          "                     [--encoder-ppr N] FIRMWARE.elf\n"
           "Runs the omni_base motor-board firmware on a simulated ATmega2560 (16 MHz):\n"
           "USART0 on a pseudo-terminal (its path is printed on stdout), three modelled\n"
           "motors and encoders on the board's pins. Real time until SIGINT/SIGTERM,\n"
@@ -1009,6 +1011,8 @@ static void usage(FILE *out)
           "                     Python emulator's options; all repeatable\n"
           "  --reset-on-open    reset the chip whenever a host opens the port, as an Arduino\n"
           "                     Mega's DTR auto-reset does\n"
+          "  --encoder-ppr N    encoder pulses per motor revolution (x4 edges; default 300);\n"
+          "                     the firmware must be built for the same ENCODER_PPR\n"
           "  --eeprom FILE      keep the chip's EEPROM in FILE across runs: a restart is a power\n"
           "                     cycle of the same board (its boot counter goes on); default\n"
           "                     PATH.eeprom with --link PATH, none without; '-': none (every\n"
@@ -1046,7 +1050,13 @@ int main(int argc, char **argv)
             link_path = argv[++i];
         else if (!strcmp(argv[i], "--profile") && i + 1 < argc)
             profile_path = argv[++i];
-        else if (!strcmp(argv[i], "--eeprom") && i + 1 < argc) {
+        else if (!strcmp(argv[i], "--encoder-ppr") && i + 1 < argc) {
+            char *end;
+            long ppr = strtol(argv[++i], &end, 10);
+            if (*end || ppr < 1 || ppr > 100000)
+                die("--encoder-ppr must be 1..100000, got '%s'", argv[i]);
+            edge_rad = 2.0 * M_PI / (4.0 * (double)ppr);
+        } else if (!strcmp(argv[i], "--eeprom") && i + 1 < argc) {
             eeprom_path = argv[++i];
             eeprom_default = false;
         }

@@ -175,6 +175,16 @@ def locate_harness(build: bool = True) -> Path:
     return _tool(HARNESS_ENV, DEFAULT_HARNESS, "simavr harness")
 
 
+def locate_firmware_variant(name: str, defines: str, build: bool = True) -> Path:
+    """A firmware ELF built with other compile-time options (``make DEFINES=...``) into
+    firmware/build/NAME/, e.g. ``("ppr600", "-DENCODER_PPR=600")`` for a finer encoder."""
+    make_args = (f"BUILD=build/{name}", f"DEFINES={defines}")
+    if build:
+        _make(REPO_ROOT / "firmware", ("avr-gcc",), None, make_args)
+    path = REPO_ROOT / "firmware" / "build" / name / "omni_base.elf"
+    return _tool("", path, f"firmware ELF ({defines})", make_args)
+
+
 def locate_firmware(build: bool = True, counter_bits: int = 32) -> Path:
     """The firmware ELF, (re)built once per process with ``make -C firmware``. The 16-bit-counter
     variant (``COUNTER_BITS=16``) is built beside it, in firmware/build/counter16/; the
@@ -284,9 +294,12 @@ class SimavrBoard:
         profile_path: str | os.PathLike[str] | None = None,
         reset_on_open: bool = False,
         eeprom_path: str | os.PathLike[str] | None = None,
+        encoder_ppr: int | None = None,
     ) -> None:
         """``eeprom_path``: the file the chip's EEPROM is kept in across harness runs (None: the
-        harness's default, ``link_path + ".eeprom"`` when linked; ``"-"``: none, a blank chip)."""
+        harness's default, ``link_path + ".eeprom"`` when linked; ``"-"``: none, a blank chip).
+        ``encoder_ppr``: the modelled encoders' pulses per revolution (None: the harness's 300);
+        the firmware must be built with the same ``ENCODER_PPR``."""
         harness = harness or locate_harness()
         firmware = firmware or locate_firmware()
         self.harness = Path(harness)
@@ -321,6 +334,9 @@ class SimavrBoard:
             args.append("--reset-on-open")
         if eeprom_path is not None:
             args += ["--eeprom", str(eeprom_path)]
+        if encoder_ppr is not None:
+            args += ["--encoder-ppr", str(encoder_ppr)]
+        self.encoder_ppr = encoder_ppr
         self.reset_on_open = reset_on_open
         self.eeprom_path = eeprom_path
         args.append(str(self.firmware))
@@ -538,6 +554,7 @@ class SimavrBoard:
             self.swapped_encoders,
             reset_on_open=self.reset_on_open,
             eeprom_path=eeprom_path,
+            encoder_ppr=self.encoder_ppr,
         )
 
     def close(self) -> None:
