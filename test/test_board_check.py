@@ -258,7 +258,8 @@ def test_command_line_against_the_real_time_emulator(tmp_path: Path) -> None:
     config = EmulatorConfig(plant=PlantConfig(wheel_speed_noise_std=0.0, slip_std=0.0))
     with BoardEmulator(config, link_path=link) as emulator:
         emulator.start()
-        # Real time: a measuring window of 0.55 s keeps the rate within 5 % on a busy machine.
+        # Real time: rates are timed by the board's clock, so a busy host that delays reports
+        # cannot stretch the measured counts per revolution.
         argv = ["--port", link, "--hold", "0.8", "--coast", "0.1", "--rim", "f,f,?"]
         lines: list[str] = []
         code = cli.main(argv, emit=lines.append)
@@ -293,3 +294,16 @@ def test_the_node_runs_the_check_with_the_drivers_parameters(tmp_path: Path) -> 
     values["board_check.rim"] = "f,x"
     assert node.run_from_values(values, lines.append) == node.EXIT_NO_BOARD
     assert "three answers" in lines[-1]
+
+
+def test_rates_are_timed_by_the_board_clock_not_by_when_reports_arrived() -> None:
+    """Reports held up on a loaded host reach it in a burst: their host times are squeezed
+    together, the board's latch times are not, and the rate must come from the latter."""
+    from omni_base.drivers.backend import EncoderSample
+    from omni_base.drivers.wiring_check import _Link, _rate
+
+    link = _Link(None, 32, clock=lambda: 0.0, sleep=lambda _dt: None, period_s=0.01)
+    for k in range(50):  # 100 counts/s on the board; the last 40 arrive within 50 ms
+        host_t = 0.01 * k if k < 10 else 0.1 + 0.00125 * (k - 10)
+        link._take(EncoderSample(host_t, (k, 0, 0), 0, board_time_s=5.0 + 0.01 * k))
+    assert _rate(link.samples, 0.0, 0) == pytest.approx(100.0, rel=1e-9)

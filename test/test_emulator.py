@@ -393,6 +393,21 @@ def test_stop_and_heartbeat_are_answered_before_the_handshake(board: Host) -> No
     assert status.last_command_seq == board.seq - 1  # STOP is a motion command in any state
 
 
+def test_a_late_step_sends_the_reports_due_before_the_reply_it_stamps_later(board: Host) -> None:
+    """A starved emulator thread must keep the board's time order on the wire: a STATUS reply
+    stamped now, ahead of reports stamped before it, reads as the board clock going back."""
+    board.send(p.Hello(1, 10, 10))
+    board.run(0.05)
+    board.send(p.Heartbeat(0))
+    board.t_s += 0.2  # the thread slept through 20 report periods
+    board.emulator.step(board.t_s)
+    got = [p.decode_message(f) for f in board.parser.feed(board.port.read(4096))]
+    stamped = [m for m in got if isinstance(m, (p.EncoderReport, p.Status))]
+    times = [m.board_time_us for m in stamped]
+    assert len(board.of(p.EncoderReport, got)) >= 19 and board.of(p.Status, got)
+    assert times == sorted(times)
+
+
 def test_what_clears_watchdog_and_speed_clamped(board: Host) -> None:
     _configure(board, p.Hello(1, 50, 10))
     board.run(0.05, p.SetWheelVelocities((99_000, 0, 0)))

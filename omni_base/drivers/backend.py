@@ -26,11 +26,15 @@ class EncoderSample(NamedTuple):
 
     ``epoch`` increases whenever the counters restarted from an unknown origin (board reboot):
     the consumer must then take the next reading as a new origin instead of a difference.
+    ``board_time_s`` is the latch instant on the board's own clock (unwrapped, any origin) where
+    the hardware reports one: a rate measured over it is free of the host's receive jitter, which
+    the mapping to host time can only bound, not remove.
     """
 
     t_s: float
     raw_counts: tuple[int, ...]
     epoch: int
+    board_time_s: float | None = None
 
 
 @dataclass

@@ -289,17 +289,10 @@ class BoardEmulator:
                 self._next_report_s = now_s
                 self._next_status_s = now_s
                 self._last_command_s = now_s
-            data = self._read_input()
-            if data:
-                data = self._apply_faults(data, self.faults.drop_rx, self.faults.garble_rx)
-            # Frame by frame, so each error is flagged before any STATUS built after it (a reply
-            # to a good frame later in the same chunk carries the flag with the count).
-            for frame in self._parser.iter_feed(data, now_s):
-                self._note_rx_errors()
-                self._handle(frame, now_s)
-            self._note_rx_errors()
-            self._watchdog(now_s)
-            # Advance the motors, latching the counters exactly at each report instant.
+            # The reports that fell due since the last step first, as a board sends them in
+            # real time: a reply stamped now_s must not precede reports stamped before it (a
+            # host reads board time going back as a reboot), however late this step runs.
+            # The motors advance latching the counters exactly at each report instant.
             while self._next_report_s <= now_s:
                 self._advance_plant(self._next_report_s)
                 self._send(
@@ -311,6 +304,16 @@ class BoardEmulator:
                 )
                 self._next_report_s += self.report_period_s
             self._advance_plant(now_s)
+            data = self._read_input()
+            if data:
+                data = self._apply_faults(data, self.faults.drop_rx, self.faults.garble_rx)
+            # Frame by frame, so each error is flagged before any STATUS built after it (a reply
+            # to a good frame later in the same chunk carries the flag with the count).
+            for frame in self._parser.iter_feed(data, now_s):
+                self._note_rx_errors()
+                self._handle(frame, now_s)
+            self._note_rx_errors()
+            self._watchdog(now_s)
             self._update_faults(now_s)
             # A change of fault_flags sends STATUS at once, except RX_ERRORS (§5.7).
             changed = int(self._flags & ~p.Fault.RX_ERRORS) != self._last_sent_flags

@@ -136,6 +136,11 @@ class BoardClock:
         self._offset_s: float | None = None
         self._last_board_s = 0.0
 
+    @property
+    def last_board_s(self) -> float:
+        """The board time of the last report given to ``host_time``, unwrapped, in seconds."""
+        return self._last_board_s
+
     def host_time(self, board_time_us: int, rx_host_s: float) -> float:
         first = not self._unwrap.has_origin
         count = self._unwrap.update(board_time_us)
@@ -476,7 +481,7 @@ class SerialBackend:
             t_s = self._clock.host_time(message.board_time_us, now_s)
             mask = (1 << self.counter_bits) - 1
             counts = tuple(c & mask for c in message.counts)
-            samples.append(EncoderSample(t_s, counts, self._epoch))
+            samples.append(EncoderSample(t_s, counts, self._epoch, self._clock.last_board_s))
         elif isinstance(message, p.Status):
             if self._state is LinkState.CONNECTED and (
                 message.state == p.BoardState.BOOTED or message.fault_flags & p.Fault.NOT_CONFIGURED

@@ -206,7 +206,8 @@ class _Link:
         self._bits = counter_bits
         self._unwrap = [CounterUnwrapper(counter_bits) for _ in range(p.N_WHEELS)]
         self._epoch: int | None = None
-        self.samples: list[tuple[float, tuple[int, ...]]] = []  # (t_s, unwrapped counts)
+        # (host t_s, unwrapped counts, latch time for rates: the board's clock where it has one)
+        self.samples: list[tuple[float, tuple[int, ...], float]] = []
         self.rebooted = False
 
     def tick(self, command: Sequence[float] | None) -> None:
@@ -222,7 +223,8 @@ class _Link:
             self.rebooted = True
         self._epoch = sample.epoch
         counts = tuple(u.update(c) for u, c in zip(self._unwrap, sample.raw_counts))
-        self.samples.append((sample.t_s, counts))
+        rate_t_s = sample.t_s if sample.board_time_s is None else sample.board_time_s
+        self.samples.append((sample.t_s, counts, rate_t_s))
 
     def now(self) -> float:
         return self._clock()
@@ -365,13 +367,14 @@ def _jog(link: _Link, wheel: int, cfg: CheckConfig, expected_cpr: float) -> Whee
 
 
 def _rate(
-    samples: list[tuple[float, tuple[int, ...]]], from_s: float, channel: int
+    samples: list[tuple[float, tuple[int, ...], float]], from_s: float, channel: int
 ) -> float | None:
-    """Counts/s of ``channel`` from the first sample at or after ``from_s`` to the last."""
+    """Counts/s of ``channel`` from the first sample received at or after host time ``from_s``
+    to the last, timed by the latch clock (a loaded host delays reports, the board does not)."""
     window = [s for s in samples if s[0] >= from_s]
-    if len(window) < 2 or window[-1][0] - window[0][0] <= 0.0:
+    if len(window) < 2 or window[-1][2] - window[0][2] <= 0.0:
         return None
-    (t_a, c_a), (t_b, c_b) = window[0], window[-1]
+    (_, c_a, t_a), (_, c_b, t_b) = window[0], window[-1]
     return (c_b[channel] - c_a[channel]) / (t_b - t_a)
 
 
