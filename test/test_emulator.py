@@ -213,23 +213,33 @@ def _readline(stream, timeout_s: float) -> str:
     return stream.readline()
 
 
-def test_command_line_prints_the_pty_and_stops_on_ctrl_c(tmp_path: Path) -> None:
-    link = tmp_path / "board"
-    proc = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "omni_base.drivers.emulator",
-            "--link",
-            str(link),
-            "--counter-bits",
-            "16",
-        ],
+def _signals_at_default(*signums: signal.Signals):
+    """A preexec_fn giving the child the default disposition of the signals a test sends: a
+    suite started as a background job (SIGINT ignored, inherited) must test what a terminal
+    would do, not what the job's parent happened to set."""
+
+    def reset() -> None:
+        for signum in signums:
+            signal.signal(signum, signal.SIG_DFL)
+
+    return reset
+
+
+def start_emulator_command(link: Path, *args: str) -> subprocess.Popen:
+    return subprocess.Popen(
+        [sys.executable, "-m", "omni_base.drivers.emulator", "--link", str(link), *args],
         stdout=subprocess.PIPE,
         stdin=subprocess.DEVNULL,
         text=True,
         cwd=Path(__file__).resolve().parents[1],
+        preexec_fn=_signals_at_default(signal.SIGINT, signal.SIGTERM),
     )
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_command_line_prints_the_pty_and_stops_on_a_signal(tmp_path: Path, signum) -> None:
+    link = tmp_path / "board"
+    proc = start_emulator_command(link, "--counter-bits", "16")
     port = None
     try:
         pty_path = _readline(proc.stdout, 10.0).strip()
@@ -246,11 +256,36 @@ def test_command_line_prints_the_pty_and_stops_on_ctrl_c(tmp_path: Path) -> None
                     ack = p.decode_message(frame)
         assert ack is not None and ack.counter_bits == 16
         port.close()
-        proc.send_signal(signal.SIGINT)
-        assert proc.wait(timeout=5) == 0
+        proc.send_signal(signum)
+        assert proc.wait(timeout=10) == 0
+        assert not os.path.lexists(link)  # the link goes with the board
     finally:
         if port is not None:
             port.close()
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        proc.stdout.close()
+
+
+def test_a_supervisor_stops_an_emulator_started_with_sigint_ignored(tmp_path: Path) -> None:
+    """A background job inherits SIGINT ignored and keeps it so (as POSIX programs do); SIGTERM,
+    what a supervisor sends, still stops it cleanly."""
+    link = tmp_path / "board"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "omni_base.drivers.emulator", "--link", str(link)],
+        stdout=subprocess.PIPE,
+        stdin=subprocess.DEVNULL,
+        text=True,
+        cwd=Path(__file__).resolve().parents[1],
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN),
+    )
+    try:
+        assert _readline(proc.stdout, 10.0).startswith("/dev/pts/")
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=10) == 0
+        assert not os.path.lexists(link)
+    finally:
         if proc.poll() is None:
             proc.kill()
             proc.wait()

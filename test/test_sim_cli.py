@@ -2,8 +2,10 @@
 
 import csv
 import math
+import signal
 import subprocess
 import sys
+import time
 
 import pytest
 
@@ -165,3 +167,56 @@ def test_sweep_and_montecarlo_figures(tmp_path):
     plot_montecarlo(str(tmp_path / "mc.png"), scenario, runs, 0.05)
     for name in ("heat.png", "mc.png"):
         assert (tmp_path / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def _catches(pid: int, signum: int) -> bool:
+    """Whether process ``pid`` has a handler installed for ``signum`` (Linux /proc)."""
+    with open(f"/proc/{pid}/status") as status:
+        for line in status:
+            if line.startswith("SigCgt:"):
+                return bool(int(line.split()[1], 16) >> (signum - 1) & 1)
+    return False
+
+
+@pytest.mark.parametrize(
+    ("signum", "code", "word"),
+    [(signal.SIGINT, 130, "interrupted"), (signal.SIGTERM, 143, "terminated")],
+    ids=["SIGINT", "SIGTERM"],
+)
+def test_a_long_run_stops_on_a_signal_with_one_line(signum, code, word):
+    """Ctrl-C or a supervisor's SIGTERM mid-run: one line and 128 + signal, no traceback."""
+
+    def default_dispositions() -> None:
+        for s in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(s, signal.SIG_DFL)
+
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "omni_base.tools.sim_cli",
+            "goal",
+            "1",
+            "1",
+            "0",
+            "--duration",
+            "1e6",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=default_dispositions,
+    )
+    try:
+        deadline = time.monotonic() + 30.0
+        while not _catches(proc.pid, signal.SIGTERM):  # main() has taken over the signals
+            assert proc.poll() is None and time.monotonic() < deadline
+            time.sleep(0.01)
+        proc.send_signal(signum)
+        _, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == code, err
+    assert err.strip() == f"omni-base-sim: {word}"

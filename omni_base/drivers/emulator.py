@@ -23,11 +23,12 @@ import errno
 import math
 import os
 import random
+import signal
 import sys
 import threading
 import time
 import tty
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 
 from omni_base.drivers import protocol as p
@@ -623,8 +624,34 @@ def config_from_args(args: argparse.Namespace) -> EmulatorConfig:
     )
 
 
+@contextlib.contextmanager
+def _stop_requests() -> Iterator[threading.Event]:
+    """An event set by SIGTERM (what a supervisor sends) and by SIGINT (Ctrl-C). The handlers
+    only set it, so a signal can never land inside the board's I/O; the loop ends and closes the
+    board, which removes its link. A SIGINT that the shell started us with ignored (a background
+    job) stays ignored, as POSIX programs do. Outside the main thread nothing is installed."""
+    stop = threading.Event()
+    if threading.current_thread() is not threading.main_thread():
+        yield stop
+        return
+    wanted = [signal.SIGTERM]
+    if signal.getsignal(signal.SIGINT) is not signal.SIG_IGN:
+        wanted.append(signal.SIGINT)
+    previous = {s: signal.signal(s, lambda _signum, _frame: stop.set()) for s in wanted}
+    try:
+        yield stop
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+
+
 def run(args: argparse.Namespace, out=sys.stdout, duration_s: float = math.inf) -> None:
-    """Run until Ctrl-C (or ``duration_s``), applying the scheduled faults."""
+    """Run until SIGINT or SIGTERM (or ``duration_s``), applying the scheduled faults."""
+    with _stop_requests() as stop:
+        _run(args, out, duration_s, stop)
+
+
+def _run(args: argparse.Namespace, out, duration_s: float, stop: threading.Event) -> None:
     emulator = BoardEmulator(config_from_args(args), link_path=args.link)
     emulator.faults = ByteFaults(drop_tx=args.drop, garble_tx=args.garble)
     if args.stall_wheel is not None:
@@ -638,7 +665,7 @@ def run(args: argparse.Namespace, out=sys.stdout, duration_s: float = math.inf) 
     back_at = math.inf
     emulator.start()
     try:
-        while (now := time.monotonic()) - start < duration_s:
+        while (now := time.monotonic()) - start < duration_s and not stop.is_set():
             if now >= next_reboot:
                 emulator.reboot()
                 print(f"rebooted (boot id 0x{emulator.boot_id:08x})", file=out, flush=True)
@@ -651,9 +678,7 @@ def run(args: argparse.Namespace, out=sys.stdout, duration_s: float = math.inf) 
                 emulator.come_back()
                 print(f"back on {emulator.pty_path}", file=out, flush=True)
                 back_at = math.inf
-            time.sleep(0.01)
-    except KeyboardInterrupt:
-        pass
+            stop.wait(0.01)
     finally:
         emulator.close()
 

@@ -21,7 +21,9 @@ from __future__ import annotations
 
 import argparse
 import math
+import signal
 import sys
+import threading
 from collections.abc import Sequence
 from dataclasses import replace
 from typing import NoReturn
@@ -416,7 +418,34 @@ def _calibrate(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int
     return 0
 
 
+class _TerminatedError(BaseException):
+    """SIGTERM, raised in the main thread: the run stops like Ctrl-C, without a traceback (a
+    BaseException, as KeyboardInterrupt is, so no `except Exception` on the way swallows it)."""
+
+
+def _terminate(_signum: int, _frame: object) -> NoReturn:
+    raise _TerminatedError
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    """``omni-base-sim``: exit 0, 2 on bad input, 130 on Ctrl-C and 143 on SIGTERM (128 + signal,
+    as a shell reports a program stopped by it), each stop with one line, no traceback."""
+    in_main_thread = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, _terminate) if in_main_thread else None
+    try:
+        return _run_command(argv)
+    except KeyboardInterrupt:
+        print("omni-base-sim: interrupted", file=sys.stderr)
+        return 128 + signal.SIGINT
+    except _TerminatedError:
+        print("omni-base-sim: terminated", file=sys.stderr)
+        return 128 + signal.SIGTERM
+    finally:
+        if in_main_thread:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _run_command(argv: Sequence[str] | None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.command == "list":
