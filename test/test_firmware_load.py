@@ -162,7 +162,16 @@ def test_at_the_shortest_period_reports_keep_it_and_replies_come_first(host: Hos
     )
 
 
-@pytest.mark.parametrize("noise", [b"", b"\xa5\x5a\x01\x04\x04\x00garbage!", bytes(range(40))])
+@pytest.mark.parametrize(
+    "noise",
+    [
+        b"",
+        b"\xa5\x5a\x01\x04\x04\x00garbage!",  # a frame with a bad CRC
+        b"\xa5\x5a\x01\x40",  # a corrupted length (64): it holds 5 HEARTBEATs, then all at once
+        bytes(range(40)),  # garbage
+    ],
+    ids=["clean", "bad-crc", "bad-length", "garbage"],
+)
 def test_every_heartbeat_is_answered_after_noise_at_the_default_period(
     host: Host, noise: bytes
 ) -> None:

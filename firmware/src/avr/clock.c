@@ -12,7 +12,6 @@
 #include "hal.h"
 
 static volatile uint32_t clock_high_us; /* 32768 us per Timer5 overflow, kept pre-multiplied */
-static volatile bool wake_ms;
 static volatile uint32_t tick_counts[3];
 static volatile bool tick_pending;
 
@@ -23,7 +22,7 @@ ISR(TIMER5_OVF_vect)
 
 ISR(TIMER0_COMPA_vect)
 {
-    wake_ms = true;
+    GPIOR0 |= EV_MS;
 }
 
 ISR(TIMER1_COMPA_vect)
@@ -36,6 +35,7 @@ ISR(TIMER1_COMPA_vect)
     tick_counts[1] = c[1];
     tick_counts[2] = c[2];
     tick_pending = true;
+    GPIOR0 |= EV_TICK;
 }
 
 void clock_init(void)
@@ -69,15 +69,16 @@ bool control_tick_pending_locked(void)
 
 bool wake_ms_take(void)
 {
-    /* A u8 read and write, and only this ISR sets it: no lock needed. */
-    bool set = wake_ms;
-    wake_ms = false;
-    return set;
+    /* SBI/CBI on GPIOR0: single-bit, atomic. */
+    if (!(GPIOR0 & EV_MS))
+        return false;
+    GPIOR0 &= (uint8_t)~EV_MS;
+    return true;
 }
 
 bool wake_ms_pending_locked(void)
 {
-    return wake_ms;
+    return (GPIOR0 & EV_MS) != 0;
 }
 
 uint32_t clock_us_locked(void)
@@ -110,6 +111,7 @@ bool control_tick_take(uint32_t counts[3])
             counts[1] = tick_counts[1];
             counts[2] = tick_counts[2];
             tick_pending = false;
+            GPIOR0 &= (uint8_t)~EV_TICK;
             taken = true;
         }
     }

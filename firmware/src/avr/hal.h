@@ -2,6 +2,7 @@
 #ifndef OMNI_HAL_H
 #define OMNI_HAL_H
 
+#include <avr/io.h>
 #include <stdbool.h>
 #include <stdint.h>
 
@@ -34,6 +35,14 @@ typedef struct {
 } omni_diag_t;
 extern volatile omni_diag_t omni_diag; /* diag.c */
 
+/* Work for the main loop, one bit each in GPIOR0 (an I/O register: SBI/CBI set and clear a bit
+ * atomically, and the idle test is one IN): the ISRs set them, the main loop clears them. An
+ * encoder edge sets none, so the many wake-ups it causes cost the loop one look. */
+#define EV_TICK _BV(0) /* clock.c: a control tick latched the counters */
+#define EV_MS _BV(1)   /* clock.c: the 1 kHz wake-up */
+#define EV_RX _BV(2)   /* uart.c: received bytes wait in the ring (cleared once seen empty) */
+#define EV_ALL (EV_TICK | EV_MS | EV_RX)
+
 /* clock.c: free-running microsecond clock (Timer5) and the 250 Hz control tick (Timer1). */
 void clock_init(void);
 uint32_t clock_us(void);        /* with interrupts enabled or disabled */
@@ -50,10 +59,9 @@ bool control_tick_pending_locked(void);
 bool wake_ms_take(void);
 bool wake_ms_pending_locked(void);
 
-/* idle.c: idle until the next interrupt (at the latest the 1 kHz wake-up) unless work is waiting;
- * received bytes count as work only if rx_wakes (the board may be holding them back).
- * The *_pending_locked tests read single bytes: also safe with interrupts enabled. */
-void clock_idle(bool rx_wakes);
+/* idle.c: idle until the next interrupt (at the latest the 1 kHz wake-up) unless one of the
+ * events in `mask` is set (EV_RX is left out while the board holds received bytes back). */
+void clock_idle(uint8_t mask);
 
 /* motors.c: Timer4 PWM, DIR and EN. */
 void motors_init(void);

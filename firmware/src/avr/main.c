@@ -66,19 +66,21 @@ int main(void)
     sei();
 
     uint32_t blink_us = 0;
+    /* The events that make a pass: received bytes only while the board takes them (replies
+     * waiting for the line hold them in the ring: a request is taken only when its replies can
+     * be queued, none is dropped). */
+    uint8_t events = EV_ALL;
     for (;;) {
         wdt_reset();
-        /* Most wake-ups are encoder edges, which need nothing from the loop: a pass runs only
-         * for the 1 ms schedule, received bytes or a control tick, and only the 1 ms one runs
-         * the schedule (replies to frames go out from the byte handling itself). */
-        /* Received bytes wait in the ring while replies wait for the line (board_rx_ready):
-         * a request is taken only when its replies can be queued, none is dropped. */
-        bool ms = wake_ms_take();
-        bool rx = board_rx_ready(&board);
-        if (!ms && !(rx && uart_rx_pending_locked()) && !control_tick_pending_locked()) {
-            clock_idle(rx);
+        /* Most wake-ups are encoder edges, which need nothing from the loop (they set no
+         * event): one look at GPIOR0 and back to sleep. A pass runs only for the 1 ms schedule,
+         * received bytes or a control tick, and only the 1 ms one runs the schedule (replies to
+         * frames go out from the byte handling itself). */
+        if (!(GPIOR0 & events)) {
+            clock_idle(events);
             continue;
         }
+        bool ms = wake_ms_take();
         uint32_t loop_start = clock_us();
 
         uint8_t lost = uart_take_lost_runs();
@@ -99,9 +101,9 @@ int main(void)
             motors_apply(&drive);
             note_max(&omni_diag.max_tick_us, clock_us() - tick_start);
         }
+        events = board_rx_ready(&board) ? EV_ALL : (uint8_t)(EV_ALL & ~EV_RX);
         if (!ms) {
             debug_hang_check();
-            clock_idle(board_rx_ready(&board));
             continue;
         }
 
@@ -125,6 +127,6 @@ int main(void)
         }
         update_diag(loop_start);
         debug_hang_check();
-        clock_idle(board_rx_ready(&board));
+        events = board_rx_ready(&board) ? EV_ALL : (uint8_t)(EV_ALL & ~EV_RX);
     }
 }

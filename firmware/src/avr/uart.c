@@ -39,6 +39,7 @@ ISR(USART0_RX_vect)
     rx_ring[head] = byte;
     rx_time[head] = (uint16_t)(clock_us_locked() >> 2);
     rx_head = next;
+    GPIOR0 |= EV_RX;
 }
 
 ISR(USART0_UDRE_vect)
@@ -66,8 +67,15 @@ void uart_init(void)
 bool uart_getc(uint8_t *byte, uint32_t now, uint32_t *arrival_us)
 {
     uint8_t tail = rx_tail;
-    if (tail == rx_head)
+    if (tail == rx_head) {
+        /* Seen empty: clear the event, unless a byte came in just now (hence the lock). */
+        uint8_t sreg = SREG;
+        __asm__ __volatile__("cli" ::: "memory");
+        if (rx_tail == rx_head)
+            GPIOR0 &= (uint8_t)~EV_RX;
+        SREG = sreg;
         return false;
+    }
     *byte = rx_ring[tail];
     /* The full arrival time from a recent `now` and the 16-bit stamp, as a signed age: the byte
      * is at most a few ms old, or arrived just after `now` was read (a negative age). */
