@@ -115,7 +115,7 @@ class Loop:
         """Distance and heading between the odometry and where the base was at the instant of
         its newest sample. The host dates a sample by the board clock plus the smallest transport
         delay it saw, which for the firmware includes the report's time on the 115200 Bd line
-        (2.6 ms, the board knows it); the emulator's bytes appear in the pty at once."""
+        (2.4 ms, the board knows it); the emulator's bytes appear in the pty at once."""
         estimate = self.driver.estimate
         latched_s = estimate.t_s - self.host_clock_offset_s - self.board.report_line_time_s
         return pose_error(estimate.pose, self.true_pose_at(latched_s))
