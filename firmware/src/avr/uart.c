@@ -12,6 +12,8 @@
 static uint8_t rx_ring[RX_RING];
 static uint16_t rx_time[RX_RING];          /* arrival, board time / 4 us, low 16 bits */
 static volatile uint8_t rx_head, rx_tail; /* head: ISR writes; tail: main loop */
+static volatile uint8_t rx_lost_runs;     /* runs of bytes lost, not yet taken (ISR counts) */
+static bool rx_losing;                    /* the ISR is inside a run of lost bytes */
 static uint8_t tx_ring[256];
 static volatile uint8_t tx_head, tx_tail; /* head: main loop; tail: ISR */
 
@@ -19,17 +21,25 @@ ISR(USART0_RX_vect)
 {
     uint8_t status = UCSR0A;
     uint8_t byte = UDR0;
-    if (status & _BV(DOR0))
+    if (status & _BV(DOR0)) { /* the USART lost a byte before this one */
         omni_diag.rx_overflows++;
+        if (!rx_losing && rx_lost_runs < 255u)
+            rx_lost_runs++;
+    }
     uint8_t head = rx_head;
     uint8_t next = (uint8_t)((head + 1u) % RX_RING);
     if (next == rx_tail) {
         omni_diag.rx_overflows++;
+        if (!rx_losing && rx_lost_runs < 255u)
+            rx_lost_runs++;
+        rx_losing = true;
         return;
     }
+    rx_losing = false;
     rx_ring[head] = byte;
     rx_time[head] = (uint16_t)(clock_us_locked() >> 2);
     rx_head = next;
+    GPIOR0 |= EV_RX;
 }
 
 ISR(USART0_UDRE_vect)
@@ -45,17 +55,27 @@ ISR(USART0_UDRE_vect)
 
 void uart_init(void)
 {
-    UBRR0 = UART_UBRR;
+    /* Mode and frame format before the baud register, as the Arduino core does: on silicon the
+     * order does not matter, but simavr computes the byte time when UBRR0 is written, from the
+     * U2X0 and UCSZ0 it sees then (written the other way round, its link ran at half speed). */
     UCSR0A = _BV(U2X0);
     UCSR0C = _BV(UCSZ01) | _BV(UCSZ00); /* 8N1 */
+    UBRR0 = UART_UBRR;
     UCSR0B = _BV(RXEN0) | _BV(TXEN0) | _BV(RXCIE0);
 }
 
 bool uart_getc(uint8_t *byte, uint32_t now, uint32_t *arrival_us)
 {
     uint8_t tail = rx_tail;
-    if (tail == rx_head)
+    if (tail == rx_head) {
+        /* Seen empty: clear the event, unless a byte came in just now (hence the lock). */
+        uint8_t sreg = SREG;
+        __asm__ __volatile__("cli" ::: "memory");
+        if (rx_tail == rx_head)
+            GPIOR0 &= (uint8_t)~EV_RX;
+        SREG = sreg;
         return false;
+    }
     *byte = rx_ring[tail];
     /* The full arrival time from a recent `now` and the 16-bit stamp, as a signed age: the byte
      * is at most a few ms old, or arrived just after `now` was read (a negative age). */
@@ -63,6 +83,16 @@ bool uart_getc(uint8_t *byte, uint32_t now, uint32_t *arrival_us)
     *arrival_us = now - (uint32_t)((int32_t)age_4us * 4);
     rx_tail = (uint8_t)((tail + 1u) % RX_RING);
     return true;
+}
+
+uint8_t uart_take_lost_runs(void)
+{
+    uint8_t sreg = SREG;
+    __asm__ __volatile__("cli" ::: "memory");
+    uint8_t runs = rx_lost_runs;
+    rx_lost_runs = 0;
+    SREG = sreg;
+    return runs;
 }
 
 bool uart_rx_pending_locked(void)
