@@ -46,7 +46,7 @@ BOARDS = ["emulator", "firmware"]
 # (10 ms); the firmware also takes 4.5 ms to boot and its new clock mapping starts coarse.
 REBOOT_HEADING_DEG = {"emulator": 1.0, "firmware": 1.5}
 # Age of the host's newest sample: a report period plus a tick; the firmware's reports also take
-# 2.6 ms on the line and are handed on by the kernel a tick later now and then on a busy machine.
+# 2.4 ms on the line and are handed on by the kernel a tick later now and then on a busy machine.
 SAMPLE_AGE_S = {"emulator": 0.02, "firmware": 0.03}
 # How closely the odometry's wheel speeds follow a settled command: the emulator's plant follows
 # it exactly; the firmware's PI loop measures speed over 16 ms, where one count is 0.33 rad/s,
@@ -115,7 +115,7 @@ class Loop:
         """Distance and heading between the odometry and where the base was at the instant of
         its newest sample. The host dates a sample by the board clock plus the smallest transport
         delay it saw, which for the firmware includes the report's time on the 115200 Bd line
-        (2.6 ms, the board knows it); the emulator's bytes appear in the pty at once."""
+        (2.4 ms, the board knows it); the emulator's bytes appear in the pty at once."""
         estimate = self.driver.estimate
         latched_s = estimate.t_s - self.host_clock_offset_s - self.board.report_line_time_s
         return pose_error(estimate.pose, self.true_pose_at(latched_s))

@@ -54,8 +54,9 @@
 /* Reference motor and encoder (FIRMWARE-DESIGN.md). */
 #define MOTOR_MAX_SPEED_RAD_S 30.0
 #define MOTOR_TIME_CONSTANT_S 0.05
-#define EDGES_PER_REV 1200.0 /* 300 ppr x4, gear 1 */
-#define EDGE_RAD (2.0 * M_PI / EDGES_PER_REV)
+#define ENCODER_PPR_DEFAULT 300 /* x4 decoding, gear 1: 1200 edges per revolution */
+static double edge_rad = 2.0 * M_PI / (4.0 * ENCODER_PPR_DEFAULT); /* --encoder-ppr */
+#define EDGE_RAD edge_rad
 
 /* The model samples its inputs every 100 us: 5 PWM periods, 1/500 of the motor's time constant. */
 #define MODEL_STEP_CYCLES 1600
@@ -71,6 +72,7 @@ enum {
     R_PINA = 0x20, R_DDRA = 0x21, R_PORTA = 0x22,
     R_TCCR4A = 0xA0, R_TCCR4B = 0xA1, R_ICR4L = 0xA6, R_OCR4AL = 0xA8,
     R_DDRH = 0x101, R_MCUSR = 0x54,
+    R_UCSR0A = 0xC0, R_UCSR0B = 0xC1, R_UCSR0C = 0xC2, R_UBRR0L = 0xC4, R_UBRR0H = 0xC5,
 };
 
 typedef struct wheel_t {
@@ -114,8 +116,9 @@ static bool host_has_port; /* some process has the pty's slave side open */
 /* host -> firmware queue */
 static uint8_t rx_queue[8192];
 static size_t rx_head, rx_len;
-static bool uart_rx_ready; /* the UART's receive fifo is empty: it can take one byte */
+static bool rx_line_busy;  /* the line timer is delivering queued bytes, one per byte time */
 static avr_irq_t *uart_in_irq;
+static avr_uart_t *uart0;  /* simavr's USART0, for its byte time (uart_timing_write) */
 
 /* byte faults */
 static double drop_tx, garble_tx, drop_rx, garble_rx;
@@ -132,6 +135,13 @@ static uint64_t tx_bytes, rx_bytes, tx_dropped;
 static uint8_t eeprom_before_boot[4096];
 static uint32_t eeprom_size;
 static uint8_t *sram_before_boot;
+
+/* --eeprom FILE: the chip's EEPROM kept across runs, so a restart of the harness is a power cycle
+ * of the same board (its reset counter goes on) */
+static const char *eeprom_path;
+static uint8_t eeprom_saved[4096];
+static unsigned eeprom_checks;
+static void save_eeprom(void);
 
 static volatile sig_atomic_t stop_requested;
 
@@ -461,20 +471,68 @@ static void start_model_timers(void)
 /* ------------------------------------------------------------------------------------------ */
 /* UART <-> pty                                                                                */
 
-static void feed_uart(void)
+/* The byte time silicon has, written into simavr's USART0 after each write to a register it
+ * depends on. simavr 1.6 computes it only when UBRR0L is written, from the U2X0 it sees then,
+ * and always counts a parity bit: 11 bit periods for 8N1 instead of 10. A real USART sends
+ * start + data + parity (if enabled) + stop bits, whatever order the registers were written in. */
+static void uart_timing_write(avr_t *a, avr_io_addr_t addr, uint8_t v, void *param)
 {
-    while (uart_rx_ready && rx_len > 0) {
+    (void)param;
+    if (addr == R_UCSR0C || addr == R_UBRR0H)
+        avr_core_watch_write(a, addr, v); /* only this hook is on them: store the value */
+    if (!uart0)
+        return;
+    uint8_t ucsra = a->data[R_UCSR0A], ucsrb = a->data[R_UCSR0B], ucsrc = a->data[R_UCSR0C];
+    uint32_t ubrr = a->data[R_UBRR0L] | ((uint32_t)(a->data[R_UBRR0H] & 0x0F) << 8);
+    static const int data_bits[8] = {5, 6, 7, 8, 8, 8, 8, 9};
+    int bits = 1 + data_bits[((ucsrc >> 1) & 3) | ((ucsrb & (1 << 2)) ? 4 : 0)] +
+               ((ucsrc & 0x20) ? 1 : 0) /* UPM01: parity on */ + ((ucsrc & 0x08) ? 2 : 1);
+    uint32_t cycles_per_bit = (ubrr + 1) * ((ucsra & 0x02) ? 8u : 16u); /* U2X0 */
+    uart0->cycles_per_byte = (avr_cycle_count_t)cycles_per_bit * (avr_cycle_count_t)bits;
+}
+
+static avr_uart_t *find_uart0(void)
+{
+    for (avr_io_t *io = avr->io_port; io; io = io->next)
+        if (io->kind && !strcmp(io->kind, "uart") && ((avr_uart_t *)io)->name == '0')
+            return (avr_uart_t *)io;
+    return NULL;
+}
+
+static bool receiver_on(void)
+{
+    return (avr->data[R_UCSR0B] & 0x10) != 0; /* RXEN0 */
+}
+
+/* Host bytes reach the UART at the line's byte rate, one per byte time whatever the firmware
+ * does, as on a wire (simavr's own receive FIFO holds them until the firmware reads). Bytes
+ * written while the receiver is off wait for it (see docs/firmware-sim.md). */
+static avr_cycle_count_t rx_line_timer(avr_t *a, avr_cycle_count_t when, void *param)
+{
+    (void)a;
+    (void)param;
+    while (rx_len > 0 && receiver_on()) {
         uint8_t byte = rx_queue[rx_head];
         rx_head = (rx_head + 1) % sizeof rx_queue;
         rx_len--;
         if (drop_rx > 0.0 && rand01() < drop_rx)
-            continue;
+            continue; /* lost on the line: the next byte takes its place in time */
         if (garble_rx > 0.0 && rand01() < garble_rx)
             byte = (uint8_t)(rand01() * 256.0);
-        uart_rx_ready = false; /* one byte in flight; the UART says XON when it has room again */
         rx_bytes++;
         avr_raise_irq(uart_in_irq, byte);
+        return when + (uart0 ? uart0->cycles_per_byte : 1360);
     }
+    rx_line_busy = false;
+    return 0;
+}
+
+static void start_rx_line(void)
+{
+    if (rx_line_busy || rx_len == 0 || !receiver_on())
+        return;
+    rx_line_busy = true;
+    avr_cycle_timer_register(avr, 1, rx_line_timer, NULL);
 }
 
 static void queue_rx(const uint8_t *data, size_t n)
@@ -483,25 +541,15 @@ static void queue_rx(const uint8_t *data, size_t n)
         rx_queue[(rx_head + rx_len) % sizeof rx_queue] = data[i];
         rx_len++;
     }
-    feed_uart();
+    start_rx_line();
 }
 
 static void uart_xon(avr_irq_t *irq, uint32_t value, void *param)
 {
     (void)irq;
     (void)param;
-    if (value) {
-        uart_rx_ready = true;
-        feed_uart();
-    }
-}
-
-static void uart_xoff(avr_irq_t *irq, uint32_t value, void *param)
-{
-    (void)irq;
-    (void)param;
     if (value)
-        uart_rx_ready = false;
+        start_rx_line(); /* the receiver was (re)enabled */
 }
 
 static void write_host(const uint8_t *data, size_t n)
@@ -626,10 +674,12 @@ static void run_until(avr_cycle_count_t target)
         if (avr->cycle >= next_service) {
             read_host();
             next_service = avr->cycle + SERVICE_CYCLES;
+            if (++eeprom_checks % 100 == 0) /* every 10 ms */
+                save_eeprom();
             /* a reset from inside (the watchdog) drops every cycle timer: the motors and
              * encoders must not freeze with it */
             if (!timer_scheduled(model_timer, NULL)) {
-                /* (not uart_rx_ready: the restarted firmware may have said XON already) */
+                rx_line_busy = false;
                 rx_head = rx_len = 0;
                 start_model_timers();
             }
@@ -660,6 +710,54 @@ static int write_profile(const char *path)
     return fclose(f);
 }
 
+/* The EEPROM into its file when it changed since the last save (tmp + rename: a killed harness
+ * leaves the old or the new content, never half of it). */
+static void save_eeprom(void)
+{
+    if (!eeprom_path || !eeprom_size)
+        return;
+    uint8_t now[sizeof eeprom_saved];
+    avr_eeprom_desc_t d = {.ee = now, .offset = 0, .size = eeprom_size};
+    avr_ioctl(avr, AVR_IOCTL_EEPROM_GET, &d);
+    if (!memcmp(now, eeprom_saved, eeprom_size))
+        return;
+    char tmp[4096];
+    snprintf(tmp, sizeof tmp, "%s.tmp%d", eeprom_path, (int)getpid());
+    FILE *f = fopen(tmp, "wb");
+    if (!f || fwrite(now, 1, eeprom_size, f) != eeprom_size || fclose(f) != 0 ||
+        rename(tmp, eeprom_path) != 0) {
+        fprintf(stderr, "omni_base_sim: cannot write %s: %s\n", eeprom_path, strerror(errno));
+        unlink(tmp);
+        eeprom_path = NULL; /* say it once */
+        return;
+    }
+    memcpy(eeprom_saved, now, eeprom_size);
+}
+
+/* The EEPROM from its file, if there is one of the chip's size; else it stays as the ELF left it
+ * (blank: a new board). */
+static void load_eeprom(void)
+{
+    avr_eeprom_desc_t d = {.ee = eeprom_saved, .offset = 0, .size = eeprom_size};
+    if (eeprom_size)
+        avr_ioctl(avr, AVR_IOCTL_EEPROM_GET, &d);
+    if (!eeprom_path || !eeprom_size)
+        return;
+    FILE *f = fopen(eeprom_path, "rb");
+    if (!f)
+        return;
+    uint8_t buf[sizeof eeprom_saved];
+    size_t n = fread(buf, 1, sizeof buf, f);
+    fclose(f);
+    if (n != eeprom_size) {
+        fprintf(stderr, "omni_base_sim: %s is %zu bytes, not this chip's %u: ignored\n",
+                eeprom_path, n, eeprom_size);
+        return;
+    }
+    memcpy(eeprom_saved, buf, n);
+    avr_ioctl(avr, AVR_IOCTL_EEPROM_SET, &d);
+}
+
 static void snapshot_before_boot(void)
 {
     avr_eeprom_desc_t d = {.ee = eeprom_before_boot, .offset = 0, .size = eeprom_size};
@@ -686,7 +784,7 @@ static void reset_board(bool same_boot)
     }
     avr_reset(avr);
     avr->data[R_MCUSR] |= 0x02; /* EXTRF: what the reset button (or DTR auto-reset) leaves */
-    uart_rx_ready = false;
+    rx_line_busy = false; /* avr_reset dropped its timer */
     rx_head = rx_len = 0; /* bytes arriving while the chip is held in reset are lost */
     uint32_t flags = 0;
     avr_ioctl(avr, AVR_IOCTL_UART_SET_FLAGS('0'), &flags);
@@ -899,7 +997,8 @@ static void usage(FILE *out)
 {
     fputs("usage: omni_base_sim [--link PATH] [--lockstep] [--reverse-motor N] [--swap-encoder N]\n"
           "                     [--reversed-motor I] [--swapped-encoder I] [--stall-wheel I]\n"
-          "                     [--reset-on-open] [--profile PATH] FIRMWARE.elf\n"
+          "                     [--reset-on-open] [--profile PATH] [--eeprom FILE|-]\n"
+          "                     [--encoder-ppr N] FIRMWARE.elf\n"
           "Runs the omni_base motor-board firmware on a simulated ATmega2560 (16 MHz):\n"
           "USART0 on a pseudo-terminal (its path is printed on stdout), three modelled\n"
           "motors and encoders on the board's pins. Real time until SIGINT/SIGTERM,\n"
@@ -912,6 +1011,12 @@ static void usage(FILE *out)
           "                     Python emulator's options; all repeatable\n"
           "  --reset-on-open    reset the chip whenever a host opens the port, as an Arduino\n"
           "                     Mega's DTR auto-reset does\n"
+          "  --encoder-ppr N    encoder pulses per motor revolution (x4 edges; default 300);\n"
+          "                     the firmware must be built for the same ENCODER_PPR\n"
+          "  --eeprom FILE      keep the chip's EEPROM in FILE across runs: a restart is a power\n"
+          "                     cycle of the same board (its boot counter goes on); default\n"
+          "                     PATH.eeprom with --link PATH, none without; '-': none (every\n"
+          "                     start is a new, blank chip)\n"
           "  --profile PATH     count the awake cycles per instruction address; written to PATH\n"
           "                     (\"address cycles\" lines) at exit\n"
           "  --lockstep         simulated time moves only on commands, one line each on stdin:\n"
@@ -938,12 +1043,23 @@ int main(int argc, char **argv)
 {
     const char *elf = NULL;
     bool lockstep = false;
+    bool eeprom_default = true;
     bool reverse[N_WHEELS] = {0}, swap[N_WHEELS] = {0}, stall[N_WHEELS] = {0};
     for (int i = 1; i < argc; i++) {
         if (!strcmp(argv[i], "--link") && i + 1 < argc)
             link_path = argv[++i];
         else if (!strcmp(argv[i], "--profile") && i + 1 < argc)
             profile_path = argv[++i];
+        else if (!strcmp(argv[i], "--encoder-ppr") && i + 1 < argc) {
+            char *end;
+            long ppr = strtol(argv[++i], &end, 10);
+            if (*end || ppr < 1 || ppr > 100000)
+                die("--encoder-ppr must be 1..100000, got '%s'", argv[i]);
+            edge_rad = 2.0 * M_PI / (4.0 * (double)ppr);
+        } else if (!strcmp(argv[i], "--eeprom") && i + 1 < argc) {
+            eeprom_path = argv[++i];
+            eeprom_default = false;
+        }
         else if (!strcmp(argv[i], "--reset-on-open"))
             reset_on_open = true;
         else if (!strcmp(argv[i], "--lockstep"))
@@ -972,6 +1088,13 @@ int main(int argc, char **argv)
         usage(stderr);
         return 2;
     }
+    static char default_eeprom[4096];
+    if (eeprom_default && link_path) { /* the board at --link PATH keeps its EEPROM beside it */
+        snprintf(default_eeprom, sizeof default_eeprom, "%s.eeprom", link_path);
+        eeprom_path = default_eeprom;
+    }
+    if (eeprom_path && !strcmp(eeprom_path, "-"))
+        eeprom_path = NULL;
 
     avr_global_logger_set(quiet_logger);
     elf_firmware_t fw;
@@ -989,14 +1112,21 @@ int main(int argc, char **argv)
     avr->frequency = (uint32_t)F_CPU_HZ; /* the board's crystal, whatever the ELF says */
     avr->vcc = avr->avcc = avr->aref = 5000; /* mV: the Mega's 5 V rail (the ADC needs them) */
     eeprom_size = avr->e2end + 1 <= sizeof eeprom_before_boot ? avr->e2end + 1 : 0;
+    load_eeprom();
 
     uint32_t flags = 0; /* no console echo, no sleeping in status polls: we keep time ourselves */
     avr_ioctl(avr, AVR_IOCTL_UART_SET_FLAGS('0'), &flags);
-    uint32_t uart0 = AVR_IOCTL_UART_GETIRQ('0');
-    uart_in_irq = avr_io_getirq(avr, uart0, UART_IRQ_INPUT);
-    avr_irq_register_notify(avr_io_getirq(avr, uart0, UART_IRQ_OUTPUT), uart_out, NULL);
-    avr_irq_register_notify(avr_io_getirq(avr, uart0, UART_IRQ_OUT_XON), uart_xon, NULL);
-    avr_irq_register_notify(avr_io_getirq(avr, uart0, UART_IRQ_OUT_XOFF), uart_xoff, NULL);
+    uint32_t uart_ioctl = AVR_IOCTL_UART_GETIRQ('0');
+    uart_in_irq = avr_io_getirq(avr, uart_ioctl, UART_IRQ_INPUT);
+    avr_irq_register_notify(avr_io_getirq(avr, uart_ioctl, UART_IRQ_OUTPUT), uart_out, NULL);
+    avr_irq_register_notify(avr_io_getirq(avr, uart_ioctl, UART_IRQ_OUT_XON), uart_xon, NULL);
+    uart0 = find_uart0();
+    if (!uart0)
+        die("simavr has no USART0 in this core");
+    avr_register_io_write(avr, R_UCSR0A, uart_timing_write, NULL);
+    avr_register_io_write(avr, R_UCSR0C, uart_timing_write, NULL);
+    avr_register_io_write(avr, R_UBRR0L, uart_timing_write, NULL);
+    avr_register_io_write(avr, R_UBRR0H, uart_timing_write, NULL);
 
     if (profile_path)
         profile_cycles = calloc((size_t)avr->flashend / 2 + 1, sizeof *profile_cycles);
@@ -1029,6 +1159,7 @@ int main(int argc, char **argv)
     if (!cpu_alive())
         fprintf(stderr, "omni_base_sim: the CPU stopped (state %d) at %.6f s\n", avr->state,
             cycles_to_s(avr->cycle));
+    save_eeprom();
     close_pty();
     if (profile_path && write_profile(profile_path) != 0)
         fprintf(stderr, "omni_base_sim: cannot write %s: %s\n", profile_path, strerror(errno));

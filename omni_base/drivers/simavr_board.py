@@ -36,9 +36,10 @@ FIRMWARE_16_BIT = REPO_ROOT / "firmware" / "build" / "counter16" / "omni_base.el
 AVR_DATA_OFFSET = 0x800000  # avr-ld puts SRAM addresses at 0x800000 + address
 AVR_EEPROM_OFFSET = 0x810000
 US_PER_S = 1_000_000
-# An ENCODER_REPORT frame (28 bytes) on USART0 at UBRR0 = 16 with U2X0: simavr counts 11 bit
-# times of 8 * (16 + 1) cycles per byte (it includes a parity slot even in 8N1).
-REPORT_LINE_TIME_S = 28 * 11 * 8 * (16 + 1) / 16e6
+# An ENCODER_REPORT frame (28 bytes) on USART0 at UBRR0 = 16 with U2X0: 10 bit periods (8N1) of
+# 8 * (16 + 1) cycles per byte, as on silicon (the harness corrects simavr's 11, see
+# docs/firmware-sim.md).
+REPORT_LINE_TIME_S = 28 * 10 * 8 * (16 + 1) / 16e6
 
 # The firmware's diagnostics global (firmware/src/avr/hal.h, FIRMWARE-DESIGN.md): field name and
 # struct code, in order; AVR structs have no padding (79 bytes). The size is checked, so an ELF
@@ -174,6 +175,16 @@ def locate_harness(build: bool = True) -> Path:
     return _tool(HARNESS_ENV, DEFAULT_HARNESS, "simavr harness")
 
 
+def locate_firmware_variant(name: str, defines: str, build: bool = True) -> Path:
+    """A firmware ELF built with other compile-time options (``make DEFINES=...``) into
+    firmware/build/NAME/, e.g. ``("ppr600", "-DENCODER_PPR=600")`` for a finer encoder."""
+    make_args = (f"BUILD=build/{name}", f"DEFINES={defines}")
+    if build:
+        _make(REPO_ROOT / "firmware", ("avr-gcc",), None, make_args)
+    path = REPO_ROOT / "firmware" / "build" / name / "omni_base.elf"
+    return _tool("", path, f"firmware ELF ({defines})", make_args)
+
+
 def locate_firmware(build: bool = True, counter_bits: int = 32) -> Path:
     """The firmware ELF, (re)built once per process with ``make -C firmware``. The 16-bit-counter
     variant (``COUNTER_BITS=16``) is built beside it, in firmware/build/counter16/; the
@@ -282,7 +293,13 @@ class SimavrBoard:
         swapped_encoders: Iterable[int] = (),
         profile_path: str | os.PathLike[str] | None = None,
         reset_on_open: bool = False,
+        eeprom_path: str | os.PathLike[str] | None = None,
+        encoder_ppr: int | None = None,
     ) -> None:
+        """``eeprom_path``: the file the chip's EEPROM is kept in across harness runs (None: the
+        harness's default, ``link_path + ".eeprom"`` when linked; ``"-"``: none, a blank chip).
+        ``encoder_ppr``: the modelled encoders' pulses per revolution (None: the harness's 300);
+        the firmware must be built with the same ``ENCODER_PPR``."""
         harness = harness or locate_harness()
         firmware = firmware or locate_firmware()
         self.harness = Path(harness)
@@ -315,7 +332,13 @@ class SimavrBoard:
             args += ["--profile", str(profile_path)]
         if reset_on_open:  # an Arduino Mega's DTR auto-reset
             args.append("--reset-on-open")
+        if eeprom_path is not None:
+            args += ["--eeprom", str(eeprom_path)]
+        if encoder_ppr is not None:
+            args += ["--encoder-ppr", str(encoder_ppr)]
+        self.encoder_ppr = encoder_ppr
         self.reset_on_open = reset_on_open
+        self.eeprom_path = eeprom_path
         args.append(str(self.firmware))
         self._proc = subprocess.Popen(
             args, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, bufsize=1
@@ -510,8 +533,17 @@ class SimavrBoard:
         self._command("deaf 1")
 
     def power_cycled(self) -> SimavrBoard:
-        """Switch off and on: a new chip (RAM, EEPROM and counters as at the first power-up,
-        hence the same boot id as that boot) on the same link; this one is closed."""
+        """Switch off and on a board that keeps nothing: a new, blank chip (RAM, EEPROM and
+        counters as at the first power-up, hence the same boot id as that boot: a firmware whose
+        boot-counter write was lost) on the same link; this one is closed."""
+        return self._restart("-")
+
+    def restarted(self) -> SimavrBoard:
+        """Switch off and on the same board: the harness runs again with this chip's EEPROM
+        (its reset counter goes on, so the boot id is a new one); this one is closed."""
+        return self._restart(self.eeprom_path)
+
+    def _restart(self, eeprom_path: str | os.PathLike[str] | None) -> SimavrBoard:
         self.close()
         return SimavrBoard(
             self.link_path,
@@ -521,6 +553,8 @@ class SimavrBoard:
             self.reversed_motors,
             self.swapped_encoders,
             reset_on_open=self.reset_on_open,
+            eeprom_path=eeprom_path,
+            encoder_ppr=self.encoder_ppr,
         )
 
     def close(self) -> None:
