@@ -34,12 +34,20 @@ def tracked_files() -> frozenset[str] | None:
     """Repository-relative paths git tracks, or None outside a git checkout."""
     if shutil.which("git") is None:
         return None
+    top = subprocess.run(
+        ["git", "-C", str(ROOT), "rev-parse", "--show-toplevel"], capture_output=True, check=False
+    )
+    # Only this repository's own checkout: a copy inside some other repository (a colcon
+    # workspace under version control, say) is judged by its files.
+    if top.returncode != 0 or Path(top.stdout.decode().strip()).resolve() != ROOT:
+        return None
     result = subprocess.run(
         ["git", "-C", str(ROOT), "ls-files", "-z"], capture_output=True, check=False
     )
     if result.returncode != 0:
         return None
-    return frozenset(p for p in result.stdout.decode("utf-8").split("\0") if p)
+    tracked = frozenset(p for p in result.stdout.decode("utf-8").split("\0") if p)
+    return tracked or None  # a repository with nothing committed yet: judge the files
 
 
 def exists(relative: str) -> bool:
