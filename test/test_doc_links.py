@@ -180,7 +180,11 @@ def test_figures_are_small_and_each_has_its_command() -> None:
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     figures = sorted(p.name for p in FIGURES.iterdir() if p.suffix in (".png", ".svg"))
-    assert figures == sorted(module.FIGURES), "each figure is made by make_figures.py"
+    assert figures == sorted(module.FIGURES), (
+        "each figure under docs/figures has its command in FIGURES of make_figures.py"
+    )
+    for name, command in module.FIGURES.items():
+        assert command[0] == module.CLI or (ROOT / command[0]).is_file(), (name, command)
     for name in figures:
         size = (FIGURES / name).stat().st_size
         assert size < MAX_FIGURE_BYTES, f"{name}: {size} bytes"

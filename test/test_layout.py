@@ -19,7 +19,7 @@ MAY_IMPORT: dict[str, set[str]] = {
     CORE: set(),
     "omni_base.sim": {CORE},
     "omni_base.drivers": {CORE, "omni_base.sim"},
-    "omni_base.tools": {CORE, "omni_base.sim"},
+    "omni_base.tools": {CORE, "omni_base.sim", "omni_base.drivers"},
     "omni_base.nodes.plumbing": {CORE, "omni_base.sim", "omni_base.drivers", "omni_base.tools"},
     "omni_base.nodes": {
         CORE,
