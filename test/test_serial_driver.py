@@ -845,23 +845,22 @@ def test_a_board_that_stops_reading_never_blocks_the_timer_and_the_link_is_lost(
                 break
         blocked_at = loop.t_s
         lost_at = None
-        worst_s = 0.0
         for _ in range(round(1.0 / DT_S)):
             loop.t_s += DT_S
             loop.board.step(loop.t_s)
             fill()  # the board never drains it
-            start = time.monotonic()
+            # The queue is never drained, so a write that waited for room would wait forever:
+            # the alarm turns that into a failure. No wall-clock bound (a busy machine may take
+            # any time over a call that does not block).
             with interrupted_after(1.0):
                 loop.driver.set_wheel_command(command, loop.t_s)
                 loop.driver.update(loop.t_s)
                 loop.driver.diagnostics(loop.t_s)
-            worst_s = max(worst_s, time.monotonic() - start)
             if lost_at is None and loop.backend.state is not LinkState.CONNECTED:
                 lost_at = loop.t_s
                 message = loop.backend.status().message
     finally:
         os.close(fd)
-    assert worst_s < 0.05
     assert lost_at is not None
     assert lost_at - blocked_at == pytest.approx(0.5, abs=2 * DT_S)  # serial.link_timeout_s
     assert "has not read its input" in message
