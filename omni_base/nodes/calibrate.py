@@ -26,7 +26,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
-from omni_base.nodes.plumbing import topics
+from omni_base.nodes.plumbing import shutdown, topics
 from omni_base.nodes.plumbing.one_shot import (
     EXIT_NO_CONTROLLER,
     EXIT_NOT_DONE,
@@ -107,7 +107,9 @@ def ask(prompt: str, kind: str, read: Callable[[str], str] = input) -> float:
 
     while True:
         try:
-            return parse_measurement(read(prompt), kind)
+            with shutdown.interruptible():  # Ctrl-C at the prompt ends the tool
+                answer = read(prompt)
+            return parse_measurement(answer, kind)
         except ValueError as exc:
             print(f"  {exc}; try again")
 
@@ -164,7 +166,7 @@ def _calibrate(request: CalibrateRequest, executor: Any, node: Any) -> int:
         while time.monotonic() < end:
             if twist is not None:
                 publish(twist)
-            executor.spin_once(timeout_sec=CMD_VEL_PERIOD_S)
+            shutdown.spin_once(executor, CMD_VEL_PERIOD_S)
 
     try:
         node.create_subscription(Odometry, topics.ODOM, on_odom, qos(topics.ODOMETRY_QOS))
@@ -204,7 +206,8 @@ def _calibrate(request: CalibrateRequest, executor: Any, node: Any) -> int:
                     spin_for(segment.duration_s, (0.0, 0.0, 0.0))
                     continue
                 if request.tape:
-                    input(f"[{segment.name}] mark the base's position and heading, then Enter: ")
+                    with shutdown.interruptible():  # Ctrl-C at the prompt ends the tool
+                        input(f"[{segment.name}] mark the base's position and heading; Enter: ")
                 start = node.get_clock().now().nanoseconds * 1e-9
                 log.info(
                     f"{segment.name}: {segment.duration_s:.1f} s at {tuple(segment.body_twist)}"

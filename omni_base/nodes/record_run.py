@@ -23,6 +23,7 @@ from typing import Any
 
 from omni_base.nodes.plumbing import topics
 from omni_base.nodes.plumbing.one_shot import EXIT_NOT_DONE, EXIT_OK, run_tool, tool_main
+from omni_base.nodes.plumbing.shutdown import spin_once
 
 GROUND_TRUTH_TYPES = ("odometry", "pose")
 DEFAULT_GROUND_TRUTH = f"{topics.SIM_DRIVER}/ground_truth"
@@ -163,7 +164,7 @@ def _record(request: RecordRequest, executor: Any, node: Any) -> int:
     deadline = time.monotonic() + request.duration_s
     try:
         while time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.05)
+            spin_once(executor, 0.05)
     except (KeyboardInterrupt, ExternalShutdownException):
         log.info("interrupted: writing what was recorded")
     try:

@@ -13,6 +13,7 @@ from collections.abc import Callable, Sequence
 from typing import Any, NoReturn
 
 from omni_base.nodes.plumbing import topics
+from omni_base.nodes.plumbing.shutdown import spin_once
 from omni_base.supervision import (
     ABORTED,
     ACCEPTED,
@@ -95,7 +96,7 @@ def await_outcome(executor: Any, node: Any, waiter: StatusWaiter, timeout_s: flo
         now = time.monotonic()
         if now >= deadline or (waiter.last is None and now >= ack_deadline):
             break  # the outcome's time is up, or the controller never answered at all
-        executor.spin_once(timeout_sec=0.05)
+        spin_once(executor, 0.05)
     code, last, kind = waiter.exit_code, waiter.last, waiter.tag.kind
     if code == EXIT_OK:
         log.info(f"{kind} {last.state}")
@@ -115,7 +116,7 @@ def wait_for_clock(executor: Any, node: Any, timeout_s: float = 5.0) -> float | 
     /clock has arrived; None (and one error line) if none arrives within ``timeout_s``."""
     deadline = time.monotonic() + timeout_s
     while (now_ns := node.get_clock().now().nanoseconds) == 0 and time.monotonic() < deadline:
-        executor.spin_once(timeout_sec=0.05)
+        spin_once(executor, 0.05)
     if now_ns == 0:
         node.get_logger().error(f"use_sim_time is set but no /clock arrived within {timeout_s} s")
         return None
@@ -126,7 +127,7 @@ def wait_for_controller(executor: Any, node: Any, publisher: Any, timeout_s: flo
     """Spin until ``publisher`` has a subscriber; log why not and return False on timeout."""
     deadline = time.monotonic() + timeout_s
     while publisher.get_subscription_count() == 0 and time.monotonic() < deadline:
-        executor.spin_once(timeout_sec=0.1)
+        spin_once(executor, 0.1)
     if publisher.get_subscription_count() == 0:
         node.get_logger().error(
             f"nobody subscribes to {publisher.topic_name}: is the controller running?"

@@ -14,7 +14,6 @@ from __future__ import annotations
 import contextlib
 import functools
 import math
-import signal
 import time
 import traceback
 from collections.abc import Callable, Iterator
@@ -27,9 +26,11 @@ from rclpy.logging import get_logger
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
+from omni_base.nodes.plumbing import shutdown
+
 F = TypeVar("F", bound=Callable[..., Any])
 LOG_EVERY_S = 1.0
-SPIN_TIMEOUT_S = 0.1  # longest a Ctrl-C waits to be seen (no rclpy signal handler wakes us)
+SPIN_TIMEOUT_S = 0.1  # longest a Ctrl-C waits to be seen if waking the executor failed
 # What a bad params file raises while a node is built: rclpy's descriptor checks, and our own
 # validation (ValueError, which DaqConfigError and the other config errors derive from).
 CONFIG_ERRORS: tuple[type[Exception], ...] = (ValueError, ParameterException)
@@ -98,21 +99,23 @@ def spin_node(
     the params file is rclpy's ParameterException; our own checks raise ValueError) end the
     program with one fatal line, under the node's name, and exit code 1.
 
-    Ctrl-C and SIGTERM end the spin as a KeyboardInterrupt in the main thread, between two
-    Python statements, never inside an rcl call. rclpy's own handlers (Jazzy,
-    src/rclpy/signal_handler.cpp) shut the contexts down from a separate thread while the main
-    thread may be taking a message or publishing one: 1 Ctrl-C in 50 of the launched controller,
-    which takes odometry at 50 Hz, died of SIGSEGV. So they are not installed
-    (``SignalHandlerOptions.NO``), and the executor spins with a timeout so the interrupt is seen
-    within ``SPIN_TIMEOUT_S``. Any exception once the context is shut down is a shutdown race, not
-    a fault, and ends the program as quietly as Ctrl-C does (exit code 0).
+    Ctrl-C and SIGTERM end the spin between two spins, never inside an rcl call: the signal
+    handler (``shutdown``) only records the request and wakes the executor, the loop sees it and
+    ends, and the session destroys the node and shuts rclpy down in that order; more signals
+    during the teardown are absorbed (a terminal's Ctrl-C signals the whole process group and
+    ``ros2 launch`` forwards another). rclpy's own handlers (Jazzy, src/rclpy/signal_handler.cpp)
+    shut the contexts down from a separate thread while the main thread may be taking a message
+    (1 Ctrl-C in 50 of the launched controller died of SIGSEGV), and a handler that raises
+    KeyboardInterrupt lands wherever Python code runs, inside pybind11 conversions too: so
+    neither is used. Any exception once the context is shut down is a shutdown race, not a
+    fault, and ends the program as quietly as Ctrl-C does (exit code 0).
     """
     with ros_session(args) as executor:
         node = None
         try:
             node = make_node()
             executor.add_node(node)
-            while rclpy.ok():
+            while rclpy.ok() and not shutdown.requested():
                 executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
         except (KeyboardInterrupt, ExternalShutdownException):
             pass
@@ -133,13 +136,16 @@ def spin_node(
 def ros_session(args: list[str] | None) -> Iterator[SingleThreadedExecutor]:
     """rclpy.init without its signal handlers, and the executor, built before any node (one
     built after Ctrl-C shut the context down prints an ``Executor.__del__`` traceback). At the
-    end every node added to the executor is destroyed and rclpy shut down, even when destroying
-    a node raised. Shared by every node (spin_node) and tool (one_shot.run_tool)."""
+    end the executor is shut down, every node added to it destroyed and rclpy shut down, in that
+    order, even when destroying a node raised. Shared by every node (spin_node)
+    and tool (one_shot.run_tool)."""
     init_without_signal_handlers(args)
     executor = SingleThreadedExecutor()
+    shutdown.set_wake(executor.wake)
     try:
         yield executor
     finally:
+        shutdown.set_wake(None)
         nodes = executor.get_nodes()
         try:
             executor.shutdown(timeout_sec=1.0)
@@ -149,13 +155,8 @@ def ros_session(args: list[str] | None) -> Iterator[SingleThreadedExecutor]:
             rclpy.try_shutdown()
 
 
-def _interrupt(signum: int, frame: Any) -> None:
-    raise KeyboardInterrupt
-
-
 def init_without_signal_handlers(args: list[str] | None) -> None:
-    """rclpy.init without rclpy's signal handlers: SIGINT and SIGTERM raise KeyboardInterrupt
-    in the main thread (see spin_node for why)."""
+    """rclpy.init without rclpy's signal handlers; SIGINT and SIGTERM are recorded as a
+    shutdown request (see spin_node for why)."""
+    shutdown.install()
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    signal.signal(signal.SIGINT, _interrupt)
-    signal.signal(signal.SIGTERM, _interrupt)
