@@ -47,6 +47,13 @@ def _flag(context, name):
     return value == "true"
 
 
+def _bringup(context):
+    """Every action of the launch, all computed before any is returned: an error in this file's
+    logic (a bad argument, a params file it cannot use) then ends the launch before a single
+    node started, instead of after some did (launch would exit and leave them running)."""
+    return [*_nodes(context), *_visualization(context)]
+
+
 def _nodes(context):
     driver = LaunchConfiguration("driver").perform(context)
     if driver not in DRIVERS:
@@ -100,7 +107,8 @@ def _visualization(context):
         frame_prefix=None if prefix == AUTO else prefix,
         use_sim_time=_flag(context, "use_sim_time"),
     )
-    frame_prefix = driver_values.pop("frame_prefix")
+    # A params file without frame_prefix (a minimal one, a controller-only dump) means none.
+    frame_prefix = driver_values.pop("frame_prefix", "")
     common = {k: v for k, v in driver_values.items() if k == "use_sim_time"}
     actions = []
     wanted = [
@@ -191,7 +199,6 @@ def generate_launch_description():
                 description="controller's cmd_vel type: true TwistStamped, false Twist "
                 "(teleop_twist_keyboard, Nav2 defaults); empty: as in the params file",
             ),
-            OpaqueFunction(function=_nodes),
             DeclareLaunchArgument(
                 "robot_description",
                 default_value="true",
@@ -204,6 +211,6 @@ def generate_launch_description():
                 description="start RViz with the installed rviz/omni_base.rviz",
                 choices=["true", "false"],
             ),
-            OpaqueFunction(function=_visualization),
+            OpaqueFunction(function=_bringup),
         ]
     )
