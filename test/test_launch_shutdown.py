@@ -13,6 +13,7 @@ test signals (default 3; the issue's target is 100 of 100 clean).
 
 from __future__ import annotations
 
+import contextlib
 import importlib.util
 import os
 import shutil
@@ -88,10 +89,8 @@ class Launch:
         """Whatever happened, nothing of this launch survives the test."""
         if not self.group_empty():
             os.killpg(self.pgid, signal.SIGKILL)
-        try:
+        with contextlib.suppress(subprocess.TimeoutExpired):
             self.proc.wait(timeout=10.0)
-        except subprocess.TimeoutExpired:
-            pass
         self._out.close()
 
 
