@@ -27,6 +27,9 @@ controller:
     max_wheel_speed_rad_s: 30.0     # one scale factor for all wheels above this (errata 8)
     position_tolerance_m: 0.01      # goal_reached: within 1 cm ...
     heading_tolerance_deg: 1.0      # ... and 1°
+    settle_speed_m_s: 0.01          # reached = settled: inside, slower than 1 cm/s
+    settle_angular_speed_deg_s: 2.0 # ... and 2°/s
+    settle_time_s: 0.2              # ... for 0.2 s without a break
     odom_timeout_s: 0.5             # older odometry → zero wheel commands
     cmd_vel_timeout_s: 0.5          # cmd_vel silent this long → stop
     watchdog_period_s: 0.05         # watchdog timer period (not the control rate)

@@ -31,7 +31,13 @@ Rules (issues 4 and 7):
 - The driver's e-stop cancels the target: after the release the base stays still until a new one.
 - Every goal and trajectory gets a status (``TargetStatus``): accepted or rejected with the
   reason, then reached, cancelled or aborted with the reason. ``goal_reached`` is published when
-  it changes, and false on every new goal; true once the goal is inside both tolerances.
+  it changes, and false on every new goal.
+- Reached means settled (issue 16.5, as Nav2's stopped goal checker): inside both tolerances
+  *and* slower than ``settle_speed_m_s`` and ``settle_angular_speed_rad_s`` (the odometry's
+  twist), without a break for ``settle_time_s`` of odometry stamps. A base passing through the
+  goal is not there. After reached the end pose is held; leaving the tolerance again is reported
+  (a warning, goal_reached false) and settling again sets goal_reached true, while the status
+  stays reached. A fault after reached stops the hold; its log says so (nothing is "dropped").
 """
 
 from __future__ import annotations
@@ -118,6 +124,9 @@ class SupervisorConfig:
     max_goal_distance_m: float = 100.0
     max_path_lag_s: float = 1.0
     max_path_lead_s: float = 60.0
+    settle_speed_m_s: float = 0.01
+    settle_angular_speed_rad_s: float = math.radians(2.0)
+    settle_time_s: float = 0.2
 
     def __post_init__(self) -> None:
         for name in (
@@ -126,10 +135,38 @@ class SupervisorConfig:
             "max_goal_distance_m",
             "max_path_lag_s",
             "max_path_lead_s",
+            "settle_speed_m_s",
+            "settle_angular_speed_rad_s",
         ):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+        if not (math.isfinite(self.settle_time_s) and self.settle_time_s >= 0.0):
+            raise ValueError(
+                f"settle_time_s must be a finite number >= 0, got {self.settle_time_s!r}"
+            )
+
+
+class Settling:
+    """Whether the base has settled at its target: inside the tolerances and slow, without a
+    break, for a dwell time of odometry stamps (``update`` once per odometry sample)."""
+
+    __slots__ = ("since_s",)
+
+    def __init__(self) -> None:
+        self.since_s: float | None = None  # stamp of the first sample of the current calm spell
+
+    def reset(self) -> None:
+        self.since_s = None
+
+    def update(self, inside: bool, slow: bool, t_s: float, dwell_s: float) -> bool:
+        """True once every sample from ``dwell_s`` ago up to ``t_s`` was inside and slow."""
+        if not (inside and slow):
+            self.since_s = None
+            return False
+        if self.since_s is None or t_s < self.since_s:
+            self.since_s = t_s
+        return t_s - self.since_s >= dwell_s
 
 
 def _expired(age_s: float, timeout_s: float) -> bool:
@@ -222,6 +259,9 @@ class ControllerSupervisor:
         self._tag: TargetTag | None = None  # the active goal's or trajectory's, until final
         self._end_s = math.inf  # a trajectory's last stamp
         self._reached_published: bool | None = None
+        self._settling = Settling()
+        self._reached = False  # the active goal/trajectory settled once (its status is final)
+        self._left = False  # ... and the base has left the tolerance since
 
     # --- targets ---------------------------------------------------------------------------
     def on_goal(
@@ -330,8 +370,15 @@ class ControllerSupervisor:
 
     # --- measurements and time ---------------------------------------------------------------
     def on_odometry(
-        self, stamp_ns: int, pose: Pose2D, now_s: float, steady_s: float | None = None
+        self,
+        stamp_ns: int,
+        pose: Pose2D,
+        now_s: float,
+        steady_s: float | None = None,
+        body_twist: Velocity2D | None = None,
     ) -> Decision:
+        """One odometry sample: run the law, and decide reached (``body_twist`` is the
+        odometry's measured twist; None: unknown, only the tolerances and the dwell decide)."""
         previous_ns = self._stamps.last_ns
         verdict = self._stamps.check(stamp_ns)
         if verdict == "duplicate":
@@ -361,20 +408,14 @@ class ControllerSupervisor:
             out = self.controller.step(pose, stamp_ns * 1e-9)
         except ValueError as exc:  # nothing may raise out of a callback: stop instead
             return self._drop(f"control step failed: {exc}")
-        statuses: tuple[TargetStatus, ...] = ()
-        reached = None
-        if self.mode is Mode.GOAL:
-            reached = self._publish_reached(out.reached)
-            if out.reached:
-                statuses = self._finish(REACHED, "")
-        elif stamp_ns * 1e-9 >= self._end_s and self._within_tolerance(out.error):
-            statuses = self._finish(REACHED, "")
+        statuses, reached, log = self._settle(stamp_ns * 1e-9, out.error, body_twist)
         return Decision(
             wheel_speeds_rad_s=out.wheel_speeds_rad_s,
             goal_reached=reached,
             error=out.error,
             statuses=statuses,
             reference=out.reference,
+            log=log,
         )
 
     def on_watchdog(self, now_s: float, steady_s: float | None = None) -> Decision:
@@ -456,13 +497,16 @@ class ControllerSupervisor:
         was = self.mode
         statuses = self._finish(ABORTED, reason)
         self._to_idle()
+        # A target already reached is not dropped (its status stays reached): only its hold ends.
+        what = (
+            f"{was.value} dropped" if statuses else f"no longer holding the {was.value}'s end pose"
+        )
         return Decision(
             wheel_speeds_rad_s=self._zeros,
             goal_reached=self._publish_reached(False),
             log=Log(
                 "warning",
-                f"{reason}: {was.value} dropped, wheels at zero; "
-                "the base stays still until a new target",
+                f"{reason}: {what}, wheels at zero; the base stays still until a new target",
             ),
             statuses=statuses,
         )
@@ -470,12 +514,51 @@ class ControllerSupervisor:
     def _replace(self, tag: TargetTag | None, by: str) -> tuple[TargetStatus, ...]:
         statuses = self._finish(ABORTED, f"replaced by a new {by}")
         self._tag = tag
+        self._settling.reset()
+        self._reached = self._left = False
         return statuses
 
     def _finish(self, state: str, reason: str) -> tuple[TargetStatus, ...]:
         """The active target's final status, once (a reached goal is not cancelled later)."""
         tag, self._tag = self._tag, None
         return () if tag is None else (TargetStatus(tag, state, reason),)
+
+    def _settle(
+        self, t_s: float, error: Pose2D, body_twist: Velocity2D | None
+    ) -> tuple[tuple[TargetStatus, ...], bool | None, Log | None]:
+        """Reached (status, goal_reached) once settled; a later exit from the tolerance is
+        reported, and settling again restores goal_reached (module docstring)."""
+        config = self.config
+        inside = self._within_tolerance(error)
+        slow = body_twist is None or (
+            math.hypot(body_twist.x_dot, body_twist.y_dot) <= config.settle_speed_m_s
+            and abs(body_twist.theta_dot) <= config.settle_angular_speed_rad_s
+        )
+        goal = self.mode is Mode.GOAL
+        if not goal and t_s < self._end_s:  # a trajectory is reached at its end only
+            self._settling.reset()
+            return (), None, None
+        settled = self._settling.update(inside, slow, t_s, config.settle_time_s)
+        if not self._reached:
+            if not settled:
+                return (), None, None
+            self._reached = True
+            reached = self._publish_reached(True) if goal else None
+            return self._finish(REACHED, ""), reached, None
+        if not inside and not self._left:
+            self._left = True
+            text = (
+                f"{self.mode.value} left its tolerance after it was reached: position error "
+                f"{math.hypot(error.x, error.y) * 1e3:.1f} mm, heading error "
+                f"{math.degrees(error.theta):.2f}°; holding its end pose"
+            )
+            reached = self._publish_reached(False) if goal else None
+            return (), reached, Log("warning", text, "left tolerance")
+        if settled and self._left:
+            self._left = False
+            reached = self._publish_reached(True) if goal else None
+            return (), reached, Log("info", f"{self.mode.value} settled again within tolerance")
+        return (), None, None
 
     def _within_tolerance(self, error: Pose2D) -> bool:
         config = self.controller.config
@@ -487,6 +570,8 @@ class ControllerSupervisor:
     def _to_idle(self) -> None:
         self.controller.clear()
         self.mode, self._velocity, self._tag = Mode.IDLE, None, None
+        self._settling.reset()
+        self._reached = self._left = False
 
     def _velocity_speeds(self) -> tuple[float, ...]:
         vx, vy, wz = self._velocity

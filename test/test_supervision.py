@@ -67,7 +67,7 @@ def test_goal_needs_odometry_then_drives_latches_reached_once_and_reports_its_st
 
 
 def test_new_goal_resets_reached_and_cmd_vel_overrides_goal():
-    sup = supervisor()
+    sup = supervisor(settle_time_s=0.0)  # reached on the first calm sample inside
     sup.on_odometry(1 * NS, Pose2D(0, 0, 0), now_s=1.0)
     sup.on_goal(Pose2D(0.0, 0.0, 0.0), now_s=1.0)
     assert sup.on_odometry(2 * NS, Pose2D(0, 0, 0), now_s=1.02).goal_reached is True
@@ -198,7 +198,7 @@ def test_targets_outside_the_sanity_limits_are_rejected():
 
 
 def test_statuses_tell_replaced_cancelled_and_trajectory_end_reached():
-    sup = supervisor()
+    sup = supervisor(settle_time_s=0.0)
     sup.on_odometry(1 * NS, Pose2D(0, 0, 0), now_s=1.0)
     first, second = TargetTag("goal", 1, "odom"), TargetTag("goal", 2, "odom")
     sup.on_goal(Pose2D(1, 0, 0), now_s=1.0, tag=first)
@@ -354,3 +354,92 @@ def test_estop_cancels_the_target_so_release_moves_nothing():
     assert sup.on_odometry(3 * NS, Pose2D(0, 0, 0), now_s=3.0).wheel_speeds_rad_s is None
     assert sup.on_estop(True, now_s=4.0).log.level == "info"  # idle: engaged, nothing cancelled
     assert sup.on_estop(True, now_s=4.1).log is None  # the latched state repeated: quiet
+
+
+# --- reached means settled (issue 16.5) -------------------------------------------------------
+STILL = Velocity2D(0.0, 0.0, 0.0)
+
+
+def settle_supervisor(**config) -> ControllerSupervisor:
+    sup = supervisor(**config)
+    sup.on_odometry(round(1.99 * NS), Pose2D(0.9, 0, 0), now_s=1.99, body_twist=STILL)
+    sup.on_goal(Pose2D(1.0, 0.0, 0.0), now_s=1.99, tag=TargetTag("goal", 7, "odom"))
+    return sup
+
+
+def feed(sup, t_s: float, x: float, vx: float):
+    return sup.on_odometry(
+        round(t_s * NS), Pose2D(x, 0.0, 0.0), now_s=t_s, body_twist=Velocity2D(vx, 0.0, 0.0)
+    )
+
+
+def test_passing_through_the_goal_fast_is_not_reached():
+    """kp [1,1,1] overshot 120 mm and `reached` fired on the way through (the issue)."""
+    sup = settle_supervisor()
+    for k in range(50):  # 0.995 m → 1.005 m at 0.3 m/s, inside the 1 cm tolerance all along
+        d = feed(sup, 2.0 + 0.001 * k, 0.995 + 0.0002 * k, 0.3)
+        assert d.statuses == () and d.goal_reached is None
+    assert sup.mode is Mode.GOAL
+
+
+def test_reached_after_the_dwell_of_calm_samples_inside_the_tolerances():
+    sup = settle_supervisor(settle_speed_m_s=0.01, settle_time_s=0.2)
+    reached_at = None
+    for k in range(30):  # 50 Hz, inside (3 mm off) and at 5 mm/s < 10 mm/s
+        t = 2.0 + 0.02 * k
+        d = feed(sup, t, 0.997, 0.005)
+        if d.statuses:
+            assert d.statuses == (TargetStatus(TargetTag("goal", 7, "odom"), REACHED),)
+            assert d.goal_reached is True
+            reached_at = t
+            break
+        assert d.goal_reached is None
+    assert reached_at == pytest.approx(2.2, abs=1e-9)  # first calm sample + settle_time_s
+
+
+def test_a_break_in_the_calm_restarts_the_dwell():
+    sup = settle_supervisor(settle_time_s=0.2)
+    times = [2.0 + 0.02 * k for k in range(40)]
+    reached = []
+    for t in times:
+        vx = 0.05 if abs(t - 2.1) < 1e-9 else 0.0  # one fast sample at 2.1 s
+        if feed(sup, t, 0.998, vx).statuses:
+            reached.append(t)
+    assert reached == [pytest.approx(2.32, abs=1e-9)]  # 2.12 s + 0.2 s, not 2.2 s
+
+
+def test_leaving_the_tolerance_after_reached_is_reported_and_settling_again_restores_it():
+    sup = settle_supervisor(settle_time_s=0.0)
+    assert feed(sup, 2.0, 1.0, 0.0).goal_reached is True
+    d = feed(sup, 2.02, 1.03, 0.2)  # pushed 3 cm away
+    assert d.goal_reached is False and d.statuses == ()
+    assert d.log.level == "warning" and "left its tolerance after it was reached" in d.log.text
+    assert "30.0 mm" in d.log.text
+    assert feed(sup, 2.04, 1.04, 0.0).log is None  # said once
+    d = feed(sup, 2.06, 1.001, 0.0)
+    assert d.goal_reached is True and d.statuses == () and "settled again" in d.log.text
+
+
+def test_odometry_loss_after_reached_says_the_hold_ends_not_that_a_goal_was_dropped():
+    sup = settle_supervisor(settle_time_s=0.0)
+    assert feed(sup, 2.0, 1.0, 0.0).statuses[0].state == REACHED
+    d = sup.on_watchdog(3.0)
+    assert d.wheel_speeds_rad_s == ZEROS and d.statuses == ()
+    assert "no longer holding the goal's end pose" in d.warning
+    assert "dropped" not in d.warning
+
+
+def test_odometry_loss_before_reached_drops_the_goal():
+    sup = settle_supervisor()
+    feed(sup, 2.0, 0.5, 0.2)
+    d = sup.on_watchdog(3.0)
+    assert d.statuses[0].state == ABORTED and "goal dropped" in d.warning
+
+
+@pytest.mark.parametrize(
+    "field,value",
+    [("settle_speed_m_s", 0.0), ("settle_angular_speed_rad_s", -1.0), ("settle_time_s", -0.1)],
+)
+def test_settle_parameters_are_checked(field: str, value: float) -> None:
+    with pytest.raises(ValueError, match=field):
+        SupervisorConfig(**{field: value})

@@ -62,6 +62,9 @@ def supervisor_config_from_values(values: Mapping[str, Any]) -> SupervisorConfig
         max_goal_distance_m=float(values["max_goal_distance_m"]),
         max_path_lag_s=float(values["max_path_lag_s"]),
         max_path_lead_s=float(values["max_path_lead_s"]),
+        settle_speed_m_s=float(values["settle_speed_m_s"]),
+        settle_angular_speed_rad_s=math.radians(float(values["settle_angular_speed_deg_s"])),
+        settle_time_s=float(values["settle_time_s"]),
     )
 
 
@@ -183,7 +186,7 @@ class ControllerNode(Node):
             self._log(Log("warning", f"odometry rejected: {exc}", "odometry rejected"))
             return
         decision = self._supervisor.on_odometry(
-            sample.stamp_ns, sample.pose, self._now_s(), time.monotonic()
+            sample.stamp_ns, sample.pose, self._now_s(), time.monotonic(), sample.body_twist
         )
         self._publish(decision, msg)
 

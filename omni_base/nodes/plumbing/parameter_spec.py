@@ -264,6 +264,27 @@ CONTROLLER_PARAMS: tuple[ParamSpec, ...] = (
         "heading_tolerance_deg", 1.0, "goal_reached when |heading error| ≤ this (deg).", 0.01, 45.0
     ),
     ParamSpec(
+        "settle_speed_m_s",
+        0.01,
+        "Reached needs the odometry's speed ≤ this too (m/s), for settle_time_s.",
+        1e-4,
+        1.0,
+    ),
+    ParamSpec(
+        "settle_angular_speed_deg_s",
+        2.0,
+        "Reached needs the odometry's turn rate ≤ this too (deg/s), for settle_time_s.",
+        0.01,
+        90.0,
+    ),
+    ParamSpec(
+        "settle_time_s",
+        0.2,
+        "Reached once inside the tolerances and slow for this long without a break (s).",
+        0.0,
+        10.0,
+    ),
+    ParamSpec(
         "odom_timeout_s",
         0.5,
         "Odometry older than this (s; node or steady clock) drops the goal/trajectory: wheels "
