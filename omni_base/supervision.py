@@ -347,6 +347,29 @@ class ControllerSupervisor:
             statuses=statuses,
         )
 
+    def on_cancel_target(self, tag: TargetTag, now_s: float) -> Decision:
+        """A sender cancels its own goal or path (``tag``: its header's stamp and frame): only
+        while that one is still the active target; another sender's (which replaced it) is
+        not touched, and a reached one is left holding (issue 16.4)."""
+        active = self._tag
+        if active is None or (active.stamp_ns, active.frame_id) != (tag.stamp_ns, tag.frame_id):
+            return Decision(
+                log=Log(
+                    "info",
+                    f"cancel of the {tag.kind or 'target'} stamped {tag.stamp_ns * 1e-9:.3f} s "
+                    "ignored: it is no longer the active target",
+                    "cancel ignored",
+                )
+            )
+        statuses = self._finish(CANCELLED, "cancelled by its sender")
+        self._to_idle()
+        return Decision(
+            wheel_speeds_rad_s=self._zeros,
+            goal_reached=self._publish_reached(False),
+            statuses=statuses,
+            log=Log("info", f"{active.kind} cancelled by its sender: stopped, holding still"),
+        )
+
     def on_estop(self, engaged: bool, now_s: float) -> Decision:
         """The driver's e-stop: engaging it drops the target, so releasing it moves nothing."""
         was_engaged, self.estop_engaged = self.estop_engaged, engaged

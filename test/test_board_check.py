@@ -293,3 +293,57 @@ def test_the_node_runs_the_check_with_the_drivers_parameters(tmp_path: Path) -> 
     values["board_check.rim"] = "f,x"
     assert node.run_from_values(values, lines.append) == node.EXIT_NO_BOARD
     assert "three answers" in lines[-1]
+
+
+def test_the_command_line_names_its_own_option_for_a_bad_port(tmp_path: Path) -> None:
+    """Issue 16.8: the no-ROS tool given --port blamed "(parameter 'serial.port')"."""
+    lines: list[str] = []
+    code = cli.main(["--port", str(tmp_path / "none"), "--hold", "0.3"], emit=lines.append)
+    assert code == 2
+    text = "\n".join(lines)
+    assert "(--port)" in text and "parameter 'serial.port'" not in text, text
+
+
+def test_the_nodes_options_are_the_advice_s_and_set_the_same_parameters() -> None:
+    """Issue 16.8: `ros2 run omni_base board_check --rim f,f,f` ignored --rim."""
+    assert cli.node_options(["--rim", "f,f,f", "--interactive", "--port", "/dev/ttyACM0"]) == {
+        "board_check.rim": "f,f,f",
+        "board_check.interactive": True,
+        "serial.port": "/dev/ttyACM0",
+    }
+    assert cli.node_options(["--hold", "0.8", "--speed", "2", "--turn-test"]) == {
+        "board_check.hold_s": 0.8,
+        "board_check.speed_rad_s": 2.0,
+        "board_check.turn_test": True,
+    }
+    assert cli.node_options([]) == {}  # nothing given: the parameters decide
+    with pytest.raises(SystemExit):
+        cli.node_options(["--rim"])
+
+
+def test_ros2_run_board_check_takes_rim_and_port_options(tmp_path: Path) -> None:
+    """The ROS node run as `ros2 run` runs it: options, not only -p board_check.rim:=..."""
+    pytest.importorskip("rclpy")
+    import os
+    import subprocess
+    import sys
+
+    root = Path(__file__).resolve().parent.parent
+    env = dict(
+        os.environ, PYTHONPATH=os.pathsep.join([str(root), os.environ.get("PYTHONPATH", "")])
+    )
+    link = str(tmp_path / "board")
+    with BoardEmulator(link_path=link) as emulator:
+        emulator.start()
+        run = subprocess.run(
+            [sys.executable, "-m", "omni_base.nodes.board_check"]
+            + ["--port", link, "--hold", "0.8", "--rim", "f,f,f"],
+            capture_output=True,
+            text=True,
+            timeout=120,
+            env=env,
+            stdin=subprocess.DEVNULL,
+        )
+    out = run.stdout + run.stderr
+    assert run.returncode == 0, out
+    assert "wheel_signs: [1, 1, 1] (as configured)" in out, out

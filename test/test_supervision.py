@@ -443,3 +443,30 @@ def test_odometry_loss_before_reached_drops_the_goal():
 def test_settle_parameters_are_checked(field: str, value: float) -> None:
     with pytest.raises(ValueError, match=field):
         SupervisorConfig(**{field: value})
+
+
+# --- a sender cancels only its own target (issue 16.4) ----------------------------------------
+def test_a_sender_cancels_its_own_active_target():
+    sup = settle_supervisor()
+    feed(sup, 2.0, 0.5, 0.2)
+    d = sup.on_cancel_target(TargetTag("", 7, "odom"), now_s=2.01)
+    assert d.statuses == (
+        TargetStatus(TargetTag("goal", 7, "odom"), CANCELLED, "cancelled by its sender"),
+    )
+    assert d.wheel_speeds_rad_s == ZEROS and sup.mode is Mode.IDLE
+    assert feed(sup, 2.02, 0.5, 0.0).wheel_speeds_rad_s is None  # holds still
+
+
+def test_a_cancel_for_a_replaced_or_reached_target_changes_nothing():
+    sup = settle_supervisor(settle_time_s=0.0)
+    other = TargetTag("goal", 8, "odom")
+    sup.on_goal(Pose2D(2.0, 0.0, 0.0), now_s=2.0, tag=other)  # another sender's goal
+    d = sup.on_cancel_target(TargetTag("goal", 7, "odom"), now_s=2.01)
+    assert d.statuses == () and d.wheel_speeds_rad_s is None
+    assert "no longer the active target" in d.log.text
+    assert sup.mode is Mode.GOAL
+    assert feed(sup, 2.02, 2.0, 0.0).statuses[0] == TargetStatus(other, REACHED)
+    d = sup.on_cancel_target(other, now_s=2.03)  # reached: its hold is not cancelled
+    assert d.statuses == () and sup.mode is Mode.GOAL
+    # Same stamp, another frame: not the same message.
+    assert sup.on_cancel_target(TargetTag("goal", 8, "map"), now_s=2.04).statuses == ()

@@ -17,16 +17,60 @@ import argparse
 import sys
 import time
 from collections.abc import Callable, Sequence
+from typing import Any
 
 from omni_base.drivers.serial_backend import SerialBackend, SerialConfig
 from omni_base.drivers.wiring_check import CheckConfig, CheckReport, Rim, run_check
 from omni_base.odometry import EncoderConfig
 
 
-def check_serial_config(port: str, baudrate: int, counter_bits: int) -> SerialConfig:
+def check_serial_config(
+    port: str, baudrate: int, counter_bits: int, port_source: str = "parameter 'serial.port'"
+) -> SerialConfig:
     """The backend settings for a check: the encoder chain is the check's finding, not a reason
-    to refuse the handshake, so ppr / decoding factor / gear ratio are not checked by it."""
-    return SerialConfig(port=port, baudrate=baudrate, counter_bits=counter_bits)
+    to refuse the handshake, so ppr / decoding factor / gear ratio are not checked by it.
+    ``port_source`` names the port as the user gave it (the node's parameter, or ``--port``)."""
+    return SerialConfig(
+        port=port, baudrate=baudrate, counter_bits=counter_bits, port_source=port_source
+    )
+
+
+# The options the ROS node takes as well (issue 16.8: its advice says "--interactive, or --rim
+# f,b,…"), each the same as one of its parameters; given, an option wins over the parameter.
+NODE_OPTIONS = {
+    "port": "serial.port",
+    "speed": "board_check.speed_rad_s",
+    "hold": "board_check.hold_s",
+    "interactive": "board_check.interactive",
+    "rim": "board_check.rim",
+    "turn_test": "board_check.turn_test",
+}
+
+
+def add_check_options(ap: argparse.ArgumentParser, port_required: bool) -> None:
+    """The options both forms share (the defaults are the parameters' defaults)."""
+    ap.add_argument("--port", required=port_required, help="serial port, e.g. /dev/ttyACM0")
+    ap.add_argument("--speed", type=float, default=None, help="jog speed, wheel rad/s (1.0)")
+    ap.add_argument("--hold", type=float, default=None, help="jog length, s (1.0)")
+    ap.add_argument("--interactive", action="store_true", help="ask which way each rim turned")
+    ap.add_argument("--rim", help="the rim directions seen, one per wheel: f, b or ? (e.g. f,b,f)")
+    ap.add_argument(
+        "--turn-test", action="store_true", help="with --interactive: one-revolution test per wheel"
+    )
+
+
+def node_options(argv: Sequence[str], epilog: str = "") -> dict[str, Any]:
+    """The ROS node's command-line options as parameter values (only those given)."""
+    ap = argparse.ArgumentParser(
+        prog="ros2 run omni_base board_check",
+        description="The bring-up check with the driver's parameters; each option is the same "
+        "as the parameter after it in --help's list (e.g. --rim = -p board_check.rim:=...).",
+        epilog=epilog,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    add_check_options(ap, port_required=False)
+    given = vars(ap.parse_args(list(argv)))
+    return {NODE_OPTIONS[k]: v for k, v in given.items() if v is not None and v is not False}
 
 
 def parse_rim_answers(text: str) -> tuple[Rim, ...]:
@@ -94,21 +138,14 @@ def build_parser() -> argparse.ArgumentParser:
         prog="python -m omni_base.drivers.board_check",
         description="Jog each wheel, read its encoder, and say what to set (bring-up check).",
     )
-    ap.add_argument("--port", required=True, help="serial port, e.g. /dev/ttyACM0")
+    add_check_options(ap, port_required=True)
     ap.add_argument("--baudrate", type=int, default=115200)
     ap.add_argument("--ppr", type=int, default=300, help="encoder_ppr")
     ap.add_argument("--decoding-factor", type=int, default=4, choices=(1, 2, 4))
     ap.add_argument("--gear-ratio", type=float, default=1.0, help="motor revs per wheel rev")
     ap.add_argument("--counter-bits", type=int, default=32, choices=(16, 32))
     ap.add_argument("--wheel-signs", default="1,1,1", help="the configured wheel_signs")
-    ap.add_argument("--speed", type=float, default=1.0, help="jog speed, wheel rad/s")
-    ap.add_argument("--hold", type=float, default=1.0, help="jog length, s")
     ap.add_argument("--coast", type=float, default=0.5, help="pause after each jog, s")
-    ap.add_argument("--interactive", action="store_true", help="ask which way each rim turned")
-    ap.add_argument("--rim", help="the rim directions seen, one per wheel: f, b or ? (e.g. f,b,f)")
-    ap.add_argument(
-        "--turn-test", action="store_true", help="with --interactive: one-revolution test per wheel"
-    )
     return ap
 
 
@@ -122,8 +159,12 @@ def main(
         encoder = EncoderConfig(args.ppr, args.decoding_factor, args.gear_ratio, args.counter_bits)
         signs = tuple(int(s) for s in args.wheel_signs.split(","))
         rim = parse_rim_answers(args.rim) if args.rim else None
-        config = CheckConfig.for_jog(args.speed, args.hold, args.coast)
-        backend = SerialBackend(check_serial_config(args.port, args.baudrate, args.counter_bits))
+        speed = 1.0 if args.speed is None else args.speed
+        hold = 1.0 if args.hold is None else args.hold
+        config = CheckConfig.for_jog(speed, hold, args.coast)
+        backend = SerialBackend(
+            check_serial_config(args.port, args.baudrate, args.counter_bits, "--port")
+        )
     except ValueError as exc:
         print(f"board_check: {exc}", file=sys.stderr)
         return 2

@@ -83,10 +83,13 @@ class SerialConfig:
     reconnect_max_s: float = 0.5
     # Upper bound on host/board clock drift; lets the delay estimate follow a slower board clock.
     clock_drift_allowance: float = 5e-4
+    # How the user gave the port, for the messages about it: the node's parameter, or the
+    # command line's option (``--port`` of ``python -m omni_base.drivers.board_check``).
+    port_source: str = "parameter 'serial.port'"
 
     def __post_init__(self) -> None:
         if not self.port:
-            raise ValueError("parameter 'serial.port' is empty")
+            raise ValueError(f"{self.port_source} is empty")
         for name in (
             "report_period_s",
             "link_timeout_s",
@@ -307,7 +310,7 @@ class SerialBackend:
         try:
             port = self._open_port(cfg.port, baudrate=cfg.baudrate, timeout=0, write_timeout=0)
         except (serial.SerialException, OSError, ValueError) as exc:
-            self._schedule_retry(now_s, f"cannot open {cfg.port} (parameter 'serial.port'): {exc}")
+            self._schedule_retry(now_s, f"cannot open {cfg.port} ({cfg.port_source}): {exc}")
             return
         self._port = port
         with contextlib.suppress(serial.SerialException, OSError):

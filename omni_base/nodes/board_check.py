@@ -1,13 +1,15 @@
 """board_check node: the bring-up check (drivers/wiring_check.py) with the driver's parameters.
 
+    ros2 run omni_base board_check --port /dev/ttyACM0 --rim f,b,f
     ros2 run omni_base board_check --ros-args -p serial.port:=/dev/ttyACM0
     ros2 run omni_base board_check --ros-args -r __node:=driver --params-file my.yaml \
         -p board_check.interactive:=true
 
 Declares the driver's parameters (so a params file's ``driver:`` section applies under the remap
-above) plus ``board_check.*``, runs the check once, logs the report and exits: 0 all good,
-1 problems found, 2 no handshake or bad parameters. The same check without ROS:
-``python -m omni_base.drivers.board_check``.
+above) plus ``board_check.*``; the options ``--port``, ``--speed``, ``--hold``, ``--interactive``,
+``--rim`` and ``--turn-test`` of the no-ROS tool set the same parameters. Runs the check once,
+logs the report and exits: 0 all good, 1 problems found, 2 no handshake or bad parameters. The
+same check without ROS: ``python -m omni_base.drivers.board_check``.
 """
 
 from __future__ import annotations
@@ -20,7 +22,12 @@ import rclpy
 import rclpy.logging
 from rclpy.node import Node
 
-from omni_base.drivers.board_check import check_serial_config, parse_rim_answers, run_and_report
+from omni_base.drivers.board_check import (
+    check_serial_config,
+    node_options,
+    parse_rim_answers,
+    run_and_report,
+)
 from omni_base.drivers.serial_backend import SerialBackend
 from omni_base.drivers.wiring_check import CheckConfig
 from omni_base.nodes.plumbing.driver_parameters import DRIVER_NODE_PARAMS
@@ -31,6 +38,7 @@ from omni_base.nodes.plumbing.parameter_spec import (
 )
 from omni_base.nodes.plumbing.parameters import declare
 from omni_base.nodes.plumbing.runtime import CONFIG_ERRORS
+from omni_base.nodes.plumbing.usage import non_ros_args, parameters_text
 
 BOARD_CHECK_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec(
@@ -94,12 +102,16 @@ def run_from_values(values: Mapping[str, Any], emit: Callable[[str], Any]) -> in
 
 
 def main(args: list[str] | None = None) -> None:
-    rclpy.init(args=args)
+    argv = sys.argv if args is None else args
+    # The options are read (and --help answered) before rclpy starts; each given one wins over
+    # its parameter, so the check's advice ("--interactive, or --rim f,b,…") works here too.
+    options = node_options(non_ros_args(argv), epilog=_parameters_epilog())
+    rclpy.init(args=argv)
     code = EXIT_NO_BOARD
     node = None
     try:
         node = Node("board_check")
-        values = declare(node, NODE_PARAMS)
+        values = {**declare(node, NODE_PARAMS), **options}
         code = run_from_values(values, node.get_logger().info)
     except KeyboardInterrupt:
         code = EXIT_PROBLEMS
@@ -111,6 +123,10 @@ def main(args: list[str] | None = None) -> None:
             node.destroy_node()
         rclpy.try_shutdown()
     sys.exit(code)
+
+
+def _parameters_epilog() -> str:
+    return "Parameters (after --ros-args, -p NAME:=VALUE):\n" + parameters_text(NODE_PARAMS)
 
 
 if __name__ == "__main__":

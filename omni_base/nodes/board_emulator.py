@@ -24,6 +24,7 @@ from omni_base.nodes.plumbing.parameter_spec import (
 )
 from omni_base.nodes.plumbing.parameters import LiveParameters
 from omni_base.nodes.plumbing.runtime import fail_safe, spin_node
+from omni_base.nodes.plumbing.usage import node_usage
 from omni_base.sim.simulation import PlantConfig
 
 BOARD_EMULATOR_PARAMS: tuple[ParamSpec, ...] = (
@@ -144,7 +145,9 @@ class BoardEmulatorNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    spin_node(BoardEmulatorNode, args)
+    spin_node(
+        BoardEmulatorNode, args, usage=lambda: node_usage("board_emulator", __doc__, NODE_PARAMS)
+    )
 
 
 if __name__ == "__main__":

@@ -28,9 +28,11 @@ from typing import Any
 
 from omni_base.nodes.plumbing import shutdown, topics
 from omni_base.nodes.plumbing.one_shot import (
+    DEFAULTS,
     EXIT_NO_CONTROLLER,
     EXIT_NOT_DONE,
     EXIT_OK,
+    ROS_ARGS_EPILOG,
     run_tool,
     tool_main,
     wait_for_controller,
@@ -56,7 +58,12 @@ class CalibrateRequest:
 
 
 def parse_args(argv: Sequence[str]) -> CalibrateRequest:
-    parser = argparse.ArgumentParser(prog="calibrate", description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(
+        prog="calibrate",
+        description=__doc__.split("\n")[0],
+        formatter_class=DEFAULTS,
+        epilog=ROS_ARGS_EPILOG,
+    )
     parser.add_argument(
         "--params", help="params YAML with the configured geometry (default: built-in)"
     )

@@ -22,7 +22,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.qos import QoSCompatibility, qos_check_compatible
-from std_msgs.msg import Bool, Float64MultiArray
+from std_msgs.msg import Bool, Float64MultiArray, Header
 from std_srvs.srv import Trigger
 
 from omni_base.control import PoseController
@@ -42,6 +42,7 @@ from omni_base.nodes.plumbing.qos import overridable, profile
 from omni_base.nodes.plumbing.ros_messages import rclpy_kit
 from omni_base.nodes.plumbing.runtime import fail_safe, spin_node
 from omni_base.nodes.plumbing.topics import QosSpec
+from omni_base.nodes.plumbing.usage import node_usage
 from omni_base.supervision import (
     ACCEPTED,
     ControllerSupervisor,
@@ -126,6 +127,7 @@ class ControllerNode(Node):
             overridable(),
         )
         self._subscription(Bool, topics.ESTOP_STATE, self._on_estop_state, topics.LATCHED_QOS)
+        self._subscription(Header, topics.CANCEL_TARGET, self._on_cancel_target, topics.TARGET_QOS)
         self._graph = GraphCheck()
         self.create_service(Trigger, topics.CANCEL, self._on_cancel)
         # Steady timers: they keep ticking when the ROS clock stands still or steps back (a
@@ -252,6 +254,11 @@ class ControllerNode(Node):
         response.message = f"stopped ({previous} cancelled); holding still"
         self.get_logger().info(response.message)
         return response
+
+    @fail_safe
+    def _on_cancel_target(self, msg: Header) -> None:
+        tag = cv.target_tag_from_header("", msg)
+        self._publish(self._supervisor.on_cancel_target(tag, self._now_s()))
 
     @fail_safe
     def _on_estop_state(self, msg: Bool) -> None:
@@ -388,7 +395,11 @@ def _node_name(namespace: str, name: str) -> str:
 
 
 def main(args: list[str] | None = None) -> None:
-    spin_node(ControllerNode, args)
+    spin_node(
+        ControllerNode,
+        args,
+        usage=lambda: node_usage("controller", __doc__, CONTROLLER_NODE_PARAMS),
+    )
 
 
 if __name__ == "__main__":

@@ -54,6 +54,7 @@ from omni_base.nodes.plumbing.runtime import (
     spin_node,
 )
 from omni_base.nodes.plumbing.safety_endpoints import SafetyEndpoints
+from omni_base.nodes.plumbing.usage import node_usage
 
 DIAGNOSTICS = topics.DIAGNOSTICS
 _LEVELS = {OK: DiagnosticStatus.OK, WARN: DiagnosticStatus.WARN, ERROR: DiagnosticStatus.ERROR}
@@ -193,6 +194,7 @@ def main(args: list[str] | None = None) -> None:
         DriverNode,
         args,
         config_errors=(*CONFIG_ERRORS, DaqDeviceError),  # a missing /dev/port, named
+        usage=lambda: node_usage("driver", __doc__, DRIVER_NODE_PARAMS),
     )
 
 

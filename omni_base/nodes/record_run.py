@@ -22,7 +22,14 @@ from pathlib import Path
 from typing import Any
 
 from omni_base.nodes.plumbing import topics
-from omni_base.nodes.plumbing.one_shot import EXIT_NOT_DONE, EXIT_OK, run_tool, tool_main
+from omni_base.nodes.plumbing.one_shot import (
+    DEFAULTS,
+    EXIT_NOT_DONE,
+    EXIT_OK,
+    ROS_ARGS_EPILOG,
+    run_tool,
+    tool_main,
+)
 from omni_base.nodes.plumbing.shutdown import spin_once
 
 GROUND_TRUTH_TYPES = ("odometry", "pose")
@@ -43,8 +50,13 @@ class RecordRequest:
 
 
 def parse_args(argv: Sequence[str]) -> RecordRequest:
-    parser = argparse.ArgumentParser(prog="record_run", description=__doc__.split("\n")[0])
-    parser.add_argument("--duration", type=float, default=40.0, help="seconds to record (40)")
+    parser = argparse.ArgumentParser(
+        prog="record_run",
+        description=__doc__.split("\n")[0],
+        formatter_class=DEFAULTS,
+        epilog=ROS_ARGS_EPILOG,
+    )
+    parser.add_argument("--duration", type=float, default=40.0, help="seconds to record")
     parser.add_argument("--output", required=True, help="directory for the report files")
     parser.add_argument(
         "--ground-truth",

@@ -7,7 +7,9 @@ stamp and frame), so a rejection and its reason show within a second. Exit codes
 each: 0 accepted (with ``--wait``: reached), 1 not reached before ``--timeout``, no answer, or
 interrupted, 2 bad arguments (argparse, before anything is published), 3 nobody subscribes to
 goal_pose (no controller), 4 rejected (the reason is printed), 5 accepted, then cancelled,
-replaced by another target or aborted (e-stop, odometry lost).
+replaced by another target or aborted (e-stop, odometry lost). Ctrl-C or SIGTERM during
+``--wait`` cancels the goal if it is still the controller's active target, as an interrupted
+action client does (``--detach``: leave it running).
 
 The argument handling is plain Python (tested without ROS); rclpy is imported in ``run``.
 """
@@ -23,10 +25,14 @@ from typing import Any
 from omni_base.kinematics import Pose2D
 from omni_base.nodes.plumbing import topics
 from omni_base.nodes.plumbing.one_shot import (
+    DEFAULTS,
+    DETACH_HELP,
     EXIT_NO_CONTROLLER,
     EXIT_NOT_DONE,
+    ROS_ARGS_EPILOG,
     StatusWaiter,
     await_outcome,
+    cancel_publisher,
     default_frame,
     run_tool,
     subscribe_status,
@@ -43,10 +49,16 @@ class GoalRequest:
     wait: bool
     timeout_s: float
     controller: str  # node name of the controller, for its ~/goal_reached
+    detach: bool = False  # on Ctrl-C during --wait, leave the goal running
 
 
 def parse_args(argv: Sequence[str]) -> GoalRequest:
-    parser = argparse.ArgumentParser(prog="send_goal", description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(
+        prog="send_goal",
+        description=__doc__.split("\n")[0],
+        formatter_class=DEFAULTS,
+        epilog=ROS_ARGS_EPILOG,
+    )
     parser.add_argument("x", type=float, help="goal x (m)")
     parser.add_argument("y", type=float, help="goal y (m)")
     parser.add_argument("theta", type=float, help="goal heading (deg, or rad with --rad)")
@@ -55,6 +67,7 @@ def parse_args(argv: Sequence[str]) -> GoalRequest:
         "--frame", default=None, help="frame of the goal (default: the namespace's odom)"
     )
     parser.add_argument("--wait", action="store_true", help="block until goal_reached")
+    parser.add_argument("--detach", action="store_true", help=DETACH_HELP)
     parser.add_argument("--timeout", type=float, default=60.0, help="--wait limit (s)")
     parser.add_argument("--controller", default=topics.CONTROLLER, help="controller node name")
     args = parser.parse_args(list(argv))
@@ -65,7 +78,12 @@ def parse_args(argv: Sequence[str]) -> GoalRequest:
     if not (math.isfinite(args.timeout) and args.timeout > 0):
         parser.error(f"--timeout must be > 0, got {args.timeout}")
     return GoalRequest(
-        Pose2D(args.x, args.y, theta), args.frame, args.wait, args.timeout, args.controller
+        Pose2D(args.x, args.y, theta),
+        args.frame,
+        args.wait,
+        args.timeout,
+        args.controller,
+        args.detach,
     )
 
 
@@ -82,6 +100,7 @@ def _send(request: GoalRequest, executor: Any, node: Any) -> int:
 
     frame = request.frame_id or default_frame(node.get_namespace())
     publisher = node.create_publisher(PoseStamped, topics.GOAL_POSE, profile(topics.TARGET_QOS))
+    canceller = cancel_publisher(node, request.controller)
     waiter = StatusWaiter(None, request.wait)
     subscribe_status(node, request.controller, waiter)
     if not wait_for_controller(executor, node, publisher):
@@ -96,7 +115,8 @@ def _send(request: GoalRequest, executor: Any, node: Any) -> int:
     node.get_logger().info(
         f"goal x={p.x:.4g} m y={p.y:.4g} m θ={math.degrees(p.theta):.1f}° in '{frame}' sent"
     )
-    return await_outcome(executor, node, waiter, request.timeout_s)
+    own = None if request.detach or not request.wait else (canceller, msg.header)
+    return await_outcome(executor, node, waiter, request.timeout_s, own)
 
 
 def main(args: list[str] | None = None) -> None:

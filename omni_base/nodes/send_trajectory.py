@@ -9,7 +9,8 @@ The frame defaults to the odom frame of the tool's namespace (``robot1/odom``). 
 send_goal's: 0 accepted (with ``--wait``: the end of the path reached within the controller's
 tolerances), 1 not done before ``--timeout``, no answer, or interrupted, 2 bad arguments,
 3 nobody subscribes to trajectory (no controller), 4 rejected (reason printed), 5 accepted, then
-cancelled, replaced or aborted.
+cancelled, replaced or aborted. Ctrl-C or SIGTERM during ``--wait`` cancels the path if it is
+still the controller's active target (``--detach``: leave it running).
 
 The argument handling and sampling are plain Python (tested without ROS); rclpy is imported in
 ``run``.
@@ -26,10 +27,14 @@ from typing import Any
 from omni_base.kinematics import Pose2D
 from omni_base.nodes.plumbing import topics
 from omni_base.nodes.plumbing.one_shot import (
+    DEFAULTS,
+    DETACH_HELP,
     EXIT_NO_CONTROLLER,
     EXIT_NOT_DONE,
+    ROS_ARGS_EPILOG,
     StatusWaiter,
     await_outcome,
+    cancel_publisher,
     default_frame,
     run_tool,
     subscribe_status,
@@ -50,10 +55,16 @@ class TrajectoryRequest:
     wait: bool = False
     timeout_s: float = 60.0
     controller: str = topics.CONTROLLER
+    detach: bool = False  # on Ctrl-C during --wait, leave the path running
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="send_trajectory", description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(
+        prog="send_trajectory",
+        description=__doc__.split("\n")[0],
+        formatter_class=DEFAULTS,
+        epilog=ROS_ARGS_EPILOG,
+    )
     common = argparse.ArgumentParser(add_help=False)
     common.add_argument("--x-do", type=float, default=0.0, help="X_do, centre/start x (m)")
     common.add_argument("--y-do", type=float, default=0.0, help="Y_do, centre/start y (m)")
@@ -65,17 +76,22 @@ def _parser() -> argparse.ArgumentParser:
         "--frame", default=None, help="frame of the path (default: the namespace's odom)"
     )
     common.add_argument("--wait", action="store_true", help="block until the end is reached")
+    common.add_argument("--detach", action="store_true", help=DETACH_HELP)
     common.add_argument(
         "--timeout", type=float, default=None, help="--wait limit (s; default: duration + 30)"
     )
     common.add_argument("--controller", default=topics.CONTROLLER, help="controller node name")
     sub = parser.add_subparsers(dest="kind", required=True)
-    line = sub.add_parser("line", parents=[common], help="X_do + V_x·t, Y_do + V_y·t, θ_d")
+    line = sub.add_parser(
+        "line", parents=[common], formatter_class=DEFAULTS, help="X_do + V_x·t, Y_do + V_y·t, θ_d"
+    )
     line.add_argument("--v-x", type=float, default=0.03, help="V_x (m/s)")
     line.add_argument("--v-y", type=float, default=0.03, help="V_y (m/s)")
     line.add_argument("--theta-d", type=float, default=90.0, help="θ_d, fixed heading")
     for kind, help_text in (("circle", "radius r"), ("ellipse", "radii r1, r2")):
-        p = sub.add_parser(kind, parents=[common], help=f"φ = ω_o + ω_r·t, {help_text}")
+        p = sub.add_parser(
+            kind, parents=[common], formatter_class=DEFAULTS, help=f"φ = ω_o + ω_r·t, {help_text}"
+        )
         if kind == "circle":
             p.add_argument("--r", type=float, default=0.20, help="r (m)")
         else:
@@ -90,7 +106,24 @@ def _parser() -> argparse.ArgumentParser:
             help="fixed θ_d (angle; paper §6: 90°); see --follow-phase",
         )
         p.add_argument("--follow-phase", action="store_true", help="θ_d = φ instead (paper §5)")
+    parser.epilog = _defaults_epilog(sub.choices) + "\n\n" + ROS_ARGS_EPILOG
     return parser
+
+
+def _defaults_epilog(kinds: dict[str, argparse.ArgumentParser]) -> str:
+    """The defaults of every kind's options, for the top-level --help (``KIND --help`` has all)."""
+    lines = ["defaults (KIND --help for every option):"]
+    for kind, parser in kinds.items():
+        shown = [
+            f"{a.option_strings[-1]} {a.default:g}"
+            for a in parser._actions
+            if a.option_strings and isinstance(a.default, float)
+        ]
+        lines.append(f"  {kind}: {', '.join(shown)}")
+    lines.append(
+        "  --duration: line 20 s, circle/ellipse one turn (2π/ω_r); --timeout: duration + 30 s"
+    )
+    return "\n".join(lines)
 
 
 def parse_args(argv: Sequence[str]) -> TrajectoryRequest:
@@ -126,7 +159,15 @@ def parse_args(argv: Sequence[str]) -> TrajectoryRequest:
     if not (math.isfinite(timeout) and timeout > 0):
         parser.error(f"--timeout must be > 0, got {timeout}")
     return TrajectoryRequest(
-        trajectory, duration, a.dt, a.start_delay, a.frame, a.wait, timeout, a.controller
+        trajectory,
+        duration,
+        a.dt,
+        a.start_delay,
+        a.frame,
+        a.wait,
+        timeout,
+        a.controller,
+        a.detach,
     )
 
 
@@ -154,6 +195,7 @@ def _send(request: TrajectoryRequest, executor: Any, node: Any) -> int:
 
     frame = request.frame_id or default_frame(node.get_namespace())
     publisher = node.create_publisher(Path, topics.TRAJECTORY, profile(topics.TARGET_QOS))
+    canceller = cancel_publisher(node, request.controller)
     times, poses = sample(request.trajectory, request.duration_s, request.dt_s)
     waiter = StatusWaiter(None, request.wait)
     subscribe_status(node, request.controller, waiter)
@@ -169,7 +211,8 @@ def _send(request: TrajectoryRequest, executor: Any, node: Any) -> int:
     waiter.tag = target_tag_from_header("trajectory", msg.header)  # the status echoes it
     publisher.publish(msg)
     node.get_logger().info(f"trajectory of {len(poses)} poses over {request.duration_s:.1f} s sent")
-    return await_outcome(executor, node, waiter, request.timeout_s)
+    own = None if request.detach or not request.wait else (canceller, msg.header)
+    return await_outcome(executor, node, waiter, request.timeout_s, own)
 
 
 def main(args: list[str] | None = None) -> None:

@@ -38,6 +38,7 @@ from omni_base.nodes.plumbing.qos import overridable, profile
 from omni_base.nodes.plumbing.ros_messages import rclpy_kit
 from omni_base.nodes.plumbing.runtime import fail_safe, spin_node
 from omni_base.nodes.plumbing.safety_endpoints import SafetyEndpoints
+from omni_base.nodes.plumbing.usage import node_usage
 from omni_base.odometry import WheelOdometry
 from omni_base.sim.simulation import make_plant
 from omni_base.supervision import CommandWatchdog
@@ -189,7 +190,9 @@ class SimDriverNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    spin_node(SimDriverNode, args)
+    spin_node(
+        SimDriverNode, args, usage=lambda: node_usage("sim_driver", __doc__, SIM_DRIVER_NODE_PARAMS)
+    )
 
 
 if __name__ == "__main__":

@@ -7,13 +7,14 @@ subscribe, reading the controller's ``~/goal_status`` answer to the message just
 
 from __future__ import annotations
 
+import argparse
 import sys
 import time
 from collections.abc import Callable, Sequence
 from typing import Any, NoReturn
 
 from omni_base.nodes.plumbing import topics
-from omni_base.nodes.plumbing.shutdown import spin_once
+from omni_base.nodes.plumbing.shutdown import ShutdownRequested, spin_once
 from omni_base.supervision import (
     ABORTED,
     ACCEPTED,
@@ -32,6 +33,29 @@ EXIT_REJECTED = 4  # the controller refused the goal/path (the reason is printed
 EXIT_ABORTED = 5  # accepted, then cancelled, replaced, or aborted (e-stop, odometry lost)
 
 ACK_TIMEOUT_S = 2.0  # how long to wait for "accepted" / "rejected" after publishing
+
+
+class DefaultsHelpFormatter(argparse.RawDescriptionHelpFormatter):
+    """--help shows each option's default (issue 16.3), unless it is unset or already said."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        if (
+            not action.option_strings
+            or action.default in (None, False, argparse.SUPPRESS)
+            or "default" in text
+        ):
+            return text
+        return f"{text} (default: %(default)s)"
+
+
+DEFAULTS = DefaultsHelpFormatter
+ROS_ARGS_EPILOG = (
+    "ROS arguments go after --ros-args, e.g. --ros-args -r __ns:=/robot1 (a namespaced base) "
+    "or -p use_sim_time:=true."
+)
+DETACH_HELP = "with --wait: on Ctrl-C/SIGTERM leave the target running (default: cancel it)"
+CANCEL_TIMEOUT_S = 2.0  # how long an interrupted tool waits for its cancel to be confirmed
 
 
 def default_frame(namespace: str, frame: str = "odom") -> str:
@@ -82,21 +106,48 @@ def subscribe_status(node: Any, controller: str, waiter: StatusWaiter) -> None:
         DiagnosticArray,
         f"{controller}/{topics.GOAL_STATUS.removeprefix('~/')}",
         lambda msg: waiter.on_status(target_status_from_msg(msg)),
-        profile(topics.STATUS_QOS),
+        profile(topics.STATUS_READER_QOS),
     )
 
 
-def await_outcome(executor: Any, node: Any, waiter: StatusWaiter, timeout_s: float) -> int:
-    """Spin until the waiter knows the outcome; log it and return the exit code."""
+def cancel_publisher(node: Any, controller: str) -> Any:
+    """The publisher of <namespace>/<controller>/cancel_target (a sender cancels its own)."""
+    from std_msgs.msg import Header
+
+    from omni_base.nodes.plumbing.qos import profile
+
+    return node.create_publisher(
+        Header,
+        f"{controller}/{topics.CANCEL_TARGET.removeprefix('~/')}",
+        profile(topics.TARGET_QOS),
+    )
+
+
+def await_outcome(
+    executor: Any,
+    node: Any,
+    waiter: StatusWaiter,
+    timeout_s: float,
+    cancel: tuple[Any, Any] | None = None,
+) -> int:
+    """Spin until the waiter knows the outcome; log it and return the exit code.
+
+    ``cancel`` (the cancel_target publisher and the header that was sent): on Ctrl-C or SIGTERM
+    while the target is still pending, the tool cancels it, as an interrupted action client
+    does, and says what became of it (issue 16.4). None (``--detach``): it is left running.
+    """
     log = node.get_logger()
     start = time.monotonic()
     ack_deadline = start + ACK_TIMEOUT_S
     deadline = start + timeout_s if waiter.wait_until_done else ack_deadline
-    while waiter.exit_code is None:
-        now = time.monotonic()
-        if now >= deadline or (waiter.last is None and now >= ack_deadline):
-            break  # the outcome's time is up, or the controller never answered at all
-        spin_once(executor, 0.05)
+    try:
+        while waiter.exit_code is None:
+            now = time.monotonic()
+            if now >= deadline or (waiter.last is None and now >= ack_deadline):
+                break  # the outcome's time is up, or the controller never answered at all
+            spin_once(executor, 0.05)
+    except ShutdownRequested:
+        return _interrupted(executor, node, waiter, cancel)
     code, last, kind = waiter.exit_code, waiter.last, waiter.tag.kind
     if code == EXIT_OK:
         log.info(f"{kind} {last.state}")
@@ -108,6 +159,44 @@ def await_outcome(executor: Any, node: Any, waiter: StatusWaiter, timeout_s: flo
         log.error(f"no answer from the controller on goal_status within {ACK_TIMEOUT_S:.1f} s")
     else:
         log.error(f"{kind} not reached within {timeout_s:.1f} s")
+    return EXIT_NOT_DONE
+
+
+def _interrupted(
+    executor: Any, node: Any, waiter: StatusWaiter, cancel: tuple[Any, Any] | None
+) -> int:
+    """Ctrl-C during the wait: cancel the target if it is still ours, say what became of it."""
+    log = node.get_logger()
+    kind = waiter.tag.kind
+    if waiter.exit_code is not None and waiter.exit_code != EXIT_OK:
+        log.warning(f"interrupted; the {kind} was already {waiter.last.describe()}")
+        return EXIT_NOT_DONE
+    if waiter.last is not None and waiter.last.state == REACHED:
+        log.warning(f"interrupted; the {kind} was already reached")
+        return EXIT_NOT_DONE
+    if cancel is None:
+        log.warning(f"interrupted: the {kind} is left running")
+        return EXIT_NOT_DONE
+    publisher, header = cancel
+    # Signals go on being absorbed; these spins are bounded and do not check for them.
+    deadline = time.monotonic() + CANCEL_TIMEOUT_S
+    while publisher.get_subscription_count() == 0 and time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.05)
+    publisher.publish(header)
+    while waiter.exit_code in (None, EXIT_OK) and time.monotonic() < deadline:
+        if waiter.last is not None and waiter.last.state == REACHED:
+            break
+        executor.spin_once(timeout_sec=0.05)
+    last = waiter.last
+    if last is not None and last.state == CANCELLED:
+        log.warning(f"interrupted: {kind} cancelled, the base stops")
+    elif last is not None and last.state != ACCEPTED:
+        log.warning(f"interrupted; the {kind} was {last.describe()} (not cancelled)")
+    else:
+        log.error(
+            f"interrupted: no answer to the cancel within {CANCEL_TIMEOUT_S:.1f} s; "
+            "stop the base with the controller's ~/cancel service"
+        )
     return EXIT_NOT_DONE
 
 
@@ -166,8 +255,8 @@ def tool_main(
     args: list[str] | None = None,
 ) -> NoReturn:
     """Parse the non-ROS arguments, run the tool with the full argv (for --ros-args), exit."""
-    from rclpy.utilities import remove_ros_args
+    from omni_base.nodes.plumbing.usage import non_ros_args
 
     argv = sys.argv if args is None else args
-    request = parse_args(remove_ros_args(argv)[1:])
+    request = parse_args(non_ros_args(argv))  # --help answers here, before rclpy starts
     sys.exit(run(request, argv))

@@ -533,11 +533,11 @@ def check_scalar_ranges(specs: Sequence[ParamSpec], values: Mapping[str, Any]) -
 
 
 # --- documentation ------------------------------------------------------------------------------
-def _format_default(value: Value) -> str:
+def format_default(value: Value) -> str:
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, tuple):
-        return "[" + ", ".join(_format_default(v) for v in value) + "]"
+        return "[" + ", ".join(format_default(v) for v in value) + "]"
     if isinstance(value, str):
         return f'"{value}"'
     return repr(value)
@@ -555,7 +555,7 @@ def markdown_table(specs: Iterable[ParamSpec]) -> str:
             rng = f"{rng}; {s.constraints}" if rng else s.constraints
         live = "no" if s.read_only else "yes"
         rows.append(
-            f"| `{s.name}` | {s.type_name} | `{_format_default(s.default)}` | {rng} | {live} "
+            f"| `{s.name}` | {s.type_name} | `{format_default(s.default)}` | {rng} | {live} "
             f"| {s.description} |"
         )
     return "\n".join(rows)

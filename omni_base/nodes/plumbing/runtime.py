@@ -14,6 +14,7 @@ from __future__ import annotations
 import contextlib
 import functools
 import math
+import sys
 import time
 import traceback
 from collections.abc import Callable, Iterator
@@ -27,6 +28,7 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
 from omni_base.nodes.plumbing import shutdown
+from omni_base.nodes.plumbing.usage import wants_help
 
 F = TypeVar("F", bound=Callable[..., Any])
 LOG_EVERY_S = 1.0
@@ -92,8 +94,12 @@ def spin_node(
     make_node: Callable[[], Node],
     args: list[str] | None = None,
     config_errors: tuple[type[Exception], ...] = CONFIG_ERRORS,
+    usage: Callable[[], str] | None = None,
 ) -> None:
     """init, build the node, spin until Ctrl-C or shutdown, destroy, try_shutdown.
+
+    ``-h``/``--help`` (outside ``--ros-args``) prints ``usage()`` and returns before anything
+    starts (issue 16.3: it used to start the node).
 
     ``config_errors`` raised while the node is built (a value out of its descriptor's range in
     the params file is rclpy's ParameterException; our own checks raise ValueError) end the
@@ -110,6 +116,9 @@ def spin_node(
     neither is used. Any exception once the context is shut down is a shutdown race, not a
     fault, and ends the program as quietly as Ctrl-C does (exit code 0).
     """
+    if usage is not None and wants_help(sys.argv if args is None else args):
+        print(usage(), end="")
+        return
     with ros_session(args) as executor:
         node = None
         try:

@@ -34,8 +34,12 @@ ODOMETRY_QOS = QosSpec(depth=10)
 STATE_QOS = QosSpec(depth=10)
 LATCHED_QOS = QosSpec(transient_local=True, depth=1)
 TARGET_QOS = QosSpec(depth=1)
-# Latched with room for a burst (accepted, then reached or aborted right after) for late joiners.
-STATUS_QOS = QosSpec(transient_local=True, depth=10)
+# Latched, depth 1: a late joiner (``ros2 topic echo``) gets the latest status only, not old
+# goals' statuses as if new (issue 16.6). A sender subscribes before it sends, with its own
+# queue for a burst (the replaced target's "aborted", then "accepted" right after): the
+# subscription side of STATUS_READER_QOS, volatile so it takes no history at all.
+STATUS_QOS = QosSpec(transient_local=True, depth=1)
+STATUS_READER_QOS = QosSpec(depth=10)
 
 
 @dataclass(frozen=True)
@@ -63,6 +67,7 @@ TRACKING_ERROR = "~/tracking_error"
 REFERENCE_PATH = "~/reference_path"
 REFERENCE = "~/reference"
 CANCEL = "~/cancel"
+CANCEL_TARGET = "~/cancel_target"
 JOINT_STATES = "joint_states"
 TF = "/tf"
 GROUND_TRUTH = "~/ground_truth"
@@ -223,6 +228,15 @@ TOPICS: tuple[TopicSpec, ...] = (
     TopicSpec(
         CONTROLLER,
         "sub",
+        CANCEL_TARGET,
+        "std_msgs/msg/Header",
+        TARGET_QOS,
+        "A sender's cancel of its own goal/trajectory (the header it sent): stops only while that "
+        "one is still the active target (`send_goal --wait` on Ctrl-C).",
+    ),
+    TopicSpec(
+        CONTROLLER,
+        "sub",
         ESTOP_STATE,
         "std_msgs/msg/Bool",
         LATCHED_QOS,
@@ -236,7 +250,7 @@ TOPICS: tuple[TopicSpec, ...] = (
         STATUS_QOS,
         "What became of each goal/trajectory: header = its header (stamp, frame); one status "
         "with message `accepted`, `rejected: reason`, `reached`, `cancelled` or "
-        "`aborted: reason`.",
+        "`aborted: reason`. Latched: a late subscriber gets the latest status only.",
     ),
     TopicSpec(
         SIM_DRIVER,
