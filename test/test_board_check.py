@@ -336,8 +336,17 @@ def test_ros2_run_board_check_takes_rim_and_port_options(tmp_path: Path) -> None
     with BoardEmulator(link_path=link) as emulator:
         emulator.start()
         run = subprocess.run(
-            [sys.executable, "-m", "omni_base.nodes.board_check"]
-            + ["--port", link, "--hold", "0.8", "--rim", "f,f,f"],
+            [
+                sys.executable,
+                "-m",
+                "omni_base.nodes.board_check",
+                "--port",
+                link,
+                "--hold",
+                "0.8",
+                "--rim",
+                "f,f,f",
+            ],
             capture_output=True,
             text=True,
             timeout=120,
