@@ -1,10 +1,16 @@
 """ament_python package setup; also installable with plain ``pip install``."""
 
+import sys
 from glob import glob
 
 from setuptools import find_packages, setup
 
 PACKAGE = "omni_base"
+# colcon (ament_python) runs `setup.py install` or `develop` with the console scripts in
+# lib/omni_base for `ros2 run`, off PATH; it puts the package's bin/ on PATH, so omni-base-sim
+# goes there too and the documented `omni-base-sim ...` works in a sourced workspace. pip builds
+# a wheel instead (its console script is on PATH already) and gets no second copy.
+ON_PATH = [("bin", ["scripts/omni-base-sim"])] if {"install", "develop"} & set(sys.argv) else []
 
 setup(
     name=PACKAGE,
@@ -16,6 +22,7 @@ setup(
         (f"share/{PACKAGE}/launch", glob("launch/*.launch.py")),
         (f"share/{PACKAGE}/config", glob("config/*.yaml")),
         (f"share/{PACKAGE}/rviz", glob("rviz/*.rviz")),
+        *ON_PATH,
     ],
     python_requires=">=3.10",
     install_requires=["setuptools", "numpy>=1.26", "pyserial>=3.5"],

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import ast
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -158,3 +159,47 @@ def test_launch_file_declares_driver_params_file_and_namespace():
     assert declared["driver"]["default_value"].value == "sim"
     source = LAUNCH.read_text(encoding="utf-8")
     assert '"hardware": "driver"' in source and '"sim": "sim_driver"' in source
+
+
+def test_a_colcon_install_puts_omni_base_sim_on_path(tmp_path):
+    """Issue 16.7: `omni-base-sim ...` as documented was 127 in a colcon workspace.
+
+    The same setup.py command colcon's ament_python build runs; colcon then puts the prefix's
+    bin/ on PATH (its path.dsv hook), while `ros2 run` finds the nodes in lib/omni_base.
+    """
+    prefix = tmp_path / "install"
+    subprocess.run(
+        [
+            sys.executable,
+            "setup.py",
+            "-q",
+            "egg_info",
+            "--egg-base",
+            str(tmp_path),
+            "build",
+            "--build-base",
+            str(tmp_path / "build"),
+            "install",
+            "--prefix",
+            str(prefix),
+            "--record",
+            str(tmp_path / "install.log"),
+            "--install-scripts",
+            "$base/lib/omni_base",
+            "--single-version-externally-managed",
+        ],
+        cwd=ROOT,
+        check=True,
+        capture_output=True,
+        timeout=300,
+    )
+    tool = prefix / "bin" / "omni-base-sim"
+    assert tool.is_file() and os.access(tool, os.X_OK)
+    assert (prefix / "lib" / "omni_base" / "controller").is_file()  # ros2 run's place
+    env = dict(
+        os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])
+    )
+    run = subprocess.run(
+        [sys.executable, str(tool), "list"], capture_output=True, text=True, env=env, timeout=120
+    )
+    assert run.returncode == 0 and "sim-5.1" in run.stdout, run.stdout + run.stderr
