@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from jazzy_types import kit
+from jazzy_types import byte_value, kit
 from jazzy_types import over_dds as round_trip
 
 from omni_base.kinematics import Pose2D, Velocity2D
@@ -272,10 +272,10 @@ def test_target_status_echoes_the_goal_header_and_round_trips():
     assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (1_765_000_000, 123)
     assert msg.header.frame_id == "map"
     (entry,) = msg.status
-    assert entry.level == 2 and entry.name == "/robot1/controller: goal"
+    assert byte_value(entry.level) == 2 and entry.name == "/robot1/controller: goal"
     assert entry.message == "rejected: goal frame 'map' is not 'odom'"
     assert cv.target_status_from_msg(msg) == status
     ok = round_trip(cv.build_target_status(kit(), TargetStatus(tag, ACCEPTED), "/controller"))
-    assert ok.status[0].level == 0 and ok.status[0].message == "accepted"
+    assert byte_value(ok.status[0].level) == 0 and ok.status[0].message == "accepted"
     header = pose_stamped(sec=7, nanosec=9).header
     assert cv.target_tag_from_header("goal", header) == TargetTag("goal", 7 * NS_PER_S + 9, "odom")

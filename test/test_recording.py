@@ -128,3 +128,16 @@ def test_ground_truth_and_joint_states_give_calibration_samples(tmp_path):
     fit = cal.fit_geometry(samples, configured)
     assert abs(fit.wheel_radius_m - 0.0515) / 0.0515 < 0.005
     assert abs(fit.base_radius_m - 0.236) / 0.236 < 0.005
+
+
+def test_without_matplotlib_the_report_says_what_it_did_not_write(circle, tmp_path, monkeypatch):
+    """Issue 16.9: record_run skipped run.png without a word when matplotlib was missing."""
+    import sys
+
+    monkeypatch.setitem(sys.modules, "matplotlib", None)  # `import matplotlib` → ImportError
+    files = write_report(record(circle), tmp_path / "out", label="run1")
+    assert files.figure is None and not (tmp_path / "out" / "run1.png").exists()
+    (line,) = files.not_written
+    assert line.startswith("run1.png") and "needs matplotlib" in line
+    assert "python3-matplotlib" in line and "omni-base-sim report" in line
+    assert files.csv.is_file() and files.summary.is_file()  # the rest is written

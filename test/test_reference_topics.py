@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 import time
 
-import numpy as np
+import jazzy_types
 import pytest
 
 from omni_base.control import ControllerConfig, PoseController
@@ -48,12 +48,8 @@ def test_the_topic_table_declares_both_publishers():
 
 
 def test_reference_messages_are_real_jazzy_types():
-    typesys = pytest.importorskip("rosbags.typesys")
-    store = typesys.get_typestore(typesys.Stores.ROS2_JAZZY)
-    kit = cv.MessageKit(store.types, lambda v: np.asarray(v, dtype=np.float64))
-
-    def over_dds(msg):
-        return store.deserialize_cdr(store.serialize_cdr(msg, msg.__msgtype__), msg.__msgtype__)
+    kit = jazzy_types.kit()  # rclpy's classes on Jazzy, rosbags' without ROS
+    over_dds = jazzy_types.over_dds
 
     t0 = 1_700_000_000.0
     path = SampledPath(

@@ -5,8 +5,8 @@ Subscribes (names relative, so a namespace applies) to ``odom``, the ground trut
 geometry_msgs/PoseStamped), ``controller/reference``, ``wheel_commands`` and ``joint_states``.
 After ``--duration`` seconds (or Ctrl-C) it writes to DIR, through ``omni_base.tools.recording``:
 run.csv (the format of ``omni-base-sim run --csv``), summary.txt (the simulator's metrics, also
-printed), run.png (path vs reference, errors, wheel speeds; needs matplotlib) and, when ground
-truth and joint_states arrived, calibration_samples.csv for ``omni-base-sim calibrate --samples``.
+printed), run.png (path vs reference, errors, wheel speeds; needs matplotlib, else it says so
+and how to draw it later) and, when ground truth and joint_states arrived, calibration_samples.csv for ``omni-base-sim calibrate --samples``.
 
 Exit codes: 0 report written, 1 nothing to report (no reference or no pose), 2 bad arguments.
 """
@@ -188,6 +188,8 @@ def _record(request: RecordRequest, executor: Any, node: Any) -> int:
     for path in (files.csv, files.summary, files.figure, files.calibration_samples):
         if path is not None:
             print(f"wrote {path}")
+    for what in files.not_written:
+        print(f"not written: {what}")
     return EXIT_OK
 
 

@@ -185,6 +185,8 @@ class ReportFiles:
     summary: Path
     figure: Path | None
     calibration_samples: Path | None
+    # What could not be written and how to get it (issue 16.9: run.png was skipped silently).
+    not_written: tuple[str, ...] = ()
 
 
 def write_report(recorder: RunRecorder, directory: str | Path, label: str = "run") -> ReportFiles:
@@ -210,10 +212,15 @@ def write_report(recorder: RunRecorder, directory: str | Path, label: str = "run
     summary_path = directory / "summary.txt"
     summary_path.write_text(text, encoding="utf-8")
     figure = None
+    not_written: tuple[str, ...] = ()
     try:
         import matplotlib  # noqa: F401
     except ImportError:
-        pass
+        not_written = (
+            f"{label}.png (path vs reference, errors, wheel speeds): needs matplotlib "
+            "(apt install python3-matplotlib, or pip install matplotlib); "
+            f"then `omni-base-sim report {csv_path} --plot {label}.png` draws it from the CSV",
+        )
     else:
         figure = directory / f"{label}.png"
         plot_report(figure, [run])
@@ -222,4 +229,4 @@ def write_report(recorder: RunRecorder, directory: str | Path, label: str = "run
     if samples is not None:
         samples_path = directory / "calibration_samples.csv"
         write_samples_csv(samples_path, samples)
-    return ReportFiles(csv_path, summary_path, figure, samples_path)
+    return ReportFiles(csv_path, summary_path, figure, samples_path, not_written)
