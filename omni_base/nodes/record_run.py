@@ -6,7 +6,8 @@ geometry_msgs/PoseStamped), ``controller/reference``, ``wheel_commands`` and ``j
 After ``--duration`` seconds (or Ctrl-C) it writes to DIR, through ``omni_base.tools.recording``:
 run.csv (the format of ``omni-base-sim run --csv``), summary.txt (the simulator's metrics, also
 printed), run.png (path vs reference, errors, wheel speeds; needs matplotlib, else it says so
-and how to draw it later) and, when ground truth and joint_states arrived, calibration_samples.csv for ``omni-base-sim calibrate --samples``.
+and how to draw it later) and, when ground truth and joint_states arrived,
+calibration_samples.csv for ``omni-base-sim calibrate --samples``.
 
 Exit codes: 0 report written, 1 nothing to report (no reference or no pose), 2 bad arguments.
 """
