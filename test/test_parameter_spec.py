@@ -109,3 +109,17 @@ def test_frame_prefix_is_prepended_to_both_frames():
     assert (frames.odom, frames.base) == ("robot1/odom", "robot1/base_footprint")
     with pytest.raises(ValueError, match="frame_prefix"):
         ps.frames_from_values({**values, "frame_prefix": "/robot1/"})
+
+
+def test_changes_are_logged_in_one_form_whatever_rclpy_hands_over():
+    """Issue 16.10: the log showed `'kp': array('d', …)` for some changes, lists for others."""
+    import array
+
+    from omni_base.nodes.plumbing.parameter_spec import describe_changes
+
+    from_set = describe_changes({"kp": array.array("d", [6.0, 6.0, 6.0]), "law": "saturated"})
+    from_file = describe_changes({"kp": [6.0, 6.0, 6.0], "law": "saturated"})
+    assert from_set == from_file == 'kp=[6.0, 6.0, 6.0], law="saturated"'
+    assert (
+        describe_changes({"cmd_vel_stamped": False, "seed": 3}) == "cmd_vel_stamped=false, seed=3"
+    )

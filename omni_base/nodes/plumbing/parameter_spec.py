@@ -11,6 +11,7 @@ Units are in the names (SI inside; degrees only where a person types them, with 
 
 from __future__ import annotations
 
+import array
 import math
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, replace
@@ -534,13 +535,21 @@ def check_scalar_ranges(specs: Sequence[ParamSpec], values: Mapping[str, Any]) -
 
 # --- documentation ------------------------------------------------------------------------------
 def format_default(value: Value) -> str:
+    """A value as the docs and logs write it: true/false, [a, b, c] for any array (a tuple
+    default, a list from a params file, rclpy's array('d') from a live set), "text"."""
     if isinstance(value, bool):
         return "true" if value else "false"
-    if isinstance(value, tuple):
+    if isinstance(value, (tuple, list, array.array)):
         return "[" + ", ".join(format_default(v) for v in value) + "]"
     if isinstance(value, str):
         return f'"{value}"'
     return repr(value)
+
+
+def describe_changes(changed: Mapping[str, Any]) -> str:
+    """``kp=[6.0, 6.0, 6.0], law="saturated"``: one form whatever rclpy handed over (issue
+    16.10: the log showed ``array('d', …)`` for some changes and lists for others)."""
+    return ", ".join(f"{name}={format_default(value)}" for name, value in changed.items())
 
 
 def markdown_table(specs: Iterable[ParamSpec]) -> str:

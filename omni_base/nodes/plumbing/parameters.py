@@ -26,6 +26,7 @@ from rclpy.parameter import Parameter
 
 from omni_base.nodes.plumbing.parameter_spec import (
     ParamSpec,
+    describe_changes,
     integers_as_declared_double,
     specs_by_name,
 )
@@ -139,4 +140,4 @@ class LiveParameters:
         except Exception as exc:  # a parameter service call must never raise
             self._node.get_logger().error(f"applying {sorted(changed)} failed: {exc}")
             return
-        self._node.get_logger().info(f"parameters changed: {changed}")
+        self._node.get_logger().info(f"parameters changed: {describe_changes(changed)}")
