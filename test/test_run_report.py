@@ -14,6 +14,7 @@ from omni_base.sim.closed_loop import run_scenario
 from omni_base.sim.scenarios import SCENARIOS
 from omni_base.tools.run_report import (
     CSV_HEADER,
+    LEGACY_CSV_HEADER,
     RunFileError,
     comparison_lines,
     format_run,
@@ -52,7 +53,9 @@ def test_the_report_reads_the_simulator_csv_and_gives_its_metrics(circle, tmp_pa
     for name in ("final_position_error_m", "final_heading_error_rad", "tracking_rms_m"):
         assert getattr(back, name) == pytest.approx(getattr(original, name), rel=1e-6), name
     assert back.time_to_band_s == pytest.approx(original.time_to_band_s, abs=1e-6)
-    assert math.isnan(back.odometry_drift_m)  # the CSV holds no odometry
+    # The odometry columns carry the drift `run` printed (issue 16.10: report showed "-").
+    assert back.odometry_drift_m == pytest.approx(original.odometry_drift_m, rel=1e-6)
+    assert back.odometry_drift_m > 0.0  # the realistic plant's odometry does drift
     np.testing.assert_allclose(run.cases[0].wheel_speeds_rad_s, circle[0].wheel_speeds_rad_s)
 
 
@@ -73,11 +76,15 @@ def test_the_cli_report_prints_the_same_table_as_run_and_compares(tmp_path):
     assert a.returncode == 0 and b.returncode == 0, a.stderr + b.stderr
     out = sim("report", str(live), "--compare", str(simulated))
     assert out.returncode == 0, out.stderr
-    # The report's row equals run's row except the drift column ("-": the CSV has no odometry).
+    # The report's row is run's row, the odometry drift included (issue 16.10).
     run_row = a.stdout.splitlines()[2].split()
     report_row = out.stdout.splitlines()[2].split()
-    assert report_row[:-1] == run_row[:-1] and report_row[-1] == "-"
-    ratio_line = next(line for line in out.stdout.splitlines() if "tracking RMS:" in line)
+    assert report_row == run_row and report_row[-1] != "-"
+    ratio_line = next(line for line in out.stdout.splitlines() if "track RMS [m]:" in line)
+    # The ratios are in the table's units: heading in degrees, as the table above them.
+    heading_line = next(line for line in out.stdout.splitlines() if "head err [deg]:" in line)
+    heading_live = float(heading_line.split(":")[1].split("/")[1].split("=")[0])
+    assert heading_live == pytest.approx(float(run_row[2]), rel=0.01)
     rms_live = float(run_row[4])
     rms_ideal = float(b.stdout.splitlines()[2].split()[4])
     assert float(ratio_line.split("=")[-1]) == pytest.approx(rms_ideal / rms_live, rel=0.01)
@@ -100,7 +107,27 @@ def test_comparison_needs_one_case_each(circle, tmp_path):
 
 
 def good_lines() -> list[str]:
-    return [",".join(CSV_HEADER), "0,0.0,0,0,0,1,0,0,0,0,0", "0,0.02,0,0,0,1,0,0,0,0,0"]
+    """A file of the older format (no odometry columns): still read."""
+    return [",".join(LEGACY_CSV_HEADER), "0,0.0,0,0,0,1,0,0,0,0,0", "0,0.02,0,0,0,1,0,0,0,0,0"]
+
+
+def test_the_older_format_is_read_with_the_drift_unknown(tmp_path):
+    path = tmp_path / "old.csv"
+    path.write_text("\n".join(good_lines()) + "\n")
+    run = read_run_csv(path)
+    assert math.isnan(run.summaries()[0].odometry_drift_m)
+    assert format_run(run).splitlines()[2].split()[-1] == "-"
+
+
+def test_odometry_may_be_nan_but_nothing_else(tmp_path):
+    """A live run without ground truth has no separate odometry: nan, drift "-"."""
+    rows = [",".join(CSV_HEADER), "0,0.0,0,0,0,1,0,0,0,0,0,nan,nan,nan"]
+    path = tmp_path / "live.csv"
+    path.write_text("\n".join(rows) + "\n")
+    assert math.isnan(read_run_csv(path).summaries()[0].odometry_drift_m)
+    path.write_text("\n".join([*rows, "0,0.1,0,0,0,1,0,0,0,0,0,inf,0,0"]) + "\n")
+    with pytest.raises(RunFileError, match="non-finite"):
+        read_run_csv(path)
 
 
 @pytest.mark.parametrize(

@@ -43,7 +43,9 @@ def test_run_writes_the_csv_and_a_summary(tmp_path):
     assert "final pos err" in out.stdout
     with open(path, newline="") as f:
         rows = list(csv.reader(f))
-    assert ",".join(rows[0]) == "case,t,x,y,theta,x_d,y_d,theta_d,omega_1,omega_2,omega_3"
+    assert ",".join(rows[0]) == (
+        "case,t,x,y,theta,x_d,y_d,theta_d,omega_1,omega_2,omega_3,x_odom,y_odom,theta_odom"
+    )
     assert tuple(rows[0]) == CSV_HEADER
     data = rows[1:]
     assert len(data) == 8 * 501  # 8 goals × (5 s · 100 Hz + the t = 0 row)

@@ -1,12 +1,13 @@
 """Run reports: read a run CSV (simulated or recorded live), its metrics, figure and comparison.
 
 The CSV is the one ``omni-base-sim run --csv`` writes (``omni_base.tools.sim_cli.CSV_HEADER``:
-case, t,
-pose x, y, θ, reference x_d, y_d, θ_d, wheel commands ω_1..ω_3, SI units); ``record_run`` writes
-the same from a live base. The metrics are the simulator's (``CaseResult.summary``), so a live
-exp-6.3 and its simulation are measured by one rule. A CSV holds the pose the evaluation trusts
-(the simulator's true pose, or a ground truth when one was recorded) but not the odometry, so
-the odometry drift is reported only where the run gives it.
+case, t, pose x, y, θ, reference x_d, y_d, θ_d, wheel commands ω_1..ω_3, odometry x_odom, y_odom,
+θ_odom, SI units); ``record_run`` writes the same from a live base. The metrics are the
+simulator's (``CaseResult.summary``), so a live exp-6.3 and its simulation are measured by one
+rule. The pose is the one the evaluation trusts (the simulator's true pose, or a ground truth
+when one was recorded); the odometry columns give the drift ``run`` and ``record_run`` print
+(``nan`` where the run has none: a live run without ground truth). Files of the older format,
+without the odometry columns, are read too (drift unknown, ``-``).
 """
 
 from __future__ import annotations
@@ -34,7 +35,12 @@ CSV_HEADER = (
     "omega_1",
     "omega_2",
     "omega_3",
+    "x_odom",
+    "y_odom",
+    "theta_odom",
 )
+# The format before the odometry columns (issue 16.10: `report` showed drift "-" for every CSV).
+LEGACY_CSV_HEADER = CSV_HEADER[:11]
 CSV_WHEELS = 3  # the CSV's wheel columns (the paper's base); more wheels are cut to three
 # A reference that moves less than this over a case is a point goal, not a trajectory.
 STILL_REFERENCE_M = 1e-9
@@ -67,6 +73,7 @@ def case_rows(case: CaseResult) -> list[list[str]]:
                 *(f"{v:.9g}" for v in case.pose[i]),
                 *(f"{v:.9g}" for v in case.reference[i]),
                 *(f"{v:.9g}" for v in case.wheel_speeds_rad_s[i][:CSV_WHEELS]),
+                *(f"{v:.9g}" for v in case.measured[i]),
             ]
         )
     return rows
@@ -98,21 +105,24 @@ def read_run_csv(path: str | Path) -> Run:
     with open(path, newline="") as f:
         reader = csv.reader(f)
         header = next(reader, None)
-        if header is None or tuple(h.strip() for h in header) != CSV_HEADER:
+        columns = None if header is None else tuple(h.strip() for h in header)
+        if columns not in (CSV_HEADER, LEGACY_CSV_HEADER):
             raise RunFileError(f"{path}: header is not {','.join(CSV_HEADER)}")
+        # Every column but the odometry must be a finite number; the odometry may be nan.
+        n_required = len(LEGACY_CSV_HEADER) - 1
         for line_no, row in enumerate(reader, start=2):
             if not row:
                 continue
-            if len(row) != len(CSV_HEADER):
-                raise RunFileError(
-                    f"{path}:{line_no}: {len(row)} fields, expected {len(CSV_HEADER)}"
-                )
+            if len(row) != len(columns):
+                raise RunFileError(f"{path}:{line_no}: {len(row)} fields, expected {len(columns)}")
             try:
                 case = int(row[0])
                 values = [float(v) for v in row[1:]]
             except ValueError:
                 raise RunFileError(f"{path}:{line_no}: not a number in {row}") from None
-            if not all(math.isfinite(v) for v in values):
+            if not all(math.isfinite(v) for v in values[:n_required]) or any(
+                math.isinf(v) for v in values[n_required:]
+            ):
                 raise RunFileError(f"{path}:{line_no}: non-finite value in {row}")
             samples = by_case.setdefault(case, [])
             if samples and values[0] < samples[-1][0]:
@@ -125,14 +135,17 @@ def read_run_csv(path: str | Path) -> Run:
         data = np.asarray(samples, dtype=float)
         pose, reference = data[:, 1:4].copy(), data[:, 4:7].copy()
         pose[:, 2], reference[:, 2] = wrap_angles(pose[:, 2]), wrap_angles(reference[:, 2])
+        # The older format holds no odometry: drift unknown.
+        has_odometry = data.shape[1] > 10
+        odometry = data[:, 10:13].copy() if has_odometry else np.full_like(pose, np.nan)
         cases.append(
             CaseResult(
                 case,
                 data[:, 0].copy(),
                 pose,
-                np.full_like(pose, np.nan),  # the CSV holds no odometry: drift unknown
+                odometry,
                 reference,
-                data[:, 7:].copy(),
+                data[:, 7:10].copy(),
             )
         )
     return Run(path.name, tuple(cases), is_trajectory(cases))
@@ -169,12 +182,17 @@ def comparison_lines(run: Run, other: Run) -> list[str]:
         return [f"(ratios need one case each: {len(run.cases)} and {len(other.cases)} cases)"]
     a, b = run.summaries()[0], other.summaries()[0]
     lines = [f"{other.label} / {run.label}:"]
+    # In the units of the table above them (heading in degrees, issue 16.10).
     pairs = [
-        ("final position error", a.final_position_error_m, b.final_position_error_m),
-        ("final heading error", a.final_heading_error_rad, b.final_heading_error_rad),
+        ("final position err [m]", a.final_position_error_m, b.final_position_error_m),
+        (
+            "final head err [deg]",
+            math.degrees(a.final_heading_error_rad),
+            math.degrees(b.final_heading_error_rad),
+        ),
     ]
     if run.is_trajectory and other.is_trajectory:
-        pairs.append(("tracking RMS", a.tracking_rms_m, b.tracking_rms_m))
+        pairs.append(("track RMS [m]", a.tracking_rms_m, b.tracking_rms_m))
     for name, x, y in pairs:
         ratio = y / x if x > 0.0 else math.inf if y > 0.0 else 1.0
         lines.append(f"  {name:>22}: {y:.3g} / {x:.3g} = {ratio:.3g}")
