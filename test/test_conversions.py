@@ -279,3 +279,15 @@ def test_target_status_echoes_the_goal_header_and_round_trips():
     assert byte_value(ok.status[0].level) == 0 and ok.status[0].message == "accepted"
     header = pose_stamped(sec=7, nanosec=9).header
     assert cv.target_tag_from_header("goal", header) == TargetTag("goal", 7 * NS_PER_S + 9, "odom")
+
+
+def test_an_unprefixed_frame_on_a_namespaced_base_is_rejected_with_the_frame_to_use():
+    """Issue 16.10: `frame_id: odom` on /robot2/goal_pose was rejected without saying why."""
+    with pytest.raises(ValueError) as raised:
+        cv.goal_from_pose_stamped(pose_stamped(frame="odom"), "robot2/odom")
+    text = str(raised.value)
+    assert "'odom' is not 'robot2/odom'" in text
+    assert "prefixed 'robot2/': use frame_id 'robot2/odom'" in text
+    with pytest.raises(ValueError) as raised:  # an unrelated frame gets no such hint
+        cv.goal_from_pose_stamped(pose_stamped(frame="map"), "robot2/odom")
+    assert "prefixed" not in str(raised.value)

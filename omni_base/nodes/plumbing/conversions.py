@@ -153,7 +153,16 @@ def _check_frame(frame_id: str, expected: str, what: str) -> None:
     if frame_id == "":
         raise ValueError(f"{what}: header.frame_id is empty; expected '{expected}'")
     if frame_id != expected:
-        raise ValueError(f"{what}: frame '{frame_id}' is not '{expected}' (no transforms here)")
+        hint = ""
+        if expected.endswith("/" + frame_id):
+            # A namespaced base's frames carry its prefix (issue 16.10: `frame_id: odom` on
+            # /robot2/goal_pose). Not taken as robot2/odom: in a shared TF tree 'odom' may be
+            # another base's frame.
+            prefix = expected[: -len(frame_id)]
+            hint = f"; this base's frames are prefixed '{prefix}': use frame_id '{expected}'"
+        raise ValueError(
+            f"{what}: frame '{frame_id}' is not '{expected}' (no transforms here){hint}"
+        )
 
 
 # --- odometry in ----------------------------------------------------------------------------
