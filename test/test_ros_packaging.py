@@ -203,3 +203,17 @@ def test_a_colcon_install_puts_omni_base_sim_on_path(tmp_path):
         [sys.executable, str(tool), "list"], capture_output=True, text=True, env=env, timeout=120
     )
     assert run.returncode == 0 and "sim-5.1" in run.stdout, run.stdout + run.stderr
+
+
+def test_a_minimal_params_file_gives_the_driver_no_prefix_and_a_description(tmp_path):
+    """Issue 16.1: a file without frame_prefix crashed the launch's visualization part (it
+    popped a key the driver's values did not have); what that part computes works without it.
+    The launch itself: test_launch_shutdown.py (Jazzy)."""
+    from omni_base.nodes.plumbing.visualization import robot_state_publisher_parameters
+
+    path = tmp_path / "m.yaml"
+    path.write_text("controller:\n  ros__parameters:\n    kp: [6, 6, 6]\n")
+    values = launch_parameters(load(path), "sim_driver", "")
+    assert "frame_prefix" not in values
+    rsp = robot_state_publisher_parameters(values, values.pop("frame_prefix", ""))
+    assert rsp["frame_prefix"] == "" and "<robot" in rsp["robot_description"]
