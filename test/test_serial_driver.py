@@ -46,7 +46,7 @@ BOARDS = ["emulator", "firmware"]
 # (10 ms); the firmware also takes 4.5 ms to boot and its new clock mapping starts coarse.
 REBOOT_HEADING_DEG = {"emulator": 1.0, "firmware": 1.5}
 # Age of the host's newest sample: a report period plus a tick; the firmware's reports also take
-# 2.6 ms on the line and are handed on by the kernel a tick later now and then on a busy machine.
+# 2.4 ms on the line and are handed on by the kernel a tick later now and then on a busy machine.
 SAMPLE_AGE_S = {"emulator": 0.02, "firmware": 0.03}
 # How closely the odometry's wheel speeds follow a settled command: the emulator's plant follows
 # it exactly; the firmware's PI loop measures speed over 16 ms, where one count is 0.33 rad/s,
@@ -115,7 +115,7 @@ class Loop:
         """Distance and heading between the odometry and where the base was at the instant of
         its newest sample. The host dates a sample by the board clock plus the smallest transport
         delay it saw, which for the firmware includes the report's time on the 115200 Bd line
-        (2.6 ms, the board knows it); the emulator's bytes appear in the pty at once."""
+        (2.4 ms, the board knows it); the emulator's bytes appear in the pty at once."""
         estimate = self.driver.estimate
         latched_s = estimate.t_s - self.host_clock_offset_s - self.board.report_line_time_s
         return pose_error(estimate.pose, self.true_pose_at(latched_s))
@@ -845,23 +845,22 @@ def test_a_board_that_stops_reading_never_blocks_the_timer_and_the_link_is_lost(
                 break
         blocked_at = loop.t_s
         lost_at = None
-        worst_s = 0.0
         for _ in range(round(1.0 / DT_S)):
             loop.t_s += DT_S
             loop.board.step(loop.t_s)
             fill()  # the board never drains it
-            start = time.monotonic()
+            # The queue is never drained, so a write that waited for room would wait forever:
+            # the alarm turns that into a failure. No wall-clock bound (a busy machine may take
+            # any time over a call that does not block).
             with interrupted_after(1.0):
                 loop.driver.set_wheel_command(command, loop.t_s)
                 loop.driver.update(loop.t_s)
                 loop.driver.diagnostics(loop.t_s)
-            worst_s = max(worst_s, time.monotonic() - start)
             if lost_at is None and loop.backend.state is not LinkState.CONNECTED:
                 lost_at = loop.t_s
                 message = loop.backend.status().message
     finally:
         os.close(fd)
-    assert worst_s < 0.05
     assert lost_at is not None
     assert lost_at - blocked_at == pytest.approx(0.5, abs=2 * DT_S)  # serial.link_timeout_s
     assert "has not read its input" in message

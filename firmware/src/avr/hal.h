@@ -2,6 +2,7 @@
 #ifndef OMNI_HAL_H
 #define OMNI_HAL_H
 
+#include <avr/io.h>
 #include <stdbool.h>
 #include <stdint.h>
 
@@ -32,7 +33,15 @@ typedef struct {
     uint16_t faults;          /* fault_flags as STATUS would send them now */
     uint8_t configured;       /* 1 after an accepted HELLO */
 } omni_diag_t;
-extern volatile omni_diag_t omni_diag;
+extern volatile omni_diag_t omni_diag; /* diag.c */
+
+/* Work for the main loop, one bit each in GPIOR0 (an I/O register: SBI/CBI set and clear a bit
+ * atomically, and the idle test is one IN): the ISRs set them, the main loop clears them. An
+ * encoder edge sets none, so the many wake-ups it causes cost the loop one look. */
+#define EV_TICK _BV(0) /* clock.c: a control tick latched the counters */
+#define EV_MS _BV(1)   /* clock.c: the 1 kHz wake-up */
+#define EV_RX _BV(2)   /* uart.c: received bytes wait in the ring (cleared once seen empty) */
+#define EV_ALL (EV_TICK | EV_MS | EV_RX)
 
 /* clock.c: free-running microsecond clock (Timer5) and the 250 Hz control tick (Timer1). */
 void clock_init(void);
@@ -48,9 +57,11 @@ bool control_tick_take(uint32_t counts[3]);
 bool control_tick_pending_locked(void);
 /* True once per millisecond (Timer0), then false until the next one. */
 bool wake_ms_take(void);
-/* Idle until the next interrupt (at the latest the 1 kHz wake-up) unless work is waiting.
- * The *_pending_locked tests read single bytes: also safe with interrupts enabled. */
-void clock_idle(void);
+bool wake_ms_pending_locked(void);
+
+/* idle.c: idle until the next interrupt (at the latest the 1 kHz wake-up) unless one of the
+ * events in `mask` is set (EV_RX is left out while the board holds received bytes back). */
+void clock_idle(uint8_t mask);
 
 /* motors.c: Timer4 PWM, DIR and EN. */
 void motors_init(void);
@@ -61,6 +72,8 @@ void uart_init(void);
 /* A byte and its arrival (board time, 4 us steps); `now` is a recent clock_us() (within 131 ms). */
 bool uart_getc(uint8_t *byte, uint32_t now, uint32_t *arrival_us);
 bool uart_rx_pending_locked(void);
+/* Runs of received bytes lost (receive ring full, or a USART data overrun) since the last call. */
+uint8_t uart_take_lost_runs(void);
 bool uart_send_frame(void *ctx, const uint8_t *frame, uint8_t length);
 uint16_t uart_tx_room(void *ctx);
 
