@@ -1,8 +1,9 @@
 """What the one-shot command-line tools (send_goal, send_trajectory) share.
 
 Exit codes with one meaning each, the default frame of a namespace, waiting for a controller to
-subscribe, reading the controller's ``~/goal_status`` answer to the message just sent, and
-``main``. rclpy is imported inside the functions, so the tools' logic stays testable without ROS.
+subscribe, reading the controller's ``~/goal_status`` answer to the message just sent, cancelling
+it when the tool is interrupted (``~/cancel_target``), ``--help`` with defaults, and ``main``.
+rclpy is imported inside the functions, so the tools' logic stays testable without ROS.
 """
 
 from __future__ import annotations
@@ -228,7 +229,8 @@ def wait_for_controller(executor: Any, node: Any, publisher: Any, timeout_s: flo
 def run_tool(node_name: str, ros_args: Sequence[str] | None, body: Callable[..., int]) -> int:
     """init, one node and its executor, ``body(executor, node)``, clean shutdown; the exit code.
 
-    The session (runtime.ros_session) is the nodes' own: Ctrl-C is a KeyboardInterrupt, and it
+    The session (runtime.ros_session) is the nodes' own: Ctrl-C or SIGTERM is recorded, the
+    tool's wait loops (``shutdown.spin_once``) raise ShutdownRequested between two spins, and it
     or a shutdown race ends with EXIT_NOT_DONE and no traceback.
     """
     import rclpy

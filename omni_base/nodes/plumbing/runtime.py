@@ -1,7 +1,8 @@
 """Running a node safely: the Jazzy spin/shutdown idiom, and callbacks that cannot crash it.
 
-``spin_node`` is the one ``main`` every executable shares: Ctrl-C or an external shutdown ends it
-quietly with exit code 0, and a configuration error found while the node is built is one fatal
+``spin_node`` is the one ``main`` every executable shares: ``--help`` prints the node's usage and
+starts nothing; Ctrl-C, SIGTERM (any number of them, at any moment) or an external shutdown ends
+it quietly with exit code 0, and a configuration error found while the node is built is one fatal
 log line (naming the parameter) and exit code 1, not a traceback.
 
 ``fail_safe`` wraps a callback. An exception escaping into the executor would end the node with

@@ -6,9 +6,10 @@ table is generated from them, so names, types and QoS cannot drift apart. Names 
 ``~/`` private) so ``--ros-args -r __ns:=/robot1`` moves a whole base; only /tf is absolute.
 
 QoS on purpose: commands and odometry reliable with small depth (the newest one matters, a stale
-queue does not); goal_reached transient-local depth 1 so a late ``send_goal --wait`` still sees the
-latched state. Subscriptions are volatile (they match both kinds of publisher), except send_goal's
-subscription to goal_reached, which is transient-local to receive the latched value.
+queue does not); goal_reached and goal_status transient-local depth 1, so a late subscriber sees
+the latest state and only that. Subscriptions are volatile (they match both kinds of publisher),
+except send_goal's subscription to goal_reached, which is transient-local to receive the latched
+value.
 """
 
 from __future__ import annotations
