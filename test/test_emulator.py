@@ -33,6 +33,20 @@ class Host:
         self.seq = 0
         self.t_s = 0.0
         self.received: list[p.Message] = []
+        self.rx_bytes = 0
+
+    def read_all(self) -> bytes:
+        """Every byte the board has written so far (waits, bounded, for the kernel to move them:
+        a single read right after a step can come up short on a busy machine)."""
+        chunks = []
+        deadline = time.monotonic() + 10.0
+        while self.rx_bytes < self.emulator.tx_bytes:
+            assert time.monotonic() < deadline, "the board's bytes never arrived"
+            select.select([self.port.fileno()], [], [], 0.1)
+            chunk = self.port.read(4096)
+            self.rx_bytes += len(chunk)
+            chunks.append(chunk)
+        return b"".join(chunks)
 
     def send(self, message: p.Message) -> None:
         self.port.write(p.encode_message(message, self.seq))
@@ -45,7 +59,7 @@ class Host:
             if every_tick is not None:
                 self.send(every_tick)
             self.emulator.step(self.t_s)
-            for frame in self.parser.feed(self.port.read(4096)):
+            for frame in self.parser.feed(self.read_all()):
                 got.append(p.decode_message(frame))
         self.received.extend(got)
         return got
@@ -436,7 +450,7 @@ def test_a_late_step_sends_the_reports_due_before_the_reply_it_stamps_later(boar
     board.send(p.Heartbeat(0))
     board.t_s += 0.2  # the thread slept through 20 report periods
     board.emulator.step(board.t_s)
-    got = [p.decode_message(f) for f in board.parser.feed(board.port.read(4096))]
+    got = [p.decode_message(f) for f in board.parser.feed(board.read_all())]
     stamped = [m for m in got if isinstance(m, (p.EncoderReport, p.Status))]
     times = [m.board_time_us for m in stamped]
     assert len(board.of(p.EncoderReport, got)) >= 19 and board.of(p.Status, got)

@@ -121,6 +121,9 @@ class BoardEmulator:
         self._now_s: float | None = None
         self.reboots = 0
         self.frames_received = 0
+        # Bytes handed to the pty so far, across reboots: a lock-step host reads until it has
+        # them all (the kernel moves them to its side asynchronously, later on a busy machine).
+        self.tx_bytes = 0
         self._motor_signs = tuple(
             -1.0 if i in self.config.reversed_motors else 1.0 for i in range(p.N_WHEELS)
         )
@@ -237,7 +240,7 @@ class BoardEmulator:
         if self._master is None or not data:
             return
         try:
-            os.write(self._master, data)
+            self.tx_bytes += os.write(self._master, data)
         except OSError as exc:
             # EIO: no host has the port open; EAGAIN: host not reading. A UART just drops it.
             if exc.errno not in (errno.EIO, errno.EAGAIN):

@@ -430,9 +430,10 @@ def _terminate(_signum: int, _frame: object) -> NoReturn:
 def main(argv: Sequence[str] | None = None) -> int:
     """``omni-base-sim``: exit 0, 2 on bad input, 130 on Ctrl-C and 143 on SIGTERM (128 + signal,
     as a shell reports a program stopped by it), each stop with one line, no traceback."""
-    in_main_thread = threading.current_thread() is threading.main_thread()
-    previous = signal.signal(signal.SIGTERM, _terminate) if in_main_thread else None
-    try:
+    previous = None
+    try:  # the handler goes in inside the try: a Ctrl-C right after it must be caught too
+        if threading.current_thread() is threading.main_thread():
+            previous = signal.signal(signal.SIGTERM, _terminate)
         return _run_command(argv)
     except KeyboardInterrupt:
         print("omni-base-sim: interrupted", file=sys.stderr)
@@ -441,7 +442,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print("omni-base-sim: terminated", file=sys.stderr)
         return 128 + signal.SIGTERM
     finally:
-        if in_main_thread:
+        if previous is not None:
             signal.signal(signal.SIGTERM, previous)
 
 
