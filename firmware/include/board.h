@@ -104,6 +104,10 @@ void board_init(board_t *b, uint32_t boot_id, uint32_t now_us, board_tx_t tx,
 /* One received byte and its arrival time (it may be a little older than the last poll). Feed a
  * byte only while board_rx_ready(): a request is taken only when its replies can be queued. */
 void board_rx_byte(board_t *b, uint8_t byte, uint32_t arrival_us);
+/* Received bytes in order with their arrivals, as board_rx_byte one after the other, while
+ * board_rx_ready(): returns how many were taken (the rest stay with the caller). The main loop's
+ * form: one call per pass, the bytes inside a frame stored without a call each. */
+uint8_t board_rx_bytes(board_t *b, const uint8_t *bytes, const uint32_t *arrival_us, uint8_t n);
 /* False while replies wait for room in the transmit queue: leave received bytes where they are
  * (the receive buffer) until then. */
 bool board_rx_ready(const board_t *b);

@@ -49,6 +49,18 @@ void frame_parser_init(frame_parser_t *p);
 /* One received byte at now_us: applies the timeout first, then may complete frames. */
 void frame_parser_feed(frame_parser_t *p, uint8_t byte, uint32_t now_us, frame_handler_t handler,
                        void *ctx);
+/* The common case of frame_parser_feed, inline: a byte inside a candidate whose header passed,
+ * that neither completes it nor follows a timeout, is only stored. True if it was; false leaves
+ * the parser untouched (then call frame_parser_feed). */
+static inline bool frame_parser_feed_fast(frame_parser_t *p, uint8_t byte, uint32_t now_us)
+{
+    if (!p->need || (uint8_t)(p->n + 1u) >= p->need ||
+        (uint32_t)(now_us - p->last_byte_us) >= FRAME_INTER_BYTE_TIMEOUT_US)
+        return false;
+    p->last_byte_us = now_us; /* need != 0: the held candidate has bytes, have_last_byte is set */
+    p->buf[p->n++] = byte;
+    return true;
+}
 /* The timeout alone, for when no byte arrived: call it from the main loop. */
 void frame_parser_expire(frame_parser_t *p, uint32_t now_us, frame_handler_t handler, void *ctx);
 uint32_t frame_parser_errors(const frame_parser_t *p);

@@ -361,6 +361,19 @@ void board_rx_byte(board_t *b, uint8_t byte, uint32_t arrival_us)
     frame_parser_feed(&b->parser, byte, arrival_us, on_frame, b);
 }
 
+uint8_t board_rx_bytes(board_t *b, const uint8_t *bytes, const uint32_t *arrival_us, uint8_t n)
+{
+    uint8_t i = 0;
+    while (i < n && board_rx_ready(b)) {
+        /* The fast path leaves now_us behind: it is only read by what a frame or a poll causes,
+         * and the next board_rx_byte (arrivals only grow) or poll brings it up to date. */
+        if (!frame_parser_feed_fast(&b->parser, bytes[i], arrival_us[i]))
+            board_rx_byte(b, bytes[i], arrival_us[i]);
+        i++;
+    }
+    return i;
+}
+
 void board_poll(board_t *b, uint32_t now_us, const uint32_t counts[3])
 {
     b->now_us = now_us;

@@ -12,12 +12,14 @@
 #include "hal.h"
 
 static volatile uint32_t clock_high_us; /* 32768 us per Timer5 overflow, kept pre-multiplied */
+volatile uint16_t clock_high_4us;        /* the same in 4 us steps, low 16 bits (hal.h) */
 static volatile uint32_t tick_counts[3];
 static volatile bool tick_pending;
 
 ISR(TIMER5_OVF_vect)
 {
     clock_high_us += 32768u;
+    clock_high_4us += 8192u;
 }
 
 ISR(TIMER0_COMPA_vect)

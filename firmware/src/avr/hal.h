@@ -47,6 +47,19 @@ extern volatile omni_diag_t omni_diag; /* diag.c */
 void clock_init(void);
 uint32_t clock_us(void);        /* with interrupts enabled or disabled */
 uint32_t clock_us_locked(void); /* interrupts already disabled */
+/* Board time in 4 us steps, low 16 bits (= clock_us_locked() >> 2), interrupts disabled. Inline
+ * and 16-bit: the receive ISR stamps every byte with it, and a call from an ISR costs the saving
+ * of every call-clobbered register. */
+extern volatile uint16_t clock_high_4us; /* clock.c: 8192 per Timer5 overflow */
+static inline uint16_t clock_4us_locked(void)
+{
+    uint16_t t = TCNT5;
+    uint16_t high = clock_high_4us;
+    /* An overflow not yet serviced: count it if TCNT5 was read after it. */
+    if ((TIFR5 & _BV(TOV5)) && t < 0x8000u)
+        high = (uint16_t)(high + 8192u);
+    return (uint16_t)(high + (t >> 3));
+}
 
 /* encoders.c: any-edge external interrupts INT0-5, x4 decoding. */
 void encoders_init(void);
@@ -69,10 +82,13 @@ void motors_apply(const board_drive_t *drive);
 
 /* uart.c: USART0 with interrupt-driven rings. */
 void uart_init(void);
-/* A byte and its arrival (board time, 4 us steps); `now` is a recent clock_us() (within 131 ms). */
-bool uart_getc(uint8_t *byte, uint32_t now, uint32_t *arrival_us);
+/* Up to `max` received bytes and their arrivals (board time, 4 us steps), oldest first, left in
+ * the ring until uart_consume(); `now` is a recent clock_us() (within 131 ms). */
+uint8_t uart_peek(uint8_t *bytes, uint32_t *arrival_us, uint8_t max, uint32_t now);
+void uart_consume(uint8_t n); /* drops the n oldest bytes (at most what uart_peek returned) */
 bool uart_rx_pending_locked(void);
-/* Runs of received bytes lost (receive ring full, or a USART data overrun) since the last call. */
+/* Runs of received bytes lost (receive ring full, or a USART data overrun) since the last call;
+ * also adds the bytes lost to omni_diag.rx_overflows. */
 uint8_t uart_take_lost_runs(void);
 bool uart_send_frame(void *ctx, const uint8_t *frame, uint8_t length);
 uint16_t uart_tx_room(void *ctx);

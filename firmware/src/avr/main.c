@@ -86,15 +86,16 @@ int main(void)
         uint8_t lost = uart_take_lost_runs();
         if (lost)
             board_rx_lost(&board, lost);
-        uint8_t byte;
-        uint32_t arrival_us;
-        for (uint8_t i = 0; i < RX_BYTES_PER_PASS && board_rx_ready(&board) &&
-                            uart_getc(&byte, loop_start, &arrival_us);
-             i++)
-            board_rx_byte(&board, byte, arrival_us);
+        if (board_rx_ready(&board)) {
+            uint8_t bytes[RX_BYTES_PER_PASS];
+            uint32_t arrivals[RX_BYTES_PER_PASS];
+            uint8_t n = uart_peek(bytes, arrivals, RX_BYTES_PER_PASS, loop_start);
+            if (n)
+                uart_consume(board_rx_bytes(&board, bytes, arrivals, n));
+        }
 
         uint32_t counts[3];
-        if (control_tick_take(counts)) {
+        if ((GPIOR0 & EV_TICK) && control_tick_take(counts)) {
             uint32_t tick_start = clock_us();
             board_drive_t drive;
             board_control_tick(&board, counts, &drive);

@@ -8,36 +8,42 @@
 #include "hal.h"
 #include "pins.h"
 
-#define RX_RING 128u /* 11 ms of input at 115200; a main-loop pass takes < 2 ms */
+#define RX_RING 128u /* 11 ms of input at 115200; a main-loop pass takes < 2 ms; a power of 2 */
 static uint8_t rx_ring[RX_RING];
 static uint16_t rx_time[RX_RING];          /* arrival, board time / 4 us, low 16 bits */
 static volatile uint8_t rx_head, rx_tail; /* head: ISR writes; tail: main loop */
 static volatile uint8_t rx_lost_runs;     /* runs of bytes lost, not yet taken (ISR counts) */
 static bool rx_losing;                    /* the ISR is inside a run of lost bytes */
+static volatile uint8_t rx_overflows;     /* bytes lost, not yet in omni_diag (ISR counts) */
 static uint8_t tx_ring[256];
 static volatile uint8_t tx_head, tx_tail; /* head: main loop; tail: ISR */
+
+/* The lost-byte bookkeeping only on a loss, with 8-bit counters the main loop folds into
+ * omni_diag (uart_take_lost_runs): the common path keeps few registers to save. */
+static inline void rx_note_lost(void)
+{
+    if (rx_overflows < 255u)
+        rx_overflows++;
+    if (!rx_losing && rx_lost_runs < 255u)
+        rx_lost_runs++;
+}
 
 ISR(USART0_RX_vect)
 {
     uint8_t status = UCSR0A;
     uint8_t byte = UDR0;
-    if (status & _BV(DOR0)) { /* the USART lost a byte before this one */
-        omni_diag.rx_overflows++;
-        if (!rx_losing && rx_lost_runs < 255u)
-            rx_lost_runs++;
-    }
+    if (status & _BV(DOR0)) /* the USART lost a byte before this one */
+        rx_note_lost();
     uint8_t head = rx_head;
-    uint8_t next = (uint8_t)((head + 1u) % RX_RING);
+    uint8_t next = (uint8_t)((head + 1u) & (RX_RING - 1u));
     if (next == rx_tail) {
-        omni_diag.rx_overflows++;
-        if (!rx_losing && rx_lost_runs < 255u)
-            rx_lost_runs++;
+        rx_note_lost();
         rx_losing = true;
         return;
     }
     rx_losing = false;
     rx_ring[head] = byte;
-    rx_time[head] = (uint16_t)(clock_us_locked() >> 2);
+    rx_time[head] = clock_4us_locked();
     rx_head = next;
     GPIOR0 |= EV_RX;
 }
@@ -64,33 +70,57 @@ void uart_init(void)
     UCSR0B = _BV(RXEN0) | _BV(TXEN0) | _BV(RXCIE0);
 }
 
-bool uart_getc(uint8_t *byte, uint32_t now, uint32_t *arrival_us)
+uint8_t uart_peek(uint8_t *bytes, uint32_t *arrival_us, uint8_t max, uint32_t now)
 {
     uint8_t tail = rx_tail;
-    if (tail == rx_head) {
+    uint8_t head = rx_head;
+    if (tail == head) {
         /* Seen empty: clear the event, unless a byte came in just now (hence the lock). */
         uint8_t sreg = SREG;
         __asm__ __volatile__("cli" ::: "memory");
         if (rx_tail == rx_head)
             GPIOR0 &= (uint8_t)~EV_RX;
         SREG = sreg;
-        return false;
+        return 0;
     }
-    *byte = rx_ring[tail];
-    /* The full arrival time from a recent `now` and the 16-bit stamp, as a signed age: the byte
-     * is at most a few ms old, or arrived just after `now` was read (a negative age). */
-    int16_t age_4us = (int16_t)(uint16_t)((uint16_t)(now >> 2) - rx_time[tail]);
-    *arrival_us = now - (uint32_t)((int32_t)age_4us * 4);
-    rx_tail = (uint8_t)((tail + 1u) % RX_RING);
-    return true;
+    uint16_t now_4us = (uint16_t)(now >> 2);
+    uint8_t n = 0;
+    while (tail != head && n < max) {
+        bytes[n] = rx_ring[tail];
+        /* The full arrival time from a recent `now` and the 16-bit stamp, as a signed age: the
+         * byte is at most a few ms old, or arrived just after `now` was read (a negative age). */
+        int16_t age_4us = (int16_t)(uint16_t)(now_4us - rx_time[tail]);
+        arrival_us[n] = now - (uint32_t)((int32_t)age_4us * 4);
+        tail = (uint8_t)((tail + 1u) & (RX_RING - 1u));
+        n++;
+    }
+    return n;
+}
+
+void uart_consume(uint8_t n)
+{
+    uint8_t tail = (uint8_t)((rx_tail + n) & (RX_RING - 1u));
+    rx_tail = tail;
+    if (tail != rx_head)
+        return;
+    /* Emptied: clear the event now rather than in one more pass (as uart_peek does). */
+    uint8_t sreg = SREG;
+    __asm__ __volatile__("cli" ::: "memory");
+    if (tail == rx_head)
+        GPIOR0 &= (uint8_t)~EV_RX;
+    SREG = sreg;
 }
 
 uint8_t uart_take_lost_runs(void)
 {
+    if (!rx_overflows) /* a u8 read is atomic: the lock only when there is something */
+        return 0;
     uint8_t sreg = SREG;
     __asm__ __volatile__("cli" ::: "memory");
     uint8_t runs = rx_lost_runs;
     rx_lost_runs = 0;
+    omni_diag.rx_overflows += rx_overflows;
+    rx_overflows = 0;
     SREG = sreg;
     return runs;
 }
