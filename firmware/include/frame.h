@@ -49,18 +49,38 @@ void frame_parser_init(frame_parser_t *p);
 /* One received byte at now_us: applies the timeout first, then may complete frames. */
 void frame_parser_feed(frame_parser_t *p, uint8_t byte, uint32_t now_us, frame_handler_t handler,
                        void *ctx);
-/* The common case of frame_parser_feed, inline: a byte inside a candidate whose header passed,
- * that neither completes it nor follows a timeout, is only stored. True if it was; false leaves
- * the parser untouched (then call frame_parser_feed). */
+/* The common case of frame_parser_feed, inline: a byte that extends a well-formed candidate
+ * (its sync pattern, the rest of a header that passes, a payload byte) without completing it
+ * or following a timeout is only stored, exactly as the full scan would leave it. True if it
+ * was; false leaves the parser untouched (then call frame_parser_feed). */
 static inline bool frame_parser_feed_fast(frame_parser_t *p, uint8_t byte, uint32_t now_us)
 {
-    if (!p->need || (uint8_t)(p->n + 1u) >= p->need ||
-        (uint32_t)(now_us - p->last_byte_us) >= FRAME_INTER_BYTE_TIMEOUT_US)
-        return false;
-    p->last_byte_us = now_us; /* need != 0: the held candidate has bytes, have_last_byte is set */
-    p->buf[p->n++] = byte;
+    uint8_t n = p->n;
+    if (n == 0) {
+        if (byte != FRAME_SYNC0)
+            return false;
+    } else {
+        if ((uint32_t)(now_us - p->last_byte_us) >= FRAME_INTER_BYTE_TIMEOUT_US)
+            return false; /* n > 0 means have_last_byte */
+        if (p->need) { /* the header passed: payload and CRC bytes until the last one */
+            if ((uint8_t)(n + 1u) >= p->need)
+                return false;
+        } else if (n == 1) { /* the buffer holds a lone 0xA5 */
+            if (byte != FRAME_SYNC1)
+                return false;
+        } else if (n == FRAME_HEADER_SIZE - 1u) { /* the last header byte: version, length */
+            if (p->buf[2] != FRAME_VERSION || p->buf[3] > FRAME_MAX_PAYLOAD)
+                return false;
+            p->need = (uint8_t)(FRAME_OVERHEAD + p->buf[3]);
+        } /* else 2 ... 4 bytes after the sync pattern: any byte */
+    }
+    p->last_byte_us = now_us;
+    p->have_last_byte = true;
+    p->buf[n] = byte;
+    p->n = (uint8_t)(n + 1u);
     return true;
 }
+
 /* The timeout alone, for when no byte arrived: call it from the main loop. */
 void frame_parser_expire(frame_parser_t *p, uint32_t now_us, frame_handler_t handler, void *ctx);
 uint32_t frame_parser_errors(const frame_parser_t *p);

@@ -56,6 +56,7 @@ void check_fail(const char *file, int line, const char *what);
     X(test_parser_split_at_every_byte)        \
     X(test_parser_resync_cases)               \
     X(test_parser_timeout_boundary_and_wrap)  \
+    X(test_parser_fast_path_is_feed)          \
     X(test_quadrature_all_transitions)        \
     X(test_quadrature_cycles)                 \
     X(test_velocity_loop_vectors)             \

@@ -306,6 +306,19 @@ void test_board_rx_error_streams(void)
             board_poll(&b, now_us, counts);
         }
         CHECK_EQ(board_rx_errors(&b), st->board_rx_errors);
+        /* The same through board_rx_bytes (the main loop's batch form). */
+        board_init(&b, 0x12345678u, 0, tx_sink, tx_room_large, NULL);
+        for (unsigned k = 0; k < st->n_steps; k++) {
+            const vec_step_t *step = &st->steps[k];
+            uint32_t now_us = step->at_ms * 1000u;
+            uint32_t arrivals[256];
+            for (unsigned i = 0; i < step->len && i < 256u; i++)
+                arrivals[i] = now_us;
+            CHECK(step->len <= 255u);
+            CHECK_EQ(board_rx_bytes(&b, step->bytes, arrivals, (uint8_t)step->len), step->len);
+            board_poll(&b, now_us, counts);
+        }
+        CHECK_EQ(board_rx_errors(&b), st->board_rx_errors);
     }
 }
 
@@ -399,6 +412,80 @@ void test_parser_resync_cases(void)
             CHECK(got.frames[j].type != MSG_HEARTBEAT);
         CHECK(frame_parser_errors(&p) >= 1);
     }
+}
+
+static void check_same_parser(const frame_parser_t *a, const frame_parser_t *b)
+{
+    CHECK_EQ(a->n, b->n);
+    CHECK_EQ(a->need, b->need);
+    CHECK_EQ(a->in_error, b->in_error);
+    CHECK_EQ(a->have_last_byte, b->have_last_byte);
+    if (a->have_last_byte)
+        CHECK_EQ(a->last_byte_us, b->last_byte_us);
+    CHECK(memcmp(a->buf, b->buf, a->n) == 0);
+    CHECK(memcmp(&a->stats, &b->stats, sizeof a->stats) == 0);
+}
+
+static void feed_both(frame_parser_t *slow, frame_parser_t *fast, uint8_t byte, uint32_t now_us,
+                      got_t *got_slow, got_t *got_fast)
+{
+    frame_parser_feed(slow, byte, now_us, collect, got_slow);
+    if (!frame_parser_feed_fast(fast, byte, now_us))
+        frame_parser_feed(fast, byte, now_us, collect, got_fast);
+    check_same_parser(slow, fast);
+    CHECK_EQ(got_slow->n, got_fast->n);
+}
+
+void test_parser_fast_path_is_feed(void)
+{
+    /* frame_parser_feed_fast (the board's inline path) leaves the parser exactly as the full
+     * feed does, byte after byte: on the stream vectors and on a long pseudo-random mix of good
+     * frames, corrupted ones, stray sync bytes and pauses across the timeout. */
+    frame_parser_t slow, fast;
+    static got_t got_slow, got_fast;
+    for (unsigned s = 0; s < VEC_N_STREAMS; s++) {
+        const vec_stream_t *st = &vec_streams[s];
+        check_context = st->name;
+        frame_parser_init(&slow);
+        frame_parser_init(&fast);
+        for (unsigned k = 0; k < st->n_steps; k++) {
+            const vec_step_t *step = &st->steps[k];
+            got_slow.n = got_fast.n = 0;
+            for (unsigned i = 0; i < step->len; i++)
+                feed_both(&slow, &fast, step->bytes[i], step->at_ms * 1000u, &got_slow,
+                          &got_fast);
+        }
+    }
+    check_context = "random mix";
+    frame_parser_init(&slow);
+    frame_parser_init(&fast);
+    uint32_t x = 12345u, now_us = 0xFFF00000u; /* crosses the 32-bit wrap */
+    for (unsigned round = 0; round < 3000; round++) {
+        got_slow.n = got_fast.n = 0;
+        x = x * 1103515245u + 12345u;
+        uint8_t payload[FRAME_MAX_PAYLOAD];
+        uint8_t length = (uint8_t)((x >> 16) % (FRAME_MAX_PAYLOAD + 1u));
+        for (unsigned i = 0; i < length; i++)
+            payload[i] = (uint8_t)((x >> (i % 24u)) ^ (i * 37u));
+        uint8_t frame[FRAME_MAX_SIZE + 4];
+        uint8_t n = frame_encode(frame, (uint8_t)(x >> 8), (uint8_t)round, payload, length);
+        switch ((x >> 28) & 7u) {
+        case 0: frame[(x >> 4) % n] ^= (uint8_t)(1u << ((x >> 9) & 7u)); break; /* a bit error */
+        case 1: frame[2] = 2; break;                                           /* bad version */
+        case 2: frame[3] = 65; break;                                          /* bad length */
+        case 3: n = (uint8_t)((x >> 4) % n); break;                            /* cut short */
+        case 4: frame[n++] = FRAME_SYNC0; break;                               /* stray A5 */
+        default: break;
+        }
+        for (unsigned i = 0; i < n; i++) {
+            feed_both(&slow, &fast, frame[i], now_us, &got_slow, &got_fast);
+            now_us += 87u;
+        }
+        if (((x >> 12) & 15u) == 0)
+            now_us += FRAME_INTER_BYTE_TIMEOUT_US; /* a pause: the held bytes time out */
+    }
+    CHECK(slow.stats.frames > 1000);
+    CHECK(slow.stats.crc_errors > 0 && slow.stats.bad_headers > 0 && slow.stats.timeouts > 0);
 }
 
 void test_parser_timeout_boundary_and_wrap(void)

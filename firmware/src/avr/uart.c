@@ -9,6 +9,7 @@
 #include "pins.h"
 
 #define RX_RING 128u /* 11 ms of input at 115200; a main-loop pass takes < 2 ms; a power of 2 */
+#define RX_WAKE_BYTES 24u /* 2 ms of input: more than the 1 ms pass has to take */
 static uint8_t rx_ring[RX_RING];
 static uint16_t rx_time[RX_RING];          /* arrival, board time / 4 us, low 16 bits */
 static volatile uint8_t rx_head, rx_tail; /* head: ISR writes; tail: main loop */
@@ -20,7 +21,7 @@ static volatile uint8_t tx_head, tx_tail; /* head: main loop; tail: ISR */
 
 /* The lost-byte bookkeeping only on a loss, with 8-bit counters the main loop folds into
  * omni_diag (uart_take_lost_runs): the common path keeps few registers to save. */
-static inline void rx_note_lost(void)
+static inline __attribute__((always_inline)) void rx_note_lost(void)
 {
     if (rx_overflows < 255u)
         rx_overflows++;
@@ -45,7 +46,10 @@ ISR(USART0_RX_vect)
     rx_ring[head] = byte;
     rx_time[head] = clock_4us_locked();
     rx_head = next;
-    GPIOR0 |= EV_RX;
+    /* The 1 ms pass takes what arrived (about 12 bytes at most); waking the loop for each byte
+     * cost it a whole pass per byte. Only a fuller ring calls it at once. */
+    if ((uint8_t)((next - rx_tail) & (RX_RING - 1u)) >= RX_WAKE_BYTES)
+        GPIOR0 |= EV_RX;
 }
 
 ISR(USART0_UDRE_vect)
