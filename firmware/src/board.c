@@ -440,11 +440,19 @@ void board_control_tick(board_t *b, const uint32_t counts[3], board_drive_t *out
             b->measured_rad_s[i] = 0.0f;
         b->count_history[slot][i] = counts[i];
 
+        int32_t target = b->target_mrad_s[i];
+        int32_t abs_target = target < 0 ? -target : target;
+        if (target != b->tick_target_mrad_s[i]) {
+            /* The float forms of a target, computed when it changes rather than every tick
+             * (the same expressions, so the same values). */
+            b->tick_target_mrad_s[i] = target;
+            b->tick_target_rad_s[i] = (float)target * 0.001f;
+            b->stall_below_mrad_s[i] = 0.1f * (float)abs_target;
+        }
         float duty = 0.0f;
         bool saturated = false;
         if (b->motors_enabled) {
-            float target_rad_s = (float)b->target_mrad_s[i] * 0.001f;
-            duty = vl_step(&b->loop[i], &b->gains, target_rad_s, b->measured_rad_s[i],
+            duty = vl_step(&b->loop[i], &b->gains, b->tick_target_rad_s[i], b->measured_rad_s[i],
                            CONTROL_DT_S, &saturated);
         } else {
             vl_reset(&b->loop[i]);
@@ -453,14 +461,12 @@ void board_control_tick(board_t *b, const uint32_t counts[3], board_drive_t *out
         out->duty[i] = duty;
         any_saturated = any_saturated || saturated;
 
-        int32_t target = b->target_mrad_s[i];
-        int32_t abs_target = target < 0 ? -target : target;
         bool stall_candidate = b->motors_enabled && abs_target > STALL_MIN_TARGET_MRAD_S;
         if (stall_candidate) { /* float work only for a commanded wheel */
             float measured_mrad_s = b->measured_rad_s[i] * 1000.0f;
             if (measured_mrad_s < 0.0f)
                 measured_mrad_s = -measured_mrad_s;
-            stall_candidate = measured_mrad_s < 0.1f * (float)abs_target;
+            stall_candidate = measured_mrad_s < b->stall_below_mrad_s[i];
         }
         if (stall_candidate) {
             if (b->stall_ticks[i] < STALL_TICKS)
