@@ -50,6 +50,7 @@ RUN_S = 10.0
 SETTLE_S = 1.0
 DT_S = 0.005
 REPORT_RATE_HZ = 100.0
+TARGET_WORST_LOAD = 0.60  # issue 17.3: the worst 4 ms window at the 300 ppr edge rate
 
 
 def avr_size(elf: Path) -> tuple[int, int, int]:
@@ -177,6 +178,11 @@ def main() -> int:
         print(f"simulation: cannot run: {exc}")
         return 1
     report(r, "300 ppr encoders (the paper's)", profile=True)
+    met = r["load_worst"] <= TARGET_WORST_LOAD
+    print(
+        f"issue 17.3 target, worst window <= {100 * TARGET_WORST_LOAD:.0f} % at this edge rate: "
+        f"{'met' if met else 'NOT met'} ({100 * r['load_worst']:.1f} %)"
+    )
     try:
         fine = locate_firmware_variant("ppr600", "-DENCODER_PPR=600")
         r2 = full_speed_run(fine, ppr=600)
@@ -184,6 +190,11 @@ def main() -> int:
         print(f"600 ppr: cannot run: {exc}")
         return 1
     report(r2, "600 ppr encoders (twice the edge rate)", profile=True)
+    clean = r2["edges_lost"] == 0 and r2["tick_overruns"] == 0 and r2["encoder_errors"] == 0
+    print(
+        "issue 17.3 target, 0 lost edges and 0 tick overruns at twice the edge rate: "
+        f"{'met' if clean else 'NOT met'}"
+    )
     return 0
 
 

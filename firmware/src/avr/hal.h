@@ -40,7 +40,7 @@ extern volatile omni_diag_t omni_diag; /* diag.c */
  * encoder edge sets none, so the many wake-ups it causes cost the loop one look. */
 #define EV_TICK _BV(0) /* clock.c: a control tick latched the counters */
 #define EV_MS _BV(1)   /* clock.c: the 1 kHz wake-up */
-#define EV_RX _BV(2)   /* uart.c: received bytes wait in the ring (cleared once seen empty) */
+#define EV_RX _BV(2)   /* uart.c: RX_WAKE_BYTES wait in the ring (cleared once emptied) */
 #define EV_ALL (EV_TICK | EV_MS | EV_RX)
 
 /* clock.c: free-running microsecond clock (Timer5) and the 250 Hz control tick (Timer1). */

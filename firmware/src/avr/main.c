@@ -74,8 +74,9 @@ int main(void)
         wdt_reset();
         /* Most wake-ups are encoder edges, which need nothing from the loop (they set no
          * event): one look at GPIOR0 and back to sleep. A pass runs only for the 1 ms schedule,
-         * received bytes or a control tick, and only the 1 ms one runs the schedule (replies to
-         * frames go out from the byte handling itself). */
+         * a control tick or a filling receive ring (not for each byte: the 1 ms pass takes them),
+         * and only the 1 ms one runs the schedule (replies to frames go out from the byte
+         * handling itself). */
         if (!(GPIOR0 & events)) {
             clock_idle(events);
             continue;
