@@ -92,11 +92,11 @@ typedef struct {
     uint8_t saturated_ticks;   /* consecutive ticks with a wheel saturated */
     uint8_t unsaturated_ticks; /* consecutive ticks with none */
     uint8_t stall_ticks[3];
-    /* The targets as the tick last saw them, and their float forms (target_mrad_s / 1000 and
-     * 10 % of |target_mrad_s|, the stall threshold), recomputed only when a target changes. */
+    /* The targets as the tick last saw them, in rad/s, and the stall threshold (10 % of the
+     * target, in counts per speed window), recomputed only when a target changes. */
     int32_t tick_target_mrad_s[3];
     float tick_target_rad_s[3];
-    float stall_below_mrad_s[3];
+    int32_t stall_below_counts[3];
 
     board_diag_t diag;
 #ifdef DEBUG_HANG_TYPE

@@ -1,5 +1,6 @@
 #include "board.h"
 
+#include <math.h>
 #include <string.h>
 
 /* 32-bit on purpose: on the AVR an int (and an unsigned) is 16 bits, and 100 ms in us is not. */
@@ -433,21 +434,26 @@ void board_control_tick(board_t *b, const uint32_t counts[3], board_drive_t *out
     b->diag.control_ticks++;
     for (uint8_t i = 0; i < 3; i++) {
         /* The slot holds the counts of SPEED_WINDOW_TICKS ticks ago (once the window is full). */
-        if (b->history_fill >= SPEED_WINDOW_TICKS)
-            b->measured_rad_s[i] =
-                (float)counter_delta(counts[i], b->count_history[slot][i]) * counts_to_rad_s;
-        else
+        int32_t delta = 0;
+        if (b->history_fill >= SPEED_WINDOW_TICKS) {
+            delta = counter_delta(counts[i], b->count_history[slot][i]);
+            b->measured_rad_s[i] = (float)delta * counts_to_rad_s;
+        } else {
             b->measured_rad_s[i] = 0.0f;
+        }
         b->count_history[slot][i] = counts[i];
 
         int32_t target = b->target_mrad_s[i];
         int32_t abs_target = target < 0 ? -target : target;
         if (target != b->tick_target_mrad_s[i]) {
-            /* The float forms of a target, computed when it changes rather than every tick
-             * (the same expressions, so the same values). */
+            /* What the tick needs of a target, computed when it changes rather than every
+             * tick: its rad/s (the same expression, so the same value) and the stall threshold,
+             * 10 % of it, in counts per speed window (an integer compare each tick; for an
+             * integer count, below x is below ceil(x)). */
             b->tick_target_mrad_s[i] = target;
             b->tick_target_rad_s[i] = (float)target * 0.001f;
-            b->stall_below_mrad_s[i] = 0.1f * (float)abs_target;
+            b->stall_below_counts[i] =
+                (int32_t)ceilf(0.1f * (float)abs_target / (1000.0f * counts_to_rad_s));
         }
         float duty = 0.0f;
         bool saturated = false;
@@ -462,12 +468,8 @@ void board_control_tick(board_t *b, const uint32_t counts[3], board_drive_t *out
         any_saturated = any_saturated || saturated;
 
         bool stall_candidate = b->motors_enabled && abs_target > STALL_MIN_TARGET_MRAD_S;
-        if (stall_candidate) { /* float work only for a commanded wheel */
-            float measured_mrad_s = b->measured_rad_s[i] * 1000.0f;
-            if (measured_mrad_s < 0.0f)
-                measured_mrad_s = -measured_mrad_s;
-            stall_candidate = measured_mrad_s < b->stall_below_mrad_s[i];
-        }
+        if (stall_candidate) /* |measured| < 10 % of |target| */
+            stall_candidate = (delta < 0 ? -delta : delta) < b->stall_below_counts[i];
         if (stall_candidate) {
             if (b->stall_ticks[i] < STALL_TICKS)
                 b->stall_ticks[i]++;

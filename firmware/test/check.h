@@ -60,6 +60,7 @@ void check_fail(const char *file, int line, const char *what);
     X(test_quadrature_all_transitions)        \
     X(test_quadrature_cycles)                 \
     X(test_velocity_loop_vectors)             \
+    X(test_velocity_loop_bit_compares_exact)  \
     X(test_velocity_loop_gains_from_wire)     \
     X(test_boot_id)                           \
     X(test_board_power_up)                    \

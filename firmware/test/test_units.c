@@ -89,6 +89,74 @@ void test_velocity_loop_vectors(void)
     CHECK(steps > 1000);
 }
 
+/* vl_step as written with float comparisons (before they were done on the bits). */
+static float ref_clampf(float v, float limit)
+{
+    return v > limit ? limit : (v < -limit ? -limit : v);
+}
+
+static float ref_vl_step(vl_state_t *s, const vl_gains_t *g, float target_rad_s,
+                         float measured_rad_s, float dt_s, bool *saturated)
+{
+    if (target_rad_s == 0.0f) {
+        s->integral = 0.0f;
+        *saturated = false;
+        return 0.0f;
+    }
+    float error = target_rad_s - measured_rad_s;
+    float integral_step = g->ki * error * dt_s;
+    float u = g->kff * target_rad_s + g->kp * error + s->integral + integral_step;
+    if (u <= 1.0f && u >= -1.0f) {
+        s->integral = ref_clampf(s->integral + integral_step, 1.0f);
+        *saturated = false;
+        return u;
+    }
+    s->integral = ref_clampf(s->integral, 1.0f);
+    *saturated = true;
+    return ref_clampf(u, 1.0f);
+}
+
+static float float_of_bits(uint32_t u)
+{
+    float f;
+    memcpy(&f, &u, sizeof f);
+    return f;
+}
+
+void test_velocity_loop_bit_compares_exact(void)
+{
+    /* The bit-level comparisons give the float comparisons' results exactly: bit-equal duty and
+     * integral over random states and inputs, with the edge values (0, -0, +-1 and their
+     * neighbours, inf, NaN) mixed in. */
+    static const uint32_t edges[] = {0x00000000u, 0x80000000u, 0x3F800000u, 0xBF800000u,
+                                     0x3F7FFFFFu, 0x3F800001u, 0xBF7FFFFFu, 0xBF800001u,
+                                     0x7F800000u, 0xFF800000u, 0x7FC00000u, 0x00000001u};
+    uint32_t x = 2463534242u;
+    unsigned mismatches = 0;
+    for (unsigned k = 0; k < 200000u; k++) {
+        float v[4];
+        for (unsigned j = 0; j < 4; j++) {
+            x ^= x << 13;
+            x ^= x >> 17;
+            x ^= x << 5;
+            if ((x & 7u) == 0)
+                v[j] = float_of_bits(edges[(x >> 3) % (sizeof edges / sizeof edges[0])]);
+            else
+                v[j] = (float)((int32_t)(x >> 8) - 0x800000) / (float)(1u << (x & 31u) % 24u);
+        }
+        vl_gains_t g = {0.0333f, 0.02f, 0.5f};
+        if (k & 1u)
+            g.kp = 40.0f; /* drives u past the limits often */
+        vl_state_t a = {v[2]}, b = {v[2]};
+        bool sat_a = false, sat_b = false;
+        float da = vl_step(&a, &g, v[0], v[1], 0.004f, &sat_a);
+        float db = ref_vl_step(&b, &g, v[0], v[1], 0.004f, &sat_b);
+        if (memcmp(&da, &db, sizeof da) != 0 || memcmp(&a, &b, sizeof a) != 0 || sat_a != sat_b)
+            mismatches++;
+    }
+    CHECK_EQ(mismatches, 0);
+}
+
 void test_velocity_loop_gains_from_wire(void)
 {
     vl_gains_t g = vl_gains_from_wire(333, 200, 5000);
