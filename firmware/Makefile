@@ -27,7 +27,7 @@ PYTHON      ?= python3
 BUILD    ?= build
 PORTABLE := src/crc16.c src/frame.c src/messages.c src/quadrature.c src/velocity_loop.c \
             src/board.c src/boot_id.c
-AVR_SRC  := $(PORTABLE) src/avr/main.c src/avr/idle.c src/avr/clock.c src/avr/uart.c \
+AVR_SRC  := $(PORTABLE) src/avr/main.c src/avr/clock.c src/avr/uart.c \
             src/avr/encoders.c src/avr/motors.c src/avr/boot.c src/avr/diag.c
 HEADERS  := $(wildcard include/*.h src/avr/*.h)
 
@@ -58,7 +58,8 @@ flash: $(HEX)
 
 # --- no circles between translation units -----------------------------------------------------
 # The portable modules sit above nothing AVR; in src/avr, state shared by several units lives in a
-# unit of its own (diag.c), and what asks several units (idle.c) sits above them.
+# unit of its own (diag.c), and the idle test on the event bits several units set is inline in
+# hal.h (clock_idle).
 OBJ_DIR := $(BUILD)/obj
 AVR_OBJ := $(patsubst src/%.c,$(OBJ_DIR)/%.o,$(AVR_SRC))
 $(OBJ_DIR)/%.o: src/%.c $(HEADERS) Makefile

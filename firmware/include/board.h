@@ -55,6 +55,7 @@ typedef struct {
     uint32_t lost_errors;     /* runs of received bytes lost (full buffer) and refused replies */
     uint16_t tx_capacity;     /* the transmit queue's room when empty (read at board_init) */
     uint32_t errors_reported; /* rx error total carried by the last STATUS sent */
+    uint32_t rx_errors_polled; /* board_rx_errors() as the last board_poll saw it */
     uint32_t now_us;          /* time of the input being handled */
 
     /* handshake */

@@ -414,7 +414,8 @@ void board_poll(board_t *b, uint32_t now_us, const uint32_t counts[3])
         }
     }
 
-    if (board_rx_errors(b) > b->errors_reported)
+    b->rx_errors_polled = board_rx_errors(b);
+    if (b->rx_errors_polled > b->errors_reported)
         set_fault(b, FAULT_RX_ERRORS, true);
     /* A fault change sends STATUS at once, except RX_ERRORS alone (it rides on the next one:
      * line noise must not multiply the board's own traffic). */

@@ -62,6 +62,7 @@ void clock_init(void)
     TIMSK0 = _BV(OCIE0A);
     TCCR0B = _BV(CS01) | _BV(CS00); /* /64 */
     set_sleep_mode(SLEEP_MODE_IDLE);
+    sleep_enable(); /* for good: clock_idle (hal.h) is the only SLEEP */
 }
 
 bool control_tick_pending_locked(void)

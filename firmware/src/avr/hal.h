@@ -2,7 +2,9 @@
 #ifndef OMNI_HAL_H
 #define OMNI_HAL_H
 
+#include <avr/interrupt.h>
 #include <avr/io.h>
+#include <avr/sleep.h>
 #include <stdbool.h>
 #include <stdint.h>
 
@@ -72,9 +74,19 @@ bool control_tick_pending_locked(void);
 bool wake_ms_take(void);
 bool wake_ms_pending_locked(void);
 
-/* idle.c: idle until the next interrupt (at the latest the 1 kHz wake-up) unless one of the
- * events in `mask` is set (EV_RX is left out while the board holds received bytes back). */
-void clock_idle(uint8_t mask);
+/* Idle until the next interrupt (at the latest the 1 kHz wake-up) unless one of the events in
+ * `mask` is set (EV_RX is left out while the board holds received bytes back). Inline, and the
+ * sleep enable bit left set (clock_init; this is the only SLEEP): most wake-ups are encoder
+ * edges, and each costs the loop only this. */
+static inline void clock_idle(uint8_t mask)
+{
+    cli();
+    if (!(GPIOR0 & mask)) {
+        sei(); /* the instruction after SEI runs first: no wake-up is lost in between */
+        sleep_cpu();
+    }
+    sei();
+}
 
 /* motors.c: Timer4 PWM, DIR and EN. */
 void motors_init(void);

@@ -28,7 +28,7 @@ static void update_diag(uint32_t loop_start_us)
     omni_diag.reports_dropped = board.diag.reports_dropped;
     omni_diag.status_sent = board.diag.status_sent;
     omni_diag.frames_dropped = board.diag.frames_dropped;
-    omni_diag.rx_errors = board_rx_errors(&board);
+    omni_diag.rx_errors = board.rx_errors_polled; /* update_diag runs after board_poll */
     omni_diag.state = board_state(&board);
     for (uint8_t i = 0; i < 3; i++)
         omni_diag.target_mrad_s[i] = board.target_mrad_s[i];
