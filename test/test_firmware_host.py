@@ -144,4 +144,5 @@ def test_no_circle_between_the_firmware_s_translation_units(tmp_path):
     assert result.returncode == 0, report
     match = re.search(r"unit cycles: (\d+) \((\d+) units\)", result.stdout)
     assert match, report
-    assert int(match.group(1)) == 0 and int(match.group(2)) >= 15, report
+    # 14 units: 7 portable, 7 in src/avr (the idle test moved inline into hal.h).
+    assert int(match.group(1)) == 0 and int(match.group(2)) >= 14, report
