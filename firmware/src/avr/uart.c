@@ -19,38 +19,129 @@ static volatile uint8_t rx_overflows;     /* bytes lost, not yet in omni_diag (I
 static uint8_t tx_ring[256];
 static volatile uint8_t tx_head, tx_tail; /* head: main loop; tail: ISR */
 
-/* The lost-byte bookkeeping only on a loss, with 8-bit counters the main loop folds into
- * omni_diag (uart_take_lost_runs): the common path keeps few registers to save. */
-static inline __attribute__((always_inline)) void rx_note_lost(void)
-{
-    if (rx_overflows < 255u)
-        rx_overflows++;
-    if (!rx_losing && rx_lost_runs < 255u)
-        rx_lost_runs++;
-}
+/* The receive ISR in assembly (ISR_NAKED), as the encoder ISRs: at the line's full rate it runs
+ * every 87 us, and gcc's version saved 14 registers around ~40 cycles of work. This one saves
+ * SREG and six registers (~85 cycles a byte instead of ~135). What it does, in C terms:
+ *
+ *     status = UCSR0A; byte = UDR0;
+ *     if (status & DOR0) lost();                  // the USART lost a byte before this one
+ *     next = (rx_head + 1) % RX_RING;
+ *     if (next == rx_tail) { lost(); rx_losing = true; return; }   // ring full: this one too
+ *     rx_losing = false;
+ *     rx_ring[rx_head] = byte; rx_time[rx_head] = clock_4us_locked(); rx_head = next;
+ *     if ((next - rx_tail) % RX_RING >= RX_WAKE_BYTES) GPIOR0 |= EV_RX;
+ *
+ * lost(): rx_overflows++ (saturating at 255) and, unless inside a run already (rx_losing),
+ * rx_lost_runs++ (saturating): the main loop folds both into omni_diag (uart_take_lost_runs).
+ * The 1 ms pass takes what arrived (about 12 bytes at most); waking the loop for each byte cost
+ * it a whole pass per byte, so only a fuller ring calls it at once. */
+typedef char check_rx_ring_pow2[((RX_RING & (RX_RING - 1u)) == 0 && RX_RING <= 128u) ? 1 : -1];
 
-ISR(USART0_RX_vect)
+ISR(USART0_RX_vect, ISR_NAKED)
 {
-    uint8_t status = UCSR0A;
-    uint8_t byte = UDR0;
-    if (status & _BV(DOR0)) /* the USART lost a byte before this one */
-        rx_note_lost();
-    uint8_t head = rx_head;
-    uint8_t next = (uint8_t)((head + 1u) & (RX_RING - 1u));
-    if (next == rx_tail) {
-        rx_note_lost();
-        rx_losing = true;
-        return;
-    }
-    rx_losing = false;
-    rx_ring[head] = byte;
-    rx_time[head] = clock_4us_locked();
-    rx_head = next;
-    /* The 1 ms pass takes what arrived (about 12 bytes at most); waking the loop for each byte
-     * cost it a whole pass per byte. Only a fuller ring calls it at once. */
-    if ((uint8_t)((next - rx_tail) & (RX_RING - 1u)) >= RX_WAKE_BYTES)
-        GPIOR0 |= EV_RX;
+    __asm__ __volatile__(
+        "push r24\n\t"
+        "in r24, __SREG__\n\t"
+        "push r24\n\t"
+        "push r25\n\t"
+        "push r26\n\t"
+        "push r27\n\t"
+        "push r30\n\t"
+        "push r31\n\t"
+        "lds r24, %[ucsra]\n\t"
+        "lds r25, %[udr]\n\t" /* r25: the byte */
+        "sbrc r24, %[dor]\n\t"
+        "rcall 7f\n\t"
+        "lds r24, %[head]\n\t" /* r24: head */
+        "mov r26, r24\n\t"
+        "inc r26\n\t"
+        "andi r26, %[mask]\n\t" /* r26: next */
+        "lds r30, %[tail]\n\t"
+        "cp r26, r30\n\t"
+        "brne 1f\n\t"
+        "rcall 7f\n\t"
+        "ldi r30, 1\n\t"
+        "sts %[losing], r30\n\t"
+        "rjmp 9f\n"
+        "1:\n\t"
+        "ldi r30, 0\n\t" /* not r1: an ISR may find it non-zero (inside a MUL sequence) */
+        "sts %[losing], r30\n\t"
+        "mov r30, r24\n\t"
+        "ldi r31, 0\n\t"
+        "subi r30, lo8(-(%[ring]))\n\t"
+        "sbci r31, hi8(-(%[ring]))\n\t"
+        "st Z, r25\n\t"
+        /* The stamp, as clock_4us_locked(): TCNT5 (low byte first), clock_high_4us in r27:r25,
+         * + 8192 for an overflow not yet serviced if TCNT5 was read after it, + TCNT5 >> 3. */
+        "lds r30, %[tcntl]\n\t"
+        "lds r31, %[tcnth]\n\t"
+        "lds r25, %[high0]\n\t"
+        "lds r27, %[high1]\n\t"
+        "sbis %[tifr], %[tov]\n\t"
+        "rjmp 2f\n\t"
+        "sbrs r31, 7\n\t"
+        "subi r27, 0xE0\n" /* + 0x20 to the high byte */
+        "2:\n\t"
+        "lsr r31\n\t"
+        "ror r30\n\t"
+        "lsr r31\n\t"
+        "ror r30\n\t"
+        "lsr r31\n\t"
+        "ror r30\n\t"
+        "add r30, r25\n\t"
+        "adc r31, r27\n\t"
+        "mov r26, r24\n\t"
+        "lsl r26\n\t" /* 2 * head < 256 */
+        "ldi r27, 0\n\t"
+        "subi r26, lo8(-(%[time]))\n\t"
+        "sbci r27, hi8(-(%[time]))\n\t"
+        "st X+, r30\n\t"
+        "st X, r31\n\t"
+        "inc r24\n\t"
+        "andi r24, %[mask]\n\t"
+        "sts %[head], r24\n\t"
+        "lds r30, %[tail]\n\t"
+        "sub r24, r30\n\t"
+        "andi r24, %[mask]\n\t"
+        "cpi r24, %[wake]\n\t"
+        "brlo 9f\n\t"
+        "sbi %[gpior], %[evrx]\n"
+        "9:\n\t"
+        "pop r31\n\t"
+        "pop r30\n\t"
+        "pop r27\n\t"
+        "pop r26\n\t"
+        "pop r25\n\t"
+        "pop r24\n\t"
+        "out __SREG__, r24\n\t"
+        "pop r24\n\t"
+        "reti\n"
+        "7:\n\t" /* lost(): uses r30 and the flags only */
+        "lds r30, %[ovf]\n\t"
+        "cpi r30, 0xFF\n\t"
+        "breq 8f\n\t"
+        "inc r30\n\t"
+        "sts %[ovf], r30\n"
+        "8:\n\t"
+        "lds r30, %[losing]\n\t"
+        "tst r30\n\t"
+        "brne 6f\n\t"
+        "lds r30, %[runs]\n\t"
+        "cpi r30, 0xFF\n\t"
+        "breq 6f\n\t"
+        "inc r30\n\t"
+        "sts %[runs], r30\n"
+        "6:\n\t"
+        "ret\n\t" ::[ucsra] "n"(_SFR_MEM_ADDR(UCSR0A)),
+        [udr] "n"(_SFR_MEM_ADDR(UDR0)), [dor] "I"(DOR0), [head] "i"(&rx_head),
+        [tail] "i"(&rx_tail), [mask] "M"(RX_RING - 1u), [losing] "i"(&rx_losing),
+        [ring] "i"(&rx_ring[0]), [time] "i"(&rx_time[0]), [tcntl] "n"(_SFR_MEM_ADDR(TCNT5L)),
+        [tcnth] "n"(_SFR_MEM_ADDR(TCNT5H)), [high0] "i"((uint8_t *)&clock_high_4us + 0),
+        [high1] "i"((uint8_t *)&clock_high_4us + 1), [tifr] "I"(_SFR_IO_ADDR(TIFR5)),
+        [tov] "I"(TOV5), [wake] "M"(RX_WAKE_BYTES), [gpior] "I"(_SFR_IO_ADDR(GPIOR0)),
+        [evrx] "I"(2), [ovf] "i"(&rx_overflows), [runs] "i"(&rx_lost_runs));
 }
+typedef char check_ev_rx_bit[(EV_RX == _BV(2)) ? 1 : -1];
 
 ISR(USART0_UDRE_vect)
 {
