@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import ast
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -158,3 +159,61 @@ def test_launch_file_declares_driver_params_file_and_namespace():
     assert declared["driver"]["default_value"].value == "sim"
     source = LAUNCH.read_text(encoding="utf-8")
     assert '"hardware": "driver"' in source and '"sim": "sim_driver"' in source
+
+
+def test_a_colcon_install_puts_omni_base_sim_on_path(tmp_path):
+    """Issue 16.7: `omni-base-sim ...` as documented was 127 in a colcon workspace.
+
+    The same setup.py command colcon's ament_python build runs; colcon then puts the prefix's
+    bin/ on PATH (its path.dsv hook), while `ros2 run` finds the nodes in lib/omni_base.
+    """
+    prefix = tmp_path / "install"
+    subprocess.run(
+        [
+            sys.executable,
+            "setup.py",
+            "-q",
+            "egg_info",
+            "--egg-base",
+            str(tmp_path),
+            "build",
+            "--build-base",
+            str(tmp_path / "build"),
+            "install",
+            "--prefix",
+            str(prefix),
+            "--record",
+            str(tmp_path / "install.log"),
+            "--install-scripts",
+            "$base/lib/omni_base",
+            "--single-version-externally-managed",
+        ],
+        cwd=ROOT,
+        check=True,
+        capture_output=True,
+        timeout=300,
+    )
+    tool = prefix / "bin" / "omni-base-sim"
+    assert tool.is_file() and os.access(tool, os.X_OK)
+    assert (prefix / "lib" / "omni_base" / "controller").is_file()  # ros2 run's place
+    env = dict(
+        os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])
+    )
+    run = subprocess.run(
+        [sys.executable, str(tool), "list"], capture_output=True, text=True, env=env, timeout=120
+    )
+    assert run.returncode == 0 and "sim-5.1" in run.stdout, run.stdout + run.stderr
+
+
+def test_a_minimal_params_file_gives_the_driver_no_prefix_and_a_description(tmp_path):
+    """Issue 16.1: a file without frame_prefix crashed the launch's visualization part (it
+    popped a key the driver's values did not have); what that part computes works without it.
+    The launch itself: test_launch_shutdown.py (Jazzy)."""
+    from omni_base.nodes.plumbing.visualization import robot_state_publisher_parameters
+
+    path = tmp_path / "m.yaml"
+    path.write_text("controller:\n  ros__parameters:\n    kp: [6, 6, 6]\n")
+    values = launch_parameters(load(path), "sim_driver", "")
+    assert "frame_prefix" not in values
+    rsp = robot_state_publisher_parameters(values, values.pop("frame_prefix", ""))
+    assert rsp["frame_prefix"] == "" and "<robot" in rsp["robot_description"]

@@ -28,7 +28,7 @@ static void update_diag(uint32_t loop_start_us)
     omni_diag.reports_dropped = board.diag.reports_dropped;
     omni_diag.status_sent = board.diag.status_sent;
     omni_diag.frames_dropped = board.diag.frames_dropped;
-    omni_diag.rx_errors = board_rx_errors(&board);
+    omni_diag.rx_errors = board.rx_errors_polled; /* update_diag runs after board_poll */
     omni_diag.state = board_state(&board);
     for (uint8_t i = 0; i < 3; i++)
         omni_diag.target_mrad_s[i] = board.target_mrad_s[i];
@@ -74,8 +74,9 @@ int main(void)
         wdt_reset();
         /* Most wake-ups are encoder edges, which need nothing from the loop (they set no
          * event): one look at GPIOR0 and back to sleep. A pass runs only for the 1 ms schedule,
-         * received bytes or a control tick, and only the 1 ms one runs the schedule (replies to
-         * frames go out from the byte handling itself). */
+         * a control tick or a filling receive ring (not for each byte: the 1 ms pass takes them),
+         * and only the 1 ms one runs the schedule (replies to frames go out from the byte
+         * handling itself). */
         if (!(GPIOR0 & events)) {
             clock_idle(events);
             continue;
@@ -86,15 +87,16 @@ int main(void)
         uint8_t lost = uart_take_lost_runs();
         if (lost)
             board_rx_lost(&board, lost);
-        uint8_t byte;
-        uint32_t arrival_us;
-        for (uint8_t i = 0; i < RX_BYTES_PER_PASS && board_rx_ready(&board) &&
-                            uart_getc(&byte, loop_start, &arrival_us);
-             i++)
-            board_rx_byte(&board, byte, arrival_us);
+        if (board_rx_ready(&board)) {
+            uint8_t bytes[RX_BYTES_PER_PASS];
+            uint32_t arrivals[RX_BYTES_PER_PASS];
+            uint8_t n = uart_peek(bytes, arrivals, RX_BYTES_PER_PASS, loop_start);
+            if (n)
+                uart_consume(board_rx_bytes(&board, bytes, arrivals, n));
+        }
 
         uint32_t counts[3];
-        if (control_tick_take(counts)) {
+        if ((GPIOR0 & EV_TICK) && control_tick_take(counts)) {
             uint32_t tick_start = clock_us();
             board_drive_t drive;
             board_control_tick(&board, counts, &drive);
