@@ -8,9 +8,12 @@ from setuptools import find_packages, setup
 PACKAGE = "omni_base"
 # colcon (ament_python) runs `setup.py install` or `develop` with the console scripts in
 # lib/omni_base for `ros2 run`, off PATH; it puts the package's bin/ on PATH, so omni-base-sim
-# goes there too and the documented `omni-base-sim ...` works in a sourced workspace. pip builds
-# a wheel instead (its console script is on PATH already) and gets no second copy.
-ON_PATH = [("bin", ["scripts/omni-base-sim"])] if {"install", "develop"} & set(sys.argv) else []
+# goes there too and the documented `omni-base-sim ...` works in a sourced workspace. colcon
+# reads data_files first from a `--dry-run` (and with --symlink-install links exactly those into
+# its build folder), so every run but a wheel build lists it. pip builds a wheel (its console
+# script is on PATH already) and gets no second copy.
+WHEEL_BUILDS = {"bdist_wheel", "editable_wheel"}
+ON_PATH = [] if WHEEL_BUILDS & set(sys.argv) else [("bin", ["scripts/omni-base-sim"])]
 
 setup(
     name=PACKAGE,

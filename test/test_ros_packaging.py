@@ -205,6 +205,32 @@ def test_a_colcon_install_puts_omni_base_sim_on_path(tmp_path):
     assert run.returncode == 0 and "sim-5.1" in run.stdout, run.stdout + run.stderr
 
 
+def test_colcon_symlink_install_sees_omni_base_sim_and_a_wheel_does_not():
+    """colcon --symlink-install links into its build folder the data_files a `--dry-run` of
+    setup.py lists (colcon_python_setup_py); a `develop` with a file it did not link fails
+    ("can't copy build/omni_base/scripts/omni-base-sim", seen on Jazzy). A wheel must not carry a
+    second omni-base-sim beside its console script."""
+    probe = (
+        "import sys; from distutils.core import run_setup; "
+        "d = run_setup('setup.py', script_args=tuple(sys.argv[1:]), stop_after='config'); "
+        "print(repr(d.data_files))"
+    )
+
+    def data_files(*args: str) -> str:
+        out = subprocess.run(
+            [sys.executable, "-c", probe, *args],
+            cwd=ROOT,
+            check=True,
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
+        return out.stdout
+
+    assert "('bin', ['scripts/omni-base-sim'])" in data_files("--dry-run")
+    assert "scripts/omni-base-sim" not in data_files("--dry-run", "bdist_wheel")
+
+
 def test_a_minimal_params_file_gives_the_driver_no_prefix_and_a_description(tmp_path):
     """Issue 16.1: a file without frame_prefix crashed the launch's visualization part (it
     popped a key the driver's values did not have); what that part computes works without it.
