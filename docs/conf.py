@@ -77,6 +77,21 @@ def _guide_links(app, docname, source) -> None:
     source[0] = source[0].replace("](../README.md)", f"]({up}standard_docs/README.rst)")
 
 
+def _plain_bars(app, what, name, obj, options, lines) -> None:
+    """The docstrings are plain text in the paper's notation, where |x| is an absolute value;
+    reST would read it as a substitution reference (an error). Escape each bar, except inside
+    ``literals`` and literal blocks, where reST shows text as it is."""
+    literal_indent = None  # the indent of the line that opened a literal block (it ends "::")
+    for i, line in enumerate(lines):
+        indent = len(line) - len(line.lstrip())
+        if literal_indent is not None and (not line.strip() or indent > literal_indent):
+            continue
+        literal_indent = indent if line.rstrip().endswith("::") else None
+        parts = re.split(r"(``.*?``)", line)
+        lines[i] = "".join(p if p.startswith("``") else p.replace("|", "\\|") for p in parts)
+
+
 def setup(app) -> None:
     app.connect("builder-inited", _readme_links)
     app.connect("source-read", _guide_links)
+    app.connect("autodoc-process-docstring", _plain_bars)
