@@ -374,10 +374,18 @@ static void start_segment(wheel_t *wh)
     schedule_next_edge(wh, 0.0, MODEL_STEP_CYCLES / F_CPU_HZ);
 }
 
+static bool ext_plant; /* --external-plant: the motors and the base are modelled outside */
+static void ext_model_tick(avr_cycle_count_t now, bool may_request);
+
 static avr_cycle_count_t model_timer(avr_t *a, avr_cycle_count_t when, void *param)
 {
     (void)a;
     (void)param;
+    if (ext_plant) {
+        ext_model_tick(when, true);
+        model_seg_start = when;
+        return when + MODEL_STEP_CYCLES;
+    }
     for (int i = 0; i < N_WHEELS; i++) {
         advance_segment(&wheels[i], when);
         start_segment(&wheels[i]);
@@ -449,13 +457,135 @@ static void start_model_timers(void)
         advance_segment(wh, avr->cycle);
         drive_pins(wh, true);
     }
-    for (int i = 0; i < N_WHEELS; i++)
-        start_segment(&wheels[i]);
+    if (ext_plant)
+        ext_model_tick(avr->cycle, false); /* no request here: it may precede the pty line */
+    else
+        for (int i = 0; i < N_WHEELS; i++)
+            start_segment(&wheels[i]);
     model_seg_start = avr->cycle;
     avr_cycle_timer_register(avr, MODEL_STEP_CYCLES, model_timer, NULL);
     win_start_cycle = avr->cycle;
     win_start_sleep = sleep_cycles;
     avr_cycle_timer_register(avr, LOAD_WINDOW_CYCLES, load_timer, NULL);
+}
+
+/* ------------------------------------------------------------------------------------------ */
+/* external plant (--external-plant): the coupled twin of omni_base.sim.dynamics               */
+/*
+ * The motors and the base are modelled outside the harness (the Python dynamic model,
+ * omni_base/sim/dynamics.py); the harness only turns the firmware's pins into the model's inputs
+ * and the model's wheel angles into encoder edges. One line each way, on stdout / stdin (in
+ * lock-step mode interleaved with the command answers, before a command's own answer):
+ *   harness: "plant T_US H_US U1 U2 U3 EN": from simulated time T_US on, the signed duty of each
+ *            motor (OCR4x/ICR4 x DIR sign x motor polarity) and the driver enable; advance H_US;
+ *   model:   "angles A1 A2 A3 B1 B2 B3": the wheel angles (rad) at T_US and at T_US + H_US.
+ * The inputs are sampled every 100 us; when they change (the firmware's control tick wrote new
+ * duties) before the current step ends, the harness asks again at once with a T_US inside the
+ * step: the model goes back to the step's start, advances to T_US with the old inputs and takes
+ * the new ones from there. So an input reaches the model within one 100 us sample, whatever
+ * the step. Between the two angles of a step the wheel turns at constant speed, and each edge
+ * is a cycle timer at the exact cycle the line crosses it (as for the built-in model).
+ */
+static avr_cycle_count_t ext_step_cycles = 16000; /* --plant-step-us, default 1 ms */
+static avr_cycle_count_t ext_start, ext_end;      /* the current step */
+static bool ext_have_step;
+static double ext_a0[N_WHEELS], ext_a1[N_WHEELS]; /* wheel angles at its start and end */
+static double ext_u[N_WHEELS];                    /* the inputs it was computed with */
+static int ext_en;
+static uint64_t ext_requests, ext_cuts;
+
+static void ext_inputs(double u[N_WHEELS], int *en)
+{
+    *en = 0;
+    for (int i = 0; i < N_WHEELS; i++) {
+        wheel_t *wh = &wheels[i];
+        sample_inputs(wh);
+        double sign = wh->reverse_motor ? -1.0 : 1.0;
+        u[i] = wh->duty * wh->dir * sign;
+        *en = wh->enabled; /* one EN pin drives the three drivers */
+    }
+}
+
+static double ext_angle(int i, avr_cycle_count_t now)
+{
+    if (!ext_have_step)
+        return wheels[i].theta;
+    double f = (double)(now - ext_start) / (double)(ext_end - ext_start);
+    return ext_a0[i] + (ext_a1[i] - ext_a0[i]) * (f > 1.0 ? 1.0 : f);
+}
+
+static void ext_hold(avr_cycle_count_t now)
+{
+    /* no model any more (its end of the channel closed): the wheels stay where they are */
+    for (int i = 0; i < N_WHEELS; i++)
+        ext_a0[i] = ext_a1[i] = ext_angle(i, now);
+    ext_start = now;
+    ext_end = now + ext_step_cycles;
+    ext_have_step = true;
+}
+
+static void ext_request(avr_cycle_count_t now, const double u[N_WHEELS], int en)
+{
+    if (stop_requested) {
+        ext_hold(now);
+        return;
+    }
+    if (ext_have_step && now < ext_end)
+        ext_cuts++;
+    ext_requests++;
+    printf("plant %.3f %.3f %.9g %.9g %.9g %d\n", cycles_to_s(now) * 1e6,
+           cycles_to_s(ext_step_cycles) * 1e6, u[0], u[1], u[2], en);
+    fflush(stdout);
+    char line[512];
+    double a[2 * N_WHEELS];
+    if (!fgets(line, sizeof line, stdin)) {
+        stop_requested = 1;
+        ext_hold(now);
+        return;
+    }
+    if (sscanf(line, "angles %lf %lf %lf %lf %lf %lf", &a[0], &a[1], &a[2], &a[3], &a[4],
+               &a[5]) != 6)
+        die("external plant: expected \"angles A1 A2 A3 B1 B2 B3\", got: %s", line);
+    for (int k = 0; k < 2 * N_WHEELS; k++)
+        if (!isfinite(a[k]))
+            die("external plant: angle %d is not finite: %s", k, line);
+    for (int i = 0; i < N_WHEELS; i++) {
+        ext_a0[i] = a[i];
+        ext_a1[i] = a[N_WHEELS + i];
+        ext_u[i] = u[i];
+    }
+    ext_en = en;
+    ext_start = now;
+    ext_end = now + ext_step_cycles;
+    ext_have_step = true;
+}
+
+/* Every 100 us (and after a reset, without asking): inputs, maybe a new step, edge timers. */
+static void ext_model_tick(avr_cycle_count_t now, bool may_request)
+{
+    if (may_request) {
+        double u[N_WHEELS];
+        int en;
+        ext_inputs(u, &en);
+        bool due = !ext_have_step || now >= ext_end || en != ext_en;
+        for (int i = 0; i < N_WHEELS; i++)
+            due = due || u[i] != ext_u[i];
+        if (due)
+            ext_request(now, u, en);
+    }
+    double step_s = cycles_to_s(ext_end - ext_start);
+    for (int i = 0; i < N_WHEELS; i++) {
+        wheel_t *wh = &wheels[i];
+        wh->seg_start = now;
+        wh->theta = ext_angle(i, now);
+        /* a straight line to the step's end: angle_at()/next_exit() with w = w_inf */
+        wh->w = wh->w_inf =
+            ext_have_step && now < ext_end ? (ext_a1[i] - ext_a0[i]) / step_s : 0.0;
+        int guard = 0;
+        while (cell_exit(wh, 0.0) && guard++ < 4)
+            apply_edge(wh, 0.0);
+        schedule_next_edge(wh, 0.0, MODEL_STEP_CYCLES / F_CPU_HZ);
+    }
 }
 
 /* ------------------------------------------------------------------------------------------ */
@@ -773,7 +903,7 @@ static void reply_state(void)
             case 0: n += snprintf(buf + n, sizeof buf - n, "%s%.9g", sep, speed_at(wh, t)); break;
             case 1: /* from the power-up angle (the cells start mid-edge) */
                 n += snprintf(buf + n, sizeof buf - n, "%s%.12g", sep,
-                              angle_at(wh, t) - 0.5 * EDGE_RAD);
+                              angle_at(wh, t) - (ext_plant ? 0.0 : 0.5 * EDGE_RAD));
                 break;
             case 2:
                 n += snprintf(buf + n, sizeof buf - n, "%s%lld", sep, (long long)wh->pos);
@@ -794,6 +924,11 @@ static void reply_state(void)
          load_worst, load_windows ? load_sum / load_windows : 0.0,
          (unsigned long long)tx_bytes, (unsigned long long)rx_bytes,
          (unsigned long long)tx_dropped);
+    if (ext_plant) {
+        size_t used = strlen(buf);
+        snprintf(buf + used, sizeof buf - used, " plant_requests=%llu plant_cuts=%llu",
+                 (unsigned long long)ext_requests, (unsigned long long)ext_cuts);
+    }
     reply("%s", buf);
 }
 
@@ -863,6 +998,11 @@ static void run_lockstep(void)
             reply("ok");
         } else if (!strcmp(cmd, "stall") && sscanf(line, "stall %d %d", &i, &on) == 2 &&
                    i >= 1 && i <= N_WHEELS) {
+            if (ext_plant) {
+                reply("error stall: the external plant models the wheels (not with "
+                      "--external-plant)");
+                continue;
+            }
             wheels[i - 1].stalled = on != 0;
             reply("ok");
         } else if (!strcmp(cmd, "faults") &&
@@ -899,7 +1039,8 @@ static void usage(FILE *out)
 {
     fputs("usage: omni_base_sim [--link PATH] [--lockstep] [--reverse-motor N] [--swap-encoder N]\n"
           "                     [--reversed-motor I] [--swapped-encoder I] [--stall-wheel I]\n"
-          "                     [--reset-on-open] [--profile PATH] FIRMWARE.elf\n"
+          "                     [--reset-on-open] [--profile PATH]\n"
+          "                     [--external-plant [--plant-step-us N]] FIRMWARE.elf\n"
           "Runs the omni_base motor-board firmware on a simulated ATmega2560 (16 MHz):\n"
           "USART0 on a pseudo-terminal (its path is printed on stdout), three modelled\n"
           "motors and encoders on the board's pins. Real time until SIGINT/SIGTERM,\n"
@@ -914,6 +1055,13 @@ static void usage(FILE *out)
           "                     Mega's DTR auto-reset does\n"
           "  --profile PATH     count the awake cycles per instruction address; written to PATH\n"
           "                     (\"address cycles\" lines) at exit\n"
+          "  --external-plant   the motors and the base are modelled by the process on the\n"
+          "                     other end of stdin/stdout (the coupled twin of omni_base.sim.dynamics,\n"
+          "                     docs/firmware-sim.md): it reads \"plant T_US H_US U1 U2 U3 EN\"\n"
+          "                     (signed duties, driver enable) and answers \"angles A1 A2 A3 B1 B2 B3\"\n"
+          "                     (wheel angles in rad at T_US and T_US + H_US)\n"
+          "  --plant-step-us N  its step, a multiple of 100 us in 100..100000 (default 1000); new\n"
+          "                     duties reach it within 100 us whatever the step\n"
           "  --lockstep         simulated time moves only on commands, one line each on stdin:\n"
           "      run T_US | state | peek ADDR LEN | poke ADDR HEX | inject HEX (to the host)\n"
           "      feed HEX (to the firmware) | unplug | replug | reset [same-boot] | stall N 0|1\n"
@@ -934,6 +1082,15 @@ static int wheel_arg(const char *s, int first)
     return (int)n - first;
 }
 
+static avr_cycle_count_t plant_step_arg(const char *s)
+{
+    char *end;
+    long us = strtol(s, &end, 10);
+    if (*s == 0 || *end != 0 || us < 100 || us > 100000 || us % 100 != 0)
+        die("--plant-step-us must be a multiple of 100 in 100..100000, got '%s'", s);
+    return (avr_cycle_count_t)us * (avr_cycle_count_t)(F_CPU_HZ / 1e6);
+}
+
 int main(int argc, char **argv)
 {
     const char *elf = NULL;
@@ -948,6 +1105,10 @@ int main(int argc, char **argv)
             reset_on_open = true;
         else if (!strcmp(argv[i], "--lockstep"))
             lockstep = true;
+        else if (!strcmp(argv[i], "--external-plant"))
+            ext_plant = true;
+        else if (!strcmp(argv[i], "--plant-step-us") && i + 1 < argc)
+            ext_step_cycles = plant_step_arg(argv[++i]);
         else if (!strcmp(argv[i], "--reverse-motor") && i + 1 < argc)
             reverse[wheel_arg(argv[++i], 1)] = true;
         else if (!strcmp(argv[i], "--swap-encoder") && i + 1 < argc)
@@ -1005,6 +1166,10 @@ int main(int argc, char **argv)
         wheels[i].reverse_motor = reverse[i];
         wheels[i].swap_encoder = swap[i];
         wheels[i].stalled = stall[i];
+        if (ext_plant && stall[i])
+            die("--stall-wheel: the external plant models the wheels (not with --external-plant)");
+        if (ext_plant)
+            wheels[i].theta = 0.0; /* the model's angle: its counts are floor(angle / edge) */
     }
     snapshot_before_boot();
     start_model_timers();

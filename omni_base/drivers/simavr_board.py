@@ -8,16 +8,42 @@ fault flags) is read from its RAM by symbol name, the motors' from the model.
 
 For hardware in the loop from a shell run the harness itself in real time (README, "Hardware in
 the loop with the real firmware"); this module is for tests and scripts that want simulated time.
+
+The coupled twin (issue 15): the same firmware driving the dynamic base model of
+``omni-base-sim --plant dynamic`` (``omni_base.sim.dynamics``, the one model) instead of the
+harness's first-order motors. The harness reads the firmware's PWM duty, DIR and enable pins, this
+module steps ``TerminalDrivenBase`` with them and hands the wheel angles back, which the harness
+turns into encoder edges (docs/firmware-sim.md, "The coupled twin"). Start it
+
+- from Python, in lock-step::
+
+      from omni_base.drivers.simavr_board import SimavrBoard
+      from omni_base.sim.plant_params import load_plant_config
+      board = SimavrBoard(link, plant="dynamic", plant_config=load_plant_config("robot.yaml"))
+      board.step(t_s)                  # firmware + model up to t_s (simulated)
+      board.pose, board.wheel_speeds_rad_s, board.plant   # the model's truth
+
+- from the command line, in real time (a serial port for ``driver:=hardware``)::
+
+      python -m omni_base.drivers.simavr_board --plant dynamic --link /tmp/omni_base_board \
+          [--plant-params robot.yaml] [--plant-param mass_kg=20 ...] [--plant-step-us 1000]
+
+Without ``--plant dynamic`` (``plant="first-order"``) the harness keeps its built-in first-order
+motors, the default.
 """
 
 from __future__ import annotations
 
+import argparse
 import bisect
+import contextlib
 import os
 import shutil
+import signal
 import struct
 import subprocess
 import sys
+import time
 from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,6 +51,8 @@ from pathlib import Path
 from omni_base.drivers import protocol as p
 from omni_base.drivers.emulator import ByteFaults
 from omni_base.kinematics import BaseGeometry, Pose2D
+from omni_base.sim.dynamics import DynamicPlantConfig, TerminalDrivenBase
+from omni_base.sim.plant_params import PlantParameterError, load_plant_config
 from omni_base.sim.simulation import IdealPlant
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
@@ -269,8 +297,79 @@ class ModelState:
         )
 
 
+PLANTS = ("first-order", "dynamic")
+DEFAULT_PLANT_STEP_US = 1000
+_PLANT_EPS_S = 1e-9
+
+
+class TwinPlant:
+    """The model's end of the harness's ``--external-plant`` channel (docs/firmware-sim.md).
+
+    Answers each ``plant T_US H_US U1 U2 U3 EN`` line by stepping ``base`` (a
+    ``TerminalDrivenBase``: ``omni_base.sim.dynamics`` driven at its motor terminals) and returns
+    the ``angles`` line. A request inside the current step (the firmware changed its duties
+    there) takes that step back to its start and replays it up to the request with its own
+    inputs first.
+    """
+
+    def __init__(self, base: TerminalDrivenBase) -> None:
+        self.base = base
+        self._snapshot: tuple | None = None
+        self._step_start_s = 0.0
+        self._step_end_s = 0.0
+        self.requests = 0
+        self.cuts = 0
+
+    @property
+    def step_snapshot(self) -> tuple:
+        """The model as it was at the start of the current step (for views in between)."""
+        if self._snapshot is None:
+            raise ValueError("no step yet")
+        return self._snapshot
+
+    @property
+    def step_start_s(self) -> float:
+        """Simulated time the current step began (its request), s."""
+        return self._step_start_s
+
+    def answer(self, line: str) -> str:
+        """The answer line (no newline) to one request line."""
+        fields = line.split()
+        if len(fields) != 7 or fields[0] != "plant":
+            raise ValueError(f"not a plant request: {line!r}")
+        t_s = float(fields[1]) / US_PER_S
+        step_s = float(fields[2]) / US_PER_S
+        duty = [float(v) for v in fields[3:6]]
+        enabled = fields[6] != "0"
+        base = self.base
+        self.requests += 1
+        if t_s < self._step_start_s - _PLANT_EPS_S:
+            raise ValueError(f"plant request at {t_s} s, before the model's {base.t_s} s")
+        if self._snapshot is not None and t_s < self._step_end_s - _PLANT_EPS_S:
+            self.cuts += 1
+            base.restore(self._snapshot)
+            base.hold(t_s - self._step_start_s)
+        elif t_s < base.t_s - _PLANT_EPS_S:
+            raise ValueError(f"plant request at {t_s} s, before the model's {base.t_s} s")
+        else:
+            base.hold(t_s - base.t_s)  # up to the request with the inputs as they were
+        start = base.wheel_angles_rad
+        base.drive(duty, enabled, 0.0)
+        self._snapshot = base.save()
+        self._step_start_s, self._step_end_s = t_s, t_s + step_s
+        base.hold(step_s)
+        end = base.wheel_angles_rad
+        return "angles " + " ".join(repr(a) for a in (*start, *end))
+
+
 class SimavrBoard:
-    """The firmware in simavr, in lock-step with the caller's clock (see the module docstring)."""
+    """The firmware in simavr, in lock-step with the caller's clock (see the module docstring).
+
+    ``plant="dynamic"`` couples it to ``omni_base.sim.dynamics`` (the twin), with
+    ``plant_config`` (default: ``DynamicPlantConfig()``) and the model stepped every
+    ``plant_step_us``; ``plant`` then is the ``TerminalDrivenBase``, and the pose, wheel speeds
+    and angles are the model's.
+    """
 
     def __init__(
         self,
@@ -282,7 +381,14 @@ class SimavrBoard:
         swapped_encoders: Iterable[int] = (),
         profile_path: str | os.PathLike[str] | None = None,
         reset_on_open: bool = False,
+        plant: str = "first-order",
+        plant_config: DynamicPlantConfig | None = None,
+        plant_step_us: int = DEFAULT_PLANT_STEP_US,
     ) -> None:
+        if plant not in PLANTS:
+            raise ValueError(f"plant must be one of {', '.join(PLANTS)}, got {plant!r}")
+        if plant_config is not None and plant != "dynamic":
+            raise ValueError("plant_config is for plant='dynamic'")
         harness = harness or locate_harness()
         firmware = firmware or locate_firmware()
         self.harness = Path(harness)
@@ -316,6 +422,14 @@ class SimavrBoard:
         if reset_on_open:  # an Arduino Mega's DTR auto-reset
             args.append("--reset-on-open")
         self.reset_on_open = reset_on_open
+        self.plant_kind = plant
+        self.plant_step_us = plant_step_us
+        self.plant: TerminalDrivenBase | None = None
+        self._twin: TwinPlant | None = None
+        if plant == "dynamic":
+            self.plant = TerminalDrivenBase(self.geometry, plant_config)
+            self._twin = TwinPlant(self.plant)
+            args += ["--external-plant", "--plant-step-us", str(int(plant_step_us))]
         args.append(str(self.firmware))
         self._proc = subprocess.Popen(
             args, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, bufsize=1
@@ -344,6 +458,11 @@ class SimavrBoard:
         proc.stdin.write(line + "\n")
         proc.stdin.flush()
         answer = proc.stdout.readline().strip()
+        while self._twin is not None and answer.startswith("plant "):
+            # the twin's model steps come before the command's own answer
+            proc.stdin.write(self._twin.answer(answer) + "\n")
+            proc.stdin.flush()
+            answer = proc.stdout.readline().strip()
         if not answer or answer.startswith("error"):
             raise RuntimeError(f"omni_base_sim: {line!r} -> {answer or 'no answer'}")
         return answer
@@ -412,12 +531,37 @@ class SimavrBoard:
     @property
     def wheel_speeds_rad_s(self) -> tuple[float, ...]:
         """The modelled motors' speeds at the last step."""
+        if self.plant is not None:
+            return self._plant_now().wheel_speeds_rad_s
         return self.model.speeds_rad_s
 
     @property
     def wheel_angles_rad(self) -> tuple[float, ...]:
         """The modelled wheels' angles since power-up (continuous, not counted)."""
+        if self.plant is not None:
+            return self._plant_now().wheel_angles_rad
         return self.model.angles_rad
+
+    @property
+    def twin_step_start_s(self) -> float:
+        """When the twin's model began its current step, on the clock of ``step``: the last
+        change of the firmware's drive (duty, direction, enable) or step boundary."""
+        if self._twin is None:
+            raise ValueError("twin_step_start_s: not a twin (plant='dynamic')")
+        return self._twin.step_start_s + (self._t0_s or 0.0)
+
+    def _plant_now(self) -> TerminalDrivenBase:
+        """The twin's model brought to the board's time (it may have stepped ahead of it: the
+        harness asks for a whole step at once), on a copy so the twin itself is untouched."""
+        assert self.plant is not None
+        behind_s = self.model.t_us / US_PER_S - self.plant.t_s
+        if behind_s >= 0.0:
+            return self.plant
+        view = TerminalDrivenBase(self.geometry, self.plant.config)
+        assert self._twin is not None
+        view.restore(self._twin.step_snapshot)
+        view.hold(self.model.t_us / US_PER_S - view.t_s)
+        return view
 
     @property
     def model_edges(self) -> tuple[int, ...]:
@@ -426,7 +570,10 @@ class SimavrBoard:
 
     @property
     def pose(self) -> Pose2D:
-        """Where the (slip-free) base is, from the modelled wheel angles."""
+        """Where the base is: the twin's model, or (first-order motors) the slip-free body
+        integrated from the modelled wheel angles."""
+        if self.plant is not None:
+            return self._plant_now().pose
         return self._body.pose
 
     def set_encoder_counts(self, counts: Iterable[int]) -> None:
@@ -454,6 +601,8 @@ class SimavrBoard:
         self._last_angles = state.angles_rad
 
     def stall_wheel(self, index: int, stalled: bool = True) -> None:
+        if self.plant is not None:
+            raise ValueError("stall_wheel: the twin's dynamic model has no stalled-wheel fault")
         self._command(f"stall {index + 1} {int(stalled)}")
 
     @property
@@ -521,6 +670,9 @@ class SimavrBoard:
             self.reversed_motors,
             self.swapped_encoders,
             reset_on_open=self.reset_on_open,
+            plant=self.plant_kind,
+            plant_config=None if self.plant is None else self.plant.config,
+            plant_step_us=self.plant_step_us,
         )
 
     def close(self) -> None:
@@ -544,22 +696,131 @@ class SimavrBoard:
         self.close()
 
 
+def _twin_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="python -m omni_base.drivers.simavr_board",
+        description=__doc__.strip().splitlines()[0]
+        + " Other options go to the harness (omni_base_sim --help, below).",
+        add_help=False,
+    )
+    parser.add_argument("-h", "--help", action="store_true")
+    parser.add_argument(
+        "--plant",
+        choices=PLANTS,
+        default="first-order",
+        help="first-order: the harness's own motor model (default); dynamic: the coupled twin, "
+        "the firmware driving omni_base.sim.dynamics (the plant of omni-base-sim --plant dynamic)",
+    )
+    parser.add_argument(
+        "--plant-params",
+        metavar="FILE",
+        help="YAML file of plant parameters (keys of config/dynamic_plant.yaml, SI units)",
+    )
+    parser.add_argument(
+        "--plant-param",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="one plant parameter, after the file (repeatable), e.g. mass_kg=20",
+    )
+    parser.add_argument(
+        "--plant-step-us",
+        type=int,
+        default=DEFAULT_PLANT_STEP_US,
+        help="the model's step in us (a multiple of 100; default %(default)s)",
+    )
+    return parser
+
+
+def run_twin_real_time(
+    harness: Path,
+    firmware: Path,
+    harness_args: list[str],
+    config: DynamicPlantConfig,
+    step_us: int = DEFAULT_PLANT_STEP_US,
+    geometry: BaseGeometry | None = None,
+) -> int:
+    """The coupled twin in real time: the harness paces the firmware against the wall clock and
+    this process answers its model steps until it exits (SIGINT/SIGTERM are passed on to it)."""
+    base = TerminalDrivenBase(geometry or BaseGeometry(), config)
+    twin = TwinPlant(base)
+    args = [str(harness), *harness_args, "--external-plant", "--plant-step-us", str(step_us)]
+    proc = subprocess.Popen(
+        [*args, str(firmware)], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, bufsize=1
+    )
+    assert proc.stdin is not None and proc.stdout is not None
+
+    def pass_on(signum: int, _frame: object) -> None:
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGTERM)
+
+    previous = {sig: signal.signal(sig, pass_on) for sig in (signal.SIGINT, signal.SIGTERM)}
+    wall0 = time.monotonic()
+    try:
+        pty_line = proc.stdout.readline()
+        if pty_line:
+            print(pty_line.strip(), flush=True)
+        for line in proc.stdout:
+            if not line.startswith("plant "):
+                print(line.rstrip("\n"), flush=True)
+                continue
+            try:
+                proc.stdin.write(twin.answer(line) + "\n")
+                proc.stdin.flush()
+            except BrokenPipeError:
+                break
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        for stream in (proc.stdin, proc.stdout):
+            with contextlib.suppress(BrokenPipeError):
+                stream.close()
+        rc = proc.wait()
+    wall_s = time.monotonic() - wall0
+    print(
+        f"twin: {base.t_s:.1f} s simulated in {wall_s:.1f} s, {twin.requests} model steps "
+        f"({twin.cuts} cut short by a duty change)",
+        file=sys.stderr,
+    )
+    return rc
+
+
 def main(argv: list[str] | None = None) -> int:
-    """``python -m omni_base.drivers.simavr_board [harness options]``: build what is missing,
-    then run the harness on the firmware in real time (it replaces this process)."""
-    args = sys.argv[1:] if argv is None else argv
-    if any(a in ("-h", "--help") for a in args):
-        print(__doc__.strip().splitlines()[0])
-        print("usage: python -m omni_base.drivers.simavr_board [omni_base_sim options], e.g.")
-        print("       --link /tmp/omni_base_board; the firmware ELF is found (or built) for you.")
+    """``python -m omni_base.drivers.simavr_board [--plant dynamic ...] [harness options]``: build
+    what is missing, then run the harness on the firmware in real time (with the first-order
+    plant it replaces this process; with the dynamic one this process is the model)."""
+    parser = _twin_parser()
+    options, rest = parser.parse_known_args(sys.argv[1:] if argv is None else argv)
+    if options.help:
+        print(parser.format_help())
+    if options.plant == "dynamic" and "--lockstep" in rest:
+        print(
+            "--lockstep: from a shell the twin runs in real time; for lock-step use "
+            "SimavrBoard(plant='dynamic') (this module's docstring)",
+            file=sys.stderr,
+        )
+        return 2
+    try:
+        config = load_plant_config(options.plant_params, options.plant_param)
+    except PlantParameterError as exc:
+        print(f"plant parameters: {exc}", file=sys.stderr)
+        return 2
+    if options.plant != "dynamic" and (options.plant_params or options.plant_param):
+        print("--plant-params/--plant-param need --plant dynamic", file=sys.stderr)
+        return 2
+    if options.plant_step_us < 100 or options.plant_step_us % 100:
+        print("--plant-step-us must be a multiple of 100 (us)", file=sys.stderr)
+        return 2
     try:
         harness, firmware = locate_harness(), locate_firmware()
     except SimavrUnavailableError as exc:
         print(f"cannot run the firmware board: {exc}", file=sys.stderr)
         return 2
-    if any(a in ("-h", "--help") for a in args):
+    if options.help:
         return subprocess.call([str(harness), "--help"])
-    os.execv(harness, [str(harness), *args, str(firmware)])
+    if options.plant == "dynamic":
+        return run_twin_real_time(harness, firmware, rest, config, options.plant_step_us)
+    os.execv(harness, [str(harness), *rest, str(firmware)])
     return 0  # not reached
 
 

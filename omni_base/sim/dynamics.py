@@ -391,6 +391,33 @@ class DynamicsCore:
             self._physics(h)
             self.t_s = end if end - self.t_s - h <= _EPS_S else self.t_s + h
 
+    def advance_physics(self, dt_s: float) -> None:
+        """Advance by dt_s with ``duty`` and ``enabled`` held as they are: no board tick.
+
+        The entry point for a motor board outside the model (the firmware in simavr, the
+        coupled twin of docs/firmware-sim.md): it sets the duties from its pins, this turns them
+        into terminal voltages duty·V_supply (D4) and runs the same substeps as ``advance``.
+        """
+        end = self.t_s + dt_s
+        substep = self.config.substep_s
+        while self.t_s < end - _EPS_S:
+            h = min(substep, end - self.t_s)
+            self._physics(h)
+            self.t_s = end if end - self.t_s - h <= _EPS_S else self.t_s + h
+
+    def save_state(self) -> tuple[np.ndarray | float, ...]:
+        """Pose, twist, wheels, stiction, inputs and time, for ``restore_state``."""
+        arrays = (self.pose, self.twist, self.wheel_speeds, self.wheel_angles, self.stuck)
+        return (*(a.copy() for a in arrays), self.enabled.copy(), self.duty.copy(), self.t_s)
+
+    def restore_state(self, state: tuple[np.ndarray | float, ...]) -> None:
+        """Back to a ``save_state`` snapshot (the board-loop state is not part of it)."""
+        pose, twist, speeds, angles, stuck, enabled, duty, t_s = state
+        self.pose, self.twist = np.array(pose), np.array(twist)
+        self.wheel_speeds, self.wheel_angles = np.array(speeds), np.array(angles)
+        self.stuck, self.enabled, self.duty = np.array(stuck), np.array(enabled), np.array(duty)
+        self.t_s = float(t_s)  # type: ignore[arg-type]
+
     def _physics(self, h: float) -> None:
         """One substep of (D6)–(D8): trapezoidal linear terms, exact stick constraints."""
         runs, n = self.runs, self.n
@@ -577,3 +604,88 @@ class DynamicPlant:
         self._core.set_targets(np.array([commands]))
         if dt_s > 0.0:
             self._core.advance(dt_s)
+
+
+def _no_board_loop(targets: np.ndarray, measured: np.ndarray) -> np.ndarray:
+    raise RuntimeError("a terminal-driven base has no board loop: its duties are set from outside")
+
+
+class TerminalDrivenBase:
+    """One dynamic base driven at its motor terminals: the board and its loop are outside.
+
+    The plant of ``DynamicPlant`` (the same ``DynamicsCore`` physics, D1–D9) without the Python
+    rendering of the board: whoever drives it, the firmware in simavr for the coupled twin,
+    gives per wheel the signed PWM duty (duty × direction, so the terminal voltage is
+    duty·V_supply, D4) and the driver enable (off: the terminals are open, the wheels coast), and
+    reads the wheel angles back. ``save``/``restore`` let the driver take back part of a step
+    when its inputs change inside it.
+    """
+
+    def __init__(
+        self,
+        geometry: BaseGeometry,
+        config: DynamicPlantConfig | None = None,
+        pose: Pose2D = _ORIGIN,
+    ) -> None:
+        config = DynamicPlantConfig() if config is None else config
+        if not isinstance(config, DynamicPlantConfig):
+            raise TypeError(f"config must be a DynamicPlantConfig, got {config!r}")
+        start = [float(v) for v in pose]
+        if not all(math.isfinite(v) for v in start):
+            raise ValueError(f"pose must be finite, got {pose!r}")
+        self.geometry = geometry
+        self.config = config
+        self.core = DynamicsCore(geometry, config, np.array([start]), _no_board_loop)
+        self.core.enabled[:] = False  # a board at power-up holds its drivers off
+
+    def drive(self, duty: Sequence[float], enabled: bool, dt_s: float) -> None:
+        """Hold these signed duties (clamped to ±1) and the enable for ``dt_s`` seconds."""
+        values = np.array([[float(d) for d in duty]])
+        if values.shape != (1, self.core.n) or not np.all(np.isfinite(values)):
+            raise ValueError(f"expected {self.core.n} finite duties, got {duty!r}")
+        if not 0.0 <= dt_s < math.inf:
+            raise ValueError(f"dt_s must be finite and >= 0, got {dt_s!r}")
+        self.core.duty = np.clip(values, -1.0, 1.0)
+        self.core.enabled[:] = bool(enabled)
+        if dt_s > 0.0:
+            self.core.advance_physics(dt_s)
+
+    def hold(self, dt_s: float) -> None:
+        """Advance ``dt_s`` with the inputs as they are."""
+        if dt_s > 0.0:
+            self.core.advance_physics(dt_s)
+
+    def save(self) -> tuple[np.ndarray | float, ...]:
+        return self.core.save_state()
+
+    def restore(self, state: tuple[np.ndarray | float, ...]) -> None:
+        self.core.restore_state(state)
+
+    @property
+    def duty(self) -> tuple[float, ...]:
+        return tuple(float(d) for d in self.core.duty[0])
+
+    @property
+    def enabled(self) -> bool:
+        return bool(self.core.enabled[0])
+
+    @property
+    def t_s(self) -> float:
+        return self.core.t_s
+
+    @property
+    def pose(self) -> Pose2D:
+        """True pose (world frame, heading unwrapped)."""
+        return Pose2D(*(float(v) for v in self.core.pose[0]))
+
+    @property
+    def body_twist(self) -> Velocity2D:
+        return Velocity2D(*(float(v) for v in self.core.twist[0]))
+
+    @property
+    def wheel_angles_rad(self) -> tuple[float, ...]:
+        return tuple(float(a) for a in self.core.wheel_angles[0])
+
+    @property
+    def wheel_speeds_rad_s(self) -> tuple[float, ...]:
+        return tuple(float(w) for w in self.core.wheel_speeds[0])

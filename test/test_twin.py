@@ -1,0 +1,417 @@
+"""The coupled twin (issue 15): the firmware ELF in simavr driving ``omni_base.sim.dynamics``.
+
+- the model's "voltage in" entry point is the very physics of ``DynamicPlant`` (same numbers);
+- the model's end of the harness channel replays a step cut short by a duty change exactly;
+- the harness turns a model's angles into exactly those edges and the pins into its inputs (on
+  its own AVR test program, so the channel is checked without the firmware);
+- the twin and ``--plant dynamic`` (the board loop in Python) on one scenario agree within the
+  stated tolerances, for the default robot and for a heavier one given by parameters only;
+- the real-time twin from the command line serves a serial host and stops on SIGTERM;
+- plant parameters from YAML and options, with clear errors.
+
+The simavr tests skip (with the reason) where simavr or avr-gcc is missing.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import itertools
+import math
+import os
+import signal
+import struct
+import subprocess
+import sys
+import time
+import tty
+from dataclasses import fields
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from omni_base.drivers import protocol as p
+from omni_base.drivers.simavr_board import (
+    REPO_ROOT,
+    SimavrBoard,
+    SimavrUnavailableError,
+    TwinPlant,
+    locate_firmware,
+    locate_harness,
+)
+from omni_base.kinematics import BaseGeometry
+from omni_base.sim.dynamics import DynamicPlant, DynamicPlantConfig, TerminalDrivenBase
+from omni_base.sim.plant_params import (
+    PLANT_PARAMETER_KEYS,
+    PlantParameterError,
+    load_plant_config,
+    parse_plant_param,
+    read_plant_parameters,
+)
+from omni_base.tools import twin_compare
+
+GEOMETRY = BaseGeometry()
+TEST_PROGRAM = REPO_ROOT / "firmware" / "sim" / "build" / "test_board.elf"
+EDGES_PER_RAD = 1200 / (2 * math.pi)
+HEAVY = ("mass_kg=20", "viscous_friction_nm_s_per_rad=0.002", "coulomb_friction_nm=0.1")
+HEAVY += ("static_friction_nm=0.16",)
+TWIN_COMMAND = (sys.executable, "-m", "omni_base.drivers.simavr_board", "--plant", "dynamic")
+
+# Twin vs reference, over twin_compare.DEFAULT_SCENARIO (1.9 s: start, turn, reversal through
+# zero, saturation at 30 rad/s, stop). What separates them is the board, not the model:
+# - the firmware writes its duties 0.3-0.8 ms after the tick (its float work; the reference at
+#   the tick) and the model sees them within one 100 us sample: at the ~70 rad/s² the wheels
+#   reach, a lag of <= 0.9 ms per tick is <= 0.06 rad/s while accelerating;
+# - one count more or less in a 16 ms speed window is 0.33 rad/s of measured speed, i.e.
+#   kp·0.33 = 0.0065 duty for one tick (a few mrad/s of real speed), and float32 and the
+#   OCR's 1/400 duty steps are smaller still.
+# Seen here: 0.045 rad/s, 15 mrad (2.8 counts), 0.6 mm, 2.1 mrad of heading (both robots alike);
+# the bounds are about three times that, still far below what a wrong coupling gives (a tick
+# of delay alone: 0.3 rad/s; a sign or gear error: whole rad/s).
+SPEED_TOL_RAD_S = 0.15
+ANGLE_TOL_RAD = 0.04  # 7.6 counts
+POSITION_TOL_M = 0.002
+HEADING_TOL_RAD = 0.006
+
+
+def _simavr_or_skip() -> None:
+    try:
+        locate_harness()
+        locate_firmware()
+    except SimavrUnavailableError as exc:
+        pytest.skip(str(exc))
+
+
+# --- the model's entry point and its end of the channel -------------------------------------------
+def test_terminal_driven_base_is_the_dynamic_plant_s_own_physics() -> None:
+    """Duties held on ``DynamicPlant`` (its board loop overridden) and on the terminal-driven
+    base give the same trajectory: one model, two entry points (equal to rounding: the two
+    split their substeps at float times computed differently)."""
+    duties = [(0.6, -0.2, 0.4), (1.0, 1.0, -1.0), (0.0, 0.05, 0.0), (-0.7, 0.3, 0.3)]
+    plant = DynamicPlant(GEOMETRY)
+    base = TerminalDrivenBase(GEOMETRY)
+    for duty in duties:
+        plant.set_duty_override(duty)
+        for _ in range(50):  # 0.2 s each, 4 ms a step as a board would
+            plant.step((1.0, 1.0, 1.0), 0.004)
+            base.drive(duty, True, 0.004)
+    assert base.wheel_angles_rad == pytest.approx(plant.wheel_angles_rad, rel=1e-10, abs=1e-12)
+    assert base.wheel_speeds_rad_s == pytest.approx(plant.wheel_speeds_rad_s, rel=1e-10, abs=1e-12)
+    assert tuple(base.pose) == pytest.approx(tuple(plant.pose), rel=1e-10, abs=1e-12)
+    assert max(map(abs, base.wheel_speeds_rad_s)) > 1.0  # it did move
+
+
+def test_a_disabled_driver_leaves_the_base_coasting() -> None:
+    base = TerminalDrivenBase(GEOMETRY)
+    assert not base.enabled  # a board at power-up holds its drivers off
+    base.drive((1.0, 1.0, 1.0), False, 0.5)
+    assert base.wheel_speeds_rad_s == (0.0, 0.0, 0.0)  # no current: no torque
+    base.drive((0.8, -0.8, 0.0), True, 0.5)
+    moving = base.wheel_speeds_rad_s
+    coasting, braking = TerminalDrivenBase(GEOMETRY), TerminalDrivenBase(GEOMETRY)
+    for b in (coasting, braking):
+        b.restore(base.save())
+    coasting.drive((0.0, 0.0, 0.0), False, 0.1)  # open terminals: friction only
+    braking.drive((0.0, 0.0, 0.0), True, 0.1)  # 0 V across: back-EMF braking as well
+    assert abs(braking.wheel_speeds_rad_s[0]) < abs(coasting.wheel_speeds_rad_s[0])
+    assert abs(coasting.wheel_speeds_rad_s[0]) < abs(moving[0])
+
+
+@given(
+    cut_us=st.integers(1, 9).map(lambda k: 100 * k),
+    first=st.tuples(*[st.floats(-1.0, 1.0)] * 3),
+    second=st.tuples(*[st.floats(-1.0, 1.0)] * 3),
+)
+def test_a_step_cut_short_replays_exactly_the_part_before_the_cut(cut_us, first, second) -> None:
+    """A request inside the current step (the firmware changed its duties there) gives what a
+    model driven with the old duties up to the cut and the new ones after it gives."""
+    twin = TwinPlant(TerminalDrivenBase(GEOMETRY))
+
+    def line(t_us: float, duty: tuple[float, ...]) -> str:
+        return "plant {:.3f} 1000.000 {!r} {!r} {!r} 1".format(t_us, *duty)
+
+    twin.answer(line(0.0, first))
+    answer = twin.answer(line(float(cut_us), second)).split()
+    assert answer[0] == "angles" and twin.cuts == 1
+    straight = TerminalDrivenBase(GEOMETRY)
+    straight.drive(first, True, cut_us * 1e-6)
+    at_cut = straight.wheel_angles_rad
+    straight.drive(second, True, 1e-3)
+    # (to rounding: the time comes through the line as decimal microseconds)
+    assert [float(v) for v in answer[1:4]] == pytest.approx(at_cut, rel=1e-12, abs=1e-15)
+    end = straight.wheel_angles_rad
+    assert [float(v) for v in answer[4:7]] == pytest.approx(end, rel=1e-12, abs=1e-15)
+
+
+def test_the_plant_channel_refuses_what_it_cannot_answer() -> None:
+    twin = TwinPlant(TerminalDrivenBase(GEOMETRY))
+    with pytest.raises(ValueError, match="not a plant request"):
+        twin.answer("state t_us=0")
+    twin.answer("plant 5000.000 1000.000 0 0 0 1")
+    with pytest.raises(ValueError, match="before the model"):
+        twin.answer("plant 1000.000 1000.000 0 0 0 1")
+
+
+# --- the harness's external-plant channel, on its own test program ------------------------------
+class ScriptedPlant:
+    """The harness in --lockstep --external-plant on test_board.elf; the 'model' turns each
+    wheel at a fixed speed whatever the duty, so the edges it must produce are known."""
+
+    SPEEDS = (10.0, -5.0, 2.5)
+
+    def __init__(self, tmp_path: Path) -> None:
+        harness = locate_harness()
+        options = (str(harness), "--lockstep", "--external-plant", "--plant-step-us", "500")
+        if not TEST_PROGRAM.is_file():
+            pytest.skip(f"no {TEST_PROGRAM} (make -C firmware/sim needs avr-gcc)")
+        self.link = tmp_path / "board"
+        self.proc = subprocess.Popen(
+            [*options, "--link", str(self.link), str(TEST_PROGRAM)],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            text=True,
+            bufsize=1,
+        )
+        self.proc.stdout.readline()
+        self.fd = os.open(self.link, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
+        tty.setraw(self.fd)
+        self.requests: list[list[str]] = []
+        self.t_us = 0.0
+
+    def angle(self, i: int, t_us: float) -> float:
+        return self.SPEEDS[i] * t_us * 1e-6
+
+    def command(self, line: str) -> str:
+        self.proc.stdin.write(line + "\n")
+        self.proc.stdin.flush()
+        while (answer := self.proc.stdout.readline().strip()).startswith("plant "):
+            t_us, h_us = (float(v) for v in answer.split()[1:3])
+            self.requests.append(answer.split()[1:])
+            start = [self.angle(i, t_us) for i in range(3)]
+            end = [self.angle(i, t_us + h_us) for i in range(3)]
+            self.proc.stdin.write("angles " + " ".join(map(repr, start + end)) + "\n")
+            self.proc.stdin.flush()
+        assert not answer.startswith("error"), answer
+        return answer
+
+    def run(self, seconds: float) -> None:
+        self.t_us += seconds * 1e6
+        self.command(f"run {self.t_us:.3f}")
+
+    def send(self, data: bytes) -> None:
+        os.write(self.fd, data)
+        time.sleep(0.005)  # the kernel hands pty bytes on asynchronously
+
+    def counts(self) -> tuple[tuple[int, ...], int]:
+        self.send(b"Cxxx")
+        reply = b""
+        for _ in range(100):
+            self.run(0.001)
+            time.sleep(0.001)
+            with contextlib.suppress(BlockingIOError):
+                reply += os.read(self.fd, 64)
+            if len(reply) >= 15:
+                break
+        assert reply[:1] == b"c", reply
+        *counts, errors = struct.unpack("<3iH", reply[1:15])
+        return tuple(counts), errors
+
+    def close(self) -> None:
+        os.close(self.fd)
+        self.command("quit")
+        self.proc.wait(timeout=5)
+
+
+def test_the_harness_turns_model_angles_into_edges_and_pins_into_model_inputs(
+    tmp_path: Path,
+) -> None:
+    try:
+        sim = ScriptedPlant(tmp_path)
+    except SimavrUnavailableError as exc:
+        pytest.skip(str(exc))
+    try:
+        sim.run(0.01)
+        sim.send(b"P" + struct.pack("3b", 50, 100, -30))
+        sim.run(0.3)
+        # the duties as the model sees them: OCR/ICR with the DIR sign, the driver enabled
+        duty = [float(v) for v in sim.requests[-1][2:5]]
+        assert duty == pytest.approx([0.5, 1.0, -0.3], abs=0.01)
+        assert sim.requests[-1][5] == "1"
+        # the change of duty was asked for inside a 500 us step, not at its end
+        times = [float(r[0]) for r in sim.requests]
+        assert any(b - a < 500.0 - 1e-6 for a, b in itertools.pairwise(times))
+        counts, errors = sim.counts()
+        state = sim.command("state")
+        t_s = float(state.split()[1].split("=")[1]) * 1e-6
+        # every edge of the model's line, and no other: floor(angle / edge) at the time the
+        # program latched its counters, which is 1.5 to 3 ms before the state line's time
+        for i, count in enumerate(counts):
+            speed = sim.SPEEDS[i]
+            late = math.floor(speed * (t_s - 0.0015) * EDGES_PER_RAD)
+            early = math.floor(speed * (t_s - 0.003) * EDGES_PER_RAD)
+            assert min(early, late) <= count <= max(early, late), (i, count, early, late)
+        assert errors == 0
+        assert "plant_requests=" in state
+        with pytest.raises(AssertionError, match="stall"):
+            sim.command("stall 1 1")
+    finally:
+        sim.close()
+
+
+def test_the_harness_refuses_a_plant_step_that_is_not_whole_samples() -> None:
+    try:
+        harness = locate_harness()
+    except SimavrUnavailableError as exc:
+        pytest.skip(str(exc))
+    result = subprocess.run(
+        [str(harness), "--external-plant", "--plant-step-us", "150", str(TEST_PROGRAM)],
+        capture_output=True,
+        text=True,
+        timeout=10,
+    )
+    assert result.returncode == 2 and "multiple of 100" in result.stderr
+
+
+# --- twin vs --plant dynamic --------------------------------------------------------------------
+def _assert_close(result: twin_compare.Comparison) -> None:
+    assert result.max_speed_error_rad_s <= SPEED_TOL_RAD_S
+    assert result.max_angle_error_rad <= ANGLE_TOL_RAD
+    assert result.max_position_error_m <= POSITION_TOL_M
+    assert result.max_heading_error_rad <= HEADING_TOL_RAD
+    # and the scenario exercised something: decimetres of travel, over 10 rad/s
+    assert result.travel_m > 0.3
+    assert np.abs(result.reference.wheel_speeds_rad_s).max() > 10.0
+
+
+def test_the_lock_step_twin_equals_the_dynamic_plant_within_the_board_s_quantisation() -> None:
+    _simavr_or_skip()
+    _assert_close(twin_compare.compare())
+
+
+def test_the_same_for_a_heavier_robot_given_by_parameters_only() -> None:
+    _simavr_or_skip()
+    heavy = load_plant_config(options=HEAVY)
+    assert heavy.mass_kg == 20.0 and heavy.static_friction_nm == 0.16
+    result = twin_compare.compare(config=heavy)
+    _assert_close(result)
+    # and it is another robot: the default one ends elsewhere on the same scenario
+    light = twin_compare.run_reference(twin_compare.DEFAULT_SCENARIO, DynamicPlantConfig())
+    assert np.abs(light.pose - result.reference.pose).max() > 0.05
+
+
+def test_the_twin_s_board_surface_reports_the_model(tmp_path: Path) -> None:
+    _simavr_or_skip()
+    with SimavrBoard(str(tmp_path / "board"), plant="dynamic") as board:
+        assert board.plant is not None
+        board.step(0.0)
+        board.step(0.1)
+        assert board.pose == board.plant.pose  # at rest: nothing moved
+        with pytest.raises(ValueError, match="stall"):
+            board.stall_wheel(0)
+
+
+# --- the real-time twin from the command line -----------------------------------------------------
+def test_the_real_time_twin_serves_a_serial_host_and_stops_on_sigterm(tmp_path: Path) -> None:
+    _simavr_or_skip()
+    serial = pytest.importorskip("serial")
+    link = tmp_path / "board"
+    params = tmp_path / "robot.yaml"
+    params.write_text("mass_kg: 12.0\n")
+    proc = subprocess.Popen(
+        [*TWIN_COMMAND, "--link", str(link), "--plant-params", str(params)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        pty = proc.stdout.readline().strip()
+        assert os.readlink(link) == pty
+        port = serial.Serial(str(link), 115200, timeout=0)
+        frames = p.FrameParser()
+        counts: list[tuple[int, ...]] = []
+        seq = 0
+        deadline = time.monotonic() + 30.0  # generous: two busy cores
+        port.write(p.encode_message(p.Hello(watchdog_ms=1000, report_period_ms=20), seq))
+        while time.monotonic() < deadline and (len(counts) < 2 or counts[-1][0] < 200):
+            seq = (seq + 1) % 256
+            command = p.SetWheelVelocities.from_rad_s((10.0, 0.0, -10.0))
+            port.write(p.encode_message(command, seq))
+            time.sleep(0.05)
+            for frame in frames.feed(port.read(4096)):
+                message = p.decode_message(frame)
+                if isinstance(message, p.EncoderReport):
+                    counts.append(message.counts)
+        port.close()
+        assert counts and counts[-1][0] >= 200, counts[-1:]  # wheel 1 turned forwards
+        assert (counts[-1][2] - 2**32) <= -200  # wheel 3 backwards (u32 counter)
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=20)
+    assert proc.returncode == 0, err
+    assert "twin:" in err and not link.exists()
+
+
+def test_bad_plant_parameters_stop_the_command_line_twin_with_the_reason() -> None:
+    result = subprocess.run(
+        [*TWIN_COMMAND, "--plant-param", "mass_kg=-3"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert result.returncode == 2
+    assert "mass_kg must be a finite number > 0" in result.stderr
+
+
+# --- plant parameters ---------------------------------------------------------------------------
+def test_the_example_parameter_file_lists_every_key_at_its_default() -> None:
+    values = read_plant_parameters(REPO_ROOT / "config" / "dynamic_plant.yaml")
+    assert tuple(values) == PLANT_PARAMETER_KEYS
+    default = DynamicPlantConfig()
+    assert values == {key: getattr(default, key) for key in PLANT_PARAMETER_KEYS}
+    assert load_plant_config(REPO_ROOT / "config" / "dynamic_plant.yaml") == default
+    config_fields = {f.name for f in fields(DynamicPlantConfig)}
+    assert set(PLANT_PARAMETER_KEYS) <= config_fields
+
+
+def test_a_file_then_options_override_the_defaults(tmp_path: Path) -> None:
+    path = tmp_path / "robot.yaml"
+    path.write_text("mass_kg: 20\ngear_ratio: 19.2\n")
+    config = load_plant_config(path, ["mass_kg=25", " coulomb_friction_nm = 0.06 "])
+    assert (config.mass_kg, config.gear_ratio, config.coulomb_friction_nm) == (25.0, 19.2, 0.06)
+    assert config.yaw_inertia_kg_m2 == DynamicPlantConfig().yaw_inertia_kg_m2
+    empty = tmp_path / "empty.yaml"
+    empty.write_text("")
+    assert load_plant_config(empty) == DynamicPlantConfig()
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("masss_kg: 20\n", "unknown plant parameter 'masss_kg'"),
+        ("loop_rate_hz: 500\n", "is the motor board's setting"),
+        ("mass_kg: heavy\n", "mass_kg: expected a number"),
+        ("mass_kg: true\n", "mass_kg: expected a number"),
+        ("mass_kg: .nan\n", "expected a finite number"),
+        ("mass_kg: 0\n", "mass_kg must be a finite number > 0"),
+        ("static_friction_nm: 0.01\n", "must be >= coulomb_friction_nm"),
+        ("- mass_kg\n", "expected a mapping"),
+        ("mass_kg: [1\n", "not valid YAML"),
+    ],
+)
+def test_a_bad_parameter_file_is_refused_with_the_reason(tmp_path: Path, text, message) -> None:
+    path = tmp_path / "robot.yaml"
+    path.write_text(text)
+    with pytest.raises(PlantParameterError, match=message) as info:
+        load_plant_config(path)
+    assert str(path) in str(info.value)
+
+
+def test_bad_options_are_refused_with_the_reason(tmp_path: Path) -> None:
+    with pytest.raises(PlantParameterError, match="expected KEY=VALUE"):
+        parse_plant_param("mass_kg")
+    with pytest.raises(PlantParameterError, match="unknown plant parameter 'mass'"):
+        parse_plant_param("mass=3")
+    with pytest.raises(PlantParameterError, match="cannot read"):
+        load_plant_config(tmp_path / "missing.yaml")
