@@ -13,6 +13,11 @@
      16 MHz); a firmware that never sleeps reads 100 %; plus the firmware's longest loop pass
      and the functions the awake cycles went to (the harness's --profile);
    - simulated / real time of the harness alone (its `run` commands), and of the whole loop.
+3. The coupled twin (issue 15): the same run with the firmware driving the dynamic base model
+   (``SimavrBoard(plant="dynamic")``, the model stepped every 1 ms and at each duty change):
+   its real-time factor, simulated / real time of the harness with the Python model answering
+   its steps (what ``python -m omni_base.drivers.simavr_board --plant dynamic`` needs >= 1 for),
+   the whole loop's, and the model's share of it.
 
 Run: python bench/bench_firmware.py   (needs avr-gcc and simavr: .ci/run installs them)
 """
@@ -32,6 +37,7 @@ from omni_base.drivers.serial_backend import SerialBackend, SerialConfig
 from omni_base.drivers.simavr_board import (
     SimavrBoard,
     SimavrUnavailableError,
+    TwinPlant,
     locate_firmware,
     profile_by_function,
 )
@@ -72,12 +78,30 @@ class TimedBoard(SimavrBoard):
             self.sim_wall_s += time.perf_counter() - start
 
 
-def full_speed_run(firmware: Path) -> dict[str, float]:
+class TimedTwin(TwinPlant):
+    """Adds up the wall time the Python model spends answering the harness's steps."""
+
+    model_wall_s = 0.0
+
+    def answer(self, line: str) -> str:
+        start = time.perf_counter()
+        try:
+            return super().answer(line)
+        finally:
+            self.model_wall_s += time.perf_counter() - start
+
+
+def full_speed_run(firmware: Path, plant: str = "first-order") -> dict[str, float]:
     geometry = BaseGeometry()
     with tempfile.TemporaryDirectory() as tmp:
         link = str(Path(tmp) / "board")
         profile = Path(tmp) / "profile.txt"
-        board = TimedBoard(link, geometry, firmware=firmware, profile_path=profile)
+        # (the twin's run without --profile: what its real-time mode runs)
+        profiled = plant == "first-order"
+        where = profile if profiled else None
+        board = TimedBoard(link, geometry, firmware=firmware, profile_path=where, plant=plant)
+        if board.plant is not None:
+            board._twin = TimedTwin(board.plant)
         backend = SerialBackend(SerialConfig(port=link))
         driver = BaseDriver(backend, geometry, None, DriverConfig(max_wheel_speed_rad_s=30.0))
         reports = 0
@@ -109,8 +133,10 @@ def full_speed_run(firmware: Path) -> dict[str, float]:
                 driver.update(t_s)
             moving = board.model
             end_diag, received = board.diag(), reports
-            board.write_profile(profile)
-            hot = profile_by_function(profile, firmware)
+            hot = []
+            if profiled:
+                board.write_profile(profile)
+                hot = profile_by_function(profile, firmware)
             for _ in range(round(SETTLE_S / DT_S)):
                 t_s += DT_S
                 driver.set_wheel_command((0.0, 0.0, 0.0), t_s)
@@ -140,6 +166,10 @@ def full_speed_run(firmware: Path) -> dict[str, float]:
         "slept_fraction": state.slept_cycles / state.cycles if state.cycles else 0.0,
         "max_loop_us": final_diag["max_loop_us"],
         "harness_ratio": (state.cycles / 16e6) / board.sim_wall_s,
+        "model_share": (
+            board._twin.model_wall_s / wall_s if isinstance(board._twin, TimedTwin) else 0.0
+        ),
+        "model_steps": board._twin.requests if board._twin is not None else 0,
         "loop_ratio": (state.cycles / 16e6) / wall_s,
         "hot": hot,
         "awake_cycles": sum(c for _, c in hot),
@@ -195,6 +225,24 @@ def main() -> int:
     print(
         f"simulated / real time:     {r['harness_ratio']:.2f}x for the harness alone, "
         f"{r['loop_ratio']:.2f}x with the Python host in lock-step"
+    )
+    try:
+        t = full_speed_run(firmware, plant="dynamic")
+    except SimavrUnavailableError as exc:
+        print(f"twin: cannot run: {exc}")
+        return 1
+    print(
+        f"\ncoupled twin (the firmware driving omni_base.sim.dynamics, --plant dynamic), the same "
+        f"run: wheels at {t['wheel_speed_rad_s']:.2f} rad/s"
+    )
+    print(
+        f"real-time factor:          {t['harness_ratio']:.2f}x (harness + model answering its "
+        f"{t['model_steps']} steps), {t['loop_ratio']:.2f}x with the Python host in lock-step; "
+        f"the model took {100 * t['model_share']:.0f} % of the wall time"
+    )
+    print(
+        f"encoder edges lost:        {t['edges_lost']}; impossible transitions: "
+        f"{t['encoder_errors']}; tick overruns: {t['tick_overruns']}"
     )
     return 0
 
