@@ -119,6 +119,18 @@ def test_a_disabled_driver_leaves_the_base_coasting() -> None:
     assert abs(coasting.wheel_speeds_rad_s[0]) < abs(moving[0])
 
 
+def test_at_rest_and_undriven_the_shortcut_is_what_the_physics_gives() -> None:
+    quick, full = TerminalDrivenBase(GEOMETRY), TerminalDrivenBase(GEOMETRY)
+    for duty, enabled in (((0.0, 0.0, 0.0), True), ((0.9, -0.5, 0.2), False)):
+        quick.drive(duty, enabled, 0.5)  # takes the shortcut
+        full.drive(duty, enabled, 0.0)
+        full.core.advance_physics(0.5)  # the substeps themselves
+        for a, b in zip(quick.save()[:7], full.save()[:7]):  # pose ... duty
+            assert np.array_equal(a, b)
+        assert quick.t_s == pytest.approx(full.t_s, rel=1e-12)
+    assert quick.wheel_angles_rad == (0.0, 0.0, 0.0) and quick.core.stuck.all()
+
+
 @given(
     cut_us=st.integers(1, 9).map(lambda k: 100 * k),
     first=st.tuples(*[st.floats(-1.0, 1.0)] * 3),
@@ -301,13 +313,28 @@ def test_the_same_for_a_heavier_robot_given_by_parameters_only() -> None:
     assert np.abs(light.pose - result.reference.pose).max() > 0.05
 
 
-def test_the_twin_s_board_surface_reports_the_model(tmp_path: Path) -> None:
+def test_the_twin_s_board_surface_reports_the_model_and_a_reset_keeps_it(tmp_path: Path) -> None:
     _simavr_or_skip()
     with SimavrBoard(str(tmp_path / "board"), plant="dynamic") as board:
         assert board.plant is not None
         board.step(0.0)
-        board.step(0.1)
+        board.step(0.02)
         assert board.pose == board.plant.pose  # at rest: nothing moved
+        host = twin_compare._Host(board)
+        host.send(p.Hello(watchdog_ms=1000, report_period_ms=20))
+        board.step(0.04)
+        host.send(p.SetWheelVelocities.from_rad_s((8.0, 8.0, 8.0)))  # a turn on the spot
+        board.step(0.5)
+        turning = board.wheel_speeds_rad_s
+        assert min(turning) > 4.0 and board.pose.theta > 0.05
+        assert board.encoder_counts[0] == pytest.approx(board.model_edges[0], abs=1)
+        # A reset: the firmware starts again (drivers off), the base it drove coasts on.
+        heading = board.pose.theta
+        board.reboot()
+        board.step(0.6)
+        assert board.encoder_counts[0] < 200  # counting from 0 again
+        assert board.plant.t_s >= 0.6 - 1e-9 and board.pose.theta > heading  # still turning
+        assert not board.plant.enabled and 0.0 < max(board.wheel_speeds_rad_s) < max(turning)
         with pytest.raises(ValueError, match="stall"):
             board.stall_wheel(0)
 

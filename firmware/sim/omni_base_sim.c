@@ -533,8 +533,11 @@ static void ext_request(avr_cycle_count_t now, const double u[N_WHEELS], int en)
     if (ext_have_step && now < ext_end)
         ext_cuts++;
     ext_requests++;
-    printf("plant %.3f %.3f %.9g %.9g %.9g %d\n", cycles_to_s(now) * 1e6,
-           cycles_to_s(ext_step_cycles) * 1e6, u[0], u[1], u[2], en);
+    /* times in us to the cycle (1/16 us: four decimals are exact), so the model's step ends
+     * and the next request agree to the bit */
+    const double cycles_per_us = F_CPU_HZ / 1e6;
+    printf("plant %.4f %.4f %.9g %.9g %.9g %d\n", (double)now / cycles_per_us,
+           (double)ext_step_cycles / cycles_per_us, u[0], u[1], u[2], en);
     fflush(stdout);
     char line[512];
     double a[2 * N_WHEELS];

@@ -594,6 +594,8 @@ class SimavrBoard:
     def _update_model(self) -> None:
         previous_us = self.model.t_us
         self.model = state = self._state()
+        if self.plant is not None:
+            return  # the twin's model has the true pose
         dt_s = (state.t_us - previous_us) / US_PER_S
         if dt_s > 0.0:
             speeds = [(a - b) / dt_s for a, b in zip(state.angles_rad, self._last_angles)]

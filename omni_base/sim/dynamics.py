@@ -652,8 +652,19 @@ class TerminalDrivenBase:
 
     def hold(self, dt_s: float) -> None:
         """Advance ``dt_s`` with the inputs as they are."""
-        if dt_s > 0.0:
-            self.core.advance_physics(dt_s)
+        if dt_s <= 0.0:
+            return
+        core = self.core
+        if (
+            core.stuck.all()
+            and not core.twist.any()
+            and not (core.enabled.any() and core.duty.any())
+        ):
+            # At rest and undriven: every substep would solve to zero holding torque, keep the
+            # wheels stuck (D5) and move nothing, so only the time moves (exactly).
+            core.t_s += dt_s
+            return
+        core.advance_physics(dt_s)
 
     def save(self) -> tuple[np.ndarray | float, ...]:
         return self.core.save_state()
