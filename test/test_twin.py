@@ -442,3 +442,20 @@ def test_bad_options_are_refused_with_the_reason(tmp_path: Path) -> None:
         parse_plant_param("mass=3")
     with pytest.raises(PlantParameterError, match="cannot read"):
         load_plant_config(tmp_path / "missing.yaml")
+
+
+def test_omni_base_sim_takes_the_same_parameters_for_its_dynamic_plant(capsys) -> None:
+    from omni_base.tools import sim_cli
+
+    goal = ["goal", "0.5", "0", "0", "--duration", "1.5", "--plant"]
+    assert sim_cli.main([*goal, "dynamic"]) == 0
+    light = capsys.readouterr().out
+    assert sim_cli.main([*goal, "dynamic", *(f"--plant-param={o}" for o in HEAVY)]) == 0
+    heavy = capsys.readouterr().out
+    assert "dynamic plant" in heavy and heavy != light  # another robot, another run
+    with pytest.raises(SystemExit):
+        sim_cli.main([*goal, "ideal", "--plant-param", "mass_kg=20"])
+    assert "need --plant dynamic" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        sim_cli.main([*goal, "dynamic", "--plant-param", "loop_rate_hz=500"])
+    assert "the motor board's setting" in capsys.readouterr().err

@@ -135,6 +135,19 @@ def build_parser() -> argparse.ArgumentParser:
     )
     for p in (run, goal):
         p.add_argument("--plant", choices=PLANT_KINDS, default="ideal")
+        p.add_argument(
+            "--plant-params",
+            metavar="FILE",
+            help="--plant dynamic: your robot's physical parameters (YAML, the keys of "
+            "config/dynamic_plant.yaml, SI units), as the firmware twin takes them",
+        )
+        p.add_argument(
+            "--plant-param",
+            action="append",
+            default=[],
+            metavar="KEY=VALUE",
+            help="--plant dynamic: one parameter, after the file (repeatable)",
+        )
         p.add_argument("--rate", type=_positive, default=1000.0, help="control rate in Hz")
         p.add_argument("--duration", type=_positive, help="seconds per case (default: paper's)")
         p.add_argument("--law", choices=LAWS, default="pi", help="point-stabilization law")
@@ -440,6 +453,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     # With the realistic or dynamic plant, run_case gives the controller the motors' limit.
     config = ControllerConfig(law=args.law)
     common = dict(plant=args.plant, rate_hz=args.rate)
+    if args.plant_params or args.plant_param:
+        if args.plant != "dynamic":
+            parser.error("--plant-params/--plant-param need --plant dynamic")
+        from omni_base.sim.plant_params import PlantParameterError, load_plant_config
+
+        try:
+            common["plant_config"] = load_plant_config(args.plant_params, args.plant_param)
+        except PlantParameterError as exc:
+            parser.error(f"plant parameters: {exc}")
     if args.command == "run":
         scenario = SCENARIOS.get(args.scenario)
         if scenario is None:
