@@ -353,13 +353,13 @@ class TwinPlant:
             raise ValueError(f"plant request at {t_s} s, before the model's {base.t_s} s")
         else:
             base.hold(t_s - base.t_s)  # up to the request with the inputs as they were
-        start = base.wheel_angles_rad
+        start = base.core.wheel_angles[0].tolist()  # (floats; the fast way for one base)
         base.drive(duty, enabled, 0.0)
         self._snapshot = base.save()
         self._step_start_s, self._step_end_s = t_s, t_s + step_s
         base.hold(step_s)
-        end = base.wheel_angles_rad
-        return "angles " + " ".join(repr(a) for a in (*start, *end))
+        end = base.core.wheel_angles[0].tolist()
+        return "angles " + " ".join(map(repr, start + end))
 
 
 class SimavrBoard:
