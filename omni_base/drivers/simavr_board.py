@@ -756,7 +756,11 @@ def run_twin_real_time(
         if proc.poll() is None:
             proc.send_signal(signal.SIGTERM)
 
-    previous = {sig: signal.signal(sig, pass_on) for sig in (signal.SIGINT, signal.SIGTERM)}
+    # (a SIGINT the shell started us with ignored, a background job, stays ignored)
+    wanted = [signal.SIGTERM]
+    if signal.getsignal(signal.SIGINT) is not signal.SIG_IGN:
+        wanted.append(signal.SIGINT)
+    previous = {sig: signal.signal(sig, pass_on) for sig in wanted}
     wall0 = time.monotonic()
     try:
         pty_line = proc.stdout.readline()
