@@ -459,3 +459,46 @@ def test_omni_base_sim_takes_the_same_parameters_for_its_dynamic_plant(capsys) -
     with pytest.raises(SystemExit):
         sim_cli.main([*goal, "dynamic", "--plant-param", "loop_rate_hz=500"])
     assert "the motor board's setting" in capsys.readouterr().err
+
+
+def test_the_ros_driver_runs_the_real_time_twin_as_its_hardware(rclpy, tmp_path: Path) -> None:
+    """driver:=hardware's node on the twin's port: wheel commands in, the base moves in odom."""
+    _simavr_or_skip()
+    from nav_msgs.msg import Odometry
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+    from rclpy_support import spin_until
+    from std_msgs.msg import Float64MultiArray
+
+    from omni_base.nodes.driver import DriverNode
+
+    link = tmp_path / "board"
+    twin = subprocess.Popen(
+        [*TWIN_COMMAND, "--link", str(link)], stdout=subprocess.PIPE, stderr=subprocess.PIPE
+    )
+    try:
+        assert twin.stdout.readline() and link.exists()
+        node = DriverNode(parameter_overrides=[Parameter("serial.port", value=str(link))])
+        probe = rclpy.create_node("twin_probe")
+        odom: list[Odometry] = []
+        probe.create_subscription(Odometry, "odom", odom.append, 10)
+        commands = probe.create_publisher(Float64MultiArray, "wheel_commands", 1)
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        executor.add_node(probe)
+
+        def moved() -> bool:
+            commands.publish(Float64MultiArray(data=[5.0, -5.0, 0.0]))
+            position = odom[-1].pose.pose.position if odom else None
+            return position is not None and math.hypot(position.x, position.y) > 0.05
+
+        try:
+            assert spin_until(executor, moved, 60.0), f"{len(odom)} odometry messages"
+        finally:
+            executor.shutdown()
+            node.destroy_node()
+            probe.destroy_node()
+    finally:
+        twin.send_signal(signal.SIGTERM)
+        twin.communicate(timeout=20)
+    assert twin.returncode == 0
