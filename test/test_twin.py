@@ -309,8 +309,26 @@ def test_the_same_for_a_heavier_robot_given_by_parameters_only() -> None:
     result = twin_compare.compare(config=heavy)
     _assert_close(result)
     # and it is another robot: the default one ends elsewhere on the same scenario
-    light = twin_compare.run_reference(twin_compare.DEFAULT_SCENARIO, DynamicPlantConfig())
+    schedule = twin_compare.ScheduleCommander(twin_compare.DEFAULT_SCENARIO)
+    light = twin_compare.run_reference(schedule, DynamicPlantConfig())
     assert np.abs(light.pose - result.reference.pose).max() > 0.05
+
+
+def test_closed_loop_towards_a_goal_the_twin_equals_the_dynamic_plant() -> None:
+    """The paper's controller on each side's own wheel odometry (their own counts), towards a
+    goal: the same within the board's quantisation. The pose loop feeds a position difference
+    back into the targets (kp = 5/s), so the wheel-speed bound is wider: seen 0.093 rad/s,
+    15.8 mrad, 0.5 mm, 1.7 mrad."""
+    _simavr_or_skip()
+    result = twin_compare.compare_goal()
+    assert result.max_speed_error_rad_s <= 0.25
+    assert result.max_angle_error_rad <= ANGLE_TOL_RAD
+    assert result.max_position_error_m <= POSITION_TOL_M
+    assert result.max_heading_error_rad <= HEADING_TOL_RAD
+    goal = twin_compare.DEFAULT_GOAL
+    final = result.reference.pose[-1]
+    assert math.hypot(final[0] - goal.x, final[1] - goal.y) < 0.1  # it did go there
+    assert result.travel_m > 0.3
 
 
 def test_the_twin_s_board_surface_reports_the_model_and_a_reset_keeps_it(tmp_path: Path) -> None:

@@ -1,24 +1,31 @@
-"""The coupled twin against ``--plant dynamic``: one wheel-speed scenario through both.
+"""The coupled twin against ``--plant dynamic``: one scenario through both, driven the same way.
 
 (a) The twin: the firmware ELF in simavr closes its velocity loop on ``omni_base.sim.dynamics``
 driven at its motor terminals (``SimavrBoard(plant="dynamic")``); the host's wheel targets reach
 it as SET_WHEEL_VELOCITIES frames on its UART. (b) ``DynamicPlant``: the same model with the
 board's loop in Python (``omni_base.velocity_loop``, equal to the firmware's on the shared
-vectors). Both start at rest; each target takes effect at the same control tick in both: the
+vectors). A *commander* gives the targets per control tick from the encoder counts: a fixed
+schedule of wheel speeds (``ScheduleCommander``), or the paper's pose controller closing the loop
+on the wheel odometry towards a goal (``GoalCommander``); each side gets its own, fed its own
+counts (the firmware's live counters; ``DynamicPlant.encoder_counts``).
+
+Both start at rest and every target takes effect at the same control tick in both: the
 reference's tick 0 is put at the firmware's first drive (the first non-zero duty the model
-sees), and every later target is sent to the firmware right after its previous tick's drive (the
-frame is on the line for ~1.9 ms, the tick's work takes up to ~0.8 ms) and to the reference
-between the same two ticks, so both boards take it at the same tick. The firmware opens its
-drivers (EN low) while every target is zero, where ``DynamicPlant``'s board keeps them on (0 V
-across the motors: braking, docs/design.md assumption 5); the reference here follows the
-firmware's rule through ``set_driver_enabled`` from the tick that takes the zero targets.
-What is left between the two is the board's own quantisation and timing (docs/firmware-sim.md,
-"The coupled twin"): OCR steps of 1/400 duty, float32, the counts latched at the tick ISR, the
-duty written ~0.3–0.8 ms after it, the model's inputs sampled every 100 µs.
+sees); the host-to-board latency of a frame is measured on the first one (the line, the
+firmware's handling), and each later frame is sent so that it arrives mid-way between two ticks,
+its counts read at that moment on both sides, and given to the reference between the same two
+ticks. The firmware opens its drivers (EN low) while every target is zero, where
+``DynamicPlant``'s board keeps them on (0 V across the motors: braking, docs/design.md
+assumption 5); the reference here follows the firmware's rule through ``set_driver_enabled`` from
+the tick that takes the zero targets. What is left between the two is the board's own
+quantisation and timing (docs/firmware-sim.md, "The coupled twin"): OCR steps of 1/400 duty,
+float32, the counts latched at the tick ISR, the duty written ~0.3–0.8 ms after it, the model's
+inputs sampled every 100 µs.
 
-    python -m omni_base.tools.twin_compare [--plant-params FILE] [--plant-param KEY=VALUE ...]
+    python -m omni_base.tools.twin_compare [--goal X Y THETA] [--plant-params FILE]
+                                           [--plant-param KEY=VALUE ...]
 
-prints the largest differences over the default scenario.
+prints the largest differences over the default schedule (or towards the goal).
 """
 
 from __future__ import annotations
@@ -26,19 +33,23 @@ from __future__ import annotations
 import argparse
 import math
 import sys
-from collections.abc import Sequence
-from dataclasses import dataclass
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, replace
+from typing import Protocol
 
 import numpy as np
 
+from omni_base.control import ControllerConfig, PoseController
 from omni_base.drivers import protocol as p
 from omni_base.drivers.simavr_board import SimavrBoard, SimavrUnavailableError
-from omni_base.kinematics import BaseGeometry
+from omni_base.kinematics import BaseGeometry, Pose2D
+from omni_base.odometry import WheelOdometry
 from omni_base.sim.dynamics import DynamicPlant, DynamicPlantConfig
 from omni_base.sim.plant_params import PlantParameterError, load_plant_config
 
 TICK_S = 0.004  # the board's control tick (250 Hz)
 REFERENCE_CHANGE_AFTER_TICK_S = 0.002  # any time between two ticks: the next one takes it
+DEFAULT_GOAL = Pose2D(0.3, 0.2, 0.5)  # m, m, rad: a short move with a turn
 MID_TICK_S = 0.0016  # the firmware's tick is ~0.4 ms before its drive; + 2 ms is mid-way
 POLL_S = 1e-4
 SAMPLE_TICKS = 5  # compare every 20 ms
@@ -61,6 +72,7 @@ class Trace:
     wheel_speeds_rad_s: np.ndarray  # (K, 3)
     wheel_angles_rad: np.ndarray  # (K, 3)
     pose: np.ndarray  # (K, 3) x, y, theta
+    latency_s: float = 0.0  # host to board, as measured on the first frame (the twin)
 
 
 @dataclass(frozen=True)
@@ -92,6 +104,71 @@ class Comparison:
         return float(np.hypot(d[:, 0], d[:, 1]).sum())
 
 
+class Commander(Protocol):
+    """Wheel targets per control tick: ``ticks`` are the ones it acts at (0 first; then none
+    before 2, as a frame cannot be timed for tick 1 before the first drive is seen), ``end`` the
+    last tick, and ``command(k, counts)`` the targets tick k takes, from the raw counts read
+    half a tick before it."""
+
+    end: int
+
+    def ticks(self) -> Iterable[int]: ...
+
+    def command(self, tick: int, counts: Sequence[int]) -> tuple[float, ...]: ...
+
+
+class ScheduleCommander:
+    """A fixed schedule: (ticks, wheel targets rad/s) segments, one after the other."""
+
+    def __init__(self, scenario: Sequence[tuple[int, Sequence[float]]]) -> None:
+        self.changes: dict[int, tuple[float, ...]] = {}
+        tick = 0
+        for ticks, target in scenario:
+            if ticks < 2 or len(target) != 3:
+                raise ValueError(f"a segment is (ticks >= 2, three targets), got {(ticks, target)}")
+            self.changes[tick] = tuple(float(v) for v in target)
+            tick += ticks
+        if not self.changes:
+            raise ValueError("an empty schedule")
+        self.end = tick
+
+    def ticks(self) -> Iterable[int]:
+        return sorted(self.changes)
+
+    def command(self, tick: int, counts: Sequence[int]) -> tuple[float, ...]:
+        return self.changes[tick]
+
+
+class GoalCommander:
+    """The paper's pose controller (15) on the wheel odometry (12), one command per tick."""
+
+    def __init__(
+        self,
+        geometry: BaseGeometry,
+        config: DynamicPlantConfig,
+        goal: Pose2D,
+        duration_s: float,
+        controller_config: ControllerConfig | None = None,
+    ) -> None:
+        controller_config = controller_config or ControllerConfig()
+        if math.isinf(controller_config.max_wheel_speed_rad_s):
+            # as run_case does: the common scale factor acts before a motor clips one wheel
+            limit = config.max_wheel_speed_rad_s
+            controller_config = replace(controller_config, max_wheel_speed_rad_s=limit)
+        self.controller = PoseController(geometry, controller_config)
+        self.controller.set_goal(goal)
+        self.odometry = WheelOdometry(geometry, config.encoder)
+        self.end = round(duration_s / TICK_S)
+
+    def ticks(self) -> Iterable[int]:
+        return [0, *range(2, self.end + 1)]
+
+    def command(self, tick: int, counts: Sequence[int]) -> tuple[float, ...]:
+        t_s = tick * TICK_S
+        pose = self.odometry.update(t_s, counts).pose
+        return tuple(self.controller.step(pose, t_s, TICK_S)[0])
+
+
 class _Host:
     """Frames to the firmware's UART in lock-step (no pty: ``SimavrBoard.feed``)."""
 
@@ -104,73 +181,62 @@ class _Host:
         self.seq = (self.seq + 1) % 256
 
 
+def _read_before(tick: int, latency_s: float) -> float:
+    """When tick's counts are read and its frame sent, from tick 0: it arrives mid-way between
+    ticks tick-1 and tick (the drive comes up to ~0.8 ms after its tick, the latency is known
+    to the 1 ms of the diag's refresh): ~1.5 ms of margin each side."""
+    return (tick - 1) * TICK_S + MID_TICK_S - latency_s
+
+
 def run_twin(
-    scenario: Sequence[tuple[int, Sequence[float]]],
+    commander: Commander,
     config: DynamicPlantConfig,
     geometry: BaseGeometry | None = None,
     plant_step_us: int = 1000,
-    board: SimavrBoard | None = None,
 ) -> Trace:
-    """The scenario through the firmware in simavr coupled to the dynamic model."""
+    """The commander through the firmware in simavr coupled to the dynamic model."""
     geometry = geometry or BaseGeometry()
-    own = board is None
-    if board is None:
-        board = SimavrBoard(
-            geometry=geometry, plant="dynamic", plant_config=config, plant_step_us=plant_step_us
-        )
-    try:
+    with SimavrBoard(
+        geometry=geometry, plant="dynamic", plant_config=config, plant_step_us=plant_step_us
+    ) as board:
         assert board.plant is not None
         host = _Host(board)
         board.step(0.0)
         board.step(0.010)  # boot (4.5 ms)
         host.send(p.Hello(watchdog_ms=2000, report_period_ms=20))
         board.step(0.030)
-        changes = _changes(scenario)
-        if not any(changes[0]):
-            raise ValueError("the scenario must start with a non-zero target (its first drive)")
-        # The first target: how long a frame takes from the host to the board's state (the
-        # line and the firmware's handling, seen in omni_diag, which the 1 ms pass refreshes),
-        # then the first drive, the tick the reference's tick 0 is put at.
+        first = commander.command(0, board.encoder_counts)
+        if not any(first):
+            raise ValueError("the first targets must not all be zero (the first drive is tick 0)")
+        # The first frame: how long from the host to the board's state (the line and the
+        # firmware's handling, seen in omni_diag, which the 1 ms pass refreshes), then the first
+        # drive, where the reference's tick 0 goes.
         t_s = 0.030
-        host.send(p.SetWheelVelocities.from_rad_s(changes[0]))
-        wanted = tuple(p.rad_s_to_mrad_s(v) for v in changes[0])
+        host.send(p.SetWheelVelocities.from_rad_s(first))
+        wanted = tuple(p.rad_s_to_mrad_s(v) for v in first)
         while board.diag()["target_mrad_s"] != wanted:
             t_s = _poll_step(board, t_s)
         latency_s = t_s - 0.030
         while not any(board.plant.duty):
             t_s = _poll_step(board, t_s)
         t0_s = board.twin_step_start_s
-        events = [(t0_s + k * TICK_S, 1, k) for k in range(0, max(changes) + 1, SAMPLE_TICKS)]
-        for k in changes:
+        events = [(t0_s + k * TICK_S, 1, k) for k in range(0, commander.end + 1, SAMPLE_TICKS)]
+        for k in commander.ticks():
             if k > 0:
-                # received mid-way between ticks k-1 and k (the drive comes up to ~0.8 ms
-                # after its tick, the diag up to 1 ms after the frame): ~2 ms margin each side
-                events.append((t0_s + (k - 1) * TICK_S + MID_TICK_S - latency_s, 0, k))
+                when = t0_s + _read_before(k, latency_s)
+                if when < t_s:
+                    raise ValueError(f"tick {k} is too early for a frame after the first drive")
+                events.append((when, 0, k))
         samples = []
         for when, kind, k in sorted(events):
             board.step(when)
             if kind == 0:
-                host.send(p.SetWheelVelocities.from_rad_s(changes[k]))
+                targets = commander.command(k, board.encoder_counts)
+                host.send(p.SetWheelVelocities.from_rad_s(targets))
             else:
                 speeds, angles = board.wheel_speeds_rad_s, board.wheel_angles_rad
                 samples.append((k * TICK_S, speeds, angles, tuple(board.pose)))
-        return _trace(samples)
-    finally:
-        if own:
-            board.close()
-
-
-def _changes(scenario: Sequence[tuple[int, Sequence[float]]]) -> dict[int, tuple[float, ...]]:
-    """Tick index -> the targets that start there; the last key is the scenario's end."""
-    changes: dict[int, tuple[float, ...]] = {}
-    tick = 0
-    for ticks, target in scenario:
-        if ticks < 1 or len(target) != 3:
-            raise ValueError(f"a segment is (ticks >= 1, three targets), got {(ticks, target)}")
-        changes[tick] = tuple(float(v) for v in target)
-        tick += ticks
-    changes.setdefault(tick, changes[max(changes)])
-    return changes
+        return _trace(samples, latency_s)
 
 
 def _poll_step(board: SimavrBoard, t_s: float, limit_s: float = 0.2) -> float:
@@ -182,44 +248,42 @@ def _poll_step(board: SimavrBoard, t_s: float, limit_s: float = 0.2) -> float:
 
 
 def run_reference(
-    scenario: Sequence[tuple[int, Sequence[float]]],
+    commander: Commander,
     config: DynamicPlantConfig,
     geometry: BaseGeometry | None = None,
+    latency_s: float = 0.0048,
 ) -> Trace:
-    """The scenario through ``DynamicPlant`` (the model with the board loop in Python)."""
+    """The commander through ``DynamicPlant`` (the model with the board loop in Python), its
+    counts read when the twin's are (``latency_s``: the twin's, from its trace)."""
     plant = DynamicPlant(geometry or BaseGeometry(), config)
-    changes = _changes(scenario)
-    tick = max(changes)
-    command = changes[0]
-    plant.step(command, 0.0)
-    t_s = 0.0
+    targets = commander.command(0, plant.encoder_counts)
+    plant.step(targets, 0.0)
+    events = [(k * TICK_S, 3, k) for k in range(0, commander.end + 1, SAMPLE_TICKS)]
+    for k in commander.ticks():
+        if k > 0:
+            events.append((max(_read_before(k, latency_s), 0.0), 0, k))
+            events.append(((k - 1) * TICK_S + REFERENCE_CHANGE_AFTER_TICK_S, 1, k))
+            events.append((k * TICK_S, 2, k))
+    pending: dict[int, tuple[float, ...]] = {}
     samples = []
-
-    def advance_to(t_next: float) -> None:
-        nonlocal t_s
-        plant.step(command, t_next - t_s)
-        t_s = t_next
-
-    for k in range(tick + 1):
-        if k in changes and k > 0:
-            advance_to((k - 1) * TICK_S + REFERENCE_CHANGE_AFTER_TICK_S)
-            command = changes[k]
-            plant.step(command, 0.0)
-        if k in changes:
-            # the firmware's enable: EN low from the tick that takes all-zero targets
-            advance_to(k * TICK_S)
-            plant.set_driver_enabled(any(command))
-        if k % SAMPLE_TICKS == 0:
-            advance_to(k * TICK_S)
-            samples.append(
-                (k * TICK_S, plant.wheel_speeds_rad_s, plant.wheel_angles_rad, tuple(plant.pose))
-            )
+    for when, kind, k in sorted(events):
+        plant.step(targets, max(when - plant.t_s, 0.0))
+        if kind == 0:  # read and decide
+            pending[k] = commander.command(k, plant.encoder_counts)
+        elif kind == 1:  # the board receives it: its next tick takes it
+            targets = pending.pop(k)
+            plant.step(targets, 0.0)
+        elif kind == 2:  # the firmware's enable: EN low from the tick that takes all-zero targets
+            plant.set_driver_enabled(any(targets))
+        else:
+            speeds, angles = plant.wheel_speeds_rad_s, plant.wheel_angles_rad
+            samples.append((k * TICK_S, speeds, angles, tuple(plant.pose)))
     return _trace(samples)
 
 
-def _trace(samples: list) -> Trace:
+def _trace(samples: list, latency_s: float = 0.0) -> Trace:
     t, w, a, pose = zip(*samples)
-    return Trace(np.array(t), np.array(w), np.array(a), np.array(pose))
+    return Trace(np.array(t), np.array(w), np.array(a), np.array(pose), latency_s)
 
 
 def compare(
@@ -228,12 +292,29 @@ def compare(
     geometry: BaseGeometry | None = None,
     plant_step_us: int = 1000,
 ) -> Comparison:
-    """(a) the twin and (b) ``DynamicPlant`` on the same scenario (see the module docstring)."""
+    """(a) the twin and (b) ``DynamicPlant`` on one schedule of wheel targets."""
     config = DynamicPlantConfig() if config is None else config
-    return Comparison(
-        run_twin(scenario, config, geometry, plant_step_us),
-        run_reference(scenario, config, geometry),
-    )
+    twin = run_twin(ScheduleCommander(scenario), config, geometry, plant_step_us)
+    reference = run_reference(ScheduleCommander(scenario), config, geometry, twin.latency_s)
+    return Comparison(twin, reference)
+
+
+def compare_goal(
+    goal: Pose2D = DEFAULT_GOAL,
+    duration_s: float = 2.0,
+    config: DynamicPlantConfig | None = None,
+    geometry: BaseGeometry | None = None,
+    plant_step_us: int = 1000,
+) -> Comparison:
+    """(a) the twin and (b) ``DynamicPlant`` under the paper's controller towards ``goal``."""
+    config = DynamicPlantConfig() if config is None else config
+    geometry = geometry or BaseGeometry()
+
+    def commander() -> GoalCommander:
+        return GoalCommander(geometry, config, goal, duration_s)
+
+    twin = run_twin(commander(), config, geometry, plant_step_us)
+    return Comparison(twin, run_reference(commander(), config, geometry, twin.latency_s))
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -243,14 +324,23 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--plant-params", metavar="FILE")
     parser.add_argument("--plant-param", action="append", default=[], metavar="KEY=VALUE")
     parser.add_argument("--plant-step-us", type=int, default=1000)
+    parser.add_argument(
+        "--goal", nargs=3, type=float, metavar=("X", "Y", "THETA"), help="closed loop, 2 s"
+    )
     args = parser.parse_args(argv)
     try:
         config = load_plant_config(args.plant_params, args.plant_param)
-        result = compare(config=config, plant_step_us=args.plant_step_us)
+        if args.goal:
+            result = compare_goal(
+                Pose2D(*args.goal), config=config, plant_step_us=args.plant_step_us
+            )
+        else:
+            result = compare(config=config, plant_step_us=args.plant_step_us)
     except (PlantParameterError, SimavrUnavailableError) as exc:
         print(f"twin_compare: {exc}", file=sys.stderr)
         return 2
-    print(f"scenario: {len(DEFAULT_SCENARIO)} segments, {result.twin.t_s[-1]:.2f} s")
+    what = f"goal {tuple(args.goal)}" if args.goal else f"{len(DEFAULT_SCENARIO)} segments"
+    print(f"scenario: {what}, {result.twin.t_s[-1]:.2f} s")
     print(f"wheel speed, max |twin - reference|: {result.max_speed_error_rad_s:.3f} rad/s")
     print(f"wheel angle, max |twin - reference|: {result.max_angle_error_rad * 1e3:.1f} mrad")
     print(
