@@ -162,7 +162,7 @@ def test_the_plant_channel_refuses_what_it_cannot_answer() -> None:
     with pytest.raises(ValueError, match="not a plant request"):
         twin.answer("state t_us=0")
     twin.answer("plant 5000.000 1000.000 0 0 0 1")
-    with pytest.raises(ValueError, match="before the model"):
+    with pytest.raises(ValueError, match="before the current step"):
         twin.answer("plant 1000.000 1000.000 0 0 0 1")
 
 

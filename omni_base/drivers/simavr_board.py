@@ -344,7 +344,9 @@ class TwinPlant:
         base = self.base
         self.requests += 1
         if t_s < self._step_start_s - _PLANT_EPS_S:
-            raise ValueError(f"plant request at {t_s} s, before the model's {base.t_s} s")
+            raise ValueError(
+                f"plant request at {t_s} s, before the current step's start {self._step_start_s} s"
+            )
         if self._snapshot is not None and t_s < self._step_end_s - _PLANT_EPS_S:
             self.cuts += 1
             base.restore(self._snapshot)
