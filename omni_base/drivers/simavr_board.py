@@ -764,6 +764,7 @@ def run_twin_real_time(
         wanted.append(signal.SIGINT)
     previous = {sig: signal.signal(sig, pass_on) for sig in wanted}
     wall0 = time.monotonic()
+    failed = False
     try:
         pty_line = proc.stdout.readline()
         if pty_line:
@@ -773,7 +774,13 @@ def run_twin_real_time(
                 print(line.rstrip("\n"), flush=True)
                 continue
             try:
-                proc.stdin.write(twin.answer(line) + "\n")
+                answer = twin.answer(line)
+            except ValueError as exc:  # a request the model cannot answer: stop, say why
+                print(f"twin: {exc}", file=sys.stderr)
+                failed = True
+                break
+            try:
+                proc.stdin.write(answer + "\n")
                 proc.stdin.flush()
             except BrokenPipeError:
                 break
@@ -785,6 +792,8 @@ def run_twin_real_time(
                 stream.close()
         rc = proc.wait()
     wall_s = time.monotonic() - wall0
+    if failed:
+        rc = rc or 1
     print(
         f"twin: {base.t_s:.1f} s simulated in {wall_s:.1f} s, {twin.requests} model steps "
         f"({twin.cuts} cut short by a duty change)",
