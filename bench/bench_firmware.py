@@ -14,7 +14,7 @@
      and the functions the awake cycles went to (the harness's --profile);
    - simulated / real time of the harness alone (its `run` commands), and of the whole loop.
 3. The coupled twin (issue 15): the same run with the firmware driving the dynamic base model
-   (``SimavrBoard(plant="dynamic")``, the model stepped every 1 ms and at each duty change):
+   (``SimavrBoard(plant="dynamic")``, the model stepped every 4 ms and at each duty change):
    its real-time factor, simulated / real time of the harness with the Python model answering
    its steps (what ``python -m omni_base.drivers.simavr_board --plant dynamic`` needs >= 1 for),
    the whole loop's, and the model's share of it.
@@ -24,6 +24,7 @@ Run: python bench/bench_firmware.py   (needs avr-gcc and simavr: .ci/run install
 
 from __future__ import annotations
 
+import os
 import shutil
 import subprocess
 import sys
@@ -35,6 +36,7 @@ from omni_base.drivers.backend import LinkState
 from omni_base.drivers.base_driver import BaseDriver, DriverConfig
 from omni_base.drivers.serial_backend import SerialBackend, SerialConfig
 from omni_base.drivers.simavr_board import (
+    DEFAULT_PLANT_STEP_US,
     SimavrBoard,
     SimavrUnavailableError,
     TwinPlant,
@@ -79,19 +81,32 @@ class TimedBoard(SimavrBoard):
 
 
 class TimedTwin(TwinPlant):
-    """Adds up the wall time the Python model spends answering the harness's steps."""
+    """Adds up the wall and CPU time the Python model spends answering the harness's steps."""
 
     model_wall_s = 0.0
+    model_cpu_s = 0.0
 
     def answer(self, line: str) -> str:
-        start = time.perf_counter()
+        start, cpu = time.perf_counter(), time.process_time()
         try:
             return super().answer(line)
         finally:
             self.model_wall_s += time.perf_counter() - start
+            self.model_cpu_s += time.process_time() - cpu
 
 
-def full_speed_run(firmware: Path, plant: str = "first-order") -> dict[str, float]:
+def process_cpu_s(pid: int) -> float:
+    """User + system CPU seconds of a running process (Linux /proc), NaN elsewhere."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return float("nan")
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def full_speed_run(
+    firmware: Path, plant: str = "first-order", plant_step_us: int = DEFAULT_PLANT_STEP_US
+) -> dict[str, float]:
     geometry = BaseGeometry()
     with tempfile.TemporaryDirectory() as tmp:
         link = str(Path(tmp) / "board")
@@ -99,7 +114,14 @@ def full_speed_run(firmware: Path, plant: str = "first-order") -> dict[str, floa
         # (the twin's run without --profile: what its real-time mode runs)
         profiled = plant == "first-order"
         where = profile if profiled else None
-        board = TimedBoard(link, geometry, firmware=firmware, profile_path=where, plant=plant)
+        board = TimedBoard(
+            link,
+            geometry,
+            firmware=firmware,
+            profile_path=where,
+            plant=plant,
+            plant_step_us=plant_step_us,
+        )
         if board.plant is not None:
             board._twin = TimedTwin(board.plant)
         backend = SerialBackend(SerialConfig(port=link))
@@ -143,6 +165,7 @@ def full_speed_run(firmware: Path, plant: str = "first-order") -> dict[str, floa
                 board.step(t_s)
                 driver.update(t_s)
             wall_s = time.perf_counter() - wall0
+            harness_cpu_s = process_cpu_s(board._proc.pid)
             counts, edges, state = board.encoder_counts, board.model_edges, board.model
             final_diag = board.diag()
             status = backend.status()
@@ -170,6 +193,10 @@ def full_speed_run(firmware: Path, plant: str = "first-order") -> dict[str, floa
             board._twin.model_wall_s / wall_s if isinstance(board._twin, TimedTwin) else 0.0
         ),
         "model_steps": board._twin.requests if board._twin is not None else 0,
+        # simulated time per CPU second of the harness and the model: the factor a free core
+        # gives, whatever else the machine is running
+        "cpu_ratio": (state.cycles / 16e6)
+        / (harness_cpu_s + (board._twin.model_cpu_s if isinstance(board._twin, TimedTwin) else 0)),
         "loop_ratio": (state.cycles / 16e6) / wall_s,
         "hot": hot,
         "awake_cycles": sum(c for _, c in hot),
@@ -239,6 +266,10 @@ def main() -> int:
         f"real-time factor:          {t['harness_ratio']:.2f}x (harness + model answering its "
         f"{t['model_steps']} steps), {t['loop_ratio']:.2f}x with the Python host in lock-step; "
         f"the model took {100 * t['model_share']:.0f} % of the wall time"
+    )
+    print(
+        f"                           {t['cpu_ratio']:.2f}x per CPU second of harness + model "
+        f"(what a free core gives; {r['cpu_ratio']:.2f}x for the first-order run, profiled)"
     )
     print(
         f"encoder edges lost:        {t['edges_lost']}; impossible transitions: "

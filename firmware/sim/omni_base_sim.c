@@ -478,18 +478,23 @@ static void start_model_timers(void)
  * lock-step mode interleaved with the command answers, before a command's own answer):
  *   harness: "plant T_US H_US U1 U2 U3 EN": from simulated time T_US on, the signed duty of each
  *            motor (OCR4x/ICR4 x DIR sign x motor polarity) and the driver enable; advance H_US;
- *   model:   "angles A1 A2 A3 B1 B2 B3": the wheel angles (rad) at T_US and at T_US + H_US.
+ *   model:   "angles A1 A2 A3 B1 B2 B3 [V1 V2 V3 W1 W2 W3]": the wheel angles (rad) at T_US
+ *            and at T_US + H_US, and optionally the wheel speeds (rad/s) at both.
  * The inputs are sampled every 100 us; when they change (the firmware's control tick wrote new
  * duties) before the current step ends, the harness asks again at once with a T_US inside the
  * step: the model goes back to the step's start, advances to T_US with the old inputs and takes
  * the new ones from there. So an input reaches the model within one 100 us sample, whatever
- * the step. Between the two angles of a step the wheel turns at constant speed, and each edge
- * is a cycle timer at the exact cycle the line crosses it (as for the built-in model).
+ * the step. Between the two ends of a step the wheel follows the cubic through both angles and
+ * speeds (Hermite; without speeds, a straight line), taken as a straight line over each 100 us
+ * sample (within 0.1 urad of the cubic), and each edge is a cycle timer at the exact cycle that
+ * line crosses it (as for the built-in model). With the speeds a step of a whole control tick
+ * places the edges as finely as a 1 ms one.
  */
-static avr_cycle_count_t ext_step_cycles = 16000; /* --plant-step-us, default 1 ms */
+static avr_cycle_count_t ext_step_cycles = 64000; /* --plant-step-us, default 4 ms */
 static avr_cycle_count_t ext_start, ext_end;      /* the current step */
 static bool ext_have_step;
 static double ext_a0[N_WHEELS], ext_a1[N_WHEELS]; /* wheel angles at its start and end */
+static double ext_v0[N_WHEELS], ext_v1[N_WHEELS]; /* and speeds (= the chord without them) */
 static double ext_u[N_WHEELS];                    /* the inputs it was computed with */
 static int ext_en;
 static uint64_t ext_requests, ext_cuts;
@@ -511,14 +516,21 @@ static double ext_angle(int i, avr_cycle_count_t now)
     if (!ext_have_step)
         return wheels[i].theta;
     double f = (double)(now - ext_start) / (double)(ext_end - ext_start);
-    return ext_a0[i] + (ext_a1[i] - ext_a0[i]) * (f > 1.0 ? 1.0 : f);
+    if (f >= 1.0)
+        return ext_a1[i];
+    /* cubic Hermite on [0, 1] in f, the speeds scaled by the step's length */
+    double h = cycles_to_s(ext_end - ext_start), f2 = f * f, f3 = f2 * f;
+    return (2 * f3 - 3 * f2 + 1) * ext_a0[i] + (f3 - 2 * f2 + f) * h * ext_v0[i] +
+           (-2 * f3 + 3 * f2) * ext_a1[i] + (f3 - f2) * h * ext_v1[i];
 }
 
 static void ext_hold(avr_cycle_count_t now)
 {
     /* no model any more (its end of the channel closed): the wheels stay where they are */
-    for (int i = 0; i < N_WHEELS; i++)
+    for (int i = 0; i < N_WHEELS; i++) {
         ext_a0[i] = ext_a1[i] = ext_angle(i, now);
+        ext_v0[i] = ext_v1[i] = 0.0;
+    }
     ext_start = now;
     ext_end = now + ext_step_cycles;
     ext_have_step = true;
@@ -540,21 +552,27 @@ static void ext_request(avr_cycle_count_t now, const double u[N_WHEELS], int en)
            (double)ext_step_cycles / cycles_per_us, u[0], u[1], u[2], en);
     fflush(stdout);
     char line[512];
-    double a[2 * N_WHEELS];
+    double a[4 * N_WHEELS];
     if (!fgets(line, sizeof line, stdin)) {
         stop_requested = 1;
         ext_hold(now);
         return;
     }
-    if (sscanf(line, "angles %lf %lf %lf %lf %lf %lf", &a[0], &a[1], &a[2], &a[3], &a[4],
-               &a[5]) != 6)
-        die("external plant: expected \"angles A1 A2 A3 B1 B2 B3\", got: %s", line);
-    for (int k = 0; k < 2 * N_WHEELS; k++)
+    int n = sscanf(line, "angles %lf %lf %lf %lf %lf %lf %lf %lf %lf %lf %lf %lf", &a[0], &a[1],
+                   &a[2], &a[3], &a[4], &a[5], &a[6], &a[7], &a[8], &a[9], &a[10], &a[11]);
+    if (n != 2 * N_WHEELS && n != 4 * N_WHEELS)
+        die("external plant: expected \"angles A1 A2 A3 B1 B2 B3 [V1 V2 V3 W1 W2 W3]\", got: %s",
+            line);
+    for (int k = 0; k < n; k++)
         if (!isfinite(a[k]))
-            die("external plant: angle %d is not finite: %s", k, line);
+            die("external plant: value %d is not finite: %s", k, line);
+    double step_s = cycles_to_s(ext_step_cycles);
     for (int i = 0; i < N_WHEELS; i++) {
         ext_a0[i] = a[i];
         ext_a1[i] = a[N_WHEELS + i];
+        double chord = (ext_a1[i] - ext_a0[i]) / step_s;
+        ext_v0[i] = n == 4 * N_WHEELS ? a[2 * N_WHEELS + i] : chord;
+        ext_v1[i] = n == 4 * N_WHEELS ? a[3 * N_WHEELS + i] : chord;
         ext_u[i] = u[i];
     }
     ext_en = en;
@@ -576,14 +594,15 @@ static void ext_model_tick(avr_cycle_count_t now, bool may_request)
         if (due)
             ext_request(now, u, en);
     }
-    double step_s = cycles_to_s(ext_end - ext_start);
+    const double seg_s = MODEL_STEP_CYCLES / F_CPU_HZ;
     for (int i = 0; i < N_WHEELS; i++) {
         wheel_t *wh = &wheels[i];
         wh->seg_start = now;
         wh->theta = ext_angle(i, now);
-        /* a straight line to the step's end: angle_at()/next_exit() with w = w_inf */
-        wh->w = wh->w_inf =
-            ext_have_step && now < ext_end ? (ext_a1[i] - ext_a0[i]) / step_s : 0.0;
+        /* a straight line to the curve 100 us on: angle_at()/next_exit() with w = w_inf */
+        wh->w = wh->w_inf = ext_have_step && now < ext_end
+                                ? (ext_angle(i, now + MODEL_STEP_CYCLES) - wh->theta) / seg_s
+                                : 0.0;
         int guard = 0;
         while (cell_exit(wh, 0.0) && guard++ < 4)
             apply_edge(wh, 0.0);
@@ -1061,9 +1080,10 @@ static void usage(FILE *out)
           "  --external-plant   the motors and the base are modelled by the process on the\n"
           "                     other end of stdin/stdout (the coupled twin of omni_base.sim.dynamics,\n"
           "                     docs/firmware-sim.md): it reads \"plant T_US H_US U1 U2 U3 EN\"\n"
-          "                     (signed duties, driver enable) and answers \"angles A1 A2 A3 B1 B2 B3\"\n"
-          "                     (wheel angles in rad at T_US and T_US + H_US)\n"
-          "  --plant-step-us N  its step, a multiple of 100 us in 100..100000 (default 1000); new\n"
+          "                     (signed duties, driver enable) and answers \"angles A1 A2 A3 B1 B2 B3\n"
+          "                     [V1 V2 V3 W1 W2 W3]\" (wheel angles in rad at T_US and T_US + H_US,\n"
+          "                     and their speeds in rad/s)\n"
+          "  --plant-step-us N  its step, a multiple of 100 us in 100..100000 (default 4000); new\n"
           "                     duties reach it within 100 us whatever the step\n"
           "  --lockstep         simulated time moves only on commands, one line each on stdin:\n"
           "      run T_US | state | peek ADDR LEN | poke ADDR HEX | inject HEX (to the host)\n"

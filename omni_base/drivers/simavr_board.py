@@ -26,7 +26,7 @@ turns into encoder edges (docs/firmware-sim.md, "The coupled twin"). Start it
 - from the command line, in real time (a serial port for ``driver:=hardware``)::
 
       python -m omni_base.drivers.simavr_board --plant dynamic --link /tmp/omni_base_board \
-          [--plant-params robot.yaml] [--plant-param mass_kg=20 ...] [--plant-step-us 1000]
+          [--plant-params robot.yaml] [--plant-param mass_kg=20 ...] [--plant-step-us 4000]
 
 Without ``--plant dynamic`` (``plant="first-order"``) the harness keeps its built-in first-order
 motors, the default.
@@ -298,7 +298,11 @@ class ModelState:
 
 
 PLANTS = ("first-order", "dynamic")
-DEFAULT_PLANT_STEP_US = 1000
+# The model's longest step: one control tick. New duties cut it short at once (within the
+# harness's 100 us sample), so a longer step only spares line round trips (4x fewer than 1 ms:
+# the scheduling waits of a busy machine) and the edges spread on a straight line inside it
+# stay within 0.2 mrad of the model's curve (a·h²/8 at 70 rad/s²).
+DEFAULT_PLANT_STEP_US = 4000
 _PLANT_EPS_S = 1e-9
 
 
@@ -307,9 +311,9 @@ class TwinPlant:
 
     Answers each ``plant T_US H_US U1 U2 U3 EN`` line by stepping ``base`` (a
     ``TerminalDrivenBase``: ``omni_base.sim.dynamics`` driven at its motor terminals) and returns
-    the ``angles`` line. A request inside the current step (the firmware changed its duties
-    there) takes that step back to its start and replays it up to the request with its own
-    inputs first.
+    the ``angles`` line: the wheel angles at both ends of the step, then the wheel speeds. A
+    request inside the current step (the firmware changed its duties there) takes that step back
+    to its start and replays it up to the request with its own inputs first.
     """
 
     def __init__(self, base: TerminalDrivenBase) -> None:
@@ -355,13 +359,16 @@ class TwinPlant:
             raise ValueError(f"plant request at {t_s} s, before the model's {base.t_s} s")
         else:
             base.hold(t_s - base.t_s)  # up to the request with the inputs as they were
-        start = base.core.wheel_angles[0].tolist()  # (floats; the fast way for one base)
+        core = base.core
+        start = core.wheel_angles[0].tolist() + core.wheel_speeds[0].tolist()  # (fast floats)
         base.drive(duty, enabled, 0.0)
         self._snapshot = base.save()
         self._step_start_s, self._step_end_s = t_s, t_s + step_s
         base.hold(step_s)
-        end = base.core.wheel_angles[0].tolist()
-        return "angles " + " ".join(map(repr, start + end))
+        end = core.wheel_angles[0].tolist() + core.wheel_speeds[0].tolist()
+        # angles at both ends, then speeds at both ends (the harness's cubic between them)
+        values = start[:3] + end[:3] + start[3:] + end[3:]
+        return "angles " + " ".join(map(repr, values))
 
 
 class SimavrBoard:

@@ -41,7 +41,11 @@ import numpy as np
 
 from omni_base.control import ControllerConfig, PoseController
 from omni_base.drivers import protocol as p
-from omni_base.drivers.simavr_board import SimavrBoard, SimavrUnavailableError
+from omni_base.drivers.simavr_board import (
+    DEFAULT_PLANT_STEP_US,
+    SimavrBoard,
+    SimavrUnavailableError,
+)
 from omni_base.kinematics import BaseGeometry, Pose2D
 from omni_base.odometry import WheelOdometry
 from omni_base.sim.dynamics import DynamicPlant, DynamicPlantConfig
@@ -192,7 +196,7 @@ def run_twin(
     commander: Commander,
     config: DynamicPlantConfig,
     geometry: BaseGeometry | None = None,
-    plant_step_us: int = 1000,
+    plant_step_us: int = DEFAULT_PLANT_STEP_US,
 ) -> Trace:
     """The commander through the firmware in simavr coupled to the dynamic model."""
     geometry = geometry or BaseGeometry()
@@ -290,7 +294,7 @@ def compare(
     scenario: Sequence[tuple[int, Sequence[float]]] = DEFAULT_SCENARIO,
     config: DynamicPlantConfig | None = None,
     geometry: BaseGeometry | None = None,
-    plant_step_us: int = 1000,
+    plant_step_us: int = DEFAULT_PLANT_STEP_US,
 ) -> Comparison:
     """(a) the twin and (b) ``DynamicPlant`` on one schedule of wheel targets."""
     config = DynamicPlantConfig() if config is None else config
@@ -304,7 +308,7 @@ def compare_goal(
     duration_s: float = 2.0,
     config: DynamicPlantConfig | None = None,
     geometry: BaseGeometry | None = None,
-    plant_step_us: int = 1000,
+    plant_step_us: int = DEFAULT_PLANT_STEP_US,
 ) -> Comparison:
     """(a) the twin and (b) ``DynamicPlant`` under the paper's controller towards ``goal``."""
     config = DynamicPlantConfig() if config is None else config
@@ -323,7 +327,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--plant-params", metavar="FILE")
     parser.add_argument("--plant-param", action="append", default=[], metavar="KEY=VALUE")
-    parser.add_argument("--plant-step-us", type=int, default=1000)
+    parser.add_argument("--plant-step-us", type=int, default=DEFAULT_PLANT_STEP_US)
     parser.add_argument(
         "--goal", nargs=3, type=float, metavar=("X", "Y", "THETA"), help="closed loop, 2 s"
     )
