@@ -317,8 +317,8 @@ def test_the_same_for_a_heavier_robot_given_by_parameters_only() -> None:
 def test_closed_loop_towards_a_goal_the_twin_equals_the_dynamic_plant() -> None:
     """The paper's controller on each side's own wheel odometry (their own counts), towards a
     goal: the same within the board's quantisation. The pose loop feeds a position difference
-    back into the targets (kp = 5/s), so the wheel-speed bound is wider: seen 0.093 rad/s,
-    15.8 mrad, 0.5 mm, 1.7 mrad."""
+    back into the targets (kp = 5/s), so the wheel-speed bound is wider: seen 0.084 rad/s,
+    15.7 mrad, 0.5 mm, 1.7 mrad."""
     _simavr_or_skip()
     result = twin_compare.compare_goal()
     assert result.max_speed_error_rad_s <= 0.25
