@@ -13,11 +13,15 @@
      16 MHz); a firmware that never sleeps reads 100 %; plus the firmware's longest loop pass
      and the functions the awake cycles went to (the harness's --profile);
    - simulated / real time of the harness alone (its `run` commands), and of the whole loop.
-3. The coupled twin (issue 15): the same run with the firmware driving the dynamic base model
+3. The same with encoders of twice the resolution (600 ppr: the firmware built with
+   -DENCODER_PPR=600, the harness run with --encoder-ppr 600), i.e. twice the edge rate: the
+   headroom for finer encoders (issue 17).
+4. The coupled twin (issue 15): the 300 ppr run with the firmware driving the dynamic base model
    (``SimavrBoard(plant="dynamic")``, the model stepped every 4 ms and at each duty change):
    its real-time factor, simulated / real time of the harness with the Python model answering
    its steps (what ``python -m omni_base.drivers.simavr_board --plant dynamic`` needs >= 1 for),
-   the whole loop's, and the model's share of it.
+   the whole loop's, the model's share, and simulated time per CPU second of harness + model
+   (what one free core gives, whatever else the machine runs).
 
 Run: python bench/bench_firmware.py   (needs avr-gcc and simavr: .ci/run installs them)
 """
@@ -41,9 +45,11 @@ from omni_base.drivers.simavr_board import (
     SimavrUnavailableError,
     TwinPlant,
     locate_firmware,
+    locate_firmware_variant,
     profile_by_function,
 )
 from omni_base.kinematics import BaseGeometry
+from omni_base.odometry import EncoderConfig
 
 FLASH_BUDGET_B = 32 * 1024
 RAM_BUDGET_B = 2 * 1024
@@ -105,7 +111,10 @@ def process_cpu_s(pid: int) -> float:
 
 
 def full_speed_run(
-    firmware: Path, plant: str = "first-order", plant_step_us: int = DEFAULT_PLANT_STEP_US
+    firmware: Path,
+    ppr: int = 300,
+    plant: str = "first-order",
+    plant_step_us: int = DEFAULT_PLANT_STEP_US,
 ) -> dict[str, float]:
     geometry = BaseGeometry()
     with tempfile.TemporaryDirectory() as tmp:
@@ -113,19 +122,21 @@ def full_speed_run(
         profile = Path(tmp) / "profile.txt"
         # (the twin's run without --profile: what its real-time mode runs)
         profiled = plant == "first-order"
-        where = profile if profiled else None
         board = TimedBoard(
             link,
             geometry,
             firmware=firmware,
-            profile_path=where,
+            profile_path=profile if profiled else None,
+            encoder_ppr=ppr,
             plant=plant,
             plant_step_us=plant_step_us,
         )
         if board.plant is not None:
             board._twin = TimedTwin(board.plant)
-        backend = SerialBackend(SerialConfig(port=link))
-        driver = BaseDriver(backend, geometry, None, DriverConfig(max_wheel_speed_rad_s=30.0))
+        backend = SerialBackend(SerialConfig(port=link, encoder_ppr=ppr))
+        driver = BaseDriver(
+            backend, geometry, EncoderConfig(ppr=ppr), DriverConfig(max_wheel_speed_rad_s=30.0)
+        )
         reports = 0
         on_report = backend.poll
 
@@ -175,7 +186,7 @@ def full_speed_run(
     lost = [abs(((e & 0xFFFFFFFF) - c + 2**31) % 2**32 - 2**31) for c, e in zip(counts, edges)]
     return {
         "wheel_speed_rad_s": min(moving.speeds_rad_s),
-        "edge_rate_hz": min(moving.speeds_rad_s) * 1200 / (2 * 3.141592653589793),
+        "edge_rate_hz": min(moving.speeds_rad_s) * 4 * ppr / (2 * 3.141592653589793),
         "edges_per_wheel": min(abs(e) for e in edges),
         "edges_lost": max(lost),
         "encoder_errors": sum(final_diag["encoder_errors"]),  # type: ignore[arg-type]
@@ -189,15 +200,13 @@ def full_speed_run(
         "slept_fraction": state.slept_cycles / state.cycles if state.cycles else 0.0,
         "max_loop_us": final_diag["max_loop_us"],
         "harness_ratio": (state.cycles / 16e6) / board.sim_wall_s,
+        "loop_ratio": (state.cycles / 16e6) / wall_s,
         "model_share": (
             board._twin.model_wall_s / wall_s if isinstance(board._twin, TimedTwin) else 0.0
         ),
         "model_steps": board._twin.requests if board._twin is not None else 0,
-        # simulated time per CPU second of the harness and the model: the factor a free core
-        # gives, whatever else the machine is running
         "cpu_ratio": (state.cycles / 16e6)
         / (harness_cpu_s + (board._twin.model_cpu_s if isinstance(board._twin, TimedTwin) else 0)),
-        "loop_ratio": (state.cycles / 16e6) / wall_s,
         "hot": hot,
         "awake_cycles": sum(c for _, c in hot),
         "run_cycles": moving.cycles,
@@ -226,9 +235,43 @@ def main() -> int:
     except SimavrUnavailableError as exc:
         print(f"simulation: cannot run: {exc}")
         return 1
+    report(r, "300 ppr encoders (the paper's)", profile=True)
+    try:
+        fine = locate_firmware_variant("ppr600", "-DENCODER_PPR=600")
+        r2 = full_speed_run(fine, ppr=600)
+    except SimavrUnavailableError as exc:
+        print(f"600 ppr: cannot run: {exc}")
+        return 1
+    report(r2, "600 ppr encoders (twice the edge rate)", profile=True)
+    try:
+        t = full_speed_run(firmware, plant="dynamic")
+    except SimavrUnavailableError as exc:
+        print(f"twin: cannot run: {exc}")
+        return 1
+    print(
+        f"\n== coupled twin (the firmware driving omni_base.sim.dynamics, --plant dynamic), the "
+        f"300 ppr run: wheels at {t['wheel_speed_rad_s']:.2f} rad/s"
+    )
+    print(
+        f"real-time factor:          {t['harness_ratio']:.2f}x (harness + model answering its "
+        f"{t['model_steps']} steps), {t['loop_ratio']:.2f}x with the Python host in lock-step; "
+        f"the model took {100 * t['model_share']:.0f} % of the wall time"
+    )
+    print(
+        f"                           {t['cpu_ratio']:.2f}x per CPU second of harness + model "
+        f"(what a free core gives; {r['cpu_ratio']:.2f}x for the first-order run, profiled)"
+    )
+    print(
+        f"encoder edges lost:        {t['edges_lost']}; impossible transitions: "
+        f"{t['encoder_errors']}; tick overruns: {t['tick_overruns']}"
+    )
+    return 0
+
+
+def report(r: dict, title: str, profile: bool) -> None:
     expected_reports = round(RUN_S * REPORT_RATE_HZ)
     print(
-        f"\n{RUN_S:.0f} s simulated, all wheels commanded at {SPEED_RAD_S:.0f} rad/s "
+        f"\n== {title}: {RUN_S:.0f} s simulated, all wheels commanded at {SPEED_RAD_S:.0f} rad/s "
         f"(reached {r['wheel_speed_rad_s']:.2f} rad/s: {r['edge_rate_hz']:.0f} edges/s per wheel)"
     )
     print(f"encoder edges lost:        {r['edges_lost']} (of {r['edges_per_wheel']} per wheel)")
@@ -246,36 +289,14 @@ def main() -> int:
             f"mean {100 * r['load_mean']:.1f} %"
         )
     print(f"longest main-loop pass:    {r['max_loop_us']} us (firmware's own measure)")
-    print("where the awake cycles went (from power-up to the end of the run):")
-    for name, cycles in r["hot"][:8]:
-        print(f"  {100 * cycles / r['run_cycles']:5.1f} % of all cycles  {name}")
+    if profile:
+        print("where the awake cycles went (from power-up to the end of the run):")
+        for name, cycles in r["hot"][:8]:
+            print(f"  {100 * cycles / r['run_cycles']:5.1f} % of all cycles  {name}")
     print(
         f"simulated / real time:     {r['harness_ratio']:.2f}x for the harness alone, "
         f"{r['loop_ratio']:.2f}x with the Python host in lock-step"
     )
-    try:
-        t = full_speed_run(firmware, plant="dynamic")
-    except SimavrUnavailableError as exc:
-        print(f"twin: cannot run: {exc}")
-        return 1
-    print(
-        f"\ncoupled twin (the firmware driving omni_base.sim.dynamics, --plant dynamic), the same "
-        f"run: wheels at {t['wheel_speed_rad_s']:.2f} rad/s"
-    )
-    print(
-        f"real-time factor:          {t['harness_ratio']:.2f}x (harness + model answering its "
-        f"{t['model_steps']} steps), {t['loop_ratio']:.2f}x with the Python host in lock-step; "
-        f"the model took {100 * t['model_share']:.0f} % of the wall time"
-    )
-    print(
-        f"                           {t['cpu_ratio']:.2f}x per CPU second of harness + model "
-        f"(what a free core gives; {r['cpu_ratio']:.2f}x for the first-order run, profiled)"
-    )
-    print(
-        f"encoder edges lost:        {t['edges_lost']}; impossible transitions: "
-        f"{t['encoder_errors']}; tick overruns: {t['tick_overruns']}"
-    )
-    return 0
 
 
 if __name__ == "__main__":
