@@ -67,8 +67,8 @@ TWIN_COMMAND = (sys.executable, "-m", "omni_base.drivers.simavr_board", "--plant
 # - one count more or less in a 16 ms speed window is 0.33 rad/s of measured speed, i.e.
 #   kp·0.33 = 0.0065 duty for one tick (a few mrad/s of real speed), and float32 and the
 #   OCR's 1/400 duty steps are smaller still.
-# Seen here: 0.045 rad/s, 15 mrad (2.8 counts), 0.6 mm, 2.1 mrad of heading (both robots alike);
-# the bounds are about three times that, still far below what a wrong coupling gives (a tick
+# Seen here: 0.048 rad/s, 18 mrad (3.4 counts), 0.9 mm, 2.1 mrad of heading (both robots alike);
+# the bounds are two to three times that, still far below what a wrong coupling gives (a tick
 # of delay alone: 0.3 rad/s; a sign or gear error: whole rad/s).
 SPEED_TOL_RAD_S = 0.15
 ANGLE_TOL_RAD = 0.04  # 7.6 counts
@@ -317,8 +317,8 @@ def test_the_same_for_a_heavier_robot_given_by_parameters_only() -> None:
 def test_closed_loop_towards_a_goal_the_twin_equals_the_dynamic_plant() -> None:
     """The paper's controller on each side's own wheel odometry (their own counts), towards a
     goal: the same within the board's quantisation. The pose loop feeds a position difference
-    back into the targets (kp = 5/s), so the wheel-speed bound is wider: seen 0.084 rad/s,
-    15.7 mrad, 0.5 mm, 1.7 mrad."""
+    back into the targets (kp = 5/s), so the wheel-speed bound is wider: seen 0.085 rad/s,
+    14 mrad, 0.5 mm, 1.6 mrad."""
     _simavr_or_skip()
     result = twin_compare.compare_goal()
     assert result.max_speed_error_rad_s <= 0.25
