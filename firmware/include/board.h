@@ -55,6 +55,7 @@ typedef struct {
     uint32_t lost_errors;     /* runs of received bytes lost (full buffer) and refused replies */
     uint16_t tx_capacity;     /* the transmit queue's room when empty (read at board_init) */
     uint32_t errors_reported; /* rx error total carried by the last STATUS sent */
+    uint32_t rx_errors_polled; /* board_rx_errors() as the last board_poll saw it */
     uint32_t now_us;          /* time of the input being handled */
 
     /* handshake */
@@ -92,6 +93,11 @@ typedef struct {
     uint8_t saturated_ticks;   /* consecutive ticks with a wheel saturated */
     uint8_t unsaturated_ticks; /* consecutive ticks with none */
     uint8_t stall_ticks[3];
+    /* The targets as the tick last saw them, in rad/s, and the stall threshold (10 % of the
+     * target, in counts per speed window), recomputed only when a target changes. */
+    int32_t tick_target_mrad_s[3];
+    float tick_target_rad_s[3];
+    int32_t stall_below_counts[3];
 
     board_diag_t diag;
 #ifdef DEBUG_HANG_TYPE
@@ -104,6 +110,10 @@ void board_init(board_t *b, uint32_t boot_id, uint32_t now_us, board_tx_t tx,
 /* One received byte and its arrival time (it may be a little older than the last poll). Feed a
  * byte only while board_rx_ready(): a request is taken only when its replies can be queued. */
 void board_rx_byte(board_t *b, uint8_t byte, uint32_t arrival_us);
+/* Received bytes in order with their arrivals, as board_rx_byte one after the other, while
+ * board_rx_ready(): returns how many were taken (the rest stay with the caller). The main loop's
+ * form: one call per pass, the bytes inside a frame stored without a call each. */
+uint8_t board_rx_bytes(board_t *b, const uint8_t *bytes, const uint32_t *arrival_us, uint8_t n);
 /* False while replies wait for room in the transmit queue: leave received bytes where they are
  * (the receive buffer) until then. */
 bool board_rx_ready(const board_t *b);

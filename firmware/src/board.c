@@ -1,5 +1,6 @@
 #include "board.h"
 
+#include <math.h>
 #include <string.h>
 
 /* 32-bit on purpose: on the AVR an int (and an unsigned) is 16 bits, and 100 ms in us is not. */
@@ -361,6 +362,19 @@ void board_rx_byte(board_t *b, uint8_t byte, uint32_t arrival_us)
     frame_parser_feed(&b->parser, byte, arrival_us, on_frame, b);
 }
 
+uint8_t board_rx_bytes(board_t *b, const uint8_t *bytes, const uint32_t *arrival_us, uint8_t n)
+{
+    uint8_t i = 0;
+    while (i < n && board_rx_ready(b)) {
+        /* The fast path leaves now_us behind: it is only read by what a frame or a poll causes,
+         * and the next board_rx_byte (arrivals only grow) or poll brings it up to date. */
+        if (!frame_parser_feed_fast(&b->parser, bytes[i], arrival_us[i]))
+            board_rx_byte(b, bytes[i], arrival_us[i]);
+        i++;
+    }
+    return i;
+}
+
 void board_poll(board_t *b, uint32_t now_us, const uint32_t counts[3])
 {
     b->now_us = now_us;
@@ -400,7 +414,8 @@ void board_poll(board_t *b, uint32_t now_us, const uint32_t counts[3])
         }
     }
 
-    if (board_rx_errors(b) > b->errors_reported)
+    b->rx_errors_polled = board_rx_errors(b);
+    if (b->rx_errors_polled > b->errors_reported)
         set_fault(b, FAULT_RX_ERRORS, true);
     /* A fault change sends STATUS at once, except RX_ERRORS alone (it rides on the next one:
      * line noise must not multiply the board's own traffic). */
@@ -420,18 +435,31 @@ void board_control_tick(board_t *b, const uint32_t counts[3], board_drive_t *out
     b->diag.control_ticks++;
     for (uint8_t i = 0; i < 3; i++) {
         /* The slot holds the counts of SPEED_WINDOW_TICKS ticks ago (once the window is full). */
-        if (b->history_fill >= SPEED_WINDOW_TICKS)
-            b->measured_rad_s[i] =
-                (float)counter_delta(counts[i], b->count_history[slot][i]) * counts_to_rad_s;
-        else
+        int32_t delta = 0;
+        if (b->history_fill >= SPEED_WINDOW_TICKS) {
+            delta = counter_delta(counts[i], b->count_history[slot][i]);
+            b->measured_rad_s[i] = (float)delta * counts_to_rad_s;
+        } else {
             b->measured_rad_s[i] = 0.0f;
+        }
         b->count_history[slot][i] = counts[i];
 
+        int32_t target = b->target_mrad_s[i];
+        int32_t abs_target = target < 0 ? -target : target;
+        if (target != b->tick_target_mrad_s[i]) {
+            /* What the tick needs of a target, computed when it changes rather than every
+             * tick: its rad/s (the same expression, so the same value) and the stall threshold,
+             * 10 % of it, in counts per speed window (an integer compare each tick; for an
+             * integer count, below x is below ceil(x)). */
+            b->tick_target_mrad_s[i] = target;
+            b->tick_target_rad_s[i] = (float)target * 0.001f;
+            b->stall_below_counts[i] =
+                (int32_t)ceilf(0.1f * (float)abs_target / (1000.0f * counts_to_rad_s));
+        }
         float duty = 0.0f;
         bool saturated = false;
         if (b->motors_enabled) {
-            float target_rad_s = (float)b->target_mrad_s[i] * 0.001f;
-            duty = vl_step(&b->loop[i], &b->gains, target_rad_s, b->measured_rad_s[i],
+            duty = vl_step(&b->loop[i], &b->gains, b->tick_target_rad_s[i], b->measured_rad_s[i],
                            CONTROL_DT_S, &saturated);
         } else {
             vl_reset(&b->loop[i]);
@@ -440,15 +468,9 @@ void board_control_tick(board_t *b, const uint32_t counts[3], board_drive_t *out
         out->duty[i] = duty;
         any_saturated = any_saturated || saturated;
 
-        int32_t target = b->target_mrad_s[i];
-        int32_t abs_target = target < 0 ? -target : target;
         bool stall_candidate = b->motors_enabled && abs_target > STALL_MIN_TARGET_MRAD_S;
-        if (stall_candidate) { /* float work only for a commanded wheel */
-            float measured_mrad_s = b->measured_rad_s[i] * 1000.0f;
-            if (measured_mrad_s < 0.0f)
-                measured_mrad_s = -measured_mrad_s;
-            stall_candidate = measured_mrad_s < 0.1f * (float)abs_target;
-        }
+        if (stall_candidate) /* |measured| < 10 % of |target| */
+            stall_candidate = (delta < 0 ? -delta : delta) < b->stall_below_counts[i];
         if (stall_candidate) {
             if (b->stall_ticks[i] < STALL_TICKS)
                 b->stall_ticks[i]++;

@@ -5,8 +5,9 @@ Subscribes (names relative, so a namespace applies) to ``odom``, the ground trut
 geometry_msgs/PoseStamped), ``controller/reference``, ``wheel_commands`` and ``joint_states``.
 After ``--duration`` seconds (or Ctrl-C) it writes to DIR, through ``omni_base.tools.recording``:
 run.csv (the format of ``omni-base-sim run --csv``), summary.txt (the simulator's metrics, also
-printed), run.png (path vs reference, errors, wheel speeds; needs matplotlib) and, when ground
-truth and joint_states arrived, calibration_samples.csv for ``omni-base-sim calibrate --samples``.
+printed), run.png (path vs reference, errors, wheel speeds; needs matplotlib, else it says so
+and how to draw it later) and, when ground truth and joint_states arrived,
+calibration_samples.csv for ``omni-base-sim calibrate --samples``.
 
 Exit codes: 0 report written, 1 nothing to report (no reference or no pose), 2 bad arguments.
 """
@@ -22,7 +23,15 @@ from pathlib import Path
 from typing import Any
 
 from omni_base.nodes.plumbing import topics
-from omni_base.nodes.plumbing.one_shot import EXIT_NOT_DONE, EXIT_OK, run_tool, tool_main
+from omni_base.nodes.plumbing.one_shot import (
+    DEFAULTS,
+    EXIT_NOT_DONE,
+    EXIT_OK,
+    ROS_ARGS_EPILOG,
+    run_tool,
+    tool_main,
+)
+from omni_base.nodes.plumbing.shutdown import spin_once
 
 GROUND_TRUTH_TYPES = ("odometry", "pose")
 DEFAULT_GROUND_TRUTH = f"{topics.SIM_DRIVER}/ground_truth"
@@ -42,8 +51,13 @@ class RecordRequest:
 
 
 def parse_args(argv: Sequence[str]) -> RecordRequest:
-    parser = argparse.ArgumentParser(prog="record_run", description=__doc__.split("\n")[0])
-    parser.add_argument("--duration", type=float, default=40.0, help="seconds to record (40)")
+    parser = argparse.ArgumentParser(
+        prog="record_run",
+        description=__doc__.split("\n")[0],
+        formatter_class=DEFAULTS,
+        epilog=ROS_ARGS_EPILOG,
+    )
+    parser.add_argument("--duration", type=float, default=40.0, help="seconds to record")
     parser.add_argument("--output", required=True, help="directory for the report files")
     parser.add_argument(
         "--ground-truth",
@@ -163,7 +177,7 @@ def _record(request: RecordRequest, executor: Any, node: Any) -> int:
     deadline = time.monotonic() + request.duration_s
     try:
         while time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.05)
+            spin_once(executor, 0.05)
     except (KeyboardInterrupt, ExternalShutdownException):
         log.info("interrupted: writing what was recorded")
     try:
@@ -175,6 +189,8 @@ def _record(request: RecordRequest, executor: Any, node: Any) -> int:
     for path in (files.csv, files.summary, files.figure, files.calibration_samples):
         if path is not None:
             print(f"wrote {path}")
+    for what in files.not_written:
+        print(f"not written: {what}")
     return EXIT_OK
 
 

@@ -11,6 +11,7 @@ Units are in the names (SI inside; degrees only where a person types them, with 
 
 from __future__ import annotations
 
+import array
 import math
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, replace
@@ -264,6 +265,27 @@ CONTROLLER_PARAMS: tuple[ParamSpec, ...] = (
         "heading_tolerance_deg", 1.0, "goal_reached when |heading error| ≤ this (deg).", 0.01, 45.0
     ),
     ParamSpec(
+        "settle_speed_m_s",
+        0.01,
+        "Reached needs the odometry's speed ≤ this too (m/s), for settle_time_s.",
+        1e-4,
+        1.0,
+    ),
+    ParamSpec(
+        "settle_angular_speed_deg_s",
+        2.0,
+        "Reached needs the odometry's turn rate ≤ this too (deg/s), for settle_time_s.",
+        0.01,
+        90.0,
+    ),
+    ParamSpec(
+        "settle_time_s",
+        0.2,
+        "Reached once inside the tolerances and slow for this long without a break (s).",
+        0.0,
+        10.0,
+    ),
+    ParamSpec(
         "odom_timeout_s",
         0.5,
         "Odometry older than this (s; node or steady clock) drops the goal/trajectory: wheels "
@@ -512,14 +534,22 @@ def check_scalar_ranges(specs: Sequence[ParamSpec], values: Mapping[str, Any]) -
 
 
 # --- documentation ------------------------------------------------------------------------------
-def _format_default(value: Value) -> str:
+def format_default(value: Value) -> str:
+    """A value as the docs and logs write it: true/false, [a, b, c] for any array (a tuple
+    default, a list from a params file, rclpy's array('d') from a live set), "text"."""
     if isinstance(value, bool):
         return "true" if value else "false"
-    if isinstance(value, tuple):
-        return "[" + ", ".join(_format_default(v) for v in value) + "]"
+    if isinstance(value, (tuple, list, array.array)):
+        return "[" + ", ".join(format_default(v) for v in value) + "]"
     if isinstance(value, str):
         return f'"{value}"'
     return repr(value)
+
+
+def describe_changes(changed: Mapping[str, Any]) -> str:
+    """``kp=[6.0, 6.0, 6.0], law="saturated"``: one form whatever rclpy handed over (issue
+    16.10: the log showed ``array('d', …)`` for some changes and lists for others)."""
+    return ", ".join(f"{name}={format_default(value)}" for name, value in changed.items())
 
 
 def markdown_table(specs: Iterable[ParamSpec]) -> str:
@@ -534,7 +564,7 @@ def markdown_table(specs: Iterable[ParamSpec]) -> str:
             rng = f"{rng}; {s.constraints}" if rng else s.constraints
         live = "no" if s.read_only else "yes"
         rows.append(
-            f"| `{s.name}` | {s.type_name} | `{_format_default(s.default)}` | {rng} | {live} "
+            f"| `{s.name}` | {s.type_name} | `{format_default(s.default)}` | {rng} | {live} "
             f"| {s.description} |"
         )
     return "\n".join(rows)
