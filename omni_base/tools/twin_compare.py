@@ -34,7 +34,7 @@ import argparse
 import math
 import sys
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import Protocol
 
 import numpy as np
@@ -54,6 +54,7 @@ from omni_base.sim.plant_params import PlantParameterError, load_plant_config
 TICK_S = 0.004  # the board's control tick (250 Hz)
 REFERENCE_CHANGE_AFTER_TICK_S = 0.002  # any time between two ticks: the next one takes it
 DEFAULT_GOAL = Pose2D(0.3, 0.2, 0.5)  # m, m, rad: a short move with a turn
+FRAME_GRID_S = 0.001  # the firmware's main-loop schedule
 MID_TICK_S = 0.0016  # the firmware's tick is ~0.4 ms before its drive; + 2 ms is mid-way
 POLL_S = 1e-4
 SAMPLE_TICKS = 5  # compare every 20 ms
@@ -77,6 +78,8 @@ class Trace:
     wheel_angles_rad: np.ndarray  # (K, 3)
     pose: np.ndarray  # (K, 3) x, y, theta
     latency_s: float = 0.0  # host to board, as measured on the first frame (the twin)
+    # tick -> when its counts were read and its frame sent, from tick 0 (the twin's)
+    read_at_s: dict[int, float] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -215,22 +218,27 @@ def run_twin(
         # The first frame: how long from the host to the board's state (the line and the
         # firmware's handling, seen in omni_diag, which the 1 ms pass refreshes), then the first
         # drive, where the reference's tick 0 goes.
-        t_s = 0.030
+        t_s = first_sent_s = 0.030
         host.send(p.SetWheelVelocities.from_rad_s(first))
         wanted = tuple(p.rad_s_to_mrad_s(v) for v in first)
         while board.diag()["target_mrad_s"] != wanted:
             t_s = _poll_step(board, t_s)
-        latency_s = t_s - 0.030
+        latency_s = t_s - first_sent_s
         while not any(board.plant.duty):
             t_s = _poll_step(board, t_s)
         t0_s = board.twin_step_start_s
         events = [(t0_s + k * TICK_S, 1, k) for k in range(0, commander.end + 1, SAMPLE_TICKS)]
+        read_at: dict[int, float] = {}
         for k in commander.ticks():
             if k > 0:
+                # On the first frame's 1 ms grid: the firmware takes received bytes in its 1 ms
+                # pass, so frames sent at one phase of that grid take one latency.
                 when = t0_s + _read_before(k, latency_s)
+                when = first_sent_s + round((when - first_sent_s) / FRAME_GRID_S) * FRAME_GRID_S
                 if when < t_s:
                     raise ValueError(f"tick {k} is too early for a frame after the first drive")
                 events.append((when, 0, k))
+                read_at[k] = when - t0_s
         samples = []
         for when, kind, k in sorted(events):
             board.step(when)
@@ -240,7 +248,7 @@ def run_twin(
             else:
                 speeds, angles = board.wheel_speeds_rad_s, board.wheel_angles_rad
                 samples.append((k * TICK_S, speeds, angles, tuple(board.pose)))
-        return _trace(samples, latency_s)
+        return _trace(samples, latency_s, read_at)
 
 
 def _poll_step(board: SimavrBoard, t_s: float, limit_s: float = 0.2) -> float:
@@ -255,17 +263,19 @@ def run_reference(
     commander: Commander,
     config: DynamicPlantConfig,
     geometry: BaseGeometry | None = None,
-    latency_s: float = 0.0048,
+    read_at_s: dict[int, float] | None = None,
 ) -> Trace:
     """The commander through ``DynamicPlant`` (the model with the board loop in Python), its
-    counts read when the twin's are (``latency_s``: the twin's, from its trace)."""
+    counts read when the twin's were (``read_at_s``, from the twin's trace; default: as
+    ``run_twin`` would read them at a latency of 3.5 ms)."""
     plant = DynamicPlant(geometry or BaseGeometry(), config)
     targets = commander.command(0, plant.encoder_counts)
     plant.step(targets, 0.0)
     events = [(k * TICK_S, 3, k) for k in range(0, commander.end + 1, SAMPLE_TICKS)]
     for k in commander.ticks():
         if k > 0:
-            events.append((max(_read_before(k, latency_s), 0.0), 0, k))
+            read = _read_before(k, 0.0035) if read_at_s is None else read_at_s[k]
+            events.append((max(read, 0.0), 0, k))
             events.append(((k - 1) * TICK_S + REFERENCE_CHANGE_AFTER_TICK_S, 1, k))
             events.append((k * TICK_S, 2, k))
     pending: dict[int, tuple[float, ...]] = {}
@@ -285,9 +295,11 @@ def run_reference(
     return _trace(samples)
 
 
-def _trace(samples: list, latency_s: float = 0.0) -> Trace:
+def _trace(
+    samples: list, latency_s: float = 0.0, read_at_s: dict[int, float] | None = None
+) -> Trace:
     t, w, a, pose = zip(*samples)
-    return Trace(np.array(t), np.array(w), np.array(a), np.array(pose), latency_s)
+    return Trace(np.array(t), np.array(w), np.array(a), np.array(pose), latency_s, read_at_s or {})
 
 
 def compare(
@@ -299,7 +311,7 @@ def compare(
     """(a) the twin and (b) ``DynamicPlant`` on one schedule of wheel targets."""
     config = DynamicPlantConfig() if config is None else config
     twin = run_twin(ScheduleCommander(scenario), config, geometry, plant_step_us)
-    reference = run_reference(ScheduleCommander(scenario), config, geometry, twin.latency_s)
+    reference = run_reference(ScheduleCommander(scenario), config, geometry, twin.read_at_s)
     return Comparison(twin, reference)
 
 
@@ -318,7 +330,7 @@ def compare_goal(
         return GoalCommander(geometry, config, goal, duration_s)
 
     twin = run_twin(commander(), config, geometry, plant_step_us)
-    return Comparison(twin, run_reference(commander(), config, geometry, twin.latency_s))
+    return Comparison(twin, run_reference(commander(), config, geometry, twin.read_at_s))
 
 
 def main(argv: list[str] | None = None) -> int:
