@@ -70,6 +70,10 @@ driver:
     serial.report_period_s: 0.01    # encoder reports at 100 Hz
     serial.link_timeout_s: 0.5      # no valid frame this long → link lost, reconnect
     serial.reconnect_max_s: 0.5     # back-off cap: a replugged board is back within ~0.5 s
+    serial.velocity_loop.set_gains: true   # send these to a v1.1 board after every handshake
+    serial.velocity_loop.kff: 0.0333       # board wheel loop (duty per rad/s); `ros2 run omni_base tune --save` writes them
+    serial.velocity_loop.kp: 0.02
+    serial.velocity_loop.ki: 0.5
     daq.port_device: /dev/port      # needs root or CAP_SYS_RAWIO
     daq.dac_base_address: 53248     # 0xD000: PIO-DA9 I/O base (see lspci -v)
     daq.dac_bits: 12

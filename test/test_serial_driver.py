@@ -37,6 +37,7 @@ from omni_base.drivers.simavr_board import (
 from omni_base.kinematics import BaseGeometry, Pose2D
 from omni_base.odometry import EncoderConfig
 from omni_base.sim.simulation import PlantConfig
+from omni_base.velocity_loop import VelocityLoopGains
 
 DT_S = 0.005
 COUNTS_PER_RAD = 1200 / (2 * math.pi)  # 300 ppr × 4 (quadrature), gear ratio 1
@@ -165,10 +166,15 @@ def make_loop(
     initial_count: int = 0,
     driver_config: DriverConfig | None = None,
     host_bits: int | None = None,
+    velocity_gains: VelocityLoopGains | None = None,
+    log=None,
 ) -> Loop:
     board = make_board(tmp_path, board_kind, counter_bits, initial_count)
     bits = counter_bits if host_bits is None else host_bits
-    backend = SerialBackend(SerialConfig(port=board.port_path, counter_bits=bits))
+    backend = SerialBackend(
+        SerialConfig(port=board.port_path, counter_bits=bits, velocity_gains=velocity_gains),
+        log=log,
+    )
     driver = BaseDriver(
         backend,
         GEOMETRY,
@@ -973,3 +979,74 @@ def test_a_final_truncated_frame_is_dropped_after_the_inter_byte_timeout(loop: L
         loop.driver.update(loop.t_s)
     assert loop.backend._parser.holding == 0
     assert loop.backend.status().frame_errors == errors + 1
+
+
+TUNED = VelocityLoopGains(kff=0.0318, kp=0.2575, ki=2.4871)  # not the board's compiled-in gains
+
+
+def run_until(lp: Loop, condition, within_s: float, command=None) -> None:
+    start = lp.t_s
+    while not condition():
+        lp.run(DT_S, command)
+        assert lp.t_s - start < within_s, lp.backend.status().details
+
+
+def test_gains_are_sent_after_every_handshake_read_back_and_shown(
+    tmp_path: Path, board_kind: str
+) -> None:
+    """Issue 15 item 2: SET_GAINS after the first handshake, a reboot and a reconnect; each
+    time the board's GAINS reply is checked, and /diagnostics shows the state."""
+    logs: list[str] = []
+    lp = make_loop(tmp_path, board_kind, velocity_gains=TUNED, log=logs.append)
+    _OPEN_LOOPS.append(lp)
+    lp.connect()
+    run_until(lp, lambda: lp.backend.gains_confirmed, 0.5)
+    values = lp.driver.diagnostics(lp.t_s).values
+    assert values["gains"] == "confirmed"
+    assert values["board_gains"] == values["requested_gains"] == "0.0318 0.2575 2.4871"
+
+    lp.board.reboot()  # the board restarts with its compiled-in gains
+    seen_defaults = []
+
+    def note(lp: Loop) -> None:
+        if lp.backend.board_gains is not None:
+            seen_defaults.append(lp.backend.board_gains.gains == (0.0333, 0.02, 0.5))
+
+    lp.run(0.05, check=note)
+    run_until(lp, lambda: lp.backend.gains_confirmed and lp.backend.status().reboots == 1, 1.0)
+    assert any(seen_defaults)  # the rebooted board's own GAINS came first, then our reply
+    assert lp.driver.diagnostics(lp.t_s).values["gains"] == "confirmed"
+
+    lp.board.vanish()
+    lp.run(0.6)
+    assert not lp.backend.gains_confirmed or lp.backend.state is not LinkState.CONNECTED
+    lp.board.come_back()
+    run_until(lp, lambda: lp.backend.state is LinkState.CONNECTED, 1.5)
+    run_until(lp, lambda: lp.backend.gains_confirmed, 0.5)
+    assert lp.backend.status().reconnects == 1
+    assert sum("velocity-loop gains set" in line for line in logs) >= 1
+    assert not any("mismatch" in line for line in logs)
+
+
+def test_a_v1_0_board_gets_one_clear_warning_about_the_gains(tmp_path: Path) -> None:
+    board = BoardEmulator(
+        EmulatorConfig(GEOMETRY, PlantConfig(wheel_speed_noise_std=0.0), minor_version=0),
+        link_path=str(tmp_path / "board"),
+    )
+    logs: list[str] = []
+    backend = SerialBackend(
+        SerialConfig(port=board.port_path, velocity_gains=TUNED), log=logs.append
+    )
+    lp = Loop(board, backend, BaseDriver(backend, GEOMETRY))
+    _OPEN_LOOPS.append(lp)
+    run_until(lp, lambda: backend.state is LinkState.CONNECTED, 2.0)
+    board.reboot()
+    lp.run(0.5)
+    board.vanish()
+    lp.run(0.6)
+    board.come_back()
+    run_until(lp, lambda: backend.state is LinkState.CONNECTED, 3.0)
+    warnings = [line for line in logs if "cannot take the velocity-loop gains" in line]
+    assert len(warnings) == 1 and "v1.0" in warnings[0]
+    assert not backend.gains_confirmed
+    assert lp.driver.diagnostics(lp.t_s).values["gains"].startswith("not settable")

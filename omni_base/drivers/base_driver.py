@@ -248,6 +248,8 @@ class BaseDriver:
             level, message = WARN, "e-stop engaged: wheels held at zero"
         elif status.board_faults:
             level, message = WARN, "board fault: " + " ".join(status.board_faults)
+        elif status.details.get("gains", "").startswith("mismatch"):
+            level, message = WARN, "board velocity-loop gains " + status.details["gains"]
         elif error_rate > 0.01:
             level, message = WARN, f"frame error rate {error_rate:.1%}"
         else:

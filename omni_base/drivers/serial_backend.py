@@ -25,6 +25,7 @@ import serial
 from omni_base.drivers import protocol as p
 from omni_base.drivers.backend import BackendStatus, EncoderSample, LinkState
 from omni_base.odometry import CounterUnwrapper
+from omni_base.velocity_loop import VelocityLoopGains
 
 try:
     from termios import error as _termios_error
@@ -63,7 +64,9 @@ class SerialConfig:
     """Port and timing (s). ``counter_bits`` must equal the board's (checked at handshake); the
     encoder chain (ppr, and with a v1.1 board decoding factor and gear ratio) is checked when
     given (0: not checked), and a board speed limit below ``max_wheel_speed_rad_s`` is warned
-    about. ``board_watchdog_s`` 0 asks for the board's default and accepts what it applies."""
+    about. ``board_watchdog_s`` 0 asks for the board's default and accepts what it applies.
+    ``velocity_gains``: the board's velocity-loop gains, sent (SET_GAINS) after every v1.1
+    handshake and checked against its GAINS reply; None leaves the board's own."""
 
     port: str = "/dev/ttyUSB0"
     baudrate: int = 115200
@@ -83,6 +86,8 @@ class SerialConfig:
     reconnect_max_s: float = 0.5
     # Upper bound on host/board clock drift; lets the delay estimate follow a slower board clock.
     clock_drift_allowance: float = 5e-4
+    velocity_gains: VelocityLoopGains | None = None
+    gains_reply_timeout_s: float = 0.3  # SET_GAINS unanswered this long is sent again
 
     def __post_init__(self) -> None:
         if not self.port:
@@ -109,6 +114,12 @@ class SerialConfig:
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0.0):
                 raise ValueError(f"{name} must be >= 0 (0: not checked), got {value!r}")
+        if self.velocity_gains is not None:
+            if not isinstance(self.velocity_gains, VelocityLoopGains):
+                raise ValueError(
+                    f"velocity_gains must be VelocityLoopGains, got {self.velocity_gains!r}"
+                )
+            self.velocity_gains.to_wire()  # a gain the wire cannot carry fails here, named
         if not 0.002 <= self.report_period_s <= 0.1:
             raise ValueError("parameter 'serial.report_period_s' must be in [0.002, 0.1]")
         if self.link_timeout_s < 5.0 * self.report_period_s:
@@ -198,6 +209,12 @@ class SerialBackend:
         self._last_fault = ""
         self._tx_dropped = 0
         self._tx_blocked_since: float | None = None
+        # Velocity-loop gains (v1.1): what we ask for, whether the board has confirmed them.
+        self._gains_wanted: VelocityLoopGains | None = self.config.velocity_gains
+        self._gains_sent_s: float | None = None  # a SET_GAINS awaiting its GAINS reply
+        self._gains_skip_handshake_reply = False  # the GAINS that follows HELLO_ACK v1.1
+        self._gains_state = "not set (the board's own)" if self._gains_wanted is None else "pending"
+        self._gains_v10_warned = False
 
     # --- public --------------------------------------------------------------------------------
     @property
@@ -240,6 +257,35 @@ class SerialBackend:
             self._send(p.Stop(), now_s)
             return
         self._send(message, now_s)
+
+    def set_velocity_gains(self, gains: VelocityLoopGains | None, now_s: float) -> None:
+        """Ask for these board loop gains now (if connected in v1.1) and after every handshake.
+
+        None: stop asking (the board keeps what it has until it reboots). The board's GAINS reply
+        lands in ``board_gains``; ``gains_confirmed`` says whether it equals the request.
+        """
+        if gains is not None:
+            gains.to_wire()
+        self._gains_wanted = gains
+        if gains is None:
+            self._gains_sent_s = None
+            self._gains_state = "not set (the board's own)"
+            return
+        self._gains_state = "pending"
+        if self._state is LinkState.CONNECTED and self._board_takes_gains():
+            self._gains_skip_handshake_reply = False
+            self._send_gains(now_s)
+
+    @property
+    def gains_confirmed(self) -> bool:
+        """The board's last GAINS equals the gains asked for (False when none asked for)."""
+        wanted, got = self._gains_wanted, self.board_gains
+        return wanted is not None and got is not None and self._same_gains(got, wanted)
+
+    @property
+    def gains_state(self) -> str:
+        """One line: confirmed, pending, a mismatch, or why the board cannot take gains."""
+        return self._gains_state
 
     def stop(self, now_s: float) -> None:
         if self._state is LinkState.CONNECTED:
@@ -284,6 +330,10 @@ class SerialBackend:
                 )
         if self.board_gains is not None:
             details["board_gains"] = " ".join(f"{g:.4f}" for g in self.board_gains.gains)
+        if self._gains_wanted is not None:
+            g = self._gains_wanted
+            details["requested_gains"] = f"{g.kff:.4f} {g.kp:.4f} {g.ki:.4f}"
+        details["gains"] = self._gains_state
         details["board_state"] = "unknown" if board is None else _state_name(board.state)
         if board is not None:
             details["board_rx_errors"] = str(board.rx_error_count)
@@ -411,6 +461,11 @@ class SerialBackend:
         if now_s - self._last_heartbeat_s >= cfg.heartbeat_period_s:
             self._last_heartbeat_s = now_s
             self._send(p.Heartbeat(int(now_s * 1000)), now_s)
+        sent = self._gains_sent_s
+        if sent is not None and now_s - sent > cfg.gains_reply_timeout_s:
+            self._log("no GAINS reply to SET_GAINS: sending it again")
+            self._gains_skip_handshake_reply = False
+            self._send_gains(now_s)
 
     def _send(self, message: p.Message, now_s: float) -> None:
         if self._port is None:
@@ -471,7 +526,7 @@ class SerialBackend:
         if isinstance(message, p.HelloAck):
             self._on_hello_ack(message, now_s)
         elif isinstance(message, p.Gains):
-            self.board_gains = message
+            self._on_gains(message)
         elif isinstance(message, p.EncoderReport):
             t_s = self._clock.host_time(message.board_time_us, now_s)
             mask = (1 << self.counter_bits) - 1
@@ -565,6 +620,70 @@ class SerialBackend:
             f"{ack.firmware_major}.{ack.firmware_minor}, boot 0x{ack.boot_id:08x}"
         )
         self._log(self._message)
+        self._gains_after_handshake(now_s)
+
+    # --- velocity-loop gains (v1.1) ------------------------------------------------------------
+    def _board_takes_gains(self) -> bool:
+        info = self.board_info
+        return info is not None and info.extended and bool(info.minor_version)
+
+    def _gains_after_handshake(self, now_s: float) -> None:
+        """Every handshake (first, reconnect, after a reboot) sends the gains again."""
+        self._gains_sent_s = None
+        if self._gains_wanted is None:
+            return
+        if not self._board_takes_gains():
+            self._gains_state = "not settable: a v1.0 board keeps its compiled-in gains"
+            if not self._gains_v10_warned:
+                self._gains_v10_warned = True
+                self._log(
+                    f"warning: the board on {self.config.port} speaks protocol v1.0 and cannot "
+                    "take the velocity-loop gains (parameters 'serial.velocity_loop.*'): it runs "
+                    "its compiled-in gains; update its firmware to v1.1 to set them"
+                )
+            return
+        # The board sends its gains in effect right after a v1.1 HELLO_ACK, before it reads
+        # our SET_GAINS: that first GAINS is not the reply.
+        self._gains_skip_handshake_reply = True
+        self._gains_state = "pending"
+        self._send_gains(now_s)
+
+    def _send_gains(self, now_s: float) -> None:
+        wanted = self._gains_wanted
+        if wanted is None:
+            return
+        self._gains_sent_s = now_s
+        self._send(p.SetGains(*wanted.to_wire()), now_s)
+
+    @staticmethod
+    def _same_gains(got: p.Gains, wanted: VelocityLoopGains) -> bool:
+        return (got.kff_e4, got.kp_e4, got.ki_e4) == wanted.to_wire()
+
+    def _on_gains(self, message: p.Gains) -> None:
+        self.board_gains = message
+        wanted = self._gains_wanted
+        if wanted is None or self._gains_sent_s is None:
+            return
+        if self._same_gains(message, wanted):
+            self._gains_sent_s = None
+            self._gains_skip_handshake_reply = False
+            if self._gains_state != "confirmed":
+                self._log(
+                    f"board velocity-loop gains set: kff {wanted.kff:.4f}, kp {wanted.kp:.4f}, "
+                    f"ki {wanted.ki:.4f}"
+                )
+            self._gains_state = "confirmed"
+            return
+        if self._gains_skip_handshake_reply:
+            self._gains_skip_handshake_reply = False
+            return
+        self._gains_sent_s = None
+        kff, kp, ki = message.gains
+        self._gains_state = (
+            f"mismatch: asked {wanted.kff:.4f} {wanted.kp:.4f} {wanted.ki:.4f}, board applies "
+            f"{kff:.4f} {kp:.4f} {ki:.4f}"
+        )
+        self._log(f"warning: board velocity-loop gains {self._gains_state} (clamped by the board)")
 
     def _handshake_problem(self, ack: p.HelloAck) -> str | None:
         """Why this HELLO_ACK cannot be driven with the configured parameters, or None."""

@@ -165,7 +165,7 @@ class DriverNode(Node):
         # refused, a reboot, output not draining) is a fault.
         if (
             text.startswith(("connected on", "serial output to")) and text.endswith(("again", ")"))
-        ) or text.startswith("connected on"):
+        ) or text.startswith(("connected on", "board velocity-loop gains set")):
             self.get_logger().info(text)
         else:
             self.get_logger().warning(text)

@@ -20,8 +20,12 @@ from omni_base.nodes.plumbing.parameter_spec import (
     ParamSpec,
     encoder_from_values,
 )
+from omni_base.velocity_loop import GAIN_WIRE_SCALE, VelocityLoopGains
 
 BACKENDS = ("serial", "daq")
+# What the driver sends with nothing configured (docs/calibration-and-tuning.md, "Defaults").
+VELOCITY_LOOP_DEFAULTS = VelocityLoopGains()
+MAX_WIRE_GAIN = 65535 / GAIN_WIRE_SCALE
 
 DRIVER_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec(
@@ -85,6 +89,38 @@ DRIVER_PARAMS: tuple[ParamSpec, ...] = (
         "Longest back-off between reconnect attempts (s).",
         0.05,
         60.0,
+        read_only=True,
+    ),
+    # --- the board's velocity loop (protocol v1.1 SET_GAINS; `ros2 run omni_base tune` fits them)
+    ParamSpec(
+        "serial.velocity_loop.set_gains",
+        True,
+        "Send the gains below to the board after every handshake (SET_GAINS, v1.1) and check "
+        "its GAINS reply; false leaves the board's compiled-in gains.",
+        read_only=True,
+    ),
+    ParamSpec(
+        "serial.velocity_loop.kff",
+        VELOCITY_LOOP_DEFAULTS.kff,
+        "Board velocity loop: feed-forward, PWM duty per wheel rad/s (1/K of the wheel's plant).",
+        0.0,
+        MAX_WIRE_GAIN,
+        read_only=True,
+    ),
+    ParamSpec(
+        "serial.velocity_loop.kp",
+        VELOCITY_LOOP_DEFAULTS.kp,
+        "Board velocity loop: proportional gain, duty per rad/s of speed error.",
+        0.0,
+        MAX_WIRE_GAIN,
+        read_only=True,
+    ),
+    ParamSpec(
+        "serial.velocity_loop.ki",
+        VELOCITY_LOOP_DEFAULTS.ki,
+        "Board velocity loop: integral gain, duty per rad of accumulated speed error.",
+        0.0,
+        MAX_WIRE_GAIN,
         read_only=True,
     ),
     # --- DA-card backend
@@ -255,6 +291,18 @@ def serial_config_from_values(values: Mapping[str, Any]) -> SerialConfig:
         report_period_s=float(values["serial.report_period_s"]),
         link_timeout_s=float(values["serial.link_timeout_s"]),
         reconnect_max_s=float(values["serial.reconnect_max_s"]),
+        velocity_gains=velocity_gains_from_values(values),
+    )
+
+
+def velocity_gains_from_values(values: Mapping[str, Any]) -> VelocityLoopGains | None:
+    """The board loop gains the driver sends, or None (``serial.velocity_loop.set_gains`` off)."""
+    if not bool(values["serial.velocity_loop.set_gains"]):
+        return None
+    return VelocityLoopGains(
+        kff=float(values["serial.velocity_loop.kff"]),
+        kp=float(values["serial.velocity_loop.kp"]),
+        ki=float(values["serial.velocity_loop.ki"]),
     )
 
 
