@@ -36,6 +36,7 @@ setup(
             "driver = omni_base.nodes.driver:main",
             "board_emulator = omni_base.nodes.board_emulator:main",
             "board_check = omni_base.nodes.board_check:main",
+            "tune = omni_base.nodes.tune:main",
             "send_goal = omni_base.nodes.send_goal:main",
             "send_trajectory = omni_base.nodes.send_trajectory:main",
             "record_run = omni_base.nodes.record_run:main",

@@ -36,6 +36,7 @@ controller:
     max_goal_distance_m: 100.0      # farther goals / path poses are rejected
     max_path_lag_s: 1.0             # a Path starting further in the past is rejected
     max_path_lead_s: 60.0           # ... or further in the future
+    wheel_loop_bandwidth_rad_s: 24.5   # the board's wheel loop (tune prints it): kp above a third of it is warned about
 
 sim_driver:
   ros__parameters:
@@ -71,9 +72,9 @@ driver:
     serial.link_timeout_s: 0.5      # no valid frame this long → link lost, reconnect
     serial.reconnect_max_s: 0.5     # back-off cap: a replugged board is back within ~0.5 s
     serial.velocity_loop.set_gains: true   # send these to a v1.1 board after every handshake
-    serial.velocity_loop.kff: 0.0333       # board wheel loop (duty per rad/s); `ros2 run omni_base tune --save` writes them
-    serial.velocity_loop.kp: 0.02
-    serial.velocity_loop.ki: 0.5
+    serial.velocity_loop.kff: 0.0318       # board wheel loop (D10 on the reference base); `ros2 run omni_base tune --save` writes yours
+    serial.velocity_loop.kp: 0.2575
+    serial.velocity_loop.ki: 2.4871
     daq.port_device: /dev/port      # needs root or CAP_SYS_RAWIO
     daq.dac_base_address: 53248     # 0xD000: PIO-DA9 I/O base (see lspci -v)
     daq.dac_bits: 12

@@ -104,3 +104,32 @@ def test_serial_timing_rules() -> None:
         check_backend_values(
             {**values, "serial.report_period_s": 0.05, "serial.link_timeout_s": 0.2}
         )
+
+
+def test_default_board_gains_are_d10_on_the_reference_base_and_the_controller_knows_them():
+    """Issue 15 item 5: with nothing configured the driver sends the gains placed on the
+    reference base (not the firmware's bench-motor ones), and the controller's cascade check
+    is told the bandwidth they give there."""
+    import numpy as np
+
+    from omni_base.kinematics import BaseGeometry
+    from omni_base.nodes.plumbing import driver_parameters as dp
+    from omni_base.nodes.plumbing import parameter_spec as ps
+    from omni_base.sim.dynamics import DynamicPlantConfig, DynamicsCore, tuned_velocity_gains
+    from omni_base.wheel_plant import WheelPlant, cascade_warning, closed_loop_bandwidth
+
+    config = DynamicPlantConfig()
+    assert tuned_velocity_gains(BaseGeometry(), config) == dp.VELOCITY_LOOP_DEFAULTS
+    values = {**ps.defaults(dp.DRIVER_NODE_PARAMS)}
+    assert dp.serial_config_from_values(values).velocity_gains == dp.VELOCITY_LOOP_DEFAULTS
+    values["serial.velocity_loop.set_gains"] = False
+    assert dp.serial_config_from_values(values).velocity_gains is None
+    core = DynamicsCore(BaseGeometry(), config, np.zeros((1, 3)), lambda t, m: np.zeros_like(t))
+    g_inv = np.linalg.pinv(core.G[0])
+    inertia = float(np.linalg.eigvalsh(g_inv.T @ core.M[0] @ g_inv).max())
+    damping = config.back_emf_damping_nm_s_per_rad + config.viscous_friction_nm_s_per_rad
+    plant = WheelPlant(config.stall_torque_nm / damping, inertia / damping)
+    bandwidth = closed_loop_bandwidth(plant, dp.VELOCITY_LOOP_DEFAULTS)
+    controller = ps.defaults(ps.CONTROLLER_PARAMS)
+    assert controller["wheel_loop_bandwidth_rad_s"] == round(bandwidth, 1)
+    assert cascade_warning(controller["kp"], controller["wheel_loop_bandwidth_rad_s"]) is None

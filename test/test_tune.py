@@ -170,3 +170,26 @@ def test_save_refuses_a_layout_it_cannot_merge(tmp_path: Path) -> None:
     )
     with pytest.raises(ValueError, match="add the printed snippet by hand"):
         tune.save_params(path, VelocityLoopGains(0.03, 0.2, 2.0), 20.0)
+
+
+def test_cli_and_node_refuse_a_v1_0_board_in_real_time(tmp_path: Path) -> None:
+    """The two entry points (no ROS: drivers/tune.py main; ROS: the node's run_from_values with
+    the driver's parameters) against a board running in real time."""
+    from omni_base.nodes import tune as node_tune
+    from omni_base.nodes.plumbing.driver_parameters import DRIVER_NODE_PARAMS
+    from omni_base.nodes.plumbing.parameter_spec import defaults
+
+    board = BoardEmulator(EmulatorConfig(minor_version=0), link_path=str(tmp_path / "board"))
+    board.start()
+    try:
+        lines: list[str] = []
+        assert tune.main(["--port", board.port_path], emit=lines.append) == tune.EXIT_NO_BOARD
+        assert any("v1.0" in line and "cannot take gains" in line for line in lines)
+        values = {**defaults(DRIVER_NODE_PARAMS), "serial.port": board.port_path}
+        options = node_tune.build_parser().parse_args(["--save", str(tmp_path / "x.yaml")])
+        lines.clear()
+        assert node_tune.run_from_values(values, options, lines.append) == tune.EXIT_NO_BOARD
+        assert any("v1.0" in line for line in lines)
+        assert not (tmp_path / "x.yaml").exists()  # nothing saved
+    finally:
+        board.close()

@@ -51,6 +51,7 @@ from omni_base.supervision import (
     SupervisorConfig,
 )
 from omni_base.trajectory import sample_poses
+from omni_base.wheel_plant import cascade_warning
 
 GRAPH_CHECK_PERIOD_S = 2.0  # how often the graph is checked for endpoints that cannot match
 
@@ -139,6 +140,8 @@ class ControllerNode(Node):
             f"controller ready: law {values['law']}, K_p {tuple(values['kp'])}, "
             f"K_I {tuple(values['ki'])}, frame '{self._frames.odom}'"
         )
+        self._cascade_warned: tuple[Any, ...] | None = None
+        self._check_cascade(values)
 
     def _publisher(self, msg_type: Any, name: str, qos: QosSpec, overrides: Any = None) -> Any:
         publisher = self.create_publisher(
@@ -378,6 +381,16 @@ class ControllerNode(Node):
             float(values["path_speed_m_s"]),
             float(values["path_angular_speed_rad_s"]),
         )
+        if changed & {"kp", "wheel_loop_bandwidth_rad_s"}:
+            self._check_cascade(values)
+
+    def _check_cascade(self, values: Mapping[str, Any]) -> None:
+        """Warn once per setting when kp is too fast for the wheel loop (issue 15 item 4)."""
+        setting = (tuple(values["kp"]), float(values["wheel_loop_bandwidth_rad_s"]))
+        warning = cascade_warning(*setting)
+        if warning is not None and setting != self._cascade_warned:
+            self.get_logger().warning(warning)
+        self._cascade_warned = setting if warning is not None else None
 
 
 def _node_name(namespace: str, name: str) -> str:

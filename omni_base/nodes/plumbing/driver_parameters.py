@@ -23,8 +23,11 @@ from omni_base.nodes.plumbing.parameter_spec import (
 from omni_base.velocity_loop import GAIN_WIRE_SCALE, VelocityLoopGains
 
 BACKENDS = ("serial", "daq")
-# What the driver sends with nothing configured (docs/calibration-and-tuning.md, "Defaults").
-VELOCITY_LOOP_DEFAULTS = VelocityLoopGains()
+# What the driver sends with nothing configured: D10 placed on the reference base (the dynamic
+# model's 10 kg base, ω_n 12 rad/s, ζ 0.7; = omni_base.sim.dynamics.tuned_velocity_gains, tested),
+# not the firmware's compiled-in gains, which suit an unloaded bench motor and leave that base in
+# a limit cycle (docs/calibration-and-tuning.md, "Defaults").
+VELOCITY_LOOP_DEFAULTS = VelocityLoopGains(kff=0.0318, kp=0.2575, ki=2.4871)
 MAX_WIRE_GAIN = 65535 / GAIN_WIRE_SCALE
 
 DRIVER_PARAMS: tuple[ParamSpec, ...] = (

@@ -221,6 +221,15 @@ ODOMETRY_OUTPUT_PARAMS: tuple[ParamSpec, ...] = (
 # --- controller ---------------------------------------------------------------------------------
 CONTROLLER_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec(
+        "wheel_loop_bandwidth_rad_s",
+        24.5,
+        "Bandwidth of the board's wheel velocity loop (rad/s; `tune` prints it): a kp above a "
+        "third of it is warned about (the cascade rule); 0: unknown, not checked. Default: the "
+        "driver's default gains on the reference base.",
+        0.0,
+        10000.0,
+    ),
+    ParamSpec(
         "kp",
         (5.0, 5.0, 5.0),
         "Proportional gains K_p (x, y, θ), 1/s; paper: 5.",
