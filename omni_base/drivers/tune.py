@@ -84,7 +84,7 @@ class TuneConfig:
     max_step_s: float = 4.0
     steady_window_s: float = 0.25  # a step ends when its speed changes < steady_change
     steady_change: float = 0.015  # ... between two such windows
-    stop_timeout_s: float = 3.0
+    stop_timeout_s: float = 8.0  # a coasting base (drivers open at zero targets) takes a while
     lead_s: float = 0.1  # samples kept from before each step's command
     bandwidth_rad_s: float = DEFAULT_BANDWIDTH_RAD_S
     damping: float = DEFAULT_DAMPING
