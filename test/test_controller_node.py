@@ -478,3 +478,52 @@ def test_the_sim_driver_goes_on_when_its_clock_goes_back(rclpy: Any) -> None:
         executor.shutdown()
         sim.destroy_node()
         probe.destroy_node()
+
+
+def test_the_cascade_check_warns_once_per_setting_at_start_up_and_on_a_live_kp_change(
+    rclpy: Any, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Issue 15 item 4: kp above a third of wheel_loop_bandwidth_rad_s is warned about once,
+    naming the fix; a kp the wheel loop carries, or an unknown bandwidth (0), is not."""
+    import rclpy.logging
+    from rclpy.parameter import Parameter
+
+    from omni_base.nodes.controller import ControllerNode
+
+    class Recorder:
+        def __init__(self) -> None:
+            self.real = rclpy.logging.get_logger("controller")
+            self.warnings: list[str] = []
+
+        def warning(self, message: str, **_kwargs: Any) -> None:
+            self.warnings.append(message)
+
+        def __getattr__(self, name: str) -> Any:
+            return getattr(self.real, name)
+
+    log = Recorder()
+    monkeypatch.setattr(ControllerNode, "get_logger", lambda _self: log)
+    node = ControllerNode(
+        parameter_overrides=[
+            Parameter("kp", value=[5.0, 5.0, 5.0]),
+            Parameter("wheel_loop_bandwidth_rad_s", value=9.0),  # the firmware's gains, 10 kg
+        ]
+    )
+    try:
+        cascade = [w for w in log.warnings if "too fast for the wheel loop" in w]
+        assert len(cascade) == 1 and "lower kp" in cascade[0] and "tune" in cascade[0]
+
+        def set_and_count(name: str, value: Any) -> int:
+            before = len(log.warnings)
+            result = node.set_parameters([Parameter(name, value=value)])[0]
+            assert result.successful, result.reason
+            return sum("too fast" in w for w in log.warnings[before:])
+
+        assert set_and_count("ki", [0.1, 0.1, 0.1]) == 0  # kp unchanged: said once already
+        assert set_and_count("kp", [2.0, 2.0, 2.0]) == 0  # 2 ≤ 9/3
+        assert set_and_count("kp", [6.0, 6.0, 6.0]) == 1
+        assert set_and_count("kp", [6.0, 6.0, 6.0]) == 0
+        assert set_and_count("wheel_loop_bandwidth_rad_s", 0.0) == 0  # unknown: not checked
+        assert set_and_count("wheel_loop_bandwidth_rad_s", 24.5) == 0  # tuned: 6 ≤ 8.2
+    finally:
+        node.destroy_node()
