@@ -142,6 +142,7 @@ def pose_loop(
 
 
 def goal_figures(run: Run) -> str:
+    """Into 2 mm / 0.2° (and staying) when, and the motion over the 5 s after the 5 s mark."""
     pos, head = run.position_error_m, run.heading_error_rad
     inside = (pos <= 0.002) & (head <= math.radians(0.2))
     outside = np.nonzero(~inside)[0]
@@ -151,19 +152,18 @@ def goal_figures(run: Run) -> str:
         t_in = math.inf
     else:
         t_in = float(run.t_s[outside[-1] + 1])
-    k_in = int(np.searchsorted(run.t_s, t_in)) if math.isfinite(t_in) else None
-    last = run.t_s >= run.t_s[-1] - 5.0
-    xy = run.pose[last, :2]
-    p2p_last = float(np.hypot(*np.ptp(xy, axis=0)))
+
+    def p2p_mm(t0: float, t1: float) -> float:
+        window = (run.t_s >= t0) & (run.t_s <= t1)
+        return float(np.hypot(*np.ptp(run.pose[window, :2], axis=0))) * 1000
+
+    into = f"{t_in:.2f} s" if math.isfinite(t_in) else "never"
     text = (
-        f"final {pos[-1] * 1000:.2f} mm / {math.degrees(head[-1]):.3f}°; "
-        f"into 2 mm / 0.2° and staying: " + (f"{t_in:.2f} s" if math.isfinite(t_in) else "never")
+        f"final {pos[-1] * 1000:.2f} mm / {math.degrees(head[-1]):.3f}°; into 2 mm / 0.2° and "
+        f"staying: {into}; peak-to-peak 5-10 s {p2p_mm(5.0, 10.0):.2f} mm"
     )
-    if k_in is not None:
-        after = (run.t_s >= t_in) & (run.t_s <= t_in + 5.0)
-        p2p = float(np.hypot(*np.ptp(run.pose[after, :2], axis=0)))
-        text += f", peak-to-peak over the next 5 s {p2p * 1000:.3f} mm"
-    text += f"; peak-to-peak over the last 5 s {p2p_last * 1000:.1f} mm"
+    if math.isfinite(t_in):
+        text += f" (over the 5 s after entering: {p2p_mm(t_in, t_in + 5.0):.2f} mm)"
     return text
 
 
@@ -232,6 +232,7 @@ def main(argv: list[str] | None = None) -> int:
         if not report.ok:
             print(f"tune refused: {report.refused}")
             return 1
+        breakaway_true = config.static_friction_nm / config.stall_torque_nm
         for w in report.wheels:
             pl = w.plant
             print(
@@ -239,7 +240,7 @@ def main(argv: list[str] | None = None) -> int:
                 f"({pl.gain_rad_s_per_duty / k_true - 1:+.1%}), τ {pl.time_constant_s * 1000:.0f}"
                 f" ms ({pl.time_constant_s / tau_true - 1:+.1%}), Coulomb {pl.coulomb_duty:.1%}"
                 f" (true {config.coulomb_friction_nm / config.stall_torque_nm:.1%}), breakaway "
-                f"{pl.breakaway_duty:.1%} (true {config.static_friction_nm / config.stall_torque_nm:.1%})"
+                f"{pl.breakaway_duty:.1%} (true {breakaway_true:.1%})"
                 f"; step {w.verify.line()}",
                 flush=True,
             )
