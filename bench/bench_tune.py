@@ -47,7 +47,12 @@ GEOMETRY = BaseGeometry(base_radius_m=0.23)
 GOAL = Pose2D(1.0, 0.5, math.radians(90.0))
 ROBOTS = {
     "reference": (),
-    "heavy": ("mass_kg=20", "viscous_friction_nm_s_per_rad=0.002", "coulomb_friction_nm=0.1"),
+    "heavy": (
+        "mass_kg=20",
+        "viscous_friction_nm_s_per_rad=0.002",
+        "coulomb_friction_nm=0.1",
+        "static_friction_nm=0.16",
+    ),
 }
 DT_S = 0.005  # lock-step chunk: the board runs 5 ms, then the host polls
 RATE_HZ = 50.0  # the driver's (and so the controller's) rate

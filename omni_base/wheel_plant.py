@@ -94,14 +94,15 @@ def fit_step(
     angles_rad: Sequence[float],
     duty: float,
     command_s: float = 0.0,
-    max_dead_time_s: float = 0.08,
+    max_dead_time_s: float = 0.5,
 ) -> StepFit:
     """Fit a first-order step (gain, τ, dead time) to a wheel's angles after a duty step at rest.
 
-    ``times_s`` and ``angles_rad`` cover the step from before ``command_s`` (when the duty was
-    commanded) to its end. A grid over τ and the dead time, with the two linear parameters solved
-    by least squares at each point, then a finer grid around the best: robust without a start
-    guess, and the dead time absorbs the board's tick and the link's delay.
+    ``times_s`` and ``angles_rad`` cover the step from rest before ``command_s`` (when the duty
+    was commanded) to its end; the motion's start is searched up to ``max_dead_time_s`` before
+    the first sample 3 % of the way. A grid over τ and the dead time, with the two linear
+    parameters solved by least squares at each point, then finer grids around the best: robust
+    without a start guess, and the dead time absorbs the board's tick and the link's delay.
     """
     t = np.asarray(times_s, dtype=float)
     theta = np.asarray(angles_rad, dtype=float)
@@ -114,9 +115,18 @@ def fit_step(
     if duration <= 0.0:
         raise IdentificationError("no samples after the step's command")
     tau_grid = np.geomspace(2e-3, max(20.0 * duration, 0.1), 160)
-    t0_grid = command_s + np.arange(-0.01, max_dead_time_s + 1e-9, 0.001)
+    # The motion starts before the first sample that shows it, by less than the time a first
+    # count takes; searched there rather than from the command's host time, which a board
+    # running behind real time (a simulator on a busy host) dates late.
+    rest = float(np.median(theta[: min(5, theta.size)]))
+    moved = np.nonzero(np.abs(theta - rest) > 0.03 * abs(theta[-1] - rest))[0]
+    if moved.size:
+        onset = float(t[moved[0]])  # 3 % of the way: late by far less than 0.5 s
+        t0_grid = np.arange(max(onset - max_dead_time_s, t[0]), onset + 1e-9, 0.002)
+    else:
+        t0_grid = command_s + np.arange(-0.01, max_dead_time_s + 1e-9, 0.001)
     best = min(_fit_tau(t, theta, tau_grid, float(t0)) for t0 in t0_grid)
-    for step in (2e-4, 4e-5):  # τ and t0 correlate: refine t0 with τ re-fitted at each
+    for step in (4e-4, 8e-5):  # τ and t0 correlate: refine t0 with τ re-fitted at each
         t0_grid = best[2] + np.arange(-5, 6) * step
         best = min(_fit_tau(t, theta, tau_grid, float(t0)) for t0 in t0_grid)
     residual, tau, t0, _theta0, speed = best

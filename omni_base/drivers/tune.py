@@ -306,6 +306,9 @@ def _open_loop_step(
 ) -> StepFit:
     link.stop_and_wait(cfg.stop_timeout_s)
     command_s = link.now()
+    # From the samples received before the command on: their times are the board's, which may
+    # run behind the host's clock (a simulator on a busy machine), so not ``command_s - lead``.
+    first = max(len(link.times) - round(cfg.lead_s / cfg.period_s), 0)
     link.command = tuple(float(v) for v in duty * pattern / cfg.open_loop_kff)
     window = cfg.steady_window_s
     while True:
@@ -320,9 +323,10 @@ def _open_loop_step(
         steady = late is not None and early is not None and abs(late) > 0.0
         if steady and abs(late - early) <= cfg.steady_change * abs(late):
             break
-    t, a = link.since(command_s - cfg.lead_s, wheel)
+    t = np.asarray(link.times[first:])
+    a = np.asarray([row[wheel] for row in link.angles[first:]])
     link.command = (0.0,) * p.N_WHEELS
-    return fit_step(t, a, duty, command_s)
+    return fit_step(t, a, duty, float(t[min(round(cfg.lead_s / cfg.period_s), t.size - 1)]))
 
 
 def _closed_loop_step(
