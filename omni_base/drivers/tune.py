@@ -9,10 +9,11 @@ The procedure (docs/calibration-and-tuning.md), through the protocol alone:
    duty = kff · target, the target being the speed command (whole mrad/s on the wire);
 3. per wheel: a slow duty ramp until the wheel moves (the breakaway duty), then steps from rest
    at a few amplitudes, each way (so the base comes back), each held until the speed levels off.
-   **On the floor** (the default) a step drives the base along that wheel's drive direction:
-   wheel i at duty u, the others at the duties of the same translation (−u/2 each on the paper's
-   base), so the step sees the base's mass (the inertia D10 places the gains on) and the base
-   travels up to ~1 m each way: give it room. ``--lifted`` (base on blocks) steps one wheel alone;
+   **On the floor** (the default) a step is a translation of the base that leaves the wheel
+   before it at rest: wheel i at duty u, wheel i−1 at 0 and the third at the duty of the same
+   translation (−u on the paper's base), so the step sees the base's mass (the inertia D10 places
+   the gains on) and the base travels up to ~1 m each way: give it room. ``--lifted`` (base on
+   blocks) steps one wheel alone;
 4. fit each wheel's plant (``omni_base.wheel_plant``: K, τ, Coulomb and breakaway friction) and
    refuse with the reason when the data cannot determine it (no motion, saturation, an encoder
    that disagrees, time constants that disagree);
@@ -246,16 +247,28 @@ class _Link:
 
 
 def excitation(geometry: BaseGeometry, wheel: int, lifted: bool) -> np.ndarray:
-    """Duty pattern per unit duty on ``wheel``: alone (lifted), or the translation along its
-    drive direction (on the floor), in the motors' signs."""
+    """Duty pattern per unit duty on ``wheel``: alone (lifted), or on the floor a translation
+    that leaves the wheel before it at rest (motion along that wheel's rollers), in the motors'
+    signs: (1, −1, 0) for wheel 1 on the paper's layout.
+
+    A translation is an eigenvector of the wheel-space mass matrix (D6), so the step sees the
+    base's mass and no rotation; with two wheels at equal and opposite speeds their Coulomb
+    friction points along it too, where a translation along the wheel's own drive direction,
+    (1, −½, −½), has friction (1, −1, −1) that also drives the (faster) rotation mode and
+    blends a second time constant into the step.
+    """
     n = geometry.n_wheels
+    pattern = np.zeros(n)
     if lifted:
-        pattern = np.zeros(n)
         pattern[wheel] = 1.0
         return pattern
     g = np.array([geometry.wheel_speeds_from_body(*unit) for unit in np.eye(3)]).T  # n×3
-    direction = g[wheel, :2]
+    still = (wheel - 1) % n
+    drive = g[still, :2]
+    direction = np.array([-drive[1], drive[0]])  # across that wheel's drive: along its rollers
     pattern = g[:, :2] @ direction
+    if abs(pattern[wheel]) < 1e-9 * np.abs(pattern).max():
+        raise ValueError(f"wheel {wheel + 1} does not move in that translation (geometry?)")
     return pattern / pattern[wheel]
 
 
