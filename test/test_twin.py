@@ -67,8 +67,8 @@ TWIN_COMMAND = (sys.executable, "-m", "omni_base.drivers.simavr_board", "--plant
 # - one count more or less in a 16 ms speed window is 0.33 rad/s of measured speed, i.e.
 #   kp·0.33 = 0.0065 duty for one tick (a few mrad/s of real speed), and float32 and the
 #   OCR's 1/400 duty steps are smaller still.
-# Seen here: 0.045 rad/s, 15 mrad (2.8 counts), 0.6 mm, 2.1 mrad of heading (both robots alike);
-# the bounds are about three times that, still far below what a wrong coupling gives (a tick
+# Seen here: 0.048 rad/s, 18 mrad (3.4 counts), 0.9 mm, 2.1 mrad of heading (both robots alike);
+# the bounds are two to three times that, still far below what a wrong coupling gives (a tick
 # of delay alone: 0.3 rad/s; a sign or gear error: whole rad/s).
 SPEED_TOL_RAD_S = 0.15
 ANGLE_TOL_RAD = 0.04  # 7.6 counts
@@ -162,7 +162,7 @@ def test_the_plant_channel_refuses_what_it_cannot_answer() -> None:
     with pytest.raises(ValueError, match="not a plant request"):
         twin.answer("state t_us=0")
     twin.answer("plant 5000.000 1000.000 0 0 0 1")
-    with pytest.raises(ValueError, match="before the model"):
+    with pytest.raises(ValueError, match="before the current step"):
         twin.answer("plant 1000.000 1000.000 0 0 0 1")
 
 
@@ -309,8 +309,26 @@ def test_the_same_for_a_heavier_robot_given_by_parameters_only() -> None:
     result = twin_compare.compare(config=heavy)
     _assert_close(result)
     # and it is another robot: the default one ends elsewhere on the same scenario
-    light = twin_compare.run_reference(twin_compare.DEFAULT_SCENARIO, DynamicPlantConfig())
+    schedule = twin_compare.ScheduleCommander(twin_compare.DEFAULT_SCENARIO)
+    light = twin_compare.run_reference(schedule, DynamicPlantConfig())
     assert np.abs(light.pose - result.reference.pose).max() > 0.05
+
+
+def test_closed_loop_towards_a_goal_the_twin_equals_the_dynamic_plant() -> None:
+    """The paper's controller on each side's own wheel odometry (their own counts), towards a
+    goal: the same within the board's quantisation. The pose loop feeds a position difference
+    back into the targets (kp = 5/s), so the wheel-speed bound is wider: seen 0.085 rad/s,
+    14 mrad, 0.5 mm, 1.6 mrad."""
+    _simavr_or_skip()
+    result = twin_compare.compare_goal()
+    assert result.max_speed_error_rad_s <= 0.25
+    assert result.max_angle_error_rad <= ANGLE_TOL_RAD
+    assert result.max_position_error_m <= POSITION_TOL_M
+    assert result.max_heading_error_rad <= HEADING_TOL_RAD
+    goal = twin_compare.DEFAULT_GOAL
+    final = result.reference.pose[-1]
+    assert math.hypot(final[0] - goal.x, final[1] - goal.y) < 0.1  # it did go there
+    assert result.travel_m > 0.3
 
 
 def test_the_twin_s_board_surface_reports_the_model_and_a_reset_keeps_it(tmp_path: Path) -> None:
@@ -459,3 +477,46 @@ def test_omni_base_sim_takes_the_same_parameters_for_its_dynamic_plant(capsys) -
     with pytest.raises(SystemExit):
         sim_cli.main([*goal, "dynamic", "--plant-param", "loop_rate_hz=500"])
     assert "the motor board's setting" in capsys.readouterr().err
+
+
+def test_the_ros_driver_runs_the_real_time_twin_as_its_hardware(rclpy, tmp_path: Path) -> None:
+    """driver:=hardware's node on the twin's port: wheel commands in, the base moves in odom."""
+    _simavr_or_skip()
+    from nav_msgs.msg import Odometry
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+    from rclpy_support import spin_until
+    from std_msgs.msg import Float64MultiArray
+
+    from omni_base.nodes.driver import DriverNode
+
+    link = tmp_path / "board"
+    twin = subprocess.Popen(
+        [*TWIN_COMMAND, "--link", str(link)], stdout=subprocess.PIPE, stderr=subprocess.PIPE
+    )
+    try:
+        assert twin.stdout.readline() and link.exists()
+        node = DriverNode(parameter_overrides=[Parameter("serial.port", value=str(link))])
+        probe = rclpy.create_node("twin_probe")
+        odom: list[Odometry] = []
+        probe.create_subscription(Odometry, "odom", odom.append, 10)
+        commands = probe.create_publisher(Float64MultiArray, "wheel_commands", 1)
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        executor.add_node(probe)
+
+        def moved() -> bool:
+            commands.publish(Float64MultiArray(data=[5.0, -5.0, 0.0]))
+            position = odom[-1].pose.pose.position if odom else None
+            return position is not None and math.hypot(position.x, position.y) > 0.05
+
+        try:
+            assert spin_until(executor, moved, 60.0), f"{len(odom)} odometry messages"
+        finally:
+            executor.shutdown()
+            node.destroy_node()
+            probe.destroy_node()
+    finally:
+        twin.send_signal(signal.SIGTERM)
+        twin.communicate(timeout=20)
+    assert twin.returncode == 0

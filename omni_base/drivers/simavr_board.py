@@ -26,7 +26,7 @@ turns into encoder edges (docs/firmware-sim.md, "The coupled twin"). Start it
 - from the command line, in real time (a serial port for ``driver:=hardware``)::
 
       python -m omni_base.drivers.simavr_board --plant dynamic --link /tmp/omni_base_board \
-          [--plant-params robot.yaml] [--plant-param mass_kg=20 ...] [--plant-step-us 1000]
+          [--plant-params robot.yaml] [--plant-param mass_kg=20 ...] [--plant-step-us 4000]
 
 Without ``--plant dynamic`` (``plant="first-order"``) the harness keeps its built-in first-order
 motors, the default.
@@ -64,9 +64,10 @@ FIRMWARE_16_BIT = REPO_ROOT / "firmware" / "build" / "counter16" / "omni_base.el
 AVR_DATA_OFFSET = 0x800000  # avr-ld puts SRAM addresses at 0x800000 + address
 AVR_EEPROM_OFFSET = 0x810000
 US_PER_S = 1_000_000
-# An ENCODER_REPORT frame (28 bytes) on USART0 at UBRR0 = 16 with U2X0: simavr counts 11 bit
-# times of 8 * (16 + 1) cycles per byte (it includes a parity slot even in 8N1).
-REPORT_LINE_TIME_S = 28 * 11 * 8 * (16 + 1) / 16e6
+# An ENCODER_REPORT frame (28 bytes) on USART0 at UBRR0 = 16 with U2X0: 10 bit periods (8N1) of
+# 8 * (16 + 1) cycles per byte, as on silicon (the harness corrects simavr's 11, see
+# docs/firmware-sim.md).
+REPORT_LINE_TIME_S = 28 * 10 * 8 * (16 + 1) / 16e6
 
 # The firmware's diagnostics global (firmware/src/avr/hal.h, FIRMWARE-DESIGN.md): field name and
 # struct code, in order; AVR structs have no padding (79 bytes). The size is checked, so an ELF
@@ -202,6 +203,16 @@ def locate_harness(build: bool = True) -> Path:
     return _tool(HARNESS_ENV, DEFAULT_HARNESS, "simavr harness")
 
 
+def locate_firmware_variant(name: str, defines: str, build: bool = True) -> Path:
+    """A firmware ELF built with other compile-time options (``make DEFINES=...``) into
+    firmware/build/NAME/, e.g. ``("ppr600", "-DENCODER_PPR=600")`` for a finer encoder."""
+    make_args = (f"BUILD=build/{name}", f"DEFINES={defines}")
+    if build:
+        _make(REPO_ROOT / "firmware", ("avr-gcc",), None, make_args)
+    path = REPO_ROOT / "firmware" / "build" / name / "omni_base.elf"
+    return _tool("", path, f"firmware ELF ({defines})", make_args)
+
+
 def locate_firmware(build: bool = True, counter_bits: int = 32) -> Path:
     """The firmware ELF, (re)built once per process with ``make -C firmware``. The 16-bit-counter
     variant (``COUNTER_BITS=16``) is built beside it, in firmware/build/counter16/; the
@@ -298,7 +309,11 @@ class ModelState:
 
 
 PLANTS = ("first-order", "dynamic")
-DEFAULT_PLANT_STEP_US = 1000
+# The model's longest step: one control tick. New duties cut it short at once (within the
+# harness's 100 us sample), so a longer step only spares line round trips (4x fewer than 1 ms:
+# the scheduling waits of a busy machine) and the edges spread on a straight line inside it
+# stay within 0.2 mrad of the model's curve (a·h²/8 at 70 rad/s²).
+DEFAULT_PLANT_STEP_US = 4000
 _PLANT_EPS_S = 1e-9
 
 
@@ -307,9 +322,9 @@ class TwinPlant:
 
     Answers each ``plant T_US H_US U1 U2 U3 EN`` line by stepping ``base`` (a
     ``TerminalDrivenBase``: ``omni_base.sim.dynamics`` driven at its motor terminals) and returns
-    the ``angles`` line. A request inside the current step (the firmware changed its duties
-    there) takes that step back to its start and replays it up to the request with its own
-    inputs first.
+    the ``angles`` line: the wheel angles at both ends of the step, then the wheel speeds. A
+    request inside the current step (the firmware changed its duties there) takes that step back
+    to its start and replays it up to the request with its own inputs first.
     """
 
     def __init__(self, base: TerminalDrivenBase) -> None:
@@ -344,7 +359,9 @@ class TwinPlant:
         base = self.base
         self.requests += 1
         if t_s < self._step_start_s - _PLANT_EPS_S:
-            raise ValueError(f"plant request at {t_s} s, before the model's {base.t_s} s")
+            raise ValueError(
+                f"plant request at {t_s} s, before the current step's start {self._step_start_s} s"
+            )
         if self._snapshot is not None and t_s < self._step_end_s - _PLANT_EPS_S:
             self.cuts += 1
             base.restore(self._snapshot)
@@ -353,13 +370,16 @@ class TwinPlant:
             raise ValueError(f"plant request at {t_s} s, before the model's {base.t_s} s")
         else:
             base.hold(t_s - base.t_s)  # up to the request with the inputs as they were
-        start = base.wheel_angles_rad
+        core = base.core
+        start = core.wheel_angles[0].tolist() + core.wheel_speeds[0].tolist()  # (fast floats)
         base.drive(duty, enabled, 0.0)
         self._snapshot = base.save()
         self._step_start_s, self._step_end_s = t_s, t_s + step_s
         base.hold(step_s)
-        end = base.wheel_angles_rad
-        return "angles " + " ".join(repr(a) for a in (*start, *end))
+        end = core.wheel_angles[0].tolist() + core.wheel_speeds[0].tolist()
+        # angles at both ends, then speeds at both ends (the harness's cubic between them)
+        values = start[:3] + end[:3] + start[3:] + end[3:]
+        return "angles " + " ".join(map(repr, values))
 
 
 class SimavrBoard:
@@ -381,10 +401,16 @@ class SimavrBoard:
         swapped_encoders: Iterable[int] = (),
         profile_path: str | os.PathLike[str] | None = None,
         reset_on_open: bool = False,
+        eeprom_path: str | os.PathLike[str] | None = None,
+        encoder_ppr: int | None = None,
         plant: str = "first-order",
         plant_config: DynamicPlantConfig | None = None,
         plant_step_us: int = DEFAULT_PLANT_STEP_US,
     ) -> None:
+        """``eeprom_path``: the file the chip's EEPROM is kept in across harness runs (None: the
+        harness's default, ``link_path + ".eeprom"`` when linked; ``"-"``: none, a blank chip).
+        ``encoder_ppr``: the modelled encoders' pulses per revolution (None: the harness's 300);
+        the firmware must be built with the same ``ENCODER_PPR``. ``plant``: see the class."""
         if plant not in PLANTS:
             raise ValueError(f"plant must be one of {', '.join(PLANTS)}, got {plant!r}")
         if plant_config is not None and plant != "dynamic":
@@ -421,7 +447,13 @@ class SimavrBoard:
             args += ["--profile", str(profile_path)]
         if reset_on_open:  # an Arduino Mega's DTR auto-reset
             args.append("--reset-on-open")
+        if eeprom_path is not None:
+            args += ["--eeprom", str(eeprom_path)]
+        if encoder_ppr is not None:
+            args += ["--encoder-ppr", str(encoder_ppr)]
+        self.encoder_ppr = encoder_ppr
         self.reset_on_open = reset_on_open
+        self.eeprom_path = eeprom_path
         self.plant_kind = plant
         self.plant_step_us = plant_step_us
         self.plant: TerminalDrivenBase | None = None
@@ -661,8 +693,17 @@ class SimavrBoard:
         self._command("deaf 1")
 
     def power_cycled(self) -> SimavrBoard:
-        """Switch off and on: a new chip (RAM, EEPROM and counters as at the first power-up,
-        hence the same boot id as that boot) on the same link; this one is closed."""
+        """Switch off and on a board that keeps nothing: a new, blank chip (RAM, EEPROM and
+        counters as at the first power-up, hence the same boot id as that boot: a firmware whose
+        boot-counter write was lost) on the same link; this one is closed."""
+        return self._restart("-")
+
+    def restarted(self) -> SimavrBoard:
+        """Switch off and on the same board: the harness runs again with this chip's EEPROM
+        (its reset counter goes on, so the boot id is a new one); this one is closed."""
+        return self._restart(self.eeprom_path)
+
+    def _restart(self, eeprom_path: str | os.PathLike[str] | None) -> SimavrBoard:
         self.close()
         return SimavrBoard(
             self.link_path,
@@ -672,6 +713,8 @@ class SimavrBoard:
             self.reversed_motors,
             self.swapped_encoders,
             reset_on_open=self.reset_on_open,
+            eeprom_path=eeprom_path,
+            encoder_ppr=self.encoder_ppr,
             plant=self.plant_kind,
             plant_config=None if self.plant is None else self.plant.config,
             plant_step_us=self.plant_step_us,
@@ -756,8 +799,13 @@ def run_twin_real_time(
         if proc.poll() is None:
             proc.send_signal(signal.SIGTERM)
 
-    previous = {sig: signal.signal(sig, pass_on) for sig in (signal.SIGINT, signal.SIGTERM)}
+    # (a SIGINT the shell started us with ignored, a background job, stays ignored)
+    wanted = [signal.SIGTERM]
+    if signal.getsignal(signal.SIGINT) is not signal.SIG_IGN:
+        wanted.append(signal.SIGINT)
+    previous = {sig: signal.signal(sig, pass_on) for sig in wanted}
     wall0 = time.monotonic()
+    failed = False
     try:
         pty_line = proc.stdout.readline()
         if pty_line:
@@ -767,7 +815,13 @@ def run_twin_real_time(
                 print(line.rstrip("\n"), flush=True)
                 continue
             try:
-                proc.stdin.write(twin.answer(line) + "\n")
+                answer = twin.answer(line)
+            except ValueError as exc:  # a request the model cannot answer: stop, say why
+                print(f"twin: {exc}", file=sys.stderr)
+                failed = True
+                break
+            try:
+                proc.stdin.write(answer + "\n")
                 proc.stdin.flush()
             except BrokenPipeError:
                 break
@@ -779,6 +833,8 @@ def run_twin_real_time(
                 stream.close()
         rc = proc.wait()
     wall_s = time.monotonic() - wall0
+    if failed:
+        rc = rc or 1
     print(
         f"twin: {base.t_s:.1f} s simulated in {wall_s:.1f} s, {twin.requests} model steps "
         f"({twin.cuts} cut short by a duty change)",
