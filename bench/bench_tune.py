@@ -10,12 +10,13 @@ friction × 2):
 2. ``tune`` on the twin (on the floor, lock-step): the fitted K and τ against the model's true
    values (K = N·k_t·V/R_a over the wheel's damping, τ = the translation inertia over it);
 3. with the tuned gains sent by the driver: the same goal (time into 2 mm / 0.2° and staying,
-   peak-to-peak over the following 5 s) and exp-6.3 (ground-truth tracking RMS, second half);
+   peak-to-peak over 5-10 s and over the 5 s after entering) and exp-6.3 (ground-truth
+   tracking RMS, second half);
 4. (reference robot) the same with nothing configured: the driver's default gains (item 5).
 
-Everything runs in lock-step simulated time (about 1.5 × real time here; the whole bench takes
-~15 minutes). The pose loop is the package's own: ``PoseController`` on ``BaseDriver`` odometry
-over ``SerialBackend``, as the ROS nodes run it, with the paper's gains (K_p 5, K_I 0.2).
+Everything runs in lock-step simulated time (the whole bench took 6 minutes here). The pose loop
+is the package's own: ``PoseController`` on ``BaseDriver`` odometry over ``SerialBackend``, as
+the ROS nodes run it, with the paper's gains (K_p 5, K_I 0.2).
 """
 
 from __future__ import annotations

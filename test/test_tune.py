@@ -193,3 +193,32 @@ def test_cli_and_node_refuse_a_v1_0_board_in_real_time(tmp_path: Path) -> None:
         assert not (tmp_path / "x.yaml").exists()  # nothing saved
     finally:
         board.close()
+
+
+def test_tune_on_the_coupled_twin_finds_the_models_gain_and_time_constant(tmp_path: Path) -> None:
+    """The firmware driving the dynamic model (10 kg base, on the floor): wheel 1's fitted K
+    and τ within 10 % of the model's (K = N·k_t·V/R_a over the wheel's damping, τ = the
+    translation's wheel-space inertia over it), friction within 1 % duty."""
+    import numpy as np
+
+    from omni_base.sim.dynamics import DynamicPlantConfig, DynamicsCore
+
+    config = DynamicPlantConfig()
+    board = firmware_board(tmp_path, plant="dynamic", plant_config=config)
+    core = DynamicsCore(BaseGeometry(), config, np.zeros((1, 3)), lambda t, m: np.zeros_like(t))
+    g_inv = np.linalg.pinv(core.G[0])
+    inertia = float(np.linalg.eigvalsh(g_inv.T @ core.M[0] @ g_inv).max())
+    damping = config.back_emf_damping_nm_s_per_rad + config.viscous_friction_nm_s_per_rad
+    try:
+        report, _lines, _gains = run(
+            board, tune.TuneConfig(amplitudes=(0.2, 0.4), wheels=(0,), verify_s=1.0)
+        )
+    finally:
+        board.close()
+    assert report.ok, report.refused
+    plant = report.wheels[0].plant
+    assert plant.gain_rad_s_per_duty == pytest.approx(config.stall_torque_nm / damping, rel=0.1)
+    assert plant.time_constant_s == pytest.approx(inertia / damping, rel=0.1)
+    coulomb = config.coulomb_friction_nm / config.stall_torque_nm
+    assert plant.coulomb_duty == pytest.approx(coulomb, abs=0.01)
+    assert report.wheels[0].verify.overshoot < 0.15

@@ -77,6 +77,7 @@ class TuneConfig:
     """How the wheels are excited and the gains placed."""
 
     amplitudes: tuple[float, ...] = (0.2, 0.3, 0.4)  # open-loop step duties
+    wheels: tuple[int, ...] = (0, 1, 2)  # which wheels to identify (0-based; tests: fewer)
     lifted: bool = False  # base on blocks: one wheel alone; else along its drive direction
     open_loop_kff: float = 0.05  # duty per rad/s of target while identifying (kp = ki = 0)
     ramp_duty_per_s: float = 0.1  # breakaway ramp
@@ -442,7 +443,7 @@ def run_tune(
                 f"the board did not confirm the open-loop gains ({backend.gains_state})"
             )
             return report
-        report.wheels = identify(link, geometry, cfg, emit)
+        report.wheels = identify(link, geometry, cfg, emit, cfg.wheels)
         plants = [w.plant for w in report.wheels if w.plant is not None]
         plant = slowest(plants)
         gains = (
