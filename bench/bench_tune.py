@@ -14,7 +14,7 @@ friction × 2):
    tracking RMS, second half);
 4. (reference robot) the same with nothing configured: the driver's default gains (item 5).
 
-Everything runs in lock-step simulated time (the whole bench took 6 minutes here). The pose loop
+Everything runs in lock-step simulated time (the whole bench took 4 minutes here). The pose loop
 is the package's own: ``PoseController`` on ``BaseDriver`` odometry over ``SerialBackend``, as
 the ROS nodes run it, with the paper's gains (K_p 5, K_I 0.2).
 """
