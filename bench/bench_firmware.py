@@ -16,12 +16,19 @@
 3. The same with encoders of twice the resolution (600 ppr: the firmware built with
    -DENCODER_PPR=600, the harness run with --encoder-ppr 600), i.e. twice the edge rate: the
    headroom for finer encoders (issue 17).
+4. The coupled twin (issue 15): the 300 ppr run with the firmware driving the dynamic base model
+   (``SimavrBoard(plant="dynamic")``, the model stepped every 4 ms and at each duty change):
+   its real-time factor, simulated / real time of the harness with the Python model answering
+   its steps (what ``python -m omni_base.drivers.simavr_board --plant dynamic`` needs >= 1 for),
+   the whole loop's, the model's share, and simulated time per CPU second of harness + model
+   (what one free core gives, whatever else the machine runs).
 
 Run: python bench/bench_firmware.py   (needs avr-gcc and simavr: .ci/run installs them)
 """
 
 from __future__ import annotations
 
+import os
 import shutil
 import subprocess
 import sys
@@ -33,8 +40,10 @@ from omni_base.drivers.backend import LinkState
 from omni_base.drivers.base_driver import BaseDriver, DriverConfig
 from omni_base.drivers.serial_backend import SerialBackend, SerialConfig
 from omni_base.drivers.simavr_board import (
+    DEFAULT_PLANT_STEP_US,
     SimavrBoard,
     SimavrUnavailableError,
+    TwinPlant,
     locate_firmware,
     locate_firmware_variant,
     profile_by_function,
@@ -78,12 +87,53 @@ class TimedBoard(SimavrBoard):
             self.sim_wall_s += time.perf_counter() - start
 
 
-def full_speed_run(firmware: Path, ppr: int = 300) -> dict[str, float]:
+class TimedTwin(TwinPlant):
+    """Adds up the wall and CPU time the Python model spends answering the harness's steps."""
+
+    model_wall_s = 0.0
+    model_cpu_s = 0.0
+
+    def answer(self, line: str) -> str:
+        start, cpu = time.perf_counter(), time.process_time()
+        try:
+            return super().answer(line)
+        finally:
+            self.model_wall_s += time.perf_counter() - start
+            self.model_cpu_s += time.process_time() - cpu
+
+
+def process_cpu_s(pid: int) -> float:
+    """User + system CPU seconds of a running process (Linux /proc), NaN elsewhere."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return float("nan")
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def full_speed_run(
+    firmware: Path,
+    ppr: int = 300,
+    plant: str = "first-order",
+    plant_step_us: int = DEFAULT_PLANT_STEP_US,
+) -> dict[str, float]:
     geometry = BaseGeometry()
     with tempfile.TemporaryDirectory() as tmp:
         link = str(Path(tmp) / "board")
         profile = Path(tmp) / "profile.txt"
-        board = TimedBoard(link, geometry, firmware=firmware, profile_path=profile, encoder_ppr=ppr)
+        # (the twin's run without --profile: what its real-time mode runs)
+        profiled = plant == "first-order"
+        board = TimedBoard(
+            link,
+            geometry,
+            firmware=firmware,
+            profile_path=profile if profiled else None,
+            encoder_ppr=ppr,
+            plant=plant,
+            plant_step_us=plant_step_us,
+        )
+        if board.plant is not None:
+            board._twin = TimedTwin(board.plant)
         backend = SerialBackend(SerialConfig(port=link, encoder_ppr=ppr))
         driver = BaseDriver(
             backend, geometry, EncoderConfig(ppr=ppr), DriverConfig(max_wheel_speed_rad_s=30.0)
@@ -117,14 +167,17 @@ def full_speed_run(firmware: Path, ppr: int = 300) -> dict[str, float]:
                 driver.update(t_s)
             moving = board.model
             end_diag, received = board.diag(), reports
-            board.write_profile(profile)
-            hot = profile_by_function(profile, firmware)
+            hot = []
+            if profiled:
+                board.write_profile(profile)
+                hot = profile_by_function(profile, firmware)
             for _ in range(round(SETTLE_S / DT_S)):
                 t_s += DT_S
                 driver.set_wheel_command((0.0, 0.0, 0.0), t_s)
                 board.step(t_s)
                 driver.update(t_s)
             wall_s = time.perf_counter() - wall0
+            harness_cpu_s = process_cpu_s(board._proc.pid)
             counts, edges, state = board.encoder_counts, board.model_edges, board.model
             final_diag = board.diag()
             status = backend.status()
@@ -149,6 +202,12 @@ def full_speed_run(firmware: Path, ppr: int = 300) -> dict[str, float]:
         "max_loop_us": final_diag["max_loop_us"],
         "harness_ratio": (state.cycles / 16e6) / board.sim_wall_s,
         "loop_ratio": (state.cycles / 16e6) / wall_s,
+        "model_share": (
+            board._twin.model_wall_s / wall_s if isinstance(board._twin, TimedTwin) else 0.0
+        ),
+        "model_steps": board._twin.requests if board._twin is not None else 0,
+        "cpu_ratio": (state.cycles / 16e6)
+        / (harness_cpu_s + (board._twin.model_cpu_s if isinstance(board._twin, TimedTwin) else 0)),
         "hot": hot,
         "awake_cycles": sum(c for _, c in hot),
         "run_cycles": moving.cycles,
@@ -194,6 +253,28 @@ def main() -> int:
     print(
         "issue 17.3 target, 0 lost edges and 0 tick overruns at twice the edge rate: "
         f"{'met' if clean else 'NOT met'}"
+    )
+    try:
+        t = full_speed_run(firmware, plant="dynamic")
+    except SimavrUnavailableError as exc:
+        print(f"twin: cannot run: {exc}")
+        return 1
+    print(
+        f"\n== coupled twin (the firmware driving omni_base.sim.dynamics, --plant dynamic), the "
+        f"300 ppr run: wheels at {t['wheel_speed_rad_s']:.2f} rad/s"
+    )
+    print(
+        f"real-time factor:          {t['harness_ratio']:.2f}x (harness + model answering its "
+        f"{t['model_steps']} steps), {t['loop_ratio']:.2f}x with the Python host in lock-step; "
+        f"the model took {100 * t['model_share']:.0f} % of the wall time"
+    )
+    print(
+        f"                           {t['cpu_ratio']:.2f}x per CPU second of harness + model "
+        f"(what a free core gives; {r['cpu_ratio']:.2f}x for the first-order run, profiled)"
+    )
+    print(
+        f"encoder edges lost:        {t['edges_lost']}; impossible transitions: "
+        f"{t['encoder_errors']}; tick overruns: {t['tick_overruns']}"
     )
     return 0
 

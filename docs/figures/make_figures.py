@@ -46,6 +46,8 @@ FIGURES: dict[str, list[str]] = {
         "--plant",
         "dynamic",
     ],
+    # docs/calibration-and-tuning.md: a wheel's speed step before and after tune (~6 min).
+    "tune-step.png": ["bench/bench_tune.py"],
 }
 
 
