@@ -8,6 +8,7 @@ import"); a new edge means either a misplaced module or a deliberate change of t
 from __future__ import annotations
 
 import ast
+import importlib.util
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -97,46 +98,19 @@ def package_of(module: str) -> str:
     return best
 
 
+def _strongly_connected():
+    """The repository's one Tarjan: firmware/tools/unit_cycles.py, which finds the circles
+    between the firmware's translation units (a plain script, so loaded by path)."""
+    path = ROOT / "firmware" / "tools" / "unit_cycles.py"
+    spec = importlib.util.spec_from_file_location("unit_cycles", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module.strongly_connected
+
+
 def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
-    """Strongly connected sets of more than one node (Tarjan, iterative)."""
-    index: dict[str, int] = {}
-    low: dict[str, int] = {}
-    stack: list[str] = []
-    on_stack: set[str] = set()
-    found: list[list[str]] = []
-    for root in sorted(graph):
-        if root in index:
-            continue
-        work = [(root, iter(sorted(graph[root])))]
-        index[root] = low[root] = len(index)
-        stack.append(root)
-        on_stack.add(root)
-        while work:
-            node, children = work[-1]
-            child = next(children, None)
-            if child is not None:
-                if child not in index:
-                    index[child] = low[child] = len(index)
-                    stack.append(child)
-                    on_stack.add(child)
-                    work.append((child, iter(sorted(graph.get(child, ())))))
-                elif child in on_stack:
-                    low[node] = min(low[node], index[child])
-                continue
-            work.pop()
-            if work:
-                low[work[-1][0]] = min(low[work[-1][0]], low[node])
-            if low[node] == index[node]:
-                component = []
-                while True:
-                    member = stack.pop()
-                    on_stack.discard(member)
-                    component.append(member)
-                    if member == node:
-                        break
-                if len(component) > 1:
-                    found.append(sorted(component))
-    return found
+    """Strongly connected sets of more than one node, each sorted."""
+    return sorted(sorted(group) for group in _strongly_connected()(graph))
 
 
 def package_graph(exceptions: bool = False) -> dict[str, set[str]]:
