@@ -222,3 +222,18 @@ def test_tune_on_the_coupled_twin_finds_the_models_gain_and_time_constant(tmp_pa
     coulomb = config.coulomb_friction_nm / config.stall_torque_nm
     assert plant.coulomb_duty == pytest.approx(coulomb, abs=0.01)
     assert report.wheels[0].verify.overshoot < 0.15
+
+
+def test_a_late_burst_of_reports_does_not_squeeze_the_time_axis() -> None:
+    """Reports a loaded host reads late arrive in a burst: mapped one by one onto the host clock
+    they would crowd together (a shorter τ); latch times on the board's clock keep their spacing."""
+    from omni_base.drivers.backend import EncoderSample
+
+    link = tune._Link(None, 32, 1.0, clock=lambda: 0.0, sleep=lambda _dt: None, period_s=0.01)
+    for k in range(50):  # 10 ms apart on the board; the host stalls, then reads 40 within 50 ms
+        host_s = 0.01 * k + 0.002 if k < 10 else 0.5 + 0.00125 * (k - 10)
+        link._take(EncoderSample(host_s, (k, 0, 0), 0, board_time_s=7.0 + 0.01 * k))
+    t = link.times
+    assert t[1:] - t[:-1] == pytest.approx([0.01] * 49, abs=1e-12)
+    assert t[0] == pytest.approx(0.002, abs=1e-12)  # on the host clock, by the fastest report
+    assert link.speed_over(0, 0.3) == pytest.approx(100.0, rel=1e-9)

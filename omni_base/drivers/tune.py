@@ -176,7 +176,11 @@ class _Link:
         self._unwrap = [CounterUnwrapper(counter_bits) for _ in range(p.N_WHEELS)]
         self._epoch: int | None = None
         self._counts_per_rad = counts_per_rad
-        self.times: list[float] = []
+        # Latch times on the board's clock (where it reports one), put on the host's clock by
+        # the smallest receive offset seen: a host that is late reading a burst of reports
+        # cannot squeeze a step's time axis, as times mapped report by report would.
+        self._latch_times: list[float] = []
+        self._offset_s = math.inf
         self.angles: list[tuple[float, ...]] = []
         self.rebooted = False
         self.saturated = False
@@ -197,8 +201,15 @@ class _Link:
             self.rebooted = True
         self._epoch = sample.epoch
         counts = [u.update(c) for u, c in zip(self._unwrap, sample.raw_counts)]
-        self.times.append(sample.t_s)
+        latch_s = sample.t_s if sample.board_time_s is None else sample.board_time_s
+        self._latch_times.append(latch_s)
+        self._offset_s = min(self._offset_s, sample.t_s - latch_s)
         self.angles.append(tuple(c / self._counts_per_rad for c in counts))
+
+    @property
+    def times(self) -> np.ndarray:
+        """The samples' latch times on the host's clock, in order."""
+        return np.asarray(self._latch_times) + self._offset_s
 
     def now(self) -> float:
         return self._clock()
@@ -209,16 +220,17 @@ class _Link:
             self.tick()
 
     def since(self, t_s: float, wheel: int) -> tuple[np.ndarray, np.ndarray]:
-        k = np.searchsorted(np.asarray(self.times), t_s)
-        t = np.asarray(self.times[k:])
+        times = self.times
+        k = np.searchsorted(times, t_s)
+        t = times[k:]
         a = np.asarray([row[wheel] for row in self.angles[k:]])
         return t, a
 
     def speed_over(self, wheel: int, window_s: float, offset_s: float = 0.0) -> float | None:
         """Mean speed of a wheel over ``window_s``, ending ``offset_s`` before the newest sample."""
-        if not self.times:
+        if not self._latch_times:
             return None
-        t = np.asarray(self.times)
+        t = self.times
         end = t[-1] - offset_s
         i1 = int(np.searchsorted(t, end, side="right")) - 1
         i0 = int(np.searchsorted(t, end - window_s))
@@ -337,7 +349,7 @@ def _open_loop_step(
         steady = late is not None and early is not None and abs(late) > 0.0
         if steady and abs(late - early) <= cfg.steady_change * abs(late):
             break
-    t = np.asarray(link.times[first:])
+    t = link.times[first:]
     a = np.asarray([row[wheel] for row in link.angles[first:]])
     link.command = (0.0,) * p.N_WHEELS
     return fit_step(t, a, duty, float(t[min(round(cfg.lead_s / cfg.period_s), t.size - 1)]))
