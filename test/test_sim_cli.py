@@ -202,7 +202,7 @@ def test_a_long_run_stops_on_a_signal_with_one_line(signum, code, word):
             "1",
             "0",
             "--duration",
-            "1e6",
+            "3000",  # long enough to be mid-run; 1e6 spends its first seconds allocating
         ],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,

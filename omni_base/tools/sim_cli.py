@@ -22,7 +22,9 @@ code 2.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
+import os
 import signal
 import sys
 import threading
@@ -433,32 +435,32 @@ def _calibrate(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int
     return 0
 
 
-class _TerminatedError(BaseException):
-    """SIGTERM, raised in the main thread: the run stops like Ctrl-C, without a traceback (a
-    BaseException, as KeyboardInterrupt is, so no `except Exception` on the way swallows it)."""
-
-
-def _terminate(_signum: int, _frame: object) -> NoReturn:
-    raise _TerminatedError
+def _stop_now(signum: int, _frame: object) -> NoReturn:
+    """Ctrl-C or SIGTERM: one line and 128 + signal, at once. An exception raised from here
+    could land where Python swallows it (an import lock's callback: seen under load, and the run
+    went on); omni-base-sim holds nothing that needs closing (its files are written at the end)."""
+    word = "interrupted" if signum == signal.SIGINT else "terminated"
+    with contextlib.suppress(Exception):  # a handler may interrupt a write to stdout itself
+        sys.stdout.flush()
+    os.write(2, f"omni-base-sim: {word}\n".encode())
+    os._exit(128 + signum)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """``omni-base-sim``: exit 0, 2 on bad input, 130 on Ctrl-C and 143 on SIGTERM (128 + signal,
-    as a shell reports a program stopped by it), each stop with one line, no traceback."""
-    previous = None
-    try:  # the handler goes in inside the try: a Ctrl-C right after it must be caught too
-        if threading.current_thread() is threading.main_thread():
-            previous = signal.signal(signal.SIGTERM, _terminate)
+    as a shell reports a program stopped by it), each stop with one line, no traceback. A SIGINT
+    the shell started it with ignored (a background job) stays ignored."""
+    previous: dict[int, object] = {}
+    if threading.current_thread() is threading.main_thread():
+        wanted = [signal.SIGTERM]
+        if signal.getsignal(signal.SIGINT) is not signal.SIG_IGN:
+            wanted.append(signal.SIGINT)
+        previous = {s: signal.signal(s, _stop_now) for s in wanted}
+    try:
         return _run_command(argv)
-    except KeyboardInterrupt:
-        print("omni-base-sim: interrupted", file=sys.stderr)
-        return 128 + signal.SIGINT
-    except _TerminatedError:
-        print("omni-base-sim: terminated", file=sys.stderr)
-        return 128 + signal.SIGTERM
-    finally:
-        if previous is not None:
-            signal.signal(signal.SIGTERM, previous)
+    finally:  # a caller in the same process (a test) gets its own handlers back
+        for s, handler in previous.items():
+            signal.signal(s, handler)
 
 
 def _run_command(argv: Sequence[str] | None) -> int:
