@@ -14,7 +14,6 @@ The simavr tests skip (with the reason) where simavr or avr-gcc is missing.
 
 from __future__ import annotations
 
-import contextlib
 import itertools
 import math
 import os
@@ -23,7 +22,6 @@ import struct
 import subprocess
 import sys
 import time
-import tty
 from dataclasses import fields
 from pathlib import Path
 
@@ -31,6 +29,7 @@ import numpy as np
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
+from test_simavr_harness import LockStep
 
 from omni_base.drivers import protocol as p
 from omni_base.drivers.simavr_board import (
@@ -167,35 +166,21 @@ def test_the_plant_channel_refuses_what_it_cannot_answer() -> None:
 
 
 # --- the harness's external-plant channel, on its own test program ------------------------------
-class ScriptedPlant:
+class ScriptedPlant(LockStep):
     """The harness in --lockstep --external-plant on test_board.elf; the 'model' turns each
     wheel at a fixed speed whatever the duty, so the edges it must produce are known."""
 
     SPEEDS = (10.0, -5.0, 2.5)
 
     def __init__(self, tmp_path: Path) -> None:
-        harness = locate_harness()
-        options = (str(harness), "--lockstep", "--external-plant", "--plant-step-us", "500")
-        if not TEST_PROGRAM.is_file():
-            pytest.skip(f"no {TEST_PROGRAM} (make -C firmware/sim needs avr-gcc)")
-        self.link = tmp_path / "board"
-        self.proc = subprocess.Popen(
-            [*options, "--link", str(self.link), str(TEST_PROGRAM)],
-            stdin=subprocess.PIPE,
-            stdout=subprocess.PIPE,
-            text=True,
-            bufsize=1,
-        )
-        self.proc.stdout.readline()
-        self.fd = os.open(self.link, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
-        tty.setraw(self.fd)
         self.requests: list[list[str]] = []
-        self.t_us = 0.0
+        super().__init__(tmp_path, "--external-plant", "--plant-step-us", "500")
 
     def angle(self, i: int, t_us: float) -> float:
         return self.SPEEDS[i] * t_us * 1e-6
 
     def command(self, line: str) -> str:
+        """A lock-step command, answering every plant request the harness makes meanwhile."""
         self.proc.stdin.write(line + "\n")
         self.proc.stdin.flush()
         while (answer := self.proc.stdout.readline().strip()).startswith("plant "):
@@ -207,33 +192,6 @@ class ScriptedPlant:
             self.proc.stdin.flush()
         assert not answer.startswith("error"), answer
         return answer
-
-    def run(self, seconds: float) -> None:
-        self.t_us += seconds * 1e6
-        self.command(f"run {self.t_us:.3f}")
-
-    def send(self, data: bytes) -> None:
-        os.write(self.fd, data)
-        time.sleep(0.005)  # the kernel hands pty bytes on asynchronously
-
-    def counts(self) -> tuple[tuple[int, ...], int]:
-        self.send(b"Cxxx")
-        reply = b""
-        for _ in range(100):
-            self.run(0.001)
-            time.sleep(0.001)
-            with contextlib.suppress(BlockingIOError):
-                reply += os.read(self.fd, 64)
-            if len(reply) >= 15:
-                break
-        assert reply[:1] == b"c", reply
-        *counts, errors = struct.unpack("<3iH", reply[1:15])
-        return tuple(counts), errors
-
-    def close(self) -> None:
-        os.close(self.fd)
-        self.command("quit")
-        self.proc.wait(timeout=5)
 
 
 def test_the_harness_turns_model_angles_into_edges_and_pins_into_model_inputs(
