@@ -61,6 +61,10 @@ class WheelPlant:
             if not (math.isfinite(value) and 0.0 <= value < 1.0):
                 raise ValueError(f"{name} must be in [0, 1), got {value!r}")
 
+    def top_speed_rad_s(self, max_duty: float = 1.0) -> float:
+        """The steady speed at full duty, K·(u_max − u_c): at the supply the fit was made at."""
+        return max(self.gain_rad_s_per_duty * (max_duty - self.coulomb_duty), 0.0)
+
     def steady_speed_rad_s(self, duty: float) -> float:
         """ω_ss at a constant duty (0 below breakaway)."""
         if abs(duty) <= self.breakaway_duty:
