@@ -6,8 +6,9 @@
 Declares the driver's parameters (so a params file's ``driver:`` section applies under the remap
 above: port, baud rate, encoder chain, geometry), takes the tool's own options (``--save FILE``,
 ``--check``, ``--kp``, ``--lifted``, ``--amplitudes``, ``--bandwidth``, ``--damping``) before
-``--ros-args``, runs once and exits: 0 done (or --check: safe), 1 refused (or unsafe), 2 no v1.1
-board or bad parameters. The same without ROS: ``python -m omni_base.drivers.tune --port …``.
+``--ros-args``, judges the driver's ``max_wheel_speed_rad_s`` (and the --save file's) against
+what the wheels reach, runs once and exits: 0 done (or --check: safe), 1 refused (or unsafe),
+2 no v1.1 board or bad parameters. Without ROS: ``python -m omni_base.drivers.tune --port …``.
 """
 
 from __future__ import annotations
@@ -32,13 +33,7 @@ def build_parser() -> argparse.ArgumentParser:
         "(port, encoder and geometry from the driver's parameters: --ros-args -r __node:=driver "
         "--params-file FILE).",
     )
-    ap.add_argument("--lifted", action="store_true", help="base on blocks: one wheel at a time")
-    ap.add_argument("--amplitudes", default="0.2,0.3,0.4", help="open-loop step duties")
-    ap.add_argument("--bandwidth", type=float, default=tune.DEFAULT_BANDWIDTH_RAD_S, help="ω_n")
-    ap.add_argument("--damping", type=float, default=tune.DEFAULT_DAMPING, help="ζ")
-    ap.add_argument("--save", metavar="FILE", help="merge the params snippet into FILE")
-    ap.add_argument("--check", action="store_true", help="measure the loop in effect only")
-    ap.add_argument("--kp", type=float, default=5.0, help="the controller's largest K_p (--check)")
+    tune.add_tool_options(ap)
     return ap
 
 
@@ -52,6 +47,8 @@ def run_from_values(
         # tune sets the gains itself: the driver's own are not sent at the handshake.
         serial = dataclasses.replace(serial_config_from_values(values), velocity_gains=None)
         config = tune.config_from_args(options)
+        # What runs now (this parameter) and what the --save file's two sections will run with.
+        limits = tune.speed_limits_in_effect(options.save, float(values["max_wheel_speed_rad_s"]))
     except ValueError as exc:
         emit(f"tune: {exc}")
         return tune.EXIT_NO_BOARD
@@ -62,7 +59,8 @@ def run_from_values(
         config,
         emit,
         save=options.save,
-        check_kp=options.kp if options.check else None,
+        check_kp=config.cascade_kp if options.check else None,
+        speed_limits=limits,
     )
 
 
