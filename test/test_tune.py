@@ -6,12 +6,13 @@ Host and board run in lock-step on one fake clock: the procedure's ``sleep(dt)``
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import pytest
 import yaml
 
-from omni_base.drivers import tune
+from omni_base.drivers import tune, tune_params, tune_steps
 from omni_base.drivers.emulator import BoardEmulator, EmulatorConfig
 from omni_base.drivers.serial_backend import SerialBackend, SerialConfig
 from omni_base.kinematics import BaseGeometry
@@ -229,7 +230,7 @@ def test_a_late_burst_of_reports_does_not_squeeze_the_time_axis() -> None:
     they would crowd together (a shorter τ); latch times on the board's clock keep their spacing."""
     from omni_base.drivers.backend import EncoderSample
 
-    link = tune._Link(None, 32, 1.0, clock=lambda: 0.0, sleep=lambda _dt: None, period_s=0.01)
+    link = tune_steps.Link(None, 32, 1.0, clock=lambda: 0.0, sleep=lambda _dt: None, period_s=0.01)
     for k in range(50):  # 10 ms apart on the board; the host stalls, then reads 40 within 50 ms
         host_s = 0.01 * k + 0.002 if k < 10 else 0.5 + 0.00125 * (k - 10)
         link._take(EncoderSample(host_s, (k, 0, 0), 0, board_time_s=7.0 + 0.01 * k))
@@ -237,3 +238,184 @@ def test_a_late_burst_of_reports_does_not_squeeze_the_time_axis() -> None:
     assert t[1:] - t[:-1] == pytest.approx([0.01] * 49, abs=1e-12)
     assert t[0] == pytest.approx(0.002, abs=1e-12)  # on the host clock, by the fastest report
     assert link.speed_over(0, 0.3) == pytest.approx(100.0, rel=1e-9)
+
+
+# --- the speed limit, the weak wheel, a stalled partner ----------------------------------------
+GEARED = (  # a 16 kg base on 50:1 gearboxes: its wheels top out at 12.46 rad/s at 12 V
+    "mass_kg=16",
+    "gear_ratio=50",
+    "torque_constant_nm_per_a=0.019",
+    "back_emf_v_s_per_rad=0.019",
+    "armature_resistance_ohm=2.5",
+)
+
+
+def test_tune_refuses_naming_a_stalled_partner_wheel(tmp_path: Path) -> None:
+    """On the floor wheel 1's step drives wheel 2 too: a stalled wheel 2 is named there (not
+    passed over, not blamed on wheel 1), without waiting for wheel 2's own identification."""
+    board = firmware_board(tmp_path)
+    board.stall_wheel(1)
+    try:
+        report, _lines, gains_after = run(board, dataclasses.replace(FAST, wheels=(0,)))
+    finally:
+        board.close()
+    assert not report.ok
+    assert report.refused.startswith("wheel 2 did not turn in wheel 1's step (duty -0.200")
+    assert "stalled" in report.refused
+    assert gains_after is not None and gains_after.gains == (0.0333, 0.02, 0.5)  # restored
+
+
+GEARED_GAINS = VelocityLoopGains(0.0794, 0.0483, 1.0945)
+
+
+def synthetic_report(plants, gains: VelocityLoopGains = GEARED_GAINS) -> tune.TuneReport:
+    """What run_tune leaves after identifying these plants (no board)."""
+    from omni_base.wheel_limits import compare_wheels, place_on_wheels
+
+    names = [f"wheel {i + 1}" for i in range(len(plants))]
+    placement = place_on_wheels(plants, 12.0, 0.7, 5.0)
+    return tune.TuneReport(
+        connected=True,
+        gains=gains,
+        bandwidth_rad_s=placement.bandwidth_rad_s,
+        wheels=[tune.WheelResult(i, plant=pl) for i, pl in enumerate(plants)],
+        comparison=compare_wheels(plants, names),
+    )
+
+
+def test_finish_warns_about_each_limit_above_the_safe_one_and_saves_it_in_both_sections(
+    tmp_path: Path,
+) -> None:
+    """The 16 kg 50:1 base (K 12.60, Coulomb 1.1 % duty: 12.46 rad/s at full duty) with the
+    shipped params file (both limits 30 rad/s): two warnings, and 9.9 rad/s (80 %) saved into
+    the driver: and controller: sections, the rest of the file kept."""
+    from omni_base.wheel_plant import WheelPlant
+
+    plant = WheelPlant(12.597, 0.095, 0.01096, 0.035)
+    report = synthetic_report([plant] * 3)
+    path = tmp_path / "my.yaml"
+    shipped = (REPO / "config" / "omni_base.yaml").read_text(encoding="utf-8")
+    path.write_text(shipped, encoding="utf-8")
+    limits = tune.speed_limits_in_effect(str(path))
+    assert limits == {
+        f"{path} driver: max_wheel_speed_rad_s": 30.0,
+        f"{path} controller: max_wheel_speed_rad_s": 30.0,
+    }
+    lines: list[str] = []
+    assert tune.finish(report, lines.append, str(path), None, limits) == tune.EXIT_OK
+    warnings = [line for line in lines if line.startswith("tune: warning: ")]
+    assert len(warnings) == 2
+    assert f"{path} driver: max_wheel_speed_rad_s = 30 rad/s is above" in warnings[0]
+    assert "set it to 9.9" in warnings[0]
+    data = yaml.safe_load(path.read_text(encoding="utf-8"))
+    assert data["driver"]["ros__parameters"]["max_wheel_speed_rad_s"] == 9.9
+    assert data["controller"]["ros__parameters"]["max_wheel_speed_rad_s"] == 9.9
+    assert data["controller"]["ros__parameters"]["wheel_loop_bandwidth_rad_s"] == round(
+        report.bandwidth_rad_s, 1
+    )
+    assert data["driver"]["ros__parameters"]["serial.velocity_loop.kff"] == 0.0794
+    assert data["controller"]["ros__parameters"]["kp"] == [5.0, 5.0, 5.0]
+    text = path.read_text(encoding="utf-8")
+    assert "must equal controller's max_wheel_speed_rad_s" in text  # the comment kept
+    assert any("max_wheel_speed_rad_s: 9.9" in line for line in lines)  # in the snippet
+    # Saved once, nothing more to warn about.
+    lines.clear()
+    tune.finish(report, lines.append, str(path), None, tune.speed_limits_in_effect(str(path)))
+    assert not [line for line in lines if "warning" in line]
+    assert path.read_text(encoding="utf-8") == text
+
+
+def test_save_keeps_a_lower_limit_the_file_has_in_both_sections(tmp_path: Path) -> None:
+    from omni_base.wheel_plant import WheelPlant
+
+    report = synthetic_report([WheelPlant(12.597, 0.095, 0.01096, 0.035)] * 3)
+    path = tmp_path / "my.yaml"
+    path.write_text("controller:\n  ros__parameters:\n    max_wheel_speed_rad_s: 8.0\n")
+    lines: list[str] = []
+    limits = tune.speed_limits_in_effect(str(path))
+    assert limits[f"{path} driver: max_wheel_speed_rad_s (not set: the default)"] == 30.0
+    assert tune.finish(report, lines.append, str(path), None, limits) == tune.EXIT_OK
+    data = yaml.safe_load(path.read_text(encoding="utf-8"))
+    assert data["driver"]["ros__parameters"]["max_wheel_speed_rad_s"] == 8.0
+    assert data["controller"]["ros__parameters"]["max_wheel_speed_rad_s"] == 8.0
+    assert any("the file's lower 8 kept" in line for line in lines)
+    assert sum("warning" in line for line in lines) == 1  # the driver's default 30
+
+
+def test_the_weak_wheel_and_a_cascade_it_cannot_meet_are_reported(tmp_path: Path) -> None:
+    from omni_base.wheel_plant import WheelPlant
+
+    good = WheelPlant(30.65, 0.53, 0.0437, 0.070)
+    worn = WheelPlant(30.60, 0.53, 0.0875, 0.140)
+    report = synthetic_report([good, good, worn])
+    assert report.comparison.weak == 2 and report.safe_max_wheel_speed_rad_s == 22.3
+    assert "wheel 3 is the weak one" in report.comparison.lines()[1]
+    report.warnings.append("cannot meet the cascade rule: wheel 3's loop ...")
+    lines: list[str] = []
+    assert tune.finish(report, lines.append, None, None, {"x": 22.3}) == tune.EXIT_OK
+    assert lines[0] == "tune: warning: cannot meet the cascade rule: wheel 3's loop ..."
+
+
+def test_kp_for_the_cascade_rule_comes_from_the_option_the_save_file_or_the_default(
+    tmp_path: Path,
+) -> None:
+    path = tmp_path / "my.yaml"
+    path.write_text("controller:\n  ros__parameters:\n    kp: [3.0, 3.0, 4.0]\n")
+    parse = tune.build_parser().parse_args
+    assert tune.config_from_args(parse(["--port", "x", "--save", str(path)])).cascade_kp == 4.0
+    assert (
+        tune.config_from_args(parse(["--port", "x", "--save", str(path), "--kp", "6"])).cascade_kp
+        == 6.0
+    )
+    assert tune.config_from_args(parse(["--port", "x"])).cascade_kp == 5.0
+    (tmp_path / "bad.yaml").write_text("- a list\n")
+    with pytest.raises(ValueError, match="a params file maps node names"):
+        tune.config_from_args(parse(["--port", "x", "--save", str(tmp_path / "bad.yaml")]))
+
+
+def test_the_defaults_tune_judges_are_the_parameters_defaults() -> None:
+    from omni_base.drivers import tune_params
+    from omni_base.nodes.plumbing.driver_parameters import DRIVER_PARAMS
+    from omni_base.nodes.plumbing.parameter_spec import CONTROLLER_PARAMS, defaults
+
+    speed = tune_params.DEFAULT_MAX_WHEEL_SPEED_RAD_S
+    assert defaults(DRIVER_PARAMS)["max_wheel_speed_rad_s"] == speed
+    assert defaults(CONTROLLER_PARAMS)["max_wheel_speed_rad_s"] == speed
+    assert defaults(CONTROLLER_PARAMS)["kp"] == (tune_params.DEFAULT_CONTROLLER_KP,) * 3
+
+
+def test_tune_on_a_16_kg_50_to_1_base_saves_a_limit_its_wheels_reach_and_meets_the_goal(
+    tmp_path: Path,
+) -> None:
+    """The twin (lock-step) of a base whose wheels top out at 12.46 rad/s: tune finds that
+    within 2 %, warns that the shipped limits (30 rad/s) are above it and saves 80 % of it;
+    with the saved params the goal (1.0 m, 0.5 m, 90°) is inside 2 mm / 0.2° within 5 s and
+    stays (with 30 rad/s it never got there in 15 s). Wheel 1 alone is identified, to keep the
+    test short (the three wheels are alike); bench/bench_tune.py runs all three, the 15 s goal,
+    its peak-to-peak and exp-6.3."""
+    from omni_base.sim.plant_params import load_plant_config
+    from omni_base.tools.twin_runs import GOAL, goal_figures, pose_loop
+
+    config = load_plant_config(options=GEARED)
+    top_true = config.steady_wheel_speed_rad_s(config.supply_voltage_v)
+    board = firmware_board(tmp_path, plant="dynamic", plant_config=config)
+    try:
+        report, _lines, _gains = run(board, dataclasses.replace(FAST, wheels=(0,)))
+    finally:
+        board.close()
+    assert report.ok, report.refused
+    assert report.wheels[0].plant.top_speed_rad_s() == pytest.approx(top_true, rel=0.02)
+    path = tmp_path / "my.yaml"
+    path.write_text((REPO / "config" / "omni_base.yaml").read_text(encoding="utf-8"))
+    lines: list[str] = []
+    limits = tune.speed_limits_in_effect(str(path))
+    assert tune.finish(report, lines.append, str(path), None, limits) == tune.EXIT_OK
+    assert sum("max_wheel_speed_rad_s = 30 rad/s is above" in line for line in lines) == 2
+    params = yaml.safe_load(path.read_text(encoding="utf-8"))
+    driver = params["driver"]["ros__parameters"]
+    limit = driver["max_wheel_speed_rad_s"]
+    assert params["controller"]["ros__parameters"]["max_wheel_speed_rad_s"] == limit
+    assert 0.78 * top_true <= limit <= 0.8 * top_true
+    gains = VelocityLoopGains(*(driver[k] for k in tune_params.GAIN_KEYS))
+    figures = goal_figures(pose_loop(config, gains, 6.0, goal=GOAL, max_wheel_speed_rad_s=limit))
+    assert figures.time_inside_s <= 5.0, figures.line()
