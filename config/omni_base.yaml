@@ -24,7 +24,7 @@ controller:
     law: pi                         # pi = eq. (15); saturated = eq. (16)
     saturation: [0.2, 0.2, 0.4]     # |sat(e)| of eq. (16): m, m, rad
     integral_limit: [5.0, 5.0, 5.0] # anti-windup clamp on ∫e
-    max_wheel_speed_rad_s: 30.0     # one scale factor for all wheels above this (errata 8)
+    max_wheel_speed_rad_s: 30.0     # one scale factor for all wheels above this (errata 8); tune --save: 80 % of what the slowest wheel reaches
     position_tolerance_m: 0.01      # goal_reached: within 1 cm ...
     heading_tolerance_deg: 1.0      # ... and 1°
     settle_speed_m_s: 0.01          # reached = settled: inside, slower than 1 cm/s

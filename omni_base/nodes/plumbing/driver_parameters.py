@@ -51,7 +51,7 @@ DRIVER_PARAMS: tuple[ParamSpec, ...] = (
         "max_wheel_speed_rad_s",
         30.0,
         "Wheel-speed limit (rad/s); all wheels scale by one factor (errata 8). Keep it equal to "
-        "the controller's.",
+        "the controller's and within what the wheels reach (`tune --save` writes both).",
         0.01,
         1000.0,
     ),

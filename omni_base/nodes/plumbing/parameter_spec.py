@@ -263,7 +263,8 @@ CONTROLLER_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec(
         "max_wheel_speed_rad_s",
         30.0,
-        "Wheel-speed limit (rad/s); all wheels scale by one factor (errata 8).",
+        "Wheel-speed limit (rad/s); all wheels scale by one factor (errata 8). Keep it within "
+        "what the wheels reach (`tune` prints it and `--save` writes it, with the driver's).",
         0.01,
         1000.0,
     ),
