@@ -419,3 +419,21 @@ def test_tune_on_a_16_kg_50_to_1_base_saves_a_limit_its_wheels_reach_and_meets_t
     gains = VelocityLoopGains(*(driver[k] for k in tune_params.GAIN_KEYS))
     figures = goal_figures(pose_loop(config, gains, 6.0, goal=GOAL, max_wheel_speed_rad_s=limit))
     assert figures.time_inside_s <= 5.0, figures.line()
+
+
+def test_the_node_judges_the_driver_s_parameter_where_the_save_file_differs(tmp_path: Path) -> None:
+    path = tmp_path / "my.yaml"
+    path.write_text("driver:\n  ros__parameters:\n    max_wheel_speed_rad_s: 12.0\n")
+    same = tune.speed_limits_in_effect(str(path), 12.0)
+    assert list(same) == [
+        f"{path} driver: max_wheel_speed_rad_s",
+        f"{path} controller: max_wheel_speed_rad_s (not set: the default)",
+    ]
+    other = tune.speed_limits_in_effect(str(path), 30.0)
+    assert other["the driver's parameter max_wheel_speed_rad_s"] == 30.0
+    assert tune.speed_limits_in_effect(None, 20.0) == {
+        "the driver's parameter max_wheel_speed_rad_s": 20.0
+    }
+    assert tune.speed_limits_in_effect(None) == {
+        "max_wheel_speed_rad_s (the driver's and controller's default)": 30.0
+    }

@@ -50,6 +50,7 @@ from omni_base.drivers.serial_backend import SerialBackend, SerialConfig
 from omni_base.drivers.tune_params import (
     DEFAULT_CONTROLLER_KP,
     DEFAULT_MAX_WHEEL_SPEED_RAD_S,
+    DRIVER_SECTION,
     SPEED_KEY,
     params_snippet,
     read_settings,
@@ -304,7 +305,8 @@ def speed_limits_in_effect(
     and controller: sections (what the next launch runs with), the driver's parameter (the ROS
     node: what runs now) where it differs, else the parameters' default."""
     limits = dict(read_settings(save).speed_limits) if save else {}
-    if driver_parameter_rad_s is not None and driver_parameter_rad_s not in limits.values():
+    in_file = [v for where, v in limits.items() if where.startswith(f"{save} {DRIVER_SECTION}:")]
+    if driver_parameter_rad_s is not None and [driver_parameter_rad_s] != in_file:
         limits[f"the driver's parameter {SPEED_KEY}"] = driver_parameter_rad_s
     if not limits:
         limits[f"{SPEED_KEY} (the driver's and controller's default)"] = (
