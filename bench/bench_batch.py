@@ -8,13 +8,17 @@ runs/s of both and the ratio, in CPU time of this process (steady on a shared ma
 wall time swings with the other processes) and in wall time, and the batch's memory peak
 (tracemalloc: numpy reports its buffers there) beside the process's peak RSS.
 
-Run: python bench/bench_batch.py [RUNS]
+``--plant dynamic`` measures the dynamic plant instead (``DynamicsCore``'s array path against
+``DynamicPlant``, no noise: every run is the same, so the check compares them), with the same
+figures.
+
+Run: python bench/bench_batch.py [RUNS] [--plant realistic|dynamic]
 """
 
 from __future__ import annotations
 
+import argparse
 import resource
-import sys
 import time
 import tracemalloc
 
@@ -24,35 +28,45 @@ from omni_base.control import ControllerConfig
 from omni_base.kinematics import BaseGeometry
 from omni_base.sim.batch import scenario_batch
 from omni_base.sim.closed_loop import run_case
+from omni_base.sim.dynamics import DynamicPlantConfig
 from omni_base.sim.scenarios import PAPER_BASE_RADIUS_M, SCENARIOS
 from omni_base.sim.simulation import PlantConfig
 
 GEOMETRY = BaseGeometry(base_radius_m=PAPER_BASE_RADIUS_M)
-SCALAR_RUNS = 3
+SCALAR_RUNS = 3  # (the dynamic plant: 1, its runs are all alike)
 
 
 def main() -> None:
-    runs = int(sys.argv[1]) if len(sys.argv) > 1 else 1000
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("runs", nargs="?", type=int, default=1000)
+    parser.add_argument("--plant", choices=("realistic", "dynamic"), default="realistic")
+    args = parser.parse_args()
+    runs, plant = args.runs, args.plant
     scenario = SCENARIOS["exp-6.3"]
     config = ControllerConfig()
-    print(f"exp-6.3, {scenario.duration_s:.0f} s at 1 kHz, realistic plant (ripple and slip on)")
+    what = "ripple and slip on" if plant == "realistic" else "default robot, board's loop"
+    print(f"exp-6.3, {scenario.duration_s:.0f} s at 1 kHz, {plant} plant ({what})")
+
+    def plant_config(seed: int) -> PlantConfig | DynamicPlantConfig:
+        return PlantConfig(seed=seed) if plant == "realistic" else DynamicPlantConfig()
 
     start, cpu = time.perf_counter(), time.process_time()
     scalar_rms = []
-    for seed in range(SCALAR_RUNS):
+    scalar_runs = SCALAR_RUNS if plant == "realistic" else 1
+    for seed in range(scalar_runs):
         case = run_case(
             GEOMETRY,
             config,
             scenario.start,
             trajectory=scenario.trajectory,
-            plant="realistic",
-            plant_config=PlantConfig(seed=seed),
+            plant=plant,
+            plant_config=plant_config(seed),
             rate_hz=1000.0,
             duration_s=scenario.duration_s,
         )
         scalar_rms.append(case.summary(is_trajectory=True).tracking_rms_m)
-    scalar_s = (time.perf_counter() - start) / SCALAR_RUNS
-    scalar_cpu = (time.process_time() - cpu) / SCALAR_RUNS
+    scalar_s = (time.perf_counter() - start) / scalar_runs
+    scalar_cpu = (time.process_time() - cpu) / scalar_runs
     print(
         f"  scalar closed loop : {scalar_cpu:8.3f} s CPU per run ({1.0 / scalar_cpu:8.2f} runs/s); "
         f"wall {scalar_s:.3f} s"
@@ -65,7 +79,7 @@ def main() -> None:
             config,
             np.tile(config.kp, (runs, 1)),
             np.tile(config.ki, (runs, 1)),
-            plant="realistic",
+            plant=plant,
             seed=0,
             rate_hz=1000.0,
             duration_s=duration_s,

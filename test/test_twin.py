@@ -165,6 +165,43 @@ def test_the_plant_channel_refuses_what_it_cannot_answer() -> None:
         twin.answer("plant 1000.000 1000.000 0 0 0 1")
 
 
+def test_the_twin_s_time_is_exact_however_long_it_runs() -> None:
+    """A 10-minute soak once stopped at 519.3 s: the model's time, summed in floats, had drifted
+    1 ns past a request. Now both ends count whole nanoseconds. Here the model's clock starts
+    at 5.8 days (where a float's resolution is 1e-10 s: the float bookkeeping failed this very
+    sequence at its 42nd tick) and the firmware's pattern is replayed: a 4 ms step per control
+    tick, cut 0.3-0.8 ms into it by the tick's new duties (on the 100 us grid), the driver
+    switched off and on now and then. Every request meets the model's time exactly."""
+    offset_ns = 500_000 * 10**9
+    base = TerminalDrivenBase(GEOMETRY)
+    base.core.t_ns = offset_ns
+    twin = TwinPlant(base)
+    rng = np.random.default_rng(7)
+    duty = (0.5, -0.3, 0.2)
+    t_us = offset_ns // 1000
+    fastest = 0.0
+    for tick in range(300):
+        enabled = tick % 50 < 45
+        twin.answer("plant {}.0000 4000.0000 {!r} {!r} {!r} {:d}".format(t_us, *duty, enabled))
+        assert base.t_ns == (t_us + 4000) * 1000 and twin.step_start_ns == t_us * 1000
+        cut_us = t_us + 100 * int(rng.integers(3, 9))
+        duty = tuple(float(v) for v in rng.uniform(-1.0, 1.0, 3))
+        twin.answer("plant {}.0000 4000.0000 {!r} {!r} {!r} {:d}".format(cut_us, *duty, enabled))
+        assert base.t_ns == (cut_us + 4000) * 1000 and twin.step_start_ns == cut_us * 1000
+        t_us = cut_us + 4000  # the next step starts where this one ends
+        fastest = max(fastest, *map(abs, base.wheel_speeds_rad_s))
+    assert twin.cuts == 300 and fastest > 1.0  # the wheels turned
+    with pytest.raises(ValueError, match="not a whole number of nanoseconds"):
+        twin.answer(f"plant {t_us}.0625 4000.0000 0 0 0 1")
+
+
+def test_the_dynamic_plant_s_clock_sums_its_steps_exactly() -> None:
+    plant = DynamicPlant(GEOMETRY)
+    for _ in range(3000):
+        plant.step((1.0, -1.0, 0.0), 0.001)  # 0.001 is no binary fraction: a float sum drifts
+    assert plant.t_ns == 3 * 10**9 and plant.t_s == 3.0
+
+
 # --- the harness's external-plant channel, on its own test program ------------------------------
 class ScriptedPlant(LockStep):
     """The harness in --lockstep --external-plant on test_board.elf; the 'model' turns each

@@ -473,7 +473,13 @@ static void start_model_timers(void)
         for (int i = 0; i < N_WHEELS; i++)
             start_segment(&wheels[i]);
     model_seg_start = avr->cycle;
-    avr_cycle_timer_register(avr, MODEL_STEP_CYCLES, model_timer, NULL);
+    /* The external plant's samples (and so its requests) stay on the 100 us grid of simulated
+     * time even after a reset at any cycle: every T_US is then a whole microsecond, which the
+     * model's integer-nanosecond clock takes exactly (docs/firmware-sim.md). */
+    avr_cycle_count_t first = MODEL_STEP_CYCLES;
+    if (ext_plant)
+        first -= avr->cycle % MODEL_STEP_CYCLES;
+    avr_cycle_timer_register(avr, first, model_timer, NULL);
     win_start_cycle = avr->cycle;
     win_start_sleep = sleep_cycles;
     avr_cycle_timer_register(avr, LOAD_WINDOW_CYCLES, load_timer, NULL);

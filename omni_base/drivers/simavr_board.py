@@ -46,6 +46,7 @@ import sys
 import time
 from collections.abc import Iterable
 from dataclasses import dataclass
+from decimal import Decimal, InvalidOperation
 from pathlib import Path
 
 from omni_base.drivers import protocol as p
@@ -314,7 +315,32 @@ PLANTS = ("first-order", "dynamic")
 # the scheduling waits of a busy machine) and the edges spread on a straight line inside it
 # stay within 0.2 mrad of the model's curve (a·h²/8 at 70 rad/s²).
 DEFAULT_PLANT_STEP_US = 4000
-_PLANT_EPS_S = 1e-9
+HARNESS_CLOCK_HZ = 16_000_000  # the simulated ATmega2560's clock: the harness counts its cycles
+
+
+def harness_us_to_ns(text: str) -> int:
+    """A time of the harness's channel (decimal microseconds, exact: its cycles are 1/16 us and
+    its plant requests whole microseconds) as whole nanoseconds, exactly; refuses anything else."""
+    try:
+        value = Decimal(text) * 1000
+    except InvalidOperation:
+        raise ValueError(f"not a time in microseconds: {text!r}") from None
+    if not value.is_finite() or value != value.to_integral_value():
+        raise ValueError(f"time {text} us is not a whole number of nanoseconds")
+    return int(value)
+
+
+def harness_cycles_to_ns(cycles: int) -> int:
+    """The harness's simulated time (CPU cycles) in nanoseconds, rounded down (a cycle is
+    62.5 ns; the model's steps themselves always start and end on whole microseconds)."""
+    return cycles * 1_000_000_000 // HARNESS_CLOCK_HZ
+
+
+def _ns_text(t_ns: int) -> str:
+    """Whole nanoseconds as exact decimal seconds (for messages)."""
+    sign = "-" if t_ns < 0 else ""
+    whole, fraction = divmod(abs(t_ns), 1_000_000_000)
+    return f"{sign}{whole}.{fraction:09d}"
 
 
 class TwinPlant:
@@ -325,13 +351,17 @@ class TwinPlant:
     the ``angles`` line: the wheel angles at both ends of the step, then the wheel speeds. A
     request inside the current step (the firmware changed its duties there) takes that step back
     to its start and replays it up to the request with its own inputs first.
+
+    Time is kept exactly, in whole nanoseconds (the harness's requests and step lengths are
+    whole microseconds, the model's clock counts integer ns): a request meets the model's time
+    to the nanosecond however long the twin runs, with no tolerance.
     """
 
     def __init__(self, base: TerminalDrivenBase) -> None:
         self.base = base
         self._snapshot: tuple | None = None
-        self._step_start_s = 0.0
-        self._step_end_s = 0.0
+        self._step_start_ns = 0
+        self._step_end_ns = 0
         self.requests = 0
         self.cuts = 0
 
@@ -343,39 +373,49 @@ class TwinPlant:
         return self._snapshot
 
     @property
+    def step_start_ns(self) -> int:
+        """Simulated time the current step began (its request), ns."""
+        return self._step_start_ns
+
+    @property
     def step_start_s(self) -> float:
         """Simulated time the current step began (its request), s."""
-        return self._step_start_s
+        return self._step_start_ns / 1e9
 
     def answer(self, line: str) -> str:
         """The answer line (no newline) to one request line."""
         fields = line.split()
         if len(fields) != 7 or fields[0] != "plant":
             raise ValueError(f"not a plant request: {line!r}")
-        t_s = float(fields[1]) / US_PER_S
-        step_s = float(fields[2]) / US_PER_S
+        t_ns = harness_us_to_ns(fields[1])
+        step_ns = harness_us_to_ns(fields[2])
+        if step_ns <= 0:
+            raise ValueError(f"plant request with a step of {fields[2]} us: expected > 0")
         duty = [float(v) for v in fields[3:6]]
         enabled = fields[6] != "0"
         base = self.base
         self.requests += 1
-        if t_s < self._step_start_s - _PLANT_EPS_S:
+        if t_ns < self._step_start_ns:
             raise ValueError(
-                f"plant request at {t_s} s, before the current step's start {self._step_start_s} s"
+                f"plant request at {_ns_text(t_ns)} s, before the current step's start "
+                f"{_ns_text(self._step_start_ns)} s"
             )
-        if self._snapshot is not None and t_s < self._step_end_s - _PLANT_EPS_S:
+        if self._snapshot is not None and t_ns < self._step_end_ns:
             self.cuts += 1
             base.restore(self._snapshot)
-            base.hold(t_s - self._step_start_s)
-        elif t_s < base.t_s - _PLANT_EPS_S:
-            raise ValueError(f"plant request at {t_s} s, before the model's {base.t_s} s")
+            base.hold_ns(t_ns - self._step_start_ns)
+        elif t_ns < base.t_ns:
+            raise ValueError(
+                f"plant request at {_ns_text(t_ns)} s, before the model's {_ns_text(base.t_ns)} s"
+            )
         else:
-            base.hold(t_s - base.t_s)  # up to the request with the inputs as they were
+            base.hold_ns(t_ns - base.t_ns)  # up to the request with the inputs as they were
         core = base.core
         start = core.wheel_angles[0].tolist() + core.wheel_speeds[0].tolist()  # (fast floats)
         base.drive(duty, enabled, 0.0)
         self._snapshot = base.save()
-        self._step_start_s, self._step_end_s = t_s, t_s + step_s
-        base.hold(step_s)
+        self._step_start_ns, self._step_end_ns = t_ns, t_ns + step_ns
+        base.hold_ns(step_ns)
         end = core.wheel_angles[0].tolist() + core.wheel_speeds[0].tolist()
         # angles at both ends, then speeds at both ends (the harness's cubic between them)
         values = start[:3] + end[:3] + start[3:] + end[3:]
@@ -586,13 +626,13 @@ class SimavrBoard:
         """The twin's model brought to the board's time (it may have stepped ahead of it: the
         harness asks for a whole step at once), on a copy so the twin itself is untouched."""
         assert self.plant is not None
-        behind_s = self.model.t_us / US_PER_S - self.plant.t_s
-        if behind_s >= 0.0:
+        now_ns = harness_cycles_to_ns(self.model.cycles)
+        if now_ns >= self.plant.t_ns:
             return self.plant
         view = TerminalDrivenBase(self.geometry, self.plant.config)
         assert self._twin is not None
         view.restore(self._twin.step_snapshot)
-        view.hold(self.model.t_us / US_PER_S - view.t_s)
+        view.hold_ns(now_ns - view.t_ns)
         return view
 
     @property

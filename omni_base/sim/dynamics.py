@@ -39,7 +39,7 @@ from omni_base.odometry import EncoderConfig
 from omni_base.velocity_loop import CONTROL_RATE_HZ, VelocityLoopGains, WheelVelocityLoop
 
 _ORIGIN = Pose2D(0.0, 0.0, 0.0)
-_EPS_S = 1e-12  # time comparisons: a tick due within this is due now
+NS_PER_S = 1_000_000_000
 _MAX_STICK_ITERATIONS = 5
 WIRE_SPEED_STEP_RAD_S = 1e-3  # the board receives int32 mrad/s (docs/serial-protocol.md)
 
@@ -226,6 +226,13 @@ def body_matrix(geometry: BaseGeometry) -> np.ndarray:
     return np.array([geometry.body_twist_from_wheels(unit) for unit in np.eye(n)]).T
 
 
+def seconds_to_ns(t_s: float) -> int:
+    """A duration in s as the model's clock counts it: whole nanoseconds (rounded)."""
+    if not math.isfinite(t_s):
+        raise ValueError(f"time must be finite, got {t_s!r}")
+    return round(t_s * NS_PER_S)
+
+
 def _per_run(value: object, runs: int, name: str) -> np.ndarray:
     array = np.broadcast_to(np.asarray(value, dtype=float), (runs,)).copy()
     if not np.all(np.isfinite(array)):
@@ -300,16 +307,21 @@ class DynamicsCore:
         self.targets = np.zeros((runs, n))
         self.saturated_ticks = np.zeros(runs, dtype=int)  # board ticks with any wheel at ±1 duty
         self.ticks = 0
-        self.t_s = 0.0
+        # The clock counts whole nanoseconds (a Python int: exact for any run length, where a
+        # float sum of steps drifts; the twin compares it with the harness's time exactly).
+        self.t_ns = 0
         self._tick = 0
-        self._tick_s = 1.0 / config.loop_rate_hz
+        self._tick_ns = seconds_to_ns(1.0 / config.loop_rate_hz)
+        self._substep_ns = seconds_to_ns(config.substep_s)
+        if self._substep_ns < 1 or self._tick_ns < 1:
+            raise ValueError("substep_s and 1/loop_rate_hz must be at least 1 ns")
         self._counts_per_rad = config.encoder.counts_per_wheel_rev / (2.0 * math.pi)
         self._offset = config.initial_encoder_count
         window = config.speed_window_ticks
         self._window = window
         self._history = np.repeat(self.counts()[:, :, None], window, axis=2)
         self._history_index = 0
-        self._speed_per_count = 1.0 / (self._counts_per_rad * window * self._tick_s)
+        self._speed_per_count = 1.0 / (self._counts_per_rad * window * (1.0 / config.loop_rate_hz))
 
     # --- encoder and board ---------------------------------------------------------------------
     def counts(self) -> np.ndarray:
@@ -337,46 +349,58 @@ class DynamicsCore:
         self.ticks += 1
 
     # --- time ----------------------------------------------------------------------------------
+    @property
+    def t_s(self) -> float:
+        """Simulated time, s (from the exact ``t_ns``)."""
+        return self.t_ns / NS_PER_S
+
     def advance(self, dt_s: float) -> None:
-        """Advance every run by dt_s: board ticks at their times, physics in substeps between."""
-        end = self.t_s + dt_s
-        substep = self.config.substep_s
-        while self.t_s < end - _EPS_S:
-            next_tick = self._tick * self._tick_s
-            if self.t_s >= next_tick - _EPS_S:
+        """Advance every run by dt_s (to the ns): board ticks at their times, substeps between."""
+        self.advance_ns(seconds_to_ns(dt_s))
+
+    def advance_ns(self, dt_ns: int) -> None:
+        """``advance`` by a whole number of nanoseconds: the clock ends exactly dt_ns later."""
+        end = self.t_ns + dt_ns
+        substep, tick = self._substep_ns, self._tick_ns
+        while self.t_ns < end:
+            next_tick = self._tick * tick
+            if self.t_ns >= next_tick:
                 self._board_tick()
                 self._tick += 1
-                next_tick = self._tick * self._tick_s
-            h = min(substep, next_tick - self.t_s, end - self.t_s)
-            self._physics(h)
-            self.t_s = end if end - self.t_s - h <= _EPS_S else self.t_s + h
+                next_tick += tick
+            h = min(substep, next_tick - self.t_ns, end - self.t_ns)
+            self._physics(h / NS_PER_S)
+            self.t_ns += h
 
     def advance_physics(self, dt_s: float) -> None:
-        """Advance by dt_s with ``duty`` and ``enabled`` held as they are: no board tick.
-
-        The entry point for a motor board outside the model (the firmware in simavr, the
+        """Advance by dt_s (to the ns) with ``duty`` and ``enabled`` held as they are: no board
+        tick. The entry point for a motor board outside the model (the firmware in simavr, the
         coupled twin of docs/firmware-sim.md): it sets the duties from its pins, this turns them
         into terminal voltages duty·V_supply (D4) and runs the same substeps as ``advance``.
         """
-        end = self.t_s + dt_s
-        substep = self.config.substep_s
-        while self.t_s < end - _EPS_S:
-            h = min(substep, end - self.t_s)
-            self._physics(h)
-            self.t_s = end if end - self.t_s - h <= _EPS_S else self.t_s + h
+        self.advance_physics_ns(seconds_to_ns(dt_s))
 
-    def save_state(self) -> tuple[np.ndarray | float, ...]:
-        """Pose, twist, wheels, stiction, inputs and time, for ``restore_state``."""
+    def advance_physics_ns(self, dt_ns: int) -> None:
+        """``advance_physics`` by a whole number of nanoseconds (exactly)."""
+        end = self.t_ns + dt_ns
+        substep = self._substep_ns
+        while self.t_ns < end:
+            h = min(substep, end - self.t_ns)
+            self._physics(h / NS_PER_S)
+            self.t_ns += h
+
+    def save_state(self) -> tuple[np.ndarray | int, ...]:
+        """Pose, twist, wheels, stiction, inputs and time (ns), for ``restore_state``."""
         arrays = (self.pose, self.twist, self.wheel_speeds, self.wheel_angles, self.stuck)
-        return (*(a.copy() for a in arrays), self.enabled.copy(), self.duty.copy(), self.t_s)
+        return (*(a.copy() for a in arrays), self.enabled.copy(), self.duty.copy(), self.t_ns)
 
-    def restore_state(self, state: tuple[np.ndarray | float, ...]) -> None:
+    def restore_state(self, state: tuple[np.ndarray | int, ...]) -> None:
         """Back to a ``save_state`` snapshot (the board-loop state is not part of it)."""
-        pose, twist, speeds, angles, stuck, enabled, duty, t_s = state
+        pose, twist, speeds, angles, stuck, enabled, duty, t_ns = state
         self.pose, self.twist = np.array(pose), np.array(twist)
         self.wheel_speeds, self.wheel_angles = np.array(speeds), np.array(angles)
         self.stuck, self.enabled, self.duty = np.array(stuck), np.array(enabled), np.array(duty)
-        self.t_s = float(t_s)  # type: ignore[arg-type]
+        self.t_ns = int(t_ns)  # type: ignore[call-overload]
 
     def _physics(self, h: float) -> None:
         """One substep of (D6)–(D8): trapezoidal linear terms, exact stick constraints."""
@@ -507,6 +531,11 @@ class DynamicPlant:
         return self._core.t_s
 
     @property
+    def t_ns(self) -> int:
+        """Simulated time in whole nanoseconds (exact: the steps are rounded to the ns)."""
+        return self._core.t_ns
+
+    @property
     def wheel_angles_rad(self) -> tuple[float, ...]:
         return tuple(float(a) for a in self._core.wheel_angles[0])
 
@@ -611,8 +640,13 @@ class TerminalDrivenBase:
             self.core.advance_physics(dt_s)
 
     def hold(self, dt_s: float) -> None:
-        """Advance ``dt_s`` with the inputs as they are."""
-        if dt_s <= 0.0:
+        """Advance ``dt_s`` (to the ns) with the inputs as they are."""
+        if dt_s > 0.0:
+            self.hold_ns(seconds_to_ns(dt_s))
+
+    def hold_ns(self, dt_ns: int) -> None:
+        """Advance exactly ``dt_ns`` nanoseconds with the inputs as they are."""
+        if dt_ns <= 0:
             return
         core = self.core
         if (
@@ -622,14 +656,14 @@ class TerminalDrivenBase:
         ):
             # At rest and undriven: every substep would solve to zero holding torque, keep the
             # wheels stuck (D5) and move nothing, so only the time moves (exactly).
-            core.t_s += dt_s
+            core.t_ns += dt_ns
             return
-        core.advance_physics(dt_s)
+        core.advance_physics_ns(dt_ns)
 
-    def save(self) -> tuple[np.ndarray | float, ...]:
+    def save(self) -> tuple[np.ndarray | int, ...]:
         return self.core.save_state()
 
-    def restore(self, state: tuple[np.ndarray | float, ...]) -> None:
+    def restore(self, state: tuple[np.ndarray | int, ...]) -> None:
         self.core.restore_state(state)
 
     @property
@@ -643,6 +677,11 @@ class TerminalDrivenBase:
     @property
     def t_s(self) -> float:
         return self.core.t_s
+
+    @property
+    def t_ns(self) -> int:
+        """Simulated time in whole nanoseconds (exact)."""
+        return self.core.t_ns
 
     @property
     def pose(self) -> Pose2D:
