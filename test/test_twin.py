@@ -56,6 +56,7 @@ TEST_PROGRAM = REPO_ROOT / "firmware" / "sim" / "build" / "test_board.elf"
 EDGES_PER_RAD = 1200 / (2 * math.pi)
 HEAVY = ("mass_kg=20", "viscous_friction_nm_s_per_rad=0.002", "coulomb_friction_nm=0.1")
 HEAVY += ("static_friction_nm=0.16",)
+WORN = ("coulomb_friction_nm=0.05,0.05,0.1", "static_friction_nm=0.08,0.08,0.16")
 TWIN_COMMAND = (sys.executable, "-m", "omni_base.drivers.simavr_board", "--plant", "dynamic")
 
 # Twin vs reference, over twin_compare.DEFAULT_SCENARIO (1.9 s: start, turn, reversal through
@@ -307,6 +308,19 @@ def test_the_same_for_a_heavier_robot_given_by_parameters_only() -> None:
     schedule = twin_compare.ScheduleCommander(twin_compare.DEFAULT_SCENARIO)
     light = twin_compare.run_reference(schedule, DynamicPlantConfig())
     assert np.abs(light.pose - result.reference.pose).max() > 0.05
+
+
+def test_the_same_for_a_base_with_a_worn_wheel_given_per_wheel() -> None:
+    """Wheel 3 with twice the Coulomb and static friction (options only, a list of three):
+    the twin follows the reference within the same bounds, and it is another robot."""
+    _simavr_or_skip()
+    worn = load_plant_config(options=WORN)
+    assert worn.coulomb_friction_nm == (0.05, 0.05, 0.1)
+    result = twin_compare.compare(config=worn)
+    _assert_close(result)
+    schedule = twin_compare.ScheduleCommander(twin_compare.DEFAULT_SCENARIO)
+    even = twin_compare.run_reference(schedule, DynamicPlantConfig())
+    assert np.abs(even.pose - result.reference.pose).max() > 0.01  # seen: 16 mm, 70 mrad
 
 
 def test_closed_loop_towards_a_goal_the_twin_equals_the_dynamic_plant() -> None:

@@ -422,14 +422,16 @@ def perturbation_values(
     fraction: float,
     rng: np.random.Generator,
 ) -> dict[str, np.ndarray]:
-    """Each perturbed parameter × (1 + U(−fraction, fraction)), independently per run."""
+    """Each perturbed parameter × (1 + U(−fraction, fraction)), independently per run (a
+    parameter given per wheel: one factor per run for all its wheels)."""
     if not (math.isfinite(fraction) and 0.0 <= fraction < 1.0):
         raise ValueError(f"perturbation fraction must be in [0, 1), got {fraction!r}")
     values = {}
     for name in PERTURBED[kind]:
         source = geometry if name in GEOMETRY_PERTURBED else plant_config
-        nominal = float(getattr(source, name))
-        values[name] = nominal * (1.0 + rng.uniform(-fraction, fraction, runs))
+        nominal = np.asarray(getattr(source, name), dtype=float)  # per wheel: one per wheel
+        factor = 1.0 + rng.uniform(-fraction, fraction, runs)
+        values[name] = nominal * (factor[:, None] if nominal.ndim else factor)
     if kind == "dynamic":  # breakaway never below the Coulomb level
         values["static_friction_nm"] = np.maximum(
             values["static_friction_nm"], values["coulomb_friction_nm"]

@@ -28,160 +28,24 @@ one base (B = 1) behind the same ``Plant`` interface as the kinematic plants.
 from __future__ import annotations
 
 import math
-import numbers
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
 
 import numpy as np
 
 from omni_base.kinematics import BaseGeometry, Pose2D, Velocity2D
-from omni_base.odometry import EncoderConfig
-from omni_base.velocity_loop import CONTROL_RATE_HZ, VelocityLoopGains, WheelVelocityLoop
+from omni_base.sim.dynamic_config import (  # (its users may import the config from here too)
+    NONNEGATIVE_PARAMETERS,
+    PER_WHEEL_PARAMETERS,
+    PHYSICAL_PARAMETERS,
+    DynamicPlantConfig,
+    wheel_label,
+)
+from omni_base.velocity_loop import VelocityLoopGains, WheelVelocityLoop
 
 _ORIGIN = Pose2D(0.0, 0.0, 0.0)
 NS_PER_S = 1_000_000_000
 _MAX_STICK_ITERATIONS = 5
 WIRE_SPEED_STEP_RAD_S = 1e-3  # the board receives int32 mrad/s (docs/serial-protocol.md)
-
-# Parameters that must be > 0 (the rest: >= 0); name → unit for the error message.
-_POSITIVE = (
-    "mass_kg",
-    "yaw_inertia_kg_m2",
-    "supply_voltage_v",
-    "armature_resistance_ohm",
-    "torque_constant_nm_per_a",
-    "back_emf_v_s_per_rad",
-    "gear_ratio",
-    "max_wheel_speed_rad_s",
-    "loop_rate_hz",
-    "substep_s",
-)
-_NONNEGATIVE = (
-    "armature_inductance_h",
-    "rotor_inertia_kg_m2",
-    "wheel_inertia_kg_m2",
-    "viscous_friction_nm_s_per_rad",
-    "coulomb_friction_nm",
-    "static_friction_nm",
-)
-# The per-run physical parameters a batch may perturb (all of _POSITIVE/_NONNEGATIVE but the
-# board's timing and limits, which are the firmware's).
-PHYSICAL_PARAMETERS: tuple[str, ...] = (
-    "mass_kg",
-    "yaw_inertia_kg_m2",
-    "supply_voltage_v",
-    "armature_resistance_ohm",
-    "torque_constant_nm_per_a",
-    "back_emf_v_s_per_rad",
-    "gear_ratio",
-    "rotor_inertia_kg_m2",
-    "wheel_inertia_kg_m2",
-    "viscous_friction_nm_s_per_rad",
-    "coulomb_friction_nm",
-    "static_friction_nm",
-)
-
-
-def _real(value: object) -> bool:
-    return not isinstance(value, bool) and isinstance(value, numbers.Real)
-
-
-@dataclass(frozen=True)
-class DynamicPlantConfig:
-    """Parameters of the dynamic plant (SI); defaults: a 12 V gear-motor base of the paper's size.
-
-    Sources (docs/design.md, "Default parameters"): L = 0.23 m and 300 ppr from the paper §6;
-    the 12 V supply, 30 rad/s limit, 250 Hz loop, 4-tick speed window and loop gains from the
-    board design (FIRMWARE-DESIGN, ``omni_base.velocity_loop``); everything else assumed, chosen so
-    the wheel's no-load speed at 12 V is ≈ 29 rad/s (the board's kff = 1/30 duty per rad/s).
-    """
-
-    mass_kg: float = 10.0  # assumed: frame, two 12 V batteries, PC, three motors
-    yaw_inertia_kg_m2: float = 0.4  # assumed: ≈ a 10 kg disc of radius 0.28 m
-    supply_voltage_v: float = 12.0  # board design: 12 V H-bridges
-    armature_resistance_ohm: float = 4.0  # assumed: 3 A stall at 12 V
-    armature_inductance_h: float = 2.5e-3  # assumed; neglected (τ_e = 0.6 ms, see design.md)
-    torque_constant_nm_per_a: float = 0.0127  # assumed; = k_e in SI for an ideal DC motor
-    back_emf_v_s_per_rad: float = 0.0127  # assumed: 945 rad/s (9000 rpm) no-load motor at 12 V
-    gear_ratio: float = 30.0  # assumed: motor turns per wheel turn
-    rotor_inertia_kg_m2: float = 3e-6  # assumed: small can motor
-    wheel_inertia_kg_m2: float = 3.75e-4  # assumed: 0.3 kg omni wheel of radius 0.05 m
-    viscous_friction_nm_s_per_rad: float = 1e-3  # assumed, at the wheel shaft
-    coulomb_friction_nm: float = 0.05  # assumed, at the wheel shaft (gearbox + rollers)
-    static_friction_nm: float = 0.08  # assumed breakaway torque: 6.7 % duty at 12 V
-    max_wheel_speed_rad_s: float = 30.0  # board: MAX_WHEEL_SPEED_MRAD_S, targets clamped to it
-    velocity_gains: VelocityLoopGains = field(default_factory=VelocityLoopGains)
-    loop_rate_hz: float = CONTROL_RATE_HZ  # board: CONTROL_RATE_HZ
-    speed_window_ticks: int = 4  # board: measured speed over the last 4 ticks (16 ms)
-    substep_s: float = 1e-3  # integrator substep (the physics, not the board)
-    encoder: EncoderConfig = field(default_factory=EncoderConfig)  # board default: gear 1
-    initial_encoder_count: int = 0
-
-    def __post_init__(self) -> None:
-        for name in _POSITIVE:
-            value = getattr(self, name)
-            if not (_real(value) and math.isfinite(value) and value > 0.0):
-                raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
-            object.__setattr__(self, name, float(value))
-        for name in _NONNEGATIVE:
-            value = getattr(self, name)
-            if not (_real(value) and math.isfinite(value) and value >= 0.0):
-                raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
-            object.__setattr__(self, name, float(value))
-        if self.static_friction_nm < self.coulomb_friction_nm:
-            raise ValueError(
-                f"static_friction_nm ({self.static_friction_nm}) must be >= coulomb_friction_nm "
-                f"({self.coulomb_friction_nm}): a wheel breaks away at the higher torque"
-            )
-        ticks = self.speed_window_ticks
-        if isinstance(ticks, bool) or not isinstance(ticks, numbers.Integral) or ticks < 1:
-            raise ValueError(f"speed_window_ticks must be an integer >= 1, got {ticks!r}")
-        if not isinstance(self.velocity_gains, VelocityLoopGains):
-            raise ValueError(f"velocity_gains must be VelocityLoopGains, got {self.velocity_gains}")
-        if not isinstance(self.encoder, EncoderConfig):
-            raise ValueError(f"encoder must be an EncoderConfig, got {self.encoder!r}")
-        count = self.initial_encoder_count
-        if isinstance(count, bool) or not isinstance(count, numbers.Integral):
-            raise ValueError(f"initial_encoder_count must be an integer, got {count!r}")
-
-    @property
-    def wheel_shaft_inertia_kg_m2(self) -> float:
-        """J_w = N²·J_rotor + J_wheel: what one wheel's drive train weighs at the wheel shaft."""
-        return self.gear_ratio**2 * self.rotor_inertia_kg_m2 + self.wheel_inertia_kg_m2
-
-    @property
-    def electrical_time_constant_s(self) -> float:
-        """τ_e = L_a / R_a, the lag the model neglects (design.md compares it with τ_m)."""
-        return self.armature_inductance_h / self.armature_resistance_ohm
-
-    @property
-    def stall_torque_nm(self) -> float:
-        """Wheel-shaft torque at full duty and standstill: N·k_t·V_supply/R_a."""
-        return (
-            self.gear_ratio
-            * self.torque_constant_nm_per_a
-            * self.supply_voltage_v
-            / self.armature_resistance_ohm
-        )
-
-    @property
-    def back_emf_damping_nm_s_per_rad(self) -> float:
-        """N²·k_t·k_e/R_a: the motor's own speed damping at the wheel shaft (terminals driven)."""
-        return (
-            self.gear_ratio**2
-            * self.torque_constant_nm_per_a
-            * self.back_emf_v_s_per_rad
-            / self.armature_resistance_ohm
-        )
-
-    def steady_wheel_speed_rad_s(self, voltage_v: float) -> float:
-        """Speed of a wheel held at ``voltage_v`` against its own friction, no load (D9)."""
-        drive = self.gear_ratio * self.torque_constant_nm_per_a / self.armature_resistance_ohm
-        push = drive * abs(voltage_v)
-        if push <= self.static_friction_nm:
-            return 0.0  # below breakaway: it never starts
-        damping = self.back_emf_damping_nm_s_per_rad + self.viscous_friction_nm_s_per_rad
-        return math.copysign((push - self.coulomb_friction_nm) / damping, voltage_v)
 
 
 def tuned_velocity_gains(
@@ -196,6 +60,8 @@ def tuned_velocity_gains(
     torque per unit duty g = N·k_t·V/R_a and the damping D = N²·k_t·k_e/R_a + b, the PI loop
     gives J·s² + (D + g·kp)·s + g·ki: kp = (2ζω_n·J − D)/g, ki = ω_n²·J/g; kff = N·k_e/V (the
     duty that holds a frictionless wheel at its target). Rounded to the wire's 1e-4 (SET_GAINS).
+    Wheels with their own motor parameters get the one set the board runs placed on the wheel
+    with the weakest drive (the smallest g: it needs the largest gains for the same poles).
     """
     if not (math.isfinite(bandwidth_rad_s) and bandwidth_rad_s > 0.0):
         raise ValueError(f"bandwidth_rad_s must be > 0, got {bandwidth_rad_s!r}")
@@ -204,11 +70,13 @@ def tuned_velocity_gains(
     core = DynamicsCore(geometry, config, np.zeros((1, 3)), lambda t, m: np.zeros_like(t))
     g_inverse = np.linalg.pinv(core.G[0])
     inertia = float(np.linalg.eigvalsh(g_inverse.T @ core.M[0] @ g_inverse).max())
-    gain = config.stall_torque_nm
-    damping_nm = config.back_emf_damping_nm_s_per_rad + config.viscous_friction_nm_s_per_rad
+    wheels = [config.for_wheel(i) for i in range(geometry.n_wheels)] if config.per_wheel else []
+    wheel = min(wheels, key=lambda c: c.stall_torque_nm) if wheels else config
+    gain = wheel.stall_torque_nm
+    damping_nm = wheel.back_emf_damping_nm_s_per_rad + wheel.viscous_friction_nm_s_per_rad
     kp = max((2.0 * damping * bandwidth_rad_s * inertia - damping_nm) / gain, 0.0)
     ki = bandwidth_rad_s**2 * inertia / gain
-    kff = config.gear_ratio * config.back_emf_v_s_per_rad / config.supply_voltage_v
+    kff = wheel.gear_ratio * wheel.back_emf_v_s_per_rad / wheel.supply_voltage_v  # type: ignore[operator]
     return VelocityLoopGains.from_wire(*VelocityLoopGains(kff=kff, kp=kp, ki=ki).to_wire())
 
 
@@ -240,10 +108,33 @@ def _per_run(value: object, runs: int, name: str) -> np.ndarray:
     return array
 
 
+def _per_wheel(value: object, runs: int, n: int, name: str, per_run: bool) -> np.ndarray:
+    """A per-wheel parameter as runs×n: a config's number or tuple (one per wheel), or a
+    ``parameters`` override (one number, one per run, or runs×n)."""
+    array = np.asarray(value, dtype=float)
+    if per_run and array.ndim == 1:
+        array = array[:, None]  # one value per run, for all its wheels
+    elif not per_run and array.ndim == 1 and array.shape[0] != n:
+        raise ValueError(f"{name} has {array.shape[0]} values, one per wheel, but the base has {n}")
+    try:
+        array = np.broadcast_to(array, (runs, n)).copy()
+    except ValueError:
+        raise ValueError(f"{name}: expected runs×wheels values, got shape {array.shape}") from None
+    if not np.all(np.isfinite(array)):
+        raise ValueError(f"{name} must be finite")
+    return array
+
+
+def _wheel_space(g: np.ndarray, per_wheel: np.ndarray) -> np.ndarray:
+    """Gᵀ·diag(x)·G per run: a per-wheel quantity (inertia, damping) seen by the body."""
+    return np.einsum("bki,bk,bkj->bij", g, per_wheel, g)
+
+
 class DynamicsCore:
     """B dynamic bases advanced together (numpy arrays; per-run physical parameters).
 
-    ``parameters`` may override any name of ``PHYSICAL_PARAMETERS`` with one value per run;
+    ``parameters`` may override any name of ``PHYSICAL_PARAMETERS`` with one value per run (a
+    per-wheel one, ``PER_WHEEL_PARAMETERS``, also with a B×n array: per run and wheel);
     ``motor_rows`` (B×n×3) may give each run its own wheel geometry G (default: ``geometry``'s).
     ``law(targets, measured) -> duty`` is the board's velocity loop for all B×n wheels.
     """
@@ -264,37 +155,49 @@ class DynamicsCore:
         self.runs, self.n = runs, n
         self.config = config
         self._law = law
-        values = {name: getattr(config, name) for name in PHYSICAL_PARAMETERS}
-        for name, value in (parameters or {}).items():
-            if name not in values:
-                raise ValueError(f"unknown dynamic parameter {name!r}")
-            values[name] = value
-        p = {name: _per_run(v, runs, name) for name, v in values.items()}
+        overrides = dict(parameters or {})
+        unknown = set(overrides) - set(PHYSICAL_PARAMETERS)
+        if unknown:
+            raise ValueError(f"unknown dynamic parameter {sorted(unknown)[0]!r}")
+        p: dict[str, np.ndarray] = {}
         for name in PHYSICAL_PARAMETERS:
-            low = 0.0 if name in _NONNEGATIVE else np.finfo(float).tiny
-            if np.any(p[name] < low):
-                raise ValueError(f"{name} out of range in a run: {p[name].min()!r}")
-        if np.any(p["static_friction_nm"] < p["coulomb_friction_nm"]):
-            raise ValueError("static_friction_nm must be >= coulomb_friction_nm in every run")
+            per_run = name in overrides
+            value = overrides[name] if per_run else getattr(config, name)
+            if name in PER_WHEEL_PARAMETERS:
+                p[name] = _per_wheel(value, runs, n, name, per_run)
+            else:
+                p[name] = _per_run(value, runs, name)
+            low = 0.0 if name in NONNEGATIVE_PARAMETERS else np.finfo(float).tiny
+            bad = np.argwhere(p[name] < low)
+            if bad.size:
+                where = wheel_label(name, int(bad[0][1])) if p[name].ndim == 2 else name
+                run = int(bad[0][0])
+                raise ValueError(f"{where} out of range in run {run}: {p[name][tuple(bad[0])]!r}")
+        below = np.argwhere(p["static_friction_nm"] < p["coulomb_friction_nm"])
+        if below.size:
+            wheel = wheel_label("static_friction_nm", int(below[0][1]))
+            raise ValueError(f"{wheel} must be >= coulomb_friction_nm in every run")
         if motor_rows is None:
             motor_rows = np.broadcast_to(motor_matrix(geometry), (runs, n, 3))
         self.G = np.array(motor_rows, dtype=float)
         self.GT = np.transpose(self.G, (0, 2, 1))
-        gtg = self.GT @ self.G
-        self._GtG = gtg
+        # Per run and wheel (B×n): each drive train's inertia, torque and damping (D3-D6).
         jw = p["gear_ratio"] ** 2 * p["rotor_inertia_kg_m2"] + p["wheel_inertia_kg_m2"]
         self.mass = p["mass_kg"]
         mb = np.zeros((runs, 3, 3))
         mb[:, 0, 0] = mb[:, 1, 1] = p["mass_kg"]
         mb[:, 2, 2] = p["yaw_inertia_kg_m2"]
-        self.M = mb + jw[:, None, None] * gtg  # (D6): reflected wheel inertias
+        self.M = mb + _wheel_space(self.G, jw)  # (D6): reflected wheel inertias
         drive = p["gear_ratio"] * p["torque_constant_nm_per_a"] / p["armature_resistance_ohm"]
-        self._drive_nm_per_v = drive
-        self._emf_damping = drive * p["gear_ratio"] * p["back_emf_v_s_per_rad"]
-        self._viscous = p["viscous_friction_nm_s_per_rad"]
-        self._coulomb = p["coulomb_friction_nm"][:, None]
-        self._static = p["static_friction_nm"][:, None]
-        self._supply_v = p["supply_voltage_v"]
+        emf_damping = drive * p["gear_ratio"] * p["back_emf_v_s_per_rad"]
+        viscous = p["viscous_friction_nm_s_per_rad"]
+        # Gᵀ·diag(D)·G of (D7) with the drivers on (back-EMF damping + viscous) and off (open
+        # terminals: viscous only), and the torque per unit duty N·k_t·V/R_a.
+        self._damping_on = _wheel_space(self.G, emf_damping + viscous)
+        self._damping_off = _wheel_space(self.G, viscous)
+        self._torque_per_duty = drive * p["supply_voltage_v"][:, None]
+        self._coulomb = p["coulomb_friction_nm"]
+        self._static = p["static_friction_nm"]
         # State.
         self.pose = poses.copy()
         self.twist = np.zeros((runs, 3))
@@ -407,13 +310,18 @@ class DynamicsCore:
         runs, n = self.runs, self.n
         v, w, stuck = self.twist, self.wheel_speeds, self.stuck.copy()
         enabled = self.enabled
-        damping = np.where(enabled, self._emf_damping, 0.0) + self._viscous  # (B,)
-        torque = np.where(enabled, self._drive_nm_per_v * self._supply_v, 0.0)[:, None] * self.duty
+        if enabled.all():
+            damping, torque = self._damping_on, self._torque_per_duty * self.duty
+        elif not enabled.any():
+            damping, torque = self._damping_off, np.zeros((runs, n))
+        else:
+            damping = np.where(enabled[:, None, None], self._damping_on, self._damping_off)
+            torque = np.where(enabled[:, None], self._torque_per_duty, 0.0) * self.duty
         coriolis = np.zeros((runs, 3, 3))
         mw = self.mass * v[:, 2]
         coriolis[:, 0, 1] = -mw
         coriolis[:, 1, 0] = mw
-        k = 0.5 * h * (coriolis + damping[:, None, None] * self._GtG)
+        k = 0.5 * h * (coriolis + damping)
         lhs = self.M + k
         base_rhs = np.einsum("bij,bj->bi", self.M - k, v)
         kkt = np.zeros((runs, 3 + n, 3 + n))

@@ -7,12 +7,16 @@ and anything not given keeps its default. The file is a flat mapping, e.g.::
     mass_kg: 20.0                       # kg
     viscous_friction_nm_s_per_rad: 2e-3 # N·m·s/rad at the wheel shaft
     coulomb_friction_nm: 0.1            # N·m
-    static_friction_nm: 0.16            # N·m, >= coulomb_friction_nm
+    static_friction_nm: [0.16, 0.16, 0.3]  # N·m, >= coulomb_friction_nm; wheel 3 is worn
 
-``config/dynamic_plant.yaml`` lists every key with its default. Options (``mass_kg=20``) are
-applied after the file. The board's own settings (loop rate, speed window, gains, wheel-speed
-clamp, encoder) are not plant parameters: on the twin the firmware decides them, and asking for
-one here is an error that says so.
+A motor's or drive train's parameter (``PER_WHEEL_PARAMETERS``) takes one number, meaning all
+three wheels, or a list of three, wheel 1 first; the base's own (mass, yaw inertia, the supply)
+take one number. ``config/dynamic_plant.yaml`` lists every key with its default. Options
+(``mass_kg=20``, ``static_friction_nm=0.16,0.16,0.3``) are applied after the file. The board's
+own settings (loop rate, speed window, gains, wheel-speed clamp, encoder) are not plant
+parameters: on the twin the firmware decides them, and asking for one here is an error that says
+so. A bad value is refused with its key, and the wheel for a list ("coulomb_friction_nm[wheel
+3] must be a finite number >= 0, got -1.0").
 """
 
 from __future__ import annotations
@@ -22,7 +26,13 @@ from collections.abc import Iterable, Mapping
 from dataclasses import replace
 from pathlib import Path
 
-from omni_base.sim.dynamics import PHYSICAL_PARAMETERS, DynamicPlantConfig
+from omni_base.sim.dynamic_config import (
+    PER_WHEEL_PARAMETERS,
+    PHYSICAL_PARAMETERS,
+    DynamicPlantConfig,
+    WheelValue,
+    wheel_label,
+)
 
 PLANT_PARAMETER_UNITS: dict[str, str] = {
     "mass_kg": "kg",
@@ -43,6 +53,7 @@ PLANT_PARAMETER_UNITS: dict[str, str] = {
 """Every key a parameter file or option may set, with its unit."""
 
 PLANT_PARAMETER_KEYS: tuple[str, ...] = tuple(PLANT_PARAMETER_UNITS)
+WHEELS = 3  # a per-wheel list: wheels 1, 2, 3 (the twin's firmware drives three)
 _BOARD_KEYS = (
     "max_wheel_speed_rad_s",
     "velocity_gains",
@@ -56,6 +67,27 @@ assert set(PHYSICAL_PARAMETERS) <= set(PLANT_PARAMETER_KEYS)
 
 class PlantParameterError(ValueError):
     """A parameter file or option that does not describe a plant (the message says why)."""
+
+
+def _value(key: str, value: object, where: str) -> WheelValue:
+    """One number, or for a per-wheel key a list of ``WHEELS`` ("a,b,c" or "[a, b, c]" in an
+    option's text)."""
+    shown = value
+    if isinstance(value, str) and "," in value:
+        value = [v.strip() for v in value.strip().removeprefix("[").removesuffix("]").split(",")]
+    if not isinstance(value, list | tuple):
+        return _number(key, value, where)
+    if key not in PER_WHEEL_PARAMETERS:
+        raise PlantParameterError(
+            f"{where}{key}: one number for the whole base, got {shown!r} (a list is for the "
+            f"motor and drive-train keys: {', '.join(PER_WHEEL_PARAMETERS)})"
+        )
+    if len(value) != WHEELS:
+        raise PlantParameterError(
+            f"{where}{key}: one number (every wheel) or a list of {WHEELS} (wheels 1 to "
+            f"{WHEELS}), got {len(value)} values: {shown!r}"
+        )
+    return tuple(_number(wheel_label(key, i), v, where) for i, v in enumerate(value))
 
 
 def _number(key: str, value: object, where: str) -> float:
@@ -85,18 +117,19 @@ def _check_key(key: str, where: str) -> None:
     )
 
 
-def parse_plant_param(text: str) -> tuple[str, float]:
-    """One ``key=value`` option, e.g. ``mass_kg=20``."""
+def parse_plant_param(text: str) -> tuple[str, WheelValue]:
+    """One ``key=value`` option, e.g. ``mass_kg=20`` or ``coulomb_friction_nm=0.05,0.05,0.1``."""
     key, sep, value = text.partition("=")
     key = key.strip()
     if not sep or not key:
         raise PlantParameterError(f"plant parameter {text!r}: expected KEY=VALUE, e.g. mass_kg=20")
     _check_key(key, "")
-    return key, _number(key, value.strip(), "")
+    return key, _value(key, value.strip(), "")
 
 
-def read_plant_parameters(path: str | Path) -> dict[str, float]:
-    """The parameters of a YAML file (a flat mapping of keys to numbers; empty: none)."""
+def read_plant_parameters(path: str | Path) -> dict[str, WheelValue]:
+    """The parameters of a YAML file (a flat mapping of keys to numbers or, per wheel, lists
+    of three; empty: none)."""
     try:
         import yaml
     except ImportError as exc:  # pragma: no cover - pyyaml is a dependency
@@ -115,12 +148,12 @@ def read_plant_parameters(path: str | Path) -> dict[str, float]:
     values = {}
     for key, value in document.items():
         _check_key(str(key), where)
-        values[str(key)] = _number(str(key), value, where)
+        values[str(key)] = _value(str(key), value, where)
     return values
 
 
 def with_plant_parameters(
-    base: DynamicPlantConfig, values: Mapping[str, float], where: str = ""
+    base: DynamicPlantConfig, values: Mapping[str, WheelValue], where: str = ""
 ) -> DynamicPlantConfig:
     """``base`` with these parameters replaced; the config's own checks name the bad value."""
     for key in values:
@@ -137,7 +170,7 @@ def load_plant_config(
     base: DynamicPlantConfig | None = None,
 ) -> DynamicPlantConfig:
     """A ``DynamicPlantConfig``: ``base`` (default: the defaults), then the file, then options."""
-    values: dict[str, float] = {}
+    values: dict[str, WheelValue] = {}
     if path is not None:
         values.update(read_plant_parameters(path))
     for option in options:
