@@ -272,3 +272,40 @@ def test_sim_driver_board_velocity_loop_choice() -> None:
     values["board_velocity_loop"] = "fast"
     with pytest.raises(ValueError, match="board_velocity_loop"):
         ps.plant_config_from_values(values)
+
+
+def test_a_stalled_wheel_is_held_at_rest_and_the_base_moves_on_under_it() -> None:
+    """DynamicsCore.stall_wheel: the wheel's speed is exactly 0 whatever its motor does, the
+    body's twist stays consistent with the wheels (ω = G·v, D1) and moves in what the constraint
+    leaves (with three wheels: the motion that turns the other two); released, the wheel is at
+    rest and breaks away again when its torque exceeds the static friction."""
+    from omni_base.sim.terminal_driven import TerminalDrivenBase
+
+    base = TerminalDrivenBase(GEOMETRY)
+    base.drive((0.6, -0.6, 0.3), True, 0.3)
+    assert min(map(abs, base.wheel_speeds_rad_s)) > 1.0
+    base.stall_wheel(2)
+    angle = base.wheel_angles_rad[2]
+    base.drive((0.6, -0.6, 1.0), True, 0.001)  # full push on the stalled wheel
+    stopped_at = base.wheel_angles_rad[2]
+    assert abs(stopped_at - angle) < 0.5 * 0.001 * 10.0  # half a substep of travel at most
+    start = base.pose
+    base.drive((0.6, -0.6, 1.0), True, 0.5)
+    core = base.core
+    assert base.wheel_speeds_rad_s[2] == 0.0 and base.wheel_angles_rad[2] == stopped_at
+    assert np.allclose(core.G[0] @ core.twist[0], core.wheel_speeds[0], atol=1e-12)
+    assert math.hypot(base.pose.x - start.x, base.pose.y - start.y) > 0.05
+    assert min(abs(w) for w in base.wheel_speeds_rad_s[:2]) > 1.0 and base.stalled_wheels[2]
+    copy = TerminalDrivenBase(GEOMETRY)
+    copy.restore(base.save())  # the stall is part of the state
+    assert copy.stalled_wheels == (False, False, True)
+    base.stall_wheel(2, False)
+    base.drive((0.6, -0.6, 1.0), True, 0.05)
+    assert abs(base.wheel_speeds_rad_s[2]) > 0.1 and not base.stalled_wheels[2]
+    with pytest.raises(IndexError, match="wheel index 3 out of range for 3 wheels"):
+        base.stall_wheel(3)
+    plant = DynamicPlant(GEOMETRY)
+    plant.stall_wheel(0)
+    for _ in range(100):
+        plant.step((5.0, 5.0, 5.0), 0.004)
+    assert plant.wheel_speeds_rad_s[0] == 0.0 and plant.duty[0] > 0.3  # the loop pushes on

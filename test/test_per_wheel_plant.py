@@ -26,11 +26,11 @@ from omni_base.sim.dynamics import (
     DynamicPlant,
     DynamicPlantConfig,
     DynamicsCore,
-    TerminalDrivenBase,
     tuned_velocity_gains,
 )
 from omni_base.sim.plant_params import PlantParameterError, load_plant_config
 from omni_base.sim.scenarios import SCENARIOS
+from omni_base.sim.terminal_driven import TerminalDrivenBase
 
 GEOMETRY = BaseGeometry()
 DEFAULT = DynamicPlantConfig()

@@ -41,7 +41,7 @@ from omni_base.drivers.simavr_board import (
     locate_harness,
 )
 from omni_base.kinematics import BaseGeometry
-from omni_base.sim.dynamics import DynamicPlant, DynamicPlantConfig, TerminalDrivenBase
+from omni_base.sim.dynamics import DynamicPlant, DynamicPlantConfig
 from omni_base.sim.plant_params import (
     PLANT_PARAMETER_KEYS,
     PlantParameterError,
@@ -49,6 +49,7 @@ from omni_base.sim.plant_params import (
     parse_plant_param,
     read_plant_parameters,
 )
+from omni_base.sim.terminal_driven import TerminalDrivenBase
 from omni_base.tools import twin_compare
 
 GEOMETRY = BaseGeometry()
@@ -364,8 +365,86 @@ def test_the_twin_s_board_surface_reports_the_model_and_a_reset_keeps_it(tmp_pat
         assert board.encoder_counts[0] < 200  # counting from 0 again
         assert board.plant.t_s >= 0.6 - 1e-9 and board.pose.theta > heading  # still turning
         assert not board.plant.enabled and 0.0 < max(board.wheel_speeds_rad_s) < max(turning)
-        with pytest.raises(ValueError, match="stall"):
-            board.stall_wheel(0)
+
+
+# --- a stalled wheel on the twin ------------------------------------------------------------------
+def test_a_wheel_stalled_during_a_goal_raises_stall_in_the_documented_time_and_the_driver_shows_it(
+    tmp_path: Path,
+) -> None:
+    """The firmware in simavr, the model, the real host stack (SerialBackend + BaseDriver on the
+    pty, the driver's default gains) and the paper's controller on the driver's odometry towards
+    a goal; wheel 2 stalls 1 s in. The model holds it at rest while the base moves on under that
+    constraint; the firmware raises STALL after the 0.3 s of docs/firmware.md (75 ticks below
+    10 % of the target, plus up to a 16 ms speed window still holding counts from before the
+    stall and the model's step); the driver shows it (WARN, "board fault: STALL") and keeps
+    commanding, as does the controller: neither drops the target. Released, it turns again and
+    STALL clears."""
+    _simavr_or_skip()
+    from omni_base.control import ControllerConfig, PoseController
+    from omni_base.drivers.base_driver import WARN, BaseDriver
+    from omni_base.drivers.serial_backend import SerialBackend, SerialConfig
+    from omni_base.kinematics import Pose2D
+    from omni_base.sim.dynamics import tuned_velocity_gains
+
+    link = str(tmp_path / "board")
+    board = SimavrBoard(link, GEOMETRY, plant="dynamic")
+    gains = tuned_velocity_gains(GEOMETRY, DynamicPlantConfig())
+    backend = SerialBackend(SerialConfig(port=link, velocity_gains=gains))
+    driver = BaseDriver(backend, GEOMETRY)
+    controller = PoseController(GEOMETRY, ControllerConfig(max_wheel_speed_rad_s=20.0))
+    controller.set_goal(Pose2D(1.0, 0.5, 0.5))
+    dt, stall_at, release_at = 0.005, 1.0, 1.6
+    t, raised, seen, cleared = 0.0, None, None, None
+    held: list[float] = []
+    try:
+        for k in range(1, round(2.0 / dt) + 1):
+            t = k * dt
+            estimate = driver.estimate
+            if estimate is not None and driver.connected:
+                wheels = controller.step(estimate.pose, t, dt)[0]
+                driver.set_wheel_command(wheels, t)
+            board.step(t)
+            driver.update(t)
+            if k == round(stall_at / dt):
+                speed = board.wheel_speeds_rad_s[1]
+                assert abs(board.targets_rad_s[1]) > 0.5 and abs(speed) > 1.0
+                board.stall_wheel(1)
+                angle = board.plant.wheel_angles_rad[1]
+            stalled = p.Fault.STALL in board.fault_flags
+            if stall_at < t < release_at:
+                if raised is None and stalled:
+                    raised = t
+                    pose = board.pose
+                if seen is None and "STALL" in backend.status().board_faults:
+                    seen = t
+                    diagnostics = driver.diagnostics(t)
+                    output = driver.output_wheel_speeds
+                if t > stall_at + 0.005:
+                    held.append(board.plant.wheel_angles_rad[1] - angle)
+            if k == round(release_at / dt):
+                assert stalled and abs(board.targets_rad_s[1]) > 0.5  # still commanded
+                moved = math.dist(board.pose[:2], pose[:2])
+                board.stall_wheel(1, False)
+            if t > release_at and cleared is None and not stalled:
+                cleared = t
+        speeds_after = board.wheel_speeds_rad_s
+    finally:
+        driver.close()
+        board.close()
+    assert raised is not None and seen is not None and cleared is not None
+    # the firmware: STALL 0.3 s after the wheel stopped counting, within a window and a step
+    # (seen: 0.315 s; the host 5 ms later, its next poll; 31 mm of motion while stalled)
+    assert 0.30 <= raised - stall_at <= 0.34, raised - stall_at
+    # the host sees it in the fault-change STATUS frame, the driver in its diagnostics
+    assert seen - raised <= 0.02
+    assert diagnostics.level == WARN and "board fault: STALL" in diagnostics.message
+    assert "STALL" in diagnostics.values["board_faults_now"].split()
+    assert abs(output[1]) > 0.5  # the driver keeps sending the controller's command
+    # the model: wheel 2 held exactly where it stalled, the base moving on with the others
+    assert held and max(map(abs, held)) < abs(speed) * 0.0045  # the model takes it within a step
+    assert held[-1] == held[len(held) // 2] and moved > 0.02
+    # released: it turns again, STALL clears
+    assert cleared - release_at < 0.1 and abs(speeds_after[1]) > 0.5
 
 
 # --- the real-time twin from the command line -----------------------------------------------------
@@ -409,6 +488,44 @@ def test_the_real_time_twin_serves_a_serial_host_and_stops_on_sigterm(tmp_path: 
     assert "twin:" in err and not link.exists()
 
 
+def test_the_real_time_twin_with_a_stalled_wheel_reports_stall(tmp_path: Path) -> None:
+    """``--stall-wheel 0`` (as the harness's own option): the model holds wheel 1 at rest from
+    the start; a host commanding it gets STALL in a STATUS frame while wheel 3 turns."""
+    _simavr_or_skip()
+    serial = pytest.importorskip("serial")
+    link = tmp_path / "board"
+    proc = subprocess.Popen(
+        [*TWIN_COMMAND, "--link", str(link), "--stall-wheel", "0"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert proc.stdout.readline().strip()
+        port = serial.Serial(str(link), 115200, timeout=0)
+        frames = p.FrameParser()
+        stall, counts, seq = False, None, 0
+        deadline = time.monotonic() + 30.0  # generous: two busy cores
+        port.write(p.encode_message(p.Hello(watchdog_ms=1000, report_period_ms=20), seq))
+        while time.monotonic() < deadline and not (stall and counts and counts[2] > 2**31):
+            seq = (seq + 1) % 256
+            port.write(p.encode_message(p.SetWheelVelocities.from_rad_s((10.0, 0.0, -10.0)), seq))
+            time.sleep(0.05)
+            for frame in frames.feed(port.read(4096)):
+                message = p.decode_message(frame)
+                if isinstance(message, p.Status):
+                    stall = stall or bool(message.fault_flags & p.Fault.STALL)
+                elif isinstance(message, p.EncoderReport):
+                    counts = message.counts
+        port.close()
+        assert stall and counts is not None
+        assert counts[0] == 0 and counts[2] > 2**31  # wheel 1 held, wheel 3 turning backwards
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=20)
+    assert proc.returncode == 0, err
+
+
 def test_bad_plant_parameters_stop_the_command_line_twin_with_the_reason() -> None:
     result = subprocess.run(
         [*TWIN_COMMAND, "--plant-param", "mass_kg=-3"],
@@ -418,6 +535,13 @@ def test_bad_plant_parameters_stop_the_command_line_twin_with_the_reason() -> No
     )
     assert result.returncode == 2
     assert "mass_kg must be a finite number > 0" in result.stderr
+
+
+def test_a_stall_option_out_of_range_stops_the_command_line_twin() -> None:
+    result = subprocess.run(
+        [*TWIN_COMMAND, "--stall-wheel", "3"], capture_output=True, text=True, timeout=60
+    )
+    assert result.returncode == 2 and "--stall-wheel: a wheel index 0..2" in result.stderr
 
 
 # --- plant parameters ---------------------------------------------------------------------------

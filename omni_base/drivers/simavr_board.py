@@ -52,9 +52,10 @@ from pathlib import Path
 from omni_base.drivers import protocol as p
 from omni_base.drivers.emulator import ByteFaults
 from omni_base.kinematics import BaseGeometry, Pose2D
-from omni_base.sim.dynamics import DynamicPlantConfig, TerminalDrivenBase
+from omni_base.sim.dynamics import DynamicPlantConfig, wheel_index
 from omni_base.sim.plant_params import PlantParameterError, load_plant_config
 from omni_base.sim.simulation import IdealPlant
+from omni_base.sim.terminal_driven import TerminalDrivenBase
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 HARNESS_ENV = "OMNI_BASE_SIM"  # path of the omni_base_sim binary
@@ -355,15 +356,26 @@ class TwinPlant:
     Time is kept exactly, in whole nanoseconds (the harness's requests and step lengths are
     whole microseconds, the model's clock counts integer ns): a request meets the model's time
     to the nanosecond however long the twin runs, with no tolerance.
+
+    ``stall_wheel`` stalls (or releases) a wheel of the model from the next request on: the
+    model has already answered the current step, and the harness asks again at the latest at
+    its end (one ``--plant-step-us``, 4 ms), sooner at the firmware's next duty change.
     """
 
     def __init__(self, base: TerminalDrivenBase) -> None:
         self.base = base
+        self._stalls: dict[int, bool] = {}  # wheel index -> stalled, from the next request on
         self._snapshot: tuple | None = None
         self._step_start_ns = 0
         self._step_end_ns = 0
         self.requests = 0
         self.cuts = 0
+
+    def stall_wheel(self, index: int, stalled: bool = True) -> None:
+        """Stall wheel ``index`` (0 = wheel 1) of the model, or release it, from the next
+        request on (the time the model then is at; see the class)."""
+        wheel_index(index, self.base.core.n)
+        self._stalls[index] = bool(stalled)
 
     @property
     def step_snapshot(self) -> tuple:
@@ -410,6 +422,9 @@ class TwinPlant:
             )
         else:
             base.hold_ns(t_ns - base.t_ns)  # up to the request with the inputs as they were
+        for index, stalled in self._stalls.items():  # from this request's time on
+            base.stall_wheel(index, stalled)
+        self._stalls.clear()
         core = base.core
         start = core.wheel_angles[0].tolist() + core.wheel_speeds[0].tolist()  # (fast floats)
         base.drive(duty, enabled, 0.0)
@@ -675,8 +690,13 @@ class SimavrBoard:
         self._last_angles = state.angles_rad
 
     def stall_wheel(self, index: int, stalled: bool = True) -> None:
-        if self.plant is not None:
-            raise ValueError("stall_wheel: the twin's dynamic model has no stalled-wheel fault")
+        """Stall wheel ``index`` (0 = wheel 1), or release it: the harness's motor stands still,
+        or on the twin the model holds that wheel at rest whatever its motor does, from the
+        model's next step on (within one plant step, 4 ms; ``TwinPlant.stall_wheel``)."""
+        if self._twin is not None:
+            self._twin.stall_wheel(index, stalled)
+            return
+        wheel_index(index, 3)
         self._command(f"stall {index + 1} {int(stalled)}")
 
     @property
@@ -814,6 +834,15 @@ def _twin_parser() -> argparse.ArgumentParser:
         default=DEFAULT_PLANT_STEP_US,
         help="the model's step in us (a multiple of 100; default %(default)s)",
     )
+    parser.add_argument(
+        "--stall-wheel",
+        type=int,
+        action="append",
+        default=[],
+        metavar="I",
+        help="wheel I (0..2) stalled from the start (repeatable); with --plant dynamic the model "
+        "holds it at rest whatever its motor does, else the harness's motor stands still",
+    )
     return parser
 
 
@@ -824,10 +853,14 @@ def run_twin_real_time(
     config: DynamicPlantConfig,
     step_us: int = DEFAULT_PLANT_STEP_US,
     geometry: BaseGeometry | None = None,
+    stalled: Iterable[int] = (),
 ) -> int:
     """The coupled twin in real time: the harness paces the firmware against the wall clock and
-    this process answers its model steps until it exits (SIGINT/SIGTERM are passed on to it)."""
+    this process answers its model steps until it exits (SIGINT/SIGTERM are passed on to it).
+    ``stalled``: wheel indices (0 = wheel 1) the model holds at rest from the start."""
     base = TerminalDrivenBase(geometry or BaseGeometry(), config)
+    for index in stalled:
+        base.stall_wheel(index)
     twin = TwinPlant(base)
     args = [str(harness), *harness_args, "--external-plant", "--plant-step-us", str(step_us)]
     proc = subprocess.Popen(
@@ -909,6 +942,11 @@ def main(argv: list[str] | None = None) -> int:
     if options.plant_step_us < 100 or options.plant_step_us % 100:
         print("--plant-step-us must be a multiple of 100 (us)", file=sys.stderr)
         return 2
+    if any(not 0 <= i <= 2 for i in options.stall_wheel):
+        print(f"--stall-wheel: a wheel index 0..2, got {options.stall_wheel}", file=sys.stderr)
+        return 2
+    if options.plant != "dynamic":  # the harness's own motors stall themselves
+        rest += [arg for i in options.stall_wheel for arg in ("--stall-wheel", str(i))]
     try:
         harness, firmware = locate_harness(), locate_firmware()
     except SimavrUnavailableError as exc:
@@ -917,7 +955,9 @@ def main(argv: list[str] | None = None) -> int:
     if options.help:
         return subprocess.call([str(harness), "--help"])
     if options.plant == "dynamic":
-        return run_twin_real_time(harness, firmware, rest, config, options.plant_step_us)
+        return run_twin_real_time(
+            harness, firmware, rest, config, options.plant_step_us, stalled=options.stall_wheel
+        )
     os.execv(harness, [str(harness), *rest, str(firmware)])
     return 0  # not reached
 

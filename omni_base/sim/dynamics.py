@@ -22,7 +22,9 @@ runs the board's velocity loop, ``omni_base.velocity_loop`` (the one definition,
 firmware's C), whose ``ArrayVelocityLoop`` is the same law on numpy arrays for the batch runner.
 
 ``DynamicsCore`` advances B bases at once as numpy arrays (per-run parameters); ``DynamicPlant`` is
-one base (B = 1) behind the same ``Plant`` interface as the kinematic plants.
+one base (B = 1) behind the same ``Plant`` interface as the kinematic plants;
+``omni_base.sim.terminal_driven.TerminalDrivenBase`` is one base driven at its motor terminals
+(the coupled twin's model).
 """
 
 from __future__ import annotations
@@ -204,6 +206,9 @@ class DynamicsCore:
         self.wheel_speeds = np.zeros((runs, n))
         self.wheel_angles = np.zeros((runs, n))
         self.stuck = np.ones((runs, n), dtype=bool)  # at rest at power-up
+        # Stalled wheels (a jammed gearbox, an obstacle): held at rest whatever the torque, the
+        # others and the base moving on under that constraint (``stall_wheel``).
+        self.locked = np.zeros((runs, n), dtype=bool)
         self.enabled = np.ones(runs, dtype=bool)
         self.duty = np.zeros((runs, n))
         self.duty_override: np.ndarray | None = None
@@ -293,22 +298,36 @@ class DynamicsCore:
             self.t_ns += h
 
     def save_state(self) -> tuple[np.ndarray | int, ...]:
-        """Pose, twist, wheels, stiction, inputs and time (ns), for ``restore_state``."""
+        """Pose, twist, wheels, stiction, inputs, time (ns) and stalls, for ``restore_state``."""
         arrays = (self.pose, self.twist, self.wheel_speeds, self.wheel_angles, self.stuck)
-        return (*(a.copy() for a in arrays), self.enabled.copy(), self.duty.copy(), self.t_ns)
+        inputs = (self.enabled.copy(), self.duty.copy())
+        return (*(a.copy() for a in arrays), *inputs, self.t_ns, self.locked.copy())
 
     def restore_state(self, state: tuple[np.ndarray | int, ...]) -> None:
         """Back to a ``save_state`` snapshot (the board-loop state is not part of it)."""
-        pose, twist, speeds, angles, stuck, enabled, duty, t_ns = state
+        pose, twist, speeds, angles, stuck, enabled, duty, t_ns, locked = state
         self.pose, self.twist = np.array(pose), np.array(twist)
         self.wheel_speeds, self.wheel_angles = np.array(speeds), np.array(angles)
         self.stuck, self.enabled, self.duty = np.array(stuck), np.array(enabled), np.array(duty)
         self.t_ns = int(t_ns)  # type: ignore[call-overload]
+        self.locked = np.array(locked)
+
+    def stall_wheel(self, run: int, index: int, stalled: bool = True) -> None:
+        """Stall wheel ``index`` (0 = wheel 1) of run ``run`` from now on, or release it. A
+        stalled wheel is held at ω = 0 by a constraint whose torque has no limit, the others
+        and the body moving on under it (D7: always in the stuck set S); a turning wheel stops
+        within the next substep, with the impulse that takes. Released, it is a wheel at rest:
+        static friction holds it until its torque breaks it away (D8)."""
+        if not (0 <= run < self.runs and 0 <= index < self.n):
+            raise IndexError(f"no wheel {index} in run {run} ({self.runs} runs of {self.n} wheels)")
+        self.locked[run, index] = bool(stalled)
 
     def _physics(self, h: float) -> None:
         """One substep of (D6)–(D8): trapezoidal linear terms, exact stick constraints."""
         runs, n = self.runs, self.n
-        v, w, stuck = self.twist, self.wheel_speeds, self.stuck.copy()
+        v, w = self.twist, self.wheel_speeds
+        locked = self.locked
+        stuck = self.stuck | locked
         enabled = self.enabled
         if enabled.all():
             damping, torque = self._damping_on, self._torque_per_duty * self.duty
@@ -342,7 +361,7 @@ class DynamicsCore:
             w_new = np.einsum("bij,bj->bi", self.G, v_new)
             # Stuck wheels whose holding torque exceeds breakaway start to turn that way; moving
             # wheels that reach or cross zero in the substep stop and are checked for sticking.
-            breakaway = stuck & (np.abs(holding) > self._static)
+            breakaway = stuck & (np.abs(holding) > self._static) & ~locked
             arrives = free & (w_new * friction_sign <= 0.0)
             if not (breakaway.any() or arrives.any()):
                 break
@@ -373,6 +392,15 @@ def _advance_poses(pose: np.ndarray, displacement: np.ndarray) -> None:
     pose[:, 0] += (c * dx_b - s * dy_b) * scale
     pose[:, 1] += (s * dx_b + c * dy_b) * scale
     pose[:, 2] += dtheta
+
+
+def wheel_index(index: int, n: int) -> int:
+    """A wheel index (0 = wheel 1) checked against n wheels."""
+    if isinstance(index, bool) or not isinstance(index, int):
+        raise TypeError(f"wheel index must be an integer, got {index!r}")
+    if not 0 <= index < n:
+        raise IndexError(f"wheel index {index} out of range for {n} wheels")
+    return index
 
 
 def _scalar_law(loops: list[WheelVelocityLoop]) -> VelocityLaw:
@@ -478,6 +506,15 @@ class DynamicPlant:
         """The H-bridge enable: disabled outputs are open, no current flows (the wheels coast)."""
         self._core.enabled[:] = bool(enabled)
 
+    def stall_wheel(self, index: int, stalled: bool = True) -> None:
+        """Fault hook: hold wheel ``index`` (0 = wheel 1) at rest, whatever its motor does, or
+        release it (``DynamicsCore.stall_wheel``)."""
+        self._core.stall_wheel(0, wheel_index(index, self._n), stalled)
+
+    @property
+    def stalled_wheels(self) -> tuple[bool, ...]:
+        return tuple(bool(s) for s in self._core.locked[0])
+
     def set_duty_override(self, duty: Sequence[float] | None) -> None:
         """Open loop: hold these duties (clamped to ±1) instead of the board's loop; None: end."""
         if duty is None:
@@ -501,109 +538,3 @@ class DynamicPlant:
         self._core.set_targets(np.array([commands]))
         if dt_s > 0.0:
             self._core.advance(dt_s)
-
-
-def _no_board_loop(targets: np.ndarray, measured: np.ndarray) -> np.ndarray:
-    raise RuntimeError("a terminal-driven base has no board loop: its duties are set from outside")
-
-
-class TerminalDrivenBase:
-    """One dynamic base driven at its motor terminals: the board and its loop are outside.
-
-    The plant of ``DynamicPlant`` (the same ``DynamicsCore`` physics, D1–D9) without the Python
-    rendering of the board: whoever drives it, the firmware in simavr for the coupled twin,
-    gives per wheel the signed PWM duty (duty × direction, so the terminal voltage is
-    duty·V_supply, D4) and the driver enable (off: the terminals are open, the wheels coast), and
-    reads the wheel angles back. ``save``/``restore`` let the driver take back part of a step
-    when its inputs change inside it.
-    """
-
-    def __init__(
-        self,
-        geometry: BaseGeometry,
-        config: DynamicPlantConfig | None = None,
-        pose: Pose2D = _ORIGIN,
-    ) -> None:
-        config = DynamicPlantConfig() if config is None else config
-        if not isinstance(config, DynamicPlantConfig):
-            raise TypeError(f"config must be a DynamicPlantConfig, got {config!r}")
-        start = [float(v) for v in pose]
-        if not all(math.isfinite(v) for v in start):
-            raise ValueError(f"pose must be finite, got {pose!r}")
-        self.geometry = geometry
-        self.config = config
-        self.core = DynamicsCore(geometry, config, np.array([start]), _no_board_loop)
-        self.core.enabled[:] = False  # a board at power-up holds its drivers off
-
-    def drive(self, duty: Sequence[float], enabled: bool, dt_s: float) -> None:
-        """Hold these signed duties (clamped to ±1) and the enable for ``dt_s`` seconds."""
-        values = np.array([[float(d) for d in duty]])
-        if values.shape != (1, self.core.n) or not np.all(np.isfinite(values)):
-            raise ValueError(f"expected {self.core.n} finite duties, got {duty!r}")
-        if not 0.0 <= dt_s < math.inf:
-            raise ValueError(f"dt_s must be finite and >= 0, got {dt_s!r}")
-        self.core.duty = np.clip(values, -1.0, 1.0)
-        self.core.enabled[:] = bool(enabled)
-        if dt_s > 0.0:
-            self.core.advance_physics(dt_s)
-
-    def hold(self, dt_s: float) -> None:
-        """Advance ``dt_s`` (to the ns) with the inputs as they are."""
-        if dt_s > 0.0:
-            self.hold_ns(seconds_to_ns(dt_s))
-
-    def hold_ns(self, dt_ns: int) -> None:
-        """Advance exactly ``dt_ns`` nanoseconds with the inputs as they are."""
-        if dt_ns <= 0:
-            return
-        core = self.core
-        if (
-            core.stuck.all()
-            and not core.twist.any()
-            and not (core.enabled.any() and core.duty.any())
-        ):
-            # At rest and undriven: every substep would solve to zero holding torque, keep the
-            # wheels stuck (D5) and move nothing, so only the time moves (exactly).
-            core.t_ns += dt_ns
-            return
-        core.advance_physics_ns(dt_ns)
-
-    def save(self) -> tuple[np.ndarray | int, ...]:
-        return self.core.save_state()
-
-    def restore(self, state: tuple[np.ndarray | int, ...]) -> None:
-        self.core.restore_state(state)
-
-    @property
-    def duty(self) -> tuple[float, ...]:
-        return tuple(float(d) for d in self.core.duty[0])
-
-    @property
-    def enabled(self) -> bool:
-        return bool(self.core.enabled[0])
-
-    @property
-    def t_s(self) -> float:
-        return self.core.t_s
-
-    @property
-    def t_ns(self) -> int:
-        """Simulated time in whole nanoseconds (exact)."""
-        return self.core.t_ns
-
-    @property
-    def pose(self) -> Pose2D:
-        """True pose (world frame, heading unwrapped)."""
-        return Pose2D(*(float(v) for v in self.core.pose[0]))
-
-    @property
-    def body_twist(self) -> Velocity2D:
-        return Velocity2D(*(float(v) for v in self.core.twist[0]))
-
-    @property
-    def wheel_angles_rad(self) -> tuple[float, ...]:
-        return tuple(float(a) for a in self.core.wheel_angles[0])
-
-    @property
-    def wheel_speeds_rad_s(self) -> tuple[float, ...]:
-        return tuple(float(w) for w in self.core.wheel_speeds[0])
