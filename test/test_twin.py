@@ -41,7 +41,7 @@ from omni_base.drivers.simavr_board import (
     locate_harness,
 )
 from omni_base.kinematics import BaseGeometry
-from omni_base.sim.dynamics import DynamicPlant, DynamicPlantConfig, TerminalDrivenBase
+from omni_base.sim.dynamics import DynamicPlant, DynamicPlantConfig
 from omni_base.sim.plant_params import (
     PLANT_PARAMETER_KEYS,
     PlantParameterError,
@@ -49,6 +49,7 @@ from omni_base.sim.plant_params import (
     parse_plant_param,
     read_plant_parameters,
 )
+from omni_base.sim.terminal_driven import TerminalDrivenBase
 from omni_base.tools import twin_compare
 
 GEOMETRY = BaseGeometry()
@@ -56,6 +57,7 @@ TEST_PROGRAM = REPO_ROOT / "firmware" / "sim" / "build" / "test_board.elf"
 EDGES_PER_RAD = 1200 / (2 * math.pi)
 HEAVY = ("mass_kg=20", "viscous_friction_nm_s_per_rad=0.002", "coulomb_friction_nm=0.1")
 HEAVY += ("static_friction_nm=0.16",)
+WORN = ("coulomb_friction_nm=0.05,0.05,0.1", "static_friction_nm=0.08,0.08,0.16")
 TWIN_COMMAND = (sys.executable, "-m", "omni_base.drivers.simavr_board", "--plant", "dynamic")
 
 # Twin vs reference, over twin_compare.DEFAULT_SCENARIO (1.9 s: start, turn, reversal through
@@ -165,6 +167,43 @@ def test_the_plant_channel_refuses_what_it_cannot_answer() -> None:
         twin.answer("plant 1000.000 1000.000 0 0 0 1")
 
 
+def test_the_twin_s_time_is_exact_however_long_it_runs() -> None:
+    """A 10-minute soak once stopped at 519.3 s: the model's time, summed in floats, had drifted
+    1 ns past a request. Now both ends count whole nanoseconds. Here the model's clock starts
+    at 5.8 days (where a float's resolution is 1e-10 s: the float bookkeeping failed this very
+    sequence at its 42nd tick) and the firmware's pattern is replayed: a 4 ms step per control
+    tick, cut 0.3-0.8 ms into it by the tick's new duties (on the 100 us grid), the driver
+    switched off and on now and then. Every request meets the model's time exactly."""
+    offset_ns = 500_000 * 10**9
+    base = TerminalDrivenBase(GEOMETRY)
+    base.core.t_ns = offset_ns
+    twin = TwinPlant(base)
+    rng = np.random.default_rng(7)
+    duty = (0.5, -0.3, 0.2)
+    t_us = offset_ns // 1000
+    fastest = 0.0
+    for tick in range(300):
+        enabled = tick % 50 < 45
+        twin.answer("plant {}.0000 4000.0000 {!r} {!r} {!r} {:d}".format(t_us, *duty, enabled))
+        assert base.t_ns == (t_us + 4000) * 1000 and twin.step_start_ns == t_us * 1000
+        cut_us = t_us + 100 * int(rng.integers(3, 9))
+        duty = tuple(float(v) for v in rng.uniform(-1.0, 1.0, 3))
+        twin.answer("plant {}.0000 4000.0000 {!r} {!r} {!r} {:d}".format(cut_us, *duty, enabled))
+        assert base.t_ns == (cut_us + 4000) * 1000 and twin.step_start_ns == cut_us * 1000
+        t_us = cut_us + 4000  # the next step starts where this one ends
+        fastest = max(fastest, *map(abs, base.wheel_speeds_rad_s))
+    assert twin.cuts == 300 and fastest > 1.0  # the wheels turned
+    with pytest.raises(ValueError, match="not a whole number of nanoseconds"):
+        twin.answer(f"plant {t_us}.0625 4000.0000 0 0 0 1")
+
+
+def test_the_dynamic_plant_s_clock_sums_its_steps_exactly() -> None:
+    plant = DynamicPlant(GEOMETRY)
+    for _ in range(3000):
+        plant.step((1.0, -1.0, 0.0), 0.001)  # 0.001 is no binary fraction: a float sum drifts
+    assert plant.t_ns == 3 * 10**9 and plant.t_s == 3.0
+
+
 # --- the harness's external-plant channel, on its own test program ------------------------------
 class ScriptedPlant(LockStep):
     """The harness in --lockstep --external-plant on test_board.elf; the 'model' turns each
@@ -272,6 +311,19 @@ def test_the_same_for_a_heavier_robot_given_by_parameters_only() -> None:
     assert np.abs(light.pose - result.reference.pose).max() > 0.05
 
 
+def test_the_same_for_a_base_with_a_worn_wheel_given_per_wheel() -> None:
+    """Wheel 3 with twice the Coulomb and static friction (options only, a list of three):
+    the twin follows the reference within the same bounds, and it is another robot."""
+    _simavr_or_skip()
+    worn = load_plant_config(options=WORN)
+    assert worn.coulomb_friction_nm == (0.05, 0.05, 0.1)
+    result = twin_compare.compare(config=worn)
+    _assert_close(result)
+    schedule = twin_compare.ScheduleCommander(twin_compare.DEFAULT_SCENARIO)
+    even = twin_compare.run_reference(schedule, DynamicPlantConfig())
+    assert np.abs(even.pose - result.reference.pose).max() > 0.01  # seen: 16 mm, 70 mrad
+
+
 def test_closed_loop_towards_a_goal_the_twin_equals_the_dynamic_plant() -> None:
     """The paper's controller on each side's own wheel odometry (their own counts), towards a
     goal: the same within the board's quantisation. The pose loop feeds a position difference
@@ -313,8 +365,86 @@ def test_the_twin_s_board_surface_reports_the_model_and_a_reset_keeps_it(tmp_pat
         assert board.encoder_counts[0] < 200  # counting from 0 again
         assert board.plant.t_s >= 0.6 - 1e-9 and board.pose.theta > heading  # still turning
         assert not board.plant.enabled and 0.0 < max(board.wheel_speeds_rad_s) < max(turning)
-        with pytest.raises(ValueError, match="stall"):
-            board.stall_wheel(0)
+
+
+# --- a stalled wheel on the twin ------------------------------------------------------------------
+def test_a_wheel_stalled_during_a_goal_raises_stall_in_the_documented_time_and_the_driver_shows_it(
+    tmp_path: Path,
+) -> None:
+    """The firmware in simavr, the model, the real host stack (SerialBackend + BaseDriver on the
+    pty, the driver's default gains) and the paper's controller on the driver's odometry towards
+    a goal; wheel 2 stalls 1 s in. The model holds it at rest while the base moves on under that
+    constraint; the firmware raises STALL after the 0.3 s of docs/firmware.md (75 ticks below
+    10 % of the target, plus up to a 16 ms speed window still holding counts from before the
+    stall and the model's step); the driver shows it (WARN, "board fault: STALL") and keeps
+    commanding, as does the controller: neither drops the target. Released, it turns again and
+    STALL clears."""
+    _simavr_or_skip()
+    from omni_base.control import ControllerConfig, PoseController
+    from omni_base.drivers.base_driver import WARN, BaseDriver
+    from omni_base.drivers.serial_backend import SerialBackend, SerialConfig
+    from omni_base.kinematics import Pose2D
+    from omni_base.sim.dynamics import tuned_velocity_gains
+
+    link = str(tmp_path / "board")
+    board = SimavrBoard(link, GEOMETRY, plant="dynamic")
+    gains = tuned_velocity_gains(GEOMETRY, DynamicPlantConfig())
+    backend = SerialBackend(SerialConfig(port=link, velocity_gains=gains))
+    driver = BaseDriver(backend, GEOMETRY)
+    controller = PoseController(GEOMETRY, ControllerConfig(max_wheel_speed_rad_s=20.0))
+    controller.set_goal(Pose2D(1.0, 0.5, 0.5))
+    dt, stall_at, release_at = 0.005, 1.0, 1.6
+    t, raised, seen, cleared = 0.0, None, None, None
+    held: list[float] = []
+    try:
+        for k in range(1, round(2.0 / dt) + 1):
+            t = k * dt
+            estimate = driver.estimate
+            if estimate is not None and driver.connected:
+                wheels = controller.step(estimate.pose, t, dt)[0]
+                driver.set_wheel_command(wheels, t)
+            board.step(t)
+            driver.update(t)
+            if k == round(stall_at / dt):
+                speed = board.wheel_speeds_rad_s[1]
+                assert abs(board.targets_rad_s[1]) > 0.5 and abs(speed) > 1.0
+                board.stall_wheel(1)
+                angle = board.plant.wheel_angles_rad[1]
+            stalled = p.Fault.STALL in board.fault_flags
+            if stall_at < t < release_at:
+                if raised is None and stalled:
+                    raised = t
+                    pose = board.pose
+                if seen is None and "STALL" in backend.status().board_faults:
+                    seen = t
+                    diagnostics = driver.diagnostics(t)
+                    output = driver.output_wheel_speeds
+                if t > stall_at + 0.005:
+                    held.append(board.plant.wheel_angles_rad[1] - angle)
+            if k == round(release_at / dt):
+                assert stalled and abs(board.targets_rad_s[1]) > 0.5  # still commanded
+                moved = math.dist(board.pose[:2], pose[:2])
+                board.stall_wheel(1, False)
+            if t > release_at and cleared is None and not stalled:
+                cleared = t
+        speeds_after = board.wheel_speeds_rad_s
+    finally:
+        driver.close()
+        board.close()
+    assert raised is not None and seen is not None and cleared is not None
+    # the firmware: STALL 0.3 s after the wheel stopped counting, within a window and a step
+    # (seen: 0.315 s; the host 5 ms later, its next poll; 31 mm of motion while stalled)
+    assert 0.30 <= raised - stall_at <= 0.34, raised - stall_at
+    # the host sees it in the fault-change STATUS frame, the driver in its diagnostics
+    assert seen - raised <= 0.02
+    assert diagnostics.level == WARN and "board fault: STALL" in diagnostics.message
+    assert "STALL" in diagnostics.values["board_faults_now"].split()
+    assert abs(output[1]) > 0.5  # the driver keeps sending the controller's command
+    # the model: wheel 2 held exactly where it stalled, the base moving on with the others
+    assert held and max(map(abs, held)) < abs(speed) * 0.0045  # the model takes it within a step
+    assert held[-1] == held[len(held) // 2] and moved > 0.02
+    # released: it turns again, STALL clears
+    assert cleared - release_at < 0.1 and abs(speeds_after[1]) > 0.5
 
 
 # --- the real-time twin from the command line -----------------------------------------------------
@@ -358,6 +488,44 @@ def test_the_real_time_twin_serves_a_serial_host_and_stops_on_sigterm(tmp_path: 
     assert "twin:" in err and not link.exists()
 
 
+def test_the_real_time_twin_with_a_stalled_wheel_reports_stall(tmp_path: Path) -> None:
+    """``--stall-wheel 0`` (as the harness's own option): the model holds wheel 1 at rest from
+    the start; a host commanding it gets STALL in a STATUS frame while wheel 3 turns."""
+    _simavr_or_skip()
+    serial = pytest.importorskip("serial")
+    link = tmp_path / "board"
+    proc = subprocess.Popen(
+        [*TWIN_COMMAND, "--link", str(link), "--stall-wheel", "0"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert proc.stdout.readline().strip()
+        port = serial.Serial(str(link), 115200, timeout=0)
+        frames = p.FrameParser()
+        stall, counts, seq = False, None, 0
+        deadline = time.monotonic() + 30.0  # generous: two busy cores
+        port.write(p.encode_message(p.Hello(watchdog_ms=1000, report_period_ms=20), seq))
+        while time.monotonic() < deadline and not (stall and counts and counts[2] > 2**31):
+            seq = (seq + 1) % 256
+            port.write(p.encode_message(p.SetWheelVelocities.from_rad_s((10.0, 0.0, -10.0)), seq))
+            time.sleep(0.05)
+            for frame in frames.feed(port.read(4096)):
+                message = p.decode_message(frame)
+                if isinstance(message, p.Status):
+                    stall = stall or bool(message.fault_flags & p.Fault.STALL)
+                elif isinstance(message, p.EncoderReport):
+                    counts = message.counts
+        port.close()
+        assert stall and counts is not None
+        assert counts[0] == 0 and counts[2] > 2**31  # wheel 1 held, wheel 3 turning backwards
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=20)
+    assert proc.returncode == 0, err
+
+
 def test_bad_plant_parameters_stop_the_command_line_twin_with_the_reason() -> None:
     result = subprocess.run(
         [*TWIN_COMMAND, "--plant-param", "mass_kg=-3"],
@@ -367,6 +535,13 @@ def test_bad_plant_parameters_stop_the_command_line_twin_with_the_reason() -> No
     )
     assert result.returncode == 2
     assert "mass_kg must be a finite number > 0" in result.stderr
+
+
+def test_a_stall_option_out_of_range_stops_the_command_line_twin() -> None:
+    result = subprocess.run(
+        [*TWIN_COMMAND, "--stall-wheel", "3"], capture_output=True, text=True, timeout=60
+    )
+    assert result.returncode == 2 and "--stall-wheel: a wheel index 0..2" in result.stderr
 
 
 # --- plant parameters ---------------------------------------------------------------------------

@@ -22,166 +22,32 @@ runs the board's velocity loop, ``omni_base.velocity_loop`` (the one definition,
 firmware's C), whose ``ArrayVelocityLoop`` is the same law on numpy arrays for the batch runner.
 
 ``DynamicsCore`` advances B bases at once as numpy arrays (per-run parameters); ``DynamicPlant`` is
-one base (B = 1) behind the same ``Plant`` interface as the kinematic plants.
+one base (B = 1) behind the same ``Plant`` interface as the kinematic plants;
+``omni_base.sim.terminal_driven.TerminalDrivenBase`` is one base driven at its motor terminals
+(the coupled twin's model).
 """
 
 from __future__ import annotations
 
 import math
-import numbers
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
 
 import numpy as np
 
 from omni_base.kinematics import BaseGeometry, Pose2D, Velocity2D
-from omni_base.odometry import EncoderConfig
-from omni_base.velocity_loop import CONTROL_RATE_HZ, VelocityLoopGains, WheelVelocityLoop
+from omni_base.sim.dynamic_config import (  # (its users may import the config from here too)
+    NONNEGATIVE_PARAMETERS,
+    PER_WHEEL_PARAMETERS,
+    PHYSICAL_PARAMETERS,
+    DynamicPlantConfig,
+    wheel_label,
+)
+from omni_base.velocity_loop import VelocityLoopGains, WheelVelocityLoop
 
 _ORIGIN = Pose2D(0.0, 0.0, 0.0)
-_EPS_S = 1e-12  # time comparisons: a tick due within this is due now
+NS_PER_S = 1_000_000_000
 _MAX_STICK_ITERATIONS = 5
 WIRE_SPEED_STEP_RAD_S = 1e-3  # the board receives int32 mrad/s (docs/serial-protocol.md)
-
-# Parameters that must be > 0 (the rest: >= 0); name → unit for the error message.
-_POSITIVE = (
-    "mass_kg",
-    "yaw_inertia_kg_m2",
-    "supply_voltage_v",
-    "armature_resistance_ohm",
-    "torque_constant_nm_per_a",
-    "back_emf_v_s_per_rad",
-    "gear_ratio",
-    "max_wheel_speed_rad_s",
-    "loop_rate_hz",
-    "substep_s",
-)
-_NONNEGATIVE = (
-    "armature_inductance_h",
-    "rotor_inertia_kg_m2",
-    "wheel_inertia_kg_m2",
-    "viscous_friction_nm_s_per_rad",
-    "coulomb_friction_nm",
-    "static_friction_nm",
-)
-# The per-run physical parameters a batch may perturb (all of _POSITIVE/_NONNEGATIVE but the
-# board's timing and limits, which are the firmware's).
-PHYSICAL_PARAMETERS: tuple[str, ...] = (
-    "mass_kg",
-    "yaw_inertia_kg_m2",
-    "supply_voltage_v",
-    "armature_resistance_ohm",
-    "torque_constant_nm_per_a",
-    "back_emf_v_s_per_rad",
-    "gear_ratio",
-    "rotor_inertia_kg_m2",
-    "wheel_inertia_kg_m2",
-    "viscous_friction_nm_s_per_rad",
-    "coulomb_friction_nm",
-    "static_friction_nm",
-)
-
-
-def _real(value: object) -> bool:
-    return not isinstance(value, bool) and isinstance(value, numbers.Real)
-
-
-@dataclass(frozen=True)
-class DynamicPlantConfig:
-    """Parameters of the dynamic plant (SI); defaults: a 12 V gear-motor base of the paper's size.
-
-    Sources (docs/design.md, "Default parameters"): L = 0.23 m and 300 ppr from the paper §6;
-    the 12 V supply, 30 rad/s limit, 250 Hz loop, 4-tick speed window and loop gains from the
-    board design (FIRMWARE-DESIGN, ``omni_base.velocity_loop``); everything else assumed, chosen so
-    the wheel's no-load speed at 12 V is ≈ 29 rad/s (the board's kff = 1/30 duty per rad/s).
-    """
-
-    mass_kg: float = 10.0  # assumed: frame, two 12 V batteries, PC, three motors
-    yaw_inertia_kg_m2: float = 0.4  # assumed: ≈ a 10 kg disc of radius 0.28 m
-    supply_voltage_v: float = 12.0  # board design: 12 V H-bridges
-    armature_resistance_ohm: float = 4.0  # assumed: 3 A stall at 12 V
-    armature_inductance_h: float = 2.5e-3  # assumed; neglected (τ_e = 0.6 ms, see design.md)
-    torque_constant_nm_per_a: float = 0.0127  # assumed; = k_e in SI for an ideal DC motor
-    back_emf_v_s_per_rad: float = 0.0127  # assumed: 945 rad/s (9000 rpm) no-load motor at 12 V
-    gear_ratio: float = 30.0  # assumed: motor turns per wheel turn
-    rotor_inertia_kg_m2: float = 3e-6  # assumed: small can motor
-    wheel_inertia_kg_m2: float = 3.75e-4  # assumed: 0.3 kg omni wheel of radius 0.05 m
-    viscous_friction_nm_s_per_rad: float = 1e-3  # assumed, at the wheel shaft
-    coulomb_friction_nm: float = 0.05  # assumed, at the wheel shaft (gearbox + rollers)
-    static_friction_nm: float = 0.08  # assumed breakaway torque: 6.7 % duty at 12 V
-    max_wheel_speed_rad_s: float = 30.0  # board: MAX_WHEEL_SPEED_MRAD_S, targets clamped to it
-    velocity_gains: VelocityLoopGains = field(default_factory=VelocityLoopGains)
-    loop_rate_hz: float = CONTROL_RATE_HZ  # board: CONTROL_RATE_HZ
-    speed_window_ticks: int = 4  # board: measured speed over the last 4 ticks (16 ms)
-    substep_s: float = 1e-3  # integrator substep (the physics, not the board)
-    encoder: EncoderConfig = field(default_factory=EncoderConfig)  # board default: gear 1
-    initial_encoder_count: int = 0
-
-    def __post_init__(self) -> None:
-        for name in _POSITIVE:
-            value = getattr(self, name)
-            if not (_real(value) and math.isfinite(value) and value > 0.0):
-                raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
-            object.__setattr__(self, name, float(value))
-        for name in _NONNEGATIVE:
-            value = getattr(self, name)
-            if not (_real(value) and math.isfinite(value) and value >= 0.0):
-                raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
-            object.__setattr__(self, name, float(value))
-        if self.static_friction_nm < self.coulomb_friction_nm:
-            raise ValueError(
-                f"static_friction_nm ({self.static_friction_nm}) must be >= coulomb_friction_nm "
-                f"({self.coulomb_friction_nm}): a wheel breaks away at the higher torque"
-            )
-        ticks = self.speed_window_ticks
-        if isinstance(ticks, bool) or not isinstance(ticks, numbers.Integral) or ticks < 1:
-            raise ValueError(f"speed_window_ticks must be an integer >= 1, got {ticks!r}")
-        if not isinstance(self.velocity_gains, VelocityLoopGains):
-            raise ValueError(f"velocity_gains must be VelocityLoopGains, got {self.velocity_gains}")
-        if not isinstance(self.encoder, EncoderConfig):
-            raise ValueError(f"encoder must be an EncoderConfig, got {self.encoder!r}")
-        count = self.initial_encoder_count
-        if isinstance(count, bool) or not isinstance(count, numbers.Integral):
-            raise ValueError(f"initial_encoder_count must be an integer, got {count!r}")
-
-    @property
-    def wheel_shaft_inertia_kg_m2(self) -> float:
-        """J_w = N²·J_rotor + J_wheel: what one wheel's drive train weighs at the wheel shaft."""
-        return self.gear_ratio**2 * self.rotor_inertia_kg_m2 + self.wheel_inertia_kg_m2
-
-    @property
-    def electrical_time_constant_s(self) -> float:
-        """τ_e = L_a / R_a, the lag the model neglects (design.md compares it with τ_m)."""
-        return self.armature_inductance_h / self.armature_resistance_ohm
-
-    @property
-    def stall_torque_nm(self) -> float:
-        """Wheel-shaft torque at full duty and standstill: N·k_t·V_supply/R_a."""
-        return (
-            self.gear_ratio
-            * self.torque_constant_nm_per_a
-            * self.supply_voltage_v
-            / self.armature_resistance_ohm
-        )
-
-    @property
-    def back_emf_damping_nm_s_per_rad(self) -> float:
-        """N²·k_t·k_e/R_a: the motor's own speed damping at the wheel shaft (terminals driven)."""
-        return (
-            self.gear_ratio**2
-            * self.torque_constant_nm_per_a
-            * self.back_emf_v_s_per_rad
-            / self.armature_resistance_ohm
-        )
-
-    def steady_wheel_speed_rad_s(self, voltage_v: float) -> float:
-        """Speed of a wheel held at ``voltage_v`` against its own friction, no load (D9)."""
-        drive = self.gear_ratio * self.torque_constant_nm_per_a / self.armature_resistance_ohm
-        push = drive * abs(voltage_v)
-        if push <= self.static_friction_nm:
-            return 0.0  # below breakaway: it never starts
-        damping = self.back_emf_damping_nm_s_per_rad + self.viscous_friction_nm_s_per_rad
-        return math.copysign((push - self.coulomb_friction_nm) / damping, voltage_v)
 
 
 def tuned_velocity_gains(
@@ -196,6 +62,8 @@ def tuned_velocity_gains(
     torque per unit duty g = N·k_t·V/R_a and the damping D = N²·k_t·k_e/R_a + b, the PI loop
     gives J·s² + (D + g·kp)·s + g·ki: kp = (2ζω_n·J − D)/g, ki = ω_n²·J/g; kff = N·k_e/V (the
     duty that holds a frictionless wheel at its target). Rounded to the wire's 1e-4 (SET_GAINS).
+    Wheels with their own motor parameters get the one set the board runs placed on the wheel
+    with the weakest drive (the smallest g: it needs the largest gains for the same poles).
     """
     if not (math.isfinite(bandwidth_rad_s) and bandwidth_rad_s > 0.0):
         raise ValueError(f"bandwidth_rad_s must be > 0, got {bandwidth_rad_s!r}")
@@ -204,11 +72,13 @@ def tuned_velocity_gains(
     core = DynamicsCore(geometry, config, np.zeros((1, 3)), lambda t, m: np.zeros_like(t))
     g_inverse = np.linalg.pinv(core.G[0])
     inertia = float(np.linalg.eigvalsh(g_inverse.T @ core.M[0] @ g_inverse).max())
-    gain = config.stall_torque_nm
-    damping_nm = config.back_emf_damping_nm_s_per_rad + config.viscous_friction_nm_s_per_rad
+    wheels = [config.for_wheel(i) for i in range(geometry.n_wheels)] if config.per_wheel else []
+    wheel = min(wheels, key=lambda c: c.stall_torque_nm) if wheels else config
+    gain = wheel.stall_torque_nm
+    damping_nm = wheel.back_emf_damping_nm_s_per_rad + wheel.viscous_friction_nm_s_per_rad
     kp = max((2.0 * damping * bandwidth_rad_s * inertia - damping_nm) / gain, 0.0)
     ki = bandwidth_rad_s**2 * inertia / gain
-    kff = config.gear_ratio * config.back_emf_v_s_per_rad / config.supply_voltage_v
+    kff = wheel.gear_ratio * wheel.back_emf_v_s_per_rad / wheel.supply_voltage_v  # type: ignore[operator]
     return VelocityLoopGains.from_wire(*VelocityLoopGains(kff=kff, kp=kp, ki=ki).to_wire())
 
 
@@ -226,6 +96,13 @@ def body_matrix(geometry: BaseGeometry) -> np.ndarray:
     return np.array([geometry.body_twist_from_wheels(unit) for unit in np.eye(n)]).T
 
 
+def seconds_to_ns(t_s: float) -> int:
+    """A duration in s as the model's clock counts it: whole nanoseconds (rounded)."""
+    if not math.isfinite(t_s):
+        raise ValueError(f"time must be finite, got {t_s!r}")
+    return round(t_s * NS_PER_S)
+
+
 def _per_run(value: object, runs: int, name: str) -> np.ndarray:
     array = np.broadcast_to(np.asarray(value, dtype=float), (runs,)).copy()
     if not np.all(np.isfinite(array)):
@@ -233,10 +110,33 @@ def _per_run(value: object, runs: int, name: str) -> np.ndarray:
     return array
 
 
+def _per_wheel(value: object, runs: int, n: int, name: str, per_run: bool) -> np.ndarray:
+    """A per-wheel parameter as runs×n: a config's number or tuple (one per wheel), or a
+    ``parameters`` override (one number, one per run, or runs×n)."""
+    array = np.asarray(value, dtype=float)
+    if per_run and array.ndim == 1:
+        array = array[:, None]  # one value per run, for all its wheels
+    elif not per_run and array.ndim == 1 and array.shape[0] != n:
+        raise ValueError(f"{name} has {array.shape[0]} values, one per wheel, but the base has {n}")
+    try:
+        array = np.broadcast_to(array, (runs, n)).copy()
+    except ValueError:
+        raise ValueError(f"{name}: expected runs×wheels values, got shape {array.shape}") from None
+    if not np.all(np.isfinite(array)):
+        raise ValueError(f"{name} must be finite")
+    return array
+
+
+def _wheel_space(g: np.ndarray, per_wheel: np.ndarray) -> np.ndarray:
+    """Gᵀ·diag(x)·G per run: a per-wheel quantity (inertia, damping) seen by the body."""
+    return np.einsum("bki,bk,bkj->bij", g, per_wheel, g)
+
+
 class DynamicsCore:
     """B dynamic bases advanced together (numpy arrays; per-run physical parameters).
 
-    ``parameters`` may override any name of ``PHYSICAL_PARAMETERS`` with one value per run;
+    ``parameters`` may override any name of ``PHYSICAL_PARAMETERS`` with one value per run (a
+    per-wheel one, ``PER_WHEEL_PARAMETERS``, also with a B×n array: per run and wheel);
     ``motor_rows`` (B×n×3) may give each run its own wheel geometry G (default: ``geometry``'s).
     ``law(targets, measured) -> duty`` is the board's velocity loop for all B×n wheels.
     """
@@ -257,59 +157,79 @@ class DynamicsCore:
         self.runs, self.n = runs, n
         self.config = config
         self._law = law
-        values = {name: getattr(config, name) for name in PHYSICAL_PARAMETERS}
-        for name, value in (parameters or {}).items():
-            if name not in values:
-                raise ValueError(f"unknown dynamic parameter {name!r}")
-            values[name] = value
-        p = {name: _per_run(v, runs, name) for name, v in values.items()}
+        overrides = dict(parameters or {})
+        unknown = set(overrides) - set(PHYSICAL_PARAMETERS)
+        if unknown:
+            raise ValueError(f"unknown dynamic parameter {sorted(unknown)[0]!r}")
+        p: dict[str, np.ndarray] = {}
         for name in PHYSICAL_PARAMETERS:
-            low = 0.0 if name in _NONNEGATIVE else np.finfo(float).tiny
-            if np.any(p[name] < low):
-                raise ValueError(f"{name} out of range in a run: {p[name].min()!r}")
-        if np.any(p["static_friction_nm"] < p["coulomb_friction_nm"]):
-            raise ValueError("static_friction_nm must be >= coulomb_friction_nm in every run")
+            per_run = name in overrides
+            value = overrides[name] if per_run else getattr(config, name)
+            if name in PER_WHEEL_PARAMETERS:
+                p[name] = _per_wheel(value, runs, n, name, per_run)
+            else:
+                p[name] = _per_run(value, runs, name)
+            low = 0.0 if name in NONNEGATIVE_PARAMETERS else np.finfo(float).tiny
+            bad = np.argwhere(p[name] < low)
+            if bad.size:
+                where = wheel_label(name, int(bad[0][1])) if p[name].ndim == 2 else name
+                run = int(bad[0][0])
+                raise ValueError(f"{where} out of range in run {run}: {p[name][tuple(bad[0])]!r}")
+        below = np.argwhere(p["static_friction_nm"] < p["coulomb_friction_nm"])
+        if below.size:
+            wheel = wheel_label("static_friction_nm", int(below[0][1]))
+            raise ValueError(f"{wheel} must be >= coulomb_friction_nm in every run")
         if motor_rows is None:
             motor_rows = np.broadcast_to(motor_matrix(geometry), (runs, n, 3))
         self.G = np.array(motor_rows, dtype=float)
         self.GT = np.transpose(self.G, (0, 2, 1))
-        gtg = self.GT @ self.G
-        self._GtG = gtg
+        # Per run and wheel (B×n): each drive train's inertia, torque and damping (D3-D6).
         jw = p["gear_ratio"] ** 2 * p["rotor_inertia_kg_m2"] + p["wheel_inertia_kg_m2"]
         self.mass = p["mass_kg"]
         mb = np.zeros((runs, 3, 3))
         mb[:, 0, 0] = mb[:, 1, 1] = p["mass_kg"]
         mb[:, 2, 2] = p["yaw_inertia_kg_m2"]
-        self.M = mb + jw[:, None, None] * gtg  # (D6): reflected wheel inertias
+        self.M = mb + _wheel_space(self.G, jw)  # (D6): reflected wheel inertias
         drive = p["gear_ratio"] * p["torque_constant_nm_per_a"] / p["armature_resistance_ohm"]
-        self._drive_nm_per_v = drive
-        self._emf_damping = drive * p["gear_ratio"] * p["back_emf_v_s_per_rad"]
-        self._viscous = p["viscous_friction_nm_s_per_rad"]
-        self._coulomb = p["coulomb_friction_nm"][:, None]
-        self._static = p["static_friction_nm"][:, None]
-        self._supply_v = p["supply_voltage_v"]
+        emf_damping = drive * p["gear_ratio"] * p["back_emf_v_s_per_rad"]
+        viscous = p["viscous_friction_nm_s_per_rad"]
+        # Gᵀ·diag(D)·G of (D7) with the drivers on (back-EMF damping + viscous) and off (open
+        # terminals: viscous only), and the torque per unit duty N·k_t·V/R_a.
+        self._damping_on = _wheel_space(self.G, emf_damping + viscous)
+        self._damping_off = _wheel_space(self.G, viscous)
+        self._torque_per_duty = drive * p["supply_voltage_v"][:, None]
+        self._coulomb = p["coulomb_friction_nm"]
+        self._static = p["static_friction_nm"]
         # State.
         self.pose = poses.copy()
         self.twist = np.zeros((runs, 3))
         self.wheel_speeds = np.zeros((runs, n))
         self.wheel_angles = np.zeros((runs, n))
         self.stuck = np.ones((runs, n), dtype=bool)  # at rest at power-up
+        # Stalled wheels (a jammed gearbox, an obstacle): held at rest whatever the torque, the
+        # others and the base moving on under that constraint (``stall_wheel``).
+        self.locked = np.zeros((runs, n), dtype=bool)
         self.enabled = np.ones(runs, dtype=bool)
         self.duty = np.zeros((runs, n))
         self.duty_override: np.ndarray | None = None
         self.targets = np.zeros((runs, n))
         self.saturated_ticks = np.zeros(runs, dtype=int)  # board ticks with any wheel at ±1 duty
         self.ticks = 0
-        self.t_s = 0.0
+        # The clock counts whole nanoseconds (a Python int: exact for any run length, where a
+        # float sum of steps drifts; the twin compares it with the harness's time exactly).
+        self.t_ns = 0
         self._tick = 0
-        self._tick_s = 1.0 / config.loop_rate_hz
+        self._tick_ns = seconds_to_ns(1.0 / config.loop_rate_hz)
+        self._substep_ns = seconds_to_ns(config.substep_s)
+        if self._substep_ns < 1 or self._tick_ns < 1:
+            raise ValueError("substep_s and 1/loop_rate_hz must be at least 1 ns")
         self._counts_per_rad = config.encoder.counts_per_wheel_rev / (2.0 * math.pi)
         self._offset = config.initial_encoder_count
         window = config.speed_window_ticks
         self._window = window
         self._history = np.repeat(self.counts()[:, :, None], window, axis=2)
         self._history_index = 0
-        self._speed_per_count = 1.0 / (self._counts_per_rad * window * self._tick_s)
+        self._speed_per_count = 1.0 / (self._counts_per_rad * window * (1.0 / config.loop_rate_hz))
 
     # --- encoder and board ---------------------------------------------------------------------
     def counts(self) -> np.ndarray:
@@ -337,59 +257,90 @@ class DynamicsCore:
         self.ticks += 1
 
     # --- time ----------------------------------------------------------------------------------
+    @property
+    def t_s(self) -> float:
+        """Simulated time, s (from the exact ``t_ns``)."""
+        return self.t_ns / NS_PER_S
+
     def advance(self, dt_s: float) -> None:
-        """Advance every run by dt_s: board ticks at their times, physics in substeps between."""
-        end = self.t_s + dt_s
-        substep = self.config.substep_s
-        while self.t_s < end - _EPS_S:
-            next_tick = self._tick * self._tick_s
-            if self.t_s >= next_tick - _EPS_S:
+        """Advance every run by dt_s (to the ns): board ticks at their times, substeps between."""
+        self.advance_ns(seconds_to_ns(dt_s))
+
+    def advance_ns(self, dt_ns: int) -> None:
+        """``advance`` by a whole number of nanoseconds: the clock ends exactly dt_ns later."""
+        end = self.t_ns + dt_ns
+        substep, tick = self._substep_ns, self._tick_ns
+        while self.t_ns < end:
+            next_tick = self._tick * tick
+            if self.t_ns >= next_tick:
                 self._board_tick()
                 self._tick += 1
-                next_tick = self._tick * self._tick_s
-            h = min(substep, next_tick - self.t_s, end - self.t_s)
-            self._physics(h)
-            self.t_s = end if end - self.t_s - h <= _EPS_S else self.t_s + h
+                next_tick += tick
+            h = min(substep, next_tick - self.t_ns, end - self.t_ns)
+            self._physics(h / NS_PER_S)
+            self.t_ns += h
 
     def advance_physics(self, dt_s: float) -> None:
-        """Advance by dt_s with ``duty`` and ``enabled`` held as they are: no board tick.
-
-        The entry point for a motor board outside the model (the firmware in simavr, the
+        """Advance by dt_s (to the ns) with ``duty`` and ``enabled`` held as they are: no board
+        tick. The entry point for a motor board outside the model (the firmware in simavr, the
         coupled twin of docs/firmware-sim.md): it sets the duties from its pins, this turns them
         into terminal voltages duty·V_supply (D4) and runs the same substeps as ``advance``.
         """
-        end = self.t_s + dt_s
-        substep = self.config.substep_s
-        while self.t_s < end - _EPS_S:
-            h = min(substep, end - self.t_s)
-            self._physics(h)
-            self.t_s = end if end - self.t_s - h <= _EPS_S else self.t_s + h
+        self.advance_physics_ns(seconds_to_ns(dt_s))
 
-    def save_state(self) -> tuple[np.ndarray | float, ...]:
-        """Pose, twist, wheels, stiction, inputs and time, for ``restore_state``."""
+    def advance_physics_ns(self, dt_ns: int) -> None:
+        """``advance_physics`` by a whole number of nanoseconds (exactly)."""
+        end = self.t_ns + dt_ns
+        substep = self._substep_ns
+        while self.t_ns < end:
+            h = min(substep, end - self.t_ns)
+            self._physics(h / NS_PER_S)
+            self.t_ns += h
+
+    def save_state(self) -> tuple[np.ndarray | int, ...]:
+        """Pose, twist, wheels, stiction, inputs, time (ns) and stalls, for ``restore_state``."""
         arrays = (self.pose, self.twist, self.wheel_speeds, self.wheel_angles, self.stuck)
-        return (*(a.copy() for a in arrays), self.enabled.copy(), self.duty.copy(), self.t_s)
+        inputs = (self.enabled.copy(), self.duty.copy())
+        return (*(a.copy() for a in arrays), *inputs, self.t_ns, self.locked.copy())
 
-    def restore_state(self, state: tuple[np.ndarray | float, ...]) -> None:
+    def restore_state(self, state: tuple[np.ndarray | int, ...]) -> None:
         """Back to a ``save_state`` snapshot (the board-loop state is not part of it)."""
-        pose, twist, speeds, angles, stuck, enabled, duty, t_s = state
+        pose, twist, speeds, angles, stuck, enabled, duty, t_ns, locked = state
         self.pose, self.twist = np.array(pose), np.array(twist)
         self.wheel_speeds, self.wheel_angles = np.array(speeds), np.array(angles)
         self.stuck, self.enabled, self.duty = np.array(stuck), np.array(enabled), np.array(duty)
-        self.t_s = float(t_s)  # type: ignore[arg-type]
+        self.t_ns = int(t_ns)  # type: ignore[call-overload]
+        self.locked = np.array(locked)
+
+    def stall_wheel(self, run: int, index: int, stalled: bool = True) -> None:
+        """Stall wheel ``index`` (0 = wheel 1) of run ``run`` from now on, or release it. A
+        stalled wheel is held at ω = 0 by a constraint whose torque has no limit, the others
+        and the body moving on under it (D7: always in the stuck set S); a turning wheel stops
+        within the next substep, with the impulse that takes. Released, it is a wheel at rest:
+        static friction holds it until its torque breaks it away (D8)."""
+        if not (0 <= run < self.runs and 0 <= index < self.n):
+            raise IndexError(f"no wheel {index} in run {run} ({self.runs} runs of {self.n} wheels)")
+        self.locked[run, index] = bool(stalled)
 
     def _physics(self, h: float) -> None:
         """One substep of (D6)–(D8): trapezoidal linear terms, exact stick constraints."""
         runs, n = self.runs, self.n
-        v, w, stuck = self.twist, self.wheel_speeds, self.stuck.copy()
+        v, w = self.twist, self.wheel_speeds
+        locked = self.locked
+        stuck = self.stuck | locked
         enabled = self.enabled
-        damping = np.where(enabled, self._emf_damping, 0.0) + self._viscous  # (B,)
-        torque = np.where(enabled, self._drive_nm_per_v * self._supply_v, 0.0)[:, None] * self.duty
+        if enabled.all():
+            damping, torque = self._damping_on, self._torque_per_duty * self.duty
+        elif not enabled.any():
+            damping, torque = self._damping_off, np.zeros((runs, n))
+        else:
+            damping = np.where(enabled[:, None, None], self._damping_on, self._damping_off)
+            torque = np.where(enabled[:, None], self._torque_per_duty, 0.0) * self.duty
         coriolis = np.zeros((runs, 3, 3))
         mw = self.mass * v[:, 2]
         coriolis[:, 0, 1] = -mw
         coriolis[:, 1, 0] = mw
-        k = 0.5 * h * (coriolis + damping[:, None, None] * self._GtG)
+        k = 0.5 * h * (coriolis + damping)
         lhs = self.M + k
         base_rhs = np.einsum("bij,bj->bi", self.M - k, v)
         kkt = np.zeros((runs, 3 + n, 3 + n))
@@ -410,7 +361,7 @@ class DynamicsCore:
             w_new = np.einsum("bij,bj->bi", self.G, v_new)
             # Stuck wheels whose holding torque exceeds breakaway start to turn that way; moving
             # wheels that reach or cross zero in the substep stop and are checked for sticking.
-            breakaway = stuck & (np.abs(holding) > self._static)
+            breakaway = stuck & (np.abs(holding) > self._static) & ~locked
             arrives = free & (w_new * friction_sign <= 0.0)
             if not (breakaway.any() or arrives.any()):
                 break
@@ -441,6 +392,15 @@ def _advance_poses(pose: np.ndarray, displacement: np.ndarray) -> None:
     pose[:, 0] += (c * dx_b - s * dy_b) * scale
     pose[:, 1] += (s * dx_b + c * dy_b) * scale
     pose[:, 2] += dtheta
+
+
+def wheel_index(index: int, n: int) -> int:
+    """A wheel index (0 = wheel 1) checked against n wheels."""
+    if isinstance(index, bool) or not isinstance(index, int):
+        raise TypeError(f"wheel index must be an integer, got {index!r}")
+    if not 0 <= index < n:
+        raise IndexError(f"wheel index {index} out of range for {n} wheels")
+    return index
 
 
 def _scalar_law(loops: list[WheelVelocityLoop]) -> VelocityLaw:
@@ -507,6 +467,11 @@ class DynamicPlant:
         return self._core.t_s
 
     @property
+    def t_ns(self) -> int:
+        """Simulated time in whole nanoseconds (exact: the steps are rounded to the ns)."""
+        return self._core.t_ns
+
+    @property
     def wheel_angles_rad(self) -> tuple[float, ...]:
         return tuple(float(a) for a in self._core.wheel_angles[0])
 
@@ -541,6 +506,15 @@ class DynamicPlant:
         """The H-bridge enable: disabled outputs are open, no current flows (the wheels coast)."""
         self._core.enabled[:] = bool(enabled)
 
+    def stall_wheel(self, index: int, stalled: bool = True) -> None:
+        """Fault hook: hold wheel ``index`` (0 = wheel 1) at rest, whatever its motor does, or
+        release it (``DynamicsCore.stall_wheel``)."""
+        self._core.stall_wheel(0, wheel_index(index, self._n), stalled)
+
+    @property
+    def stalled_wheels(self) -> tuple[bool, ...]:
+        return tuple(bool(s) for s in self._core.locked[0])
+
     def set_duty_override(self, duty: Sequence[float] | None) -> None:
         """Open loop: hold these duties (clamped to ±1) instead of the board's loop; None: end."""
         if duty is None:
@@ -564,99 +538,3 @@ class DynamicPlant:
         self._core.set_targets(np.array([commands]))
         if dt_s > 0.0:
             self._core.advance(dt_s)
-
-
-def _no_board_loop(targets: np.ndarray, measured: np.ndarray) -> np.ndarray:
-    raise RuntimeError("a terminal-driven base has no board loop: its duties are set from outside")
-
-
-class TerminalDrivenBase:
-    """One dynamic base driven at its motor terminals: the board and its loop are outside.
-
-    The plant of ``DynamicPlant`` (the same ``DynamicsCore`` physics, D1–D9) without the Python
-    rendering of the board: whoever drives it, the firmware in simavr for the coupled twin,
-    gives per wheel the signed PWM duty (duty × direction, so the terminal voltage is
-    duty·V_supply, D4) and the driver enable (off: the terminals are open, the wheels coast), and
-    reads the wheel angles back. ``save``/``restore`` let the driver take back part of a step
-    when its inputs change inside it.
-    """
-
-    def __init__(
-        self,
-        geometry: BaseGeometry,
-        config: DynamicPlantConfig | None = None,
-        pose: Pose2D = _ORIGIN,
-    ) -> None:
-        config = DynamicPlantConfig() if config is None else config
-        if not isinstance(config, DynamicPlantConfig):
-            raise TypeError(f"config must be a DynamicPlantConfig, got {config!r}")
-        start = [float(v) for v in pose]
-        if not all(math.isfinite(v) for v in start):
-            raise ValueError(f"pose must be finite, got {pose!r}")
-        self.geometry = geometry
-        self.config = config
-        self.core = DynamicsCore(geometry, config, np.array([start]), _no_board_loop)
-        self.core.enabled[:] = False  # a board at power-up holds its drivers off
-
-    def drive(self, duty: Sequence[float], enabled: bool, dt_s: float) -> None:
-        """Hold these signed duties (clamped to ±1) and the enable for ``dt_s`` seconds."""
-        values = np.array([[float(d) for d in duty]])
-        if values.shape != (1, self.core.n) or not np.all(np.isfinite(values)):
-            raise ValueError(f"expected {self.core.n} finite duties, got {duty!r}")
-        if not 0.0 <= dt_s < math.inf:
-            raise ValueError(f"dt_s must be finite and >= 0, got {dt_s!r}")
-        self.core.duty = np.clip(values, -1.0, 1.0)
-        self.core.enabled[:] = bool(enabled)
-        if dt_s > 0.0:
-            self.core.advance_physics(dt_s)
-
-    def hold(self, dt_s: float) -> None:
-        """Advance ``dt_s`` with the inputs as they are."""
-        if dt_s <= 0.0:
-            return
-        core = self.core
-        if (
-            core.stuck.all()
-            and not core.twist.any()
-            and not (core.enabled.any() and core.duty.any())
-        ):
-            # At rest and undriven: every substep would solve to zero holding torque, keep the
-            # wheels stuck (D5) and move nothing, so only the time moves (exactly).
-            core.t_s += dt_s
-            return
-        core.advance_physics(dt_s)
-
-    def save(self) -> tuple[np.ndarray | float, ...]:
-        return self.core.save_state()
-
-    def restore(self, state: tuple[np.ndarray | float, ...]) -> None:
-        self.core.restore_state(state)
-
-    @property
-    def duty(self) -> tuple[float, ...]:
-        return tuple(float(d) for d in self.core.duty[0])
-
-    @property
-    def enabled(self) -> bool:
-        return bool(self.core.enabled[0])
-
-    @property
-    def t_s(self) -> float:
-        return self.core.t_s
-
-    @property
-    def pose(self) -> Pose2D:
-        """True pose (world frame, heading unwrapped)."""
-        return Pose2D(*(float(v) for v in self.core.pose[0]))
-
-    @property
-    def body_twist(self) -> Velocity2D:
-        return Velocity2D(*(float(v) for v in self.core.twist[0]))
-
-    @property
-    def wheel_angles_rad(self) -> tuple[float, ...]:
-        return tuple(float(a) for a in self.core.wheel_angles[0])
-
-    @property
-    def wheel_speeds_rad_s(self) -> tuple[float, ...]:
-        return tuple(float(w) for w in self.core.wheel_speeds[0])
