@@ -4,7 +4,8 @@
                                [--plot docs/figures/tune-step.png]
 
 For each robot (the reference base; a heavier one given by plant parameters only: mass × 2,
-friction × 2; a 16 kg base on 50:1 gearboxes, whose wheels top out at 12.5 rad/s):
+friction × 2; a 16 kg base on 50:1 gearboxes, whose wheels top out at 12.5 rad/s; the reference
+base with a worn wheel 3, twice the Coulomb and static friction, per-wheel plant values):
 
 1. the firmware's present default gains (the driver sends none) and the speed limit at its
    default 30 rad/s: the goal (1.0 m, 0.5 m, 90°) through the real firmware at the driver's 50 Hz;
@@ -69,6 +70,8 @@ ROBOTS = {
         "static_friction_nm=0.16",
     ),
     "geared": GEARED,
+    # the reference base with a worn wheel 3: twice the Coulomb and static friction
+    "worn": ("coulomb_friction_nm=0.05,0.05,0.1", "static_friction_nm=0.08,0.08,0.16"),
 }
 
 
@@ -133,34 +136,44 @@ def wheel_step(config: DynamicPlantConfig, gains: VelocityLoopGains | None, spee
     return t, speeds_from_angles(t, np.array(angles), 0.01)
 
 
+def wheel_truth(config: DynamicPlantConfig, wheel: int) -> dict[str, float]:
+    """One wheel's true K, τ, top speed, Coulomb and breakaway duties."""
+    one = config.for_wheel(wheel)
+    k, tau = true_plant(one)
+    return {
+        "k": k,
+        "tau": tau,
+        "top": one.steady_wheel_speed_rad_s(one.supply_voltage_v),
+        "coulomb": one.coulomb_friction_nm / one.stall_torque_nm,
+        "breakaway": one.static_friction_nm / one.stall_torque_nm,
+    }
+
+
 def bench_robot(name: str, options: tuple[str, ...], workdir: Path) -> VelocityLoopGains:
     config = load_plant_config(options=options)
-    k_true, tau_true = true_plant(config)
-    top_true = config.steady_wheel_speed_rad_s(config.supply_voltage_v)
-    print(
-        f"== {name} robot: mass {config.mass_kg:g} kg, gear {config.gear_ratio:g}:1, Coulomb "
-        f"{config.coulomb_friction_nm:g} N·m, breakaway {config.static_friction_nm:g} N·m; true "
-        f"K {k_true:.2f} rad/s per duty, τ {tau_true * 1000:.0f} ms, top speed {top_true:.2f} "
-        "rad/s",
-        flush=True,
-    )
+    print(f"== {name} robot: {', '.join(options) or 'the defaults'}", flush=True)
+    for i in range(3):
+        true = wheel_truth(config, i)
+        print(
+            f"true wheel {i + 1}: K {true['k']:.2f} rad/s per duty, τ {true['tau'] * 1000:.0f} ms"
+            f", Coulomb {true['coulomb']:.1%}, breakaway {true['breakaway']:.1%} duty, top speed "
+            f"{true['top']:.2f} rad/s"
+        )
     run = pose_loop(config, None, 15.0, goal=GOAL)
     print(f"firmware's default gains, goal {tuple(GOAL)}: {goal_figures(run).line()}", flush=True)
 
     path = workdir / f"{name}.yaml"
     path.write_text((REPO / "config" / "omni_base.yaml").read_text(encoding="utf-8"))
     report, lines = tune_and_save(config, path)
-    breakaway_true = config.static_friction_nm / config.stall_torque_nm
     for w in report.wheels:
-        pl = w.plant
+        pl, true = w.plant, wheel_truth(config, w.wheel)
         print(
             f"tune wheel {w.wheel + 1}: K {pl.gain_rad_s_per_duty:.2f} "
-            f"({pl.gain_rad_s_per_duty / k_true - 1:+.1%}), τ {pl.time_constant_s * 1000:.0f}"
-            f" ms ({pl.time_constant_s / tau_true - 1:+.1%}), Coulomb {pl.coulomb_duty:.1%}"
-            f" (true {config.coulomb_friction_nm / config.stall_torque_nm:.1%}), breakaway "
-            f"{pl.breakaway_duty:.1%} (true {breakaway_true:.1%}), top speed "
-            f"{pl.top_speed_rad_s():.2f} ({pl.top_speed_rad_s() / top_true - 1:+.1%})"
-            f"; step {w.verify.line()}",
+            f"({pl.gain_rad_s_per_duty / true['k'] - 1:+.1%}), τ {pl.time_constant_s * 1000:.0f}"
+            f" ms ({pl.time_constant_s / true['tau'] - 1:+.1%}), Coulomb {pl.coulomb_duty:.1%}"
+            f" (true {true['coulomb']:.1%}), breakaway {pl.breakaway_duty:.1%} (true "
+            f"{true['breakaway']:.1%}), top speed {pl.top_speed_rad_s():.2f} "
+            f"({pl.top_speed_rad_s() / true['top'] - 1:+.1%}); step {w.verify.line()}",
             flush=True,
         )
     for line in report.comparison.lines():
@@ -209,7 +222,8 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"{name}: {exc}")
                 return 1
     if args.plot:
-        plot_steps(args.plot, {k: v for k, v in tuned_by_robot.items() if k != "geared"})
+        shown = ("reference", "heavy")
+        plot_steps(args.plot, {k: v for k, v in tuned_by_robot.items() if k in shown})
     print(f"wall time {time.monotonic() - wall:.0f} s")
     return 0
 

@@ -437,3 +437,66 @@ def test_the_node_judges_the_driver_s_parameter_where_the_save_file_differs(tmp_
     assert tune.speed_limits_in_effect(None) == {
         "max_wheel_speed_rad_s (the driver's and controller's default)": 30.0
     }
+
+
+WORN = ("coulomb_friction_nm=0.05,0.05,0.1", "static_friction_nm=0.08,0.08,0.16")
+
+
+def test_tune_names_a_worn_wheel_on_the_twin_and_its_saved_params_meet_the_goal(
+    tmp_path: Path,
+) -> None:
+    """The reference base with wheel 3's Coulomb and static friction doubled (per-wheel plant
+    values): tune names wheel 3 the weak one (its friction, its top speed: 27.97 rad/s against
+    29.31), the limit saved is 80 % of wheel 3's top speed and the bandwidth saved its loop's;
+    with the saved params the goal is inside 2 mm / 0.2° within 5 s. Wheels 1 and 3 only, to
+    keep it short (wheel 2's step drives wheel 3 too); bench/bench_tune.py runs all three."""
+    from omni_base.sim.plant_params import load_plant_config
+    from omni_base.tools.twin_runs import GOAL, goal_figures, pose_loop
+    from omni_base.wheel_plant import closed_loop_bandwidth
+
+    config = load_plant_config(options=WORN)
+    tops = [config.for_wheel(i).steady_wheel_speed_rad_s(12.0) for i in range(3)]
+    assert tops[2] == pytest.approx(27.97, abs=0.01) and tops[0] == pytest.approx(29.31, abs=0.01)
+    board = firmware_board(tmp_path, plant="dynamic", plant_config=config)
+    try:
+        report, lines, _gains = run(board, dataclasses.replace(FAST, wheels=(0, 2)))
+    finally:
+        board.close()
+    assert report.ok, report.refused
+    worn = report.wheels[1]
+    assert worn.wheel == 2 and report.comparison.weak == 1 and report.comparison.slowest == 1
+    assert worn.plant.top_speed_rad_s() == pytest.approx(tops[2], rel=0.03)
+    assert any(line.startswith("wheel 3 is the weak one: ") for line in lines)
+    assert any("Coulomb friction" in d for d in report.comparison.differences)
+    assert report.bandwidth_rad_s == pytest.approx(
+        closed_loop_bandwidth(worn.plant, report.gains), rel=1e-9
+    )
+    path = tmp_path / "my.yaml"
+    assert tune.finish(report, lines.append, str(path), None, {}) == tune.EXIT_OK
+    params = yaml.safe_load(path.read_text(encoding="utf-8"))
+    driver = params["driver"]["ros__parameters"]
+    limit = driver["max_wheel_speed_rad_s"]
+    assert limit == report.safe_max_wheel_speed_rad_s
+    assert 0.78 * tops[2] <= limit <= 0.8 * worn.plant.top_speed_rad_s()
+    controller = params["controller"]["ros__parameters"]
+    assert controller["max_wheel_speed_rad_s"] == limit
+    assert controller["wheel_loop_bandwidth_rad_s"] == round(report.bandwidth_rad_s, 1)
+    gains = VelocityLoopGains(*(driver[k] for k in tune_params.GAIN_KEYS))
+    figures = goal_figures(pose_loop(config, gains, 6.0, goal=GOAL, max_wheel_speed_rad_s=limit))
+    assert figures.time_inside_s <= 5.0, figures.line()
+
+
+def test_tune_on_the_twin_refuses_naming_a_stalled_wheel(tmp_path: Path) -> None:
+    """A stalled wheel 2 on the twin (held at rest: a jammed gearbox) blocks the translation of
+    wheel 1's step on the floor; tune names wheel 2 and puts the board's gains back."""
+    from omni_base.sim.dynamics import DynamicPlantConfig
+
+    board = firmware_board(tmp_path, plant="dynamic", plant_config=DynamicPlantConfig())
+    board.stall_wheel(1)
+    try:
+        report, _lines, gains_after = run(board, dataclasses.replace(FAST, wheels=(0,)))
+    finally:
+        board.close()
+    assert not report.ok
+    assert report.refused.startswith("wheel 2 did not turn in wheel 1's step (duty -0.200")
+    assert gains_after is not None and gains_after.gains == (0.0333, 0.02, 0.5)
