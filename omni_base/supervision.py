@@ -67,9 +67,11 @@ class TargetTag(NamedTuple):
     kind: str  # "goal" or "trajectory"
     stamp_ns: int = 0
     frame_id: str = ""
+    goal_id: str = ""  # an action goal's id (hex); "" for a message from a topic
 
 
 GOAL_TAG = TargetTag("goal")
+ESTOP_REASON = "the e-stop is engaged; release it first"
 TRAJECTORY_TAG = TargetTag("trajectory")
 
 # The life of a target, as its status reports it.
@@ -82,10 +84,15 @@ ACCEPTED, REJECTED, REACHED, CANCELLED, ABORTED = (
 )
 
 
+# Why a target ended or was refused, for whoever maps it to codes (action results):
+CAUSES = ("replaced", "invalid", "estop", "fault", "odometry", "cancelled")
+
+
 class TargetStatus(NamedTuple):
     tag: TargetTag
     state: str  # ACCEPTED, REJECTED, REACHED, CANCELLED or ABORTED
     reason: str = ""
+    cause: str = ""  # one of CAUSES for a rejected, cancelled or aborted target
 
     def describe(self) -> str:
         return f"{self.state}: {self.reason}" if self.reason else self.state
@@ -272,7 +279,9 @@ class ControllerSupervisor:
         steady_s: float | None = None,
         tag: TargetTag = GOAL_TAG,
     ) -> Decision:
-        reason = self._admission() or self._too_far("goal", (goal,))
+        if self.estop_engaged:
+            return self.reject(tag, ESTOP_REASON, "estop")
+        reason = self._too_far("goal", (goal,))
         if reason is not None:
             return self.reject(tag, reason)
         replaced = self._replace(tag, "goal")
@@ -293,8 +302,10 @@ class ControllerSupervisor:
         steady_s: float | None = None,
         tag: TargetTag = TRAJECTORY_TAG,
     ) -> Decision:
-        reason = self._admission()
-        if reason is None and isinstance(trajectory, SampledPath):
+        if self.estop_engaged:
+            return self.reject(tag, ESTOP_REASON, "estop")
+        reason = None
+        if isinstance(trajectory, SampledPath):
             reason = self._path_timing(trajectory, now_s) or self._too_far(
                 "path pose", trajectory.poses
             )
@@ -331,16 +342,16 @@ class ControllerSupervisor:
             statuses=replaced,
         )
 
-    def reject(self, tag: TargetTag, reason: str) -> Decision:
+    def reject(self, tag: TargetTag, reason: str, cause: str = "invalid") -> Decision:
         """A target that is not taken: its status says why; the active one carries on."""
         return Decision(
             log=Log("warning", f"{tag.kind} rejected: {reason}", f"{tag.kind} rejected"),
-            statuses=(TargetStatus(tag, REJECTED, reason),),
+            statuses=(TargetStatus(tag, REJECTED, reason, cause),),
         )
 
     def on_cancel(self, now_s: float) -> Decision:
         """Stop and hold: zero wheels now, nothing more until a new target."""
-        statuses = self._finish(CANCELLED, "cancelled on request")
+        statuses = self._finish(CANCELLED, "cancelled on request", "cancelled")
         self._to_idle()
         return Decision(
             wheel_speeds_rad_s=self._zeros,
@@ -353,7 +364,7 @@ class ControllerSupervisor:
         while that one is still the active target; another sender's (which replaced it) is
         not touched, and a reached one is left holding (issue 16.4)."""
         active = self._tag
-        if active is None or (active.stamp_ns, active.frame_id) != (tag.stamp_ns, tag.frame_id):
+        if active is None or active[1:] != tag[1:]:  # stamp, frame and goal id
             return Decision(
                 log=Log(
                     "info",
@@ -362,7 +373,7 @@ class ControllerSupervisor:
                     "cancel ignored",
                 )
             )
-        statuses = self._finish(CANCELLED, "cancelled by its sender")
+        statuses = self._finish(CANCELLED, "cancelled by its sender", "cancelled")
         self._to_idle()
         return Decision(
             wheel_speeds_rad_s=self._zeros,
@@ -378,7 +389,7 @@ class ControllerSupervisor:
             text = "e-stop released: send a new target to move" if was_engaged else None
             return Decision(log=None if text is None else Log("info", text))
         was = self.mode
-        statuses = self._finish(ABORTED, "e-stop engaged")
+        statuses = self._finish(ABORTED, "e-stop engaged", "estop")
         self._to_idle()
         text = "e-stop engaged: targets are rejected until it is released"
         if statuses:
@@ -431,7 +442,7 @@ class ControllerSupervisor:
         try:
             out = self.controller.step(pose, stamp_ns * 1e-9)
         except ValueError as exc:  # nothing may raise out of a callback: stop instead
-            return self._drop(f"control step failed: {exc}")
+            return self._drop(f"control step failed: {exc}", "fault")
         statuses, reached, log = self._settle(stamp_ns * 1e-9, out.error, body_twist)
         return Decision(
             wheel_speeds_rad_s=out.wheel_speeds_rad_s,
@@ -463,12 +474,6 @@ class ControllerSupervisor:
         self.config = config
 
     # --- internals -------------------------------------------------------------------------
-    def _admission(self) -> str | None:
-        """Why no goal or path can be taken now (None: it can)."""
-        if self.estop_engaged:
-            return "the e-stop is engaged; release it first"
-        return None
-
     def _too_far(self, what: str, poses: Sequence[Pose2D]) -> str | None:
         limit = self.config.max_goal_distance_m
         here = self._pose or Pose2D(0.0, 0.0, 0.0)
@@ -516,10 +521,10 @@ class ControllerSupervisor:
     def _odometry_older_than_target(self) -> bool:
         return self._odometry.steady_s < self._accepted.steady_s
 
-    def _drop(self, reason: str) -> Decision:
+    def _drop(self, reason: str, cause: str = "odometry") -> Decision:
         """A fault: zero wheels and forget the target (it is never resumed)."""
         was = self.mode
-        statuses = self._finish(ABORTED, reason)
+        statuses = self._finish(ABORTED, reason, cause)
         self._to_idle()
         # A target already reached is not dropped (its status stays reached): only its hold ends.
         what = (
@@ -536,16 +541,16 @@ class ControllerSupervisor:
         )
 
     def _replace(self, tag: TargetTag | None, by: str) -> tuple[TargetStatus, ...]:
-        statuses = self._finish(ABORTED, f"replaced by a new {by}")
+        statuses = self._finish(ABORTED, f"replaced by a new {by}", "replaced")
         self._tag = tag
         self._settling.reset()
         self._reached = self._left = False
         return statuses
 
-    def _finish(self, state: str, reason: str) -> tuple[TargetStatus, ...]:
+    def _finish(self, state: str, reason: str, cause: str = "") -> tuple[TargetStatus, ...]:
         """The active target's final status, once (a reached goal is not cancelled later)."""
         tag, self._tag = self._tag, None
-        return () if tag is None else (TargetStatus(tag, state, reason),)
+        return () if tag is None else (TargetStatus(tag, state, reason, cause),)
 
     def _settle(
         self, t_s: float, error: Pose2D, body_twist: Velocity2D | None
@@ -607,84 +612,3 @@ class ControllerSupervisor:
             return None
         self._reached_published = reached
         return reached
-
-
-class CommandWatchdog:
-    """A driver's command hold: the last wheel command until it is ``timeout_s`` old.
-
-    ``timeout_s = 0`` disables the timeout (the last command is held forever, as a bench test may
-    want); the default in the nodes is 0.5 s. The age is checked on the node clock and on a steady
-    clock (``steady_s``; None: the node clock is steady, as in lock-step tests), and the command
-    expires when either says so. A node clock that stepped back behind the last command expires
-    it whatever the timeout: its age is unknown, so it is not held (nor, on hardware, the board's
-    watchdog fed with it) until a new command arrives. Shared by sim_driver and the hardware
-    driver (``BaseDriver``), so both stop on the same rules.
-    """
-
-    def __init__(self, n_wheels: int, timeout_s: float = 0.5) -> None:
-        self._zeros = (0.0,) * n_wheels
-        self._command = self._zeros
-        self._received = Arrival()
-        self._timed_out = True
-        self.set_timeout(timeout_s)
-
-    @property
-    def timed_out(self) -> bool:
-        """True before any command, and while the last one is expired (as of ``command()``)."""
-        return self._timed_out
-
-    def set_timeout(self, timeout_s: float) -> None:
-        if not (math.isfinite(timeout_s) and timeout_s >= 0.0):
-            raise ValueError(f"command timeout must be finite and >= 0, got {timeout_s!r}")
-        self.timeout_s = timeout_s
-
-    def on_command(
-        self, wheel_speeds_rad_s: Sequence[float], now_s: float, steady_s: float | None = None
-    ) -> None:
-        if len(wheel_speeds_rad_s) != len(self._zeros):
-            raise ValueError(
-                f"wheel command has {len(wheel_speeds_rad_s)} values, expected {len(self._zeros)}"
-            )
-        self._command = tuple(float(v) for v in wheel_speeds_rad_s)
-        self._received.mark(now_s, steady_s)
-        self._timed_out = False
-
-    def drop_command(self) -> None:
-        """Hold zero from now on without changing the command's age (an e-stop: its release must
-        not resume the old command)."""
-        self._command = self._zeros
-
-    def command(
-        self, now_s: float, steady_s: float | None = None
-    ) -> tuple[tuple[float, ...], Log | None]:
-        """The speeds to apply now, and a log line the first time the command has expired.
-
-        Silence is the normal end of a motion (an idle controller publishes nothing): INFO. A
-        clock that stepped back is a fault: WARNING.
-        """
-        received = self._received
-        if received.never:
-            return self._zeros, None
-        stepped_back = now_s < received.now_s
-        if stepped_back or (
-            self.timeout_s > 0.0 and received.expired(now_s, steady_s, self.timeout_s)
-        ):
-            log = None
-            if not self._timed_out:
-                log = (
-                    Log(
-                        "warning",
-                        f"clock stepped back {received.now_s - now_s:.2f} s since the last "
-                        "wheel_commands: stopping the wheels until a new command",
-                    )
-                    if stepped_back
-                    else Log(
-                        "info",
-                        f"wheel_commands silent for {received.age_s(steady_s, now_s):.2f} s > "
-                        f"command_timeout_s={self.timeout_s:.2f}: stopping the wheels",
-                    )
-                )
-            self._timed_out = True
-            return self._zeros, log
-        self._timed_out = False
-        return self._command, None

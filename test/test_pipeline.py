@@ -12,13 +12,14 @@ import math
 import pytest
 from jazzy_types import kit, over_dds
 
+from omni_base.command_watchdog import CommandWatchdog
 from omni_base.control import PoseController
 from omni_base.kinematics import Pose2D
 from omni_base.nodes.plumbing import conversions as cv
 from omni_base.nodes.plumbing import parameter_spec as ps
 from omni_base.odometry import WheelOdometry
 from omni_base.sim.simulation import make_plant
-from omni_base.supervision import CommandWatchdog, ControllerSupervisor, SupervisorConfig
+from omni_base.supervision import ControllerSupervisor, SupervisorConfig
 
 NS = 1_000_000_000
 

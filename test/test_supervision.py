@@ -6,6 +6,7 @@ import math
 
 import pytest
 
+from omni_base.command_watchdog import CommandWatchdog
 from omni_base.control import ControllerConfig, PoseController
 from omni_base.kinematics import BaseGeometry, Pose2D, Velocity2D
 from omni_base.sim.simulation import IdealPlant
@@ -16,7 +17,6 @@ from omni_base.supervision import (
     NOTHING,
     REACHED,
     REJECTED,
-    CommandWatchdog,
     ControllerSupervisor,
     Mode,
     StampGuard,
@@ -123,7 +123,7 @@ def test_an_odometry_outage_drops_the_target_and_a_replug_moves_nothing():
     d = sup.on_watchdog(1.6)
     assert d.wheel_speeds_rad_s == ZEROS and "odometry lost for 0.58 s" in d.warning
     assert "dropped" in d.warning and d.statuses == (
-        TargetStatus(tag, ABORTED, d.statuses[0].reason),
+        TargetStatus(tag, ABORTED, d.statuses[0].reason, "odometry"),
     )
     assert sup.mode is Mode.IDLE
     assert sup.on_watchdog(1.7) == NOTHING  # logged once; idle: nothing more to say
@@ -204,10 +204,12 @@ def test_statuses_tell_replaced_cancelled_and_trajectory_end_reached():
     sup.on_goal(Pose2D(1, 0, 0), now_s=1.0, tag=first)
     d = sup.on_goal(Pose2D(2, 0, 0), now_s=1.0, tag=second)
     assert d.statuses == (
-        TargetStatus(first, ABORTED, "replaced by a new goal"),
+        TargetStatus(first, ABORTED, "replaced by a new goal", "replaced"),
         TargetStatus(second, ACCEPTED),
     )
-    assert sup.on_cancel(1.1).statuses == (TargetStatus(second, CANCELLED, "cancelled on request"),)
+    assert sup.on_cancel(1.1).statuses == (
+        TargetStatus(second, CANCELLED, "cancelled on request", "cancelled"),
+    )
     assert sup.on_cancel(1.2).statuses == ()  # nothing active: nothing to report
     tag = TargetTag("trajectory", 3, "odom")
     path = SampledPath([1.5, 2.0], [Pose2D(0, 0, 0), Pose2D(0.001, 0, 0)])
@@ -451,7 +453,9 @@ def test_a_sender_cancels_its_own_active_target():
     feed(sup, 2.0, 0.5, 0.2)
     d = sup.on_cancel_target(TargetTag("", 7, "odom"), now_s=2.01)
     assert d.statuses == (
-        TargetStatus(TargetTag("goal", 7, "odom"), CANCELLED, "cancelled by its sender"),
+        TargetStatus(
+            TargetTag("goal", 7, "odom"), CANCELLED, "cancelled by its sender", "cancelled"
+        ),
     )
     assert d.wheel_speeds_rad_s == ZEROS and sup.mode is Mode.IDLE
     assert feed(sup, 2.02, 0.5, 0.0).wheel_speeds_rad_s is None  # holds still

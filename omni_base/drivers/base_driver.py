@@ -17,11 +17,11 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+from omni_base.command_watchdog import CommandWatchdog
 from omni_base.control import limit_wheel_speeds
 from omni_base.drivers.backend import BackendStatus, LinkState, MotorBackend
 from omni_base.kinematics import BaseGeometry, Pose2D, Velocity2D
 from omni_base.odometry import EncoderConfig, OdometryEstimate, WheelOdometry
-from omni_base.supervision import CommandWatchdog
 
 # diagnostic_msgs/DiagnosticStatus levels, as plain ints.
 OK, WARN, ERROR = 0, 1, 2

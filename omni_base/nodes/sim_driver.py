@@ -21,6 +21,7 @@ from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 
 from omni_base.angles import wrap_angle
+from omni_base.command_watchdog import CommandWatchdog
 from omni_base.kinematics import Pose2D
 from omni_base.nodes.plumbing import conversions as cv
 from omni_base.nodes.plumbing import topics
@@ -41,7 +42,6 @@ from omni_base.nodes.plumbing.safety_endpoints import SafetyEndpoints
 from omni_base.nodes.plumbing.usage import node_usage
 from omni_base.odometry import WheelOdometry
 from omni_base.sim.simulation import make_plant
-from omni_base.supervision import CommandWatchdog
 
 CLOCK_CHECK_S = 2.0  # how long use_sim_time may wait for a /clock before the driver says so
 
