@@ -1,19 +1,21 @@
-"""send_trajectory line|circle|ellipse [the paper's parameters]: publish a time-stamped Path.
+"""send_trajectory line|circle|ellipse [the paper's parameters]: follow a time-stamped Path.
 
 The core trajectory is sampled every ``--dt`` seconds for ``--duration`` seconds and stamped on the
 ROS clock, starting ``--start-delay`` seconds from now (so the first stamp is not already in the
 past when the controller receives it). Lengths in metres, angles in degrees (``--rad`` for
 radians), rates in rad/s. Defaults are the paper's experiments (§6.2-6.4) in SI units.
 
-The frame defaults to the odom frame of the tool's namespace (``robot1/odom``). Exit codes as
-send_goal's: 0 accepted (with ``--wait``: the end of the path reached within the controller's
-tolerances), 1 not done before ``--timeout``, no answer, or interrupted, 2 bad arguments,
-3 nobody subscribes to trajectory (no controller), 4 rejected (reason printed), 5 accepted, then
-cancelled, replaced or aborted. Ctrl-C or SIGTERM during ``--wait`` cancels the path if it is
-still the controller's active target (``--detach``: leave it running).
+The Path goes as the goal of the controller's ``follow_path`` action (nav2_msgs/action/FollowPath,
+relative to the tool's namespace), in the odom frame of that namespace by default (``robot1/odom``).
+As send_goal, it waits until the path's end is reached within the controller's tolerances
+(``--no-wait``: until it is accepted), printing the distance to the end and the speed as one
+progress line. Exit codes as send_goal's: 0 reached (``--no-wait``: accepted), 1 aborted or
+rejected (the error code's name and message are printed) or no action server within 5 s, 2 bad
+arguments, 124 ``--timeout`` (default: duration + start delay + 30 s) expired and the path was
+cancelled, 130 Ctrl-C or SIGTERM (the path was cancelled, unless ``--detach``).
 
-The argument handling and sampling are plain Python (tested without ROS); rclpy is imported in
-``run``.
+The argument handling, sampling, the goal's content and every line printed are plain Python
+(tested without ROS); rclpy is imported in ``run``.
 """
 
 from __future__ import annotations
@@ -24,23 +26,23 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
+from omni_base.action_goals import FOLLOW_PATH
 from omni_base.kinematics import Pose2D
 from omni_base.nodes.plumbing import topics
+from omni_base.nodes.plumbing.action_client import (
+    DETACH_HELP,
+    WAIT_HELP,
+    ActionGoal,
+    FollowOptions,
+    send_and_follow,
+)
+from omni_base.nodes.plumbing.action_report import EXIT_CODES_EPILOG, action_path, number
 from omni_base.nodes.plumbing.one_shot import (
     DEFAULTS,
-    DETACH_HELP,
-    EXIT_NO_CONTROLLER,
-    EXIT_NOT_DONE,
     ROS_ARGS_EPILOG,
-    StatusWaiter,
-    await_outcome,
-    cancel_publisher,
     default_frame,
     run_tool,
-    subscribe_status,
     tool_main,
-    wait_for_clock,
-    wait_for_controller,
 )
 from omni_base.trajectory import CircleTrajectory, EllipseTrajectory, LineTrajectory, Trajectory
 
@@ -52,10 +54,14 @@ class TrajectoryRequest:
     dt_s: float
     start_delay_s: float
     frame_id: str | None  # None: the odom frame of the tool's namespace
-    wait: bool = False
-    timeout_s: float = 60.0
-    controller: str = topics.CONTROLLER
-    detach: bool = False  # on Ctrl-C during --wait, leave the path running
+    wait: bool = True
+    timeout_s: float = 60.0  # from sending the path; then it is cancelled
+    controller: str = topics.CONTROLLER  # node name, for its ~/cancel service
+    detach: bool = False  # on Ctrl-C, leave the path running
+
+    @property
+    def options(self) -> FollowOptions:
+        return FollowOptions(self.wait, self.timeout_s, self.detach, self.controller)
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -75,12 +81,19 @@ def _parser() -> argparse.ArgumentParser:
     common.add_argument(
         "--frame", default=None, help="frame of the path (default: the namespace's odom)"
     )
-    common.add_argument("--wait", action="store_true", help="block until the end is reached")
+    common.add_argument(
+        "--wait", action=argparse.BooleanOptionalAction, default=True, help=WAIT_HELP
+    )
     common.add_argument("--detach", action="store_true", help=DETACH_HELP)
     common.add_argument(
-        "--timeout", type=float, default=None, help="--wait limit (s; default: duration + 30)"
+        "--timeout",
+        type=float,
+        default=None,
+        help="cancel the path after this long (s; default: duration + start delay + 30)",
     )
-    common.add_argument("--controller", default=topics.CONTROLLER, help="controller node name")
+    common.add_argument(
+        "--controller", default=topics.CONTROLLER, help="controller node name (its ~/cancel)"
+    )
     sub = parser.add_subparsers(dest="kind", required=True)
     line = sub.add_parser(
         "line", parents=[common], formatter_class=DEFAULTS, help="X_do + V_x·t, Y_do + V_y·t, θ_d"
@@ -106,7 +119,7 @@ def _parser() -> argparse.ArgumentParser:
             help="fixed θ_d (angle; paper §6: 90°); see --follow-phase",
         )
         p.add_argument("--follow-phase", action="store_true", help="θ_d = φ instead (paper §5)")
-    parser.epilog = _defaults_epilog(sub.choices) + "\n\n" + ROS_ARGS_EPILOG
+    parser.epilog = "\n\n".join((_defaults_epilog(sub.choices), EXIT_CODES_EPILOG, ROS_ARGS_EPILOG))
     return parser
 
 
@@ -121,7 +134,8 @@ def _defaults_epilog(kinds: dict[str, argparse.ArgumentParser]) -> str:
         ]
         lines.append(f"  {kind}: {', '.join(shown)}")
     lines.append(
-        "  --duration: line 20 s, circle/ellipse one turn (2π/ω_r); --timeout: duration + 30 s"
+        "  --duration: line 20 s, circle/ellipse one turn (2π/ω_r); "
+        "--timeout: duration + start delay + 30 s"
     )
     return "\n".join(lines)
 
@@ -180,6 +194,42 @@ def sample(
     return times, [trajectory.sample(t).pose for t in times]
 
 
+@dataclass(frozen=True)
+class PathGoal:
+    """FollowPath's goal as core types: the path's header stamp, each pose's stamp (s, on the
+    running clock) and pose, in one frame."""
+
+    stamp_s: float
+    frame_id: str
+    times_s: list[float]
+    poses: list[Pose2D]
+
+
+def path_goal(request: TrajectoryRequest, now_s: float, namespace: str) -> PathGoal:
+    """The path to send at ``now_s`` from a tool in ``namespace``: trajectory time 0 at
+    ``now_s + start_delay_s``, the header stamped with that first pose's time."""
+    times, poses = sample(request.trajectory, request.duration_s, request.dt_s)
+    start_s = now_s + request.start_delay_s
+    frame = request.frame_id or default_frame(namespace)
+    return PathGoal(start_s, frame, [start_s + t for t in times], poses)
+
+
+def sent_line(goal: PathGoal, where: str) -> str:
+    duration_s = goal.times_s[-1] - goal.times_s[0]
+    return (
+        f"trajectory of {len(goal.poses)} poses over {duration_s:.1f} s in '{goal.frame_id}' "
+        f"sent to {where}"
+    )
+
+
+def progress_line(distance_to_goal_m: float, speed_m_s: float) -> str:
+    """FollowPath's feedback as one line: distance to the path's end, the base's speed."""
+    return (
+        f"trajectory: {number(distance_to_goal_m, '.3f')} m to the end, "
+        f"{number(speed_m_s, '.3f')} m/s"
+    )
+
+
 def run(request: TrajectoryRequest, ros_args: Sequence[str] | None) -> int:
     return run_tool(
         "send_trajectory", ros_args, lambda executor, node: _send(request, executor, node)
@@ -187,32 +237,26 @@ def run(request: TrajectoryRequest, ros_args: Sequence[str] | None) -> int:
 
 
 def _send(request: TrajectoryRequest, executor: Any, node: Any) -> int:
-    from nav_msgs.msg import Path
+    from nav2_msgs.action import FollowPath
 
-    from omni_base.nodes.plumbing.conversions import build_path, target_tag_from_header
-    from omni_base.nodes.plumbing.qos import profile
+    from omni_base.nodes.plumbing.conversions import build_path
     from omni_base.nodes.plumbing.ros_messages import rclpy_kit
 
-    frame = request.frame_id or default_frame(node.get_namespace())
-    publisher = node.create_publisher(Path, topics.TRAJECTORY, profile(topics.TARGET_QOS))
-    canceller = cancel_publisher(node, request.controller)
-    times, poses = sample(request.trajectory, request.duration_s, request.dt_s)
-    waiter = StatusWaiter(None, request.wait)
-    subscribe_status(node, request.controller, waiter)
-    if not wait_for_controller(executor, node, publisher):
-        return EXIT_NO_CONTROLLER
-    # Stamped only now, on the clock the controller uses (sim time once /clock arrives): a path
-    # stamped before a slow discovery would start in the past and be rejected.
-    now_s = wait_for_clock(executor, node)
-    if now_s is None:
-        return EXIT_NOT_DONE
-    start_s = now_s + request.start_delay_s
-    msg = build_path(rclpy_kit(), start_s, frame, [start_s + t for t in times], poses)
-    waiter.tag = target_tag_from_header("trajectory", msg.header)  # the status echoes it
-    publisher.publish(msg)
-    node.get_logger().info(f"trajectory of {len(poses)} poses over {request.duration_s:.1f} s sent")
-    own = None if request.detach or not request.wait else (canceller, msg.header)
-    return await_outcome(executor, node, waiter, request.timeout_s, own)
+    namespace = node.get_namespace()
+
+    def build(now_s: float) -> tuple[Any, str]:
+        goal = path_goal(request, now_s, namespace)
+        message = FollowPath.Goal()
+        message.path = build_path(
+            rclpy_kit(), goal.stamp_s, goal.frame_id, goal.times_s, goal.poses
+        )
+        return message, sent_line(goal, action_path(namespace, FOLLOW_PATH))
+
+    def describe(feedback: Any) -> str:
+        return progress_line(feedback.distance_to_goal, feedback.speed)
+
+    goal = ActionGoal(FollowPath, FOLLOW_PATH, "trajectory", build, describe)
+    return send_and_follow(executor, node, goal, request.options)
 
 
 def main(args: list[str] | None = None) -> None:

@@ -1,9 +1,10 @@
-"""What the one-shot command-line tools (send_goal, send_trajectory) share.
+"""What the one-shot command-line tools (send_goal, send_trajectory, calibrate, record_run, tune)
+share.
 
-Exit codes with one meaning each, the default frame of a namespace, waiting for a controller to
-subscribe, reading the controller's ``~/goal_status`` answer to the message just sent, cancelling
-it when the tool is interrupted (``~/cancel_target``), ``--help`` with defaults, and ``main``.
-rclpy is imported inside the functions, so the tools' logic stays testable without ROS.
+Exit codes, the default frame of a namespace, waiting for a controller to subscribe and for the
+clock to run, ``--help`` with defaults, one node in its own session (``run_tool``) and ``main``.
+send_goal and send_trajectory follow their action goal with action_client. rclpy is imported
+inside the functions, so the tools' logic stays testable without ROS.
 """
 
 from __future__ import annotations
@@ -14,26 +15,12 @@ import time
 from collections.abc import Callable, Sequence
 from typing import Any, NoReturn
 
-from omni_base.nodes.plumbing import topics
-from omni_base.nodes.plumbing.shutdown import ShutdownRequested, spin_once
-from omni_base.supervision import (
-    ABORTED,
-    ACCEPTED,
-    CANCELLED,
-    REACHED,
-    REJECTED,
-    TargetStatus,
-    TargetTag,
-)
+from omni_base.nodes.plumbing.shutdown import spin_once
 
 EXIT_OK = 0
-EXIT_NOT_DONE = 1  # not reached before --timeout (or no answer at all); either tool: interrupted
+EXIT_NOT_DONE = 1  # not done (no clock, no answer), or interrupted
 EXIT_USAGE = 2  # bad arguments (argparse), before anything is published
 EXIT_NO_CONTROLLER = 3  # nobody subscribes to the topic
-EXIT_REJECTED = 4  # the controller refused the goal/path (the reason is printed)
-EXIT_ABORTED = 5  # accepted, then cancelled, replaced, or aborted (e-stop, odometry lost)
-
-ACK_TIMEOUT_S = 2.0  # how long to wait for "accepted" / "rejected" after publishing
 
 
 class DefaultsHelpFormatter(argparse.RawDescriptionHelpFormatter):
@@ -55,150 +42,12 @@ ROS_ARGS_EPILOG = (
     "ROS arguments go after --ros-args, e.g. --ros-args -r __ns:=/robot1 (a namespaced base) "
     "or -p use_sim_time:=true."
 )
-DETACH_HELP = "with --wait: on Ctrl-C/SIGTERM leave the target running (default: cancel it)"
-CANCEL_TIMEOUT_S = 2.0  # how long an interrupted tool waits for its cancel to be confirmed
 
 
 def default_frame(namespace: str, frame: str = "odom") -> str:
     """The odom frame of a base in ``namespace``, as bringup.launch.py prefixes it (robot1/odom)."""
     ns = namespace.strip("/")
     return f"{ns}/{frame}" if ns else frame
-
-
-class StatusWaiter:
-    """Follows ~/goal_status for one sent message (matched by kind, stamp and frame)."""
-
-    def __init__(self, tag: TargetTag | None, wait_until_done: bool) -> None:
-        self.tag = tag
-        self.wait_until_done = wait_until_done
-        self.accepted = False
-        self.last: TargetStatus | None = None
-
-    def on_status(self, status: TargetStatus | None) -> None:
-        if status is None or self.tag is None or status.tag != self.tag:
-            return  # another sender's, or an earlier goal's latched status
-        self.last = status
-        if status.state == ACCEPTED:
-            self.accepted = True
-
-    @property
-    def exit_code(self) -> int | None:
-        """The tool's exit code once the outcome is known, None while it is still pending."""
-        state = None if self.last is None else self.last.state
-        if state == REJECTED:
-            return EXIT_REJECTED
-        if state in (ABORTED, CANCELLED):
-            return EXIT_ABORTED
-        if state == REACHED:
-            return EXIT_OK
-        if state == ACCEPTED and not self.wait_until_done:
-            return EXIT_OK
-        return None
-
-
-def subscribe_status(node: Any, controller: str, waiter: StatusWaiter) -> None:
-    """Subscribe to <namespace>/<controller>/goal_status, the controller's ~/goal_status."""
-    from diagnostic_msgs.msg import DiagnosticArray
-
-    from omni_base.nodes.plumbing.conversions import target_status_from_msg
-    from omni_base.nodes.plumbing.qos import profile
-
-    node.create_subscription(
-        DiagnosticArray,
-        f"{controller}/{topics.GOAL_STATUS.removeprefix('~/')}",
-        lambda msg: waiter.on_status(target_status_from_msg(msg)),
-        profile(topics.STATUS_READER_QOS),
-    )
-
-
-def cancel_publisher(node: Any, controller: str) -> Any:
-    """The publisher of <namespace>/<controller>/cancel_target (a sender cancels its own)."""
-    from std_msgs.msg import Header
-
-    from omni_base.nodes.plumbing.qos import profile
-
-    return node.create_publisher(
-        Header,
-        f"{controller}/{topics.CANCEL_TARGET.removeprefix('~/')}",
-        profile(topics.TARGET_QOS),
-    )
-
-
-def await_outcome(
-    executor: Any,
-    node: Any,
-    waiter: StatusWaiter,
-    timeout_s: float,
-    cancel: tuple[Any, Any] | None = None,
-) -> int:
-    """Spin until the waiter knows the outcome; log it and return the exit code.
-
-    ``cancel`` (the cancel_target publisher and the header that was sent): on Ctrl-C or SIGTERM
-    while the target is still pending, the tool cancels it, as an interrupted action client
-    does, and says what became of it (issue 16.4). None (``--detach``): it is left running.
-    """
-    log = node.get_logger()
-    start = time.monotonic()
-    ack_deadline = start + ACK_TIMEOUT_S
-    deadline = start + timeout_s if waiter.wait_until_done else ack_deadline
-    try:
-        while waiter.exit_code is None:
-            now = time.monotonic()
-            if now >= deadline or (waiter.last is None and now >= ack_deadline):
-                break  # the outcome's time is up, or the controller never answered at all
-            spin_once(executor, 0.05)
-    except ShutdownRequested:
-        return _interrupted(executor, node, waiter, cancel)
-    code, last, kind = waiter.exit_code, waiter.last, waiter.tag.kind
-    if code == EXIT_OK:
-        log.info(f"{kind} {last.state}")
-        return code
-    if code is not None:
-        log.error(f"{kind} {last.describe()}")
-        return code
-    if waiter.last is None:
-        log.error(f"no answer from the controller on goal_status within {ACK_TIMEOUT_S:.1f} s")
-    else:
-        log.error(f"{kind} not reached within {timeout_s:.1f} s")
-    return EXIT_NOT_DONE
-
-
-def _interrupted(
-    executor: Any, node: Any, waiter: StatusWaiter, cancel: tuple[Any, Any] | None
-) -> int:
-    """Ctrl-C during the wait: cancel the target if it is still ours, say what became of it."""
-    log = node.get_logger()
-    kind = waiter.tag.kind
-    if waiter.exit_code is not None and waiter.exit_code != EXIT_OK:
-        log.warning(f"interrupted; the {kind} was already {waiter.last.describe()}")
-        return EXIT_NOT_DONE
-    if waiter.last is not None and waiter.last.state == REACHED:
-        log.warning(f"interrupted; the {kind} was already reached")
-        return EXIT_NOT_DONE
-    if cancel is None:
-        log.warning(f"interrupted: the {kind} is left running")
-        return EXIT_NOT_DONE
-    publisher, header = cancel
-    # Signals go on being absorbed; these spins are bounded and do not check for them.
-    deadline = time.monotonic() + CANCEL_TIMEOUT_S
-    while publisher.get_subscription_count() == 0 and time.monotonic() < deadline:
-        executor.spin_once(timeout_sec=0.05)
-    publisher.publish(header)
-    while waiter.exit_code in (None, EXIT_OK) and time.monotonic() < deadline:
-        if waiter.last is not None and waiter.last.state == REACHED:
-            break
-        executor.spin_once(timeout_sec=0.05)
-    last = waiter.last
-    if last is not None and last.state == CANCELLED:
-        log.warning(f"interrupted: {kind} cancelled, the base stops")
-    elif last is not None and last.state != ACCEPTED:
-        log.warning(f"interrupted; the {kind} was {last.describe()} (not cancelled)")
-    else:
-        log.error(
-            f"interrupted: no answer to the cancel within {CANCEL_TIMEOUT_S:.1f} s; "
-            "stop the base with the controller's ~/cancel service"
-        )
-    return EXIT_NOT_DONE
 
 
 def wait_for_clock(executor: Any, node: Any, timeout_s: float = 5.0) -> float | None:

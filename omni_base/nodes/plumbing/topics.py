@@ -7,9 +7,7 @@ table is generated from them, so names, types and QoS cannot drift apart. Names 
 
 QoS on purpose: commands and odometry reliable with small depth (the newest one matters, a stale
 queue does not); goal_reached and goal_status transient-local depth 1, so a late subscriber sees
-the latest state and only that. Subscriptions are volatile (they match both kinds of publisher),
-except send_goal's subscription to goal_reached, which is transient-local to receive the latched
-value.
+the latest state and only that. Subscriptions are volatile (they match both kinds of publisher).
 """
 
 from __future__ import annotations
@@ -36,11 +34,9 @@ STATE_QOS = QosSpec(depth=10)
 LATCHED_QOS = QosSpec(transient_local=True, depth=1)
 TARGET_QOS = QosSpec(depth=1)
 # Latched, depth 1: a late joiner (``ros2 topic echo``) gets the latest status only, not old
-# goals' statuses as if new (issue 16.6). A sender subscribes before it sends, with its own
-# queue for a burst (the replaced target's "aborted", then "accepted" right after): the
-# subscription side of STATUS_READER_QOS, volatile so it takes no history at all.
+# goals' statuses as if new. A sender that follows its own message subscribes before it sends,
+# with a queue of its own for a burst (the replaced target's "aborted", then "accepted").
 STATUS_QOS = QosSpec(transient_local=True, depth=1)
-STATUS_READER_QOS = QosSpec(depth=10)
 
 
 @dataclass(frozen=True)
@@ -232,8 +228,8 @@ TOPICS: tuple[TopicSpec, ...] = (
         CANCEL_TARGET,
         "std_msgs/msg/Header",
         TARGET_QOS,
-        "A sender's cancel of its own goal/trajectory (the header it sent): stops only while that "
-        "one is still the active target (`send_goal --wait` on Ctrl-C).",
+        "A topic sender's cancel of its own goal/trajectory (the header it sent): stops only "
+        "while that one is still the active target.",
     ),
     TopicSpec(
         CONTROLLER,
