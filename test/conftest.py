@@ -27,3 +27,11 @@ def rclpy() -> Iterator[Any]:
         yield module
     finally:
         module.try_shutdown()
+
+
+@pytest.fixture
+def nav2_actions(rclpy: Any) -> Any:
+    """nav2_msgs.action with rclpy initialised (skips where rclpy or nav2_msgs is absent)."""
+    return pytest.importorskip(
+        "nav2_msgs.action", reason="needs nav2_msgs (ros-jazzy-nav2-msgs): run by colcon test"
+    )

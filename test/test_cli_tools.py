@@ -13,7 +13,6 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from omni_base import action_goals as ag
-from omni_base.kinematics import Pose2D
 from omni_base.nodes import send_goal, send_trajectory
 from omni_base.nodes.plumbing import action_client, one_shot
 from omni_base.nodes.plumbing import action_report as ar

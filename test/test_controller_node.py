@@ -342,7 +342,8 @@ class Bringup:
 
 
 def test_send_goal_learns_a_rejection_and_its_reason_within_a_second(rclpy: Any) -> None:
-    """Issue 12: --frame map --wait used to wait the whole timeout; now it exits 4 at once."""
+    """Issue 12: --frame map --wait used to wait the whole timeout; now it exits 1 at once, the
+    action aborted with INVALID_PATH and the controller's reason."""
     base = Bringup(rclpy)
     try:
         start = time.monotonic()
@@ -358,8 +359,9 @@ def test_send_goal_learns_a_rejection_and_its_reason_within_a_second(rclpy: Any)
             "10",
         )
         took = time.monotonic() - start
-        assert code == 4, out  # EXIT_REJECTED
-        assert "rejected" in out and "'map' is not 'odom'" in out, out
+        assert code == 1, out  # EXIT_FAILED
+        assert "goal aborted: INVALID_PATH (103): rejected: " in out, out
+        assert "'map' is not 'odom'" in out, out
         assert took < 8.0, f"{took:.1f} s: the sender waited for the timeout"
     finally:
         base.close()

@@ -1,8 +1,9 @@
 """Goals that behave like goals, on a real ROS 2 graph (issue 16.4-16.6; Jazzy, each test skips
 without rclpy).
 
-- Ctrl-C (SIGINT) or SIGTERM on ``send_goal --wait`` cancels the tool's own goal, and says so;
-  ``--detach`` leaves it running; a goal that another sender replaced is not touched.
+- Ctrl-C (SIGINT) or SIGTERM on ``send_goal`` (an action client of navigate_to_pose) cancels the
+  tool's own goal, says so and exits 130; ``--detach`` leaves it running; a goal that another
+  sender replaced ends aborted (UNKNOWN), exit 1, and the newer goal is not touched.
 - ``goal_status`` gives a late subscriber the latest status only, and an early one every status
   of a burst.
 - ``reached`` with kp [1, 1, 1] comes only once the base has settled.
@@ -56,7 +57,7 @@ def _moving_to_goal(base: Bringup) -> bool:
 
 def _interrupt_send_goal(base: Bringup, tmp_path: Path, signum: int, *extra: str) -> str:
     log = tmp_path / "send_goal.log"
-    proc = _tool("omni_base.nodes.send_goal", log, "40", "0", "0", "--wait", *extra)
+    proc = _tool("omni_base.nodes.send_goal", log, "40", "0", "0", *extra)
     try:
         assert _wait(lambda: _moving_to_goal(base), 30.0), log.read_text()
         proc.send_signal(signum)
@@ -66,7 +67,7 @@ def _interrupt_send_goal(base: Bringup, tmp_path: Path, signum: int, *extra: str
             proc.kill()
             proc.wait()
     out = log.read_text()
-    assert proc.returncode == 1, out  # EXIT_NOT_DONE: interrupted
+    assert proc.returncode == 130, out  # EXIT_INTERRUPTED
     assert "Traceback" not in out, out
     return out
 
@@ -95,7 +96,7 @@ def test_send_goal_wait_detach_leaves_its_goal_running(rclpy: Any, tmp_path: Pat
     base = Bringup(rclpy)
     try:
         out = _interrupt_send_goal(base, tmp_path, signal.SIGINT, "--detach")
-        assert "interrupted: the goal is left running" in out, out
+        assert "interrupted: the goal is left running (--detach)" in out, out
         x_then = base.sim._plant.pose.x
         assert _wait(lambda: base.sim._plant.pose.x > x_then + 0.1, 10.0), "the base stopped"
         assert base.controller._supervisor.mode is Mode.GOAL
@@ -103,7 +104,7 @@ def test_send_goal_wait_detach_leaves_its_goal_running(rclpy: Any, tmp_path: Pat
         base.close()
 
 
-def test_an_interrupted_sender_does_not_cancel_a_goal_that_replaced_its_own(
+def test_a_sender_whose_goal_was_replaced_exits_1_and_leaves_the_new_goal_alone(
     rclpy: Any, tmp_path: Path
 ) -> None:
     from omni_base.supervision import Mode
@@ -111,12 +112,12 @@ def test_an_interrupted_sender_does_not_cancel_a_goal_that_replaced_its_own(
     base = Bringup(rclpy)
     try:
         log = tmp_path / "send_goal.log"
-        proc = _tool("omni_base.nodes.send_goal", log, "40", "0", "0", "--wait")
+        proc = _tool("omni_base.nodes.send_goal", log, "40", "0", "0")
         try:
             assert _wait(lambda: _moving_to_goal(base), 30.0), log.read_text()
-            # Another sender's goal replaces it (send_goal without --wait exits once accepted).
+            # Another sender's goal replaces it (--no-wait: exits once it is accepted).
             other = subprocess.run(
-                [sys.executable, "-m", "omni_base.nodes.send_goal", "0", "3", "0"],
+                [sys.executable, "-m", "omni_base.nodes.send_goal", "0", "3", "0", "--no-wait"],
                 capture_output=True,
                 text=True,
                 timeout=60,
@@ -126,18 +127,14 @@ def test_an_interrupted_sender_does_not_cancel_a_goal_that_replaced_its_own(
                 ),
             )
             assert other.returncode == 0, other.stdout + other.stderr
-            assert _wait(lambda: "replaced by a new goal" in log.read_text(), 10.0) or (
-                proc.poll() is not None
-            )
-            if proc.poll() is None:
-                proc.send_signal(signal.SIGINT)
-            proc.wait(timeout=20.0)
+            proc.wait(timeout=20.0)  # its goal aborted: it ends by itself
         finally:
             if proc.poll() is None:
                 proc.kill()
                 proc.wait()
         out = log.read_text()
-        assert "replaced by a new goal" in out, out
+        assert proc.returncode == 1, out
+        assert "goal aborted: UNKNOWN (100): replaced by a new" in out, out
         assert "cancelled" not in out, out
         assert base.controller._supervisor.mode is Mode.GOAL  # the other sender's goal goes on
         goal = base.controller._supervisor.controller._goal
