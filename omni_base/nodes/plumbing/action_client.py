@@ -156,18 +156,24 @@ class _Follower:
         self.handle: Any = None  # the ClientGoalHandle once answered (kept: rclpy holds a weakref)
         self.result: Any = None  # Future of the GetResult response
         self.feedbacks = 0
+        self.printing = options.wait  # the progress line, until the tool stops following
 
     def run(self, message: Any) -> int:
         try:
             return self._follow(message)
         except ShutdownRequested:
-            self.progress.end()
+            self._stop_printing()
             return self._interrupted()
 
     def _on_feedback(self, msg: Any) -> None:
         self.feedbacks += 1
-        if self.options.wait:
+        if self.printing:
             self.progress.show(self.goal.describe_feedback(msg.feedback))
+
+    def _stop_printing(self) -> None:
+        """End the progress line: what follows (the cancel's wait, the last line) prints none."""
+        self.printing = False
+        self.progress.end()
 
     def _follow(self, message: Any) -> int:
         kind, start_s = self.goal.kind, time.monotonic()
@@ -193,7 +199,7 @@ class _Follower:
             return EXIT_OK
         left_s = self.options.timeout_s - (time.monotonic() - start_s)
         ended = _spin_until(self.executor, self.result.done, left_s)
-        self.progress.end()
+        self._stop_printing()
         if ended:
             return log_report(self.log, result_report(kind, self._ending()))
         return self._cancel(TIMED_OUT)
