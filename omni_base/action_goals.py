@@ -45,7 +45,7 @@ from omni_base.supervision import (
 )
 from omni_base.trajectory import SampledPath
 
-NAVIGATE_TO_POSE = "navigate_to_pose"
+NAVIGATE_TO_POSE = "navigate_to_pose"  # the action names, relative as Nav2's
 FOLLOW_PATH = "follow_path"
 
 # FollowPath.Result's codes (nav2_msgs, Jazzy), used by both actions.

@@ -271,6 +271,12 @@ class ControllerSupervisor:
         self._reached = False  # the active goal/trajectory settled once (its status is final)
         self._left = False  # ... and the base has left the tolerance since
 
+    @property
+    def active_tag(self) -> TargetTag | None:
+        """The running goal's or trajectory's tag; None when idle, in cmd_vel mode, or once its
+        status is final (reached, and then holding its end pose)."""
+        return self._tag
+
     # --- targets ---------------------------------------------------------------------------
     def on_goal(
         self,

@@ -71,3 +71,40 @@ def over_dds(msg: Any) -> Any:
 def byte_value(value: Any) -> int:
     """A ``byte`` field as a number: rclpy gives ``bytes`` of length 1, rosbags an int."""
     return value[0] if isinstance(value, bytes) else int(value)
+
+
+# The fields of nav2_msgs' NavigateToPose and FollowPath feedback and result (Jazzy), for the
+# typestore where nav2_msgs itself is absent.
+_NAV2_DEFINITIONS = {
+    "nav2_msgs/msg/NavigateToPose_Feedback": (
+        "geometry_msgs/PoseStamped current_pose\n"
+        "builtin_interfaces/Duration navigation_time\n"
+        "builtin_interfaces/Duration estimated_time_remaining\n"
+        "int16 number_of_recoveries\n"
+        "float32 distance_remaining\n"
+    ),
+    "nav2_msgs/msg/NavigateToPose_Result": "uint16 NONE=0\nuint16 error_code\nstring error_msg\n",
+    "nav2_msgs/msg/FollowPath_Feedback": "float32 distance_to_goal\nfloat32 speed\n",
+    "nav2_msgs/msg/FollowPath_Result": (
+        "std_msgs/Empty result\nuint16 error_code\nstring error_msg\n"
+    ),
+}
+
+
+@cache
+def nav2_types() -> dict[str, Any]:
+    """``{"NavigateToPose_Feedback": cls, ...}``: nav2_msgs' own classes where rclpy is there
+    (that test skips if nav2_msgs is not built), else the typestore's of the same fields."""
+    if have_rclpy():
+        action = pytest.importorskip("nav2_msgs.action", reason="nav2_msgs is not installed")
+        return {
+            f"{name}_{part}": getattr(getattr(action, name), part)
+            for name in ("NavigateToPose", "FollowPath")
+            for part in ("Feedback", "Result")
+        }
+    typesys = pytest.importorskip("rosbags.typesys", reason="rosbags not installed")
+    store = _typestore()
+    for name, text in _NAV2_DEFINITIONS.items():
+        if name not in store.types:
+            store.register(typesys.get_types_from_msg(text, name))
+    return {name.rsplit("/", 1)[1]: store.types[name] for name in _NAV2_DEFINITIONS}

@@ -6,9 +6,10 @@ import math
 
 import numpy as np
 import pytest
-from jazzy_types import byte_value, kit
+from jazzy_types import byte_value, kit, nav2_types
 from jazzy_types import over_dds as round_trip
 
+from omni_base.action_goals import NO_VALID_CONTROL, FollowProgress, NavigateProgress, Outcome
 from omni_base.kinematics import Pose2D, Velocity2D
 from omni_base.nodes.plumbing import conversions as cv
 from omni_base.supervision import ACCEPTED, REJECTED, TargetStatus, TargetTag
@@ -291,3 +292,62 @@ def test_an_unprefixed_frame_on_a_namespaced_base_is_rejected_with_the_frame_to_
     with pytest.raises(ValueError) as raised:  # an unrelated frame gets no such hint
         cv.goal_from_pose_stamped(pose_stamped(frame="map"), "robot2/odom")
     assert "prefixed" not in str(raised.value)
+
+
+# --- actions (nav2_msgs NavigateToPose, FollowPath) ------------------------------------------
+def test_action_goal_tag_is_the_header_and_the_goal_id_in_hex():
+    msg = pose_stamped(sec=3, nanosec=5)
+    tag = cv.action_goal_tag("goal", msg.header, list(range(16)))
+    assert tag == TargetTag("goal", 3 * NS_PER_S + 5, "odom", bytes(range(16)).hex())
+    assert tag.goal_id == "000102030405060708090a0b0c0d0e0f"
+
+
+def test_navigate_feedback_carries_pose_distance_and_times_through_dds():
+    progress = NavigateProgress(1.25, navigation_time_s=2.5, estimated_time_remaining_s=1.75)
+    msg = cv.build_navigate_feedback(
+        kit(),
+        nav2_types()["NavigateToPose_Feedback"],
+        12.5,
+        "odom",
+        Pose2D(0.5, -0.25, math.radians(30)),
+        progress,
+    )
+    back = round_trip(msg)
+    assert back.current_pose.header.frame_id == "odom"
+    assert cv.stamp_to_seconds(back.current_pose.header.stamp) == 12.5
+    assert back.current_pose.pose.position.x == 0.5 and back.current_pose.pose.position.y == -0.25
+    assert cv.orientation_to_yaw(back.current_pose.pose.orientation) == pytest.approx(
+        math.radians(30), abs=ANG_TOL_RAD
+    )
+    assert (back.navigation_time.sec, back.navigation_time.nanosec) == (2, 500_000_000)
+    assert (back.estimated_time_remaining.sec, back.estimated_time_remaining.nanosec) == (
+        1,
+        750_000_000,
+    )
+    assert back.number_of_recoveries == 0
+    assert back.distance_remaining == pytest.approx(1.25, abs=1e-6)  # float32
+
+
+@pytest.mark.parametrize("seconds", [math.inf, -1.0, math.nan])
+def test_an_unknown_duration_is_sent_as_zero(seconds: float):
+    d = cv.build_duration(kit(), seconds)
+    assert (d.sec, d.nanosec) == (0, 0)
+
+
+def test_follow_feedback_and_both_results_fit_the_jazzy_definitions():
+    types = nav2_types()
+    feedback = round_trip(
+        cv.build_follow_feedback(types["FollowPath_Feedback"], FollowProgress(2.0, 0.3))
+    )
+    assert feedback.distance_to_goal == 2.0 and feedback.speed == pytest.approx(0.3, abs=1e-7)
+    fields = cv.action_result_fields(Outcome("aborted", NO_VALID_CONTROL, "e-stop engaged"))
+    navigate = round_trip(types["NavigateToPose_Result"](**fields))
+    assert (navigate.error_code, navigate.error_msg) == (106, "e-stop engaged")
+    follow_type = types["FollowPath_Result"]
+    extra = (
+        {}
+        if hasattr(follow_type, "get_fields_and_field_types")
+        else {"result": kit().new("std_msgs/msg/Empty")}
+    )
+    follow = round_trip(follow_type(**fields, **extra))
+    assert (follow.error_code, follow.error_msg) == (106, "e-stop engaged")

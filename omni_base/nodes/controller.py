@@ -1,5 +1,7 @@
 """controller node: goal / trajectory / cmd_vel in, wheel_commands out (paper laws 15, 16, 18).
 
+Goals and paths come from topics (goal_pose, trajectory) or from Nav2's actions
+(navigate_to_pose, follow_path: ``plumbing.target_actions``); the newest of either kind wins.
 A thin adapter: messages are converted and validated by ``conversions``, every decision is taken
 by ``omni_base.supervision.ControllerSupervisor`` around the core ``PoseController``. The law runs
 in the odometry callback, so a command follows its pose by one callback; the timer is only the
@@ -12,6 +14,7 @@ from __future__ import annotations
 
 import math
 import time
+import traceback
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -41,6 +44,7 @@ from omni_base.nodes.plumbing.parameters import LiveParameters
 from omni_base.nodes.plumbing.qos import overridable, profile
 from omni_base.nodes.plumbing.ros_messages import rclpy_kit
 from omni_base.nodes.plumbing.runtime import fail_safe, spin_node
+from omni_base.nodes.plumbing.target_actions import TargetActions
 from omni_base.nodes.plumbing.topics import QosSpec
 from omni_base.nodes.plumbing.usage import node_usage
 from omni_base.supervision import (
@@ -50,8 +54,9 @@ from omni_base.supervision import (
     Log,
     Mode,
     SupervisorConfig,
+    TargetTag,
 )
-from omni_base.trajectory import sample_poses
+from omni_base.trajectory import SampledPath, sample_poses
 from omni_base.wheel_plant import cascade_warning
 
 GRAPH_CHECK_PERIOD_S = 2.0  # how often the graph is checked for endpoints that cannot match
@@ -131,6 +136,14 @@ class ControllerNode(Node):
         self._subscription(Header, topics.CANCEL_TARGET, self._on_cancel_target, topics.TARGET_QOS)
         self._graph = GraphCheck()
         self.create_service(Trigger, topics.CANCEL, self._on_cancel)
+        self._actions = TargetActions(
+            self,
+            self._supervisor,
+            self._kit,
+            self._frames.odom,
+            self._start_action_target,
+            self._cancel_action_target,
+        )
         # Steady timers: they keep ticking when the ROS clock stands still or steps back (a
         # ROS-clock timer would wait for it); the ages they check use both clocks.
         steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -190,19 +203,32 @@ class ControllerNode(Node):
         except ValueError as exc:
             self._log(Log("warning", f"odometry rejected: {exc}", "odometry rejected"))
             return
+        now_s, steady_s = self._now_s(), time.monotonic()
         decision = self._supervisor.on_odometry(
-            sample.stamp_ns, sample.pose, self._now_s(), time.monotonic(), sample.body_twist
+            sample.stamp_ns, sample.pose, now_s, steady_s, sample.body_twist
         )
         self._publish(decision, msg)
+        if decision.wheel_speeds_rad_s is not None:
+            self._actions.feedback(
+                self._supervisor.active_tag,
+                sample.stamp_ns * 1e-9,
+                sample.pose,
+                sample.body_twist,
+                now_s,
+                steady_s,
+            )
 
     @fail_safe
     def _on_goal(self, msg: PoseStamped) -> None:
-        tag = cv.target_tag_from_header("goal", msg.header)
+        self._take_goal(msg, cv.target_tag_from_header("goal", msg.header))
+
+    def _take_goal(self, msg: PoseStamped, tag: TargetTag) -> Pose2D | None:
+        """A goal from the topic or the navigate_to_pose action; the goal if it was taken."""
         try:
             goal = cv.goal_from_pose_stamped(msg, self._frames.odom)
         except ValueError as exc:
             self._publish(self._supervisor.reject(tag, str(exc)))
-            return
+            return None
         now_s = self._now_s()
         decision = self._supervisor.on_goal(goal, now_s, time.monotonic(), tag)
         if decision.statuses and decision.statuses[-1].state == ACCEPTED:
@@ -211,17 +237,21 @@ class ControllerNode(Node):
             )
             self._publish_reference_path(now_s, [now_s], [goal])
         self._publish(decision)
+        return goal if self._supervisor.active_tag == tag else None
 
     @fail_safe
     def _on_trajectory(self, msg: Path) -> None:
+        self._take_trajectory(msg, cv.target_tag_from_header("trajectory", msg.header))
+
+    def _take_trajectory(self, msg: Path, tag: TargetTag) -> SampledPath | None:
+        """A path from the topic or the follow_path action; the path if it was taken."""
         now_s = self._now_s()
-        tag = cv.target_tag_from_header("trajectory", msg.header)
         linear, angular = self._path_speeds
         try:
             path = cv.sampled_path_from_path(msg, now_s, linear, self._frames.odom, angular)
         except ValueError as exc:
             self._publish(self._supervisor.reject(tag, str(exc)))
-            return
+            return None
         decision = self._supervisor.on_trajectory(path, now_s, time.monotonic(), tag)
         if decision.statuses and decision.statuses[-1].state == ACCEPTED:
             self.get_logger().info(
@@ -230,6 +260,26 @@ class ControllerNode(Node):
             )
             self._publish_reference_path(now_s, *sample_poses(path, path.times_s[0]))
         self._publish(decision)
+        return path if self._supervisor.active_tag == tag else None
+
+    def _start_action_target(
+        self, kind: str, request: Any, tag: TargetTag
+    ) -> Pose2D | SampledPath | None:
+        """An action goal (NavigateToPose or FollowPath request) as a target."""
+        try:
+            if kind == "goal":
+                return self._take_goal(request.pose, tag)
+            return self._take_trajectory(request.path, tag)
+        except Exception:  # as fail_safe does for the topic callbacks
+            self.get_logger().error(
+                f"{kind} action failed, motion stopped:\n{traceback.format_exc()}"
+            )
+            self._fail_safe()
+            return None
+
+    def _cancel_action_target(self, tag: TargetTag) -> None:
+        """An action client's cancel: the wheels stop now, the status ends the goal."""
+        self._publish(self._supervisor.on_cancel_target(tag, self._now_s()))
 
     @fail_safe
     def _on_cmd_vel_stamped(self, msg: TwistStamped) -> None:
@@ -335,6 +385,8 @@ class ControllerNode(Node):
             self._status_pub.publish(cv.build_target_status(kit, status, self._name))
             if status.state == "reached":
                 self.get_logger().info(f"{status.tag.kind} reached")
+        if decision.statuses:
+            self._actions.finish(decision.statuses)
         # A diagnostic: built and sent only for someone listening (half a publish per message).
         if (
             decision.error is not None
@@ -354,6 +406,10 @@ class ControllerNode(Node):
             self._reference_pub.publish(
                 cv.build_pose_stamped(kit, t_s, self._frames.odom, decision.reference)
             )
+
+    def destroy_node(self) -> None:
+        self._actions.destroy()  # rclpy's destroy_node does not destroy action servers
+        super().destroy_node()
 
     def _publish_reference_path(
         self, now_s: float, times_s: Sequence[float], poses: Sequence[Pose2D]
@@ -380,7 +436,7 @@ class ControllerNode(Node):
         self._wheel_pub.publish(
             cv.build_wheel_commands(self._kit, (0.0,) * self._geometry.n_wheels)
         )
-        self._supervisor.on_cancel(self._now_s())
+        self._actions.finish(self._supervisor.on_cancel(self._now_s()).statuses)
 
     # --- parameters ----------------------------------------------------------------------------
     def _apply_parameters(self, values: Mapping[str, Any], changed: frozenset[str]) -> None:

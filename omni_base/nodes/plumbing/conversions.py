@@ -19,6 +19,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from omni_base.action_goals import FollowProgress, NavigateProgress, Outcome
 from omni_base.angles import wrap_angle
 from omni_base.kinematics import Pose2D, Velocity2D
 from omni_base.supervision import (
@@ -86,6 +87,12 @@ def seconds_to_sec_nanosec(t_s: float) -> tuple[int, int]:
 def build_time(kit: MessageKit, t_s: float) -> Any:
     sec, nanosec = seconds_to_sec_nanosec(t_s)
     return kit.new("builtin_interfaces/msg/Time", sec=sec, nanosec=nanosec)
+
+
+def build_duration(kit: MessageKit, duration_s: float) -> Any:
+    """builtin_interfaces/Duration; an unknown (infinite) or negative one is sent as 0."""
+    sec, nanosec = seconds_to_sec_nanosec(duration_s if 0.0 <= duration_s < 2.0**31 else 0.0)
+    return kit.new("builtin_interfaces/msg/Duration", sec=sec, nanosec=nanosec)
 
 
 def build_header(kit: MessageKit, t_s: float, frame_id: str) -> Any:
@@ -459,3 +466,41 @@ def target_status_from_msg(msg: Any) -> TargetStatus | None:
         return None
     tag = target_tag_from_header(fields.get("target", ""), msg.header)
     return TargetStatus(tag, fields["state"], fields.get("reason", ""))
+
+
+# --- actions (nav2_msgs NavigateToPose, FollowPath) ------------------------------------------
+def action_goal_tag(kind: str, header: Any, goal_uuid: Sequence[int]) -> TargetTag:
+    """An action goal's tag: its pose's or path's header, and the goal id (16 bytes) as hex,
+    which alone tells two goals with the same header apart (the CLI leaves stamps at 0)."""
+    tag = target_tag_from_header(kind, header)
+    return tag._replace(goal_id=bytes(bytearray(goal_uuid)).hex())
+
+
+def build_navigate_feedback(
+    kit: MessageKit,
+    feedback_type: Callable[..., Any],
+    t_s: float,
+    frame_id: str,
+    pose: Pose2D,
+    progress: NavigateProgress,
+) -> Any:
+    """NavigateToPose feedback: the pose the progress was computed at, times and distance."""
+    return feedback_type(
+        current_pose=build_pose_stamped(kit, t_s, frame_id, pose),
+        navigation_time=build_duration(kit, progress.navigation_time_s),
+        estimated_time_remaining=build_duration(kit, progress.estimated_time_remaining_s),
+        number_of_recoveries=0,
+        distance_remaining=float(progress.distance_remaining_m),
+    )
+
+
+def build_follow_feedback(feedback_type: Callable[..., Any], progress: FollowProgress) -> Any:
+    """FollowPath feedback: the path length left to drive (m) and the speed (m/s)."""
+    return feedback_type(
+        distance_to_goal=float(progress.distance_to_goal_m), speed=float(progress.speed_m_s)
+    )
+
+
+def action_result_fields(outcome: Outcome) -> dict[str, Any]:
+    """The fields both actions' results share (error_code is a uint16, error_msg a string)."""
+    return {"error_code": int(outcome.error_code), "error_msg": str(outcome.error_msg)}

@@ -20,7 +20,7 @@ def _float64_sequence(values: Sequence[float]) -> array.array:
 @cache
 def rclpy_kit() -> MessageKit:
     """Built on first use so importing this module does not import every message package."""
-    from builtin_interfaces.msg import Time
+    from builtin_interfaces.msg import Duration, Time
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
     from geometry_msgs.msg import (
         Point,
@@ -40,6 +40,7 @@ def rclpy_kit() -> MessageKit:
     from std_msgs.msg import Bool, Float64MultiArray, Header, MultiArrayLayout
 
     classes = {
+        "builtin_interfaces/msg/Duration": Duration,
         "builtin_interfaces/msg/Time": Time,
         "diagnostic_msgs/msg/DiagnosticArray": DiagnosticArray,
         "diagnostic_msgs/msg/DiagnosticStatus": DiagnosticStatus,

@@ -46,9 +46,9 @@ STATUS_READER_QOS = QosSpec(depth=10)
 @dataclass(frozen=True)
 class TopicSpec:
     node: str  # which executable owns the endpoint
-    role: str  # "sub", "pub" or "srv"
+    role: str  # "sub", "pub", "srv" or "action" (an action server)
     name: str
-    msg_type: str  # pkg/msg/Name or pkg/srv/Name
+    msg_type: str  # pkg/msg/Name, pkg/srv/Name or pkg/action/Name
     qos: QosSpec | None
     description: str
 
@@ -80,6 +80,9 @@ ESTOP = "~/estop"
 ESTOP_STATE = "estop_state"
 RESET_ODOMETRY = "~/reset_odometry"
 SET_POSE = "~/set_pose"
+# Relative, as Nav2 names them: /navigate_to_pose, or /robot1/navigate_to_pose in a namespace.
+NAVIGATE_TO_POSE = "navigate_to_pose"
+FOLLOW_PATH = "follow_path"
 
 
 def _odometry_outputs(node: str, odom_description: str) -> tuple[TopicSpec, ...]:
@@ -237,6 +240,24 @@ TOPICS: tuple[TopicSpec, ...] = (
     ),
     TopicSpec(
         CONTROLLER,
+        "action",
+        NAVIGATE_TO_POSE,
+        "nav2_msgs/action/NavigateToPose",
+        None,
+        "Go to the pose (law 15 or 16); feedback: pose, distance, elapsed and estimated time; "
+        "succeeds when reached (settled). Preempts and is preempted by any other target.",
+    ),
+    TopicSpec(
+        CONTROLLER,
+        "action",
+        FOLLOW_PATH,
+        "nav2_msgs/action/FollowPath",
+        None,
+        "Track the path with law (18), stamped or timed as on `trajectory`; feedback: distance "
+        "to the end, speed. Error codes: [Goals as actions](#goals-as-actions).",
+    ),
+    TopicSpec(
+        CONTROLLER,
         "sub",
         ESTOP_STATE,
         "std_msgs/msg/Bool",
@@ -299,7 +320,7 @@ TOPICS: tuple[TopicSpec, ...] = (
 
 def markdown_table(topics: tuple[TopicSpec, ...] = TOPICS) -> str:
     """The topic table the README shows (generated: a test compares it with the file)."""
-    roles = {"sub": "subscribes", "pub": "publishes", "srv": "service"}
+    roles = {"sub": "subscribes", "pub": "publishes", "srv": "service", "action": "action"}
     rows = ["| node | role | name | type | QoS | description |", "|---|---|---|---|---|---|"]
     for t in topics:
         qos = t.qos.describe() if t.qos else ""

@@ -57,7 +57,7 @@ def parameters_text(specs: Iterable[ParamSpec]) -> str:
 
 def topics_text(node: str) -> str:
     """The node's endpoints from the topic table (names relative to its namespace)."""
-    roles = {"sub": "subscribes", "pub": "publishes", "srv": "service"}
+    roles = {"sub": "subscribes", "pub": "publishes", "srv": "service", "action": "action"}
     lines = [
         f"  {roles[t.role]:<10} {t.name} ({t.msg_type})" for t in topics.TOPICS if t.node == node
     ]
