@@ -21,6 +21,9 @@
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
+  <!-- the controller's navigate_to_pose / follow_path actions; rclpy.action needs action_msgs -->
+  <exec_depend>nav2_msgs</exec_depend>
+  <exec_depend>action_msgs</exec_depend>
   <!-- tf2_ros is the tf stack; its Python module (TransformBroadcaster) ships in tf2_ros_py. -->
   <exec_depend>tf2_ros</exec_depend>
   <exec_depend>tf2_ros_py</exec_depend>
