@@ -101,6 +101,11 @@ class ActionProbe:
         assert self.spin_until(future.done, each=self.publish_odometry)
         return future.result()
 
+    def result_without_odometry(self, handle: Any) -> Any:
+        future = handle.get_result_async()
+        assert self.spin_until(future.done)
+        return future.result()
+
     def close(self) -> None:
         self.executor.shutdown()
         self.navigate.destroy()
@@ -204,9 +209,7 @@ def test_lost_odometry_aborts_the_action_with_zero_wheels(probe: Any) -> None:
     assert probe.spin_until(
         lambda: probe.wheels and moving(probe.wheels[-1]), each=probe.publish_odometry
     )
-    future = handle.get_result_async()  # no more odometry from here on
-    assert probe.spin_until(future.done)
-    wrapped = future.result()
+    wrapped = probe.result_without_odometry(handle)
     assert (wrapped.status, wrapped.result.error_code) == (
         GoalStatus.STATUS_ABORTED,
         ag.CONTROLLER_TIMED_OUT,
@@ -238,3 +241,26 @@ def test_follow_path_refuses_a_path_in_another_frame_and_tracks_one_in_odom(prob
     wrapped = probe.result(handle)
     assert wrapped.status == GoalStatus.STATUS_SUCCEEDED
     assert math.isfinite(probe.feedback[-1].feedback.speed)
+
+
+def test_a_frozen_clock_cannot_keep_an_action_running(rclpy: Any) -> None:
+    """use_sim_time without /clock: the ROS clock stands at 0; the steady clock ends the goal."""
+    from action_msgs.msg import GoalStatus
+    from rclpy.parameter import Parameter
+
+    probe = ActionProbe(
+        rclpy, _nav2(rclpy), parameter_overrides=[Parameter("use_sim_time", value=True)]
+    )
+    try:
+        handle = probe.send(probe.navigate, probe.pose_goal(2.0, 0.0, 0.0))
+        assert probe.spin_until(
+            lambda: probe.wheels and moving(probe.wheels[-1]), each=probe.publish_odometry
+        )
+        wrapped = probe.result_without_odometry(handle)
+        assert (wrapped.status, wrapped.result.error_code) == (
+            GoalStatus.STATUS_ABORTED,
+            ag.CONTROLLER_TIMED_OUT,
+        )
+        assert not moving(probe.wheels[-1])
+    finally:
+        probe.close()
