@@ -169,7 +169,7 @@ def test_error_codes_are_named_as_nav2_names_them():
             ar.Ending(ar.STATUS_CANCELED, ag.NONE, "cancelled"),
             1,
             "error",
-            "goal cancelled by another client or the controller's ~/cancel (cancelled)",
+            "goal cancelled by another client (cancelled)",
         ),
         (ar.Ending(ar.STATUS_UNKNOWN), 1, "error", "goal ended with status UNKNOWN"),
     ],

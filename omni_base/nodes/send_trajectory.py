@@ -31,12 +31,18 @@ from omni_base.kinematics import Pose2D
 from omni_base.nodes.plumbing import topics
 from omni_base.nodes.plumbing.action_client import (
     DETACH_HELP,
+    NO_NAV2_MSGS,
     WAIT_HELP,
     ActionGoal,
     FollowOptions,
     send_and_follow,
 )
-from omni_base.nodes.plumbing.action_report import EXIT_CODES_EPILOG, action_path, number
+from omni_base.nodes.plumbing.action_report import (
+    EXIT_CODES_EPILOG,
+    EXIT_FAILED,
+    action_path,
+    number,
+)
 from omni_base.nodes.plumbing.one_shot import (
     DEFAULTS,
     ROS_ARGS_EPILOG,
@@ -237,7 +243,11 @@ def run(request: TrajectoryRequest, ros_args: Sequence[str] | None) -> int:
 
 
 def _send(request: TrajectoryRequest, executor: Any, node: Any) -> int:
-    from nav2_msgs.action import FollowPath
+    try:
+        from nav2_msgs.action import FollowPath
+    except ImportError:
+        node.get_logger().error(NO_NAV2_MSGS)
+        return EXIT_FAILED
 
     from omni_base.nodes.plumbing.conversions import build_path
     from omni_base.nodes.plumbing.ros_messages import rclpy_kit

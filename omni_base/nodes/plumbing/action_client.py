@@ -44,6 +44,9 @@ CANCEL_TIMEOUT_S = 3.0  # for the cancel to be confirmed and the result to come
 NO_WAIT_LOOK_S = 2.0  # --no-wait: how long an immediate refusal (an aborted result) is looked for
 SPIN_S = 0.05
 
+NO_NAV2_MSGS = (
+    "nav2_msgs is not installed (ros-jazzy-nav2-msgs): its actions are what this tool sends"
+)
 WAIT_HELP = "wait until the goal ends (the default; --no-wait: exit 0 once it is accepted)"
 DETACH_HELP = "on Ctrl-C/SIGTERM leave the goal running (default: cancel it, wait for the answer)"
 

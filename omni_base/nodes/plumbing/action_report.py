@@ -12,9 +12,9 @@ Exit codes, one meaning each:
 code  meaning
 ===== ===========================================================================================
 0     reached (``--no-wait``: accepted and running)
-1     aborted or rejected (the error code's name and the message are printed), cancelled by
-      someone else, no action server within a few seconds (is the controller running?), or no
-      ``/clock`` with ``use_sim_time``
+1     aborted or rejected (the error code's name and the message are printed; the controller's
+      ``~/cancel`` aborts with ``NONE``), cancelled by another client, no action server within a
+      few seconds (is the controller running?), or no ``/clock`` with ``use_sim_time``
 2     bad arguments (argparse), before anything is sent
 124   ``--timeout`` expired: the goal was cancelled (as ``timeout(1)`` exits)
 130   interrupted by Ctrl-C or SIGTERM: the goal was cancelled, unless ``--detach`` (128 + SIGINT,
@@ -126,8 +126,7 @@ def result_report(kind: str, ending: Ending) -> Report:
         return Report(
             EXIT_FAILED,
             "error",
-            f"{kind} cancelled by another client or the controller's ~/cancel"
-            + (f" ({msg})" if msg else ""),
+            f"{kind} cancelled by another client" + (f" ({msg})" if msg else ""),
         )
     name = STATUS_NAMES.get(ending.status, str(ending.status))
     return Report(EXIT_FAILED, "error", f"{kind} ended with status {name}")
