@@ -103,7 +103,8 @@ def _install_fake_ros_distribution(site: Path) -> None:
     (site / f"{FAKE_PLUGIN_MODULE}.py").write_text(f"import {FAKE_PACKAGE}  # noqa: F401\n")
     dist_info = site / "omni_fake_ros-1.0.dist-info"
     dist_info.mkdir()
-    (dist_info / "METADATA").write_text("Metadata-Version: 2.1\nName: omni-fake-ros\nVersion: 1.0\n")
+    metadata = "Metadata-Version: 2.1\nName: omni-fake-ros\nVersion: 1.0\n"
+    (dist_info / "METADATA").write_text(metadata)
     (dist_info / "entry_points.txt").write_text(
         f"[pytest11]\n{FAKE_ENTRY_POINT} = {FAKE_PLUGIN_MODULE}\n"
     )
