@@ -30,8 +30,10 @@ SUPPORTED_DECODING_FACTORS: tuple[int, ...] = (1, 2, 4)
 SUPPORTED_COUNTER_BITS: tuple[int, ...] = (16, 24, 32, 64)
 
 # Timestamps such as ROS wall time (~1.7e9 s) carry ~0.2 µs of float resolution; a window edge this
-# close counts as inside so that a 0.1 s window at 50 Hz really spans 5 intervals, not 4.
+# close counts as inside so that a 0.1 s window at 50 Hz really spans 5 intervals, not 4. The same
+# one tick of a board clock counting µs, for latch times.
 _WINDOW_TOLERANCE_S = 1e-6
+_US_PER_S = 1_000_000
 
 _ORIGIN = Pose2D(0.0, 0.0, 0.0)
 
@@ -210,7 +212,13 @@ class WheelOdometry:
     resolution per 20 ms), so wheel speeds are the angle difference across the longest stretch of
     history not older than ``velocity_window_s`` (but at least the last interval), divided by its
     duration. ``velocity_window_s=0`` gives the last-interval difference. The estimate lags by about
-    half the window.
+    half the window. At a constant wheel speed ω the count difference is within one count of the
+    true one, so a speed over a span T is within ``radians_per_count / T`` of ω.
+
+    Where the hardware latches its counters on its own clock, ``update`` takes that instant too
+    (``latch_us``, integer µs, unwrapped): the window and its duration are then measured on it,
+    exactly, and ``t_s`` (the host's time for the sample, whose mapping may shift by the
+    transport's jitter) only dates the estimate.
 
     Timestamps must strictly increase: an update with ``t_s`` not after the previous one raises
     ValueError and leaves the state untouched. The first update only sets the reference (pose
@@ -244,7 +252,8 @@ class WheelOdometry:
         self._columns = tuple(tuple(geometry.body_twist_from_wheels(u)) for u in units)
         self._unwrappers = [CounterUnwrapper(encoder.counter_bits) for _ in range(self._n)]
         self._pose = _checked_pose(pose)
-        self._history: deque[tuple[float, tuple[float, ...]]] = deque()
+        # (t_s, wheel angles, latch_us or None): the velocity window's samples.
+        self._history: deque[tuple[float, tuple[float, ...], int | None]] = deque()
         self._estimate: OdometryEstimate | None = None
 
     @property
@@ -274,9 +283,16 @@ class WheelOdometry:
         """The last estimate, None before the first update."""
         return self._estimate
 
-    def update(self, t_s: float, raw_counts: Sequence[int]) -> OdometryEstimate:
-        """Feed raw (wrapping) counter readings, one per wheel, taken at time ``t_s``."""
+    def update(
+        self, t_s: float, raw_counts: Sequence[int], latch_us: int | None = None
+    ) -> OdometryEstimate:
+        """Feed raw (wrapping) counter readings, one per wheel, taken at time ``t_s``.
+
+        ``latch_us``: when the hardware latched them on its own clock (integer µs, unwrapped, any
+        origin; strictly increasing), the time base of the wheel speeds; None: ``t_s`` is.
+        """
         self._check_time(t_s)
+        latch_us = self._checked_latch(latch_us)
         if len(raw_counts) != self._n:
             raise ValueError(f"expected {self._n} raw counts, got {len(raw_counts)}")
         # Validate every reading before touching any unwrapper, so a bad one corrupts nothing.
@@ -284,7 +300,7 @@ class WheelOdometry:
         checked = [u.check(r) for u, r in zip(unwrappers, raw_counts)]
         k = self._radians_per_count
         angles = tuple([u._advance(r) * k for u, r in zip(unwrappers, checked)])
-        return self._integrate(float(t_s), angles)
+        return self._integrate(float(t_s), angles, latch_us)
 
     def update_wheel_angles(
         self, t_s: float, wheel_angles_rad: Sequence[float]
@@ -296,7 +312,7 @@ class WheelOdometry:
         angles = tuple(float(a) for a in wheel_angles_rad)
         if not all(math.isfinite(a) for a in angles):
             raise ValueError(f"wheel angles must be finite, got {angles}")
-        return self._integrate(float(t_s), angles)
+        return self._integrate(float(t_s), angles, None)
 
     def reset(self, pose: Pose2D = _ORIGIN) -> None:
         """Set the pose; counter origins, time and velocity history are kept."""
@@ -315,15 +331,18 @@ class WheelOdometry:
         if self._history:
             angles = self._history[-1][1]
             self._history.clear()
-            self._history.append((float(t_s), angles))
+            self._history.append((float(t_s), angles, None))
 
     def rebase_counters(self) -> None:
         """After a board reboot (counters restarted): the next raw counts are the new origin.
 
-        The wheel angles continue without a jump; motion during the reboot is lost.
+        The wheel angles continue without a jump; motion during the reboot is lost. The board's
+        clock restarted with its counters, so the latch times seen so far are forgotten: speeds
+        are timed on ``t_s`` until the window holds only samples of the new clock.
         """
         for unwrapper in self._unwrappers:
             unwrapper.reset()
+        self._history = deque((t, a, None) for t, a, _ in self._history)
 
     def _check_time(self, t_s: float) -> None:
         if not math.isfinite(t_s):
@@ -334,6 +353,20 @@ class WheelOdometry:
                 f"previous update at {self._history[-1][0]!r}; the update was ignored"
             )
 
+    def _checked_latch(self, latch_us: object) -> int | None:
+        if latch_us is None:
+            return None
+        if isinstance(latch_us, bool) or not isinstance(latch_us, numbers.Integral):
+            raise TypeError(f"latch_us must be an integer (µs) or None, got {latch_us!r}")
+        latch_us = int(latch_us)
+        last = self._history[-1][2] if self._history else None
+        if last is not None and latch_us <= last:
+            raise ValueError(
+                f"latch times must strictly increase: latch_us={latch_us} is not after the "
+                f"previous sample's {last}; the update was ignored"
+            )
+        return latch_us
+
     def _body_twist(self, wheel_values: Sequence[float]) -> Velocity2D:
         # Same sums, in the same order, as geometry.body_twist_from_wheels, without its overhead.
         vx = vy = wz = 0.0
@@ -343,7 +376,9 @@ class WheelOdometry:
             wz += cw * w
         return Velocity2D(vx, vy, wz)
 
-    def _integrate(self, t_s: float, angles: tuple[float, ...]) -> OdometryEstimate:
+    def _integrate(
+        self, t_s: float, angles: tuple[float, ...], latch_us: int | None
+    ) -> OdometryEstimate:
         # Runs once per control step in closed-loop simulation, so it is flat float arithmetic.
         history = self._history
         pose = self._pose
@@ -356,13 +391,27 @@ class WheelOdometry:
                 dtheta += cw * d
             # A displacement is a twist held for 1 s: exact arc, not a chord.
             pose = self._pose = integrate_body_twist(pose, dx, dy, dtheta, 1.0)
-        history.append((t_s, angles))
+        history.append((t_s, angles, latch_us))
         edge = t_s - self._window_s - _WINDOW_TOLERANCE_S
-        while len(history) > 2 and history[0][0] < edge:
-            history.popleft()
+        if latch_us is None:
+            while len(history) > 2 and history[0][0] < edge:
+                history.popleft()
+        else:
+            # On the latch clock; a sample from before it began (a reboot) goes by t_s.
+            edge_us = latch_us - (self._window_s + _WINDOW_TOLERANCE_S) * _US_PER_S
+            while len(history) > 2:
+                t_head, _, latch_head = history[0]
+                if (t_head if latch_head is None else latch_head) >= (
+                    edge if latch_head is None else edge_us
+                ):
+                    break
+                history.popleft()
         if len(history) >= 2:
-            t_old, old = history[0]
-            span = t_s - t_old
+            t_old, old, latch_old = history[0]
+            if latch_us is not None and latch_old is not None:
+                span = (latch_us - latch_old) / _US_PER_S  # exact integers, one rounding
+            else:
+                span = t_s - t_old
             speeds = tuple([(a - o) / span for a, o in zip(angles, old)])
         else:
             speeds = (0.0,) * self._n

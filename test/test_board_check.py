@@ -368,5 +368,5 @@ def test_rates_are_timed_by_the_board_clock_not_by_when_reports_arrived() -> Non
     link = _Link(None, 32, clock=lambda: 0.0, sleep=lambda _dt: None, period_s=0.01)
     for k in range(50):  # 100 counts/s on the board; the host stalls, then reads 40 in 50 ms
         host_t = 0.01 * k if k < 10 else 0.5 + 0.00125 * (k - 10)
-        link._take(EncoderSample(host_t, (k, 0, 0), 0, board_time_s=5.0 + 0.01 * k))
+        link._take(EncoderSample(host_t, (k, 0, 0), 0, board_time_us=5_000_000 + 10_000 * k))
     assert _rate(link.samples, 0.0, 0) == pytest.approx(100.0, rel=1e-9)

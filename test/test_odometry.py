@@ -275,3 +275,70 @@ def test_invalid_construction() -> None:
         WheelOdometry(GEOMETRY, pose=Pose2D(math.nan, 0.0, 0.0))
     with pytest.raises(ValueError):
         WheelOdometry(GEOMETRY).update_wheel_angles(0.0, [0.0, math.inf, 0.0])
+
+
+# --- WheelOdometry: speeds timed by the hardware's latch clock ----------------------------------
+@DETERMINISTIC
+@given(
+    speed=st.floats(0.5, 30.0),
+    phase=st.floats(0.0, 1.0),
+    delays_s=st.lists(st.floats(0.0, 0.03), min_size=40, max_size=40),
+)
+def test_speeds_timed_by_latch_times_ignore_how_late_the_host_dated_each_sample(
+    speed: float, phase: float, delays_s: list[float]
+) -> None:
+    """Host stamps jittered by a transport delay that comes and goes change no speed: the window
+    and its duration are taken on the latch clock, where a constant speed is within one count of
+    the truth over the window."""
+    enc = EncoderConfig()
+    period_us = 10_000
+    timed = WheelOdometry(GEOMETRY, enc, velocity_window_s=0.1)
+    exact = WheelOdometry(GEOMETRY, enc, velocity_window_s=0.1)
+    offset = phase * enc.radians_per_count
+    t_host = 0.0
+    for k, delay in enumerate(delays_s):
+        latch_us = 3_000_000_000 + k * period_us  # any origin, beyond the u32 range
+        t_latch = k * period_us * 1e-6
+        count = enc.wrap_count(enc.counts_from_wheel_angle(offset + speed * t_latch))
+        t_host = max(t_latch + delay, t_host + 1e-6)  # dated on receipt; never backwards
+        jittered = timed.update(t_host, [count, 0, count], latch_us)
+        reference = exact.update(100.0 + t_latch, [count, 0, count], latch_us)
+    assert jittered.wheel_speeds_rad_s == reference.wheel_speeds_rad_s
+    assert jittered.pose == reference.pose
+    assert jittered.t_s == t_host  # the stamp is still the host's
+    assert abs(jittered.wheel_speeds_rad_s[0] - speed) < enc.radians_per_count / 0.1
+
+
+def test_latch_times_must_increase_and_be_integers_and_a_bad_one_changes_nothing() -> None:
+    odom = WheelOdometry(GEOMETRY)
+    odom.update(1.0, [0, 0, 0], 5_000)
+    good = odom.update(1.01, [12, 12, 12], 15_000)
+    for bad in (15_000, 14_999):
+        with pytest.raises(ValueError, match="latch"):
+            odom.update(1.02, [99, 99, 99], bad)
+    for bad in (25_000.0, True, "25000"):
+        with pytest.raises(TypeError, match="latch_us"):
+            odom.update(1.02, [99, 99, 99], bad)  # type: ignore[arg-type]
+    assert odom.estimate == good
+    later = odom.update(1.03, [24, 24, 24], 25_000)
+    assert later.wheel_speeds_rad_s == pytest.approx(
+        [24 * odom.encoder.radians_per_count / 0.02] * 3
+    )
+
+
+def test_a_reboot_restarts_the_latch_clock_without_a_bad_speed() -> None:
+    """After ``rebase_counters`` the board's clock starts again near 0: the old latch times are
+    forgotten (timed by t_s meanwhile), never differenced against the new ones."""
+    enc = EncoderConfig()
+    k = enc.radians_per_count
+    odom = WheelOdometry(GEOMETRY, enc, velocity_window_s=0.05)
+    for i in range(10):  # 100 counts/s for 0.09 s
+        odom.update(0.01 * i, [i, i, i], 9_000_000 + 10_000 * i)
+    odom.rebase_counters()
+    for i in range(10):  # the counters restart at 0 too: the count of the reboot is lost
+        estimate = odom.update(0.1 + 0.01 * i, [i, i, i], 2_000 + 10_000 * i)
+        speed = estimate.wheel_speeds_rad_s[0]
+        if i >= 6:  # the window holds only samples of the new clock
+            assert speed == pytest.approx(100 * k, rel=1e-12)
+        else:  # across the reboot, timed by t_s: the lost count shows, nothing worse
+            assert 80 * k - 1e-12 <= speed <= 100 * k + 1e-12

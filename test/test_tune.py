@@ -232,7 +232,7 @@ def test_a_late_burst_of_reports_does_not_squeeze_the_time_axis() -> None:
     link = tune._Link(None, 32, 1.0, clock=lambda: 0.0, sleep=lambda _dt: None, period_s=0.01)
     for k in range(50):  # 10 ms apart on the board; the host stalls, then reads 40 within 50 ms
         host_s = 0.01 * k + 0.002 if k < 10 else 0.5 + 0.00125 * (k - 10)
-        link._take(EncoderSample(host_s, (k, 0, 0), 0, board_time_s=7.0 + 0.01 * k))
+        link._take(EncoderSample(host_s, (k, 0, 0), 0, board_time_us=7_000_000 + 10_000 * k))
     t = link.times
     assert t[1:] - t[:-1] == pytest.approx([0.01] * 49, abs=1e-12)
     assert t[0] == pytest.approx(0.002, abs=1e-12)  # on the host clock, by the fastest report

@@ -26,15 +26,21 @@ class EncoderSample(NamedTuple):
 
     ``epoch`` increases whenever the counters restarted from an unknown origin (board reboot):
     the consumer must then take the next reading as a new origin instead of a difference.
-    ``board_time_s`` is the latch instant on the board's own clock (unwrapped, any origin) where
-    the hardware reports one: a rate measured over it is free of the host's receive jitter, which
-    the mapping to host time can only bound, not remove.
+    ``board_time_us`` is the latch instant on the board's own clock (integer µs as the board
+    counts them, unwrapped, any origin; it restarts with ``epoch``) where the hardware reports one:
+    a rate measured over it is free of the host's receive jitter, which the mapping to host time
+    (``t_s``) can only bound, not remove. ``t_s`` dates a sample; rates use ``board_time_us``.
     """
 
     t_s: float
     raw_counts: tuple[int, ...]
     epoch: int
-    board_time_s: float | None = None
+    board_time_us: int | None = None
+
+    @property
+    def board_time_s(self) -> float | None:
+        """``board_time_us`` in seconds (None where the hardware has no clock of its own)."""
+        return None if self.board_time_us is None else self.board_time_us * 1e-6
 
 
 @dataclass

@@ -163,7 +163,7 @@ class BaseDriver:
                 self._stale_samples += 1
                 continue
             try:
-                estimate = self.odometry.update(sample.t_s, sample.raw_counts)
+                estimate = self.odometry.update(sample.t_s, sample.raw_counts, sample.board_time_us)
             except (TypeError, ValueError):
                 self._stale_samples += 1
         self._output = self._compute_output(now_s)

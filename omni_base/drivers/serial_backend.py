@@ -148,19 +148,21 @@ class BoardClock:
         self._unwrap = CounterUnwrapper(32)
         self._origin_us = 0
         self._offset_s: float | None = None
+        self._last_board_us = 0
         self._last_board_s = 0.0
 
     @property
-    def last_board_s(self) -> float:
-        """The board time of the last report given to ``host_time``, unwrapped, in seconds."""
-        return self._last_board_s
+    def last_board_us(self) -> int:
+        """The board time of the last report given to ``host_time``, unwrapped, in µs."""
+        return self._last_board_us
 
     def host_time(self, board_time_us: int, rx_host_s: float) -> float:
         first = not self._unwrap.has_origin
         count = self._unwrap.update(board_time_us)
         if first:
             self._origin_us = board_time_us
-        board_s = (self._origin_us + count) * 1e-6
+        self._last_board_us = self._origin_us + count
+        board_s = self._last_board_us * 1e-6
         candidate = rx_host_s - board_s
         if self._offset_s is None or candidate < self._offset_s:
             self._offset_s = candidate
@@ -539,7 +541,7 @@ class SerialBackend:
             t_s = self._clock.host_time(message.board_time_us, now_s)
             mask = (1 << self.counter_bits) - 1
             counts = tuple(c & mask for c in message.counts)
-            samples.append(EncoderSample(t_s, counts, self._epoch, self._clock.last_board_s))
+            samples.append(EncoderSample(t_s, counts, self._epoch, self._clock.last_board_us))
         elif isinstance(message, p.Status):
             if self._state is LinkState.CONNECTED and (
                 message.state == p.BoardState.BOOTED or message.fault_flags & p.Fault.NOT_CONFIGURED
