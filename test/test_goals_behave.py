@@ -66,7 +66,7 @@ def _interrupt_send_goal(base: Bringup, tmp_path: Path, signum: int, *extra: str
             proc.kill()
             proc.wait()
     out = log.read_text()
-    assert proc.returncode == 1, out  # EXIT_NOT_DONE: interrupted
+    assert proc.returncode == 128 + signum, out  # interrupted: 130 (Ctrl-C), 143 (SIGTERM)
     assert "Traceback" not in out, out
     return out
 

@@ -7,8 +7,8 @@ encoders, and prints what to fix and which ``wheel_signs`` to set; see
 ``omni_base/drivers/wiring_check.py`` for what it can and cannot know. ``--interactive`` asks you
 which way each rim turned (the only way to tell a reversed motor from a reversed encoder, and to
 get ``wheel_signs``) and offers a one-revolution test; ``--rim f,b,f`` gives those answers up front.
-Exit status: 0 all good, 1 problems found, 2 no handshake. ``ros2 run omni_base board_check`` is the
-same check reading the driver's parameters.
+Exit status: 0 all good, 1 problems found, 2 no handshake, 130 on Ctrl-C (after the STOP).
+``ros2 run omni_base board_check`` is the same check reading the driver's parameters.
 """
 
 from __future__ import annotations
@@ -22,6 +22,8 @@ from typing import Any
 from omni_base.drivers.serial_backend import SerialBackend, SerialConfig
 from omni_base.drivers.wiring_check import CheckConfig, CheckReport, Rim, run_check
 from omni_base.odometry import EncoderConfig
+
+EXIT_INTERRUPTED = 130  # 128 + SIGINT, as a shell reports a program Ctrl-C stopped
 
 
 def check_serial_config(
@@ -168,17 +170,21 @@ def main(
     except ValueError as exc:
         print(f"board_check: {exc}", file=sys.stderr)
         return 2
-    report = run_and_report(
-        backend,
-        encoder,
-        config,
-        signs,
-        args.interactive,
-        rim,
-        args.turn_test and args.interactive,
-        emit,
-        prompt_in,
-    )
+    try:
+        report = run_and_report(
+            backend,
+            encoder,
+            config,
+            signs,
+            args.interactive,
+            rim,
+            args.turn_test and args.interactive,
+            emit,
+            prompt_in,
+        )
+    except KeyboardInterrupt:  # Ctrl-C: run_and_report has closed the port, sending STOP
+        emit("board_check: interrupted; the board was told to stop")
+        return EXIT_INTERRUPTED
     if not report.connected:
         return 2
     return 0 if report.ok else 1

@@ -26,8 +26,8 @@ The procedure (docs/calibration-and-tuning.md), through the protocol alone:
 board had, restored and stepped; it says whether the controller's K_p (``--kp``) is safe on it
 (at most a third of the wheel loop's bandwidth) and changes nothing.
 
-Exit status: 0 done (or --check: safe), 1 refused (or --check: unsafe), 2 no v1.1 board.
-``ros2 run omni_base tune`` is the same reading the driver's parameters.
+Exit status: 0 done (or --check: safe), 1 refused (or --check: unsafe), 2 no v1.1 board, 130 on
+Ctrl-C (after the STOP). ``ros2 run omni_base tune`` is the same reading the driver's parameters.
 """
 
 from __future__ import annotations
@@ -67,6 +67,7 @@ from omni_base.wheel_plant import (
 )
 
 EXIT_OK, EXIT_REFUSED, EXIT_NO_BOARD = 0, 1, 2
+EXIT_INTERRUPTED = 130  # 128 + SIGINT, as a shell reports a program Ctrl-C stopped
 DRIVER_SECTION, CONTROLLER_SECTION = "driver", "controller"
 GAIN_KEYS = ("serial.velocity_loop.kff", "serial.velocity_loop.kp", "serial.velocity_loop.ki")
 BANDWIDTH_KEY = "wheel_loop_bandwidth_rad_s"
@@ -686,15 +687,19 @@ def main(argv: Sequence[str] | None = None, emit: Callable[[str], None] = print)
     except ValueError as exc:
         print(f"tune: {exc}", file=sys.stderr)
         return EXIT_NO_BOARD
-    return run_and_report(
-        backend,
-        BaseGeometry(),
-        encoder,
-        config,
-        emit,
-        save=args.save,
-        check_kp=args.kp if args.check else None,
-    )
+    try:
+        return run_and_report(
+            backend,
+            BaseGeometry(),
+            encoder,
+            config,
+            emit,
+            save=args.save,
+            check_kp=args.kp if args.check else None,
+        )
+    except KeyboardInterrupt:  # Ctrl-C: the procedure zeroed the wheels, the port sent STOP
+        emit("tune: interrupted; the board was told to stop, nothing saved")
+        return EXIT_INTERRUPTED
 
 
 if __name__ == "__main__":

@@ -8,8 +8,9 @@
 Declares the driver's parameters (so a params file's ``driver:`` section applies under the remap
 above) plus ``board_check.*``; the options ``--port``, ``--speed``, ``--hold``, ``--interactive``,
 ``--rim`` and ``--turn-test`` of the no-ROS tool set the same parameters. Runs the check once,
-logs the report and exits: 0 all good, 1 problems found, 2 no handshake or bad parameters. The
-same check without ROS: ``python -m omni_base.drivers.board_check``.
+logs the report and exits: 0 all good, 1 problems found, 2 no handshake or bad parameters, 130
+on Ctrl-C (the wheels stopped first). The same check without ROS:
+``python -m omni_base.drivers.board_check``.
 """
 
 from __future__ import annotations
@@ -18,9 +19,7 @@ import sys
 from collections.abc import Callable, Mapping
 from typing import Any
 
-import rclpy
 import rclpy.logging
-from rclpy.node import Node
 
 from omni_base.drivers.board_check import (
     check_serial_config,
@@ -30,7 +29,9 @@ from omni_base.drivers.board_check import (
 )
 from omni_base.drivers.serial_backend import SerialBackend
 from omni_base.drivers.wiring_check import CheckConfig
+from omni_base.nodes.plumbing import shutdown
 from omni_base.nodes.plumbing.driver_parameters import DRIVER_NODE_PARAMS
+from omni_base.nodes.plumbing.one_shot import run_tool
 from omni_base.nodes.plumbing.parameter_spec import (
     ParamSpec,
     encoder_from_values,
@@ -106,23 +107,20 @@ def main(args: list[str] | None = None) -> None:
     # The options are read (and --help answered) before rclpy starts; each given one wins over
     # its parameter, so the check's advice ("--interactive, or --rim f,b,…") works here too.
     options = node_options(non_ros_args(argv), epilog=_parameters_epilog())
-    rclpy.init(args=argv)
-    code = EXIT_NO_BOARD
-    node = None
-    try:
-        node = Node("board_check")
-        values = {**declare(node, NODE_PARAMS), **options}
-        code = run_from_values(values, node.get_logger().info)
-    except KeyboardInterrupt:
-        code = EXIT_PROBLEMS
-    except CONFIG_ERRORS as exc:  # a parameter out of its range in the params file
-        rclpy.logging.get_logger("board_check").fatal(str(exc))
-        code = EXIT_NO_BOARD
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    sys.exit(code)
+
+    def body(_executor: Any, node: Any) -> int:
+        try:
+            values = {**declare(node, NODE_PARAMS), **options}
+        except CONFIG_ERRORS as exc:  # a parameter out of its range in the params file
+            rclpy.logging.get_logger("board_check").fatal(str(exc))
+            return EXIT_NO_BOARD
+        # The check is serial I/O, sleeps and prompts, no rclpy call but logging: Ctrl-C may end
+        # it with KeyboardInterrupt, which stops the wheels on its way out (run_tool: exit 130).
+        with shutdown.interruptible():
+            return run_from_values(values, node.get_logger().info)
+
+    # The tools' session: rclpy without its signal handlers, Ctrl-C recorded (shutdown.py).
+    sys.exit(run_tool("board_check", argv, body))
 
 
 def _parameters_epilog() -> str:

@@ -272,7 +272,9 @@ def _calibrate(request: CalibrateRequest, executor: Any, node: Any) -> int:
                 status = EXIT_OK
         return status
     except (KeyboardInterrupt, ExternalShutdownException, EOFError):
-        return EXIT_NOT_DONE  # the controller's cmd_vel timeout stops the base within 0.5 s
+        # The controller's cmd_vel timeout stops the base within 0.5 s. Ctrl-C: 130 (SIGTERM:
+        # 143); stdin closed at a prompt: not done.
+        return shutdown.exit_code(EXIT_NOT_DONE)
 
 
 def main(args: list[str] | None = None) -> None:

@@ -22,7 +22,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
-from omni_base.nodes.plumbing import topics
+from omni_base.nodes.plumbing import shutdown, topics
 from omni_base.nodes.plumbing.one_shot import (
     DEFAULTS,
     EXIT_NOT_DONE,
@@ -180,18 +180,19 @@ def _record(request: RecordRequest, executor: Any, node: Any) -> int:
             spin_once(executor, 0.05)
     except (KeyboardInterrupt, ExternalShutdownException):
         log.info("interrupted: writing what was recorded")
+    # Interrupted by Ctrl-C (or SIGTERM): the files are still written, then 130 (143).
     try:
         files = write_report(recorder, request.output, request.label)
     except RecordingError as exc:
         log.error(f"nothing to report: {exc}; messages: {recorder.counts()}")
-        return EXIT_NOT_DONE
+        return shutdown.exit_code(EXIT_NOT_DONE)
     print(files.summary.read_text(encoding="utf-8"), end="")
     for path in (files.csv, files.summary, files.figure, files.calibration_samples):
         if path is not None:
             print(f"wrote {path}")
     for what in files.not_written:
         print(f"not written: {what}")
-    return EXIT_OK
+    return shutdown.exit_code(EXIT_OK)
 
 
 def main(args: list[str] | None = None) -> None:

@@ -7,7 +7,8 @@ Declares the driver's parameters (so a params file's ``driver:`` section applies
 above: port, baud rate, encoder chain, geometry), takes the tool's own options (``--save FILE``,
 ``--check``, ``--kp``, ``--lifted``, ``--amplitudes``, ``--bandwidth``, ``--damping``) before
 ``--ros-args``, runs once and exits: 0 done (or --check: safe), 1 refused (or unsafe), 2 no v1.1
-board or bad parameters. The same without ROS: ``python -m omni_base.drivers.tune --port …``.
+board or bad parameters, 130 on Ctrl-C (the wheels stopped first). The same without ROS:
+``python -m omni_base.drivers.tune --port …``.
 """
 
 from __future__ import annotations
@@ -70,6 +71,7 @@ def _run(options: argparse.Namespace, argv: list[str]) -> int:
     # rclpy only here: run_from_values (the procedure with parameter values) needs none.
     import rclpy.logging
 
+    from omni_base.nodes.plumbing import shutdown
     from omni_base.nodes.plumbing.one_shot import run_tool
     from omni_base.nodes.plumbing.parameters import declare
     from omni_base.nodes.plumbing.runtime import CONFIG_ERRORS
@@ -80,7 +82,10 @@ def _run(options: argparse.Namespace, argv: list[str]) -> int:
         except CONFIG_ERRORS as exc:  # a parameter out of its range in the params file
             rclpy.logging.get_logger("tune").fatal(str(exc))
             return tune.EXIT_NO_BOARD
-        return run_from_values(values, options, node.get_logger().info)
+        # The procedure is serial I/O and sleeps, no rclpy call: Ctrl-C may end it with
+        # KeyboardInterrupt, which stops the wheels on its way out (run_tool: exit 130).
+        with shutdown.interruptible():
+            return run_from_values(values, options, node.get_logger().info)
 
     return run_tool("tune", argv, body)
 

@@ -1,4 +1,5 @@
-"""What the one-shot command-line tools (send_goal, send_trajectory) share.
+"""What the one-shot command-line tools (send_goal, send_trajectory, record_run, calibrate, tune,
+board_check) share.
 
 Exit codes with one meaning each, the default frame of a namespace, waiting for a controller to
 subscribe, reading the controller's ``~/goal_status`` answer to the message just sent, cancelling
@@ -14,7 +15,7 @@ import time
 from collections.abc import Callable, Sequence
 from typing import Any, NoReturn
 
-from omni_base.nodes.plumbing import topics
+from omni_base.nodes.plumbing import shutdown, topics
 from omni_base.nodes.plumbing.shutdown import ShutdownRequested, spin_once
 from omni_base.supervision import (
     ABORTED,
@@ -27,11 +28,13 @@ from omni_base.supervision import (
 )
 
 EXIT_OK = 0
-EXIT_NOT_DONE = 1  # not reached before --timeout (or no answer at all); either tool: interrupted
+EXIT_NOT_DONE = 1  # not reached before --timeout (or no answer at all)
 EXIT_USAGE = 2  # bad arguments (argparse), before anything is published
 EXIT_NO_CONTROLLER = 3  # nobody subscribes to the topic
 EXIT_REJECTED = 4  # the controller refused the goal/path (the reason is printed)
 EXIT_ABORTED = 5  # accepted, then cancelled, replaced, or aborted (e-stop, odometry lost)
+# Ctrl-C, after the tool's clean-up: 128 + SIGINT, as a shell reports it (SIGTERM: 143).
+EXIT_INTERRUPTED = 130
 
 ACK_TIMEOUT_S = 2.0  # how long to wait for "accepted" / "rejected" after publishing
 
@@ -163,6 +166,12 @@ def await_outcome(
     return EXIT_NOT_DONE
 
 
+def interrupted_exit_code() -> int:
+    """The exit code of a tool that was interrupted: 130 (Ctrl-C) or 143 (SIGTERM); EXIT_NOT_DONE
+    when no signal came (the ROS context was shut down from elsewhere)."""
+    return shutdown.exit_code(EXIT_NOT_DONE)
+
+
 def _interrupted(
     executor: Any, node: Any, waiter: StatusWaiter, cancel: tuple[Any, Any] | None
 ) -> int:
@@ -171,13 +180,13 @@ def _interrupted(
     kind = waiter.tag.kind
     if waiter.exit_code is not None and waiter.exit_code != EXIT_OK:
         log.warning(f"interrupted; the {kind} was already {waiter.last.describe()}")
-        return EXIT_NOT_DONE
+        return interrupted_exit_code()
     if waiter.last is not None and waiter.last.state == REACHED:
         log.warning(f"interrupted; the {kind} was already reached")
-        return EXIT_NOT_DONE
+        return interrupted_exit_code()
     if cancel is None:
         log.warning(f"interrupted: the {kind} is left running")
-        return EXIT_NOT_DONE
+        return interrupted_exit_code()
     publisher, header = cancel
     # Signals go on being absorbed; these spins are bounded and do not check for them.
     deadline = time.monotonic() + CANCEL_TIMEOUT_S
@@ -198,7 +207,7 @@ def _interrupted(
             f"interrupted: no answer to the cancel within {CANCEL_TIMEOUT_S:.1f} s; "
             "stop the base with the controller's ~/cancel service"
         )
-    return EXIT_NOT_DONE
+    return interrupted_exit_code()
 
 
 def wait_for_clock(executor: Any, node: Any, timeout_s: float = 5.0) -> float | None:
@@ -231,7 +240,8 @@ def run_tool(node_name: str, ros_args: Sequence[str] | None, body: Callable[...,
 
     The session (runtime.ros_session) is the nodes' own: Ctrl-C or SIGTERM is recorded, the
     tool's wait loops (``shutdown.spin_once``) raise ShutdownRequested between two spins, and it
-    or a shutdown race ends with EXIT_NOT_DONE and no traceback.
+    or a shutdown race ends, after the body's clean-up, with ``interrupted_exit_code()`` (130 on
+    Ctrl-C) and no traceback.
     """
     import rclpy
     from rclpy.executors import ExternalShutdownException
@@ -244,11 +254,11 @@ def run_tool(node_name: str, ros_args: Sequence[str] | None, body: Callable[...,
             executor.add_node(node)
             return body(executor, node)
         except (KeyboardInterrupt, ExternalShutdownException):
-            return EXIT_NOT_DONE
+            return interrupted_exit_code()
         except Exception:
             if rclpy.ok():
                 raise
-            return EXIT_NOT_DONE
+            return interrupted_exit_code()
 
 
 def tool_main(

@@ -78,6 +78,12 @@ def requested() -> bool:
     return _REQUEST.signum is not None
 
 
+def exit_code(default: int) -> int:
+    """128 + the signal that arrived (130 for SIGINT, 143 for SIGTERM), as a shell reports a
+    program it stopped; ``default`` when none did (an interruption of another kind)."""
+    return default if _REQUEST.signum is None else 128 + _REQUEST.signum
+
+
 def signal_count() -> int:
     """How many SIGINT/SIGTERM arrived (tests, logs)."""
     return _REQUEST.count
