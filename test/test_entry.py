@@ -141,9 +141,17 @@ def test_every_console_script_goes_through_the_entry_guard_to_a_main() -> None:
     assert "entry import omni_base_sim" in script
 
 
-def test_board_check_stopped_by_ctrl_c_sends_stop_then_exits_130(tmp_path: Path) -> None:
-    """The no-ROS board_check, jogging a real-time board, gets a terminal's Ctrl-C: it closes
-    the port with a STOP (the clean-up), says so, and exits 130, no traceback."""
+@pytest.mark.parametrize(
+    ("tool", "options"),
+    [("board_check", ["--hold", "20"]), ("tune", [])],
+    ids=["board_check", "tune"],
+)
+def test_a_tool_stopped_by_ctrl_c_sends_stop_then_exits_130(
+    tmp_path: Path, tool: str, options: list[str]
+) -> None:
+    """The no-ROS board_check (jogging) or tune (identifying), driving a real-time board, gets
+    a terminal's Ctrl-C: it closes the port with a STOP (the clean-up), says so, and exits 130,
+    no traceback."""
     board = BoardEmulator(link_path=str(tmp_path / "board"))
     received: list[p.MessageType] = []
     handle = board._handle
@@ -157,10 +165,10 @@ def test_board_check_stopped_by_ctrl_c_sends_stop_then_exits_130(tmp_path: Path)
     env = dict(
         os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])
     )
-    args = [sys.executable, "-m", "omni_base.drivers.board_check", "--port", board.port_path]
-    proc = _start_in_own_group([*args, "--hold", "20"], env)
+    args = [sys.executable, "-m", f"omni_base.drivers.{tool}", "--port", board.port_path]
+    proc = _start_in_own_group([*args, *options], env)
     try:
-        _wait_for(lambda: any(board.targets_rad_s), 60.0, "the first wheel jogging")
+        _wait_for(lambda: any(board.targets_rad_s), 60.0, "a wheel turning")
         assert proc.poll() is None
         os.killpg(proc.pid, signal.SIGINT)
         out, err = proc.communicate(timeout=30.0)
@@ -171,7 +179,7 @@ def test_board_check_stopped_by_ctrl_c_sends_stop_then_exits_130(tmp_path: Path)
             proc.communicate()
         board.close()
     assert proc.returncode == 130, out + err
-    assert "interrupted; the board was told to stop" in out, out + err
+    assert f"{tool}: interrupted; the board was told to stop" in out, out + err
     assert "Traceback" not in out + err, out + err
     assert not any(board.targets_rad_s)
 
