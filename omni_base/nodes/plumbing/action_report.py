@@ -34,17 +34,17 @@ from dataclasses import dataclass
 from typing import Any, TextIO
 
 from omni_base import action_goals as ag
+from omni_base.nodes.plumbing.one_shot import EXIT_INTERRUPTED
 
 EXIT_OK = 0
 EXIT_FAILED = 1
 EXIT_USAGE = 2
 EXIT_TIMED_OUT = 124
-EXIT_INTERRUPTED = 130
 
 EXIT_CODES_EPILOG = (
     "exit codes: 0 reached (--no-wait: accepted); 1 aborted or rejected (the reason is printed), "
     "or no action server (is the controller running?); 2 bad arguments; 124 --timeout expired "
-    "(the goal was cancelled); 130 Ctrl-C/SIGTERM (the goal was cancelled unless --detach)."
+    "(the goal was cancelled); 130 Ctrl-C, 143 SIGTERM (the goal was cancelled unless --detach)."
 )
 
 # action_msgs/msg/GoalStatus (Jazzy); a test compares them with the generated class.
