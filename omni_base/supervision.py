@@ -11,7 +11,7 @@ tests run it with a fake clock. Three times are involved and kept apart on purpo
 - the odometry *stamp*: the time the pose was measured. The control law (and a trajectory) is
   evaluated at it, so a command follows its pose, whatever the transport delay.
 
-Rules (issues 4 and 7):
+Rules:
 
 - The newest target wins: a goal, a trajectory or a cmd_vel replaces whatever was active (the
   integral resets); ``cancel`` stops and holds.
@@ -33,7 +33,7 @@ Rules (issues 4 and 7):
 - Every goal and trajectory gets a status (``TargetStatus``): accepted or rejected with the
   reason, then reached, cancelled or aborted with the reason. ``goal_reached`` is published when
   it changes, and false on every new goal.
-- Reached means settled (issue 16.5, as Nav2's stopped goal checker): inside both tolerances
+- Reached means settled (as Nav2's stopped goal checker): inside both tolerances
   *and* slower than ``settle_speed_m_s`` and ``settle_angular_speed_rad_s`` (the odometry's
   twist), without a break for ``settle_time_s`` of odometry stamps. A base passing through the
   goal is not there. After reached the end pose is held; leaving the tolerance again is reported
@@ -368,7 +368,7 @@ class ControllerSupervisor:
     def on_cancel_target(self, tag: TargetTag, now_s: float) -> Decision:
         """A sender cancels its own goal or path (``tag``: its header's stamp and frame): only
         while that one is still the active target; another sender's (which replaced it) is
-        not touched, and a reached one is left holding (issue 16.4)."""
+        not touched, and a reached one is left holding."""
         active = self._tag
         if active is None or active[1:] != tag[1:]:  # stamp, frame and goal id
             return Decision(

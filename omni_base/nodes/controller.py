@@ -451,7 +451,7 @@ class ControllerNode(Node):
             self._check_cascade(values)
 
     def _check_cascade(self, values: Mapping[str, Any]) -> None:
-        """Warn once per setting when kp is too fast for the wheel loop (issue 15 item 4)."""
+        """Warn once per setting when kp is too fast for the wheel loop."""
         setting = (tuple(values["kp"]), float(values["wheel_loop_bandwidth_rad_s"]))
         warning = cascade_warning(*setting)
         if warning is not None and setting != self._cascade_warned:

@@ -185,7 +185,7 @@ class ReportFiles:
     summary: Path
     figure: Path | None
     calibration_samples: Path | None
-    # What could not be written and how to get it (issue 16.9: run.png was skipped silently).
+    # What could not be written and how to get it (never skipped silently).
     not_written: tuple[str, ...] = ()
 
 

@@ -39,7 +39,7 @@ CSV_HEADER = (
     "y_odom",
     "theta_odom",
 )
-# The format before the odometry columns (issue 16.10: `report` showed drift "-" for every CSV).
+# The format before the odometry columns (older CSVs have no drift: shown as "-" only there).
 LEGACY_CSV_HEADER = CSV_HEADER[:11]
 CSV_WHEELS = 3  # the CSV's wheel columns (the paper's base); more wheels are cut to three
 # A reference that moves less than this over a case is a point goal, not a trajectory.
@@ -182,7 +182,7 @@ def comparison_lines(run: Run, other: Run) -> list[str]:
         return [f"(ratios need one case each: {len(run.cases)} and {len(other.cases)} cases)"]
     a, b = run.summaries()[0], other.summaries()[0]
     lines = [f"{other.label} / {run.label}:"]
-    # In the units of the table above them (heading in degrees, issue 16.10).
+    # In the units of the table above them (heading in degrees).
     pairs = [
         ("final position err [m]", a.final_position_error_m, b.final_position_error_m),
         (

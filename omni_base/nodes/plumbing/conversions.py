@@ -162,7 +162,7 @@ def _check_frame(frame_id: str, expected: str, what: str) -> None:
     if frame_id != expected:
         hint = ""
         if expected.endswith("/" + frame_id):
-            # A namespaced base's frames carry its prefix (issue 16.10: `frame_id: odom` on
+            # A namespaced base's frames carry its prefix (`frame_id: odom` sent to
             # /robot2/goal_pose). Not taken as robot2/odom: in a shared TF tree 'odom' may be
             # another base's frame.
             prefix = expected[: -len(frame_id)]

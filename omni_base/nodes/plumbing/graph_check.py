@@ -2,7 +2,7 @@
 
 On Jazzy, teleop_twist_keyboard, teleop_twist_joy and Nav2 publish geometry_msgs/Twist by
 default, while the controller (like ros2_controllers) takes TwistStamped. DDS never connects the
-two and nothing is logged, so the base silently does not move (issue 12). A QoS mismatch (a
+two and nothing is logged, so the base silently does not move. A QoS mismatch (a
 volatile publisher of the latched estop_state, a best-effort goal) is as silent.
 
 The controller polls the graph on a slow timer and warns once per such remote endpoint, naming

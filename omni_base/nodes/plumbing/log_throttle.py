@@ -1,6 +1,6 @@
 """Per-message log lines throttled by what they are about, not by the line of code that logs.
 
-A sender with a wrong frame at 10 Hz must not flood the log (issue 7.8), yet a goal rejected
+A sender with a wrong frame at 10 Hz must not flood the log, yet a goal rejected
 right after a cmd_vel rejection must still show. rclpy throttles per call site, and the nodes
 log every decision through one call site, so they throttle here, by key, on a steady clock.
 """

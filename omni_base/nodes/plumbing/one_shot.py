@@ -27,7 +27,7 @@ EXIT_INTERRUPTED = 130
 
 
 class DefaultsHelpFormatter(argparse.RawDescriptionHelpFormatter):
-    """--help shows each option's default (issue 16.3), unless it is unset or already said."""
+    """--help shows each option's default, unless it is unset or already said."""
 
     def _get_help_string(self, action: argparse.Action) -> str:
         text = action.help or ""

@@ -100,7 +100,7 @@ def spin_node(
     """init, build the node, spin until Ctrl-C or shutdown, destroy, try_shutdown.
 
     ``-h``/``--help`` (outside ``--ros-args``) prints ``usage()`` and returns before anything
-    starts (issue 16.3: it used to start the node).
+    starts (it must not start the node).
 
     ``config_errors`` raised while the node is built (a value out of its descriptor's range in
     the params file is rclpy's ParameterException; our own checks raise ValueError) end the

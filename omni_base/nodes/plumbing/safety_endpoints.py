@@ -2,8 +2,8 @@
 
 ``~/estop`` (SetBool), ``estop_state`` (latched Bool, which the controller follows),
 ``~/reset_odometry`` (Trigger) and ``~/set_pose`` (PoseStamped in odom) exist on the hardware
-``driver`` and on ``sim_driver`` alike, so the whole flow can be rehearsed in simulation
-(issue 7.9). The node supplies what they act on.
+``driver`` and on ``sim_driver`` alike, so the whole flow can be rehearsed in simulation. The
+node supplies what they act on.
 """
 
 from __future__ import annotations

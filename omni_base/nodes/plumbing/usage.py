@@ -1,7 +1,7 @@
 """``--help`` for the nodes: usage, the ROS arguments, the parameters and topics a node has.
 
 ``ros2 run omni_base board_emulator --help`` started the node (the emulator made its link in
-/tmp) instead of answering (issue 16.3). Every node's ``main`` asks ``wants_help`` first, before
+/tmp) instead of answering. Every node's ``main`` asks ``wants_help`` first, before
 rclpy is initialised, and prints ``node_usage`` from the same tables the nodes declare their
 parameters and endpoints from (so the help cannot drift from the code). No rclpy import.
 """
