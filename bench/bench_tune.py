@@ -1,4 +1,4 @@
-"""Issue 15's figures on the coupled twin (the firmware ELF in simavr driving the dynamic model).
+"""tune's figures on the coupled twin (the firmware ELF in simavr driving the dynamic model).
 
     python bench/bench_tune.py [--robot reference|heavy|geared|NAME,NAME|all]
                                [--plot docs/figures/tune-step.png]

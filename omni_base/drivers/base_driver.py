@@ -17,11 +17,11 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+from omni_base.command_watchdog import CommandWatchdog
 from omni_base.control import limit_wheel_speeds
 from omni_base.drivers.backend import BackendStatus, LinkState, MotorBackend
 from omni_base.kinematics import BaseGeometry, Pose2D, Velocity2D
 from omni_base.odometry import EncoderConfig, OdometryEstimate, WheelOdometry
-from omni_base.supervision import CommandWatchdog
 
 # diagnostic_msgs/DiagnosticStatus levels, as plain ints.
 OK, WARN, ERROR = 0, 1, 2
@@ -163,7 +163,7 @@ class BaseDriver:
                 self._stale_samples += 1
                 continue
             try:
-                estimate = self.odometry.update(sample.t_s, sample.raw_counts)
+                estimate = self.odometry.update(sample.t_s, sample.raw_counts, sample.board_time_us)
             except (TypeError, ValueError):
                 self._stale_samples += 1
         self._output = self._compute_output(now_s)
