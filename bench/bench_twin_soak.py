@@ -15,8 +15,8 @@ of which should stay 0:
 - the run stopping early (any exception: the twin refusing a plant request, the harness dying);
 - encoder edges lost at rest (the firmware's counters against the model's edges, every cycle);
 - the firmware's impossible encoder transitions, control-tick overruns, dropped reports, rx
-  errors, and any fault flag its STATUS frames carried but PWM_SATURATED (the full-speed part
-  asks for it: 30 rad/s is above the motors' 29 rad/s at 12 V);
+  errors, and any fault flag its STATUS frames carried after the handshake but PWM_SATURATED
+  (the full-speed part asks for it: 30 rad/s is above the motors' 29 rad/s at 12 V);
 - the host's frame errors and lost frames, reconnects and board reboots it saw.
 
 Run: nice python bench/bench_twin_soak.py [--hours 2] [--progress-s 600]
@@ -68,6 +68,7 @@ def soak(hours: float, progress_s: float) -> int:
     stopped: str | None = None
     rest_checks = 0
     faults_seen = p.Fault.NONE
+    first_seen: dict[str, float] = {}  # fault name -> when the host first saw it
     with tempfile.TemporaryDirectory() as tmp:
         link = str(Path(tmp) / "board")
         board = SimavrBoard(link, geometry, plant="dynamic")
@@ -91,8 +92,8 @@ def soak(hours: float, progress_s: float) -> int:
                 f"{'end' if final else 'at'} {t_s:8.1f} s simulated ({t_s / 3600:.2f} h) in "
                 f"{wall:7.1f} s wall: {t_s / wall:.2f}x real time; model steps "
                 f"{twin.requests if twin else 0} ({twin.cuts if twin else 0} cut); "
-                f"rest checks {rest_checks}; errors {total} ({listed}); faults seen: "
-                f"{faults_seen.name if faults_seen else 'none'}",
+                f"rest checks {rest_checks}; errors {total} ({listed}); faults seen (first at): "
+                + (", ".join(f"{k} {v:.2f} s" for k, v in first_seen.items()) or "none"),
                 flush=True,
             )
 
@@ -103,10 +104,15 @@ def soak(hours: float, progress_s: float) -> int:
                     driver.set_wheel_command(command_at(t_s), t_s)
                 board.step(t_s)
                 driver.update(t_s)
-                if backend.last_status is not None:
-                    faults_seen |= p.Fault(backend.last_status.fault_flags)
                 if start_diag is None and backend.state is LinkState.CONNECTED:
                     start_diag = board.diag()
+                if start_diag is not None and backend.last_status is not None:
+                    # (from the handshake on: a STATUS read before the board took the HELLO
+                    # carries NOT_CONFIGURED, as it should)
+                    flags = p.Fault(backend.last_status.fault_flags)
+                    for fault in flags & ~faults_seen:
+                        first_seen[fault.name or str(fault)] = t_s
+                    faults_seen |= flags
                 phase = t_s % CYCLE_S
                 if start_diag is not None and abs(phase) < DT_S / 2 and t_s > CYCLE_S / 2:
                     # the end of a cycle: at rest, the counters hold every edge the model made
