@@ -71,6 +71,8 @@ typedef struct {
     uint32_t last_command_us;
     uint16_t faults;
     uint16_t faults_sent; /* faults as left by the last STATUS */
+    bool estop_open;           /* the e-stop loop as last read: open (board_estop_input) */
+    uint8_t driver_ok_ticks;   /* consecutive ticks the driver fault output read "no fault" */
 
     /* schedule */
     uint32_t next_report_us;
@@ -126,6 +128,15 @@ void board_poll(board_t *b, uint32_t now_us, const uint32_t counts[3]);
 /* The 250 Hz control tick with the counters latched at the tick: speeds, loops, saturation and
  * stall faults. Writes what the motor drivers get. */
 void board_control_tick(board_t *b, const uint32_t counts[3], board_drive_t *out);
+
+/* The wired e-stop: `tripped` when the loop opened since the last call (the pin-change ISR has
+ * already cut the drive), `loop_open` its level now. Opening latches ESTOP (targets zero, drivers
+ * off, velocity commands ignored); closing only clears ESTOP_OPEN: ESTOP stays until a HELLO
+ * arrives with the loop closed (docs/serial-protocol.md §6.10). */
+void board_estop_input(board_t *b, bool tripped, bool loop_open);
+/* The motor drivers' fault output at a control tick (before board_control_tick): a fault sets
+ * DRIVER and stops the motors; DRIVER clears after DRIVER_RECOVER_TICKS ticks without one. */
+void board_driver_fault_input(board_t *b, bool fault);
 
 /* rx_error_count of §2 and §5 (all receive errors since boot, not saturated). */
 uint32_t board_rx_errors(const board_t *b);

@@ -89,6 +89,21 @@
 #define STALL_MIN_TARGET_MRAD_S 500
 #define STALL_TICKS 75
 
+/* --- wired e-stop and driver fault inputs (docs/firmware.md, "E-stop and driver faults") ----- */
+/* 1: a normally-closed e-stop loop from the ESTOP pin (pins.h) to GND; opening it cuts the drive
+ * in the pin-change interrupt and latches ESTOP until the loop is closed and a HELLO clears it.
+ * A board without the loop needs a jumper from that pin to GND, or a build with 0. */
+#ifndef ESTOP_INPUT
+#define ESTOP_INPUT 1
+#endif
+/* 1: the motor drivers' fault outputs (open drain, active low, wired-OR) on the DRIVER_FAULT pin;
+ * left unconnected the internal pull-up reads "no fault". */
+#ifndef DRIVER_FAULT_INPUT
+#define DRIVER_FAULT_INPUT 1
+#endif
+/* DRIVER is cleared after the fault output has read "no fault" for this many ticks (0.1 s). */
+#define DRIVER_RECOVER_TICKS 25
+
 /* --- test builds ----------------------------------------------------------------------------
  * DEBUG_HANG_TYPE (undefined in a normal build): a received frame of this type (e.g. 0x7E) makes
  * the main loop hang, so a harness can check that the hardware watchdog resets the board. */

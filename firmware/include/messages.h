@@ -29,7 +29,12 @@ enum {
     FAULT_RX_ERRORS = 0x0020,
     FAULT_SPEED_CLAMPED = 0x0040,
     FAULT_PWM_SATURATED = 0x0080,
+    FAULT_ESTOP = 0x0100,      /* the wired e-stop stopped the motors: latched until cleared */
+    FAULT_ESTOP_OPEN = 0x0200, /* the e-stop loop is open now */
 };
+
+/* Faults that hold the motor drivers off and make the board ignore velocity commands. */
+#define FAULTS_STOPPING (FAULT_ESTOP | FAULT_DRIVER | FAULT_UNDERVOLTAGE)
 
 enum { STATE_BOOTED = 0, STATE_IDLE = 1, STATE_RUNNING = 2 };
 

@@ -11,6 +11,8 @@
  * | motor 1 / 2 / 3 DIR      | PA0 / PA1 / PA2 (high = positive) | D22 / D23 / D24 |
  * | driver enable (STBY/EN)  | PA3, high = enabled               | D25        |
  * | status LED               | PB7                               | D13        |
+ * | e-stop loop (NC to GND)  | PB4 (PCINT4), high = loop open    | D10        |
+ * | driver fault (wired-OR)  | PB5, low = a driver reports fault | D11        |
  */
 #ifndef OMNI_PINS_H
 #define OMNI_PINS_H
@@ -53,6 +55,19 @@
 #define LED_PORT PORTB
 #define LED_DDR DDRB
 #define LED_BIT PB7
+
+/* Wired e-stop: a normally-closed loop from PB4 to GND, the internal pull-up (and an external
+ * 4.7 kOhm to 5 V) pulls the pin high when it opens; pin-change interrupt PCINT4 (PCINT0_vect).
+ * The drivers' open-drain fault outputs, wired together, on PB5 (low = fault), pull-up on. */
+#define ESTOP_PIN PINB
+#define ESTOP_PORT PORTB
+#define ESTOP_DDR DDRB
+#define ESTOP_BIT PB4
+#define ESTOP_PCINT_MASK _BV(PCINT4)
+#define DRIVER_FAULT_PIN PINB
+#define DRIVER_FAULT_PORT PORTB
+#define DRIVER_FAULT_DDR DDRB
+#define DRIVER_FAULT_BIT PB5
 
 /* ADC channel sampled for boot-id noise: A15 (PK7), left floating on the base. */
 #define BOOT_NOISE_ADC_CHANNEL 15

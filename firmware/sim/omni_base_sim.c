@@ -48,6 +48,8 @@
 #include <sim_elf.h>
 #include <sim_irq.h>
 
+#include "sim_inputs.h"
+
 #define F_CPU_HZ 16000000.0
 #define N_WHEELS 3
 
@@ -467,6 +469,7 @@ static void start_model_timers(void)
         advance_segment(wh, avr->cycle);
         drive_pins(wh, true);
     }
+    inputs_reset(); /* the e-stop loop, the drivers' fault output */
     if (ext_plant)
         ext_model_tick(avr->cycle, false); /* no request here: it may precede the pty line */
     else
@@ -563,10 +566,17 @@ static void ext_request(avr_cycle_count_t now, const double u[N_WHEELS], int en)
     fflush(stdout);
     char line[512];
     double a[4 * N_WHEELS];
-    if (!fgets(line, sizeof line, stdin)) {
-        stop_requested = 1;
-        ext_hold(now);
-        return;
+    for (;;) {
+        if (!fgets(line, sizeof line, stdin)) {
+            stop_requested = 1;
+            ext_hold(now);
+            return;
+        }
+        /* Input commands (estop, driver-fault, supply) may come before the answer: the twin's
+         * battery voltage, or what its user typed. Done at once, without a reply line. */
+        char ignored[160];
+        if (inputs_command(line, ignored, sizeof ignored) == 0)
+            break;
     }
     int n = sscanf(line, "angles %lf %lf %lf %lf %lf %lf %lf %lf %lf %lf %lf %lf", &a[0], &a[1],
                    &a[2], &a[3], &a[4], &a[5], &a[6], &a[7], &a[8], &a[9], &a[10], &a[11]);
@@ -732,6 +742,7 @@ static void uart_out(avr_irq_t *irq, uint32_t value, void *param)
 }
 
 static void reset_board(bool same_boot);
+static void reply(const char *fmt, ...);
 
 static void watch_host_open(void)
 {
@@ -956,6 +967,41 @@ static void on_signal(int sig)
     stop_requested = 1;
 }
 
+/* Real time with the built-in motors: input commands (estop open|closed, driver-fault 0|1,
+ * supply VOLTS) typed on stdin, each answered on stdout. Never waits: a look per slice. */
+static void real_time_commands(void)
+{
+    static bool stdin_closed;
+    static char pending[512];
+    static size_t used;
+    if (stdin_closed)
+        return;
+    struct pollfd pfd = {.fd = 0, .events = POLLIN};
+    if (poll(&pfd, 1, 0) <= 0 || !(pfd.revents & (POLLIN | POLLHUP)))
+        return;
+    ssize_t n = read(0, pending + used, sizeof pending - 1 - used);
+    if (n <= 0) {
+        stdin_closed = true; /* /dev/null, or the terminal went away: no commands */
+        return;
+    }
+    used += (size_t)n;
+    pending[used] = 0;
+    char *start = pending, *end;
+    while ((end = strchr(start, '\n')) != NULL) {
+        *end = 0;
+        char answer[160];
+        if (start[0] && inputs_command(start, answer, sizeof answer) == 0)
+            snprintf(answer, sizeof answer, "error unknown command: %s", start);
+        if (start[0])
+            reply("%s", answer);
+        start = end + 1;
+    }
+    used = strlen(start);
+    memmove(pending, start, used + 1);
+    if (used == sizeof pending - 1)
+        used = 0; /* a line longer than the buffer: dropped */
+}
+
 static void run_real_time(void)
 {
     double real0 = now_real_s();
@@ -979,6 +1025,8 @@ static void run_real_time(void)
                 lag * 1e3, worst_lag * 1e3);
             last_warning = now;
         }
+        if (!ext_plant)
+            real_time_commands(); /* with the twin, its commands come on the plant channel */
         run_until(target);
     }
 }
@@ -1044,6 +1092,8 @@ static void reply_state(void)
          load_worst, load_windows ? load_sum / load_windows : 0.0,
          (unsigned long long)tx_bytes, (unsigned long long)rx_bytes,
          (unsigned long long)tx_dropped);
+    size_t used_inputs = strlen(buf);
+    inputs_state(buf + used_inputs, sizeof buf - used_inputs);
     if (ext_plant) {
         size_t used = strlen(buf);
         snprintf(buf + used, sizeof buf - used, " plant_requests=%llu plant_cuts=%llu",
@@ -1150,7 +1200,11 @@ static void run_lockstep(void)
             reply("ok");
             break;
         } else {
-            reply("error unknown command: %s", line);
+            char answer[160];
+            if (inputs_command(line, answer, sizeof answer) != 0)
+                reply("%s", answer);
+            else
+                reply("error unknown command: %s", line);
         }
     }
 }
@@ -1194,8 +1248,13 @@ static void usage(FILE *out)
           "      run T_US | state | peek ADDR LEN | poke ADDR HEX | inject HEX (to the host)\n"
           "      feed HEX (to the firmware) | unplug | replug | reset [same-boot] | stall N 0|1\n"
           "      faults DROP_TX GARBLE_TX DROP_RX GARBLE_RX | deaf 0|1 | load-reset\n"
-          "      profile PATH (with --profile) | quit\n"
-          "    each answered by one line on stdout (\"ok ...\", \"state ...\" or \"error ...\").\n",
+          "      profile PATH (with --profile) | estop open|closed | driver-fault 0|1\n"
+          "      supply VOLTS | quit\n"
+          "    each answered by one line on stdout (\"ok ...\", \"state ...\" or \"error ...\").\n"
+          "  In real time the input commands (estop open|closed: the wired e-stop loop on D10,\n"
+          "  driver-fault 0|1: the drivers' fault output on D11, supply VOLTS: the battery\n"
+          "  through the divider into A0) are read from stdin too, each answered on stdout;\n"
+          "  with --external-plant they may precede a model's answer (no reply then).\n",
           out);
 }
 
@@ -1315,6 +1374,7 @@ int main(int argc, char **argv)
     if (profile_path)
         profile_cycles = calloc((size_t)avr->flashend / 2 + 1, sizeof *profile_cycles);
     wire_wheels();
+    inputs_attach(avr);
     for (int i = 0; i < N_WHEELS; i++) {
         wheels[i].reverse_motor = reverse[i];
         wheels[i].swap_encoder = swap[i];

@@ -63,6 +63,15 @@ static void set_fault(board_t *b, uint16_t mask, bool on)
     b->faults = on ? (uint16_t)(b->faults | mask) : (uint16_t)(b->faults & ~mask);
 }
 
+/* A stopping fault (e-stop, driver, supply): targets zero and the drivers off now; the targets
+ * stay zero after it clears, so nothing moves until the host commands again. */
+static void fault_stop(board_t *b, uint16_t mask)
+{
+    set_fault(b, mask, true);
+    stop_targets(b);
+    b->motors_enabled = false;
+}
+
 /* --- sending ------------------------------------------------------------------------------ */
 static bool send(board_t *b, uint8_t type, const uint8_t *payload, uint8_t length)
 {
@@ -196,6 +205,9 @@ static void on_hello(board_t *b, const msg_hello_t *h)
         for (uint8_t i = 0; i < 3; i++)
             vl_reset(&b->loop[i]);
         set_fault(b, FAULT_NOT_CONFIGURED | FAULT_WATCHDOG | FAULT_SPEED_CLAMPED, false);
+        /* The host's clear of a wired e-stop: only with the loop closed (§6.10). */
+        if (!b->estop_open)
+            set_fault(b, FAULT_ESTOP, false);
     }
     msg_hello_ack_t a;
     a.protocol_version = PROTOCOL_VERSION;
@@ -235,6 +247,8 @@ static void on_set_wheel_velocities(board_t *b, const frame_t *f, const int32_t 
         }
         return;
     }
+    if (b->faults & FAULTS_STOPPING)
+        return; /* e-stop, driver fault or undervoltage: ignored until it clears (§6.10) */
     bool clamped = false;
     for (uint8_t i = 0; i < 3; i++) {
         int32_t v = speeds[i];
@@ -341,6 +355,25 @@ void board_init(board_t *b, uint32_t boot_id, uint32_t now_us, board_tx_t tx,
     b->gains_wire.ki_e4 = DEFAULT_KI_E4;
     b->gains = vl_gains_from_wire(DEFAULT_KFF_E4, DEFAULT_KP_E4, DEFAULT_KI_E4);
     b->tx_capacity = tx_room(tx_ctx); /* the queue is empty now */
+}
+
+void board_estop_input(board_t *b, bool tripped, bool loop_open)
+{
+    b->estop_open = loop_open;
+    set_fault(b, FAULT_ESTOP_OPEN, loop_open);
+    if (tripped || loop_open)
+        fault_stop(b, FAULT_ESTOP);
+}
+
+void board_driver_fault_input(board_t *b, bool fault)
+{
+    if (fault) {
+        b->driver_ok_ticks = 0;
+        fault_stop(b, FAULT_DRIVER);
+    } else if (b->faults & FAULT_DRIVER) {
+        if (++b->driver_ok_ticks >= DRIVER_RECOVER_TICKS)
+            set_fault(b, FAULT_DRIVER, false);
+    }
 }
 
 bool board_rx_ready(const board_t *b)
@@ -501,5 +534,5 @@ void board_control_tick(board_t *b, const uint32_t counts[3], board_drive_t *out
     set_fault(b, FAULT_STALL, any_stalled);
     /* Stopped motors coast (docs/serial-protocol.md §6.5): with all targets zero the driver is
      * disabled, so a driver that brakes at PWM 0 (TB6612) does not brake the base. */
-    out->enable = b->motors_enabled && any_target(b);
+    out->enable = b->motors_enabled && any_target(b) && !(b->faults & FAULTS_STOPPING);
 }

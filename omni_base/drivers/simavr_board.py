@@ -279,6 +279,12 @@ class ModelState:
     tx_bytes: int
     rx_bytes: int
     tx_dropped: int
+    # the board's other inputs (firmware/sim/sim_inputs.c)
+    estop_open: bool = False
+    driver_fault: bool = False
+    estop_cut_us: float | None = None  # last opening edge -> drive off; None: none measured
+    supply_v: float = 12.0
+    adc_conversions: int = 0
 
     @classmethod
     def parse(cls, line: str) -> ModelState:
@@ -305,6 +311,15 @@ class ModelState:
             tx_bytes=int(fields["tx_bytes"]),
             rx_bytes=int(fields["rx_bytes"]),
             tx_dropped=int(fields["tx_dropped"]),
+            estop_open=fields.get("estop_open", "0") == "1",
+            driver_fault=fields.get("driver_fault", "0") == "1",
+            estop_cut_us=(
+                None
+                if float(fields.get("estop_cut_us", "-1")) < 0.0
+                else float(fields["estop_cut_us"])
+            ),
+            supply_v=float(fields.get("supply_v", "12")),
+            adc_conversions=int(fields.get("adc_conversions", "0")),
         )
 
 
@@ -638,6 +653,34 @@ class SimavrBoard:
         if self.plant is not None:
             raise ValueError("stall_wheel: the twin's dynamic model has no stalled-wheel fault")
         self._command(f"stall {index + 1} {int(stalled)}")
+
+    # --- the board's other inputs (docs/firmware-sim.md, "E-stop, driver fault and supply") ---
+    def open_estop_loop(self) -> None:
+        """Open the wired e-stop loop (D10 goes high) now, at the board's present cycle."""
+        self._command("estop open")
+        self.model = self._state()
+
+    def close_estop_loop(self) -> None:
+        """Close the wired e-stop loop again (D10 to GND). The firmware stays stopped until the
+        host clears it (a HELLO with the loop closed)."""
+        self._command("estop closed")
+        self.model = self._state()
+
+    @property
+    def estop_cut_latency_s(self) -> float | None:
+        """Board time from the last opening of the loop to the drive going off (enable low or
+        every duty zero, as the harness reads the pins), to the microsecond; None while the drive
+        is still on (or no opening yet)."""
+        us = self._state().estop_cut_us
+        return None if us is None else us / US_PER_S
+
+    def set_driver_fault(self, active: bool = True) -> None:
+        """Pull the drivers' wired-OR fault output (D11) low (``active``) or release it."""
+        self._command(f"driver-fault {int(active)}")
+
+    def set_supply_voltage(self, volts: float) -> None:
+        """The supply the board's divider measures (A0), from the next ADC conversion on."""
+        self._command(f"supply {float(volts):.6f}")
 
     @property
     def faults(self) -> ByteFaults:

@@ -43,7 +43,8 @@ extern volatile omni_diag_t omni_diag; /* diag.c */
 #define EV_TICK _BV(0) /* clock.c: a control tick latched the counters */
 #define EV_MS _BV(1)   /* clock.c: the 1 kHz wake-up */
 #define EV_RX _BV(2)   /* uart.c: RX_WAKE_BYTES wait in the ring (cleared once emptied) */
-#define EV_ALL (EV_TICK | EV_MS | EV_RX)
+#define EV_ESTOP _BV(3) /* estop.c: the e-stop loop opened (the drive is already cut) */
+#define EV_ALL (EV_TICK | EV_MS | EV_RX | EV_ESTOP)
 
 /* clock.c: free-running microsecond clock (Timer5) and the 250 Hz control tick (Timer1). */
 void clock_init(void);
@@ -87,6 +88,13 @@ static inline void clock_idle(uint8_t mask)
     }
     sei();
 }
+
+/* estop.c: the wired e-stop on its pin-change interrupt, and the drivers' fault output. */
+extern volatile uint8_t estop_tripped; /* set by the ISR, cleared by estop_take_trip */
+void estop_init(void);
+bool estop_take_trip(void); /* the loop opened since the last call (clears the latch) */
+bool estop_loop_open(void);
+bool driver_fault_active(void);
 
 /* motors.c: Timer4 PWM, DIR and EN. */
 void motors_init(void);

@@ -52,6 +52,7 @@ int main(void)
     LED_DDR |= _BV(LED_BIT);
     motors_init(); /* PWM 0, DIR low, EN input: drivers held off by their pull-down */
     encoders_init();
+    estop_init(); /* after motors_init: an open loop at power-up keeps the drive cut */
     uart_init();
     clock_init();
 
@@ -84,6 +85,11 @@ int main(void)
         bool ms = wake_ms_take();
         uint32_t loop_start = clock_us();
 
+        /* The e-stop first: its ISR has cut the drive; the board latches ESTOP before it takes
+         * any byte or runs the tick, so no command of this pass can switch it back on. */
+        if (ms || (GPIOR0 & EV_ESTOP))
+            board_estop_input(&board, estop_take_trip(), estop_loop_open());
+
         uint8_t lost = uart_take_lost_runs();
         if (lost)
             board_rx_lost(&board, lost);
@@ -99,6 +105,7 @@ int main(void)
         if ((GPIOR0 & EV_TICK) && control_tick_take(counts)) {
             uint32_t tick_start = clock_us();
             board_drive_t drive;
+            board_driver_fault_input(&board, driver_fault_active());
             board_control_tick(&board, counts, &drive);
             motors_apply(&drive);
             note_max(&omni_diag.max_tick_us, clock_us() - tick_start);

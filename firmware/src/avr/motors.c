@@ -1,5 +1,6 @@
 /* Motor drivers: Timer4 phase-correct PWM (20 kHz) on OC4A/B/C, DIR on PA0-2, enable on PA3. */
 #include <avr/io.h>
+#include <stdbool.h>
 
 #include "hal.h"
 #include "pins.h"
@@ -44,19 +45,24 @@ void motors_apply(const board_drive_t *drive)
         if (positive)
             dir |= dir_bits[i];
     }
-    /* 16-bit OCR writes go through the shared TEMP register: keep ISRs out. */
+    /* 16-bit OCR writes go through the shared TEMP register, and PORTA is written back whole:
+     * keep ISRs out. With the e-stop latch set (its ISR cut the drive after this tick was
+     * computed, before the main loop took the trip) nothing is switched back on. */
     uint8_t sreg = SREG;
     __asm__ __volatile__("cli" ::: "memory");
+    bool enable = drive->enable && !estop_tripped;
+    if (!enable)
+        ocr[0] = ocr[1] = ocr[2] = 0;
     PWM1_OCR = ocr[0];
     PWM2_OCR = ocr[1];
     PWM3_OCR = ocr[2];
-    SREG = sreg;
     uint8_t port = MOTOR_PORT & (uint8_t) ~(_BV(DIR1_BIT) | _BV(DIR2_BIT) | _BV(DIR3_BIT));
     MOTOR_PORT = port | dir;
-    if (drive->enable) {
+    if (enable) {
         MOTOR_DDR |= _BV(EN_BIT); /* drive low first, then high: never the pull-up */
         MOTOR_PORT |= _BV(EN_BIT);
     } else {
         MOTOR_PORT &= (uint8_t)~_BV(EN_BIT);
     }
+    SREG = sreg;
 }
