@@ -83,7 +83,9 @@ void check_fail(const char *file, int line, const char *what);
     X(test_board_reply_queue_overflow_is_an_rx_error) \
     X(test_board_lost_bytes_are_rx_errors)    \
     X(test_board_late_bytes_keep_board_time_monotonic) \
-    X(test_board_time_wrap)
+    X(test_board_time_wrap)                   \
+    X(test_board_estop)                       \
+    X(test_board_driver_fault)
 
 #define DECLARE_TEST(name) void name(void);
 TEST_LIST(DECLARE_TEST)

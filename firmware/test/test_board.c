@@ -1017,3 +1017,76 @@ void test_board_time_wrap(void)
     CHECK_EQ(b.diag.reports_dropped, 0);
     CHECK(count_type(MSG_ENCODER_REPORT, 0) >= 10);
 }
+
+/* --- wired e-stop and driver fault (§6.10) -------------------------------------------------- */
+void test_board_estop(void)
+{
+    start();
+    hello(200, 10, 1);
+    velocities(5000, -5000, 1000);
+    run_ms(8);
+    CHECK(drive.enable);
+    unsigned before = out.n;
+    board_estop_input(&b, true, true); /* the loop opened (the ISR cut the drive) */
+    CHECK(b.faults & FAULT_ESTOP);
+    CHECK(b.faults & FAULT_ESTOP_OPEN);
+    CHECK_EQ(b.target_mrad_s[0], 0);
+    CHECK_EQ(board_state(&b), STATE_IDLE);
+    poll(); /* a fault change: STATUS at once */
+    CHECK(count_type(MSG_STATUS, before) >= 1);
+    CHECK(status_of(last_of(MSG_STATUS)).fault_flags & FAULT_ESTOP);
+    run_ms(4);
+    CHECK(!drive.enable);
+    /* velocity commands are ignored while ESTOP is set, the loop open or closed */
+    velocities(5000, 0, 0);
+    run_ms(8);
+    CHECK_EQ(b.target_mrad_s[0], 0);
+    CHECK(!drive.enable);
+    board_estop_input(&b, false, false); /* closed again */
+    CHECK(b.faults & FAULT_ESTOP);
+    CHECK(!(b.faults & FAULT_ESTOP_OPEN));
+    velocities(5000, 0, 0);
+    run_ms(8);
+    CHECK_EQ(b.target_mrad_s[0], 0);
+    CHECK(!drive.enable);
+    /* a HELLO with the loop open leaves it set; with the loop closed it clears it */
+    board_estop_input(&b, true, true);
+    hello(200, 10, 1);
+    CHECK(b.faults & FAULT_ESTOP);
+    board_estop_input(&b, false, false);
+    hello(200, 10, 1);
+    CHECK(!(b.faults & FAULT_ESTOP));
+    velocities(5000, 0, 0);
+    run_ms(8);
+    CHECK_EQ(b.target_mrad_s[0], 5000);
+    CHECK(drive.enable);
+    /* a bounce (open, closed) between two passes still latches: the trip flag */
+    board_estop_input(&b, true, false);
+    CHECK(b.faults & FAULT_ESTOP);
+    CHECK_EQ(b.target_mrad_s[0], 0);
+    check_seq_consecutive();
+}
+
+void test_board_driver_fault(void)
+{
+    start();
+    hello(200, 10, 1);
+    velocities(5000, 0, 0);
+    run_ms(8);
+    CHECK(drive.enable);
+    board_driver_fault_input(&b, true);
+    CHECK(b.faults & FAULT_DRIVER);
+    CHECK_EQ(b.target_mrad_s[0], 0);
+    board_control_tick(&b, counts, &drive);
+    CHECK(!drive.enable);
+    velocities(5000, 0, 0); /* ignored while DRIVER is set */
+    CHECK_EQ(b.target_mrad_s[0], 0);
+    for (unsigned i = 0; i + 1 < DRIVER_RECOVER_TICKS; i++)
+        board_driver_fault_input(&b, false);
+    CHECK(b.faults & FAULT_DRIVER);
+    board_driver_fault_input(&b, false);
+    CHECK(!(b.faults & FAULT_DRIVER));
+    CHECK_EQ(b.target_mrad_s[0], 0); /* it stays stopped until the host commands again */
+    velocities(5000, 0, 0);
+    CHECK_EQ(b.target_mrad_s[0], 5000);
+}

@@ -54,7 +54,13 @@ class BackendStatus:
 
 
 class MotorBackend(Protocol):
-    """What ``BaseDriver`` needs from the hardware."""
+    """What ``BaseDriver`` needs from the hardware.
+
+    A backend whose hardware has a wired e-stop (the serial board, docs/serial-protocol.md §6.10)
+    also offers ``board_fault_flags`` (the latest fault bits, None while unknown) and
+    ``clear_estop()`` (ask the board to clear its latched e-stop); ``BaseDriver`` looks them up
+    and treats a backend without them as having none.
+    """
 
     name: str
     counter_bits: int

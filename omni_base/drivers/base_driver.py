@@ -18,6 +18,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from omni_base.control import limit_wheel_speeds
+from omni_base.drivers import protocol as p
 from omni_base.drivers.backend import BackendStatus, LinkState, MotorBackend
 from omni_base.kinematics import BaseGeometry, Pose2D, Velocity2D
 from omni_base.odometry import EncoderConfig, OdometryEstimate, WheelOdometry
@@ -81,7 +82,15 @@ class BaseDriver:
         self._watchdog = CommandWatchdog(self._n, self.config.command_timeout_s)
         # Set when the host watchdog fires (silence: the normal end of a motion); the node logs it.
         self.last_warning: str | None = None
+        # Set when the board's wired e-stop trips (a fault: the node logs it as a warning).
+        self.estop_event: str | None = None
         self._estop = False
+        # The board's wired e-stop (§6.10), latched here too: set when the board reports ESTOP,
+        # cleared only by a release (set_estop(False)) once the board reports it clear, so
+        # neither a reconnect nor a reboot of the board ends it.
+        self._wired_estop = False
+        self._wired_release_pending = False
+        self._wired_trips = 0
         self._epoch: int | None = None
         self._output: tuple[float, ...] = (0.0,) * self._n
         self._scale = 1.0
@@ -114,17 +123,59 @@ class BaseDriver:
             self._rejected += 1
             self._watchdog.on_command((0.0,) * self._n, now_s)
             return f"wheel command rejected ({problem}); wheels stopped"
-        if self._estop:
+        if self.estop_engaged:
             return None  # discarded: releasing the e-stop must not resume a stale command
         self._watchdog.on_command(speeds, now_s)
         return None
 
-    def set_estop(self, engaged: bool) -> None:
-        """Latching e-stop: zero output from now until released, whatever the commands say."""
+    def set_estop(self, engaged: bool) -> str | None:
+        """Latching e-stop: zero output from now until released, whatever the commands say.
+
+        Releasing also releases a latched wired e-stop (the board's, §6.10): the board is asked
+        to clear it, which it does only with the loop closed; ``estop_engaged`` turns false once
+        the board reports it clear. Returns why the base stays stopped after a release (the loop
+        still open, the board not connected), else None.
+        """
         self._estop = bool(engaged)
         if self._estop:
             # Releasing must not resume an old command: only fresh ones after the release count.
             self._watchdog.drop_command()
+            self._wired_release_pending = False
+            return None
+        if not self._wired_estop:
+            return None
+        flags = self._board_flags()
+        if flags is not None and not flags & p.Fault.ESTOP:
+            self._wired_estop = False  # the board has cleared it already (a reconnect's HELLO)
+            return None
+        clear = getattr(self.backend, "clear_estop", None)
+        problem = clear() if clear is not None else "the backend cannot clear a wired e-stop"
+        if problem is None:
+            self._wired_release_pending = True
+            return None
+        return f"wired e-stop stays engaged: {problem}"
+
+    @property
+    def wired_estop(self) -> bool:
+        """The board's wired e-stop has stopped the base and is not released yet."""
+        return self._wired_estop
+
+    def _board_flags(self) -> int | None:
+        return getattr(self.backend, "board_fault_flags", None)
+
+    def _watch_wired_estop(self) -> None:
+        flags = self._board_flags()
+        if flags is None:
+            return  # not connected: the latch stays as it is
+        if flags & p.Fault.ESTOP:
+            if not self._wired_estop:
+                self._wired_estop = True
+                self._wired_trips += 1
+                self._watchdog.drop_command()
+                self.estop_event = "wired e-stop: the board stopped the motors (loop opened)"
+        elif self._wired_estop and self._wired_release_pending:
+            self._wired_estop = False
+            self._wired_release_pending = False
 
     def set_command_timeout(self, timeout_s: float) -> None:
         """Host watchdog timeout (s), 0 disables; applies at once (a live parameter)."""
@@ -140,7 +191,8 @@ class BaseDriver:
 
     @property
     def estop_engaged(self) -> bool:
-        return self._estop
+        """The service e-stop or the board's wired one holds the output at zero."""
+        return self._estop or self._wired_estop
 
     def reset_odometry(self, pose: Pose2D = ORIGIN) -> None:
         """Set the odometry pose (default: the origin); wheel-angle history is kept."""
@@ -166,6 +218,7 @@ class BaseDriver:
                 estimate = self.odometry.update(sample.t_s, sample.raw_counts)
             except (TypeError, ValueError):
                 self._stale_samples += 1
+        self._watch_wired_estop()
         self._output = self._compute_output(now_s)
         self.backend.write_wheel_speeds(self._output, now_s)
         return None if estimate is None else self._to_node_time(estimate)
@@ -189,7 +242,7 @@ class BaseDriver:
         command, log = self._watchdog.command(now_s)
         if log is not None:
             self.last_warning = log.text
-        if self._estop or self._watchdog.timed_out:
+        if self.estop_engaged or self._watchdog.timed_out:
             self._scale = 1.0
             return zero
         speeds, self._scale = limit_wheel_speeds(command, self.config.max_wheel_speed_rad_s)
@@ -244,6 +297,15 @@ class BaseDriver:
         error_rate = errors / (frames + errors) if frames + errors else 0.0
         if status.state is not LinkState.CONNECTED:
             level, message = ERROR, f"{status.state.value}: {status.message}"
+        elif self._wired_estop:
+            flags = self._board_flags() or 0
+            if flags & p.Fault.ESTOP_OPEN:
+                message = "wired e-stop: loop open, motors off (close it, then release ~/estop)"
+            elif flags & p.Fault.ESTOP:
+                message = "wired e-stop latched: loop closed, release ~/estop to clear"
+            else:
+                message = "wired e-stop latched: release ~/estop to clear"
+            level = WARN
         elif self._estop:
             level, message = WARN, "e-stop engaged: wheels held at zero"
         elif status.board_faults:
@@ -266,7 +328,10 @@ class BaseDriver:
             "board_faults_now": " ".join(status.board_faults) or "none",
             "reconnects": str(status.reconnects),
             "board_reboots": str(status.reboots),
-            "estop": str(self._estop).lower(),
+            "estop": str(self.estop_engaged).lower(),
+            "service_estop": str(self._estop).lower(),
+            "wired_estop": self._wired_estop_state(),
+            "wired_estop_trips": str(self._wired_trips),
             "command_timed_out": str(self._watchdog.timed_out).lower(),
             "speed_limit_scale": f"{self._scale:.3f}",
             "rejected_commands": str(self._rejected),
@@ -275,6 +340,14 @@ class BaseDriver:
         }
         values.update(status.details)
         return DriverDiagnostics(level, message, values)
+
+    def _wired_estop_state(self) -> str:
+        flags = self._board_flags()
+        if flags is None and getattr(self.backend, "clear_estop", None) is None:
+            return "none"  # a backend without one (the DA card)
+        loop = "unknown" if flags is None else ("open" if flags & p.Fault.ESTOP_OPEN else "closed")
+        latched = "latched" if self._wired_estop else "clear"
+        return f"{latched}, loop {loop}"
 
     def close(self) -> None:
         """Zero the output and release the hardware."""

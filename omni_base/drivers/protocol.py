@@ -74,6 +74,8 @@ class Fault(enum.IntFlag):
     RX_ERRORS = 0x0020  # rx_error_count rose since the last STATUS sent
     SPEED_CLAMPED = 0x0040  # a command exceeded the board's speed limit and was clamped
     PWM_SATURATED = 0x0080  # a wheel's velocity loop held full duty for 0.1 s (firmware)
+    ESTOP = 0x0100  # the wired e-stop stopped the motors: latched until the host clears it (§6.10)
+    ESTOP_OPEN = 0x0200  # the wired e-stop loop is open now
 
 
 class BoardState(enum.IntEnum):

@@ -295,6 +295,28 @@ class SerialBackend:
         """One line: confirmed, pending, a mismatch, or why the board cannot take gains."""
         return self._gains_state
 
+    @property
+    def board_fault_flags(self) -> int | None:
+        """The fault bits of the board's latest STATUS while connected, else None (unknown)."""
+        board = self.last_status
+        if board is None or self._state is not LinkState.CONNECTED:
+            return None
+        return board.fault_flags
+
+    def clear_estop(self) -> str | None:
+        """Ask the board to clear its latched wired e-stop (§6.10): a HELLO, which clears ESTOP
+        when the loop is closed. Returns why it cannot now (not connected, loop open), or None
+        when the HELLO is on its way (the next STATUS tells whether it cleared)."""
+        flags = self.board_fault_flags
+        if flags is None:
+            return f"the board on {self.config.port} is not connected"
+        if flags & p.Fault.ESTOP_OPEN:
+            return "the wired e-stop loop is open: close it first"
+        if flags & p.Fault.ESTOP:
+            self._log("clearing the board's wired e-stop (HELLO)")
+            self._rehandshake(self._last_rx_s, "clearing the wired e-stop; handshaking again")
+        return None
+
     def stop(self, now_s: float) -> None:
         if self._state is LinkState.CONNECTED:
             self._send(p.Stop(), now_s)

@@ -4,7 +4,9 @@ wheel_commands in → ``BaseDriver`` (host watchdog, speed limit, e-stop) → ba
 → ``WheelOdometry`` → ``OdometryOutput`` (odom, /tf, joint_states, exactly as sim_driver).
 ``/diagnostics`` at 1 Hz: connection, loop rate, frame error rate, last board fault.
 
-Services: ``~/estop`` (std_srvs/SetBool: true latches zero output, false releases),
+Services: ``~/estop`` (std_srvs/SetBool: true latches zero output, false releases it and
+clears a latched wired e-stop of the board once its loop is closed; ``estop_state`` is true
+while either holds the base),
 ``~/reset_odometry`` (std_srvs/Trigger: pose to the origin); topic ``~/set_pose``
 (geometry_msgs/PoseStamped in the odom frame) sets the odometry pose.
 
@@ -104,7 +106,11 @@ class DriverNode(Node):
             DiagnosticArray, DIAGNOSTICS, profile(topics.STATE_QOS)
         )
         self._safety = SafetyEndpoints(
-            self, self._frames.odom, self._driver.set_estop, self._driver.reset_odometry
+            self,
+            self._frames.odom,
+            self._driver.set_estop,
+            self._driver.reset_odometry,
+            estop_engaged=lambda: self._driver.estop_engaged,
         )
         # Timers on a steady clock: node-clock timers (rclpy's default) stall after the system
         # clock steps back, and then nothing polls the backend or expires a stale command (the
@@ -142,6 +148,11 @@ class DriverNode(Node):
         silent, self._driver.last_warning = self._driver.last_warning, None
         if silent is not None:  # the host watchdog: an idle controller is silent by design
             self.get_logger().info(silent)
+        tripped, self._driver.estop_event = self._driver.estop_event, None
+        if tripped is not None:  # the board's wired e-stop: a fault
+            self.get_logger().warning(tripped)
+        # estop_state follows the wired e-stop too (the controller drops its target on true).
+        self._safety.publish_state(self._driver.estop_engaged)
         if estimate is not None:
             self._output.publish(self._driver.estimate)
 

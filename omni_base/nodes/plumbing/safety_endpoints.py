@@ -26,20 +26,29 @@ ORIGIN = Pose2D(0.0, 0.0, 0.0)
 
 
 class SafetyEndpoints:
-    """Creates the four endpoints on ``node``; ``set_estop`` and ``set_pose`` do the work."""
+    """Creates the four endpoints on ``node``; ``set_estop`` and ``set_pose`` do the work.
+
+    ``set_estop`` may return why the base stays stopped after a release (the hardware driver's
+    wired e-stop with its loop still open): the service then answers ``success = false`` with
+    it. ``estop_engaged`` is the state to publish (default: the service's own latch); a node
+    whose state can change without the service (the wired e-stop) calls ``publish_state``.
+    """
 
     def __init__(
         self,
         node: Node,
         odom_frame: str,
-        set_estop: Callable[[bool], None],
+        set_estop: Callable[[bool], str | None],
         set_pose: Callable[[Pose2D], None],
+        estop_engaged: Callable[[], bool] | None = None,
     ) -> None:
         self._node = node
         self._odom_frame = odom_frame
         self._set_estop = set_estop
         self._set_pose = set_pose
-        self.engaged = False
+        self._estop_engaged = estop_engaged or (lambda: self.engaged)
+        self.engaged = False  # the service's latch
+        self._published = False
         # Latched, so a controller started later still learns the state (topics.ESTOP_STATE).
         self._state_pub = node.create_publisher(
             Bool, topics.ESTOP_STATE, profile(topics.LATCHED_QOS)
@@ -58,12 +67,24 @@ class SafetyEndpoints:
     def get_logger(self) -> Any:  # what fail_safe logs through
         return self._node.get_logger()
 
+    def publish_state(self, engaged: bool) -> None:
+        """Publish ``estop_state`` when it differs from the last one published."""
+        if engaged != self._published:
+            self._published = engaged
+            self._state_pub.publish(Bool(data=engaged))
+
     @fail_safe
     def _on_estop(self, request: SetBool.Request, response: SetBool.Response) -> SetBool.Response:
         self.engaged = bool(request.data)
-        self._set_estop(self.engaged)
-        self._state_pub.publish(Bool(data=self.engaged))
-        response.success = True
+        problem = self._set_estop(self.engaged)
+        engaged = self._estop_engaged()
+        self._published = not engaged  # publish this answer's state even if unchanged
+        self.publish_state(engaged)
+        response.success = problem is None
+        if problem is not None:
+            response.message = problem
+            self._node.get_logger().warning(problem)
+            return response
         response.message = (
             "e-stop engaged: output latched at zero"
             if self.engaged

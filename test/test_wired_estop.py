@@ -1,0 +1,162 @@
+"""The wired e-stop and the drivers' fault output, end to end: the firmware ELF in simavr with
+the e-stop loop and the fault output modelled at their pins (firmware/sim/sim_inputs.c), and the
+host (SerialBackend + BaseDriver) in lock-step over a real pty (docs/serial-protocol.md §6.10).
+
+"Drive off" is what the harness reads on the motor outputs: the enable pin (PA3) not driven high,
+or no wheel with a PWM compare value above zero; the harness times it to the microsecond from the
+edge of the e-stop pin.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from omni_base.drivers import protocol as p
+from omni_base.drivers.base_driver import WARN
+from test_serial_driver import _close_loops, make_loop  # noqa: F401 (an autouse fixture)
+
+COMMAND = (8.0, -6.0, 4.0)
+CUT_BOUND_S = 1e-3  # edge -> drive off, board time
+
+
+@pytest.fixture
+def fw(tmp_path: Path):
+    return make_loop(tmp_path, "firmware")
+
+
+def moving(lp) -> bool:
+    return any(lp.board.model.enabled) and any(d > 0.0 for d in lp.board.model.duty)
+
+
+def test_opening_the_loop_cuts_the_drive_within_a_millisecond(fw) -> None:
+    fw.connect()
+    fw.run(0.3, COMMAND)
+    # Open it at phases spread over a control tick (4 ms) and the 1 ms schedule.
+    for phase_s in (0.0, 0.00037, 0.0011, 0.0023, 0.0039):
+        assert moving(fw), fw.board.model
+        fw.board.step(fw.t_s + phase_s)
+        fw.board.open_estop_loop()
+        fw.board.step(fw.t_s + phase_s + 0.002)  # 2 ms on: the cut is long done
+        cut_s = fw.board.estop_cut_latency_s
+        assert cut_s is not None and 0.0 <= cut_s < CUT_BOUND_S, cut_s
+        fw.run(0.05, COMMAND)  # the host keeps commanding: nothing comes back on
+        assert not moving(fw)
+        assert fw.board.fault_flags & p.Fault.ESTOP
+        assert fw.board.targets_rad_s == (0.0, 0.0, 0.0)
+        # closed, then cleared by the host: it moves again (next phase)
+        fw.board.close_estop_loop()
+        fw.run(0.02, COMMAND)
+        assert fw.driver.set_estop(False) is None
+        fw.run(0.1)
+        fw.run(0.1, COMMAND)
+        assert fw.board.targets_rad_s == COMMAND
+
+
+def test_closing_the_loop_never_restarts_until_the_host_clears(fw) -> None:
+    fw.connect()
+    fw.run(0.3, COMMAND)
+    assert not fw.driver.estop_engaged
+    fw.board.open_estop_loop()
+    fw.run(0.05, COMMAND)
+    assert fw.driver.estop_engaged
+    assert fw.driver.output_wheel_speeds == (0.0, 0.0, 0.0)
+    diag = fw.driver.diagnostics(fw.t_s)
+    assert diag.level == WARN and "wired e-stop: loop open" in diag.message
+    assert diag.values["wired_estop"] == "latched, loop open"
+    assert "ESTOP" in diag.values["board_faults_now"].split()
+    # releasing while the loop is open: refused, it stays stopped
+    problem = fw.driver.set_estop(False)
+    assert problem is not None and "open" in problem
+    fw.board.close_estop_loop()
+    fw.run(0.5, COMMAND)  # closed for half a second, the controller still commanding
+    assert not moving(fw)
+    assert fw.board.targets_rad_s == (0.0, 0.0, 0.0)
+    assert fw.driver.estop_engaged
+    assert max(abs(w) for w in fw.board.wheel_speeds_rad_s) < 0.1  # coasted down
+    diag = fw.driver.diagnostics(fw.t_s)
+    assert "loop closed, release" in diag.message
+    assert diag.values["wired_estop"] == "latched, loop closed"
+    # the host clears it: the board takes a HELLO, estop_state turns false
+    assert fw.driver.set_estop(False) is None
+    fw.run(0.2)
+    assert not fw.driver.estop_engaged
+    assert not fw.board.fault_flags & p.Fault.ESTOP
+    assert fw.driver.diagnostics(fw.t_s).values["wired_estop"] == "clear, loop closed"
+    fw.run(0.05)  # no fresh command since the release: still nothing moves
+    assert fw.board.targets_rad_s == (0.0, 0.0, 0.0)
+    fw.run(0.1, COMMAND)
+    assert fw.board.targets_rad_s == COMMAND
+    assert moving(fw)
+
+
+def test_a_bouncing_contact_does_not_restart(fw) -> None:
+    fw.connect()
+    fw.run(0.3, COMMAND)
+    t = fw.t_s
+    # open / closed / open / closed, 40 us to 2 ms apart (contact bounce, and a slower one)
+    for k, gap_s in enumerate((40e-6, 120e-6, 700e-6, 2e-3, 60e-6, 300e-6)):
+        t += gap_s
+        fw.board.step(t)
+        if k % 2 == 0:
+            fw.board.open_estop_loop()
+        else:
+            fw.board.close_estop_loop()
+    cut_s = fw.board.estop_cut_latency_s
+    assert cut_s is not None and cut_s < CUT_BOUND_S
+    assert not fw.board.model.estop_open
+    fw.run(0.5, COMMAND)
+    assert not moving(fw)
+    assert fw.driver.estop_engaged
+    assert fw.board.fault_flags & p.Fault.ESTOP
+    assert not fw.board.fault_flags & p.Fault.ESTOP_OPEN
+    # a single bounce far shorter than the 1 ms schedule still trips it (the ISR latches)
+    assert fw.driver.set_estop(False) is None
+    fw.run(0.2, COMMAND)
+    assert moving(fw)
+    fw.board.step(fw.t_s + 0.0002)
+    fw.board.open_estop_loop()
+    fw.board.step(fw.t_s + 0.00022)
+    fw.board.close_estop_loop()
+    fw.run(0.3, COMMAND)
+    assert not moving(fw) and fw.driver.estop_engaged
+
+
+def test_a_reconnect_does_not_release_the_host_latch(fw) -> None:
+    fw.connect()
+    fw.run(0.2, COMMAND)
+    fw.board.open_estop_loop()
+    fw.run(0.05, COMMAND)
+    fw.board.close_estop_loop()
+    fw.board.vanish()  # the cable out and in: the reconnect's HELLO clears the board's latch
+    fw.run(0.6, COMMAND)
+    fw.board.come_back()
+    fw.run(1.0, COMMAND)
+    assert fw.backend.status().state.value == "connected"
+    assert not fw.board.fault_flags & p.Fault.ESTOP
+    assert fw.driver.estop_engaged  # the host still holds it until the operator releases
+    assert fw.board.targets_rad_s == (0.0, 0.0, 0.0)
+    assert fw.driver.set_estop(False) is None
+    assert not fw.driver.estop_engaged
+    fw.run(0.1, COMMAND)
+    assert fw.board.targets_rad_s == COMMAND
+
+
+def test_driver_fault_output_stops_the_motors_while_it_lasts(fw) -> None:
+    fw.connect()
+    fw.run(0.3, COMMAND)
+    fw.board.set_driver_fault(True)
+    fw.run(0.05, COMMAND)
+    assert fw.board.fault_flags & p.Fault.DRIVER
+    assert not moving(fw)
+    diag = fw.driver.diagnostics(fw.t_s)
+    assert diag.level == WARN and "DRIVER" in diag.message
+    fw.run(0.3, COMMAND)
+    assert not moving(fw)
+    fw.board.set_driver_fault(False)
+    fw.run(0.3, COMMAND)  # recovered for 0.1 s: the host's next commands drive again
+    assert not fw.board.fault_flags & p.Fault.DRIVER
+    assert fw.board.targets_rad_s == COMMAND
+    assert moving(fw)
+    assert not fw.driver.estop_engaged  # a driver fault is no e-stop
