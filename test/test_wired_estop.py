@@ -12,10 +12,10 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from test_serial_driver import _close_loops, make_loop  # noqa: F401 (an autouse fixture)
 
 from omni_base.drivers import protocol as p
 from omni_base.drivers.base_driver import WARN
-from test_serial_driver import _close_loops, make_loop  # noqa: F401 (an autouse fixture)
 
 COMMAND = (8.0, -6.0, 4.0)
 CUT_BOUND_S = 1e-3  # edge -> drive off, board time
