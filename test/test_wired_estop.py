@@ -9,6 +9,10 @@ edge of the e-stop pin.
 
 from __future__ import annotations
 
+import signal
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -16,6 +20,12 @@ from test_serial_driver import _close_loops, make_loop  # noqa: F401 (an autouse
 
 from omni_base.drivers import protocol as p
 from omni_base.drivers.base_driver import WARN
+from omni_base.drivers.simavr_board import (
+    REPO_ROOT,
+    SimavrUnavailableError,
+    locate_firmware,
+    locate_harness,
+)
 
 COMMAND = (8.0, -6.0, 4.0)
 CUT_BOUND_S = 1e-3  # edge -> drive off, board time
@@ -160,3 +170,71 @@ def test_driver_fault_output_stops_the_motors_while_it_lasts(fw) -> None:
     assert fw.board.targets_rad_s == COMMAND
     assert moving(fw)
     assert not fw.driver.estop_engaged  # a driver fault is no e-stop
+
+
+def _status_faults_until(port, frames, wanted, deadline_s: float) -> int:
+    """Read STATUS frames until one has all bits of ``wanted``; its fault flags (0: none)."""
+    seq = 100
+    while time.monotonic() < deadline_s:
+        seq = (seq + 1) % 256
+        port.write(p.encode_message(p.Heartbeat(0), seq))
+        time.sleep(0.05)
+        for frame in frames.feed(port.read(4096)):
+            message = p.decode_message(frame)
+            if isinstance(message, p.Status) and message.fault_flags & wanted == wanted:
+                return message.fault_flags
+    return 0
+
+
+@pytest.mark.parametrize("plant", ["first-order", "dynamic"])
+def test_the_command_line_board_opens_the_loop_from_its_stdin(tmp_path: Path, plant: str) -> None:
+    """Real time, from a shell: the harness (first-order) or the twin (dynamic) takes
+    ``estop open`` typed on its stdin while a host is connected."""
+    serial = pytest.importorskip("serial")
+    try:
+        locate_harness(), locate_firmware()
+    except SimavrUnavailableError as exc:
+        pytest.skip(f"firmware board unavailable: {exc}")
+    link = tmp_path / "board"
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "omni_base.drivers.simavr_board",
+            "--plant",
+            plant,
+            "--link",
+            str(link),
+            "--eeprom",
+            "-",
+        ],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=REPO_ROOT,
+    )
+    try:
+        proc.stdout.readline()  # the pty: the board is up
+        port = serial.Serial(str(link), 115200, timeout=0)
+        frames = p.FrameParser()
+        deadline = time.monotonic() + 30.0  # generous: two busy cores
+        port.write(p.encode_message(p.Hello(watchdog_ms=1000, report_period_ms=20), 0))
+        assert _status_faults_until(port, frames, 0, deadline) & p.Fault.ESTOP == 0
+        proc.stdin.write("estop open\n")
+        proc.stdin.flush()
+        flags = _status_faults_until(port, frames, p.Fault.ESTOP | p.Fault.ESTOP_OPEN, deadline)
+        assert flags & p.Fault.ESTOP_OPEN, "no STATUS with ESTOP_OPEN"
+        proc.stdin.write("estop closed\n")
+        proc.stdin.flush()
+        # closed: ESTOP stays (latched), ESTOP_OPEN goes
+        while time.monotonic() < deadline:
+            flags = _status_faults_until(port, frames, p.Fault.ESTOP, deadline)
+            if not flags & p.Fault.ESTOP_OPEN:
+                break
+        assert flags & p.Fault.ESTOP and not flags & p.Fault.ESTOP_OPEN
+        port.close()
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=20)
+    assert proc.returncode == 0, err

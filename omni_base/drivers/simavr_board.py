@@ -43,6 +43,7 @@ import signal
 import struct
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Iterable
 from dataclasses import dataclass
@@ -820,6 +821,34 @@ def _twin_parser() -> argparse.ArgumentParser:
     return parser
 
 
+INPUT_COMMANDS = ("estop", "driver-fault", "supply")  # the harness's input commands
+
+
+def _pass_input_commands(source, harness_stdin, lock: threading.Lock) -> None:
+    """Lines typed on the twin's stdin (``estop open``, ``estop closed``, ``driver-fault 1``,
+    ``supply 11.1``) to the harness, which takes them before its next model answer. Anything
+    else is refused here: on that channel it would be read as the model's answer."""
+    for line in source:
+        words = line.split()
+        if not words:
+            continue
+        if words[0] not in INPUT_COMMANDS:
+            print(
+                f"twin: not an input command: {line.strip()!r} (try: estop open, estop "
+                "closed, driver-fault 1, supply 11.1)",
+                file=sys.stderr,
+                flush=True,
+            )
+            continue
+        try:
+            with lock:
+                harness_stdin.write(" ".join(words) + "\n")
+                harness_stdin.flush()
+        except (BrokenPipeError, ValueError, OSError):
+            return
+        print(f"twin: {' '.join(words)}", file=sys.stderr, flush=True)
+
+
 def run_twin_real_time(
     harness: Path,
     firmware: Path,
@@ -837,6 +866,11 @@ def run_twin_real_time(
         [*args, str(firmware)], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, bufsize=1
     )
     assert proc.stdin is not None and proc.stdout is not None
+    to_harness = threading.Lock()  # the model's answers and the typed commands share its stdin
+    commands = threading.Thread(
+        target=_pass_input_commands, args=(sys.stdin, proc.stdin, to_harness), daemon=True
+    )
+    commands.start()
 
     def pass_on(signum: int, _frame: object) -> None:
         if proc.poll() is None:
@@ -864,9 +898,10 @@ def run_twin_real_time(
                 failed = True
                 break
             try:
-                proc.stdin.write(answer + "\n")
-                proc.stdin.flush()
-            except BrokenPipeError:
+                with to_harness:
+                    proc.stdin.write(answer + "\n")
+                    proc.stdin.flush()
+            except (BrokenPipeError, ValueError):
                 break
     finally:
         for sig, handler in previous.items():

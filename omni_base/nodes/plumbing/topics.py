@@ -122,7 +122,13 @@ def _safety_endpoints(node: str) -> tuple[TopicSpec, ...]:
             ESTOP,
             "std_srvs/srv/SetBool",
             None,
-            "true latches zero motor output until false releases it.",
+            "true latches zero motor output until false releases it"
+            + (
+                "; false also clears the board's wired e-stop once its loop is closed "
+                "(success false while it is open)."
+                if node == DRIVER
+                else "."
+            ),
         ),
         TopicSpec(
             node,
@@ -130,7 +136,12 @@ def _safety_endpoints(node: str) -> tuple[TopicSpec, ...]:
             ESTOP_STATE,
             "std_msgs/msg/Bool",
             LATCHED_QOS,
-            "Whether the e-stop is engaged (latched).",
+            "Whether the e-stop is engaged (latched)"
+            + (
+                "; also true while the board's wired e-stop holds the base."
+                if node == DRIVER
+                else "."
+            ),
         ),
         TopicSpec(
             node,
