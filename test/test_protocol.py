@@ -106,6 +106,9 @@ def test_worked_example_from_the_spec() -> None:
         p.Heartbeat(123456),
         p.EncoderReport(7, 4_000_000_000, (0, 65535, 0xFFFFFFFF)),
         p.Status(7, 10, int(p.Fault.STALL | p.Fault.WATCHDOG), 1, 255, 3, (-5, 0, 5)),
+        p.Hello(1, 150, 5, 2),
+        p.HelloAck(1, 1, 2, 3, 32, 1, 200, 3, 512, 9, 2, 4, 1000, 30000, 24000, 19800),
+        p.Status(7, 10, int(p.Fault.ESTOP), 1, 255, 3, (-5, 0, 5), 65535),
     ],
 )
 def test_every_message_round_trips(message: p.Message) -> None:
@@ -254,8 +257,17 @@ def test_hello_and_hello_ack_lengths_select_the_minor_version() -> None:
     for size in (4, 7):
         with pytest.raises(p.ProtocolError, match="expected 5 or 6"):
             p.decode_message(p.Frame(p.MessageType.HELLO, 0, bytes(size)))
-    with pytest.raises(p.ProtocolError, match="expected 16 or 24"):
+    with pytest.raises(p.ProtocolError, match="expected 16, 24 or 28"):
         p.decode_message(p.Frame(p.MessageType.HELLO_ACK, 0, bytes(20)))
+    # v1.2: HELLO_ACK and STATUS carry the supply; the 26-byte STATUS has none
+    ack = p.HelloAck.unpack(bytes(24) + bytes.fromhex("e02eac26"))
+    assert (ack.minor_version, ack.supply_nominal_mv, ack.undervoltage_mv) == (0, 12000, 9900)
+    assert p.HelloAck.unpack(bytes(24)).supply_nominal_mv is None
+    assert p.Status.unpack(bytes(26)).supply_mv is None
+    assert p.Status.unpack(bytes(26) + bytes.fromhex("5e2e")).supply_v == pytest.approx(11.870)
+    assert p.Status.unpack(bytes(28)).supply_v is None  # 0: not measured yet
+    with pytest.raises(p.ProtocolError, match="expected 26 or 28"):
+        p.decode_message(p.Frame(p.MessageType.STATUS, 0, bytes(27)))
     assert p.SetGains.from_gains(0.0333, 0.02, 0.5) == p.SetGains(333, 200, 5000)
     assert p.Gains(333, 200, 5000).gains == pytest.approx((0.0333, 0.02, 0.5))
     with pytest.raises(p.ProtocolError, match="kp"):

@@ -22,6 +22,9 @@ typedef uint16_t (*board_tx_room_t)(void *ctx);
 typedef struct {
     float duty[3]; /* signed PWM fraction, -1 ... 1, positive = motor's positive direction */
     bool enable;   /* motor driver enable (STBY / EN) */
+    /* Supply compensation: the PWM duty applied is duty x duty_scale (nominal / measured
+     * supply), clamped to +-1; 1 without a measurement. */
+    float duty_scale;
 } board_drive_t;
 
 /* Diagnostics the protocol does not carry (read by the simavr harness and the host tests). */
@@ -40,7 +43,7 @@ typedef struct {
 typedef struct {
     uint8_t type;
     uint8_t length;
-    uint8_t payload[HELLO_ACK_V1_1_SIZE];
+    uint8_t payload[HELLO_ACK_V1_2_SIZE];
 } board_reply_t;
 
 typedef struct {
@@ -73,6 +76,14 @@ typedef struct {
     uint16_t faults_sent; /* faults as left by the last STATUS */
     bool estop_open;           /* the e-stop loop as last read: open (board_estop_input) */
     uint8_t driver_ok_ticks;   /* consecutive ticks the driver fault output read "no fault" */
+
+    /* supply (board_supply_input) */
+    uint32_t supply_mv_q4;     /* filtered supply, mV x 16 */
+    uint16_t supply_mv;        /* the same in mV; 0 until SUPPLY_SETTLE_TICKS readings */
+    uint8_t supply_readings;   /* readings taken, up to SUPPLY_SETTLE_TICKS */
+    uint8_t undervoltage_ticks; /* consecutive ticks on the other side of the threshold */
+    uint16_t scale_mv;         /* the supply duty_scale was computed for */
+    float duty_scale;          /* nominal / measured supply, in [SUPPLY_SCALE_MIN, _MAX] */
 
     /* schedule */
     uint32_t next_report_us;
@@ -137,6 +148,11 @@ void board_estop_input(board_t *b, bool tripped, bool loop_open);
 /* The motor drivers' fault output at a control tick (before board_control_tick): a fault sets
  * DRIVER and stops the motors; DRIVER clears after DRIVER_RECOVER_TICKS ticks without one. */
 void board_driver_fault_input(board_t *b, bool fault);
+
+/* One supply reading (mV) at a control tick, before board_control_tick: filtered (first order,
+ * 8 ticks), it sets the duty scale (nominal / filtered) and UNDERVOLTAGE (below UNDERVOLTAGE_MV
+ * for 0.1 s; cleared above it + the hysteresis for 0.1 s). */
+void board_supply_input(board_t *b, uint16_t supply_mv);
 
 /* rx_error_count of §2 and §5 (all receive errors since boot, not saturated). */
 uint32_t board_rx_errors(const board_t *b);

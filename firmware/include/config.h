@@ -104,15 +104,56 @@
 /* DRIVER is cleared after the fault output has read "no fault" for this many ticks (0.1 s). */
 #define DRIVER_RECOVER_TICKS 25
 
+/* --- supply sensing and compensation (docs/firmware.md, "Supply") --------------------------- */
+/* 1: the supply through a divider R1 (to the supply) over R2 (to GND) into ADC0 (A0), measured
+ * against the internal 2.56 V reference every control tick. */
+#ifndef SUPPLY_SENSE
+#define SUPPLY_SENSE 1
+#endif
+#ifndef SUPPLY_DIVIDER_R1_OHM
+#define SUPPLY_DIVIDER_R1_OHM 68000L
+#endif
+#ifndef SUPPLY_DIVIDER_R2_OHM
+#define SUPPLY_DIVIDER_R2_OHM 10000L
+#endif
+/* One-point calibration: the true supply over what the board reads, x 10^6 (1000000: none).
+ * Takes out the reference's spread (2.4 ... 2.8 V) and the resistors' tolerance. */
+#ifndef SUPPLY_CAL_PPM
+#define SUPPLY_CAL_PPM 1000000L
+#endif
+/* The supply the loop gains were tuned at: PWM duty is scaled by nominal / measured. */
+#ifndef SUPPLY_NOMINAL_MV
+#define SUPPLY_NOMINAL_MV 12000
+#endif
+/* UNDERVOLTAGE below this (filtered, for 0.1 s), cleared above it + the hysteresis (for 0.1 s).
+ * 9.9 V: a 3S lithium pack at 3.3 V a cell; a 4S pack wants 13200. */
+#ifndef UNDERVOLTAGE_MV
+#define UNDERVOLTAGE_MV 9900
+#endif
+#ifndef UNDERVOLTAGE_HYSTERESIS_MV
+#define UNDERVOLTAGE_HYSTERESIS_MV 500
+#endif
+#define UNDERVOLTAGE_TICKS 25
+/* Readings before the filtered supply counts (the reference settles after a switch). */
+#define SUPPLY_SETTLE_TICKS 8
+/* The duty scale is kept in [1/2, 2]: a reading far off (a loose divider) cannot make it wild. */
+#define SUPPLY_SCALE_MIN 0.5f
+#define SUPPLY_SCALE_MAX 2.0f
+/* The ADC: internal 2.56 V reference, 10 bits; microvolts of supply per count. */
+#define SUPPLY_ADC_REF_MV 2560L
+#define SUPPLY_UV_PER_COUNT                                                                   \
+    ((SUPPLY_ADC_REF_MV * (SUPPLY_DIVIDER_R1_OHM + SUPPLY_DIVIDER_R2_OHM) /                  \
+      SUPPLY_DIVIDER_R2_OHM * 1000L / 1024L) * (SUPPLY_CAL_PPM / 1000L) / 1000L)
+
 /* --- test builds ----------------------------------------------------------------------------
  * DEBUG_HANG_TYPE (undefined in a normal build): a received frame of this type (e.g. 0x7E) makes
  * the main loop hang, so a harness can check that the hardware watchdog resets the board. */
 
 /* --- firmware identity ------------------------------------------------------------------------ */
 #define FIRMWARE_MAJOR 1
-#define FIRMWARE_MINOR 1
+#define FIRMWARE_MINOR 2
 #define PROTOCOL_VERSION 1
-#define PROTOCOL_MINOR 1 /* highest minor version spoken */
+#define PROTOCOL_MINOR 2 /* highest minor version spoken */
 
 #if N_WHEELS != 3
 #error "protocol v1 carries exactly three wheels"

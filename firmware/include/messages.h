@@ -1,4 +1,4 @@
-/* Protocol v1.0/v1.1 messages (docs/serial-protocol.md §5): payload encoders for what the board
+/* Protocol v1.0/v1.1/v1.2 messages (docs/serial-protocol.md §5): payload encoders for what the board
  * sends and decoders for what it receives. Little-endian, independent of the host's byte order. */
 #ifndef OMNI_MESSAGES_H
 #define OMNI_MESSAGES_H
@@ -42,11 +42,13 @@ enum { STATE_BOOTED = 0, STATE_IDLE = 1, STATE_RUNNING = 2 };
 #define HELLO_V1_1_SIZE 6u
 #define HELLO_ACK_V1_0_SIZE 16u
 #define HELLO_ACK_V1_1_SIZE 24u
+#define HELLO_ACK_V1_2_SIZE 28u
 #define SET_WHEEL_VELOCITIES_SIZE 12u
 #define HEARTBEAT_SIZE 4u
 #define GAINS_SIZE 6u
 #define ENCODER_REPORT_SIZE 20u
 #define STATUS_SIZE 26u
+#define STATUS_V1_2_SIZE 28u
 
 typedef struct {
     uint8_t protocol_version;
@@ -64,6 +66,8 @@ typedef struct {
     uint8_t minor, decoding_factor;
     uint16_t gear_ratio_milli;
     int32_t max_wheel_speed_mrad_s;
+    /* the 28-byte v1.2 form (minor in effect >= 2) adds: */
+    uint16_t supply_nominal_mv, undervoltage_mv;
 } msg_hello_ack_t;
 
 typedef struct {
@@ -81,6 +85,8 @@ typedef struct {
     uint8_t state, last_command_seq;
     uint16_t rx_error_count;
     int32_t speeds_mrad_s[3];
+    bool with_supply; /* the 28-byte v1.2 form */
+    uint16_t supply_mv; /* 0: not measured (yet) */
 } msg_status_t;
 
 /* Little-endian field access. */

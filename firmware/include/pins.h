@@ -13,6 +13,7 @@
  * | status LED               | PB7                               | D13        |
  * | e-stop loop (NC to GND)  | PB4 (PCINT4), high = loop open    | D10        |
  * | driver fault (wired-OR)  | PB5, low = a driver reports fault | D11        |
+ * | supply through divider   | ADC0 PF0                          | A0         |
  */
 #ifndef OMNI_PINS_H
 #define OMNI_PINS_H
@@ -68,6 +69,9 @@
 #define DRIVER_FAULT_PORT PORTB
 #define DRIVER_FAULT_DDR DDRB
 #define DRIVER_FAULT_BIT PB5
+
+/* The supply's divider (config.h) on ADC0. */
+#define SUPPLY_ADC_CHANNEL 0
 
 /* ADC channel sampled for boot-id noise: A15 (PK7), left floating on the base. */
 #define BOOT_NOISE_ADC_CHANNEL 15

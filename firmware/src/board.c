@@ -120,9 +120,11 @@ static bool status_now(board_t *b)
     m.rx_error_count = errors > 0xFFFFu ? 0xFFFFu : (uint16_t)errors;
     for (uint8_t i = 0; i < 3; i++)
         m.speeds_mrad_s[i] = b->target_mrad_s[i];
-    uint8_t payload[STATUS_SIZE];
-    msg_encode_status(payload, &m);
-    if (!send(b, MSG_STATUS, payload, STATUS_SIZE))
+    m.with_supply = b->configured && b->minor >= 2; /* the v1.2 STATUS */
+    m.supply_mv = b->supply_mv;
+    uint8_t payload[STATUS_V1_2_SIZE];
+    uint8_t length = msg_encode_status(payload, &m);
+    if (!send(b, MSG_STATUS, payload, length))
         return false;
     b->diag.status_sent++;
     b->status_pending = false; /* any STATUS carries what an unrequested one would have */
@@ -227,7 +229,9 @@ static void on_hello(board_t *b, const msg_hello_t *h)
     a.decoding_factor = DECODING_FACTOR;
     a.gear_ratio_milli = GEAR_RATIO_MILLI;
     a.max_wheel_speed_mrad_s = MAX_WHEEL_SPEED_MRAD_S;
-    uint8_t payload[HELLO_ACK_V1_1_SIZE];
+    a.supply_nominal_mv = SUPPLY_SENSE ? SUPPLY_NOMINAL_MV : 0;
+    a.undervoltage_mv = SUPPLY_SENSE ? UNDERVOLTAGE_MV : 0;
+    uint8_t payload[HELLO_ACK_V1_2_SIZE];
     uint8_t n = msg_encode_hello_ack(payload, &a);
     reply(b, MSG_HELLO_ACK, payload, n);
     if (accepted && a.extended && b->minor >= 1)
@@ -355,6 +359,7 @@ void board_init(board_t *b, uint32_t boot_id, uint32_t now_us, board_tx_t tx,
     b->gains_wire.ki_e4 = DEFAULT_KI_E4;
     b->gains = vl_gains_from_wire(DEFAULT_KFF_E4, DEFAULT_KP_E4, DEFAULT_KI_E4);
     b->tx_capacity = tx_room(tx_ctx); /* the queue is empty now */
+    b->duty_scale = 1.0f; /* no supply reading yet: the duty as the loop computes it */
 }
 
 void board_estop_input(board_t *b, bool tripped, bool loop_open)
@@ -373,6 +378,48 @@ void board_driver_fault_input(board_t *b, bool fault)
     } else if (b->faults & FAULT_DRIVER) {
         if (++b->driver_ok_ticks >= DRIVER_RECOVER_TICKS)
             set_fault(b, FAULT_DRIVER, false);
+    }
+}
+
+void board_supply_input(board_t *b, uint16_t supply_mv)
+{
+    uint32_t q4 = (uint32_t)supply_mv << 4;
+    if (b->supply_readings == 0)
+        b->supply_mv_q4 = q4;
+    else if (q4 >= b->supply_mv_q4)
+        b->supply_mv_q4 += (q4 - b->supply_mv_q4) >> 3;
+    else
+        b->supply_mv_q4 -= (b->supply_mv_q4 - q4) >> 3;
+    if (b->supply_readings < SUPPLY_SETTLE_TICKS) {
+        b->supply_readings++;
+        return;
+    }
+    uint16_t mv = (uint16_t)(b->supply_mv_q4 >> 4);
+    b->supply_mv = mv;
+    /* The scale again once the supply moved by a count (19.5 mV): a float division (~30 us on
+     * the AVR) only when it matters. */
+    uint16_t moved = mv > b->scale_mv ? (uint16_t)(mv - b->scale_mv) : (uint16_t)(b->scale_mv - mv);
+    if (moved >= 16u && mv > 0u) {
+        float scale = (float)SUPPLY_NOMINAL_MV / (float)mv;
+        if (scale < SUPPLY_SCALE_MIN)
+            scale = SUPPLY_SCALE_MIN;
+        if (scale > SUPPLY_SCALE_MAX)
+            scale = SUPPLY_SCALE_MAX;
+        b->duty_scale = scale;
+        b->scale_mv = mv;
+    }
+    /* UNDERVOLTAGE with a hysteresis and 0.1 s on both edges: the supply sags under a start. */
+    bool low = (b->faults & FAULT_UNDERVOLTAGE) != 0;
+    bool other_side = low ? mv >= (uint16_t)(UNDERVOLTAGE_MV + UNDERVOLTAGE_HYSTERESIS_MV)
+                          : mv < (uint16_t)UNDERVOLTAGE_MV;
+    if (!other_side) {
+        b->undervoltage_ticks = 0;
+    } else if (++b->undervoltage_ticks >= UNDERVOLTAGE_TICKS) {
+        b->undervoltage_ticks = 0;
+        if (low)
+            set_fault(b, FAULT_UNDERVOLTAGE, false);
+        else
+            fault_stop(b, FAULT_UNDERVOLTAGE);
     }
 }
 
@@ -535,4 +582,5 @@ void board_control_tick(board_t *b, const uint32_t counts[3], board_drive_t *out
     /* Stopped motors coast (docs/serial-protocol.md §6.5): with all targets zero the driver is
      * disabled, so a driver that brakes at PWM 0 (TB6612) does not brake the base. */
     out->enable = b->motors_enabled && any_target(b) && !(b->faults & FAULTS_STOPPING);
+    out->duty_scale = b->duty_scale;
 }

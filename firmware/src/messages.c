@@ -93,7 +93,11 @@ uint8_t msg_encode_hello_ack(uint8_t *out, const msg_hello_ack_t *m)
     out[17] = m->decoding_factor;
     put_u16(out + 18, m->gear_ratio_milli);
     put_i32(out + 20, m->max_wheel_speed_mrad_s);
-    return HELLO_ACK_V1_1_SIZE;
+    if (m->minor < 2)
+        return HELLO_ACK_V1_1_SIZE;
+    put_u16(out + 24, m->supply_nominal_mv);
+    put_u16(out + 26, m->undervoltage_mv);
+    return HELLO_ACK_V1_2_SIZE;
 }
 
 uint8_t msg_encode_gains(uint8_t *out, const msg_gains_t *m)
@@ -123,5 +127,8 @@ uint8_t msg_encode_status(uint8_t *out, const msg_status_t *m)
     put_u16(out + 12, m->rx_error_count);
     for (uint8_t i = 0; i < 3; i++)
         put_i32(out + 14 + 4u * i, m->speeds_mrad_s[i]);
-    return STATUS_SIZE;
+    if (!m->with_supply)
+        return STATUS_SIZE;
+    put_u16(out + 26, m->supply_mv);
+    return STATUS_V1_2_SIZE;
 }

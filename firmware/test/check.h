@@ -85,7 +85,8 @@ void check_fail(const char *file, int line, const char *what);
     X(test_board_late_bytes_keep_board_time_monotonic) \
     X(test_board_time_wrap)                   \
     X(test_board_estop)                       \
-    X(test_board_driver_fault)
+    X(test_board_driver_fault)                \
+    X(test_board_supply)
 
 #define DECLARE_TEST(name) void name(void);
 TEST_LIST(DECLARE_TEST)

@@ -224,6 +224,18 @@ static bool sent_equals_vector(const sent_t *s, const char *name)
            memcmp(s->payload, v->payload, v->payload_len) == 0;
 }
 
+/* The vector's bytes, but this firmware's minor version (the vectors are of a firmware 1.1). */
+static bool sent_equals_vector_but_firmware(const sent_t *s, const char *name)
+{
+    const vec_frame_t *v = vector(name);
+    if (!s || !v || s->type != v->type || s->seq != v->seq || s->length != v->payload_len)
+        return false;
+    uint8_t expected[FRAME_MAX_PAYLOAD];
+    memcpy(expected, v->payload, v->payload_len);
+    expected[2] = FIRMWARE_MINOR;
+    return memcmp(s->payload, expected, v->payload_len) == 0;
+}
+
 static void check_seq_consecutive(void)
 {
     for (unsigned i = 1; i < out.n; i++)
@@ -353,7 +365,7 @@ void test_board_hello_v1_1_and_gains(void)
         return;
     send_raw(hv->bytes, hv->len);
     CHECK(out.n >= 2);
-    CHECK(!VECTOR_BUILD || sent_equals_vector(&out.frames[0], "hello_ack_v1_1"));
+    CHECK(!VECTOR_BUILD || sent_equals_vector_but_firmware(&out.frames[0], "hello_ack_v1_1"));
     CHECK_EQ(out.frames[0].length, HELLO_ACK_V1_1_SIZE);
     CHECK_EQ(out.frames[0].payload[4], COUNTER_BITS);
     CHECK_EQ(out.frames[0].payload[16], 1);
@@ -371,10 +383,13 @@ void test_board_hello_v1_1_and_gains(void)
     CHECK(ack && ack->payload[16] == 0);
     CHECK_EQ(count_type(MSG_GAINS, mark), 0);
     CHECK_EQ(b.minor, 0);
-    /* Minor 7 asked: minor in effect 1. */
+    /* Minor 7 asked: minor in effect 2, the 28-byte v1.2 answer. */
     hello(200, 10, 7);
     ack = last_of(MSG_HELLO_ACK);
-    CHECK(ack && ack->payload[16] == 1);
+    CHECK(ack && ack->length == HELLO_ACK_V1_2_SIZE);
+    CHECK(ack && ack->payload[16] == 2);
+    CHECK(ack && get_u16(ack->payload + 24) == SUPPLY_NOMINAL_MV);
+    CHECK(ack && get_u16(ack->payload + 26) == UNDERVOLTAGE_MV);
     CHECK(ack && ack->payload[17] == DECODING_FACTOR);
     CHECK(ack && get_u16(ack->payload + 18) == GEAR_RATIO_MILLI);
     CHECK(ack && get_i32(ack->payload + 20) == MAX_WHEEL_SPEED_MRAD_S);
@@ -387,7 +402,7 @@ void test_board_hello_refused(void)
     uint8_t p[5] = {2, 0xC8, 0, 10, 0}; /* major 2 */
     send_msg(MSG_HELLO, p, 5);
     CHECK_EQ(out.n, 1);
-    CHECK(!VECTOR_BUILD || sent_equals_vector(&out.frames[0], "hello_ack_refused"));
+    CHECK(!VECTOR_BUILD || sent_equals_vector_but_firmware(&out.frames[0], "hello_ack_refused"));
     CHECK_EQ(out.frames[0].length, HELLO_ACK_V1_0_SIZE);
     CHECK_EQ(out.frames[0].payload[5], 0);
     CHECK_EQ(board_state(&b), STATE_BOOTED);
@@ -1089,4 +1104,59 @@ void test_board_driver_fault(void)
     CHECK_EQ(b.target_mrad_s[0], 0); /* it stays stopped until the host commands again */
     velocities(5000, 0, 0);
     CHECK_EQ(b.target_mrad_s[0], 5000);
+}
+
+/* --- supply: v1.2 STATUS, compensation, UNDERVOLTAGE ---------------------------------------- */
+static void supply_ticks(uint16_t mv, unsigned ticks)
+{
+    for (unsigned i = 0; i < ticks; i++) {
+        board_supply_input(&b, mv);
+        run_ms(4);
+    }
+}
+
+void test_board_supply(void)
+{
+    start();
+    hello(200, 10, 1); /* a v1.1 host: 26-byte STATUS, whatever the board measures */
+    supply_ticks(11000, 20);
+    heartbeat();
+    CHECK_EQ(last_of(MSG_STATUS)->length, STATUS_SIZE);
+    hello(2000, 10, 2); /* v1.2: the 28-byte HELLO_ACK and STATUS with the supply */
+    CHECK_EQ(last_of(MSG_HELLO_ACK)->length, HELLO_ACK_V1_2_SIZE);
+    heartbeat();
+    const sent_t *st = last_of(MSG_STATUS);
+    CHECK_EQ(st->length, STATUS_V1_2_SIZE);
+    CHECK_NEAR(get_u16(st->payload + 26), 11000, 2);
+    /* compensation: nominal / measured */
+    velocities(5000, 0, 0);
+    supply_ticks(13000, 60);
+    CHECK_NEAR(drive.duty_scale, 12000.0 / 13000.0, 0.002);
+    supply_ticks(11000, 60);
+    CHECK_NEAR(drive.duty_scale, 12000.0 / 11000.0, 0.002);
+    CHECK(drive.enable);
+    /* a short sag below the threshold (filtered, 0.1 s) does not trip */
+    supply_ticks(9000, 6);
+    supply_ticks(11000, 40);
+    CHECK(!(b.faults & FAULT_UNDERVOLTAGE));
+    /* a lasting one does: motors off, commands ignored */
+    supply_ticks(9500, 60);
+    CHECK(b.faults & FAULT_UNDERVOLTAGE);
+    CHECK_EQ(b.target_mrad_s[0], 0);
+    CHECK(!drive.enable);
+    velocities(5000, 0, 0);
+    CHECK_EQ(b.target_mrad_s[0], 0);
+    /* above the threshold but inside the hysteresis: still set; above it: cleared */
+    supply_ticks(UNDERVOLTAGE_MV + UNDERVOLTAGE_HYSTERESIS_MV - 100, 60);
+    CHECK(b.faults & FAULT_UNDERVOLTAGE);
+    supply_ticks(UNDERVOLTAGE_MV + UNDERVOLTAGE_HYSTERESIS_MV + 200, 60);
+    CHECK(!(b.faults & FAULT_UNDERVOLTAGE));
+    CHECK_EQ(b.target_mrad_s[0], 0); /* nothing moves until commanded */
+    velocities(5000, 0, 0);
+    CHECK_EQ(b.target_mrad_s[0], 5000);
+    /* a 5-byte HELLO (v1.0) afterwards: back to 26-byte STATUS */
+    hello(200, 10, -1);
+    heartbeat();
+    CHECK_EQ(last_of(MSG_STATUS)->length, STATUS_SIZE);
+    check_seq_consecutive();
 }

@@ -213,6 +213,8 @@ void test_board_to_host_frames_encode(void)
             a.decoding_factor = (uint8_t)v->decoding_factor;
             a.gear_ratio_milli = (uint16_t)v->gear_ratio_milli;
             a.max_wheel_speed_mrad_s = (int32_t)v->max_wheel_speed_mrad_s;
+            a.supply_nominal_mv = (uint16_t)v->supply_nominal_mv;
+            a.undervoltage_mv = (uint16_t)v->undervoltage_mv;
             n = msg_encode_hello_ack(out, &a);
         } else if (v->type == MSG_GAINS) {
             msg_gains_t g = {(uint16_t)v->kff_e4, (uint16_t)v->kp_e4, (uint16_t)v->ki_e4};
@@ -234,6 +236,8 @@ void test_board_to_host_frames_encode(void)
             m.rx_error_count = (uint16_t)v->rx_error_count;
             for (int k = 0; k < 3; k++)
                 m.speeds_mrad_s[k] = (int32_t)v->applied_speeds_mrad_s[k];
+            m.with_supply = v->has_supply_mv;
+            m.supply_mv = (uint16_t)v->supply_mv;
             n = msg_encode_status(out, &m);
         } else {
             continue;

@@ -42,6 +42,8 @@ DEFAULT_REPORT_PERIOD_MS = 10
 MIN_WATCHDOG_MS, MAX_WATCHDOG_MS = 20, 2000
 MAX_REPORT_PERIOD_MS = 100
 DEFAULT_GAINS_E4 = (333, 200, 5000)  # kff 0.0333, kp 0.02, ki 0.5 (the reference firmware's)
+# The emulator speaks v1.1: it measures no supply (v1.2), so a v1.2 host gets min(2, 1) = 1.
+EMULATOR_MINOR = 1
 STATUS_PERIOD_S = 0.1
 STALL_MIN_COMMAND_RAD_S = 0.5
 STALL_FRACTION = 0.1
@@ -67,7 +69,7 @@ class EmulatorConfig:
     physics_dt_s: float = 0.002
     seed: int = 0
     baudrate: int | None = None
-    minor_version: int = p.PROTOCOL_MINOR
+    minor_version: int = EMULATOR_MINOR
     gains_e4: tuple[int, int, int] = DEFAULT_GAINS_E4
     reversed_motors: tuple[int, ...] = ()
     swapped_encoders: tuple[int, ...] = ()
@@ -78,8 +80,8 @@ class EmulatorConfig:
             if any(not 0 <= i < p.N_WHEELS for i in wheels):
                 raise ValueError(f"{name} must list wheel indices 0 … {p.N_WHEELS - 1}: {wheels}")
             object.__setattr__(self, name, wheels)
-        if not 0 <= self.minor_version <= p.PROTOCOL_MINOR:
-            raise ValueError(f"minor_version must be 0 … {p.PROTOCOL_MINOR}")
+        if not 0 <= self.minor_version <= EMULATOR_MINOR:
+            raise ValueError(f"minor_version must be 0 … {EMULATOR_MINOR}")
 
     @property
     def counter_bits(self) -> int:
@@ -590,7 +592,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--minor-version",
         type=int,
-        default=p.PROTOCOL_MINOR,
+        default=EMULATOR_MINOR,
         choices=(0, 1),
         help="protocol minor version the board speaks (0: a v1.0 board)",
     )

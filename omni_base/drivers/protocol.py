@@ -7,8 +7,8 @@ Frame (all multi-byte fields little-endian)::
 The CRC is CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF, no reflection, no final xor), i.e.
 ``binascii.crc_hqx(frame[2:-2], 0xFFFF)``: it covers version, length, type, seq and payload.
 
-The header version byte is 1 for every v1.x; the minor version (v1.0 or v1.1) is negotiated in
-HELLO, whose payload length says which one the host speaks (§4).
+The header version byte is 1 for every v1.x; the minor version (v1.0, v1.1 or v1.2) is negotiated
+in HELLO: its length says whether the host names one, its last byte which (§4).
 
 This module is pure Python: message dataclasses with ``pack()``/``unpack()`` and a streaming
 :class:`FrameParser` that resynchronizes after garbage, drops a partial frame after the inter-byte
@@ -27,7 +27,7 @@ from typing import ClassVar, NamedTuple
 
 SYNC = b"\xa5\x5a"
 PROTOCOL_VERSION = 1  # the frame header's version byte, the same for every v1.x
-PROTOCOL_MINOR = 1  # the highest minor version this implementation speaks
+PROTOCOL_MINOR = 2  # the highest minor version this implementation speaks
 INTER_BYTE_TIMEOUT_S = 0.020  # a partial frame with no byte for this long is dropped (§2)
 HEADER_SIZE = 6  # sync(2) + version + length + type + seq
 CRC_SIZE = 2
@@ -189,12 +189,14 @@ class Hello:
 class HelloAck:
     """Board → host handshake answer: what the board is and the settings it applied.
 
-    The v1.1 fields (None in the 16-byte v1.0 answer) are sent in reply to a 6-byte HELLO.
+    The v1.1 fields (None in the 16-byte v1.0 answer) are sent in reply to a 6-byte HELLO; the
+    v1.2 ones (None below minor 2) when the minor in effect is 2 (28 bytes).
     """
 
     TYPE: ClassVar[MessageType] = MessageType.HELLO_ACK
     FORMAT: ClassVar[str] = "<BBBBBBHHHI"
     FORMAT_V1_1: ClassVar[str] = "<BBHi"
+    FORMAT_V1_2: ClassVar[str] = "<HH"
     protocol_version: int
     firmware_major: int
     firmware_minor: int
@@ -209,6 +211,8 @@ class HelloAck:
     decoding_factor: int | None = None  # counts per encoder pulse: 1, 2 or 4
     gear_ratio_milli: int | None = None  # motor revolutions per wheel revolution × 1000
     max_wheel_speed_mrad_s: int | None = None  # the board's own clamp
+    supply_nominal_mv: int | None = None  # v1.2: the supply its duty is scaled to; 0: none
+    undervoltage_mv: int | None = None  # v1.2: its UNDERVOLTAGE threshold; 0: none
 
     @property
     def extended(self) -> bool:
@@ -230,24 +234,32 @@ class HelloAck:
         )
         if not self.extended:
             return head
-        return head + struct.pack(
+        v1_1 = struct.pack(
             self.FORMAT_V1_1,
             self.minor_version,
             self.decoding_factor,
             self.gear_ratio_milli,
             self.max_wheel_speed_mrad_s,
         )
+        if self.supply_nominal_mv is None:
+            return head + v1_1
+        return (
+            head
+            + v1_1
+            + struct.pack(self.FORMAT_V1_2, self.supply_nominal_mv, self.undervoltage_mv)
+        )
 
     @classmethod
     def unpack(cls, payload: bytes) -> HelloAck:
         if len(payload) == 16:
             return cls(*struct.unpack(cls.FORMAT, payload))
-        if len(payload) == 24:
+        if len(payload) in (24, 28):
             return cls(
                 *struct.unpack(cls.FORMAT, payload[:16]),
-                *struct.unpack(cls.FORMAT_V1_1, payload[16:]),
+                *struct.unpack(cls.FORMAT_V1_1, payload[16:24]),
+                *(struct.unpack(cls.FORMAT_V1_2, payload[24:]) if len(payload) == 28 else ()),
             )
-        raise ProtocolError(f"HELLO_ACK payload is {len(payload)} bytes, expected 16 or 24")
+        raise ProtocolError(f"HELLO_ACK payload is {len(payload)} bytes, expected 16, 24 or 28")
 
 
 @dataclass(frozen=True)
@@ -384,10 +396,15 @@ class EncoderReport:
 
 @dataclass(frozen=True)
 class Status:
-    """Board → host: state, fault bits and the speeds the board is actually commanding."""
+    """Board → host: state, fault bits and the speeds the board is actually commanding.
+
+    ``supply_mv`` (v1.2, 28 bytes; None in the 26-byte form): the supply the board measures,
+    0 while it has no reading yet.
+    """
 
     TYPE: ClassVar[MessageType] = MessageType.STATUS
     FORMAT: ClassVar[str] = "<IIHBBHiii"
+    FORMAT_V1_2: ClassVar[str] = "<H"
     boot_id: int
     board_time_us: int
     fault_flags: int
@@ -395,13 +412,19 @@ class Status:
     last_command_seq: int
     rx_error_count: int
     applied_speeds_mrad_s: tuple[int, int, int]
+    supply_mv: int | None = None
 
     @property
     def faults(self) -> Fault:
         return Fault(self.fault_flags & 0xFFFF)
 
+    @property
+    def supply_v(self) -> float | None:
+        """The measured supply in volts; None when not reported or not measured yet."""
+        return None if not self.supply_mv else self.supply_mv / 1000.0
+
     def pack(self) -> bytes:
-        return struct.pack(
+        head = struct.pack(
             self.FORMAT,
             self.boot_id,
             self.board_time_us & 0xFFFFFFFF,
@@ -411,10 +434,22 @@ class Status:
             min(self.rx_error_count, 0xFFFF),
             *self.applied_speeds_mrad_s,
         )
+        if self.supply_mv is None:
+            return head
+        return head + struct.pack(self.FORMAT_V1_2, self.supply_mv)
 
     @classmethod
     def unpack(cls, payload: bytes) -> Status:
-        fields = _fields(cls, payload)
+        size = struct.calcsize(cls.FORMAT)
+        if len(payload) == size + 2:
+            fields = struct.unpack(cls.FORMAT, payload[:size])
+            (supply,) = struct.unpack(cls.FORMAT_V1_2, payload[size:])
+            return cls(*fields[:6], tuple(fields[6:]), supply)  # type: ignore[arg-type]
+        if len(payload) != size:
+            raise ProtocolError(
+                f"STATUS payload is {len(payload)} bytes, expected {size} or {size + 2}"
+            )
+        fields = struct.unpack(cls.FORMAT, payload)
         return cls(*fields[:6], tuple(fields[6:]))  # type: ignore[arg-type]
 
 

@@ -1,4 +1,4 @@
-"""Serial backend: the host side of protocol v1.1 / v1.0 (docs/serial-protocol.md) over pyserial.
+"""Serial backend: the host side of protocol v1.2, v1.1, v1.0 (docs/serial-protocol.md), pyserial.
 
 Everything happens inside ``poll(now_s)`` and ``write_wheel_speeds(...)``, which only ever do
 non-blocking reads (``timeout=0``) and writes, so a ROS timer can call them. Writes go to the file
@@ -6,8 +6,8 @@ descriptor with ``os.write`` (pyserial 3.5's ``write`` with ``write_timeout=0`` 
 EAGAIN when the board stops reading); a frame that does not fit, or that would queue behind more
 than ``_MAX_QUEUED_BYTES`` already waiting, is dropped and counted, and output blocked for
 ``link_timeout_s`` means the link is lost. A state machine handles connect → handshake → connected
-→ link lost → back-off → reconnect. The handshake asks for v1.1 (6-byte HELLO) and falls back to
-v1.0 when the board answers in v1.0 or not at all (§9).
+→ link lost → back-off → reconnect. The handshake asks for v1.2 (6-byte HELLO, minor 2; a v1.1
+board answers minor 1) and falls back to v1.0 when the board answers in v1.0 or not at all (§9).
 """
 
 from __future__ import annotations
@@ -75,7 +75,7 @@ class SerialConfig:
     decoding_factor: int = 0  # checked against a v1.1 HELLO_ACK's; 0: not checked
     gear_ratio: float = 0.0  # checked (×1000, rounded) against a v1.1 HELLO_ACK's; 0: not checked
     max_wheel_speed_rad_s: float = 0.0  # warn if the board's own limit is lower; 0: no check
-    protocol_minor: int = p.PROTOCOL_MINOR  # the minor asked for first: 1 (v1.1) or 0 (v1.0 only)
+    protocol_minor: int = p.PROTOCOL_MINOR  # the minor asked for first: 2, 1, or 0 (v1.0 only)
     board_watchdog_s: float = 0.2
     report_period_s: float = 0.01
     link_timeout_s: float = 0.5
@@ -111,8 +111,10 @@ class SerialConfig:
             raise ValueError(
                 "parameter 'serial.board_watchdog_s' must be in [0.02, 2.0] (or 0: board default)"
             )
-        if self.protocol_minor not in (0, 1):
-            raise ValueError(f"protocol_minor must be 0 or 1, got {self.protocol_minor!r}")
+        if self.protocol_minor not in range(p.PROTOCOL_MINOR + 1):
+            raise ValueError(
+                f"protocol_minor must be 0 … {p.PROTOCOL_MINOR}, got {self.protocol_minor!r}"
+            )
         for name in ("decoding_factor", "gear_ratio", "max_wheel_speed_rad_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0.0):
@@ -303,6 +305,14 @@ class SerialBackend:
             return None
         return board.fault_flags
 
+    @property
+    def supply_v(self) -> float | None:
+        """The supply the board measures (v1.2 STATUS), volts; None while unknown."""
+        board = self.last_status
+        if board is None or self._state is not LinkState.CONNECTED:
+            return None
+        return board.supply_v
+
     def clear_estop(self) -> str | None:
         """Ask the board to clear its latched wired e-stop (§6.10): a HELLO, which clears ESTOP
         when the loop is closed. Returns why it cannot now (not connected, loop open), or None
@@ -365,8 +375,15 @@ class SerialBackend:
             details["requested_gains"] = f"{g.kff:.4f} {g.kp:.4f} {g.ki:.4f}"
         details["gains"] = self._gains_state
         details["board_state"] = "unknown" if board is None else _state_name(board.state)
+        if self.board_info is not None and self.board_info.supply_nominal_mv is not None:
+            details["supply_nominal_v"] = f"{self.board_info.supply_nominal_mv / 1000:.2f}"
+            details["undervoltage_v"] = f"{(self.board_info.undervoltage_mv or 0) / 1000:.2f}"
         if board is not None:
             details["board_rx_errors"] = str(board.rx_error_count)
+            if board.supply_mv is not None:
+                details["supply_v"] = (
+                    f"{board.supply_mv / 1000:.2f}" if board.supply_mv else "not measured yet"
+                )
             details["board_applied_mrad_s"] = " ".join(str(v) for v in board.applied_speeds_mrad_s)
         return BackendStatus(
             state=self._state,

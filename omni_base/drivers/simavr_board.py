@@ -71,7 +71,7 @@ US_PER_S = 1_000_000
 REPORT_LINE_TIME_S = 28 * 10 * 8 * (16 + 1) / 16e6
 
 # The firmware's diagnostics global (firmware/src/avr/hal.h, FIRMWARE-DESIGN.md): field name and
-# struct code, in order; AVR structs have no padding (79 bytes). The size is checked, so an ELF
+# struct code, in order; AVR structs have no padding (81 bytes). The size is checked, so an ELF
 # with another layout is refused with a clear message instead of being misread.
 DIAG_SYMBOL = "omni_diag"
 DIAG_MAGIC = 0x4F4D4E49
@@ -96,6 +96,7 @@ DIAG_FIELDS = (
     ("target_mrad_s", "3i"),
     ("faults", "H"),
     ("configured", "B"),
+    ("supply_mv", "H"),
 )
 DIAG_FORMAT = "<" + "".join(code for _, code in DIAG_FIELDS)
 COUNTS_SYMBOL = "counts"  # encoders.c: the live counters, u32 x 3 in the 32-bit build

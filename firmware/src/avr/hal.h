@@ -34,6 +34,7 @@ typedef struct {
     int32_t target_mrad_s[3]; /* the targets applied now (after clamp, watchdog, STOP) */
     uint16_t faults;          /* fault_flags as STATUS would send them now */
     uint8_t configured;       /* 1 after an accepted HELLO */
+    uint16_t supply_mv;       /* the filtered supply (0: not measured yet) */
 } omni_diag_t;
 extern volatile omni_diag_t omni_diag; /* diag.c */
 
@@ -95,6 +96,10 @@ void estop_init(void);
 bool estop_take_trip(void); /* the loop opened since the last call (clears the latch) */
 bool estop_loop_open(void);
 bool driver_fault_active(void);
+
+/* supply.c: the supply through its divider on ADC0, one conversion per control tick. */
+void supply_init(void);
+bool supply_take_mv(uint16_t *mv); /* false while the first conversion runs */
 
 /* motors.c: Timer4 PWM, DIR and EN. */
 void motors_init(void);

@@ -34,6 +34,7 @@ static void update_diag(uint32_t loop_start_us)
         omni_diag.target_mrad_s[i] = board.target_mrad_s[i];
     omni_diag.faults = board.faults;
     omni_diag.configured = board.configured;
+    omni_diag.supply_mv = board.supply_mv;
 }
 
 static void debug_hang_check(void)
@@ -62,6 +63,7 @@ int main(void)
     uint32_t boot_id = boot_make_id(&reset_counter);
     omni_diag.boot_id = boot_id;
     omni_diag.reset_counter = reset_counter;
+    supply_init(); /* after the boot id: that borrowed the ADC */
 
     board_init(&board, boot_id, clock_us(), uart_send_frame, uart_tx_room, 0);
     sei();
@@ -105,6 +107,9 @@ int main(void)
         if ((GPIOR0 & EV_TICK) && control_tick_take(counts)) {
             uint32_t tick_start = clock_us();
             board_drive_t drive;
+            uint16_t supply_mv;
+            if (supply_take_mv(&supply_mv))
+                board_supply_input(&board, supply_mv);
             board_driver_fault_input(&board, driver_fault_active());
             board_control_tick(&board, counts, &drive);
             motors_apply(&drive);

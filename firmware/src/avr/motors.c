@@ -22,13 +22,15 @@ void motors_init(void)
     MOTOR_DDR &= (uint8_t)~_BV(EN_BIT);
 }
 
-static uint16_t duty_to_ocr(float duty)
+/* |duty| x ocr_per_duty (PWM_TOP x the supply compensation), rounded, at most PWM_TOP. */
+static uint16_t duty_to_ocr(float duty, float ocr_per_duty)
 {
     if (duty < 0.0f)
         duty = -duty;
-    if (duty >= 1.0f)
+    float ocr = duty * ocr_per_duty;
+    if (ocr >= (float)PWM_TOP)
         return PWM_TOP;
-    return (uint16_t)(duty * (float)PWM_TOP + 0.5f);
+    return (uint16_t)(ocr + 0.5f);
 }
 
 void motors_apply(const board_drive_t *drive)
@@ -36,9 +38,10 @@ void motors_apply(const board_drive_t *drive)
     static const uint8_t dir_bits[3] = {_BV(DIR1_BIT), _BV(DIR2_BIT), _BV(DIR3_BIT)};
     uint16_t ocr[3];
     uint8_t dir = 0;
+    float ocr_per_duty = (float)PWM_TOP * drive->duty_scale; /* the supply compensation */
     for (uint8_t i = 0; i < 3; i++) {
         float duty = drive->enable ? drive->duty[i] : 0.0f;
-        ocr[i] = duty_to_ocr(duty);
+        ocr[i] = duty_to_ocr(duty, ocr_per_duty);
         bool positive = duty >= 0.0f;
         if (MOTOR_INVERT_MASK & (1u << i))
             positive = !positive;
