@@ -52,7 +52,9 @@ def kit() -> cv.MessageKit:
         from omni_base.nodes.plumbing.ros_messages import rclpy_kit
 
         nodes_kit = rclpy_kit()  # the nodes' own kit, with every other type the tests build
-        return cv.MessageKit(_RclpyTypes(nodes_kit.types), nodes_kit.float64_sequence)
+        return cv.MessageKit(
+            _RclpyTypes(nodes_kit.types), nodes_kit.float64_sequence, nodes_kit.float32_sequence
+        )
     return cv.MessageKit(
         types=_typestore().types, float64_sequence=lambda v: np.asarray(v, dtype=np.float64)
     )

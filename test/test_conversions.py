@@ -173,6 +173,27 @@ def test_transform_and_joint_state_round_trip():
         cv.build_joint_state(kit(), 3.0, names[:2], (0.1, 0.2, 0.3), (1.0, 2.0, 3.0))
 
 
+def test_battery_state_carries_the_board_supply_in_the_jazzy_shape():
+    msg = round_trip(cv.build_battery_state(kit(), 5.5, 11.87, False, "base_footprint"))
+    assert msg.header.frame_id == "base_footprint"
+    assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (5, 500_000_000)
+    assert msg.voltage == pytest.approx(11.87, abs=1e-5)  # float32 on the wire
+    assert msg.present
+    jazzy = type(msg)  # the constants as the Jazzy definition has them
+    assert msg.power_supply_health == cv.BATTERY_HEALTH_GOOD == jazzy.POWER_SUPPLY_HEALTH_GOOD
+    assert msg.power_supply_status == jazzy.POWER_SUPPLY_STATUS_UNKNOWN
+    for unknown in ("current", "charge", "capacity", "design_capacity", "percentage"):
+        assert math.isnan(getattr(msg, unknown)), unknown
+    assert len(msg.cell_voltage) == 0 and msg.location == "motor board supply"
+    low = round_trip(cv.build_battery_state(kit(), 5.5, 9.2, True))
+    assert low.power_supply_health == cv.BATTERY_HEALTH_DEAD == jazzy.POWER_SUPPLY_HEALTH_DEAD
+    none = round_trip(cv.build_battery_state(kit(), 5.5, None, False))
+    assert not none.present and math.isnan(none.voltage)
+    assert (
+        none.power_supply_health == jazzy.POWER_SUPPLY_HEALTH_UNKNOWN == cv.BATTERY_HEALTH_UNKNOWN
+    )
+
+
 # --- paths ----------------------------------------------------------------------------------
 def path_msg(stamps_s, poses, frame="odom", pose_frame=""):
     header = cv.build_header(kit(), 0.0, frame)

@@ -160,6 +160,10 @@ void inputs_attach(avr_t *a)
 
 void inputs_reset(void)
 {
+    /* A reset cleared PINB, but simavr passes a pin change on only when the level differs from
+     * the IRQ's last one: toggle each pin once (no pin-change interrupt is enabled yet). */
+    avr_raise_irq(irq_estop, estop_open ? 0u : 1u);
+    avr_raise_irq(irq_fault, driver_fault ? 1u : 0u);
     drive_pins(true);
 }
 

@@ -156,6 +156,16 @@ class BaseDriver:
         return f"wired e-stop stays engaged: {problem}"
 
     @property
+    def supply_v(self) -> float | None:
+        """The supply voltage the board measures (protocol v1.2), None while unknown."""
+        return getattr(self.backend, "supply_v", None)
+
+    @property
+    def undervoltage(self) -> bool:
+        """The board reports UNDERVOLTAGE (its motors are off)."""
+        return bool((self._board_flags() or 0) & p.Fault.UNDERVOLTAGE)
+
+    @property
     def wired_estop(self) -> bool:
         """The board's wired e-stop has stopped the base and is not released yet."""
         return self._wired_estop

@@ -2,7 +2,8 @@
 
 wheel_commands in → ``BaseDriver`` (host watchdog, speed limit, e-stop) → backend; encoder samples
 → ``WheelOdometry`` → ``OdometryOutput`` (odom, /tf, joint_states, exactly as sim_driver).
-``/diagnostics`` at 1 Hz: connection, loop rate, frame error rate, last board fault.
+``/diagnostics`` at 1 Hz: connection, loop rate, frame error rate, last board fault, supply;
+``battery_state`` (sensor_msgs/BatteryState) with it: the board's supply voltage (serial).
 
 Services: ``~/estop`` (std_srvs/SetBool: true latches zero output, false releases it and
 clears a latched wired e-stop of the board once its loop is closed; ``estop_state`` is true
@@ -26,6 +27,7 @@ from typing import Any
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from sensor_msgs.msg import BatteryState
 from std_msgs.msg import Float64MultiArray
 
 from omni_base.drivers.base_driver import ERROR, OK, WARN, BaseDriver
@@ -49,6 +51,7 @@ from omni_base.nodes.plumbing.parameter_spec import (
 )
 from omni_base.nodes.plumbing.parameters import LiveParameters
 from omni_base.nodes.plumbing.qos import overridable, profile
+from omni_base.nodes.plumbing.ros_messages import rclpy_kit
 from omni_base.nodes.plumbing.runtime import (
     CONFIG_ERRORS,
     fail_safe,
@@ -104,6 +107,9 @@ class DriverNode(Node):
         )
         self._diag_pub = self.create_publisher(
             DiagnosticArray, DIAGNOSTICS, profile(topics.STATE_QOS)
+        )
+        self._battery_pub = self.create_publisher(
+            BatteryState, topics.BATTERY_STATE, profile(topics.STATE_QOS)
         )
         self._safety = SafetyEndpoints(
             self,
@@ -170,6 +176,15 @@ class DriverNode(Node):
         msg = DiagnosticArray(status=[status])
         msg.header.stamp = self.get_clock().now().to_msg()
         self._diag_pub.publish(msg)
+        if self._driver.backend.name == "serial":  # the board's supply (protocol v1.2)
+            battery = cv.build_battery_state(
+                rclpy_kit(),
+                self._now_s(),
+                self._driver.supply_v,
+                self._driver.undervoltage,
+                self._frames.base,
+            )
+            self._battery_pub.publish(battery)
 
     def _log_link_event(self, text: str) -> None:
         # The backend reports link events as text: a (re)connection or output flowing again is

@@ -41,12 +41,18 @@ DEFAULT_BASE_FRAME = "base_footprint"  # the URDF root; base_link is its child
 
 
 # --- message construction -------------------------------------------------------------------
+def _numpy_float32(values: Sequence[float]) -> Any:
+    return np.asarray(values, dtype=np.float32)
+
+
 @dataclass(frozen=True)
 class MessageKit:
-    """Message classes of one ROS binding, keyed ``pkg/msg/Name``, and its float64[] type."""
+    """Message classes of one ROS binding, keyed ``pkg/msg/Name``, and its float64[] and
+    float32[] types (the latter numpy's unless the binding says otherwise)."""
 
     types: Mapping[str, Callable[..., Any]]
     float64_sequence: Callable[[Sequence[float]], Any]
+    float32_sequence: Callable[[Sequence[float]], Any] = _numpy_float32
 
     def new(self, msgtype: str, **fields: Any) -> Any:
         return self.types[msgtype](**fields)
@@ -358,6 +364,56 @@ def build_joint_state(
         position=kit.float64_sequence([float(a) for a in angles_rad]),
         velocity=kit.float64_sequence([float(v) for v in speeds_rad_s]),
         effort=kit.float64_sequence([]),
+    )
+
+
+# sensor_msgs/BatteryState constants (Jazzy): what the motor board can say of its supply.
+BATTERY_HEALTH_UNKNOWN = 0
+BATTERY_HEALTH_GOOD = 1
+BATTERY_HEALTH_DEAD = 3
+BATTERY_STATUS_UNKNOWN = 0
+BATTERY_TECHNOLOGY_UNKNOWN = 0
+
+
+def build_battery_state(
+    kit: MessageKit,
+    t_s: float,
+    voltage_v: float | None,
+    undervoltage: bool,
+    frame_id: str = "",
+    location: str = "motor board supply",
+) -> Any:
+    """sensor_msgs/BatteryState of the motor board's supply measurement (protocol v1.2).
+
+    Only the voltage is measured: current, charge, capacity, percentage and temperature are NaN
+    (the message's "unknown"); ``present`` is whether a voltage is known. Health is DEAD while
+    the board reports UNDERVOLTAGE (its motors are off), GOOD otherwise, UNKNOWN without a
+    reading.
+    """
+    nan = float("nan")
+    known = voltage_v is not None and math.isfinite(voltage_v)
+    if undervoltage:
+        health = BATTERY_HEALTH_DEAD
+    else:
+        health = BATTERY_HEALTH_GOOD if known else BATTERY_HEALTH_UNKNOWN
+    return kit.new(
+        "sensor_msgs/msg/BatteryState",
+        header=build_header(kit, t_s, frame_id),
+        voltage=float(voltage_v) if known else nan,
+        temperature=nan,
+        current=nan,
+        charge=nan,
+        capacity=nan,
+        design_capacity=nan,
+        percentage=nan,
+        power_supply_status=BATTERY_STATUS_UNKNOWN,
+        power_supply_health=health,
+        power_supply_technology=BATTERY_TECHNOLOGY_UNKNOWN,
+        present=known,
+        cell_voltage=kit.float32_sequence([]),
+        cell_temperature=kit.float32_sequence([]),
+        location=location,
+        serial_number="",
     )
 
 

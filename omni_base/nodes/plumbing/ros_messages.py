@@ -17,6 +17,10 @@ def _float64_sequence(values: Sequence[float]) -> array.array:
     return array.array("d", values)
 
 
+def _float32_sequence(values: Sequence[float]) -> array.array:
+    return array.array("f", values)
+
+
 @cache
 def rclpy_kit() -> MessageKit:
     """Built on first use so importing this module does not import every message package."""
@@ -36,7 +40,7 @@ def rclpy_kit() -> MessageKit:
         Vector3Stamped,
     )
     from nav_msgs.msg import Odometry, Path
-    from sensor_msgs.msg import JointState
+    from sensor_msgs.msg import BatteryState, JointState
     from std_msgs.msg import Bool, Float64MultiArray, Header, MultiArrayLayout
 
     classes = {
@@ -57,10 +61,13 @@ def rclpy_kit() -> MessageKit:
         "geometry_msgs/msg/Vector3Stamped": Vector3Stamped,
         "nav_msgs/msg/Odometry": Odometry,
         "nav_msgs/msg/Path": Path,
+        "sensor_msgs/msg/BatteryState": BatteryState,
         "sensor_msgs/msg/JointState": JointState,
         "std_msgs/msg/Bool": Bool,
         "std_msgs/msg/Float64MultiArray": Float64MultiArray,
         "std_msgs/msg/Header": Header,
         "std_msgs/msg/MultiArrayLayout": MultiArrayLayout,
     }
-    return MessageKit(types=classes, float64_sequence=_float64_sequence)
+    return MessageKit(
+        types=classes, float64_sequence=_float64_sequence, float32_sequence=_float32_sequence
+    )

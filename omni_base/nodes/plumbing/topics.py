@@ -76,6 +76,7 @@ DRIVER = "driver"
 # Absolute like /tf: diagnostic aggregators listen on /diagnostics whatever the namespace.
 DIAGNOSTICS = "/diagnostics"
 ESTOP = "~/estop"
+BATTERY_STATE = "battery_state"
 # Relative, so the controller in the same namespace hears its driver's e-stop and drops its target.
 ESTOP_STATE = "estop_state"
 RESET_ODOMETRY = "~/reset_odometry"
@@ -302,7 +303,18 @@ TOPICS: tuple[TopicSpec, ...] = (
         DIAGNOSTICS,
         "diagnostic_msgs/msg/DiagnosticArray",
         STATE_QOS,
-        "1 Hz: connection, loop rate, frame error rate, last board fault.",
+        "1 Hz: connection, loop rate, frame error rate, last board fault, supply voltage, "
+        "wired e-stop.",
+    ),
+    TopicSpec(
+        DRIVER,
+        "pub",
+        BATTERY_STATE,
+        "sensor_msgs/msg/BatteryState",
+        STATE_QOS,
+        "With /diagnostics: the motor board's supply voltage (protocol v1.2; NaN and "
+        "`present` false while unknown); health DEAD under UNDERVOLTAGE. Only the voltage "
+        "is measured.",
     ),
     *_safety_endpoints(DRIVER),
 )
