@@ -52,6 +52,7 @@ from pathlib import Path
 from omni_base.drivers import protocol as p
 from omni_base.drivers.emulator import ByteFaults
 from omni_base.kinematics import BaseGeometry, Pose2D
+from omni_base.sim.battery import Battery, BatteryConfig, battery_config_from_options
 from omni_base.sim.dynamics import DynamicPlantConfig, TerminalDrivenBase
 from omni_base.sim.plant_params import PlantParameterError, load_plant_config
 from omni_base.sim.simulation import IdealPlant
@@ -351,6 +352,8 @@ class TwinPlant:
         self._step_end_s = 0.0
         self.requests = 0
         self.cuts = 0
+        self._step_supply_v = base.supply_v
+        self._supply_sent_v: float | None = None  # the supply the harness's ADC was last given
 
     @property
     def step_snapshot(self) -> tuple:
@@ -390,13 +393,21 @@ class TwinPlant:
         core = base.core
         start = core.wheel_angles[0].tolist() + core.wheel_speeds[0].tolist()  # (fast floats)
         base.drive(duty, enabled, 0.0)
+        self._step_supply_v = base.supply_v
         self._snapshot = base.save()
         self._step_start_s, self._step_end_s = t_s, t_s + step_s
         base.hold(step_s)
         end = core.wheel_angles[0].tolist() + core.wheel_speeds[0].tolist()
         # angles at both ends, then speeds at both ends (the harness's cubic between them)
         values = start[:3] + end[:3] + start[3:] + end[3:]
-        return "angles " + " ".join(map(repr, values))
+        answer = "angles " + " ".join(map(repr, values))
+        # The model's supply (a battery's terminal voltage over this step) for the board's ADC,
+        # as an input command before the answer, whenever it moved by a millivolt.
+        supply_v = self._step_supply_v
+        if self._supply_sent_v is None or abs(supply_v - self._supply_sent_v) >= 1e-3:
+            self._supply_sent_v = supply_v
+            return f"supply {supply_v:.4f}\n{answer}"
+        return answer
 
 
 class SimavrBoard:
@@ -423,8 +434,13 @@ class SimavrBoard:
         plant: str = "first-order",
         plant_config: DynamicPlantConfig | None = None,
         plant_step_us: int = DEFAULT_PLANT_STEP_US,
+        battery: BatteryConfig | None = None,
     ) -> None:
-        """``eeprom_path``: the file the chip's EEPROM is kept in across harness runs (None: the
+        """``battery`` (with ``plant="dynamic"``): the twin's supply is this battery (its
+        voltage sags under the motors' current and falls with the charge drawn), and the board's
+        ADC measures it; None: the model's fixed ``supply_voltage_v``.
+
+        ``eeprom_path``: the file the chip's EEPROM is kept in across harness runs (None: the
         harness's default, ``link_path + ".eeprom"`` when linked; ``"-"``: none, a blank chip).
         ``encoder_ppr``: the modelled encoders' pulses per revolution (None: the harness's 300);
         the firmware must be built with the same ``ENCODER_PPR``. ``plant``: see the class."""
@@ -432,6 +448,9 @@ class SimavrBoard:
             raise ValueError(f"plant must be one of {', '.join(PLANTS)}, got {plant!r}")
         if plant_config is not None and plant != "dynamic":
             raise ValueError("plant_config is for plant='dynamic'")
+        if battery is not None and plant != "dynamic":
+            raise ValueError("battery is for plant='dynamic' (the twin)")
+        self.battery_config = battery
         harness = harness or locate_harness()
         firmware = firmware or locate_firmware()
         self.harness = Path(harness)
@@ -476,7 +495,9 @@ class SimavrBoard:
         self.plant: TerminalDrivenBase | None = None
         self._twin: TwinPlant | None = None
         if plant == "dynamic":
-            self.plant = TerminalDrivenBase(self.geometry, plant_config)
+            self.plant = TerminalDrivenBase(
+                self.geometry, plant_config, battery=None if battery is None else Battery(battery)
+            )
             self._twin = TwinPlant(self.plant)
             args += ["--external-plant", "--plant-step-us", str(int(plant_step_us))]
         args.append(str(self.firmware))
@@ -606,11 +627,23 @@ class SimavrBoard:
         behind_s = self.model.t_us / US_PER_S - self.plant.t_s
         if behind_s >= 0.0:
             return self.plant
-        view = TerminalDrivenBase(self.geometry, self.plant.config)
+        view = TerminalDrivenBase(
+            self.geometry,
+            self.plant.config,
+            battery=None if self.plant.battery is None else Battery(self.plant.battery.config),
+        )
         assert self._twin is not None
         view.restore(self._twin.step_snapshot)
         view.hold(self.model.t_us / US_PER_S - view.t_s)
         return view
+
+    @property
+    def supply_v(self) -> float:
+        """The supply the board's ADC sees now: the twin's (battery) voltage, or the harness's
+        (``set_supply_voltage``, 12 V by default)."""
+        if self.plant is not None:
+            return self._plant_now().supply_v
+        return self._state().supply_v
 
     @property
     def model_edges(self) -> tuple[int, ...]:
@@ -763,6 +796,7 @@ class SimavrBoard:
             plant=self.plant_kind,
             plant_config=None if self.plant is None else self.plant.config,
             plant_step_us=self.plant_step_us,
+            battery=self.battery_config,
         )
 
     def close(self) -> None:
@@ -814,6 +848,21 @@ def _twin_parser() -> argparse.ArgumentParser:
         help="one plant parameter, after the file (repeatable), e.g. mass_kg=20",
     )
     parser.add_argument(
+        "--battery",
+        action="store_true",
+        help="with --plant dynamic: the supply is a battery (3S lithium, 12.6 V full, 80 mOhm) "
+        "whose voltage sags under the motors and falls with the charge drawn; the board's ADC "
+        "measures it",
+    )
+    parser.add_argument(
+        "--battery-param",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="a battery parameter (repeatable): full_v, empty_v, capacity_ah, "
+        "internal_resistance_ohm, initial_charge, idle_current_a",
+    )
+    parser.add_argument(
         "--plant-step-us",
         type=int,
         default=DEFAULT_PLANT_STEP_US,
@@ -857,10 +906,13 @@ def run_twin_real_time(
     config: DynamicPlantConfig,
     step_us: int = DEFAULT_PLANT_STEP_US,
     geometry: BaseGeometry | None = None,
+    battery: BatteryConfig | None = None,
 ) -> int:
     """The coupled twin in real time: the harness paces the firmware against the wall clock and
     this process answers its model steps until it exits (SIGINT/SIGTERM are passed on to it)."""
-    base = TerminalDrivenBase(geometry or BaseGeometry(), config)
+    base = TerminalDrivenBase(
+        geometry or BaseGeometry(), config, battery=None if battery is None else Battery(battery)
+    )
     twin = TwinPlant(base)
     args = [str(harness), *harness_args, "--external-plant", "--plant-step-us", str(step_us)]
     proc = subprocess.Popen(
@@ -945,6 +997,16 @@ def main(argv: list[str] | None = None) -> int:
     if options.plant != "dynamic" and (options.plant_params or options.plant_param):
         print("--plant-params/--plant-param need --plant dynamic", file=sys.stderr)
         return 2
+    battery = None
+    if options.battery or options.battery_param:
+        if options.plant != "dynamic":
+            print("--battery/--battery-param need --plant dynamic", file=sys.stderr)
+            return 2
+        try:
+            battery = battery_config_from_options(options.battery_param)
+        except ValueError as exc:
+            print(f"battery: {exc}", file=sys.stderr)
+            return 2
     if options.plant_step_us < 100 or options.plant_step_us % 100:
         print("--plant-step-us must be a multiple of 100 (us)", file=sys.stderr)
         return 2
@@ -956,7 +1018,9 @@ def main(argv: list[str] | None = None) -> int:
     if options.help:
         return subprocess.call([str(harness), "--help"])
     if options.plant == "dynamic":
-        return run_twin_real_time(harness, firmware, rest, config, options.plant_step_us)
+        return run_twin_real_time(
+            harness, firmware, rest, config, options.plant_step_us, battery=battery
+        )
     os.execv(harness, [str(harness), *rest, str(firmware)])
     return 0  # not reached
 

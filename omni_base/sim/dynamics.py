@@ -36,6 +36,7 @@ import numpy as np
 
 from omni_base.kinematics import BaseGeometry, Pose2D, Velocity2D
 from omni_base.odometry import EncoderConfig
+from omni_base.sim.battery import Battery
 from omni_base.velocity_loop import CONTROL_RATE_HZ, VelocityLoopGains, WheelVelocityLoop
 
 _ORIGIN = Pose2D(0.0, 0.0, 0.0)
@@ -310,6 +311,14 @@ class DynamicsCore:
         self._history = np.repeat(self.counts()[:, :, None], window, axis=2)
         self._history_index = 0
         self._speed_per_count = 1.0 / (self._counts_per_rad * window * self._tick_s)
+
+    def set_supply_voltage(self, volts: float) -> None:
+        """The H-bridges' supply from now on, every run (a battery's sagging voltage)."""
+        self._supply_v = np.full(self.runs, float(volts))
+
+    @property
+    def supply_voltage_v(self) -> np.ndarray:
+        return self._supply_v
 
     # --- encoder and board ---------------------------------------------------------------------
     def counts(self) -> np.ndarray:
@@ -586,6 +595,7 @@ class TerminalDrivenBase:
         geometry: BaseGeometry,
         config: DynamicPlantConfig | None = None,
         pose: Pose2D = _ORIGIN,
+        battery: Battery | None = None,
     ) -> None:
         config = DynamicPlantConfig() if config is None else config
         if not isinstance(config, DynamicPlantConfig):
@@ -597,6 +607,34 @@ class TerminalDrivenBase:
         self.config = config
         self.core = DynamicsCore(geometry, config, np.array([start]), _no_board_loop)
         self.core.enabled[:] = False  # a board at power-up holds its drivers off
+        # With a battery the supply is its terminal voltage, recomputed at each drive/hold from
+        # the duties and the motors' back EMF and held over it (omni_base.sim.battery).
+        self.battery = battery
+        if battery is not None:
+            self.core.set_supply_voltage(battery.open_circuit_v)
+
+    @property
+    def supply_v(self) -> float:
+        """The H-bridges' supply now: the battery's terminal voltage, or the configured one."""
+        return float(self.core.supply_voltage_v[0])
+
+    def _update_supply(self) -> None:
+        battery = self.battery
+        if battery is None:
+            return
+        c = self.config
+        emf = [c.back_emf_v_s_per_rad * c.gear_ratio * w for w in self.core.wheel_speeds[0]]
+        self.core.set_supply_voltage(
+            battery.terminal_v(
+                self.core.duty[0].tolist(), emf, c.armature_resistance_ohm, self.enabled
+            )
+        )
+
+    def _advance(self, dt_s: float) -> None:
+        self._update_supply()
+        self.core.advance_physics(dt_s)
+        if self.battery is not None:
+            self.battery.draw(dt_s)
 
     def drive(self, duty: Sequence[float], enabled: bool, dt_s: float) -> None:
         """Hold these signed duties (clamped to ±1) and the enable for ``dt_s`` seconds."""
@@ -607,8 +645,9 @@ class TerminalDrivenBase:
             raise ValueError(f"dt_s must be finite and >= 0, got {dt_s!r}")
         self.core.duty = np.clip(values, -1.0, 1.0)
         self.core.enabled[:] = bool(enabled)
+        self._update_supply()
         if dt_s > 0.0:
-            self.core.advance_physics(dt_s)
+            self._advance(dt_s)
 
     def hold(self, dt_s: float) -> None:
         """Advance ``dt_s`` with the inputs as they are."""
@@ -623,14 +662,23 @@ class TerminalDrivenBase:
             # At rest and undriven: every substep would solve to zero holding torque, keep the
             # wheels stuck (D5) and move nothing, so only the time moves (exactly).
             core.t_s += dt_s
+            if self.battery is not None:
+                self._update_supply()
+                self.battery.draw(dt_s)
             return
-        core.advance_physics(dt_s)
+        self._advance(dt_s)
 
     def save(self) -> tuple[np.ndarray | float, ...]:
-        return self.core.save_state()
+        state = self.core.save_state()
+        if self.battery is None:
+            return state
+        return (*state, self.battery.drawn_c)  # the charge drawn is part of the state too
 
     def restore(self, state: tuple[np.ndarray | float, ...]) -> None:
-        self.core.restore_state(state)
+        if self.battery is not None:
+            *state, drawn = state  # type: ignore[assignment]
+            self.battery.drawn_c = float(drawn)  # type: ignore[arg-type]
+        self.core.restore_state(tuple(state))
 
     @property
     def duty(self) -> tuple[float, ...]:
