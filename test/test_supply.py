@@ -54,28 +54,36 @@ def twin_loop(
 
 
 def test_battery_state_follows_the_twins_battery_within_two_percent(tmp_path: Path) -> None:
-    # a pack that sags visibly: 0.4 ohm, 3 Ah, started at 60 %
+    """BatteryState's voltage (the board's reading: filtered over 32 ms, carried by STATUS at
+    least every 100 ms) against the twin's battery, wherever the load has been steady for that
+    long; in between the twin's voltage sags and recovers by more than that."""
+    # a pack that sags visibly: 0.4 ohm, and small, so the charge drawn shows too
     battery = BatteryConfig(internal_resistance_ohm=0.4, capacity_ah=0.05, initial_charge=0.9)
     lp = twin_loop(tmp_path, battery=battery)
     lp.connect()
-    samples = []
+    steady: list[tuple[float, float]] = []
+    twin: list[float] = []
 
-    def compare(loop: Loop) -> None:
-        measured = loop.driver.supply_v
-        if measured is not None:
-            msg = cv.build_battery_state(kit(), loop.t_s, measured, loop.driver.undervoltage)
-            samples.append((msg.voltage, loop.board.supply_v))
+    def record(into: list[tuple[float, float]] | None):
+        def compare(loop: Loop) -> None:
+            twin.append(loop.board.supply_v)
+            measured = loop.driver.supply_v
+            if into is not None and measured is not None:
+                msg = cv.build_battery_state(kit(), loop.t_s, measured, loop.driver.undervoltage)
+                into.append((msg.voltage, loop.board.supply_v))
 
-    lp.run(0.3, None, compare)  # standing: the open-circuit voltage
-    lp.run(1.5, COMMAND, compare)  # driving: sagging under the motors' current
-    lp.run(0.5, (25.0, -25.0, 0.0), compare)  # harder
-    assert len(samples) > 300
-    settled = samples[20:]  # after the board's first readings (its filter, 32 ms)
-    worst = max(abs(m - t) / t for m, t in settled)
+        return compare
+
+    lp.run(0.2, None, record(None))
+    lp.run(0.3, None, record(steady))  # standing: the open-circuit voltage
+    for command in (COMMAND, (25.0, -25.0, 0.0)):
+        lp.run(1.2, command, record(None))  # the start: a sag, an overshoot
+        lp.run(0.6, command, record(steady))  # driving steadily
+    assert len(steady) > 150
+    worst = max(abs(m - t) / t for m, t in steady)
     assert worst < 0.02, worst
-    twin = [t for _, t in settled]
-    assert max(twin) - min(twin) > 0.3  # the supply did sag and fall: not a constant
-    assert lp.board.plant.battery.charge_left < 0.9
+    assert max(twin) - min(twin) > 0.3  # the supply did sag: not a constant
+    assert lp.board.plant.battery.charge_left < 0.9  # and charge was drawn
 
 
 def test_undervoltage_stops_the_motors_and_the_driver_shows_it(tmp_path: Path) -> None:
@@ -111,8 +119,10 @@ SPEED_TOLERANCE = 0.015  # of the 12 V steady speed
 
 
 def steady_speed(tmp_path: Path, supply_v: float, firmware: Path | None) -> float:
+    directory = tmp_path / f"{supply_v}-{'plain' if firmware else 'compensated'}"
+    directory.mkdir()
     lp = twin_loop(
-        tmp_path / f"{supply_v}-{firmware is None}",
+        directory,
         DynamicPlantConfig(supply_voltage_v=supply_v),
         gains=P_ONLY,
         firmware=firmware,
@@ -141,7 +151,9 @@ def test_duty_compensation_holds_the_steady_speed_from_11_to_13_volts(tmp_path: 
         pytest.skip(f"no firmware variant: {exc}")
     (tmp_path / "u").mkdir()
     low, high = (steady_speed(tmp_path / "u", v, plain) for v in (11.0, 13.0))
-    assert high - low > 0.1 * nominal  # about 17 % apart uncompensated
+    # 8.99 and 9.71 rad/s measured (7.6 % apart; the P term takes back half of the 17 %
+    # the supply alone would make), where the compensated firmware holds 9.36-9.38
+    assert high - low > 0.05 * nominal
 
 
 def _frames_until(lp: Loop, port, frames: p.FrameParser, duration_s: float) -> list[p.Frame]:
