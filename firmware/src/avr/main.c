@@ -89,7 +89,7 @@ int main(void)
 
         /* The e-stop first: its ISR has cut the drive; the board latches ESTOP before it takes
          * any byte or runs the tick, so no command of this pass can switch it back on. */
-        if (ms || (GPIOR0 & EV_ESTOP))
+        if ((GPIOR0 & EV_ESTOP) || estop_loop_open() != board.estop_open)
             board_estop_input(&board, estop_take_trip(), estop_loop_open());
 
         uint8_t lost = uart_take_lost_runs();

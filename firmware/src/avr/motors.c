@@ -38,7 +38,12 @@ void motors_apply(const board_drive_t *drive)
     static const uint8_t dir_bits[3] = {_BV(DIR1_BIT), _BV(DIR2_BIT), _BV(DIR3_BIT)};
     uint16_t ocr[3];
     uint8_t dir = 0;
-    float ocr_per_duty = (float)PWM_TOP * drive->duty_scale; /* the supply compensation */
+    /* The supply compensation folded into the duty-to-OCR factor, again only when it changes. */
+    static float scale = 1.0f, ocr_per_duty = (float)PWM_TOP;
+    if (drive->duty_scale != scale) {
+        scale = drive->duty_scale;
+        ocr_per_duty = (float)PWM_TOP * scale;
+    }
     for (uint8_t i = 0; i < 3; i++) {
         float duty = drive->enable ? drive->duty[i] : 0.0f;
         ocr[i] = duty_to_ocr(duty, ocr_per_duty);

@@ -7,6 +7,10 @@
 #include "hal.h"
 #include "pins.h"
 
+/* mV per half count, x 2^16 (19500 uV a count: 638976). */
+#define SUPPLY_MV_Q16_PER_HALF_COUNT ((uint32_t)((SUPPLY_UV_PER_COUNT * 65536LL) / 2000LL))
+typedef char check_supply_fits[(2047LL * SUPPLY_MV_Q16_PER_HALF_COUNT < 4294967296LL) ? 1 : -1];
+
 void supply_init(void)
 {
 #if SUPPLY_SENSE
@@ -25,8 +29,9 @@ bool supply_take_mv(uint16_t *mv)
         return false; /* still converting (only right after power-up) */
     uint16_t raw = ADC;
     ADCSRA |= _BV(ADSC);
-    /* The middle of the count's interval: (raw + 1/2) x uV per count. */
-    *mv = (uint16_t)(((uint32_t)raw * 2u + 1u) * (uint32_t)SUPPLY_UV_PER_COUNT / 2000u);
+    /* The middle of the count's interval, (raw + 1/2) x uV per count / 1000, as one multiply
+     * by a 16.16 constant: a 32-bit division costs the AVR ~600 cycles. */
+    *mv = (uint16_t)((((uint32_t)raw * 2u + 1u) * SUPPLY_MV_Q16_PER_HALF_COUNT) >> 16);
     return true;
 #else
     (void)mv;
