@@ -138,7 +138,10 @@ def test_at_the_shortest_period_reports_keep_it_and_replies_come_first(host: Hos
     host.run(0.5)
     reports = [m for _, m in host.since(host.t_s - 0.45, p.EncoderReport)]
     steps = [b.board_time_us - a.board_time_us for a, b in itertools.pairwise(reports)]
-    assert statistics.median(steps) == pytest.approx(3000, abs=100)
+    # The mean step, not the median: the 1 ms schedule spreads the steps over 2.2 … 4 ms in four
+    # clusters of about equal size, whose median falls between two of them (2.8 or 3 ms).
+    assert statistics.fmean(steps) == pytest.approx(3000, abs=30)
+    assert max(steps) <= 4100 and min(steps) >= 1900
     assert len(reports) >= 0.95 * 0.45 / 0.003  # none dropped in steady state (STATUS too)
     for _ in range(3):
         # 5 HEARTBEATs back to back: 5 STATUS, each within the bound.
@@ -157,8 +160,8 @@ def test_at_the_shortest_period_reports_keep_it_and_replies_come_first(host: Hos
     start = host.t_s
     host.run(0.3)
     times = [m.board_time_us for _, m in host.since(start, p.EncoderReport)]
-    assert statistics.median(b - a for a, b in itertools.pairwise(times)) == pytest.approx(
-        3000, abs=100
+    assert statistics.fmean(b - a for a, b in itertools.pairwise(times)) == pytest.approx(
+        3000, abs=30
     )
 
 
