@@ -980,8 +980,10 @@ static void real_time_commands(void)
     if (poll(&pfd, 1, 0) <= 0 || !(pfd.revents & (POLLIN | POLLHUP)))
         return;
     ssize_t n = read(0, pending + used, sizeof pending - 1 - used);
+    if (n < 0 && (errno == EIO || errno == EAGAIN || errno == EINTR))
+        return; /* a background job reading its terminal (SIGTTIN ignored): later, maybe */
     if (n <= 0) {
-        stdin_closed = true; /* /dev/null, or the terminal went away: no commands */
+        stdin_closed = true; /* /dev/null, or the end of a pipe: no commands */
         return;
     }
     used += (size_t)n;
@@ -1393,6 +1395,9 @@ int main(int argc, char **argv)
     sigaction(SIGINT, &sa, NULL);
     sigaction(SIGTERM, &sa, NULL);
     signal(SIGPIPE, SIG_IGN);
+    /* Run in the background of a shell, a read of the terminal would stop the harness
+     * (SIGTTIN); ignored, the read fails instead and the commands wait for the foreground. */
+    signal(SIGTTIN, SIG_IGN);
 
     open_pty();
     printf("%s\n", pty_name);

@@ -400,7 +400,12 @@ void board_supply_input(board_t *b, uint16_t supply_mv)
      * the AVR) only when it matters. */
     uint16_t moved = mv > b->scale_mv ? (uint16_t)(mv - b->scale_mv) : (uint16_t)(b->scale_mv - mv);
     if (moved >= 16u && mv > 0u) {
-        float scale = (float)SUPPLY_NOMINAL_MV / (float)mv;
+        /* Within half a count (10 mV) of the nominal the reading cannot tell them apart: the
+         * duty is left as the loop computed it (a twin at exactly 12 V then equals the
+         * reference model's board, whose duty is unscaled). */
+        uint16_t off = mv > SUPPLY_NOMINAL_MV ? (uint16_t)(mv - SUPPLY_NOMINAL_MV)
+                                              : (uint16_t)(SUPPLY_NOMINAL_MV - mv);
+        float scale = off <= 10u ? 1.0f : (float)SUPPLY_NOMINAL_MV / (float)mv;
         if (scale < SUPPLY_SCALE_MIN)
             scale = SUPPLY_SCALE_MIN;
         if (scale > SUPPLY_SCALE_MAX)

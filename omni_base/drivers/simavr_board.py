@@ -878,7 +878,14 @@ def _pass_input_commands(source, harness_stdin, lock: threading.Lock) -> None:
     """Lines typed on the twin's stdin (``estop open``, ``estop closed``, ``driver-fault 1``,
     ``supply 11.1``) to the harness, which takes them before its next model answer. Anything
     else is refused here: on that channel it would be read as the model's answer."""
-    for line in source:
+    while True:
+        try:
+            line = source.readline()
+        except OSError:  # a background job reading its terminal (SIGTTIN ignored): wait
+            time.sleep(0.2)
+            continue
+        if not line:
+            return  # the end of the input: no more commands
         words = line.split()
         if not words:
             continue
@@ -920,10 +927,14 @@ def run_twin_real_time(
     )
     assert proc.stdin is not None and proc.stdout is not None
     to_harness = threading.Lock()  # the model's answers and the typed commands share its stdin
-    commands = threading.Thread(
-        target=_pass_input_commands, args=(sys.stdin, proc.stdin, to_harness), daemon=True
-    )
-    commands.start()
+    # In the background of a shell a read of the terminal would stop this process (SIGTTIN)
+    # and with it the model the harness waits for: ignored, the read fails instead.
+    if hasattr(signal, "SIGTTIN"):
+        signal.signal(signal.SIGTTIN, signal.SIG_IGN)
+    if sys.stdin is not None:
+        threading.Thread(
+            target=_pass_input_commands, args=(sys.stdin, proc.stdin, to_harness), daemon=True
+        ).start()
 
     def pass_on(signum: int, _frame: object) -> None:
         if proc.poll() is None:

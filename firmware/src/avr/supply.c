@@ -28,7 +28,7 @@ bool supply_take_mv(uint16_t *mv)
     if (ADCSRA & _BV(ADSC))
         return false; /* still converting (only right after power-up) */
     uint16_t raw = ADC;
-    ADCSRA |= _BV(ADSC);
+    ADCSRA |= _BV(ADSC); /* the next conversion, done by the next tick */
     /* The middle of the count's interval, (raw + 1/2) x uV per count / 1000, as one multiply
      * by a 16.16 constant: a 32-bit division costs the AVR ~600 cycles. */
     *mv = (uint16_t)((((uint32_t)raw * 2u + 1u) * SUPPLY_MV_Q16_PER_HALF_COUNT) >> 16);
