@@ -4,7 +4,7 @@ rclpy or nav2_msgs).
 A tiny ActionServer of the real NavigateToPose / FollowPath runs in this process, on a context
 of its own, spun in a thread; the tool's ``run()`` runs here as ``main`` would, in a namespace
 of the test's own. What each goal does is chosen by its x: reach, abort as refused, or run until
-cancelled. Exit codes 0, 1, 124 and 130 and the lines said are checked, and what the server
+cancelled. Exit codes 0, 1, 124, 130 and 143 and the lines said are checked, and what the server
 received. Every wait is bounded; the test waits for what it asserts.
 """
 
@@ -234,7 +234,7 @@ def test_send_goal_no_wait_exits_0_once_accepted_and_leaves_the_goal_running(
 
 
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
-def test_an_interrupted_send_goal_cancels_its_goal_and_exits_130(
+def test_an_interrupted_send_goal_cancels_its_goal_and_exits_128_plus_the_signal(
     rclpy: Any,
     nav2_actions: Any,
     tool_session: None,
@@ -252,7 +252,7 @@ def test_an_interrupted_send_goal_cancels_its_goal_and_exits_130(
 
     server.on_feedback = interrupt_once
     try:
-        assert _send_goal(namespace, "3.0", "0", "0") == ar.EXIT_INTERRUPTED
+        assert _send_goal(namespace, "3.0", "0", "0") == 128 + signum  # 130 for SIGINT
         err = capfd.readouterr().err
         assert "interrupted: goal cancelled, the base stops" in err, err
         assert server.cancels == 1 and "Traceback" not in err

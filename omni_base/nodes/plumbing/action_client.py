@@ -18,7 +18,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from omni_base.nodes.plumbing import topics
+from omni_base.nodes.plumbing import shutdown, topics
 from omni_base.nodes.plumbing.action_report import (
     CANCEL_ERROR_GOAL_TERMINATED,
     CANCEL_ERROR_NONE,
@@ -84,7 +84,19 @@ def send_and_follow(
     options: FollowOptions,
     progress: ProgressLine | None = None,
 ) -> int:
-    """The whole tool once its node runs: discovery, clock, goal, its end; the exit code."""
+    """The whole tool once its node runs: discovery, clock, goal, its end; the exit code
+    (interrupted: 128 + the signal, so 130 on Ctrl-C and 143 on SIGTERM, as the other tools)."""
+    code = _send_and_follow(executor, node, goal, options, progress)
+    return shutdown.exit_code(code) if code == EXIT_INTERRUPTED else code
+
+
+def _send_and_follow(
+    executor: Any,
+    node: Any,
+    goal: ActionGoal,
+    options: FollowOptions,
+    progress: ProgressLine | None,
+) -> int:
     from rclpy.action import ActionClient
 
     log = node.get_logger()

@@ -1,5 +1,5 @@
-"""What the one-shot command-line tools (send_goal, send_trajectory, calibrate, record_run, tune)
-share.
+"""What the one-shot command-line tools (send_goal, send_trajectory, record_run, calibrate, tune,
+board_check) share.
 
 Exit codes, the default frame of a namespace, waiting for a controller to subscribe and for the
 clock to run, ``--help`` with defaults, one node in its own session (``run_tool``) and ``main``.
@@ -15,16 +15,19 @@ import time
 from collections.abc import Callable, Sequence
 from typing import Any, NoReturn
 
+from omni_base.nodes.plumbing import shutdown
 from omni_base.nodes.plumbing.shutdown import spin_once
 
 EXIT_OK = 0
-EXIT_NOT_DONE = 1  # not done (no clock, no answer), or interrupted
+EXIT_NOT_DONE = 1  # not done (no clock, no answer)
 EXIT_USAGE = 2  # bad arguments (argparse), before anything is published
 EXIT_NO_CONTROLLER = 3  # nobody subscribes to the topic
+# Ctrl-C, after the tool's clean-up: 128 + SIGINT, as a shell reports it (SIGTERM: 143).
+EXIT_INTERRUPTED = 130
 
 
 class DefaultsHelpFormatter(argparse.RawDescriptionHelpFormatter):
-    """--help shows each option's default (issue 16.3), unless it is unset or already said."""
+    """--help shows each option's default, unless it is unset or already said."""
 
     def _get_help_string(self, action: argparse.Action) -> str:
         text = action.help or ""
@@ -75,12 +78,19 @@ def wait_for_controller(executor: Any, node: Any, publisher: Any, timeout_s: flo
     return True
 
 
+def interrupted_exit_code() -> int:
+    """The exit code of a tool that was interrupted: 130 (Ctrl-C) or 143 (SIGTERM); EXIT_NOT_DONE
+    when no signal came (the ROS context was shut down from elsewhere)."""
+    return shutdown.exit_code(EXIT_NOT_DONE)
+
+
 def run_tool(node_name: str, ros_args: Sequence[str] | None, body: Callable[..., int]) -> int:
     """init, one node and its executor, ``body(executor, node)``, clean shutdown; the exit code.
 
     The session (runtime.ros_session) is the nodes' own: Ctrl-C or SIGTERM is recorded, the
     tool's wait loops (``shutdown.spin_once``) raise ShutdownRequested between two spins, and it
-    or a shutdown race ends with EXIT_NOT_DONE and no traceback.
+    or a shutdown race ends, after the body's clean-up, with ``interrupted_exit_code()`` (130 on
+    Ctrl-C) and no traceback.
     """
     import rclpy
     from rclpy.executors import ExternalShutdownException
@@ -93,11 +103,11 @@ def run_tool(node_name: str, ros_args: Sequence[str] | None, body: Callable[...,
             executor.add_node(node)
             return body(executor, node)
         except (KeyboardInterrupt, ExternalShutdownException):
-            return EXIT_NOT_DONE
+            return interrupted_exit_code()
         except Exception:
             if rclpy.ok():
                 raise
-            return EXIT_NOT_DONE
+            return interrupted_exit_code()
 
 
 def tool_main(
