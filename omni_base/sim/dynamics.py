@@ -197,7 +197,9 @@ class DynamicsCore:
         # terminals: viscous only), and the torque per unit duty N·k_t·V/R_a.
         self._damping_on = _wheel_space(self.G, emf_damping + viscous)
         self._damping_off = _wheel_space(self.G, viscous)
-        self._torque_per_duty = drive * p["supply_voltage_v"][:, None]
+        self._drive_nm_per_v = drive
+        self._supply_v = p["supply_voltage_v"]
+        self._torque_per_duty = drive * self._supply_v[:, None]
         self._coulomb = p["coulomb_friction_nm"]
         self._static = p["static_friction_nm"]
         # State.
@@ -230,6 +232,15 @@ class DynamicsCore:
         self._history = np.repeat(self.counts()[:, :, None], window, axis=2)
         self._history_index = 0
         self._speed_per_count = 1.0 / (self._counts_per_rad * window * (1.0 / config.loop_rate_hz))
+
+    def set_supply_voltage(self, volts: float) -> None:
+        """The H-bridges' supply from now on, every run (a battery's sagging voltage)."""
+        self._supply_v = np.full(self.runs, float(volts))
+        self._torque_per_duty = self._drive_nm_per_v * self._supply_v[:, None]
+
+    @property
+    def supply_voltage_v(self) -> np.ndarray:
+        return self._supply_v
 
     # --- encoder and board ---------------------------------------------------------------------
     def counts(self) -> np.ndarray:

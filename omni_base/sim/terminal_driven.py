@@ -14,7 +14,14 @@ from collections.abc import Sequence
 import numpy as np
 
 from omni_base.kinematics import BaseGeometry, Pose2D, Velocity2D
-from omni_base.sim.dynamics import DynamicPlantConfig, DynamicsCore, seconds_to_ns, wheel_index
+from omni_base.sim.battery import Battery
+from omni_base.sim.dynamics import (
+    NS_PER_S,
+    DynamicPlantConfig,
+    DynamicsCore,
+    seconds_to_ns,
+    wheel_index,
+)
 
 _ORIGIN = Pose2D(0.0, 0.0, 0.0)
 
@@ -39,6 +46,7 @@ class TerminalDrivenBase:
         geometry: BaseGeometry,
         config: DynamicPlantConfig | None = None,
         pose: Pose2D = _ORIGIN,
+        battery: Battery | None = None,
     ) -> None:
         config = DynamicPlantConfig() if config is None else config
         if not isinstance(config, DynamicPlantConfig):
@@ -50,6 +58,37 @@ class TerminalDrivenBase:
         self.config = config
         self.core = DynamicsCore(geometry, config, np.array([start]), _no_board_loop)
         self.core.enabled[:] = False  # a board at power-up holds its drivers off
+        # With a battery the supply is its terminal voltage, recomputed at each drive/hold from
+        # the duties and the motors' back EMF and held over it (omni_base.sim.battery).
+        self.battery = battery
+        if battery is not None:
+            self.core.set_supply_voltage(battery.open_circuit_v)
+        n = self.core.n
+        emf = zip(
+            config.wheel_values("back_emf_v_s_per_rad", n), config.wheel_values("gear_ratio", n)
+        )
+        self._emf_v_per_rad = [k_e * gear for k_e, gear in emf]  # at the wheel shaft, per wheel
+        self._armature_ohm = config.wheel_values("armature_resistance_ohm", n)
+
+    @property
+    def supply_v(self) -> float:
+        """The H-bridges' supply now: the battery's terminal voltage, or the configured one."""
+        return float(self.core.supply_voltage_v[0])
+
+    def _update_supply(self) -> None:
+        battery = self.battery
+        if battery is None:
+            return
+        emf = [k * w for k, w in zip(self._emf_v_per_rad, self.core.wheel_speeds[0])]
+        self.core.set_supply_voltage(
+            battery.terminal_v(self.core.duty[0].tolist(), emf, self._armature_ohm, self.enabled)
+        )
+
+    def _advance_ns(self, dt_ns: int) -> None:
+        self._update_supply()
+        self.core.advance_physics_ns(dt_ns)
+        if self.battery is not None:
+            self.battery.draw(dt_ns / NS_PER_S)
 
     def drive(self, duty: Sequence[float], enabled: bool, dt_s: float) -> None:
         """Hold these signed duties (clamped to ±1) and the enable for ``dt_s`` seconds."""
@@ -60,8 +99,9 @@ class TerminalDrivenBase:
             raise ValueError(f"dt_s must be finite and >= 0, got {dt_s!r}")
         self.core.duty = np.clip(values, -1.0, 1.0)
         self.core.enabled[:] = bool(enabled)
+        self._update_supply()
         if dt_s > 0.0:
-            self.core.advance_physics(dt_s)
+            self._advance_ns(seconds_to_ns(dt_s))
 
     def hold(self, dt_s: float) -> None:
         """Advance ``dt_s`` (to the ns) with the inputs as they are."""
@@ -81,8 +121,11 @@ class TerminalDrivenBase:
             # At rest and undriven: every substep would solve to zero holding torque, keep the
             # wheels stuck (D5) and move nothing, so only the time moves (exactly).
             core.t_ns += dt_ns
+            if self.battery is not None:
+                self._update_supply()
+                self.battery.draw(dt_ns / NS_PER_S)
             return
-        core.advance_physics_ns(dt_ns)
+        self._advance_ns(dt_ns)
 
     def stall_wheel(self, index: int, stalled: bool = True) -> None:
         """Hold wheel ``index`` (0 = wheel 1) at rest whatever its motor does (a jammed drive
@@ -93,11 +136,17 @@ class TerminalDrivenBase:
     def stalled_wheels(self) -> tuple[bool, ...]:
         return tuple(bool(s) for s in self.core.locked[0])
 
-    def save(self) -> tuple[np.ndarray | int, ...]:
-        return self.core.save_state()
+    def save(self) -> tuple[np.ndarray | int | float, ...]:
+        state = self.core.save_state()
+        if self.battery is None:
+            return state
+        return (*state, self.battery.drawn_c)  # the charge drawn is part of the state too
 
-    def restore(self, state: tuple[np.ndarray | int, ...]) -> None:
-        self.core.restore_state(state)
+    def restore(self, state: tuple[np.ndarray | int | float, ...]) -> None:
+        if self.battery is not None:
+            *state, drawn = state  # type: ignore[assignment]
+            self.battery.drawn_c = float(drawn)  # type: ignore[arg-type]
+        self.core.restore_state(tuple(state))
 
     @property
     def duty(self) -> tuple[float, ...]:

@@ -19,6 +19,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from omni_base.action_goals import FollowProgress, NavigateProgress, Outcome
 from omni_base.angles import wrap_angle
 from omni_base.kinematics import Pose2D, Velocity2D
 from omni_base.supervision import (
@@ -41,12 +42,18 @@ DEFAULT_BASE_FRAME = "base_footprint"  # the URDF root; base_link is its child
 
 
 # --- message construction -------------------------------------------------------------------
+def _numpy_float32(values: Sequence[float]) -> Any:
+    return np.asarray(values, dtype=np.float32)
+
+
 @dataclass(frozen=True)
 class MessageKit:
-    """Message classes of one ROS binding, keyed ``pkg/msg/Name``, and its float64[] type."""
+    """Message classes of one ROS binding, keyed ``pkg/msg/Name``, and its float64[] and
+    float32[] types (the latter numpy's unless the binding says otherwise)."""
 
     types: Mapping[str, Callable[..., Any]]
     float64_sequence: Callable[[Sequence[float]], Any]
+    float32_sequence: Callable[[Sequence[float]], Any] = _numpy_float32
 
     def new(self, msgtype: str, **fields: Any) -> Any:
         return self.types[msgtype](**fields)
@@ -86,6 +93,12 @@ def seconds_to_sec_nanosec(t_s: float) -> tuple[int, int]:
 def build_time(kit: MessageKit, t_s: float) -> Any:
     sec, nanosec = seconds_to_sec_nanosec(t_s)
     return kit.new("builtin_interfaces/msg/Time", sec=sec, nanosec=nanosec)
+
+
+def build_duration(kit: MessageKit, duration_s: float) -> Any:
+    """builtin_interfaces/Duration; an unknown (infinite) or negative one is sent as 0."""
+    sec, nanosec = seconds_to_sec_nanosec(duration_s if 0.0 <= duration_s < 2.0**31 else 0.0)
+    return kit.new("builtin_interfaces/msg/Duration", sec=sec, nanosec=nanosec)
 
 
 def build_header(kit: MessageKit, t_s: float, frame_id: str) -> Any:
@@ -155,7 +168,7 @@ def _check_frame(frame_id: str, expected: str, what: str) -> None:
     if frame_id != expected:
         hint = ""
         if expected.endswith("/" + frame_id):
-            # A namespaced base's frames carry its prefix (issue 16.10: `frame_id: odom` on
+            # A namespaced base's frames carry its prefix (`frame_id: odom` sent to
             # /robot2/goal_pose). Not taken as robot2/odom: in a shared TF tree 'odom' may be
             # another base's frame.
             prefix = expected[: -len(frame_id)]
@@ -361,6 +374,56 @@ def build_joint_state(
     )
 
 
+# sensor_msgs/BatteryState constants (Jazzy): what the motor board can say of its supply.
+BATTERY_HEALTH_UNKNOWN = 0
+BATTERY_HEALTH_GOOD = 1
+BATTERY_HEALTH_DEAD = 3
+BATTERY_STATUS_UNKNOWN = 0
+BATTERY_TECHNOLOGY_UNKNOWN = 0
+
+
+def build_battery_state(
+    kit: MessageKit,
+    t_s: float,
+    voltage_v: float | None,
+    undervoltage: bool,
+    frame_id: str = "",
+    location: str = "motor board supply",
+) -> Any:
+    """sensor_msgs/BatteryState of the motor board's supply measurement (protocol v1.2).
+
+    Only the voltage is measured: current, charge, capacity, percentage and temperature are NaN
+    (the message's "unknown"); ``present`` is whether a voltage is known. Health is DEAD while
+    the board reports UNDERVOLTAGE (its motors are off), GOOD otherwise, UNKNOWN without a
+    reading.
+    """
+    nan = float("nan")
+    known = voltage_v is not None and math.isfinite(voltage_v)
+    if undervoltage:
+        health = BATTERY_HEALTH_DEAD
+    else:
+        health = BATTERY_HEALTH_GOOD if known else BATTERY_HEALTH_UNKNOWN
+    return kit.new(
+        "sensor_msgs/msg/BatteryState",
+        header=build_header(kit, t_s, frame_id),
+        voltage=float(voltage_v) if known else nan,
+        temperature=nan,
+        current=nan,
+        charge=nan,
+        capacity=nan,
+        design_capacity=nan,
+        percentage=nan,
+        power_supply_status=BATTERY_STATUS_UNKNOWN,
+        power_supply_health=health,
+        power_supply_technology=BATTERY_TECHNOLOGY_UNKNOWN,
+        present=known,
+        cell_voltage=kit.float32_sequence([]),
+        cell_temperature=kit.float32_sequence([]),
+        location=location,
+        serial_number="",
+    )
+
+
 def build_wheel_commands(kit: MessageKit, speeds_rad_s: Sequence[float]) -> Any:
     """std_msgs/Float64MultiArray of motor speeds, wheel 1..n (a velocity-group controller's)."""
     layout = kit.new("std_msgs/msg/MultiArrayLayout", dim=[], data_offset=0)
@@ -459,3 +522,41 @@ def target_status_from_msg(msg: Any) -> TargetStatus | None:
         return None
     tag = target_tag_from_header(fields.get("target", ""), msg.header)
     return TargetStatus(tag, fields["state"], fields.get("reason", ""))
+
+
+# --- actions (nav2_msgs NavigateToPose, FollowPath) ------------------------------------------
+def action_goal_tag(kind: str, header: Any, goal_uuid: Sequence[int]) -> TargetTag:
+    """An action goal's tag: its pose's or path's header, and the goal id (16 bytes) as hex,
+    which alone tells two goals with the same header apart (the CLI leaves stamps at 0)."""
+    tag = target_tag_from_header(kind, header)
+    return tag._replace(goal_id=bytes(bytearray(goal_uuid)).hex())
+
+
+def build_navigate_feedback(
+    kit: MessageKit,
+    feedback_type: Callable[..., Any],
+    t_s: float,
+    frame_id: str,
+    pose: Pose2D,
+    progress: NavigateProgress,
+) -> Any:
+    """NavigateToPose feedback: the pose the progress was computed at, times and distance."""
+    return feedback_type(
+        current_pose=build_pose_stamped(kit, t_s, frame_id, pose),
+        navigation_time=build_duration(kit, progress.navigation_time_s),
+        estimated_time_remaining=build_duration(kit, progress.estimated_time_remaining_s),
+        number_of_recoveries=0,
+        distance_remaining=float(progress.distance_remaining_m),
+    )
+
+
+def build_follow_feedback(feedback_type: Callable[..., Any], progress: FollowProgress) -> Any:
+    """FollowPath feedback: the path length left to drive (m) and the speed (m/s)."""
+    return feedback_type(
+        distance_to_goal=float(progress.distance_to_goal_m), speed=float(progress.speed_m_s)
+    )
+
+
+def action_result_fields(outcome: Outcome) -> dict[str, Any]:
+    """The fields both actions' results share (error_code is a uint16, error_msg a string)."""
+    return {"error_code": int(outcome.error_code), "error_msg": str(outcome.error_msg)}

@@ -17,10 +17,14 @@ def _float64_sequence(values: Sequence[float]) -> array.array:
     return array.array("d", values)
 
 
+def _float32_sequence(values: Sequence[float]) -> array.array:
+    return array.array("f", values)
+
+
 @cache
 def rclpy_kit() -> MessageKit:
     """Built on first use so importing this module does not import every message package."""
-    from builtin_interfaces.msg import Time
+    from builtin_interfaces.msg import Duration, Time
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
     from geometry_msgs.msg import (
         Point,
@@ -36,10 +40,11 @@ def rclpy_kit() -> MessageKit:
         Vector3Stamped,
     )
     from nav_msgs.msg import Odometry, Path
-    from sensor_msgs.msg import JointState
+    from sensor_msgs.msg import BatteryState, JointState
     from std_msgs.msg import Bool, Float64MultiArray, Header, MultiArrayLayout
 
     classes = {
+        "builtin_interfaces/msg/Duration": Duration,
         "builtin_interfaces/msg/Time": Time,
         "diagnostic_msgs/msg/DiagnosticArray": DiagnosticArray,
         "diagnostic_msgs/msg/DiagnosticStatus": DiagnosticStatus,
@@ -57,10 +62,13 @@ def rclpy_kit() -> MessageKit:
         "geometry_msgs/msg/Vector3Stamped": Vector3Stamped,
         "nav_msgs/msg/Odometry": Odometry,
         "nav_msgs/msg/Path": Path,
+        "sensor_msgs/msg/BatteryState": BatteryState,
         "sensor_msgs/msg/JointState": JointState,
         "std_msgs/msg/Bool": Bool,
         "std_msgs/msg/Float64MultiArray": Float64MultiArray,
         "std_msgs/msg/Header": Header,
         "std_msgs/msg/MultiArrayLayout": MultiArrayLayout,
     }
-    return MessageKit(types=classes, float64_sequence=_float64_sequence)
+    return MessageKit(
+        types=classes, float64_sequence=_float64_sequence, float32_sequence=_float32_sequence
+    )

@@ -7,9 +7,7 @@ table is generated from them, so names, types and QoS cannot drift apart. Names 
 
 QoS on purpose: commands and odometry reliable with small depth (the newest one matters, a stale
 queue does not); goal_reached and goal_status transient-local depth 1, so a late subscriber sees
-the latest state and only that. Subscriptions are volatile (they match both kinds of publisher),
-except send_goal's subscription to goal_reached, which is transient-local to receive the latched
-value.
+the latest state and only that. Subscriptions are volatile (they match both kinds of publisher).
 """
 
 from __future__ import annotations
@@ -36,19 +34,17 @@ STATE_QOS = QosSpec(depth=10)
 LATCHED_QOS = QosSpec(transient_local=True, depth=1)
 TARGET_QOS = QosSpec(depth=1)
 # Latched, depth 1: a late joiner (``ros2 topic echo``) gets the latest status only, not old
-# goals' statuses as if new (issue 16.6). A sender subscribes before it sends, with its own
-# queue for a burst (the replaced target's "aborted", then "accepted" right after): the
-# subscription side of STATUS_READER_QOS, volatile so it takes no history at all.
+# goals' statuses as if new. A sender that follows its own message subscribes before it sends,
+# with a queue of its own for a burst (the replaced target's "aborted", then "accepted").
 STATUS_QOS = QosSpec(transient_local=True, depth=1)
-STATUS_READER_QOS = QosSpec(depth=10)
 
 
 @dataclass(frozen=True)
 class TopicSpec:
     node: str  # which executable owns the endpoint
-    role: str  # "sub", "pub" or "srv"
+    role: str  # "sub", "pub", "srv" or "action" (an action server)
     name: str
-    msg_type: str  # pkg/msg/Name or pkg/srv/Name
+    msg_type: str  # pkg/msg/Name, pkg/srv/Name or pkg/action/Name
     qos: QosSpec | None
     description: str
 
@@ -76,10 +72,14 @@ DRIVER = "driver"
 # Absolute like /tf: diagnostic aggregators listen on /diagnostics whatever the namespace.
 DIAGNOSTICS = "/diagnostics"
 ESTOP = "~/estop"
+BATTERY_STATE = "battery_state"
 # Relative, so the controller in the same namespace hears its driver's e-stop and drops its target.
 ESTOP_STATE = "estop_state"
 RESET_ODOMETRY = "~/reset_odometry"
 SET_POSE = "~/set_pose"
+# Relative, as Nav2 names them: /navigate_to_pose, or /robot1/navigate_to_pose in a namespace.
+NAVIGATE_TO_POSE = "navigate_to_pose"
+FOLLOW_PATH = "follow_path"
 
 
 def _odometry_outputs(node: str, odom_description: str) -> tuple[TopicSpec, ...]:
@@ -122,7 +122,13 @@ def _safety_endpoints(node: str) -> tuple[TopicSpec, ...]:
             ESTOP,
             "std_srvs/srv/SetBool",
             None,
-            "true latches zero motor output until false releases it.",
+            "true latches zero motor output until false releases it"
+            + (
+                "; false also clears the board's wired e-stop once its loop is closed "
+                "(success false while it is open)."
+                if node == DRIVER
+                else "."
+            ),
         ),
         TopicSpec(
             node,
@@ -130,7 +136,12 @@ def _safety_endpoints(node: str) -> tuple[TopicSpec, ...]:
             ESTOP_STATE,
             "std_msgs/msg/Bool",
             LATCHED_QOS,
-            "Whether the e-stop is engaged (latched).",
+            "Whether the e-stop is engaged (latched)"
+            + (
+                "; also true while the board's wired e-stop holds the base."
+                if node == DRIVER
+                else "."
+            ),
         ),
         TopicSpec(
             node,
@@ -232,8 +243,26 @@ TOPICS: tuple[TopicSpec, ...] = (
         CANCEL_TARGET,
         "std_msgs/msg/Header",
         TARGET_QOS,
-        "A sender's cancel of its own goal/trajectory (the header it sent): stops only while that "
-        "one is still the active target (`send_goal --wait` on Ctrl-C).",
+        "A topic sender's cancel of its own goal/trajectory (the header it sent): stops only "
+        "while that one is still the active target.",
+    ),
+    TopicSpec(
+        CONTROLLER,
+        "action",
+        NAVIGATE_TO_POSE,
+        "nav2_msgs/action/NavigateToPose",
+        None,
+        "Go to the pose (law 15 or 16); feedback: pose, distance, elapsed and estimated time; "
+        "succeeds when reached (settled). Preempts and is preempted by any other target.",
+    ),
+    TopicSpec(
+        CONTROLLER,
+        "action",
+        FOLLOW_PATH,
+        "nav2_msgs/action/FollowPath",
+        None,
+        "Track the path with law (18), stamped or timed as on `trajectory`; feedback: distance "
+        "to the end, speed. Error codes: [Goals as actions](#goals-as-actions).",
     ),
     TopicSpec(
         CONTROLLER,
@@ -291,7 +320,18 @@ TOPICS: tuple[TopicSpec, ...] = (
         DIAGNOSTICS,
         "diagnostic_msgs/msg/DiagnosticArray",
         STATE_QOS,
-        "1 Hz: connection, loop rate, frame error rate, last board fault.",
+        "1 Hz: connection, loop rate, frame error rate, last board fault, supply voltage, "
+        "wired e-stop.",
+    ),
+    TopicSpec(
+        DRIVER,
+        "pub",
+        BATTERY_STATE,
+        "sensor_msgs/msg/BatteryState",
+        STATE_QOS,
+        "With /diagnostics: the motor board's supply voltage (protocol v1.2; NaN and "
+        "`present` false while unknown); health DEAD under UNDERVOLTAGE. Only the voltage "
+        "is measured.",
     ),
     *_safety_endpoints(DRIVER),
 )
@@ -299,7 +339,7 @@ TOPICS: tuple[TopicSpec, ...] = (
 
 def markdown_table(topics: tuple[TopicSpec, ...] = TOPICS) -> str:
     """The topic table the README shows (generated: a test compares it with the file)."""
-    roles = {"sub": "subscribes", "pub": "publishes", "srv": "service"}
+    roles = {"sub": "subscribes", "pub": "publishes", "srv": "service", "action": "action"}
     rows = ["| node | role | name | type | QoS | description |", "|---|---|---|---|---|---|"]
     for t in topics:
         qos = t.qos.describe() if t.qos else ""
