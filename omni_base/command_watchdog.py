@@ -8,7 +8,8 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
-from omni_base.supervision import Arrival, Log
+from omni_base.input_age import Arrival
+from omni_base.supervision import Log
 
 
 class CommandWatchdog:

@@ -8,6 +8,7 @@ import pytest
 
 from omni_base.command_watchdog import CommandWatchdog
 from omni_base.control import ControllerConfig, PoseController
+from omni_base.input_age import StampGuard
 from omni_base.kinematics import BaseGeometry, Pose2D, Velocity2D
 from omni_base.sim.simulation import IdealPlant
 from omni_base.supervision import (
@@ -19,7 +20,6 @@ from omni_base.supervision import (
     REJECTED,
     ControllerSupervisor,
     Mode,
-    StampGuard,
     SupervisorConfig,
     TargetStatus,
     TargetTag,
