@@ -6,7 +6,9 @@ controller plan with speeds the motors cannot make: the board's loop saturates a
 base falls behind the plan and the pose loop's integral winds against it. From the fitted plants
 (``omni_base.wheel_plant``) this module gives
 
-- each wheel's top speed at the present supply: K·(1 − u_c), full duty against Coulomb friction;
+- each wheel's top speed at the present supply: K·(u_max − u_c), full PWM against Coulomb
+  friction, u_max the loop duty that gives full PWM (1, or less on a board that scales its duty
+  to a nominal supply above the present one: ``full_pwm_duty``);
 - the weak wheel: the one that differs from the others (lower top speed or gain, higher
   friction, another time constant), with what differs;
 - the safe limit: ``SPEED_MARGIN`` of the slowest wheel's top speed, so the loop keeps duty in
@@ -53,6 +55,7 @@ class WheelComparison:
     weak: int | None  # index of the wheel that differs from the others (None: they agree)
     differences: tuple[str, ...]  # what differs about the weak wheel
     margin: float
+    max_duty: float = 1.0  # the loop duty at full PWM the top speeds are taken at
 
     @property
     def safe_max_wheel_speed_rad_s(self) -> float:
@@ -62,7 +65,7 @@ class WheelComparison:
         """What tune prints about them."""
         top = self.top_speeds_rad_s[self.slowest]
         out = [
-            "top speed at this supply (full duty): "
+            "top speed at this supply (full PWM): "
             + ", ".join(f"{n} {v:.2f}" for n, v in zip(self.names, self.top_speeds_rad_s))
             + f" rad/s; the slowest, {self.names[self.slowest]}, sets the speed limit: "
             f"max_wheel_speed_rad_s {self.safe_max_wheel_speed_rad_s:g} ({self.margin:.0%} of "
@@ -86,13 +89,33 @@ def safe_speed_limit(top_speed_rad_s: float, margin: float = SPEED_MARGIN) -> fl
     return round(max(steps, 1) * LIMIT_STEP_RAD_S, 6)
 
 
+def full_pwm_duty(supply_v: float | None, nominal_v: float | None) -> float:
+    """The loop duty at which the PWM is full: 1, or supply/nominal on a board that scales its
+    duty by nominal/measured (compensation) while the supply is below its nominal.
+
+    With compensation the fitted K is per unit of loop duty at the nominal supply (the board
+    turned each duty into the voltage it stands for), so the motors reach full voltage at a loop
+    duty of supply/nominal; above the nominal the loop saturates first (at 1). Without it
+    (``nominal_v`` None or 0, or no measurement yet) K is at the supply the steps ran at: 1.
+    """
+    if not supply_v or not nominal_v or supply_v <= 0.0 or nominal_v <= 0.0:
+        return 1.0
+    return min(1.0, supply_v / nominal_v)
+
+
 def compare_wheels(
-    plants: Sequence[WheelPlant], names: Sequence[str], margin: float = SPEED_MARGIN
+    plants: Sequence[WheelPlant],
+    names: Sequence[str],
+    margin: float = SPEED_MARGIN,
+    max_duty: float = 1.0,
 ) -> WheelComparison:
-    """Top speeds, the slowest wheel and the weak one (that differs from the others' median)."""
+    """Top speeds (at loop duty ``max_duty``: ``full_pwm_duty``), the slowest wheel and the weak
+    one (that differs from the others' median)."""
     if not plants or len(plants) != len(names):
         raise ValueError("one name per plant, and at least one plant")
-    top = tuple(pl.top_speed_rad_s() for pl in plants)
+    if not 0.0 < max_duty <= 1.0:
+        raise ValueError(f"max_duty must be in (0, 1], got {max_duty!r}")
+    top = tuple(pl.top_speed_rad_s(max_duty) for pl in plants)
     slowest = int(np.argmin(top))
     weak: int | None = None
     worst_score = 0.0
@@ -101,18 +124,20 @@ def compare_wheels(
         others = [q for j, q in enumerate(plants) if j != i]
         if not others:
             break
-        found, score = _differences(pl, others)
+        found, score = _differences(pl, others, max_duty)
         if found and score > worst_score:
             weak, worst_score, differences = i, score, tuple(found)
-    return WheelComparison(tuple(names), top, slowest, weak, differences, margin)
+    return WheelComparison(tuple(names), top, slowest, weak, differences, margin, max_duty)
 
 
-def _differences(plant: WheelPlant, others: Sequence[WheelPlant]) -> tuple[list[str], float]:
+def _differences(
+    plant: WheelPlant, others: Sequence[WheelPlant], max_duty: float
+) -> tuple[list[str], float]:
     """What sets ``plant`` apart from the median of ``others``, and by how much in all."""
     found: list[str] = []
     score = 0.0
-    top = plant.top_speed_rad_s()
-    top_o = float(np.median([q.top_speed_rad_s() for q in others]))
+    top = plant.top_speed_rad_s(max_duty)
+    top_o = float(np.median([q.top_speed_rad_s(max_duty) for q in others]))
     if top < (1.0 - _TOP_SPEED_SHORT) * top_o:
         found.append(f"top speed {top:.2f} rad/s (the others {top_o:.2f})")
         score += (top_o - top) / top_o / _TOP_SPEED_SHORT

@@ -500,3 +500,28 @@ def test_tune_on_the_twin_refuses_naming_a_stalled_wheel(tmp_path: Path) -> None
     assert not report.ok
     assert report.refused.startswith("wheel 2 did not turn in wheel 1's step (duty -0.200")
     assert gains_after is not None and gains_after.gains == (0.0333, 0.02, 0.5)
+
+
+def test_the_top_speed_is_at_the_supply_the_board_measures(tmp_path: Path) -> None:
+    """The twin on a battery at 60 % (11.4 V): the firmware scales its duty to 12 V, so the
+    fitted K is the one at 12 V and the PWM is full at a loop duty of 11.4/12; tune's top speed
+    is the model's at the measured supply within 1.5 % (K·(1 − u_c) alone would be 6 % high)."""
+    from omni_base.sim.battery import BatteryConfig
+    from omni_base.sim.dynamics import DynamicPlantConfig
+
+    config = DynamicPlantConfig()
+    battery = BatteryConfig(initial_charge=0.6)
+    board = firmware_board(tmp_path, plant="dynamic", plant_config=config, battery=battery)
+    try:
+        report, lines, _gains = run(board, dataclasses.replace(FAST, wheels=(0,)))
+    finally:
+        board.close()
+    assert report.ok, report.refused
+    assert report.supply_v == pytest.approx(11.4, abs=0.1)
+    top = report.comparison.top_speeds_rad_s[0]
+    assert report.comparison.max_duty == pytest.approx(report.supply_v / 12.0, abs=1e-9)
+    assert top == pytest.approx(config.steady_wheel_speed_rad_s(report.supply_v), rel=0.015)
+    assert any(
+        line.startswith("supply 11.") and "full PWM at a loop duty of 0.95" in line
+        for line in lines
+    )

@@ -202,3 +202,21 @@ def test_the_bandwidth_reported_is_the_slowest_wheel_s() -> None:
     # kff on the mean gain; kp and ki on the lowest gain and the longest τ
     assert placement.gains.kff == pytest.approx(1.0 / (80.0 / 3.0), abs=1e-4)
     assert placement.gains.ki == pytest.approx(12.0**2 * 0.53 / 20.0, abs=1e-4)
+
+
+def test_the_top_speed_follows_the_supply_a_compensating_board_measures() -> None:
+    """A board scaling its duty to 12 V: at 11.4 V measured the PWM is full at a loop duty of
+    0.95, so the top speed is K·(0.95 − u_c); at 12.6 V the loop saturates first (1); a board
+    that does not measure (no nominal, no reading yet) gives 1."""
+    from omni_base.wheel_limits import full_pwm_duty
+
+    assert full_pwm_duty(11.4, 12.0) == pytest.approx(0.95)
+    assert full_pwm_duty(12.6, 12.0) == 1.0
+    assert full_pwm_duty(None, 12.0) == full_pwm_duty(11.0, None) == full_pwm_duty(11.0, 0.0) == 1.0
+    plant = WheelPlant(30.0, 0.53, 0.04, 0.07)
+    low = compare_wheels([plant] * 3, NAMES, max_duty=0.95)
+    assert low.top_speeds_rad_s[0] == pytest.approx(30.0 * (0.95 - 0.04))
+    assert low.safe_max_wheel_speed_rad_s == safe_speed_limit(30.0 * 0.91) == 21.8
+    assert compare_wheels([plant] * 3, NAMES).safe_max_wheel_speed_rad_s == 23.0
+    with pytest.raises(ValueError, match="max_duty"):
+        compare_wheels([plant], NAMES[:1], max_duty=0.0)

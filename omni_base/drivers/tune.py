@@ -71,6 +71,7 @@ from omni_base.velocity_loop import VelocityLoopGains
 from omni_base.wheel_limits import (
     WheelComparison,
     compare_wheels,
+    full_pwm_duty,
     place_on_wheels,
     placement_lines,
     speed_limit_warnings,
@@ -100,6 +101,7 @@ class TuneReport:
     meets_cascade: bool = True  # every wheel's loop carries the controller's K_p
     natural_frequency_rad_s: float = 0.0  # the ω_n placed at (tune; raised for the rule)
     warnings: list[str] = field(default_factory=list)  # done, but the user must act
+    supply_v: float | None = None  # the board's supply reading after the steps (v1.2)
     lines: list[str] = field(default_factory=list)
 
     @property
@@ -138,6 +140,33 @@ def _connect(link: Link, report: TuneReport, cfg: TuneConfig, emit: Callable[[st
     return True
 
 
+def supply_reading(backend: SerialBackend) -> tuple[float, str]:
+    """The loop duty at full PWM (``full_pwm_duty``) from the board's supply reading and the
+    nominal it scales its duty to (protocol v1.2), and the line tune prints about it."""
+    info = backend.board_info
+    nominal_mv = None if info is None else info.supply_nominal_mv
+    supply_v = backend.supply_v
+    if not nominal_mv:
+        return 1.0, (
+            "supply: the board does not scale its duty to a measured supply, so the top speeds "
+            "below are at the supply the steps ran at (a lower battery lowers them in proportion)"
+        )
+    nominal_v = nominal_mv / 1000.0
+    if not supply_v:
+        return 1.0, f"supply: not measured yet; top speeds as at the nominal {nominal_v:.2f} V"
+    max_duty = full_pwm_duty(supply_v, nominal_v)
+    if max_duty < 1.0:
+        return max_duty, (
+            f"supply {supply_v:.2f} V, below the {nominal_v:.2f} V the board scales its duty to: "
+            f"full PWM at a loop duty of {max_duty:.3f}, so the top speeds below are at "
+            f"{supply_v:.2f} V (a charged battery reaches up to those at {nominal_v:.2f} V)"
+        )
+    return 1.0, (
+        f"supply {supply_v:.2f} V, the board scales its duty to {nominal_v:.2f} V: its loop "
+        f"saturates before the PWM, so the top speeds below are those at {nominal_v:.2f} V"
+    )
+
+
 def run_tune(
     backend: SerialBackend,
     geometry: BaseGeometry,
@@ -171,7 +200,10 @@ def run_tune(
         report.wheels = identify(link, geometry, cfg, emit, cfg.wheels)
         plants = [w.plant for w in report.wheels if w.plant is not None]
         names = [f"wheel {w.wheel + 1}" for w in report.wheels]
-        report.comparison = compare_wheels(plants, names, cfg.speed_margin)
+        max_duty, supply_line = supply_reading(backend)
+        emit(supply_line)
+        report.supply_v = backend.supply_v
+        report.comparison = compare_wheels(plants, names, cfg.speed_margin, max_duty)
         for line in report.comparison.lines():
             emit(line)
         if check_kp is not None:

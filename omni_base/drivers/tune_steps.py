@@ -350,6 +350,6 @@ def identify(
         emit(
             f"wheel {wheel + 1}: K {pl.gain_rad_s_per_duty:.2f} rad/s per duty, τ "
             f"{pl.time_constant_s * 1000:.0f} ms, Coulomb {pl.coulomb_duty:.1%} duty, breakaway "
-            f"{pl.breakaway_duty:.1%} duty; top speed {pl.top_speed_rad_s():.2f} rad/s at full duty"
+            f"{pl.breakaway_duty:.1%} duty"
         )
     return results
