@@ -18,8 +18,9 @@ The procedure (docs/calibration-and-tuning.md), through the protocol alone:
    refuse with the reason when the data cannot determine it (no motion, saturation, an encoder
    that disagrees, time constants that disagree, a driven wheel that did not turn: stalled);
 5. compare the wheels (``omni_base.wheel_limits``): each one's top speed at this supply
-   (K·(1 − u_c), full duty), the weak wheel and what sets it apart, and the safe speed limit
-   (``SPEED_MARGIN`` of the slowest top speed); warn where ``max_wheel_speed_rad_s`` is above it;
+   (K·(u_max − u_c) at full PWM, ``supply_reading``), the weak wheel and what sets it apart, and
+   the safe speed limit (``SPEED_MARGIN`` of the slowest top speed); warn where
+   ``max_wheel_speed_rad_s`` is above it;
 6. place the gains (D10, kp and ki on the slowest wheel, kff on the mean gain: one set serves
    all three) so that every wheel's loop carries the controller's K_p (the cascade rule; ω_n
    raised if needed, or said that it cannot), apply them, verify with a closed-loop speed step
