@@ -60,6 +60,16 @@ sim_driver:
     twist_covariance_diagonal: [0.001, 0.001, 1000000.0, 1000000.0, 1000000.0, 0.01]
     wheel_joint_names: [wheel_1_joint, wheel_2_joint, wheel_3_joint]
     velocity_window_s: 0.1          # encoder speed estimate window
+    odometry_heading_source: wheels # wheels (as without a gyro) or gyro (the simulated gyro's heading)
+    imu_frame_id: imu_link          # frame of the imu topic (a URDF link on base_link)
+    imu_xyz_m: [0.0, 0.0, 0.03]     # imu_link in base_link (m): the plate's centre
+    imu_yaw_deg: 0.0
+    gyro_noise_density_deg_s_rt_hz: 0.005    # the part's datasheet figures (estimator and simulated part)
+    gyro_bias_random_walk_deg_s_rt_s: 0.0003
+    gyro_range_deg_s: 500.0
+    gyro_scale_correction: 1.0
+    sim_gyro_offset_deg_s: 0.5      # the simulated part's own offset at start ...
+    sim_gyro_scale_error: 0.0       # ... and scale error
 
 driver:
   ros__parameters:
@@ -78,6 +88,14 @@ driver:
     serial.velocity_loop.kff: 0.0318       # board wheel loop (D10 on the reference base); `ros2 run omni_base tune --save` writes yours
     serial.velocity_loop.kp: 0.2575
     serial.velocity_loop.ki: 2.4871
+    odometry_heading_source: wheels # gyro: the board's gyro turns the wheels' translation (v1.2 boards)
+    imu_frame_id: imu_link
+    imu_xyz_m: [0.0, 0.0, 0.03]     # where the board's IMU sits on base_link (m)
+    imu_yaw_deg: 0.0
+    gyro_noise_density_deg_s_rt_hz: 0.005    # from the gyro's datasheet
+    gyro_bias_random_walk_deg_s_rt_s: 0.0003
+    gyro_range_deg_s: 500.0
+    gyro_scale_correction: 1.0      # 1/(1 + scale error), from turning the base N times
     daq.port_device: /dev/port      # needs root or CAP_SYS_RAWIO
     daq.dac_base_address: 53248     # 0xD000: PIO-DA9 I/O base (see lspci -v)
     daq.dac_bits: 12

@@ -34,6 +34,8 @@ from omni_base.angles import wrap_angle as _wrap
 
 IMU_FRAME_ID = "imu_link"
 GRAVITY_M_S2 = 9.80665  # standard gravity: a level accelerometer at rest reads +g on z (REP-145)
+# A consumer MEMS accelerometer's noise density, 400 µg/√Hz: published as its variance.
+ACCEL_NOISE_DENSITY_M_S2_RT_HZ = 400e-6 * GRAVITY_M_S2
 
 
 def _positive(name: str, value: float) -> float:

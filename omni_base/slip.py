@@ -47,6 +47,17 @@ class SlipEpisode(NamedTuple):
     heading_error_rad: float
     ongoing: bool
 
+    def describe(self) -> str:
+        """One log line: ``slip (spin) for 0.32 s: the wheels turned 3.1° more than the base``."""
+        error = math.degrees(self.heading_error_rad)
+        what = "more" if self.kind == SPIN else "less"
+        turn = "?" if math.isnan(error) else f"{abs(error):.1f}°"
+        return (
+            f"slip ({self.kind}) for {self.duration_s:.2f} s from t = {self.start_t_s:.2f} s: "
+            f"the wheels turned {turn} {what} than the base (peak "
+            f"{math.degrees(self.peak_rate_error_rad_s):.1f} °/s apart)"
+        )
+
 
 @dataclass
 class _Running:

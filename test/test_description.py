@@ -14,6 +14,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
+from omni_base.gyro import IMU_FRAME_ID
 from omni_base.kinematics import BaseGeometry
 from omni_base.nodes.plumbing import parameter_spec as ps
 from omni_base.tools.description import (
@@ -67,7 +68,9 @@ def test_check_urdf_accepts_the_description(layout, tmp_path):
     assert out.returncode == 0, out.stdout + out.stderr
     assert f"root Link: {ROOT_LINK} has 1 child(ren)" in out.stdout
     assert f"child(1):  {BODY_LINK}" in out.stdout
-    assert f"child({geometry.n_wheels}):  wheel_{geometry.n_wheels}_link" in out.stdout
+    # base_link's children: the wheels and the IMU (check_urdf's order is its map's).
+    children = {line.split(":")[1].strip() for line in out.stdout.splitlines()[4:]}
+    assert children == {*(f"wheel_{i + 1}_link" for i in range(geometry.n_wheels)), IMU_FRAME_ID}
 
 
 @pytest.mark.parametrize("layout", sorted(LAYOUTS))
@@ -112,7 +115,7 @@ def test_positive_joint_velocity_drives_the_base_along_the_motor_direction_of_eq
 def test_base_link_sits_at_axle_height_on_the_footprint():
     urdf = robot_description(PAPER, joint_names(3))
     fixed = [j for j in ET.fromstring(urdf).iter("joint") if j.get("type") == "fixed"]
-    assert len(fixed) == 1
+    assert [j.get("name") for j in fixed] == [f"{BODY_LINK}_joint", f"{IMU_FRAME_ID}_joint"]
     assert fixed[0].find("parent").get("link") == ROOT_LINK
     assert fixed[0].find("child").get("link") == BODY_LINK
     np.testing.assert_allclose(floats(fixed[0].find("origin").get("xyz")), [0, 0, 0.05])
@@ -158,6 +161,29 @@ def test_inconsistent_names_are_refused(kwargs, match):
     names = args.pop("joint_names")
     with pytest.raises(ValueError, match=match):
         robot_description(PAPER, names, **args)
+
+
+def test_imu_link_is_fixed_on_base_link_where_the_parameters_put_it(tmp_path):
+    """Default: the plate's centre, 3 cm above base_link (ImuMounting); a params file moves
+    and yaws it, and names it (imu_frame_id)."""
+    joint = ET.fromstring(description_from_params_file(None)).find(
+        f"joint[@name='{IMU_FRAME_ID}_joint']"
+    )
+    assert joint.find("parent").get("link") == BODY_LINK
+    assert joint.find("child").get("link") == IMU_FRAME_ID
+    np.testing.assert_allclose(floats(joint.find("origin").get("xyz")), [0.0, 0.0, 0.03])
+    path = tmp_path / "imu.yaml"
+    path.write_text(
+        "sim_driver:\n  ros__parameters:\n    imu_frame_id: gyro_board\n"
+        "    imu_xyz_m: [0.1, -0.05, 0.04]\n    imu_yaw_deg: 90.0\n",
+        encoding="utf-8",
+    )
+    urdf = ET.fromstring(description_from_params_file(str(path)))
+    joint = urdf.find("joint[@name='gyro_board_joint']")
+    np.testing.assert_allclose(floats(joint.find("origin").get("xyz")), [0.1, -0.05, 0.04])
+    np.testing.assert_allclose(floats(joint.find("origin").get("rpy")), [0, 0, math.pi / 2])
+    with pytest.raises(ValueError, match="collides"):
+        robot_description(PAPER, joint_names(3), imu_link="wheel_2_link")
 
 
 def test_the_params_file_and_the_defaults_give_the_nodes_names():

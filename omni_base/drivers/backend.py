@@ -10,7 +10,9 @@ from __future__ import annotations
 import enum
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import NamedTuple, Protocol
+from typing import NamedTuple, Protocol, runtime_checkable
+
+from omni_base.gyro import ImuSample
 
 
 class LinkState(enum.Enum):
@@ -66,3 +68,12 @@ class MotorBackend(Protocol):
     def status(self) -> BackendStatus: ...
 
     def close(self) -> None: ...
+
+
+@runtime_checkable
+class ImuSource(Protocol):
+    """A backend whose board also sends IMU samples (protocol v1.2): ``BaseDriver.update``
+    polls it before the encoder samples. ``t_s`` of each sample is on the clock of
+    ``EncoderSample.t_s``; ``epoch`` changes when the board restarted."""
+
+    def poll_imu(self, now_s: float) -> list[ImuSample]: ...

@@ -4,6 +4,13 @@ Wheel commands in (host watchdog, direction-keeping speed limit, latching e-stop
 out of the backend into the core's ``WheelOdometry`` (counter wrap, board reboots), diagnostics as
 plain data. No rclpy: the node converts.
 
+The gyro (protocol v1.2 boards): each board IMU sample goes to ``add_imu_sample`` (as an
+``omni_base.gyro.ImuSample`` on the monotonic clock, like ``EncoderSample.t_s``), which feeds
+the core's ``GyroOdometry``; a backend with a ``poll_imu(now_s)`` method (``ImuSource``) is
+polled for them in ``update``, before its encoder samples. ``odometry_output`` is what the node
+publishes: the wheels' estimate exactly as without a gyro unless the heading source is ``gyro``
+and a sample has arrived.
+
 Two clocks: ``now_s`` is the node's clock (ROS time: it may step, with NTP or a fixed RTC) and
 ``mono_s`` a monotonic one (``time.monotonic()``). Everything that measures an interval (command
 age, link and handshake timeouts, the board-clock mapping, odometry sample times) runs on
@@ -19,9 +26,12 @@ from dataclasses import dataclass
 
 from omni_base.command_watchdog import CommandWatchdog
 from omni_base.control import limit_wheel_speeds
-from omni_base.drivers.backend import BackendStatus, LinkState, MotorBackend
+from omni_base.drivers.backend import BackendStatus, ImuSource, LinkState, MotorBackend
+from omni_base.gyro import GyroReading, ImuSample
+from omni_base.gyro_odometry import WHEELS, AidedEstimate, GyroOdometry, GyroOdometryConfig
 from omni_base.kinematics import BaseGeometry, Pose2D, Velocity2D
 from omni_base.odometry import EncoderConfig, OdometryEstimate, WheelOdometry
+from omni_base.slip import SlipEpisode
 
 # diagnostic_msgs/DiagnosticStatus levels, as plain ints.
 OK, WARN, ERROR = 0, 1, 2
@@ -64,6 +74,7 @@ class BaseDriver:
         encoder: EncoderConfig | None = None,
         config: DriverConfig | None = None,
         pose: Pose2D = ORIGIN,
+        heading: GyroOdometryConfig | None = None,
     ) -> None:
         self.backend = backend
         self.geometry = geometry
@@ -78,6 +89,12 @@ class BaseDriver:
         self.odometry = WheelOdometry(
             geometry, self.encoder, self.config.velocity_window_s, pose=pose
         )
+        # Always there: without IMU samples it only mirrors the wheels (odometry_output).
+        self.heading = GyroOdometry(geometry, self.encoder, heading, pose)
+        self._imu_readings: list[GyroReading] = []
+        self._rejected_imu = 0
+        self._slip_episodes = 0
+        self._slips: list[SlipEpisode] = []
         self._watchdog = CommandWatchdog(self._n, self.config.command_timeout_s)
         # Set when the host watchdog fires (silence: the normal end of a motion); the node logs it.
         self.last_warning: str | None = None
@@ -145,6 +162,30 @@ class BaseDriver:
     def reset_odometry(self, pose: Pose2D = ORIGIN) -> None:
         """Set the odometry pose (default: the origin); wheel-angle history is kept."""
         self.odometry.reset(pose)
+        self.heading.reset(pose)
+
+    def add_imu_sample(self, sample: ImuSample) -> GyroReading | None:
+        """One IMU sample from the board (``t_s`` on the monotonic clock of the encoder
+        samples). Returns the corrected reading, or None when the sample was rejected (not
+        after the last one, non-finite: counted in the diagnostics)."""
+        try:
+            reading = self.heading.add_imu(sample)
+        except ValueError:
+            self._rejected_imu += 1
+            return None
+        self._imu_readings.append(reading)
+        return reading
+
+    def take_slip_episodes(self) -> list[SlipEpisode]:
+        """The slip episodes that ended since the last call (for the node's log)."""
+        slips, self._slips = self._slips, []
+        return slips
+
+    def take_imu_readings(self) -> list[GyroReading]:
+        """The corrected IMU readings since the last call, stamped on the node clock."""
+        readings, self._imu_readings = self._imu_readings, []
+        offset = self._node_minus_mono_s
+        return [r._replace(t_s=r.t_s + offset) for r in readings] if offset else readings
 
     # --- the timer -----------------------------------------------------------------------------
     def update(self, now_s: float, mono_s: float | None = None) -> OdometryEstimate | None:
@@ -152,6 +193,10 @@ class BaseDriver:
         now_s = self._clock(now_s, mono_s)
         self._updates += 1
         estimate = None
+        if isinstance(self.backend, ImuSource):
+            for imu_sample in self.backend.poll_imu(now_s):
+                self.add_imu_sample(imu_sample)
+        commanded = any(v != 0.0 for v in self._output)
         for sample in self.backend.poll(now_s):
             if sample.epoch != self._epoch:
                 if self._epoch is not None:
@@ -166,6 +211,10 @@ class BaseDriver:
                 estimate = self.odometry.update(sample.t_s, sample.raw_counts)
             except (TypeError, ValueError):
                 self._stale_samples += 1
+                continue
+            ended = self.heading.update(estimate, commanded).ended
+            self._slip_episodes += len(ended)
+            self._slips.extend(ended)
         self._output = self._compute_output(now_s)
         self.backend.write_wheel_speeds(self._output, now_s)
         return None if estimate is None else self._to_node_time(estimate)
@@ -230,6 +279,25 @@ class BaseDriver:
             return estimate._replace(body_twist=Velocity2D(0.0, 0.0, 0.0), wheel_speeds_rad_s=zero)
         return estimate
 
+    def odometry_output(self) -> tuple[OdometryEstimate, AidedEstimate | None] | None:
+        """What the node publishes: ``(estimate, None)``, the wheels' ``estimate`` exactly as
+        without a gyro, unless the heading source is ``gyro`` and an IMU sample has arrived:
+        then the gyro-aided estimate and its model (for the covariance). None before any."""
+        wheels = self.estimate
+        aided = self.heading.estimate
+        if (
+            wheels is None
+            or aided is None
+            or self.heading.heading_source == WHEELS
+            or not self.heading.has_gyro
+        ):
+            return None if wheels is None else (wheels, None)
+        out = self._to_node_time(aided.odometry)
+        if not self.connected:
+            zero = (0.0,) * self._n
+            out = out._replace(body_twist=Velocity2D(0.0, 0.0, 0.0), wheel_speeds_rad_s=zero)
+        return out, aided
+
     def diagnostics(self, now_s: float, mono_s: float | None = None) -> DriverDiagnostics:
         """Connection, loop rate, frame error rate, last board fault (rates since the last call)."""
         now_s = now_s if mono_s is None else mono_s
@@ -273,6 +341,18 @@ class BaseDriver:
             "stale_samples": str(self._stale_samples),
             "output_rad_s": " ".join(f"{v:.3f}" for v in self._output),
         }
+        if self.heading.has_gyro:
+            aided = self.heading.estimate
+            offset_deg_s = math.degrees(self.heading.gyro.filter.offset_rad_s)
+            values.update(
+                {
+                    "heading_source": self.heading.heading_source,
+                    "gyro_offset_deg_s": f"{offset_deg_s:.4f}",
+                    "rejected_imu_samples": str(self._rejected_imu),
+                    "slip_episodes": str(self._slip_episodes),
+                    "slipping": str(aided is not None and aided.slip is not None).lower(),
+                }
+            )
         values.update(status.details)
         return DriverDiagnostics(level, message, values)
 

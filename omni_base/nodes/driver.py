@@ -1,7 +1,9 @@
 """driver node: the real base (serial board or DA card) behind the same topics as sim_driver.
 
 wheel_commands in → ``BaseDriver`` (host watchdog, speed limit, e-stop) → backend; encoder samples
-→ ``WheelOdometry`` → ``OdometryOutput`` (odom, /tf, joint_states, exactly as sim_driver).
+→ ``WheelOdometry`` → ``OdometryOutput`` (odom, /tf, joint_states, exactly as sim_driver). A
+board that sends IMU samples (protocol v1.2) feeds ``GyroOdometry`` (``imu`` topic, and the heading
+with ``odometry_heading_source: gyro``); without them the output is the wheels' as before.
 ``/diagnostics`` at 1 Hz: connection, loop rate, frame error rate, last board fault.
 
 Services: ``~/estop`` (std_srvs/SetBool: true latches zero output, false releases),
@@ -39,6 +41,7 @@ from omni_base.nodes.plumbing.driver_parameters import (
     driver_config_from_values,
     serial_config_from_values,
 )
+from omni_base.nodes.plumbing.heading_parameters import heading_config_from_values
 from omni_base.nodes.plumbing.odometry_output import OdometryOutput
 from omni_base.nodes.plumbing.parameter_spec import (
     encoder_from_values,
@@ -64,6 +67,7 @@ def validate_driver_values(values: Mapping[str, Any]) -> None:
     geometry = geometry_from_values(values)
     encoder_from_values(values)
     driver_config_from_values(values)
+    heading_config_from_values(values)
     OdometryOutput.validate(values, geometry.n_wheels)
     check_backend_values(values)  # backend config and cross-field rules, also on live sets
 
@@ -90,7 +94,11 @@ class DriverNode(Node):
             hardware_id = str(values["daq.port_device"])
         self._hardware_id = hardware_id
         self._driver = BaseDriver(
-            backend, geometry, encoder_from_values(values), driver_config_from_values(values)
+            backend,
+            geometry,
+            encoder_from_values(values),
+            driver_config_from_values(values),
+            heading=heading_config_from_values(values),
         )
         self._output = OdometryOutput(self, values, self._n)
         self.create_subscription(
@@ -142,8 +150,15 @@ class DriverNode(Node):
         silent, self._driver.last_warning = self._driver.last_warning, None
         if silent is not None:  # the host watchdog: an idle controller is silent by design
             self.get_logger().info(silent)
+        for reading in self._driver.take_imu_readings():
+            self._output.publish_imu(reading, reading.t_s)
+        for episode in self._driver.take_slip_episodes():
+            self.get_logger().info(episode.describe(), throttle_duration_sec=1.0)
         if estimate is not None:
-            self._output.publish(self._driver.estimate)
+            # Without IMU samples (or with the wheels as heading source) this is the wheels'
+            # estimate and None: odom with the parameters' covariance, as before the gyro.
+            published, aided = self._driver.odometry_output()
+            self._output.publish(published, aided)
 
     @fail_safe
     def _on_diagnostics(self) -> None:
@@ -176,10 +191,13 @@ class DriverNode(Node):
         self._driver.stop_now(self._now_s(), time.monotonic())
 
     def _apply_parameters(self, values: Mapping[str, Any], changed: frozenset[str]) -> None:
-        """command_timeout_s, max_wheel_speed_rad_s and the odometry output apply live."""
+        """command_timeout_s, max_wheel_speed_rad_s, the odometry output and
+        odometry_heading_source apply live."""
         self._driver.set_command_timeout(float(values["command_timeout_s"]))
         self._driver.set_max_wheel_speed(float(values["max_wheel_speed_rad_s"]))
         self._output.configure(values)
+        if "odometry_heading_source" in changed:
+            self._driver.heading.set_heading_source(str(values["odometry_heading_source"]))
 
     def destroy_node(self) -> None:
         try:

@@ -2,7 +2,10 @@
 
 wheel_commands in; at ``rate_hz`` the plant (``plant``: ideal, realistic or dynamic) steps, its
 encoder counts go through the core's ``WheelOdometry`` and ``OdometryOutput`` publishes odom, /tf
-and joint_states (exactly what the hardware driver publishes). ``~/ground_truth`` carries the
+and joint_states (exactly what the hardware driver publishes). A simulated gyro
+(``omni_base.sim.imu_model``: the plant's true yaw rate with the part's offset, walk, noise and
+16-bit output) feeds the core's ``GyroOdometry`` and the ``imu`` topic, so
+``odometry_heading_source: gyro`` works here as on a v1.2 board. ``~/ground_truth`` carries the
 plant's true pose for evaluation.
 Commands older than ``command_timeout_s`` (on the node clock or on a steady one) stop the wheels
 (``CommandWatchdog``). The hardware driver's safety endpoints exist here too (``~/estop``,
@@ -22,9 +25,14 @@ from std_msgs.msg import Float64MultiArray
 
 from omni_base.angles import wrap_angle
 from omni_base.command_watchdog import CommandWatchdog
+from omni_base.gyro_odometry import GYRO, GyroOdometry
 from omni_base.kinematics import Pose2D
 from omni_base.nodes.plumbing import conversions as cv
 from omni_base.nodes.plumbing import topics
+from omni_base.nodes.plumbing.heading_parameters import (
+    heading_config_from_values,
+    sim_imu_config_from_values,
+)
 from omni_base.nodes.plumbing.odometry_output import OdometryOutput
 from omni_base.nodes.plumbing.parameter_spec import (
     SIM_DRIVER_NODE_PARAMS,
@@ -41,6 +49,7 @@ from omni_base.nodes.plumbing.runtime import fail_safe, spin_node
 from omni_base.nodes.plumbing.safety_endpoints import SafetyEndpoints
 from omni_base.nodes.plumbing.usage import node_usage
 from omni_base.odometry import WheelOdometry
+from omni_base.sim.imu_model import SimulatedImu
 from omni_base.sim.simulation import make_plant
 
 CLOCK_CHECK_S = 2.0  # how long use_sim_time may wait for a /clock before the driver says so
@@ -51,6 +60,8 @@ def validate_sim_driver_values(values: Mapping[str, Any]) -> None:
     encoder_from_values(values)
     plant_config_from_values(values)
     initial_pose_from_values(values)
+    heading_config_from_values(values)
+    sim_imu_config_from_values(values)
     OdometryOutput.validate(values, geometry.n_wheels)
 
 
@@ -72,6 +83,10 @@ class SimDriverNode(Node):
         self._odometry = WheelOdometry(
             geometry, encoder_from_values(values), float(values["velocity_window_s"]), pose
         )
+        self._heading = GyroOdometry(
+            geometry, encoder_from_values(values), heading_config_from_values(values), pose
+        )
+        self._imu = SimulatedImu(sim_imu_config_from_values(values))
         self._watchdog = CommandWatchdog(self._n, float(values["command_timeout_s"]))
         self._output = OdometryOutput(self, values, self._n)
         self._frames = frames_from_values(values)
@@ -125,6 +140,7 @@ class SimDriverNode(Node):
 
     def _set_pose(self, pose: Pose2D) -> None:
         self._odometry.reset(pose)
+        self._heading.reset(pose)
 
     @fail_safe
     def _on_timer(self) -> None:
@@ -156,6 +172,8 @@ class SimDriverNode(Node):
                 "the same pose on the new timeline"
             )
             self._odometry.restart_timeline(now_s)
+            self._heading.restart_timeline(now_s)
+            self._imu.restart(now_s, self._plant.pose)
             self._last_step_s = now_s
             return
         if last is not None and now_s <= last:
@@ -169,8 +187,17 @@ class SimDriverNode(Node):
         if last is not None:
             # A late timer integrates the real elapsed time, capped so a long stall is no jump.
             self._plant.step(speeds, min(now_s - last, 5.0 * self._period_s))
+        sample = self._imu.sample(now_s, self._plant.pose)
+        if sample is not None:
+            self._output.publish_imu(self._heading.add_imu(sample), now_s)
         estimate = self._odometry.update(now_s, self._plant.encoder_counts)
-        self._output.publish(estimate)
+        aided = self._heading.update(estimate, commanded=any(v != 0.0 for v in speeds))
+        for episode in aided.ended:
+            self.get_logger().info(episode.describe(), throttle_duration_sec=1.0)
+        if self._heading.heading_source == GYRO:
+            self._output.publish(aided.odometry, aided)
+        else:
+            self._output.publish(estimate)
         truth = self._plant.pose
         self._truth_pub.publish(
             cv.build_odometry(
@@ -184,9 +211,12 @@ class SimDriverNode(Node):
         )
 
     def _apply_parameters(self, values: Mapping[str, Any], changed: frozenset[str]) -> None:
-        """command_timeout_s and the odometry output (covariance, joint names, tf) apply live."""
+        """command_timeout_s, the odometry output (covariance, joint names, tf) and
+        odometry_heading_source apply live."""
         self._watchdog.set_timeout(float(values["command_timeout_s"]))
         self._output.configure(values)
+        if "odometry_heading_source" in changed:
+            self._heading.set_heading_source(str(values["odometry_heading_source"]))
 
 
 def main(args: list[str] | None = None) -> None:

@@ -26,7 +26,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from omni_base.angles import wrap_angle
-from omni_base.gyro import GRAVITY_M_S2, GyroSpec, ImuMounting, ImuSample
+from omni_base.gyro import (
+    ACCEL_NOISE_DENSITY_M_S2_RT_HZ,
+    GRAVITY_M_S2,
+    GyroSpec,
+    ImuMounting,
+    ImuSample,
+)
 from omni_base.kinematics import Pose2D
 
 _NOISE_BLOCK = 4096
@@ -39,7 +45,7 @@ class SimulatedImuConfig:
     spec: GyroSpec = field(default_factory=GyroSpec)
     offset_rad_s: float = math.radians(0.5)
     scale_error: float = 0.0
-    accel_noise_density_m_s2_rt_hz: float = 400e-6 * GRAVITY_M_S2
+    accel_noise_density_m_s2_rt_hz: float = ACCEL_NOISE_DENSITY_M_S2_RT_HZ
     mounting: ImuMounting = field(default_factory=ImuMounting)
     noise: bool = (
         True  # False: a perfect gyro (no noise, walk, quantization), offset and scale kept
@@ -69,6 +75,11 @@ class SimulatedImu:
         self._last: tuple[float, Pose2D] | None = None
         self._velocity: tuple[float, float] | None = None  # world, mean over the last interval
         self._rate: float | None = None  # true mean yaw rate over the last interval
+
+    def restart(self, t_s: float, pose: Pose2D) -> None:
+        """The clock restarted: the next sample differences from (``t_s``, ``pose``)."""
+        self._last = (t_s, pose)
+        self._velocity = self._rate = None
 
     def _normals(self) -> np.ndarray:
         if self._row >= len(self._block):

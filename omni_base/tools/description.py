@@ -10,6 +10,8 @@ Tree (names before any ``frame_prefix``)::
       └─ base_link                 fixed, z = R: base_link sits at the height of the wheel axles
            ├─ wheel_1_link         continuous wheel_joint_names[0] at (L cos α_1, L sin α_1, 0)
            ├─ ...
+           └─ imu_link             fixed (imu_frame_id) at imu_xyz_m, yawed by imu_yaw_deg: the
+                                   frame of the ``imu`` topic (default: the plate's centre, 3 cm up)
 
 Each wheel joint frame is yawed by α_i, so the wheel link's x axis points out along the radius.
 The joint axis is the radius, with the sign that makes a positive joint angle (the motor's
@@ -29,6 +31,7 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 from xml.sax.saxutils import quoteattr
 
+from omni_base.gyro import IMU_FRAME_ID, ImuMounting
 from omni_base.kinematics import BaseGeometry
 
 ROOT_LINK = "base_footprint"
@@ -40,6 +43,9 @@ _PLATE_THICKNESS_M = 0.02
 _PLATE_MASS_KG_PER_M2 = 60.0  # a 0.2 m-radius plate of ~7.5 kg with motors and batteries
 _WHEEL_WIDTH_PER_RADIUS = 0.5
 _WHEEL_MASS_KG_PER_M3 = 1000.0  # ~0.2 kg for an R = 0.05 m omni wheel
+_IMU_BOX_M = (0.02, 0.015, 0.004)  # a small breakout board
+_IMU_MASS_KG = 0.005
+DEFAULT_IMU_MOUNTING = ImuMounting()
 
 
 def wheel_axis(geometry: BaseGeometry, index: int) -> tuple[float, float, float]:
@@ -111,6 +117,8 @@ def robot_description(
     *,
     frame_prefix: str = "",
     root_link: str = ROOT_LINK,
+    imu_link: str = IMU_FRAME_ID,
+    imu_mounting: ImuMounting = DEFAULT_IMU_MOUNTING,
 ) -> str:
     """URDF text of the base (module docstring for the tree and the axis convention).
 
@@ -131,11 +139,12 @@ def robot_description(
             f"the odometry child frame is the URDF root, and '{BODY_LINK}' is its child: "
             f"use base_frame_id '{ROOT_LINK}' (or any other name)"
         )
-    links = (root, BODY_LINK, *wheel_link_names(n))
+    imu = _checked_name("IMU link", imu_link)
+    links = (root, BODY_LINK, *wheel_link_names(n), imu)
     if len(set(links)) != len(links):
-        raise ValueError(f"root link {root!r} collides with a wheel link name")
+        raise ValueError(f"root link {root!r} or IMU link {imu!r} collides with another link")
     taken = set(links)
-    clash = taken & set((*names, f"{BODY_LINK}_joint"))
+    clash = taken & set((*names, f"{BODY_LINK}_joint", f"{imu}_joint"))
     if clash:
         raise ValueError(f"joint names {sorted(clash)} equal link names; URDF needs them apart")
 
@@ -198,6 +207,27 @@ def robot_description(
             f'    <axis xyz="{_vec(local_axis)}"/>',
             "  </joint>",
         ]
+    bx, by, bz = _IMU_BOX_M
+    out += [
+        f'  <link name="{p}{imu}">',
+        "    <visual>",
+        '      <origin xyz="0 0 0" rpy="0 0 0"/>',
+        f'      <geometry><box size="{_vec(_IMU_BOX_M)}"/></geometry>',
+        '      <material name="mark"/>',
+        "    </visual>",
+        *_inertial(
+            _IMU_MASS_KG,
+            _IMU_MASS_KG * (by * by + bz * bz) / 12.0,
+            _IMU_MASS_KG * (bx * bx + bz * bz) / 12.0,
+            _IMU_MASS_KG * (bx * bx + by * by) / 12.0,
+        ),
+        "  </link>",
+        f'  <joint name="{imu}_joint" type="fixed">',
+        f'    <parent link="{p}{BODY_LINK}"/>',
+        f'    <child link="{p}{imu}"/>',
+        f'    <origin xyz="{_vec(imu_mounting.xyz_m)}" rpy="0 0 {_num(imu_mounting.yaw_rad)}"/>',
+        "  </joint>",
+    ]
     out.append("</robot>")
     return "\n".join(out) + "\n"
 
@@ -211,11 +241,15 @@ def description_from_values(values: Mapping[str, Any], frame_prefix: str = "") -
     )
 
     geometry = geometry_from_values(values)
+    xyz = tuple(float(v) for v in values.get("imu_xyz_m", DEFAULT_IMU_MOUNTING.xyz_m))
+    yaw = math.radians(float(values.get("imu_yaw_deg", 0.0)))
     return robot_description(
         geometry,
         joint_names_from_values(values, geometry.n_wheels),
         frame_prefix=frame_prefix,
         root_link=str(values["base_frame_id"]),
+        imu_link=str(values.get("imu_frame_id", IMU_FRAME_ID)),
+        imu_mounting=ImuMounting(xyz, yaw),
     )
 
 
@@ -224,13 +258,14 @@ def description_from_params_file(
 ) -> str:
     """The URDF for ``node``'s parameters in a params file (None: the built-in defaults)."""
     from omni_base.nodes.plumbing.parameter_spec import (
+        HEADING_PARAMS,
         ODOMETRY_OUTPUT_PARAMS,
         SHARED_PARAMS,
         defaults,
     )
     from omni_base.nodes.plumbing.params_file import load, node_parameters
 
-    values: dict[str, Any] = dict(defaults(SHARED_PARAMS + ODOMETRY_OUTPUT_PARAMS))
+    values: dict[str, Any] = dict(defaults(SHARED_PARAMS + ODOMETRY_OUTPUT_PARAMS + HEADING_PARAMS))
     if path is not None:
         values.update(node_parameters(load(path), node))
     return description_from_values(values, frame_prefix)

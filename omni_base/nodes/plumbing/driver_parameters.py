@@ -1,9 +1,9 @@
 """Parameters of the hardware ``driver`` node and how their values become driver configs (no rclpy).
 
 Built on the shared table (``omni_base.nodes.plumbing.parameter_spec``): the driver declares
-``SHARED_PARAMS + ODOMETRY_OUTPUT_PARAMS + DRIVER_PARAMS``. Backend parameters are namespaced
-(``serial.port``, ``daq.port_device``; nested under ``serial:``/``daq:`` in YAML), and the
-backends' error messages name them.
+``SHARED_PARAMS + ODOMETRY_OUTPUT_PARAMS + HEADING_PARAMS + DRIVER_PARAMS``. Backend parameters
+are namespaced (``serial.port``, ``daq.port_device``; nested under ``serial:``/``daq:`` in
+YAML), and the backends' error messages name them.
 """
 
 from __future__ import annotations
@@ -14,6 +14,7 @@ from typing import Any
 from omni_base.drivers.base_driver import DriverConfig
 from omni_base.drivers.daq_backend import DaqConfig, DaqConfigError
 from omni_base.drivers.serial_backend import SerialConfig
+from omni_base.nodes.plumbing.heading_parameters import HEADING_PARAMS
 from omni_base.nodes.plumbing.parameter_spec import (
     ODOMETRY_OUTPUT_PARAMS,
     SHARED_PARAMS,
@@ -227,7 +228,9 @@ DRIVER_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("daq.release_value", 255, "Value written to release.", 0, 255, read_only=True),
 )
 
-DRIVER_NODE_PARAMS: tuple[ParamSpec, ...] = SHARED_PARAMS + ODOMETRY_OUTPUT_PARAMS + DRIVER_PARAMS
+DRIVER_NODE_PARAMS: tuple[ParamSpec, ...] = (
+    SHARED_PARAMS + ODOMETRY_OUTPUT_PARAMS + HEADING_PARAMS + DRIVER_PARAMS
+)
 
 
 def check_backend_values(values: Mapping[str, Any]) -> None:

@@ -12,6 +12,7 @@ import sys
 from pathlib import Path
 
 from omni_base.nodes.plumbing import driver_parameters as dp
+from omni_base.nodes.plumbing import heading_parameters as hp
 from omni_base.nodes.plumbing import parameter_spec as ps
 from omni_base.nodes.plumbing import topics
 
@@ -20,7 +21,9 @@ SECTIONS = {
     "parameters-shared": lambda: ps.markdown_table(ps.SHARED_PARAMS),
     "parameters-controller": lambda: ps.markdown_table(ps.CONTROLLER_PARAMS),
     "parameters-driver-output": lambda: ps.markdown_table(ps.ODOMETRY_OUTPUT_PARAMS),
+    "parameters-heading": lambda: ps.markdown_table(hp.HEADING_PARAMS),
     "parameters-sim-driver": lambda: ps.markdown_table(ps.SIM_DRIVER_PARAMS),
+    "parameters-sim-imu": lambda: ps.markdown_table(hp.SIM_IMU_PARAMS),
     "parameters-driver": lambda: ps.markdown_table(dp.DRIVER_PARAMS),
 }
 

@@ -36,7 +36,7 @@ def rclpy_kit() -> MessageKit:
         Vector3Stamped,
     )
     from nav_msgs.msg import Odometry, Path
-    from sensor_msgs.msg import JointState
+    from sensor_msgs.msg import Imu, JointState
     from std_msgs.msg import Bool, Float64MultiArray, Header, MultiArrayLayout
 
     classes = {
@@ -58,6 +58,7 @@ def rclpy_kit() -> MessageKit:
         "geometry_msgs/msg/Vector3Stamped": Vector3Stamped,
         "nav_msgs/msg/Odometry": Odometry,
         "nav_msgs/msg/Path": Path,
+        "sensor_msgs/msg/Imu": Imu,
         "sensor_msgs/msg/JointState": JointState,
         "std_msgs/msg/Bool": Bool,
         "std_msgs/msg/Float64MultiArray": Float64MultiArray,

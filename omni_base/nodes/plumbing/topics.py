@@ -70,6 +70,7 @@ REFERENCE = "~/reference"
 CANCEL = "~/cancel"
 CANCEL_TARGET = "~/cancel_target"
 JOINT_STATES = "joint_states"
+IMU = "imu"  # relative, like odom: a namespaced base has its own
 TF = "/tf"
 GROUND_TRUTH = "~/ground_truth"
 DRIVER = "driver"
@@ -85,7 +86,9 @@ NAVIGATE_TO_POSE = "navigate_to_pose"
 FOLLOW_PATH = "follow_path"
 
 
-def _odometry_outputs(node: str, odom_description: str) -> tuple[TopicSpec, ...]:
+def _odometry_outputs(
+    node: str, odom_description: str, imu_description: str
+) -> tuple[TopicSpec, ...]:
     """The topics every driver publishes through OdometryOutput, identical for all drivers."""
     return (
         TopicSpec(node, "pub", ODOM, "nav_msgs/msg/Odometry", ODOMETRY_QOS, odom_description),
@@ -104,6 +107,14 @@ def _odometry_outputs(node: str, odom_description: str) -> tuple[TopicSpec, ...]
             "tf2_msgs/msg/TFMessage",
             QosSpec(depth=100),
             "odom → base_footprint (when `enable_odom_tf`).",
+        ),
+        TopicSpec(
+            node,
+            "pub",
+            IMU,
+            "sensor_msgs/msg/Imu",
+            ODOMETRY_QOS,
+            imu_description,
         ),
     )
 
@@ -283,7 +294,11 @@ TOPICS: tuple[TopicSpec, ...] = (
         "Motor speeds (rad/s); older than `command_timeout_s` → wheels stop.",
     ),
     *_odometry_outputs(
-        SIM_DRIVER, "Encoder odometry: pose, measured twist, covariance from parameters."
+        SIM_DRIVER,
+        "Odometry: pose, twist, covariance; the heading from `odometry_heading_source` "
+        "(wheels: the parameters' covariance; gyro: the model's, [Gyro](#gyro-aided-heading)).",
+        "The simulated gyro (the plant's true yaw rate, offset, noise, walk) after the offset "
+        "correction, in `imu_frame_id`; REP-145 units.",
     ),
     TopicSpec(
         SIM_DRIVER,
@@ -304,7 +319,10 @@ TOPICS: tuple[TopicSpec, ...] = (
         "`command_timeout_s` → zero output.",
     ),
     *_odometry_outputs(
-        DRIVER, "Encoder odometry, as sim_driver publishes it (none while the link is down)."
+        DRIVER,
+        "Odometry as sim_driver publishes it (none while the link is down).",
+        "The board's gyro after the offset correction (only where the board sends IMU "
+        "samples, protocol v1.2).",
     ),
     TopicSpec(
         DRIVER,
