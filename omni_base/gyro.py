@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import bisect
 import math
+import numbers
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -82,7 +83,8 @@ class ImuSample(NamedTuple):
         the board averages, else its latest reading; None where only ``yaw_rad`` is sent.
     yaw_rad: the board's integrated z angle (rad, any origin, may wrap at ±π); None where the
         board sends none. Where both are given, increments come from ``yaw_rad``.
-    board_time_s: the sample's instant on the board's clock (s, any origin, unwrapped): time
+    board_time_us: the sample's instant on the board's clock (integer µs as the board counts
+        them, unwrapped, any origin; it restarts with ``epoch``), as ``EncoderSample``'s: time
         differences are taken from it when given (exact, free of the host's receive jitter).
     linear_acceleration_m_s2: specific force (x, y, z) in the IMU frame (gravity included), or
         None; it is published, not used for the pose.
@@ -93,7 +95,7 @@ class ImuSample(NamedTuple):
     t_s: float
     yaw_rate_rad_s: float | None = None
     yaw_rad: float | None = None
-    board_time_s: float | None = None
+    board_time_us: int | None = None
     linear_acceleration_m_s2: tuple[float, float, float] | None = None
     epoch: int = 0
 
@@ -380,10 +382,10 @@ class GyroIntegrator:
         dt = t - last.t_s
         if dt > self._max_gap_s:
             return None
-        if sample.board_time_s is not None and last.board_time_s is not None:
-            board_dt = sample.board_time_s - last.board_time_s
-            if board_dt > 0.0:
-                dt = board_dt
+        if sample.board_time_us is not None and last.board_time_us is not None:
+            board_dt_us = sample.board_time_us - last.board_time_us
+            if board_dt_us > 0:
+                dt = board_dt_us * 1e-6
         if sample.yaw_rad is not None and last.yaw_rad is not None:
             return _wrap(sample.yaw_rad - last.yaw_rad) / dt, dt
         if sample.yaw_rate_rad_s is not None:
@@ -426,9 +428,12 @@ def _checked_sample(
     rate, yaw = sample.yaw_rate_rad_s, sample.yaw_rad
     if rate is None and yaw is None:
         raise ValueError("IMU sample has neither a yaw rate nor a yaw angle")
-    for name, value in (("yaw rate", rate), ("yaw", yaw), ("board time", sample.board_time_s)):
+    for name, value in (("yaw rate", rate), ("yaw", yaw)):
         if value is not None and not math.isfinite(value):
             raise ValueError(f"IMU sample {name} must be finite, got {value!r}")
+    board = sample.board_time_us
+    if board is not None and (isinstance(board, bool) or not isinstance(board, numbers.Integral)):
+        raise ValueError(f"IMU sample board_time_us must be an integer (µs), got {board!r}")
     accel = sample.linear_acceleration_m_s2
     if accel is not None:
         accel = tuple(float(a) for a in accel)

@@ -62,7 +62,7 @@ def drive(speeds_per_step, source, start, gyro="perfect", config=None):
         yaw += wheel_yaw(angles, new)
         angles = new
         if gyro == "perfect":
-            aided.add_imu(ImuSample(t, yaw_rad=wrap_angle(yaw), board_time_s=t))
+            aided.add_imu(ImuSample(t, yaw_rad=wrap_angle(yaw), board_time_us=round(t * 1e6)))
         wheels = odometry.update_wheel_angles(t, angles)
         out.append((wheels, aided.update(wheels)))
     return out
@@ -312,7 +312,7 @@ def test_a_gap_or_a_board_restart_is_bridged_by_the_wheels_and_bad_samples_chang
         if not 20 <= k < 30:  # 0.2 s without IMU samples
             epoch = 0 if k < 40 else 1  # and the board restarts at 0.8 s (its yaw from 0 again)
             yaw = rate * t if epoch == 0 else rate * (t - 0.8)
-            aided.add_imu(ImuSample(t, yaw_rad=yaw, board_time_s=t, epoch=epoch))
+            aided.add_imu(ImuSample(t, yaw_rad=yaw, board_time_us=round(t * 1e6), epoch=epoch))
         sources.append(
             aided.update(odometry.update_wheel_angles(t, [s * t for s in speeds])).heading_source
         )

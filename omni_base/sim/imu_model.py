@@ -8,11 +8,11 @@ Per sample (every ``sample`` call, at the simulation's rate) from the plant's tr
     ω ← clip(round(ω / LSB)·LSB, ±range)                16-bit output on its range
 
 (n₁, n₂ standard normal, N the rate noise density, K the offset random walk, b starting at
-``offset_rad_s``). The board integrates the reported rate into ``yaw_rad`` (its clock is the
-plant's). The accelerometer reports the specific force at the IMU's mounting point in its
-frame: the base's acceleration (second difference of the true position) plus the lever-arm
-terms α×r + ω×(ω×r), plus +g on z, plus white noise of ``accel_noise_density_m_s2_rt_hz``
-(400 µg/√Hz by default, a consumer part's figure).
+``offset_rad_s``). The board integrates the reported rate into ``yaw_rad``; its clock
+(``board_time_us``) is the plant's. The accelerometer reports the specific force at the IMU's
+mounting point in its frame: the base's acceleration (second difference of the true position)
+plus the lever-arm terms α×r + ω×(ω×r), plus +g on z, plus white noise of
+``accel_noise_density_m_s2_rt_hz`` (400 µg/√Hz by default, a consumer part's figure).
 
 Defaults: the part of ``omni_base.gyro.GyroSpec`` with a 0.5 °/s power-up offset and no scale
 error; a seed makes a run repeatable.
@@ -117,7 +117,7 @@ class SimulatedImu:
             t_s=t_s,
             yaw_rate_rad_s=rate,
             yaw_rad=self._yaw,
-            board_time_s=t_s,
+            board_time_us=round(t_s * 1e6),
             linear_acceleration_m_s2=accel,
         )
 
