@@ -16,7 +16,9 @@ plus the gyro's angle since, so an extrapolated gyro value at one update is corr
 next instead of accumulating. While the wheels stand still (every wheel speed below
 ``still_wheel_speed_rad_s`` for ``still_window_s``) and the gyro agrees that nothing turns
 (within its noise and offset uncertainty), the heading is held and each sample updates the
-zero-rate offset (``omni_base.gyro.OffsetFilter``): a standing base does not rotate. A base
+zero-rate offset (``omni_base.gyro.OffsetFilter``): a standing base does not rotate. Stillness is
+known only ``still_window_s`` after the wheels stopped, so what the gyro turned in that window is
+taken back then, if it was within the same noise bound. A base
 turning so slowly that no wheel reaches ``still_wheel_speed_rad_s`` (0.03 rad/s: 0.37 °/s of yaw
 on the paper's base) looks still to the wheels; a driver passes ``commanded`` so that a
 commanded motion never does, and once the offset is known the gyro's own gate (4σ of its noise
