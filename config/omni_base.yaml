@@ -88,7 +88,7 @@ driver:
     serial.velocity_loop.kff: 0.0318       # board wheel loop (D10 on the reference base); `ros2 run omni_base tune --save` writes yours
     serial.velocity_loop.kp: 0.2575
     serial.velocity_loop.ki: 2.4871
-    odometry_heading_source: wheels # gyro: the board's gyro turns the wheels' translation (v1.2 boards)
+    odometry_heading_source: wheels # gyro: the board's gyro turns the wheels' translation (boards sending IMU samples)
     imu_frame_id: imu_link
     imu_xyz_m: [0.0, 0.0, 0.03]     # where the board's IMU sits on base_link (m)
     imu_yaw_deg: 0.0

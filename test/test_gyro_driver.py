@@ -26,7 +26,7 @@ TURNING = (3.0, 3.0, 3.0)  # on the spot, 0.65 rad/s
 
 
 class GyroBackend(SerialBackend):
-    """The serial backend with the IMU samples a v1.2 board would send, queued by the test."""
+    """The serial backend with the IMU samples a gyro board would send, queued by the test."""
 
     def __init__(self, config: SerialConfig) -> None:
         super().__init__(config)

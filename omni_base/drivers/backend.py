@@ -62,7 +62,13 @@ class BackendStatus:
 
 
 class MotorBackend(Protocol):
-    """What ``BaseDriver`` needs from the hardware."""
+    """What ``BaseDriver`` needs from the hardware.
+
+    A backend whose hardware has a wired e-stop (the serial board, docs/serial-protocol.md §6.10)
+    also offers ``board_fault_flags`` (the latest fault bits, None while unknown) and
+    ``clear_estop()`` (ask the board to clear its latched e-stop); ``BaseDriver`` looks them up
+    and treats a backend without them as having none.
+    """
 
     name: str
     counter_bits: int
@@ -78,8 +84,8 @@ class MotorBackend(Protocol):
 
 @runtime_checkable
 class ImuSource(Protocol):
-    """A backend whose board also sends IMU samples (protocol v1.2): ``BaseDriver.update``
-    polls it before the encoder samples. ``t_s`` of each sample is on the clock of
-    ``EncoderSample.t_s``; ``epoch`` changes when the board restarted."""
+    """A backend whose board also sends IMU samples (the serial protocol's IMU message):
+    ``BaseDriver.update`` polls it before the encoder samples. ``t_s`` of each sample is on the
+    clock of ``EncoderSample.t_s``; ``epoch`` changes when the board restarted."""
 
     def poll_imu(self, now_s: float) -> list[ImuSample]: ...

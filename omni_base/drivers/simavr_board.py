@@ -43,6 +43,7 @@ import signal
 import struct
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Iterable
 from dataclasses import dataclass
@@ -51,6 +52,7 @@ from pathlib import Path
 from omni_base.drivers import protocol as p
 from omni_base.drivers.emulator import ByteFaults
 from omni_base.kinematics import BaseGeometry, Pose2D
+from omni_base.sim.battery import Battery, BatteryConfig, battery_config_from_options
 from omni_base.sim.dynamics import DynamicPlantConfig, TerminalDrivenBase
 from omni_base.sim.plant_params import PlantParameterError, load_plant_config
 from omni_base.sim.simulation import IdealPlant
@@ -70,7 +72,7 @@ US_PER_S = 1_000_000
 REPORT_LINE_TIME_S = 28 * 10 * 8 * (16 + 1) / 16e6
 
 # The firmware's diagnostics global (firmware/src/avr/hal.h, FIRMWARE-DESIGN.md): field name and
-# struct code, in order; AVR structs have no padding (79 bytes). The size is checked, so an ELF
+# struct code, in order; AVR structs have no padding (81 bytes). The size is checked, so an ELF
 # with another layout is refused with a clear message instead of being misread.
 DIAG_SYMBOL = "omni_diag"
 DIAG_MAGIC = 0x4F4D4E49
@@ -95,6 +97,7 @@ DIAG_FIELDS = (
     ("target_mrad_s", "3i"),
     ("faults", "H"),
     ("configured", "B"),
+    ("supply_mv", "H"),
 )
 DIAG_FORMAT = "<" + "".join(code for _, code in DIAG_FIELDS)
 COUNTS_SYMBOL = "counts"  # encoders.c: the live counters, u32 x 3 in the 32-bit build
@@ -279,6 +282,12 @@ class ModelState:
     tx_bytes: int
     rx_bytes: int
     tx_dropped: int
+    # the board's other inputs (firmware/sim/sim_inputs.c)
+    estop_open: bool = False
+    driver_fault: bool = False
+    estop_cut_us: float | None = None  # last opening edge -> drive off; None: none measured
+    supply_v: float = 12.0
+    adc_conversions: int = 0
 
     @classmethod
     def parse(cls, line: str) -> ModelState:
@@ -305,6 +314,15 @@ class ModelState:
             tx_bytes=int(fields["tx_bytes"]),
             rx_bytes=int(fields["rx_bytes"]),
             tx_dropped=int(fields["tx_dropped"]),
+            estop_open=fields.get("estop_open", "0") == "1",
+            driver_fault=fields.get("driver_fault", "0") == "1",
+            estop_cut_us=(
+                None
+                if float(fields.get("estop_cut_us", "-1")) < 0.0
+                else float(fields["estop_cut_us"])
+            ),
+            supply_v=float(fields.get("supply_v", "12")),
+            adc_conversions=int(fields.get("adc_conversions", "0")),
         )
 
 
@@ -334,6 +352,8 @@ class TwinPlant:
         self._step_end_s = 0.0
         self.requests = 0
         self.cuts = 0
+        self._step_supply_v = base.supply_v
+        self._supply_sent_v: float | None = None  # the supply the harness's ADC was last given
 
     @property
     def step_snapshot(self) -> tuple:
@@ -373,13 +393,21 @@ class TwinPlant:
         core = base.core
         start = core.wheel_angles[0].tolist() + core.wheel_speeds[0].tolist()  # (fast floats)
         base.drive(duty, enabled, 0.0)
+        self._step_supply_v = base.supply_v
         self._snapshot = base.save()
         self._step_start_s, self._step_end_s = t_s, t_s + step_s
         base.hold(step_s)
         end = core.wheel_angles[0].tolist() + core.wheel_speeds[0].tolist()
         # angles at both ends, then speeds at both ends (the harness's cubic between them)
         values = start[:3] + end[:3] + start[3:] + end[3:]
-        return "angles " + " ".join(map(repr, values))
+        answer = "angles " + " ".join(map(repr, values))
+        # The model's supply (a battery's terminal voltage over this step) for the board's ADC,
+        # as an input command before the answer, whenever it moved by a millivolt.
+        supply_v = self._step_supply_v
+        if self._supply_sent_v is None or abs(supply_v - self._supply_sent_v) >= 1e-3:
+            self._supply_sent_v = supply_v
+            return f"supply {supply_v:.4f}\n{answer}"
+        return answer
 
 
 class SimavrBoard:
@@ -406,8 +434,13 @@ class SimavrBoard:
         plant: str = "first-order",
         plant_config: DynamicPlantConfig | None = None,
         plant_step_us: int = DEFAULT_PLANT_STEP_US,
+        battery: BatteryConfig | None = None,
     ) -> None:
-        """``eeprom_path``: the file the chip's EEPROM is kept in across harness runs (None: the
+        """``battery`` (with ``plant="dynamic"``): the twin's supply is this battery (its
+        voltage sags under the motors' current and falls with the charge drawn), and the board's
+        ADC measures it; None: the model's fixed ``supply_voltage_v``.
+
+        ``eeprom_path``: the file the chip's EEPROM is kept in across harness runs (None: the
         harness's default, ``link_path + ".eeprom"`` when linked; ``"-"``: none, a blank chip).
         ``encoder_ppr``: the modelled encoders' pulses per revolution (None: the harness's 300);
         the firmware must be built with the same ``ENCODER_PPR``. ``plant``: see the class."""
@@ -415,6 +448,9 @@ class SimavrBoard:
             raise ValueError(f"plant must be one of {', '.join(PLANTS)}, got {plant!r}")
         if plant_config is not None and plant != "dynamic":
             raise ValueError("plant_config is for plant='dynamic'")
+        if battery is not None and plant != "dynamic":
+            raise ValueError("battery is for plant='dynamic' (the twin)")
+        self.battery_config = battery
         harness = harness or locate_harness()
         firmware = firmware or locate_firmware()
         self.harness = Path(harness)
@@ -459,7 +495,9 @@ class SimavrBoard:
         self.plant: TerminalDrivenBase | None = None
         self._twin: TwinPlant | None = None
         if plant == "dynamic":
-            self.plant = TerminalDrivenBase(self.geometry, plant_config)
+            self.plant = TerminalDrivenBase(
+                self.geometry, plant_config, battery=None if battery is None else Battery(battery)
+            )
             self._twin = TwinPlant(self.plant)
             args += ["--external-plant", "--plant-step-us", str(int(plant_step_us))]
         args.append(str(self.firmware))
@@ -589,11 +627,23 @@ class SimavrBoard:
         behind_s = self.model.t_us / US_PER_S - self.plant.t_s
         if behind_s >= 0.0:
             return self.plant
-        view = TerminalDrivenBase(self.geometry, self.plant.config)
+        view = TerminalDrivenBase(
+            self.geometry,
+            self.plant.config,
+            battery=None if self.plant.battery is None else Battery(self.plant.battery.config),
+        )
         assert self._twin is not None
         view.restore(self._twin.step_snapshot)
         view.hold(self.model.t_us / US_PER_S - view.t_s)
         return view
+
+    @property
+    def supply_v(self) -> float:
+        """The supply the board's ADC sees now: the twin's (battery) voltage, or the harness's
+        (``set_supply_voltage``, 12 V by default)."""
+        if self.plant is not None:
+            return self._plant_now().supply_v
+        return self._state().supply_v
 
     @property
     def model_edges(self) -> tuple[int, ...]:
@@ -638,6 +688,34 @@ class SimavrBoard:
         if self.plant is not None:
             raise ValueError("stall_wheel: the twin's dynamic model has no stalled-wheel fault")
         self._command(f"stall {index + 1} {int(stalled)}")
+
+    # --- the board's other inputs (docs/firmware-sim.md, "E-stop, driver fault and supply") ---
+    def open_estop_loop(self) -> None:
+        """Open the wired e-stop loop (D10 goes high) now, at the board's present cycle."""
+        self._command("estop open")
+        self.model = self._state()
+
+    def close_estop_loop(self) -> None:
+        """Close the wired e-stop loop again (D10 to GND). The firmware stays stopped until the
+        host clears it (a HELLO with the loop closed)."""
+        self._command("estop closed")
+        self.model = self._state()
+
+    @property
+    def estop_cut_latency_s(self) -> float | None:
+        """Board time from the last opening of the loop to the drive going off (enable low or
+        every duty zero, as the harness reads the pins), to the microsecond; None while the drive
+        is still on (or no opening yet)."""
+        us = self._state().estop_cut_us
+        return None if us is None else us / US_PER_S
+
+    def set_driver_fault(self, active: bool = True) -> None:
+        """Pull the drivers' wired-OR fault output (D11) low (``active``) or release it."""
+        self._command(f"driver-fault {int(active)}")
+
+    def set_supply_voltage(self, volts: float) -> None:
+        """The supply the board's divider measures (A0), from the next ADC conversion on."""
+        self._command(f"supply {float(volts):.6f}")
 
     @property
     def faults(self) -> ByteFaults:
@@ -718,6 +796,7 @@ class SimavrBoard:
             plant=self.plant_kind,
             plant_config=None if self.plant is None else self.plant.config,
             plant_step_us=self.plant_step_us,
+            battery=self.battery_config,
         )
 
     def close(self) -> None:
@@ -769,12 +848,62 @@ def _twin_parser() -> argparse.ArgumentParser:
         help="one plant parameter, after the file (repeatable), e.g. mass_kg=20",
     )
     parser.add_argument(
+        "--battery",
+        action="store_true",
+        help="with --plant dynamic: the supply is a battery (3S lithium, 12.6 V full, 80 mOhm) "
+        "whose voltage sags under the motors and falls with the charge drawn; the board's ADC "
+        "measures it",
+    )
+    parser.add_argument(
+        "--battery-param",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="a battery parameter (repeatable): full_v, empty_v, capacity_ah, "
+        "internal_resistance_ohm, initial_charge, idle_current_a",
+    )
+    parser.add_argument(
         "--plant-step-us",
         type=int,
         default=DEFAULT_PLANT_STEP_US,
         help="the model's step in us (a multiple of 100; default %(default)s)",
     )
     return parser
+
+
+INPUT_COMMANDS = ("estop", "driver-fault", "supply")  # the harness's input commands
+
+
+def _pass_input_commands(source, harness_stdin, lock: threading.Lock) -> None:
+    """Lines typed on the twin's stdin (``estop open``, ``estop closed``, ``driver-fault 1``,
+    ``supply 11.1``) to the harness, which takes them before its next model answer. Anything
+    else is refused here: on that channel it would be read as the model's answer."""
+    while True:
+        try:
+            line = source.readline()
+        except OSError:  # a background job reading its terminal (SIGTTIN ignored): wait
+            time.sleep(0.2)
+            continue
+        if not line:
+            return  # the end of the input: no more commands
+        words = line.split()
+        if not words:
+            continue
+        if words[0] not in INPUT_COMMANDS:
+            print(
+                f"twin: not an input command: {line.strip()!r} (try: estop open, estop "
+                "closed, driver-fault 1, supply 11.1)",
+                file=sys.stderr,
+                flush=True,
+            )
+            continue
+        try:
+            with lock:
+                harness_stdin.write(" ".join(words) + "\n")
+                harness_stdin.flush()
+        except (BrokenPipeError, ValueError, OSError):
+            return
+        print(f"twin: {' '.join(words)}", file=sys.stderr, flush=True)
 
 
 def run_twin_real_time(
@@ -784,16 +913,28 @@ def run_twin_real_time(
     config: DynamicPlantConfig,
     step_us: int = DEFAULT_PLANT_STEP_US,
     geometry: BaseGeometry | None = None,
+    battery: BatteryConfig | None = None,
 ) -> int:
     """The coupled twin in real time: the harness paces the firmware against the wall clock and
     this process answers its model steps until it exits (SIGINT/SIGTERM are passed on to it)."""
-    base = TerminalDrivenBase(geometry or BaseGeometry(), config)
+    base = TerminalDrivenBase(
+        geometry or BaseGeometry(), config, battery=None if battery is None else Battery(battery)
+    )
     twin = TwinPlant(base)
     args = [str(harness), *harness_args, "--external-plant", "--plant-step-us", str(step_us)]
     proc = subprocess.Popen(
         [*args, str(firmware)], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, bufsize=1
     )
     assert proc.stdin is not None and proc.stdout is not None
+    to_harness = threading.Lock()  # the model's answers and the typed commands share its stdin
+    # In the background of a shell a read of the terminal would stop this process (SIGTTIN)
+    # and with it the model the harness waits for: ignored, the read fails instead.
+    if hasattr(signal, "SIGTTIN"):
+        signal.signal(signal.SIGTTIN, signal.SIG_IGN)
+    if sys.stdin is not None:
+        threading.Thread(
+            target=_pass_input_commands, args=(sys.stdin, proc.stdin, to_harness), daemon=True
+        ).start()
 
     def pass_on(signum: int, _frame: object) -> None:
         if proc.poll() is None:
@@ -821,9 +962,10 @@ def run_twin_real_time(
                 failed = True
                 break
             try:
-                proc.stdin.write(answer + "\n")
-                proc.stdin.flush()
-            except BrokenPipeError:
+                with to_harness:
+                    proc.stdin.write(answer + "\n")
+                    proc.stdin.flush()
+            except (BrokenPipeError, ValueError):
                 break
     finally:
         for sig, handler in previous.items():
@@ -866,6 +1008,16 @@ def main(argv: list[str] | None = None) -> int:
     if options.plant != "dynamic" and (options.plant_params or options.plant_param):
         print("--plant-params/--plant-param need --plant dynamic", file=sys.stderr)
         return 2
+    battery = None
+    if options.battery or options.battery_param:
+        if options.plant != "dynamic":
+            print("--battery/--battery-param need --plant dynamic", file=sys.stderr)
+            return 2
+        try:
+            battery = battery_config_from_options(options.battery_param)
+        except ValueError as exc:
+            print(f"battery: {exc}", file=sys.stderr)
+            return 2
     if options.plant_step_us < 100 or options.plant_step_us % 100:
         print("--plant-step-us must be a multiple of 100 (us)", file=sys.stderr)
         return 2
@@ -877,7 +1029,9 @@ def main(argv: list[str] | None = None) -> int:
     if options.help:
         return subprocess.call([str(harness), "--help"])
     if options.plant == "dynamic":
-        return run_twin_real_time(harness, firmware, rest, config, options.plant_step_us)
+        return run_twin_real_time(
+            harness, firmware, rest, config, options.plant_step_us, battery=battery
+        )
     os.execv(harness, [str(harness), *rest, str(firmware)])
     return 0  # not reached
 

@@ -2,11 +2,15 @@
 
 wheel_commands in → ``BaseDriver`` (host watchdog, speed limit, e-stop) → backend; encoder samples
 → ``WheelOdometry`` → ``OdometryOutput`` (odom, /tf, joint_states, exactly as sim_driver). A
-board that sends IMU samples (protocol v1.2) feeds ``GyroOdometry`` (``imu`` topic, and the heading
-with ``odometry_heading_source: gyro``); without them the output is the wheels' as before.
-``/diagnostics`` at 1 Hz: connection, loop rate, frame error rate, last board fault.
+board that sends IMU samples (the protocol's IMU message) feeds ``GyroOdometry`` (``imu`` topic,
+and the heading with ``odometry_heading_source: gyro``); without them the output is the wheels'
+as before.
+``/diagnostics`` at 1 Hz: connection, loop rate, frame error rate, last board fault, supply;
+``battery_state`` (sensor_msgs/BatteryState) with it: the board's supply voltage (serial).
 
-Services: ``~/estop`` (std_srvs/SetBool: true latches zero output, false releases),
+Services: ``~/estop`` (std_srvs/SetBool: true latches zero output, false releases it and
+clears a latched wired e-stop of the board once its loop is closed; ``estop_state`` is true
+while either holds the base),
 ``~/reset_odometry`` (std_srvs/Trigger: pose to the origin); topic ``~/set_pose``
 (geometry_msgs/PoseStamped in the odom frame) sets the odometry pose.
 
@@ -26,6 +30,7 @@ from typing import Any
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from sensor_msgs.msg import BatteryState
 from std_msgs.msg import Float64MultiArray
 
 from omni_base.drivers.base_driver import ERROR, OK, WARN, BaseDriver
@@ -50,6 +55,7 @@ from omni_base.nodes.plumbing.parameter_spec import (
 )
 from omni_base.nodes.plumbing.parameters import LiveParameters
 from omni_base.nodes.plumbing.qos import overridable, profile
+from omni_base.nodes.plumbing.ros_messages import rclpy_kit
 from omni_base.nodes.plumbing.runtime import (
     CONFIG_ERRORS,
     fail_safe,
@@ -111,8 +117,15 @@ class DriverNode(Node):
         self._diag_pub = self.create_publisher(
             DiagnosticArray, DIAGNOSTICS, profile(topics.STATE_QOS)
         )
+        self._battery_pub = self.create_publisher(
+            BatteryState, topics.BATTERY_STATE, profile(topics.STATE_QOS)
+        )
         self._safety = SafetyEndpoints(
-            self, self._frames.odom, self._driver.set_estop, self._driver.reset_odometry
+            self,
+            self._frames.odom,
+            self._driver.set_estop,
+            self._driver.reset_odometry,
+            estop_engaged=lambda: self._driver.estop_engaged,
         )
         # Timers on a steady clock: node-clock timers (rclpy's default) stall after the system
         # clock steps back, and then nothing polls the backend or expires a stale command (the
@@ -150,6 +163,11 @@ class DriverNode(Node):
         silent, self._driver.last_warning = self._driver.last_warning, None
         if silent is not None:  # the host watchdog: an idle controller is silent by design
             self.get_logger().info(silent)
+        tripped, self._driver.estop_event = self._driver.estop_event, None
+        if tripped is not None:  # the board's wired e-stop: a fault
+            self.get_logger().warning(tripped)
+        # estop_state follows the wired e-stop too (the controller drops its target on true).
+        self._safety.publish_state(self._driver.estop_engaged)
         for reading in self._driver.take_imu_readings():
             self._output.publish_imu(reading, reading.t_s)
         for episode in self._driver.take_slip_episodes():
@@ -174,6 +192,15 @@ class DriverNode(Node):
         msg = DiagnosticArray(status=[status])
         msg.header.stamp = self.get_clock().now().to_msg()
         self._diag_pub.publish(msg)
+        if self._driver.backend.name == "serial":  # the board's supply (protocol v1.2)
+            battery = cv.build_battery_state(
+                rclpy_kit(),
+                self._now_s(),
+                self._driver.supply_v,
+                self._driver.undervoltage,
+                self._frames.base,
+            )
+            self._battery_pub.publish(battery)
 
     def _log_link_event(self, text: str) -> None:
         # The backend reports link events as text: a (re)connection or output flowing again is

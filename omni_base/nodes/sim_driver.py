@@ -5,8 +5,8 @@ encoder counts go through the core's ``WheelOdometry`` and ``OdometryOutput`` pu
 and joint_states (exactly what the hardware driver publishes). A simulated gyro
 (``omni_base.sim.imu_model``: the plant's true yaw rate with the part's offset, walk, noise and
 16-bit output) feeds the core's ``GyroOdometry`` and the ``imu`` topic, so
-``odometry_heading_source: gyro`` works here as on a v1.2 board. ``~/ground_truth`` carries the
-plant's true pose for evaluation.
+``odometry_heading_source: gyro`` works here as on a board with a gyro. ``~/ground_truth``
+carries the plant's true pose for evaluation.
 Commands older than ``command_timeout_s`` (on the node clock or on a steady one) stop the wheels
 (``CommandWatchdog``). The hardware driver's safety endpoints exist here too (``~/estop``,
 ``estop_state``, ``~/reset_odometry``, ``~/set_pose``), so the whole flow can be rehearsed.

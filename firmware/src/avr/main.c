@@ -34,6 +34,7 @@ static void update_diag(uint32_t loop_start_us)
         omni_diag.target_mrad_s[i] = board.target_mrad_s[i];
     omni_diag.faults = board.faults;
     omni_diag.configured = board.configured;
+    omni_diag.supply_mv = board.supply_mv;
 }
 
 static void debug_hang_check(void)
@@ -52,6 +53,7 @@ int main(void)
     LED_DDR |= _BV(LED_BIT);
     motors_init(); /* PWM 0, DIR low, EN input: drivers held off by their pull-down */
     encoders_init();
+    estop_init(); /* after motors_init: an open loop at power-up keeps the drive cut */
     uart_init();
     clock_init();
 
@@ -61,11 +63,13 @@ int main(void)
     uint32_t boot_id = boot_make_id(&reset_counter);
     omni_diag.boot_id = boot_id;
     omni_diag.reset_counter = reset_counter;
+    supply_init(); /* after the boot id: that borrowed the ADC */
 
     board_init(&board, boot_id, clock_us(), uart_send_frame, uart_tx_room, 0);
     sei();
 
     uint32_t blink_us = 0;
+    bool supply_due = false;
     /* The events that make a pass: received bytes only while the board takes them (replies
      * waiting for the line hold them in the ring: a request is taken only when its replies can
      * be queued, none is dropped). */
@@ -84,6 +88,11 @@ int main(void)
         bool ms = wake_ms_take();
         uint32_t loop_start = clock_us();
 
+        /* The e-stop first: its ISR has cut the drive; the board latches ESTOP before it takes
+         * any byte or runs the tick, so no command of this pass can switch it back on. */
+        if ((GPIOR0 & EV_ESTOP) || estop_loop_open() != board.estop_open)
+            board_estop_input(&board, estop_take_trip(), estop_loop_open());
+
         uint8_t lost = uart_take_lost_runs();
         if (lost)
             board_rx_lost(&board, lost);
@@ -99,8 +108,10 @@ int main(void)
         if ((GPIOR0 & EV_TICK) && control_tick_take(counts)) {
             uint32_t tick_start = clock_us();
             board_drive_t drive;
+            board_driver_fault_input(&board, driver_fault_active());
             board_control_tick(&board, counts, &drive);
             motors_apply(&drive);
+            supply_due = true; /* one supply reading per control tick (below) */
             note_max(&omni_diag.max_tick_us, clock_us() - tick_start);
         }
         events = board_rx_ready(&board) ? EV_ALL : (uint8_t)(EV_ALL & ~EV_RX);
@@ -128,6 +139,14 @@ int main(void)
             LED_PORT ^= _BV(LED_BIT);
         }
         update_diag(loop_start);
+        /* The supply at the very end of the 1 ms pass after a tick, after the diagnostics:
+         * nothing of the pass (nor its omni_diag, which the harness reads) waits behind it.
+         * The conversion the last reading started has long finished (104 us). */
+        uint16_t supply_mv;
+        if (supply_due && supply_take_mv(&supply_mv)) {
+            supply_due = false;
+            board_supply_input(&board, supply_mv); /* scales the next tick's duty */
+        }
         debug_hang_check();
         events = board_rx_ready(&board) ? EV_ALL : (uint8_t)(EV_ALL & ~EV_RX);
     }

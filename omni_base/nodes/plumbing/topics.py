@@ -73,6 +73,7 @@ DRIVER = "driver"
 # Absolute like /tf: diagnostic aggregators listen on /diagnostics whatever the namespace.
 DIAGNOSTICS = "/diagnostics"
 ESTOP = "~/estop"
+BATTERY_STATE = "battery_state"
 # Relative, so the controller in the same namespace hears its driver's e-stop and drops its target.
 ESTOP_STATE = "estop_state"
 RESET_ODOMETRY = "~/reset_odometry"
@@ -132,7 +133,13 @@ def _safety_endpoints(node: str) -> tuple[TopicSpec, ...]:
             ESTOP,
             "std_srvs/srv/SetBool",
             None,
-            "true latches zero motor output until false releases it.",
+            "true latches zero motor output until false releases it"
+            + (
+                "; false also clears the board's wired e-stop once its loop is closed "
+                "(success false while it is open)."
+                if node == DRIVER
+                else "."
+            ),
         ),
         TopicSpec(
             node,
@@ -140,7 +147,12 @@ def _safety_endpoints(node: str) -> tuple[TopicSpec, ...]:
             ESTOP_STATE,
             "std_msgs/msg/Bool",
             LATCHED_QOS,
-            "Whether the e-stop is engaged (latched).",
+            "Whether the e-stop is engaged (latched)"
+            + (
+                "; also true while the board's wired e-stop holds the base."
+                if node == DRIVER
+                else "."
+            ),
         ),
         TopicSpec(
             node,
@@ -318,7 +330,7 @@ TOPICS: tuple[TopicSpec, ...] = (
         DRIVER,
         "Odometry as sim_driver publishes it (none while the link is down).",
         "The board's gyro after the offset correction (only where the board sends IMU "
-        "samples, protocol v1.2).",
+        "samples: the serial protocol's IMU message).",
     ),
     TopicSpec(
         DRIVER,
@@ -326,7 +338,18 @@ TOPICS: tuple[TopicSpec, ...] = (
         DIAGNOSTICS,
         "diagnostic_msgs/msg/DiagnosticArray",
         STATE_QOS,
-        "1 Hz: connection, loop rate, frame error rate, last board fault.",
+        "1 Hz: connection, loop rate, frame error rate, last board fault, supply voltage, "
+        "wired e-stop.",
+    ),
+    TopicSpec(
+        DRIVER,
+        "pub",
+        BATTERY_STATE,
+        "sensor_msgs/msg/BatteryState",
+        STATE_QOS,
+        "With /diagnostics: the motor board's supply voltage (protocol v1.2; NaN and "
+        "`present` false while unknown); health DEAD under UNDERVOLTAGE. Only the voltage "
+        "is measured.",
     ),
     *_safety_endpoints(DRIVER),
 )
