@@ -40,7 +40,7 @@ def rclpy_kit() -> MessageKit:
         Vector3Stamped,
     )
     from nav_msgs.msg import Odometry, Path
-    from sensor_msgs.msg import BatteryState, JointState
+    from sensor_msgs.msg import BatteryState, Imu, JointState
     from std_msgs.msg import Bool, Float64MultiArray, Header, MultiArrayLayout
 
     classes = {
@@ -63,6 +63,7 @@ def rclpy_kit() -> MessageKit:
         "nav_msgs/msg/Odometry": Odometry,
         "nav_msgs/msg/Path": Path,
         "sensor_msgs/msg/BatteryState": BatteryState,
+        "sensor_msgs/msg/Imu": Imu,
         "sensor_msgs/msg/JointState": JointState,
         "std_msgs/msg/Bool": Bool,
         "std_msgs/msg/Float64MultiArray": Float64MultiArray,
