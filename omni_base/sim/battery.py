@@ -90,18 +90,24 @@ class Battery:
         self,
         duty: Sequence[float],
         back_emf_v: Sequence[float],
-        armature_resistance_ohm: float,
+        armature_resistance_ohm: float | Sequence[float],
         enabled: bool,
     ) -> float:
-        """The terminal voltage with these signed duties and motor back EMFs (module docstring);
-        also sets ``voltage_v`` and ``current_a``."""
+        """The terminal voltage with these signed duties and motor back EMFs (module docstring;
+        the armature resistance one for all motors or one per motor); also sets ``voltage_v``
+        and ``current_a``."""
         c = self.config
-        r, ra = c.internal_resistance_ohm, armature_resistance_ohm
-        d2 = sum(d * d for d in duty) if enabled else 0.0
-        de = sum(d * e for d, e in zip(duty, back_emf_v)) if enabled else 0.0
-        v = (self.open_circuit_v - r * c.idle_current_a + r * de / ra) / (1.0 + r * d2 / ra)
+        r = c.internal_resistance_ohm
+        if isinstance(armature_resistance_ohm, int | float):
+            ra = [float(armature_resistance_ohm)] * len(duty)
+        else:
+            ra = [float(v) for v in armature_resistance_ohm]
+        # Σ d_i²/R_a,i and Σ d_i·e_i/R_a,i (with one R_a: the module docstring's sums over R_a)
+        d2 = sum(d * d / a for d, a in zip(duty, ra)) if enabled else 0.0
+        de = sum(d * e / a for d, e, a in zip(duty, back_emf_v, ra)) if enabled else 0.0
+        v = (self.open_circuit_v - r * c.idle_current_a + r * de) / (1.0 + r * d2)
         self.voltage_v = v
-        self.current_a = c.idle_current_a + (v * d2 - de) / ra
+        self.current_a = c.idle_current_a + (v * d2 - de)
         return v
 
     def draw(self, dt_s: float) -> None:
