@@ -1,4 +1,4 @@
-"""Calibration figures (issue 10), printed; the pass/fail versions are in test/test_calibration.py.
+"""Calibration figures, printed; the pass/fail versions are in test/test_calibration.py.
 
 A simulated base built with R = 0.0515 m and L = 0.236 m runs with controller and odometry
 configured 0.05 / 0.23. The calibration routine (2 turns in place, 1 m along x, 1 m along y) is

@@ -15,8 +15,8 @@
    - simulated / real time of the harness alone (its `run` commands), and of the whole loop.
 3. The same with encoders of twice the resolution (600 ppr: the firmware built with
    -DENCODER_PPR=600, the harness run with --encoder-ppr 600), i.e. twice the edge rate: the
-   headroom for finer encoders (issue 17).
-4. The coupled twin (issue 15): the 300 ppr run with the firmware driving the dynamic base model
+   headroom for finer encoders.
+4. The coupled twin: the 300 ppr run with the firmware driving the dynamic base model
    (``SimavrBoard(plant="dynamic")``, the model stepped every 4 ms and at each duty change):
    its real-time factor, simulated / real time of the harness with the Python model answering
    its steps (what ``python -m omni_base.drivers.simavr_board --plant dynamic`` needs >= 1 for),
@@ -59,7 +59,7 @@ RUN_S = 10.0
 SETTLE_S = 1.0
 DT_S = 0.005
 REPORT_RATE_HZ = 100.0
-TARGET_WORST_LOAD = 0.60  # issue 17.3: the worst 4 ms window at the 300 ppr edge rate
+TARGET_WORST_LOAD = 0.60  # the target: the worst 4 ms window at the 300 ppr edge rate
 
 
 def avr_size(elf: Path) -> tuple[int, int, int]:
@@ -239,7 +239,7 @@ def main() -> int:
     report(r, "300 ppr encoders (the paper's)", profile=True)
     met = r["load_worst"] <= TARGET_WORST_LOAD
     print(
-        f"issue 17.3 target, worst window <= {100 * TARGET_WORST_LOAD:.0f} % at this edge rate: "
+        f"target, worst window <= {100 * TARGET_WORST_LOAD:.0f} % at this edge rate: "
         f"{'met' if met else 'NOT met'} ({100 * r['load_worst']:.1f} %)"
     )
     try:
@@ -251,7 +251,7 @@ def main() -> int:
     report(r2, "600 ppr encoders (twice the edge rate)", profile=True)
     clean = r2["edges_lost"] == 0 and r2["tick_overruns"] == 0 and r2["encoder_errors"] == 0
     print(
-        "issue 17.3 target, 0 lost edges and 0 tick overruns at twice the edge rate: "
+        "target, 0 lost edges and 0 tick overruns at twice the edge rate: "
         f"{'met' if clean else 'NOT met'}"
     )
     try:

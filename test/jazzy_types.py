@@ -1,7 +1,7 @@
 """ROS 2 Jazzy message types for the conversion tests: the real ones where rclpy is there.
 
 On a Jazzy machine the tests run against the generated message classes and rclpy's CDR
-serialization (issue 16.9: 35 tests skipped there for want of rosbags); only where ROS is absent
+serialization (35 tests skipped there for want of rosbags); only where ROS is absent
 do they use the rosbags typestore of the same definitions.
 
 launch_testing's pytest plugin imports every test module while collecting, and a skip raised

@@ -297,7 +297,7 @@ def test_the_node_runs_the_check_with_the_drivers_parameters(tmp_path: Path) -> 
 
 
 def test_the_command_line_names_its_own_option_for_a_bad_port(tmp_path: Path) -> None:
-    """Issue 16.8: the no-ROS tool given --port blamed "(parameter 'serial.port')"."""
+    """The no-ROS tool given --port blamed "(parameter 'serial.port')"."""
     lines: list[str] = []
     code = cli.main(["--port", str(tmp_path / "none"), "--hold", "0.3"], emit=lines.append)
     assert code == 2
@@ -306,7 +306,7 @@ def test_the_command_line_names_its_own_option_for_a_bad_port(tmp_path: Path) ->
 
 
 def test_the_nodes_options_are_the_advice_s_and_set_the_same_parameters() -> None:
-    """Issue 16.8: `ros2 run omni_base board_check --rim f,f,f` ignored --rim."""
+    """`ros2 run omni_base board_check --rim f,f,f` ignored --rim."""
     assert cli.node_options(["--rim", "f,f,f", "--interactive", "--port", "/dev/ttyACM0"]) == {
         "board_check.rim": "f,f,f",
         "board_check.interactive": True,

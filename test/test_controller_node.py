@@ -342,7 +342,7 @@ class Bringup:
 
 
 def test_send_goal_learns_a_rejection_and_its_reason_within_a_second(rclpy: Any) -> None:
-    """Issue 12: --frame map --wait used to wait the whole timeout; now it exits 1 at once, the
+    """--frame map --wait used to wait the whole timeout; now it exits 1 at once, the
     action aborted with INVALID_PATH and the controller's reason."""
     base = Bringup(rclpy)
     try:
@@ -386,7 +386,7 @@ def test_send_goal_and_send_trajectory_wait_until_reached(rclpy: Any) -> None:
 
 
 def test_two_namespaced_bases_publish_two_tf_trees(rclpy: Any) -> None:
-    """Issue 7.5: robot1 and robot2 both published odom → base_link; now robotN/ frames."""
+    """robot1 and robot2 both published odom → base_link; now robotN/ frames."""
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter
     from tf2_msgs.msg import TFMessage
@@ -485,7 +485,7 @@ def test_the_sim_driver_goes_on_when_its_clock_goes_back(rclpy: Any) -> None:
 def test_the_cascade_check_warns_once_per_setting_at_start_up_and_on_a_live_kp_change(
     rclpy: Any, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    """Issue 15 item 4: kp above a third of wheel_loop_bandwidth_rad_s is warned about once,
+    """K_p above a third of wheel_loop_bandwidth_rad_s is warned about once,
     naming the fix; a kp the wheel loop carries, or an unknown bandwidth (0), is not."""
     import rclpy.logging
     from rclpy.parameter import Parameter

@@ -304,7 +304,7 @@ def test_target_status_echoes_the_goal_header_and_round_trips():
 
 
 def test_an_unprefixed_frame_on_a_namespaced_base_is_rejected_with_the_frame_to_use():
-    """Issue 16.10: `frame_id: odom` on /robot2/goal_pose was rejected without saying why."""
+    """`frame_id: odom` on /robot2/goal_pose was rejected without saying why."""
     with pytest.raises(ValueError) as raised:
         cv.goal_from_pose_stamped(pose_stamped(frame="odom"), "robot2/odom")
     text = str(raised.value)

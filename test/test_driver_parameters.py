@@ -107,7 +107,7 @@ def test_serial_timing_rules() -> None:
 
 
 def test_default_board_gains_are_d10_on_the_reference_base_and_the_controller_knows_them():
-    """Issue 15 item 5: with nothing configured the driver sends the gains placed on the
+    """With nothing configured the driver sends the gains placed on the
     reference base (not the firmware's bench-motor ones), and the controller's cascade check
     is told the bandwidth they give there."""
     import numpy as np

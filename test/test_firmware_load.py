@@ -1,5 +1,5 @@
 """The firmware under load, in simavr and in lock-step: every reply the protocol promises is sent,
-one per request, within the bound docs/firmware.md states (issues 17 and 20).
+one per request, within the bound docs/firmware.md states.
 
 The host side here is written from docs/serial-protocol.md alone: frames built with
 ``protocol.encode_frame``, fed to the firmware's UART at the line's byte rate (the harness's

@@ -1,4 +1,4 @@
-"""Goals that behave like goals, on a real ROS 2 graph (issue 16.4-16.6; Jazzy, each test skips
+"""Goals that behave like goals, on a real ROS 2 graph (Jazzy; each test skips
 without rclpy).
 
 - Ctrl-C (SIGINT) or SIGTERM on ``send_goal`` (an action client of navigate_to_pose) cancels the

@@ -1,4 +1,4 @@
-"""Every entry point answers ``--help`` with its usage and exits 0, starting nothing (issue 16.3).
+"""Every entry point answers ``--help`` with its usage and exits 0, starting nothing.
 
 The tools' help needs no ROS (their arguments are parsed before rclpy is imported); the nodes'
 help is printed before rclpy is initialised, but their modules import rclpy, so those cases skip

@@ -4,7 +4,7 @@ Ctrl-C as a terminal sends it: SIGINT to the whole process group (launch then fo
 one to each node), from a process whose SIGINT is at its default disposition (a background job's
 children start with SIGINT ignored, and then everything looks clean). Each launch runs in its own
 session; the test waits for both nodes' "ready" lines, signals the group, and waits for the
-launch to exit and for the group to be empty (issue 16.1 and 16.2).
+launch to exit and for the group to be empty.
 
 Each test skips where ROS 2 (rclpy, ``ros2``, an installed omni_base) is absent; they run in the
 colcon workspace on Jazzy. ``OMNI_BASE_SIGINT_REPEATS`` sets how many launches the repetition

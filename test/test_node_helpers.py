@@ -9,7 +9,7 @@ from omni_base.nodes.plumbing.log_throttle import KeyedThrottle
 def test_throttle_lets_one_line_per_key_per_period_and_counts_the_rest():
     t = KeyedThrottle(period_s=1.0)
     assert t.admit("cmd_vel rejected", "bad frame", 0.0) == "bad frame"
-    # 33 warnings in 3.3 s from one sender (issue 7.8) → one line a second.
+    # 33 warnings in 3.3 s from one sender → one line a second.
     logged = [t.admit("cmd_vel rejected", "bad frame", 0.1 * k) for k in range(1, 33)]
     lines = [line for line in logged if line is not None]
     assert (

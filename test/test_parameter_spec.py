@@ -88,7 +88,7 @@ def test_spec_rejects_mutable_or_empty_defaults():
 
 
 def test_integers_where_doubles_are_declared_become_doubles_both_ways():
-    """Issue 7.10: `kp: [6, 6, 6]` in a params file, as `ros2 param set ... "[4, 4, 4]"`."""
+    """`kp: [6, 6, 6]` in a params file, as `ros2 param set ... "[4, 4, 4]"`."""
     import array
 
     specs = ps.specs_by_name(ps.CONTROLLER_NODE_PARAMS)
@@ -112,7 +112,7 @@ def test_frame_prefix_is_prepended_to_both_frames():
 
 
 def test_changes_are_logged_in_one_form_whatever_rclpy_hands_over():
-    """Issue 16.10: the log showed `'kp': array('d', …)` for some changes, lists for others."""
+    """The log showed `'kp': array('d', …)` for some changes, lists for others."""
     import array
 
     from omni_base.nodes.plumbing.parameter_spec import describe_changes

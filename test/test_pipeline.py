@@ -123,14 +123,14 @@ def test_a_nan_goal_is_rejected_and_causes_no_motion():
     before = base.plant.pose
     base.run(2.0)
     after = base.plant.pose
-    # Zero commands on wheels at rest: no ripple, no creep (issue 8).
+    # Zero commands on wheels at rest: no ripple, no creep.
     assert math.hypot(after.x - before.x, after.y - before.y) < 1e-4
     assert abs(after.theta - before.theta) < math.radians(0.01)
     assert base.supervisor.mode.value == "idle"
 
 
 def test_an_idle_bringup_base_and_its_odometry_stay_still_for_10_s():
-    """Issue 8: no target, zero wheel commands: odometry and true pose change < 0.1 mm, 0.01°."""
+    """No target, zero wheel commands: odometry and true pose change < 0.1 mm, 0.01°."""
     base = Bringup()
     base.run(0.1)
     odom_before, true_before = base.odom_pose(), base.plant.pose

@@ -131,7 +131,7 @@ def test_ground_truth_and_joint_states_give_calibration_samples(tmp_path):
 
 
 def test_without_matplotlib_the_report_says_what_it_did_not_write(circle, tmp_path, monkeypatch):
-    """Issue 16.9: record_run skipped run.png without a word when matplotlib was missing."""
+    """record_run skipped run.png without a word when matplotlib was missing."""
     import sys
 
     monkeypatch.setitem(sys.modules, "matplotlib", None)  # `import matplotlib` → ImportError

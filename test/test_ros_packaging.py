@@ -94,7 +94,7 @@ def test_node_section_overrides_wildcard_and_slash_form_accepted():
     ["/**", "/**/controller", "controller", "/robot1/controller", "/robot1/*", "/**/robot1/**"],
 )
 def test_every_section_form_rcl_accepts_applies_to_a_namespaced_node(key):
-    """Issue 7.4: what `ros2 param dump` writes (/robot1/controller) was silently ignored."""
+    """What `ros2 param dump` writes (/robot1/controller) was silently ignored."""
     doc = {key: {"ros__parameters": {"kp": [6.0, 6.0, 6.0]}}}
     assert node_parameters(doc, "controller", "robot1") == {"kp": [6.0, 6.0, 6.0]}
 
@@ -162,7 +162,7 @@ def test_launch_file_declares_driver_params_file_and_namespace():
 
 
 def test_a_colcon_install_puts_omni_base_sim_on_path(tmp_path):
-    """Issue 16.7: `omni-base-sim ...` as documented was 127 in a colcon workspace.
+    """`omni-base-sim ...` as documented was 127 in a colcon workspace.
 
     The same setup.py command colcon's ament_python build runs; colcon then puts the prefix's
     bin/ on PATH (its path.dsv hook), while `ros2 run` finds the nodes in lib/omni_base.
@@ -232,7 +232,7 @@ def test_colcon_symlink_install_sees_omni_base_sim_and_a_wheel_does_not():
 
 
 def test_a_minimal_params_file_gives_the_driver_no_prefix_and_a_description(tmp_path):
-    """Issue 16.1: a file without frame_prefix crashed the launch's visualization part (it
+    """A file without frame_prefix crashed the launch's visualization part (it
     popped a key the driver's values did not have); what that part computes works without it.
     The launch itself: test_launch_shutdown.py (Jazzy)."""
     from omni_base.nodes.plumbing.visualization import robot_state_publisher_parameters

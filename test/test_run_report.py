@@ -53,7 +53,7 @@ def test_the_report_reads_the_simulator_csv_and_gives_its_metrics(circle, tmp_pa
     for name in ("final_position_error_m", "final_heading_error_rad", "tracking_rms_m"):
         assert getattr(back, name) == pytest.approx(getattr(original, name), rel=1e-6), name
     assert back.time_to_band_s == pytest.approx(original.time_to_band_s, abs=1e-6)
-    # The odometry columns carry the drift `run` printed (issue 16.10: report showed "-").
+    # The odometry columns carry the drift `run` printed (report showed "-").
     assert back.odometry_drift_m == pytest.approx(original.odometry_drift_m, rel=1e-6)
     assert back.odometry_drift_m > 0.0  # the realistic plant's odometry does drift
     np.testing.assert_allclose(run.cases[0].wheel_speeds_rad_s, circle[0].wheel_speeds_rad_s)
@@ -76,7 +76,7 @@ def test_the_cli_report_prints_the_same_table_as_run_and_compares(tmp_path):
     assert a.returncode == 0 and b.returncode == 0, a.stderr + b.stderr
     out = sim("report", str(live), "--compare", str(simulated))
     assert out.returncode == 0, out.stderr
-    # The report's row is run's row, the odometry drift included (issue 16.10).
+    # The report's row is run's row, the odometry drift included.
     run_row = a.stdout.splitlines()[2].split()
     report_row = out.stdout.splitlines()[2].split()
     assert report_row == run_row and report_row[-1] != "-"

@@ -993,7 +993,7 @@ def run_until(lp: Loop, condition, within_s: float, command=None) -> None:
 def test_gains_are_sent_after_every_handshake_read_back_and_shown(
     tmp_path: Path, board_kind: str
 ) -> None:
-    """Issue 15 item 2: SET_GAINS after the first handshake, a reboot and a reconnect; each
+    """SET_GAINS after the first handshake, a reboot and a reconnect; each
     time the board's GAINS reply is checked, and /diagnostics shows the state."""
     logs: list[str] = []
     lp = make_loop(tmp_path, board_kind, velocity_gains=TUNED, log=logs.append)

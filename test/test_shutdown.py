@@ -1,6 +1,6 @@
 """Ctrl-C / SIGTERM as a recorded request (omni_base.nodes.plumbing.shutdown; no ROS needed).
 
-The handler must never raise into the code it interrupts (issue 16.2: a KeyboardInterrupt inside
+The handler must never raise into the code it interrupts (a KeyboardInterrupt inside
 rclpy's take_message became a pybind11 RuntimeError, a second SIGINT one in destroy_node); only
 an ``interruptible()`` block (``input()``) may be ended by the first signal.
 """

@@ -301,7 +301,7 @@ def _odometry_change_over(plant: RealisticPlant, seconds: float) -> tuple[float,
 
 
 def test_a_still_base_with_zero_commands_does_not_creep() -> None:
-    """Issue 8: ripple is the drive's; a motor commanded 0 and at rest stays at rest."""
+    """Ripple is the drive's; a motor commanded 0 and at rest stays at rest."""
     plant = RealisticPlant(GEOMETRY, PlantConfig(seed=5))  # default ripple and slip
     odom_m, true_m, heading_deg = _odometry_change_over(plant, 10.0)
     assert odom_m < 1e-4 and true_m < 1e-4 and heading_deg < 0.01, (odom_m, true_m, heading_deg)

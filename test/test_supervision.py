@@ -109,7 +109,7 @@ def test_cmd_vel_respects_the_wheel_speed_limit_with_one_factor():
 
 
 def test_an_odometry_outage_drops_the_target_and_a_replug_moves_nothing():
-    """Issue 7.1: the cable is pulled during a trajectory and put back 5.7 s later."""
+    """The cable is pulled during a trajectory and put back 5.7 s later."""
     sup = supervisor(odom_timeout_s=0.5)
     sup.on_odometry(1 * NS, Pose2D(0, 0, 0), now_s=1.0)
     tag = TargetTag("trajectory", 1 * NS, "odom")
@@ -144,7 +144,7 @@ def test_a_gap_seen_first_by_the_odometry_callback_drops_the_goal_too():
 
 
 def test_a_frozen_node_clock_cannot_keep_cmd_vel_or_a_goal_alive():
-    """Issue 7.2: use_sim_time without /clock: now_s stands still, the steady clock runs."""
+    """Use_sim_time without /clock: now_s stands still, the steady clock runs."""
     sup = supervisor(cmd_vel_timeout_s=0.5)
     sup.on_cmd_vel(Velocity2D(0.1, 0.0, 0.0), now_s=0.0, steady_s=100.0)
     assert sup.on_watchdog(0.0, steady_s=100.45).wheel_speeds_rad_s != ZEROS
@@ -158,7 +158,7 @@ def test_a_frozen_node_clock_cannot_keep_cmd_vel_or_a_goal_alive():
 
 
 def test_estop_rejects_every_target_and_release_moves_nothing():
-    """Issue 7.3: a goal sent during the e-stop is not executed on release."""
+    """A goal sent during the e-stop is not executed on release."""
     sup = supervisor()
     sup.on_odometry(1 * NS, Pose2D(0, 0, 0), now_s=1.0)
     sup.on_estop(True, now_s=1.0)
@@ -179,7 +179,7 @@ def test_estop_rejects_every_target_and_release_moves_nothing():
 
 
 def test_targets_outside_the_sanity_limits_are_rejected():
-    """Issue 7.6: a goal at 1e300 m, paths 10 s in the past or an hour in the future."""
+    """A goal at 1e300 m, paths 10 s in the past or an hour in the future."""
     sup = supervisor(max_goal_distance_m=100.0, max_path_lag_s=1.0, max_path_lead_s=60.0)
     sup.on_odometry(100 * NS, Pose2D(3.0, 4.0, 0), now_s=100.0)
     d = sup.on_goal(Pose2D(1e300, 0, 0), now_s=100.0)
@@ -358,7 +358,7 @@ def test_estop_cancels_the_target_so_release_moves_nothing():
     assert sup.on_estop(True, now_s=4.1).log is None  # the latched state repeated: quiet
 
 
-# --- reached means settled (issue 16.5) -------------------------------------------------------
+# --- reached means settled -------------------------------------------------------
 STILL = Velocity2D(0.0, 0.0, 0.0)
 
 
@@ -447,7 +447,7 @@ def test_settle_parameters_are_checked(field: str, value: float) -> None:
         SupervisorConfig(**{field: value})
 
 
-# --- a sender cancels only its own target (issue 16.4) ----------------------------------------
+# --- a sender cancels only its own target ----------------------------------------
 def test_a_sender_cancels_its_own_active_target():
     sup = settle_supervisor()
     feed(sup, 2.0, 0.5, 0.2)

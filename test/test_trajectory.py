@@ -91,7 +91,7 @@ def test_path_timed_by_arc_length():
 
 
 def test_zero_stamp_leg_with_a_turn_takes_the_slower_of_distance_and_turn_time():
-    """Issue 7.6: 0.5 m + 90° took 7.85 s at 0.2 (the turn timed as if rad were m)."""
+    """0.5 m + 90° took 7.85 s at 0.2 (the turn timed as if rad were m)."""
     poses = [Pose2D(0, 0, 0), Pose2D(0.5, 0, math.pi / 2), Pose2D(0.5, 0, math.pi)]
     path = SampledPath.timed_by_arc_length(poses, 0.2, angular_speed_rad_s=1.0)
     # Leg: max(0.5 / 0.2, (π/2) / 1.0) = 2.5 s; pure turn: (π/2) / 1.0 s.

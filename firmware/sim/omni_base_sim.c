@@ -1266,7 +1266,7 @@ static void usage(FILE *out)
           out);
 }
 
-/* Wheel NUMBER 1..3 (issue 9's --reverse-motor/--swap-encoder) or INDEX 0..2 (the spelling of
+/* Wheel NUMBER 1..3 (as --reverse-motor/--swap-encoder document them) or INDEX 0..2 (the spelling of
  * the Python emulator's --reversed-motor/--swapped-encoder/--stall-wheel); returns the index. */
 static int wheel_arg(const char *s, int first)
 {

@@ -37,7 +37,7 @@ def check_serial_config(
     )
 
 
-# The options the ROS node takes as well (issue 16.8: its advice says "--interactive, or --rim
+# The options the ROS node takes as well (its advice says "--interactive, or --rim
 # f,b,…"), each the same as one of its parameters; given, an option wins over the parameter.
 NODE_OPTIONS = {
     "port": "serial.port",
