@@ -177,7 +177,7 @@ def test_the_link_carries_the_configured_baud_rate_both_ways(sim: LockStep) -> N
 @pytest.mark.parametrize(
     "options",
     [
-        ("--reverse-motor", "1", "--swap-encoder", "2"),  # wheel numbers, as the options are documented
+        ("--reverse-motor", "1", "--swap-encoder", "2"),  # wheel numbers, as documented
         ("--reversed-motor", "0", "--swapped-encoder", "1"),  # indices, the emulator's spelling
     ],
 )
