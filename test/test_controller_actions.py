@@ -196,7 +196,8 @@ def test_the_estop_aborts_the_action_and_refuses_the_next(probe: Any) -> None:
         GoalStatus.STATUS_ABORTED,
         ag.NO_VALID_CONTROL,
     )
-    assert not moving(probe.wheels[-1])
+    # The zero is published before the action ends; the probe may take the result first.
+    assert probe.spin_until(lambda: not moving(probe.wheels[-1]), timeout_s=2.0)
     refused = probe.result(probe.send(probe.navigate, probe.pose_goal(1.0, 0.0, 0.0)))
     assert refused.result.error_code == ag.NO_VALID_CONTROL
     assert refused.result.error_msg.startswith("rejected:") and "e-stop" in refused.result.error_msg
@@ -214,7 +215,7 @@ def test_lost_odometry_aborts_the_action_with_zero_wheels(probe: Any) -> None:
         GoalStatus.STATUS_ABORTED,
         ag.CONTROLLER_TIMED_OUT,
     )
-    assert not moving(probe.wheels[-1])
+    assert probe.spin_until(lambda: not moving(probe.wheels[-1]), timeout_s=2.0)
 
 
 def test_follow_path_refuses_a_path_in_another_frame_and_tracks_one_in_odom(probe: Any) -> None:

@@ -52,7 +52,7 @@ GOAL = (1.0, 0.5, math.radians(90.0))
 POSITION_TOL_M = 0.01
 HEADING_TOL_RAD = math.radians(1.0)
 DEADLINE_S = 40.0  # generous: a loaded 2-core machine
-FIRST_ZERO_S = 0.5  # the zero command is published before the cancel is answered
+FIRST_ZERO_S = 0.5  # from the cancel request to the zero command (generous: a loaded host)
 
 
 @pytest.mark.launch_test
@@ -147,15 +147,17 @@ class TestActions(unittest.TestCase):
     def test_2_a_cancel_stops_the_wheels(self):
         handle = self.send(self.navigate, self.pose_goal(-1.0, 0.0, 0.0))
         self.assertTrue(self.spin_until(self.moving, 10.0), "the base never moved")
+        # The zero is published in the cancel callback, before the answer: it may arrive
+        # first, so what follows is counted from the request.
+        requested_at = time.monotonic()
         cancel = handle.cancel_goal_async()
         self.assertTrue(self.spin_until(cancel.done, 10.0))
-        accepted_at = time.monotonic()
         self.assertEqual(len(cancel.result().goals_canceling), 1)
         self.spin_until(lambda: False, 1.0)  # one second of what follows
-        after = [(t, c) for t, c in self.commands if t >= accepted_at]
+        after = [(t, c) for t, c in self.commands if t >= requested_at]
         zeros = [i for i, (_, c) in enumerate(after) if max(map(abs, c)) == 0.0]
         self.assertTrue(zeros, "no zero command after the cancel")
-        self.assertLess(after[zeros[0]][0] - accepted_at, FIRST_ZERO_S)
+        self.assertLess(after[zeros[0]][0] - requested_at, FIRST_ZERO_S)
         self.assertFalse([c for _, c in after[zeros[0] :] if max(map(abs, c)) != 0.0])
         self.assertEqual(self.result(handle, 10.0).status, GoalStatus.STATUS_CANCELED)
 
