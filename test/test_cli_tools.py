@@ -56,7 +56,7 @@ def test_tools_default_to_the_odom_frame_of_their_namespace():
     assert send_goal.parse_args(["0", "0", "0"]).frame_id is None
     assert send_goal.parse_args(["0", "0", "0", "--frame", "map"]).frame_id == "map"
     r = send_trajectory.parse_args(["circle", "--wait"])
-    assert r.frame_id is None and r.wait and r.timeout_s == pytest.approx(r.duration_s + 30.5)
+    assert r.frame_id is None and r.wait and r.timeout_s == pytest.approx(r.duration_s + 31.0)
 
 
 def test_the_pose_goal_is_the_pose_stamped_now_in_the_namespaces_odom():
@@ -78,10 +78,10 @@ def test_the_path_goal_starts_start_delay_after_now_one_stamp_per_sample():
     )
     goal = send_trajectory.path_goal(r, 100.0, "/robot2")
     assert goal.frame_id == "robot2/odom"
-    assert goal.stamp_s == pytest.approx(100.5, abs=1e-12)  # --start-delay 0.5 s
+    assert goal.stamp_s == pytest.approx(101.0, abs=1e-12)  # --start-delay 1 s
     assert len(goal.times_s) == len(goal.poses) == 41  # 2 s every 0.05 s, both ends
-    assert goal.times_s[0] == pytest.approx(100.5, abs=1e-12)
-    assert goal.times_s[-1] == pytest.approx(102.5, abs=1e-12)
+    assert goal.times_s[0] == pytest.approx(101.0, abs=1e-12)
+    assert goal.times_s[-1] == pytest.approx(103.0, abs=1e-12)
     assert all(b - a == pytest.approx(0.05, abs=1e-9) for a, b in itertools.pairwise(goal.times_s))
     assert goal.poses[0] == pytest.approx((0.0, 0.0, 0.0), abs=1e-12)
     assert goal.poses[-1] == pytest.approx((0.2, 0.0, 0.0), abs=1e-12)

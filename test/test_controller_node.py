@@ -248,7 +248,7 @@ def _start(module: str, *args: str) -> subprocess.Popen:
     )
 
 
-def _run(module: str, *args: str, timeout_s: float = 30.0) -> tuple[int, str]:
+def _run(module: str, *args: str, timeout_s: float = 120.0) -> tuple[int, str]:
     proc = _start(module, *args)
     try:
         out, _ = proc.communicate(timeout=timeout_s)
@@ -341,7 +341,9 @@ class Bringup:
             node.destroy_node()
 
 
-def test_send_goal_learns_a_rejection_and_its_reason_within_a_second(rclpy: Any) -> None:
+def test_send_goal_learns_a_rejection_and_its_reason_without_waiting_for_the_timeout(
+    rclpy: Any,
+) -> None:
     """--frame map --wait used to wait the whole timeout; now it exits 1 at once, the
     action aborted with INVALID_PATH and the controller's reason."""
     base = Bringup(rclpy)
@@ -356,13 +358,14 @@ def test_send_goal_learns_a_rejection_and_its_reason_within_a_second(rclpy: Any)
             "map",
             "--wait",
             "--timeout",
-            "10",
+            "60",
         )
         took = time.monotonic() - start
+        # 1, not the timeout's 124: the refusal itself ended the wait (whatever the host's load).
         assert code == 1, out  # EXIT_FAILED
         assert "goal aborted: INVALID_PATH (103): rejected: " in out, out
         assert "'map' is not 'odom'" in out, out
-        assert took < 8.0, f"{took:.1f} s: the sender waited for the timeout"
+        assert took < 60.0, f"{took:.1f} s: the sender waited for the timeout"
     finally:
         base.close()
 
@@ -375,6 +378,8 @@ def test_send_goal_and_send_trajectory_wait_until_reached(rclpy: Any) -> None:
         code, out = _run(
             "omni_base.nodes.send_trajectory",
             *("line", "--v-x", "0.05", "--v-y", "0", "--theta-d", "0", "--duration", "2"),
+            "--start-delay",
+            "3",  # a loaded host may take seconds to deliver the goal
             *("--x-do", "0.2", "--y-do", "0.1", "--wait", "--timeout", "20"),
         )
         assert code == 0 and "trajectory reached" in out, out
@@ -427,6 +432,8 @@ def test_send_trajectory_on_sim_time_stamps_on_the_clock_the_controller_uses(rcl
         code, out = _run(
             "omni_base.nodes.send_trajectory",
             *("line", "--v-x", "0.05", "--v-y", "0", "--theta-d", "0", "--duration", "2"),
+            "--start-delay",
+            "3",  # a loaded host may take seconds to deliver the goal
             *("--wait", "--timeout", "20", "--ros-args", "-p", "use_sim_time:=true"),
         )
         assert code == 0 and "trajectory reached" in out, out

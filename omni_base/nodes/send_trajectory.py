@@ -82,7 +82,13 @@ def _parser() -> argparse.ArgumentParser:
     common.add_argument("--y-do", type=float, default=0.0, help="Y_do, centre/start y (m)")
     common.add_argument("--duration", type=float, default=None, help="length of the path (s)")
     common.add_argument("--dt", type=float, default=0.05, help="sample spacing (s)")
-    common.add_argument("--start-delay", type=float, default=0.5, help="first stamp from now (s)")
+    common.add_argument(
+        "--start-delay",
+        type=float,
+        default=1.0,
+        help="first stamp from now (s); it covers the goal's way to the controller, which "
+        "refuses a path starting more than max_path_lag_s in the past",
+    )
     common.add_argument("--rad", action="store_true", help="angles in radians, not degrees")
     common.add_argument(
         "--frame", default=None, help="frame of the path (default: the namespace's odom)"
