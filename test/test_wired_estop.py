@@ -9,6 +9,7 @@ edge of the e-stop pin.
 
 from __future__ import annotations
 
+import math
 import signal
 import subprocess
 import sys
@@ -238,3 +239,79 @@ def test_the_command_line_board_opens_the_loop_from_its_stdin(tmp_path: Path, pl
         proc.send_signal(signal.SIGTERM)
         _, err = proc.communicate(timeout=20)
     assert proc.returncode == 0, err
+
+
+def test_opening_the_loop_during_exp_6_3_on_the_twin_leaves_no_target(tmp_path: Path) -> None:
+    """The coupled twin (the firmware driving the dynamic base) tracking exp-6.3 under the
+    package's supervised pose loop at the nodes' 50 Hz, the driver's latched ``estop_state``
+    fed to the controller's supervisor as the node does: the loop opened mid-circle cuts the
+    drive within a millisecond of board time, the trajectory is aborted, and neither closing
+    the loop nor the host's clearing it moves the base again."""
+    try:
+        locate_harness(), locate_firmware()
+    except SimavrUnavailableError as exc:
+        pytest.skip(f"firmware board unavailable: {exc}")
+    from omni_base.control import ControllerConfig, PoseController
+    from omni_base.kinematics import BaseGeometry
+    from omni_base.sim.dynamics import DynamicPlantConfig, tuned_velocity_gains
+    from omni_base.sim.scenarios import SCENARIOS
+    from omni_base.supervision import ABORTED, ACCEPTED, ControllerSupervisor, Mode
+    from omni_base.tools.twin_runs import DT_S, Twin
+
+    plant = DynamicPlantConfig()
+    # The gains the driver sends by default (config/omni_base.yaml: D10 on this base).
+    twin = Twin(plant, tuned_velocity_gains(BaseGeometry(), plant))
+    statuses = []
+    try:
+        twin.wait_ready()
+        supervisor = ControllerSupervisor(PoseController(twin.geometry, ControllerConfig()))
+        start_s = twin.t_s
+
+        def apply(decision) -> None:
+            statuses.extend(decision.statuses)
+            if decision.wheel_speeds_rad_s is not None:
+                twin.driver.set_wheel_command(decision.wheel_speeds_rad_s, twin.t_s)
+
+        def run(duration_s: float) -> None:
+            """The node's 50 Hz: estop_state when it changes, then the odometry's step."""
+            end_s = twin.t_s + duration_s
+            k = 0
+            while twin.t_s < end_s - 1e-9:
+                if k % 4 == 0:  # every 20 ms
+                    now_s = twin.t_s - start_s
+                    if twin.driver.estop_engaged != supervisor.estop_engaged:
+                        apply(supervisor.on_estop(twin.driver.estop_engaged, now_s))
+                    pose = twin.driver.estimate.pose
+                    apply(supervisor.on_odometry(round(now_s * 1e9), pose, now_s))
+                twin.sleep(DT_S)
+                twin.driver.update(twin.t_s)
+                k += 1
+
+        apply(supervisor.on_trajectory(SCENARIOS["exp-6.3"].trajectory, 0.0))
+        assert [s.state for s in statuses] == [ACCEPTED]
+        run(4.0)
+        assert max(abs(w) for w in twin.board.wheel_speeds_rad_s) > 0.5  # on the circle
+        twin.board.open_estop_loop()
+        twin.sleep(0.002)  # 2 ms of board time
+        cut_s = twin.board.estop_cut_latency_s
+        assert cut_s is not None and 0.0 <= cut_s < CUT_BOUND_S, cut_s
+        run(1.0)  # the base coasts to rest; the supervisor has heard estop_state
+        assert supervisor.mode is Mode.IDLE and supervisor.active_tag is None
+        assert statuses[-1].state == ABORTED and statuses[-1].cause == "estop", statuses
+        assert max(abs(w) for w in twin.board.wheel_speeds_rad_s) < 0.05  # at rest
+        rest = twin.board.pose
+        twin.board.close_estop_loop()
+        run(1.0)  # closed: the board stays latched, the base where it stopped
+        assert twin.driver.estop_engaged
+        assert twin.board.targets_rad_s == (0.0, 0.0, 0.0)
+        assert twin.driver.set_estop(False) is None  # the host clears it
+        run(1.5)
+        assert not twin.driver.estop_engaged and not supervisor.estop_engaged
+        assert supervisor.mode is Mode.IDLE and supervisor.active_tag is None
+        assert twin.board.targets_rad_s == (0.0, 0.0, 0.0)
+        moved_m = math.hypot(twin.board.pose[0] - rest[0], twin.board.pose[1] - rest[1])
+        assert moved_m < 1e-4, f"moved {moved_m * 1000:.3f} mm after the release"
+        assert abs(twin.board.pose[2] - rest[2]) < 1e-3
+        assert [s.state for s in statuses].count(ABORTED) == 1
+    finally:
+        twin.close()
