@@ -13,11 +13,11 @@ from omni_base.control import ControllerConfig
 from omni_base.kinematics import BaseGeometry, Pose2D
 from omni_base.sim.batch import (
     PERTURBED,
-    ProgressBar,
     perturbation_values,
     run_batch,
     scenario_batch,
 )
+from omni_base.sim.batch_studies import ProgressBar
 from omni_base.sim.closed_loop import run_case
 from omni_base.sim.scenarios import SCENARIOS
 from omni_base.sim.simulation import PlantConfig
@@ -204,7 +204,7 @@ def test_bad_batch_arguments_are_rejected():
 
 
 def test_compare_plants_table_has_every_plant_and_the_variant():
-    from omni_base.sim.batch import COMPARISON_PLANTS, compare_plants, comparison_table
+    from omni_base.sim.batch_studies import COMPARISON_PLANTS, compare_plants, comparison_table
     from omni_base.sim.scenarios import Scenario
 
     short = [

@@ -157,7 +157,7 @@ def test_sweep_and_montecarlo_figures(tmp_path):
     pytest.importorskip("matplotlib")
     from omni_base.control import ControllerConfig
     from omni_base.kinematics import BaseGeometry
-    from omni_base.sim.batch import montecarlo, sweep
+    from omni_base.sim.batch_studies import montecarlo, sweep
     from omni_base.sim.scenarios import SCENARIOS
     from omni_base.tools.plotting import plot_montecarlo, plot_sweep
 

@@ -1,4 +1,5 @@
-"""N closed-loop runs advanced together as numpy arrays: gain sweeps and Monte Carlo.
+"""N closed-loop runs advanced together as numpy arrays (the runs of ``batch_studies``: gain
+sweeps, Monte Carlo, the plant comparison).
 
 The same laws and plants as ``omni_base.sim.closed_loop`` (``PoseController`` with law (15), (16) or
 (18); the ideal, realistic and dynamic plants; odometry from the encoder counts for the latter
@@ -19,7 +20,6 @@ plus the overshoot, so memory stays O(runs) for any duration.
 from __future__ import annotations
 
 import math
-import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 
@@ -29,6 +29,7 @@ from omni_base.angles import wrap_angles
 from omni_base.control import ControllerConfig
 from omni_base.kinematics import BaseGeometry, Pose2D
 from omni_base.odometry import EncoderConfig
+from omni_base.sim.batch_controller import BatchController, wrap_like_the_controller
 from omni_base.sim.closed_loop import BAND_FLOOR_M, BAND_FLOOR_RAD, BAND_FRACTION
 from omni_base.sim.dynamics import (
     PHYSICAL_PARAMETERS,
@@ -36,7 +37,6 @@ from omni_base.sim.dynamics import (
     DynamicsCore,
     body_matrix,
     motor_matrix,
-    tuned_velocity_gains,
 )
 from omni_base.sim.scenarios import Scenario
 from omni_base.sim.simulation import PLANT_KINDS, REST_SPEED_RAD_S, PlantConfig
@@ -44,7 +44,6 @@ from omni_base.trajectory import Trajectory
 from omni_base.velocity_loop import ArrayVelocityLoop
 
 _NOISE_BLOCK_STEPS = 256
-_PI = math.pi
 # Parameters --perturb varies, per plant kind (geometry of the plant only: the software keeps
 # the nominal one).
 GEOMETRY_PERTURBED = ("wheel_radius_m", "base_radius_m")
@@ -74,137 +73,6 @@ class BatchResult:
     @property
     def runs(self) -> int:
         return len(self.final_position_error_m)
-
-
-def _wrap(a: np.ndarray) -> np.ndarray:
-    """Wrap into (−π, π] as ``PoseController`` does: values already inside are left as they are."""
-    outside = (a > _PI) | (a <= -_PI)
-    if outside.any():
-        return np.where(outside, wrap_angles(a), a)
-    return a
-
-
-class _Controller:
-    """``PoseController.step`` for many runs: per-run gains and goals, one trajectory or none.
-
-    Per-axis quantities are 3×runs arrays and wheel speeds n×runs, so each step is a few dozen
-    numpy operations whatever the number of runs; they write into buffers allocated once (a
-    fresh temporary costs several times the arithmetic on arrays of a few thousand floats).
-    """
-
-    def __init__(
-        self,
-        geometry: BaseGeometry,
-        config: ControllerConfig,
-        kp: np.ndarray,
-        ki: np.ndarray,
-        goals: np.ndarray | None,
-        trajectory: Trajectory | None,
-    ) -> None:
-        runs, n = kp.shape[0], geometry.n_wheels
-        self.rows = motor_matrix(geometry)  # n×3: (vx, vy, ωz) → ω
-        self.kp, self.ki = kp.T.copy(), ki.T.copy()
-        self.limits = np.array(config.integral_limit)[:, None]
-        self.saturation = np.array(config.saturation)[:, None]
-        self.max_speed = config.max_wheel_speed_rad_s
-        self.saturated_law = config.law == "saturated" and trajectory is None
-        self.goals = None if goals is None else goals.T.copy()
-        self.trajectory = trajectory
-        self.integral = np.zeros((3, runs))
-        self.last_error = np.zeros((3, runs))
-        self.limited = np.zeros(runs, dtype=bool)
-        self.last_t: float | None = None
-        self._error = np.zeros((3, runs))
-        self._spare = np.zeros((3, runs))
-        self._u = np.zeros((3, runs))
-        self._tmp = np.zeros((3, runs))
-        self._body = np.zeros((3, runs))
-        self._speeds_out = np.zeros((n, runs))
-        self._abs = np.zeros((n, runs))
-        self._peak = np.zeros(runs)
-        self._heading = np.zeros(runs)
-        self._c = np.zeros(runs)
-        self._s = np.zeros(runs)
-        self._t1 = np.zeros(runs)
-        self._mask = np.zeros(runs, dtype=bool)
-        self._ff = np.zeros((3, 1))
-
-    def _speeds(self, heading: np.ndarray, u: np.ndarray, out: np.ndarray) -> np.ndarray:
-        c, s, t1, body = self._c, self._s, self._t1, self._body
-        np.cos(heading, out=c)
-        np.sin(heading, out=s)
-        np.multiply(c, u[0], out=body[0])
-        np.multiply(s, u[1], out=t1)
-        body[0] += t1
-        np.multiply(c, u[1], out=body[1])
-        np.multiply(s, u[0], out=t1)
-        body[1] -= t1
-        body[2] = u[2]
-        return np.matmul(self.rows, body, out=out)
-
-    def step(
-        self, x: np.ndarray, y: np.ndarray, theta: np.ndarray, t_s: float, hold_s: float
-    ) -> tuple[np.ndarray, tuple]:
-        """Wheel speeds (n×runs, a buffer reused next step) and the reference (xd, yd, θd)."""
-        if self.trajectory is not None:
-            reference, feed_forward = self.trajectory.sample(t_s)
-            xd, yd, thd = reference
-            ff = self._ff
-            ff[:, 0] = feed_forward
-        else:
-            xd, yd, thd = self.goals
-            ff = 0.0
-        dt = 0.0 if self.last_t is None else t_s - self.last_t
-        self.last_t = t_s
-        error = self._error
-        np.subtract(x, xd, out=error[0])
-        np.subtract(y, yd, out=error[1])
-        np.subtract(theta, thd, out=error[2])
-        outside = (error[2] > _PI) | (error[2] <= -_PI)
-        if outside.any():
-            error[2] = np.where(outside, wrap_angles(error[2]), error[2])
-        if dt > 0.0 and not self.saturated_law:
-            updated = self._spare
-            np.add(self.last_error, error, out=updated)
-            updated *= 0.5 * dt
-            updated += self.integral
-            np.maximum(updated, -self.limits, out=updated)
-            np.minimum(updated, self.limits, out=updated)
-            if self.limited.any():
-                np.copyto(updated, self.integral, where=self.limited)
-            self._spare, self.integral = self.integral, updated
-        # The error becomes last_error; the old last_error's buffer takes the next error.
-        self._error, self.last_error = self.last_error, error
-        u, tmp = self._u, self._tmp
-        if self.saturated_law:
-            np.maximum(error, -self.saturation, out=tmp)
-            np.minimum(tmp, self.saturation, out=tmp)
-            np.multiply(self.kp, tmp, out=u)
-            np.negative(u, out=u)
-        else:
-            np.multiply(self.kp, error, out=u)
-            np.subtract(ff, u, out=u)
-            np.multiply(self.ki, self.integral, out=tmp)
-            u -= tmp
-        half_hold = 0.5 * hold_s
-        heading = self._heading
-        np.multiply(u[2], half_hold, out=heading)
-        heading += theta
-        speeds = self._speeds(heading, u, self._speeds_out)
-        max_speed = self.max_speed
-        if max_speed != math.inf:
-            peak = np.abs(speeds, out=self._abs).max(axis=0, out=self._peak)
-            over = np.greater(peak, max_speed, out=self._mask)
-            if over.any():
-                factor = np.where(over, max_speed / np.where(over, peak, 1.0), 1.0)
-                again = self._speeds(theta + factor * u[2] * half_hold, u, np.empty_like(speeds))
-                peak2 = np.abs(again).max(axis=0)
-                scale = np.where(over & (peak2 > max_speed), max_speed / peak2, 1.0)
-                np.copyto(speeds, again * scale, where=over)
-                self.limited = scale < 1.0
-            elif self.limited.any():
-                self.limited = np.zeros_like(over)
-        return speeds, (xd, yd, thd)
 
 
 class _Arc:
@@ -523,7 +391,7 @@ def run_batch(
         tau_value = parameters.pop("motor_time_constant_s", plant_config.motor_time_constant_s)
         tau = np.broadcast_to(np.asarray(tau_value, dtype=float), (runs,)).copy()
         sim = _KinematicPlants(plant, geometries, plant_config, tau, start_array, rng)
-    controller = _Controller(geometry, controller_config, kp, ki, goals, trajectory)
+    controller = BatchController(geometry, controller_config, kp, ki, goals, trajectory)
     odometry = None if plant == "ideal" else _Odometry(geometry, plant_config.encoder, start_array)
     if odometry is not None:
         odometry.update(sim.counts())  # the first reading: the counters' origin
@@ -560,7 +428,9 @@ def run_batch(
         ex, ey = np.subtract(x, xd, out=ex_buf), np.subtract(y, yd, out=ey_buf)
         pos = np.hypot(ex, ey, out=pos_buf)
         np.subtract(theta, thd, out=head_buf)
-        head = np.abs(_wrap(head_buf), out=head_buf)  # final value: wrapped as CaseResult below
+        head = np.abs(
+            wrap_like_the_controller(head_buf), out=head_buf
+        )  # final value: wrapped as CaseResult below
         if k == 0:
             initial = pos.copy()
             band_pos = np.maximum(BAND_FRACTION * pos, BAND_FLOOR_M)
@@ -642,253 +512,3 @@ def scenario_batch(
         duration_s=duration,
         **kwargs,
     )
-
-
-class ProgressBar:
-    """A one-line progress bar on a stream, shown only once a run has taken ``after_s``."""
-
-    def __init__(self, stream, label: str, after_s: float = 2.0, width: int = 30) -> None:
-        self.stream, self.label, self.after_s, self.width = stream, label, after_s, width
-        self.start = time.perf_counter()
-        self.shown = False
-
-    def __call__(self, done: int, total: int) -> None:
-        elapsed = time.perf_counter() - self.start
-        if elapsed < self.after_s and done < total:
-            return
-        if not self.shown and done >= total:
-            return  # finished before it was worth showing
-        self.shown = True
-        filled = round(self.width * done / total)
-        eta = elapsed * (total - done) / max(done, 1)
-        self.stream.write(
-            f"\r{self.label} [{'#' * filled}{'.' * (self.width - filled)}] "
-            f"{100 * done / total:5.1f} %  {elapsed:6.1f} s, {eta:5.1f} s left"
-        )
-        if done >= total:
-            self.stream.write("\n")
-        self.stream.flush()
-
-
-SWEEP_METRICS: dict[str, str] = {
-    "tracking_rms_m": "tracking RMS [m]",
-    "final_position_error_m": "final position error [m]",
-    "time_to_band_s": "time into the 1 % band [s]",
-    "overshoot_fraction": "overshoot [fraction of |e0|]",
-}
-
-
-@dataclass(frozen=True)
-class SweepResult:
-    """A K_p × K_I grid (same gain on x, y and θ): each metric as a len(kp) × len(ki) array.
-
-    Over the cases and seeds of one pair, ``time_to_band_s`` is the worst (NaN if any run never
-    stays in the band) and the others are the mean.
-    """
-
-    kp_values: np.ndarray
-    ki_values: np.ndarray
-    metrics: dict[str, np.ndarray]
-    runs: int
-
-    def best(self, metric: str) -> tuple[float, float, tuple[int, int]]:
-        """The pair with the smallest ``metric`` (a NaN cell never wins): (kp, ki, (i, j))."""
-        grid = self.metrics[metric]
-        if np.all(np.isnan(grid)):
-            raise ValueError(f"{metric} is undefined for every pair (NaN)")
-        i, j = np.unravel_index(np.nanargmin(grid), grid.shape)
-        return float(self.kp_values[i]), float(self.ki_values[j]), (int(i), int(j))
-
-
-def sweep(
-    scenario: Scenario,
-    geometry: BaseGeometry,
-    controller_config: ControllerConfig,
-    kp_values: Sequence[float],
-    ki_values: Sequence[float],
-    *,
-    seeds: int = 1,
-    **kwargs,
-) -> SweepResult:
-    """Every (kp, ki) pair × every case of ``scenario`` × ``seeds`` noise draws, as one batch."""
-    kp_values, ki_values = np.asarray(kp_values, float), np.asarray(ki_values, float)
-    if seeds < 1:
-        raise ValueError(f"seeds must be >= 1, got {seeds!r}")
-    cases = scenario.n_cases
-    grid_kp, grid_ki = np.meshgrid(kp_values, ki_values, indexing="ij")
-    pairs = np.column_stack([grid_kp.ravel(), grid_ki.ravel()])
-    per_pair = cases * seeds
-    repeated = np.repeat(pairs, per_pair, axis=0)
-    case_index = np.tile(np.arange(cases), len(pairs) * seeds)
-    result = scenario_batch(
-        scenario,
-        geometry,
-        controller_config,
-        np.repeat(repeated[:, :1], 3, axis=1),
-        np.repeat(repeated[:, 1:], 3, axis=1),
-        cases=case_index if scenario.goals else None,
-        **kwargs,
-    )
-    shape = (len(kp_values), len(ki_values))
-    metrics = {}
-    for name in SWEEP_METRICS:
-        values = getattr(result, name).reshape(len(pairs), per_pair)
-        if name == "time_to_band_s":
-            metrics[name] = np.where(
-                np.isnan(values).any(axis=1), np.nan, np.nanmax(values, axis=1, initial=0.0)
-            ).reshape(shape)
-        else:
-            metrics[name] = values.mean(axis=1).reshape(shape)
-    return SweepResult(kp_values, ki_values, metrics, result.runs)
-
-
-def montecarlo(
-    scenario: Scenario,
-    geometry: BaseGeometry,
-    controller_config: ControllerConfig,
-    *,
-    runs: int,
-    perturb: float,
-    plant: str = "realistic",
-    plant_config: PlantConfig | DynamicPlantConfig | None = None,
-    seed: int = 0,
-    **kwargs,
-) -> BatchResult:
-    """``runs`` runs of ``scenario`` (cases in turn) with the config's gains, the plant's
-    parameters each × (1 + U(−perturb, perturb)) per run (``PERTURBED[plant]``) and, on the
-    realistic plant, its own noise."""
-    if runs < 1:
-        raise ValueError(f"runs must be >= 1, got {runs!r}")
-    if plant_config is None:
-        plant_config = DynamicPlantConfig() if plant == "dynamic" else PlantConfig()
-    rng = np.random.default_rng(seed)
-    values = perturbation_values(plant, geometry, plant_config, runs, perturb, rng)
-    return scenario_batch(
-        scenario,
-        geometry,
-        controller_config,
-        np.tile(controller_config.kp, (runs, 1)),
-        np.tile(controller_config.ki, (runs, 1)),
-        plant=plant,
-        plant_config=plant_config,
-        parameters=values,
-        seed=seed + 1,
-        **kwargs,
-    )
-
-
-@dataclass(frozen=True)
-class ComparisonRow:
-    """One scenario, law and plant: the worst case of the scenario's cases."""
-
-    scenario: str
-    law: str  # "15", "16" or "18"
-    plant: str
-    final_position_error_m: float
-    final_heading_error_rad: float
-    time_to_band_s: float  # NaN: some case never stays in the 1 % band
-    tracking_rms_m: float  # NaN for point goals
-    overshoot_fraction: float
-    pwm_saturated_fraction: float  # NaN except on the dynamic plant
-
-
-COMPARISON_PLANTS: tuple[str, ...] = ("ideal", "realistic", "dynamic", "dynamic+tuned")
-"""Plants of ``compare_plants``: "dynamic+tuned" is the dynamic plant with the board's loop gains
-placed on its model (``tuned_velocity_gains``), the dynamics-aware variant."""
-
-
-def comparison_plant(
-    name: str, geometry: BaseGeometry
-) -> tuple[str, PlantConfig | DynamicPlantConfig | None]:
-    """(plant kind, plant config) of a ``COMPARISON_PLANTS`` name."""
-    if name == "dynamic+tuned":
-        config = DynamicPlantConfig()
-        return "dynamic", replace(config, velocity_gains=tuned_velocity_gains(geometry, config))
-    if name not in PLANT_KINDS:
-        raise ValueError(f"unknown plant {name!r}; choose from {', '.join(COMPARISON_PLANTS)}")
-    return name, None
-
-
-def compare_plants(
-    geometry: BaseGeometry,
-    scenarios: Sequence[Scenario],
-    plants: Sequence[str] = COMPARISON_PLANTS,
-    *,
-    rate_hz: float = 1000.0,
-    progress: Callable[[str], None] | None = None,
-) -> list[ComparisonRow]:
-    """Every scenario on every plant with the paper's gains: law (15) and (16) for point goals,
-    (18) for trajectories; all cases of a scenario in one batch, noise seed 0."""
-    rows = []
-    for scenario in scenarios:
-        laws = ("pi", "saturated") if scenario.goals else ("pi",)
-        for law in laws:
-            config = ControllerConfig(law=law)
-            runs = scenario.n_cases
-            for name in plants:
-                kind, plant_config = comparison_plant(name, geometry)
-                if progress is not None:
-                    progress(f"{scenario.name} law {law} {name}")
-                r = scenario_batch(
-                    scenario,
-                    geometry,
-                    config,
-                    np.tile(config.kp, (runs, 1)),
-                    np.tile(config.ki, (runs, 1)),
-                    plant=kind,
-                    plant_config=plant_config,
-                    rate_hz=rate_hz,
-                )
-                band = r.time_to_band_s
-                rows.append(
-                    ComparisonRow(
-                        scenario.name,
-                        "18"
-                        if scenario.trajectory is not None
-                        else ("15" if law == "pi" else "16"),
-                        name,
-                        float(r.final_position_error_m.max()),
-                        float(r.final_heading_error_rad.max()),
-                        float("nan") if np.isnan(band).any() else float(band.max()),
-                        float(r.tracking_rms_m.max()),
-                        float(r.overshoot_fraction.max()),
-                        float(r.pwm_saturated_fraction.max()) if kind == "dynamic" else math.nan,
-                    )
-                )
-    return rows
-
-
-def comparison_table(rows: Sequence[ComparisonRow]) -> str:
-    """Markdown: one line per scenario and law, one column per plant.
-
-    A cell is the worst case's final position error, then its tracking RMS (trajectories) or
-    its time into the 1 % band (point goals; "never"), then on dynamic plants the share of board
-    ticks with a wheel at full duty.
-    """
-    plants = list(dict.fromkeys(r.plant for r in rows))
-    keys = list(dict.fromkeys((r.scenario, r.law) for r in rows))
-    by_key = {(r.scenario, r.law, r.plant): r for r in rows}
-    lines = [
-        "| scenario | law | " + " | ".join(plants) + " |",
-        "|---|---|" + "---|" * len(plants),
-    ]
-    for scenario, law in keys:
-        cells = []
-        for plant in plants:
-            r = by_key[(scenario, law, plant)]
-            if math.isnan(r.tracking_rms_m):
-                band = "never" if math.isnan(r.time_to_band_s) else f"{r.time_to_band_s:.2g} s"
-                second = f"band {band}"
-            else:
-                second = f"RMS {_mm(r.tracking_rms_m)}"
-            cell = f"{_mm(r.final_position_error_m)}, {second}"
-            if not math.isnan(r.pwm_saturated_fraction):
-                cell += f", PWM sat {100 * r.pwm_saturated_fraction:.0f} %"
-            cells.append(cell)
-        lines.append(f"| {scenario} | ({law}) | " + " | ".join(cells) + " |")
-    return "\n".join(lines)
-
-
-def _mm(metres: float) -> str:
-    mm = 1e3 * metres
-    return f"{mm:.2g} mm" if mm < 1000 else f"{metres:.3g} m"

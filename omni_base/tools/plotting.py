@@ -14,7 +14,8 @@ from typing import Any
 
 import numpy as np
 
-from omni_base.sim.batch import SWEEP_METRICS, BatchResult, SweepResult
+from omni_base.sim.batch import BatchResult
+from omni_base.sim.batch_studies import SWEEP_METRICS, SweepResult
 from omni_base.sim.closed_loop import CaseResult
 from omni_base.sim.scenarios import Scenario
 

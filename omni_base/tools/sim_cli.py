@@ -36,9 +36,9 @@ import numpy as np
 
 from omni_base.control import LAWS, ControllerConfig
 from omni_base.kinematics import BaseGeometry, Pose2D
-from omni_base.sim.batch import (
+from omni_base.sim.batch import PERTURBED
+from omni_base.sim.batch_studies import (
     COMPARISON_PLANTS,
-    PERTURBED,
     SWEEP_METRICS,
     ProgressBar,
     compare_plants,
