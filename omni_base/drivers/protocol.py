@@ -7,7 +7,7 @@ Frame (all multi-byte fields little-endian)::
 The CRC is CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF, no reflection, no final xor), i.e.
 ``binascii.crc_hqx(frame[2:-2], 0xFFFF)``: it covers version, length, type, seq and payload.
 
-The header version byte is 1 for every v1.x; the minor version (v1.0, v1.1 or v1.2) is negotiated
+The header version byte is 1 for every v1.x; the minor version (v1.0 … v1.3) is negotiated
 in HELLO: its length says whether the host names one, its last byte which (§4).
 
 This module is pure Python: message dataclasses with ``pack()``/``unpack()`` and a streaming
@@ -27,7 +27,7 @@ from typing import ClassVar, NamedTuple
 
 SYNC = b"\xa5\x5a"
 PROTOCOL_VERSION = 1  # the frame header's version byte, the same for every v1.x
-PROTOCOL_MINOR = 2  # the highest minor version this implementation speaks
+PROTOCOL_MINOR = 3  # the highest minor version this implementation speaks
 INTER_BYTE_TIMEOUT_S = 0.020  # a partial frame with no byte for this long is dropped (§2)
 HEADER_SIZE = 6  # sync(2) + version + length + type + seq
 CRC_SIZE = 2
@@ -56,6 +56,7 @@ class MessageType(enum.IntEnum):
     ENCODER_REPORT = 0x82
     STATUS = 0x83
     GAINS = 0x84  # v1.1
+    IMU_REPORT = 0x85  # v1.3
 
     @property
     def to_board(self) -> bool:
@@ -113,6 +114,9 @@ def encode_frame(msg_type: int, seq: int, payload: bytes = b"") -> bytes:
 # in reply to the host's heartbeats) and the share of the line a direction may fill.
 ENCODER_REPORT_FRAME_BYTES = HEADER_SIZE + 20 + CRC_SIZE
 STATUS_FRAME_BYTES = HEADER_SIZE + 26 + CRC_SIZE
+IMU_REPORT_FRAME_BYTES = HEADER_SIZE + 28 + CRC_SIZE
+IMU_REPORTS_PER_S = 100  # v1.3: one IMU_REPORT every IMU_PERIOD_MS when the board has the part
+IMU_PERIOD_MS = 10
 SET_WHEEL_VELOCITIES_FRAME_BYTES = HEADER_SIZE + 12 + CRC_SIZE
 HEARTBEAT_FRAME_BYTES = HEADER_SIZE + 4 + CRC_SIZE
 BUDGET_STATUS_PER_S = 15
@@ -127,13 +131,16 @@ def link_bytes_per_s(baudrate: int) -> float:
     return LINK_UTILISATION * baudrate / BITS_PER_BYTE_8N1
 
 
-def min_report_period_ms(baudrate: int | None) -> int:
+def min_report_period_ms(baudrate: int | None, imu: bool = False) -> int:
     """The shortest report period (whole ms) whose board → host traffic fits ``baudrate`` 8N1;
     None is a USB CDC-ACM board, limited only by ``MIN_REPORT_PERIOD_MS``. The board clamps
-    the period asked for in HELLO to this."""
+    the period asked for in HELLO to this; ``imu``: with the v1.3 IMU reports beside (a board
+    with the part, minor 3 in effect)."""
     if baudrate is None:
         return MIN_REPORT_PERIOD_MS
     spare = link_bytes_per_s(baudrate) - BUDGET_STATUS_PER_S * STATUS_FRAME_BYTES
+    if imu:
+        spare -= IMU_REPORTS_PER_S * IMU_REPORT_FRAME_BYTES
     if spare <= ENCODER_REPORT_FRAME_BYTES * 1000 / 100:
         raise ProtocolError(f"{baudrate} baud cannot carry reports every 100 ms")
     return max(MIN_REPORT_PERIOD_MS, math.ceil(ENCODER_REPORT_FRAME_BYTES * 1000 / spare))
@@ -190,13 +197,15 @@ class HelloAck:
     """Board → host handshake answer: what the board is and the settings it applied.
 
     The v1.1 fields (None in the 16-byte v1.0 answer) are sent in reply to a 6-byte HELLO; the
-    v1.2 ones (None below minor 2) when the minor in effect is 2 (28 bytes).
+    v1.2 ones (None below minor 2) when the minor in effect is 2 or more (28 bytes), the v1.3
+    ones (None below minor 3) when it is 3 (42 bytes): the board's IMU, ``imu_part`` 0 for none.
     """
 
     TYPE: ClassVar[MessageType] = MessageType.HELLO_ACK
     FORMAT: ClassVar[str] = "<BBBBBBHHHI"
     FORMAT_V1_1: ClassVar[str] = "<BBHi"
     FORMAT_V1_2: ClassVar[str] = "<HH"
+    FORMAT_V1_3: ClassVar[str] = "<BBHIIH"
     protocol_version: int
     firmware_major: int
     firmware_minor: int
@@ -213,10 +222,21 @@ class HelloAck:
     max_wheel_speed_mrad_s: int | None = None  # the board's own clamp
     supply_nominal_mv: int | None = None  # v1.2: the supply its duty is scaled to; 0: none
     undervoltage_mv: int | None = None  # v1.2: its UNDERVOLTAGE threshold; 0: none
+    imu_part: int | None = None  # v1.3: ImuPart; 0: the board has no IMU (no IMU_REPORT)
+    imu_flags: int | None = None  # v1.3: reserved, 0
+    imu_period_ms: int | None = None  # v1.3: IMU_REPORT period; 0 without a part
+    gyro_lsb_nrad_s: int | None = None  # v1.3: one LSB of the gyro outputs, nrad/s
+    accel_lsb_um_s2: int | None = None  # v1.3: one LSB of the accelerometer outputs, µm/s²
+    imu_tick_us: int | None = None  # v1.3: the integration tick: yaw = yaw_sum·LSB·tick
 
     @property
     def extended(self) -> bool:
         return self.minor_version is not None
+
+    @property
+    def has_imu(self) -> bool:
+        """The board sends IMU_REPORT (v1.3 in effect and a part found at power-up)."""
+        return bool(self.imu_part) and bool(self.imu_period_ms)
 
     def pack(self) -> bytes:
         head = struct.pack(
@@ -243,23 +263,34 @@ class HelloAck:
         )
         if self.supply_nominal_mv is None:
             return head + v1_1
-        return (
-            head
-            + v1_1
-            + struct.pack(self.FORMAT_V1_2, self.supply_nominal_mv, self.undervoltage_mv)
+        v1_2 = struct.pack(self.FORMAT_V1_2, self.supply_nominal_mv, self.undervoltage_mv)
+        if self.imu_part is None:
+            return head + v1_1 + v1_2
+        v1_3 = struct.pack(
+            self.FORMAT_V1_3,
+            self.imu_part,
+            self.imu_flags or 0,
+            self.imu_period_ms,
+            self.gyro_lsb_nrad_s,
+            self.accel_lsb_um_s2,
+            self.imu_tick_us,
         )
+        return head + v1_1 + v1_2 + v1_3
 
     @classmethod
     def unpack(cls, payload: bytes) -> HelloAck:
         if len(payload) == 16:
             return cls(*struct.unpack(cls.FORMAT, payload))
-        if len(payload) in (24, 28):
+        if len(payload) in (24, 28, 42):
             return cls(
                 *struct.unpack(cls.FORMAT, payload[:16]),
                 *struct.unpack(cls.FORMAT_V1_1, payload[16:24]),
-                *(struct.unpack(cls.FORMAT_V1_2, payload[24:]) if len(payload) == 28 else ()),
+                *(struct.unpack(cls.FORMAT_V1_2, payload[24:28]) if len(payload) >= 28 else ()),
+                *(struct.unpack(cls.FORMAT_V1_3, payload[28:]) if len(payload) == 42 else ()),
             )
-        raise ProtocolError(f"HELLO_ACK payload is {len(payload)} bytes, expected 16, 24 or 28")
+        raise ProtocolError(
+            f"HELLO_ACK payload is {len(payload)} bytes, expected 16, 24 or 28 (42 from v1.3)"
+        )
 
 
 @dataclass(frozen=True)
@@ -453,6 +484,63 @@ class Status:
         return cls(*fields[:6], tuple(fields[6:]))  # type: ignore[arg-type]
 
 
+class ImuPart(enum.IntEnum):
+    """The IMU a v1.3 board reports in HELLO_ACK (``imu_part``)."""
+
+    NONE = 0
+    LSM6DSO = 1  # ST LSM6DSO / LSM6DSOX on SPI (docs/firmware.md)
+
+
+class ImuFlag(enum.IntFlag):
+    """IMU_REPORT ``flags``: what happened since the previous IMU_REPORT."""
+
+    NONE = 0
+    READ_ERROR = 0x01  # a tick's read failed: that tick integrated the previous reading
+    GYRO_SATURATED = 0x02  # a z-rate reading at full scale: the true rate may be beyond
+    NO_DATA = 0x04  # the part has no reading yet (after power-up): the fields are zero
+
+
+@dataclass(frozen=True)
+class ImuReport:
+    """Board → host (v1.3): the board's gyro and accelerometer, and the yaw it integrates.
+
+    ``yaw_sum`` is the sum of the z-rate readings (raw LSB), one per integration tick, since
+    power-up, wrapping modulo 2³²: the board's yaw is yaw_sum · gyro LSB · tick, and no report
+    lost loses heading (the next one carries the sum). ``ticks`` (u16, wrapping) counts the
+    ticks summed, so a rate over two reports is Δyaw_sum / Δticks · LSB. The raw readings are
+    the latest tick's, in the part's frame (z up on a board lying flat: the base's yaw rate).
+    """
+
+    TYPE: ClassVar[MessageType] = MessageType.IMU_REPORT
+    FORMAT: ClassVar[str] = "<IIiH3h3hBB"
+    boot_id: int
+    board_time_us: int  # the latest tick integrated
+    yaw_sum: int
+    ticks: int
+    gyro_raw: tuple[int, int, int]
+    accel_raw: tuple[int, int, int]
+    flags: int = 0
+
+    def pack(self) -> bytes:
+        yaw = ((self.yaw_sum + 2**31) & 0xFFFFFFFF) - 2**31
+        return struct.pack(
+            self.FORMAT,
+            self.boot_id,
+            self.board_time_us & 0xFFFFFFFF,
+            yaw,
+            self.ticks & 0xFFFF,
+            *self.gyro_raw,
+            *self.accel_raw,
+            self.flags,
+            0,
+        )
+
+    @classmethod
+    def unpack(cls, payload: bytes) -> ImuReport:
+        f = _fields(cls, payload)
+        return cls(f[0], f[1], f[2], f[3], tuple(f[4:7]), tuple(f[7:10]), f[10])  # type: ignore[arg-type]
+
+
 Message = (
     Hello
     | HelloAck
@@ -463,6 +551,7 @@ Message = (
     | Gains
     | EncoderReport
     | Status
+    | ImuReport
 )
 MESSAGE_CLASSES: tuple[type, ...] = (
     Hello,
@@ -474,6 +563,7 @@ MESSAGE_CLASSES: tuple[type, ...] = (
     Gains,
     EncoderReport,
     Status,
+    ImuReport,
 )
 
 

@@ -1,4 +1,4 @@
-"""Serial backend: the host side of protocol v1.2, v1.1, v1.0 (docs/serial-protocol.md), pyserial.
+"""Serial backend: the host side of protocol v1.3 … v1.0 (docs/serial-protocol.md), pyserial.
 
 Everything happens inside ``poll(now_s)`` and ``write_wheel_speeds(...)``, which only ever do
 non-blocking reads (``timeout=0``) and writes, so a ROS timer can call them. Writes go to the file
@@ -6,8 +6,9 @@ descriptor with ``os.write`` (pyserial 3.5's ``write`` with ``write_timeout=0`` 
 EAGAIN when the board stops reading); a frame that does not fit, or that would queue behind more
 than ``_MAX_QUEUED_BYTES`` already waiting, is dropped and counted, and output blocked for
 ``link_timeout_s`` means the link is lost. A state machine handles connect → handshake → connected
-→ link lost → back-off → reconnect. The handshake asks for v1.2 (6-byte HELLO, minor 2; a v1.1
-board answers minor 1) and falls back to v1.0 when the board answers in v1.0 or not at all (§9).
+→ link lost → back-off → reconnect. The handshake asks for v1.3 (6-byte HELLO, minor 3; an older
+board answers its own minor) and falls back to v1.0 when the board answers in v1.0 or not at all
+(§9). A v1.3 board with an IMU sends IMU_REPORT: ``poll_imu`` hands its samples to ``BaseDriver``.
 """
 
 from __future__ import annotations
@@ -24,6 +25,8 @@ import serial
 
 from omni_base.drivers import protocol as p
 from omni_base.drivers.backend import BackendStatus, EncoderSample, LinkState
+from omni_base.drivers.board_imu import BoardImu
+from omni_base.gyro import ImuSample
 from omni_base.odometry import CounterUnwrapper
 from omni_base.velocity_loop import VelocityLoopGains
 
@@ -175,6 +178,15 @@ class BoardClock:
         self._last_board_s = board_s
         return board_s + self._offset_s
 
+    def date(self, board_time_us: int, rx_host_s: float) -> tuple[float, int]:
+        """Host time and unwrapped board µs of an instant near the last report (an IMU
+        reading), without moving the mapping; before any report, ``rx_host_s`` itself."""
+        if self._offset_s is None:
+            return rx_host_s, board_time_us
+        step = ((board_time_us - self._last_board_us + 2**31) & 0xFFFFFFFF) - 2**31
+        board_us = self._last_board_us + step
+        return board_us * 1e-6 + self._offset_s, board_us
+
 
 class SerialBackend:
     """Protocol v1 host. Implements ``MotorBackend``; see docs/serial-protocol.md §8."""
@@ -227,6 +239,9 @@ class SerialBackend:
         self._gains_skip_handshake_reply = False  # the GAINS that follows HELLO_ACK v1.1
         self._gains_state = "not set (the board's own)" if self._gains_wanted is None else "pending"
         self._gains_v10_warned = False
+        # The board's IMU (v1.3): None when the handshake said it has none.
+        self._imu: BoardImu | None = None
+        self._imu_samples: list[ImuSample] = []
 
     # --- public --------------------------------------------------------------------------------
     @property
@@ -256,6 +271,12 @@ class SerialBackend:
             if self._port is None:
                 return samples
         self._timers(now_s)
+        return samples
+
+    def poll_imu(self, now_s: float) -> list[ImuSample]:
+        """The IMU samples received since the last call (``ImuSource``; none from a board
+        without the part or below v1.3). ``BaseDriver`` calls it right after ``poll``."""
+        samples, self._imu_samples = self._imu_samples, []
         return samples
 
     def write_wheel_speeds(self, wheel_speeds_rad_s: Sequence[float], now_s: float) -> None:
@@ -377,6 +398,16 @@ class SerialBackend:
             details["requested_gains"] = f"{g.kff:.4f} {g.kp:.4f} {g.ki:.4f}"
         details["gains"] = self._gains_state
         details["board_state"] = "unknown" if board is None else _state_name(board.state)
+        if self.board_info is not None and self.board_info.imu_part is not None:
+            info = self.board_info
+            part = info.imu_part
+            name = p.ImuPart(part).name if part in set(p.ImuPart) else f"part {part}"
+            details["imu"] = (
+                f"{name} every {info.imu_period_ms} ms" if info.has_imu else "none on the board"
+            )
+            if self._imu is not None and (self._imu.read_errors or self._imu.saturated):
+                details["imu_read_errors"] = str(self._imu.read_errors)
+                details["imu_saturated_reports"] = str(self._imu.saturated)
         if self.board_info is not None and self.board_info.supply_nominal_mv is not None:
             details["supply_nominal_v"] = f"{self.board_info.supply_nominal_mv / 1000:.2f}"
             details["undervoltage_v"] = f"{(self.board_info.undervoltage_mv or 0) / 1000:.2f}"
@@ -567,7 +598,7 @@ class SerialBackend:
             self._decode_errors += 1
             return
         self._last_rx_s = now_s
-        if isinstance(message, (p.EncoderReport, p.Status)):
+        if isinstance(message, (p.EncoderReport, p.Status, p.ImuReport)):
             self._note_boot(message.boot_id, now_s, message.board_time_us)  # may restart seq
         if self._rx_seq is not None:
             self._frames_lost += (frame.seq - self._rx_seq - 1) & 0xFF
@@ -581,6 +612,12 @@ class SerialBackend:
             mask = (1 << self.counter_bits) - 1
             counts = tuple(c & mask for c in message.counts)
             samples.append(EncoderSample(t_s, counts, self._epoch, self._clock.last_board_us))
+        elif isinstance(message, p.ImuReport):
+            if self._imu is not None and self._state is LinkState.CONNECTED:
+                t_s, board_us = self._clock.date(message.board_time_us, now_s)
+                sample = self._imu.sample(message, t_s, board_us, self._epoch)
+                if sample is not None:
+                    self._imu_samples.append(sample)
         elif isinstance(message, p.Status):
             if self._state is LinkState.CONNECTED and (
                 message.state == p.BoardState.BOOTED or message.fault_flags & p.Fault.NOT_CONFIGURED
@@ -641,6 +678,8 @@ class SerialBackend:
         self._clock = BoardClock(self.config.clock_drift_allowance)
         self._rx_seq = None  # the board's sequence numbers restart at 0
         self.last_status = None
+        if self._imu is not None:
+            self._imu.restart()
 
     def _on_hello_ack(self, ack: p.HelloAck, now_s: float) -> None:
         if self._state is not LinkState.CONNECTING:
@@ -658,6 +697,7 @@ class SerialBackend:
         self._warn_about_settings(ack)
         self._note_boot(ack.boot_id, now_s)
         self.board_info = ack
+        self._imu = BoardImu(ack) if ack.has_imu else None
         if not ack.extended or not ack.minor_version:
             self.board_gains = None
         self._state = LinkState.CONNECTED
