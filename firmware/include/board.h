@@ -43,7 +43,7 @@ typedef struct {
 typedef struct {
     uint8_t type;
     uint8_t length;
-    uint8_t payload[HELLO_ACK_V1_2_SIZE];
+    uint8_t payload[HELLO_ACK_V1_3_SIZE];
 } board_reply_t;
 
 typedef struct {
@@ -112,6 +112,16 @@ typedef struct {
     float tick_target_rad_s[3];
     int32_t stall_below_counts[3];
 
+    /* IMU (board_imu.c, v1.3): the part found at power-up and the z rate summed per tick */
+    uint8_t imu_part;      /* 0: none (no IMU_REPORT, HELLO_ACK says so) */
+    bool imu_has_data;     /* a reading arrived since power-up */
+    int32_t yaw_sum;       /* z-rate readings summed, raw LSB, one per tick (wraps) */
+    uint16_t imu_ticks;    /* ticks summed (wraps) */
+    int16_t gyro[3], accel[3]; /* the latest reading */
+    uint32_t imu_time_us;  /* the tick of the latest reading */
+    uint8_t imu_flags;     /* IMU_FLAG_* since the last IMU_REPORT */
+    uint32_t next_imu_us;
+
     board_diag_t diag;
 #ifdef DEBUG_HANG_TYPE
     bool debug_hang; /* test builds only: a frame of this type hangs the main loop (WDT test) */
@@ -153,6 +163,19 @@ void board_driver_fault_input(board_t *b, bool fault);
  * 8 ticks), it sets the duty scale (nominal / filtered) and UNDERVOLTAGE (below UNDERVOLTAGE_MV
  * for 0.1 s; cleared above it + the hysteresis for 0.1 s). */
 void board_supply_input(board_t *b, uint16_t supply_mv);
+
+/* The IMU (v1.3, board_imu.c). At start-up, after the probe: `part` 0 = none. */
+void board_imu_present(board_t *b, uint8_t part);
+/* One reading at a control tick (`ok` false: the read failed, the last reading is summed
+ * again and the next IMU_REPORT says so). The z rate is summed into yaw_sum here, so the yaw
+ * survives any report lost on the link. */
+void board_imu_input(board_t *b, bool ok, const int16_t gyro[3], const int16_t accel[3],
+                     uint32_t tick_us);
+/* Between board.c and board_imu.c: the IMU fields of a HELLO_ACK, the IMU_REPORT when due, and
+ * a frame sent behind the replies (false: not sent, the line busy). */
+void board_imu_ack(const board_t *b, msg_hello_ack_t *a);
+void board_imu_poll(board_t *b);
+bool board_send_background(board_t *b, uint8_t type, const uint8_t *payload, uint8_t length);
 
 /* rx_error_count of §2 and §5 (all receive errors since boot, not saturated). */
 uint32_t board_rx_errors(const board_t *b);

@@ -55,6 +55,11 @@
 #define LINK_SPARE_BYTES_PER_S (9L * UART_BAUD / 100L - 15L * 34L)
 #define REPORT_PERIOD_MS_LINK ((28000L + LINK_SPARE_BYTES_PER_S - 1L) / LINK_SPARE_BYTES_PER_S)
 #define REPORT_PERIOD_MS_MIN (REPORT_PERIOD_MS_LINK > 2L ? REPORT_PERIOD_MS_LINK : 2L)
+/* The same with the v1.3 IMU reports beside (36 B every IMU_PERIOD_MS): 5 ms at 115200. */
+#define LINK_SPARE_IMU_BYTES_PER_S (LINK_SPARE_BYTES_PER_S - 36L * 1000L / IMU_PERIOD_MS)
+#define REPORT_PERIOD_MS_LINK_IMU                                                             \
+    ((28000L + LINK_SPARE_IMU_BYTES_PER_S - 1L) / LINK_SPARE_IMU_BYTES_PER_S)
+#define REPORT_PERIOD_MS_MIN_IMU (REPORT_PERIOD_MS_LINK_IMU > 2L ? REPORT_PERIOD_MS_LINK_IMU : 2L)
 #define REPORT_PERIOD_MS_MAX 100
 #define STATUS_PERIOD_MS 100
 #define NOT_CONFIGURED_STATUS_INTERVAL_MS 100
@@ -145,15 +150,28 @@
     ((SUPPLY_ADC_REF_MV * (SUPPLY_DIVIDER_R1_OHM + SUPPLY_DIVIDER_R2_OHM) /                  \
       SUPPLY_DIVIDER_R2_OHM * 1000L / 1024L) * (SUPPLY_CAL_PPM / 1000L) / 1000L)
 
+/* --- IMU (docs/firmware.md "IMU"): an LSM6DSO/LSM6DSOX on the SPI pins, CS on D53 ---------
+ * IMU_SPI 0 builds without the driver (the board then reports no part, as it does when the probe
+ * at power-up finds none). The part runs at 416 Hz, gyro +-500 dps (17.50 mdps/LSB), accel
+ * +-4 g (0.122 mg/LSB); the board reads it at every control tick and sums the z rate. */
+#ifndef IMU_SPI
+#define IMU_SPI 1
+#endif
+#define IMU_PERIOD_MS 10 /* one IMU_REPORT per 10 ms (v1.3) */
+#define IMU_PART_LSM6DSO 1
+/* 17.50 mdps = 305.433 urad/s; 0.122 mg = 1196.4 um/s^2 (datasheet sensitivities, typical) */
+#define GYRO_LSB_NRAD_S 305433uL
+#define ACCEL_LSB_UM_S2 1196uL
+
 /* --- test builds ----------------------------------------------------------------------------
  * DEBUG_HANG_TYPE (undefined in a normal build): a received frame of this type (e.g. 0x7E) makes
  * the main loop hang, so a harness can check that the hardware watchdog resets the board. */
 
 /* --- firmware identity ------------------------------------------------------------------------ */
 #define FIRMWARE_MAJOR 1
-#define FIRMWARE_MINOR 2
+#define FIRMWARE_MINOR 3
 #define PROTOCOL_VERSION 1
-#define PROTOCOL_MINOR 2 /* highest minor version spoken */
+#define PROTOCOL_MINOR 3 /* highest minor version spoken */
 
 #if N_WHEELS != 3
 #error "protocol v1 carries exactly three wheels"

@@ -1,4 +1,4 @@
-/* Protocol v1.0/v1.1/v1.2 messages (docs/serial-protocol.md §5): payload encoders for what the board
+/* Protocol v1.0 ... v1.3 messages (docs/serial-protocol.md §5): payload encoders for what the board
  * sends and decoders for what it receives. Little-endian, independent of the host's byte order. */
 #ifndef OMNI_MESSAGES_H
 #define OMNI_MESSAGES_H
@@ -18,6 +18,14 @@ enum {
     MSG_ENCODER_REPORT = 0x82,
     MSG_STATUS = 0x83,
     MSG_GAINS = 0x84, /* v1.1 */
+    MSG_IMU_REPORT = 0x85, /* v1.3 */
+};
+
+/* IMU_REPORT flags (v1.3): what happened since the previous IMU_REPORT. */
+enum {
+    IMU_FLAG_READ_ERROR = 0x01,     /* a tick's read failed: it integrated the previous reading */
+    IMU_FLAG_GYRO_SATURATED = 0x02, /* a z-rate reading at full scale */
+    IMU_FLAG_NO_DATA = 0x04,        /* no reading yet */
 };
 
 enum {
@@ -43,6 +51,8 @@ enum { STATE_BOOTED = 0, STATE_IDLE = 1, STATE_RUNNING = 2 };
 #define HELLO_ACK_V1_0_SIZE 16u
 #define HELLO_ACK_V1_1_SIZE 24u
 #define HELLO_ACK_V1_2_SIZE 28u
+#define HELLO_ACK_V1_3_SIZE 42u
+#define IMU_REPORT_SIZE 28u
 #define SET_WHEEL_VELOCITIES_SIZE 12u
 #define HEARTBEAT_SIZE 4u
 #define GAINS_SIZE 6u
@@ -68,7 +78,20 @@ typedef struct {
     int32_t max_wheel_speed_mrad_s;
     /* the 28-byte v1.2 form (minor in effect >= 2) adds: */
     uint16_t supply_nominal_mv, undervoltage_mv;
+    /* the 42-byte v1.3 form (minor in effect >= 3) adds the IMU: part 0 = none */
+    uint8_t imu_part;
+    uint16_t imu_period_ms;
+    uint32_t gyro_lsb_nrad_s, accel_lsb_um_s2;
+    uint16_t imu_tick_us;
 } msg_hello_ack_t;
+
+typedef struct {
+    uint32_t boot_id, board_time_us;
+    int32_t yaw_sum; /* z-rate readings summed, one per tick, wrapping */
+    uint16_t ticks;  /* ticks summed, wrapping */
+    int16_t gyro[3], accel[3];
+    uint8_t flags;
+} msg_imu_report_t;
 
 typedef struct {
     uint16_t kff_e4, kp_e4, ki_e4;
@@ -108,5 +131,6 @@ uint8_t msg_encode_hello_ack(uint8_t *out, const msg_hello_ack_t *m);
 uint8_t msg_encode_gains(uint8_t *out, const msg_gains_t *m);
 uint8_t msg_encode_encoder_report(uint8_t *out, const msg_encoder_report_t *m);
 uint8_t msg_encode_status(uint8_t *out, const msg_status_t *m);
+uint8_t msg_encode_imu_report(uint8_t *out, const msg_imu_report_t *m);
 
 #endif

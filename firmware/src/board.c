@@ -175,6 +175,12 @@ static void reply(board_t *b, uint8_t type, const uint8_t *payload, uint8_t leng
     flush_replies(b);
 }
 
+bool board_send_background(board_t *b, uint8_t type, const uint8_t *payload, uint8_t length)
+{
+    return background_may_send(b, (uint16_t)(length + FRAME_OVERHEAD)) &&
+           send(b, type, payload, length);
+}
+
 static void reply_status(board_t *b)
 {
     reply(b, MSG_STATUS, NULL, 0);
@@ -194,13 +200,16 @@ static void on_hello(board_t *b, const msg_hello_t *h)
     if (accepted) {
         uint16_t wd = h->watchdog_ms ? h->watchdog_ms : DEFAULT_WATCHDOG_MS;
         uint16_t rp = h->report_period_ms ? h->report_period_ms : DEFAULT_REPORT_PERIOD_MS;
+        b->minor = (h->has_minor && h->minor >= PROTOCOL_MINOR) ? PROTOCOL_MINOR : h->minor;
+        /* With the IMU reports beside (v1.3 and a part), the link carries fewer reports. */
+        uint16_t rp_min = (b->minor >= 3 && b->imu_part) ? (uint16_t)REPORT_PERIOD_MS_MIN_IMU
+                                                         : (uint16_t)REPORT_PERIOD_MS_MIN;
         b->watchdog_ms = clamp_u16(wd, WATCHDOG_MS_MIN, WATCHDOG_MS_MAX);
-        b->report_period_ms =
-            clamp_u16(rp, (uint16_t)REPORT_PERIOD_MS_MIN, (uint16_t)REPORT_PERIOD_MS_MAX);
+        b->report_period_ms = clamp_u16(rp, rp_min, (uint16_t)REPORT_PERIOD_MS_MAX);
         uint32_t latest = b->now_us + (uint32_t)b->report_period_ms * US_PER_MS;
         if (!due(latest, b->next_report_us))
             b->next_report_us = latest; /* a shorter period takes effect now */
-        b->minor = (h->has_minor && h->minor >= PROTOCOL_MINOR) ? PROTOCOL_MINOR : h->minor;
+        b->next_imu_us = b->now_us;
         b->configured = true;
         stop_targets(b);
         b->motors_enabled = false; /* until the first velocity command after this HELLO */
@@ -231,7 +240,8 @@ static void on_hello(board_t *b, const msg_hello_t *h)
     a.max_wheel_speed_mrad_s = MAX_WHEEL_SPEED_MRAD_S;
     a.supply_nominal_mv = SUPPLY_SENSE ? SUPPLY_NOMINAL_MV : 0;
     a.undervoltage_mv = SUPPLY_SENSE ? UNDERVOLTAGE_MV : 0;
-    uint8_t payload[HELLO_ACK_V1_2_SIZE];
+    board_imu_ack(b, &a);
+    uint8_t payload[HELLO_ACK_V1_3_SIZE];
     uint8_t n = msg_encode_hello_ack(payload, &a);
     reply(b, MSG_HELLO_ACK, payload, n);
     if (accepted && a.extended && b->minor >= 1)
@@ -498,6 +508,8 @@ void board_poll(board_t *b, uint32_t now_us, const uint32_t counts[3])
             b->next_report_us = now_us + period_us;
         }
     }
+
+    board_imu_poll(b);
 
     b->rx_errors_polled = board_rx_errors(b);
     if (b->rx_errors_polled > b->errors_reported)

@@ -97,7 +97,30 @@ uint8_t msg_encode_hello_ack(uint8_t *out, const msg_hello_ack_t *m)
         return HELLO_ACK_V1_1_SIZE;
     put_u16(out + 24, m->supply_nominal_mv);
     put_u16(out + 26, m->undervoltage_mv);
-    return HELLO_ACK_V1_2_SIZE;
+    if (m->minor < 3)
+        return HELLO_ACK_V1_2_SIZE;
+    out[28] = m->imu_part;
+    out[29] = 0; /* reserved */
+    put_u16(out + 30, m->imu_period_ms);
+    put_u32(out + 32, m->gyro_lsb_nrad_s);
+    put_u32(out + 36, m->accel_lsb_um_s2);
+    put_u16(out + 40, m->imu_tick_us);
+    return HELLO_ACK_V1_3_SIZE;
+}
+
+uint8_t msg_encode_imu_report(uint8_t *out, const msg_imu_report_t *m)
+{
+    put_u32(out, m->boot_id);
+    put_u32(out + 4, m->board_time_us);
+    put_i32(out + 8, m->yaw_sum);
+    put_u16(out + 12, m->ticks);
+    for (uint8_t i = 0; i < 3; i++) {
+        put_u16(out + 14 + 2u * i, (uint16_t)m->gyro[i]);
+        put_u16(out + 20 + 2u * i, (uint16_t)m->accel[i]);
+    }
+    out[26] = m->flags;
+    out[27] = 0; /* reserved */
+    return IMU_REPORT_SIZE;
 }
 
 uint8_t msg_encode_gains(uint8_t *out, const msg_gains_t *m)

@@ -383,11 +383,14 @@ void test_board_hello_v1_1_and_gains(void)
     CHECK(ack && ack->payload[16] == 0);
     CHECK_EQ(count_type(MSG_GAINS, mark), 0);
     CHECK_EQ(b.minor, 0);
-    /* Minor 7 asked: minor in effect 2, the 28-byte v1.2 answer. */
+    /* Minor 7 asked: minor in effect 3, the 42-byte v1.3 answer; this board found no IMU
+     * (imu part 0, no IMU period). */
     hello(200, 10, 7);
     ack = last_of(MSG_HELLO_ACK);
-    CHECK(ack && ack->length == HELLO_ACK_V1_2_SIZE);
-    CHECK(ack && ack->payload[16] == 2);
+    CHECK(ack && ack->length == HELLO_ACK_V1_3_SIZE);
+    CHECK(ack && ack->payload[16] == 3);
+    CHECK(ack && ack->payload[28] == 0 && get_u16(ack->payload + 30) == 0);
+    CHECK_EQ(count_type(MSG_IMU_REPORT, 0), 0);
     CHECK(ack && get_u16(ack->payload + 24) == SUPPLY_NOMINAL_MV);
     CHECK(ack && get_u16(ack->payload + 26) == UNDERVOLTAGE_MV);
     CHECK(ack && ack->payload[17] == DECODING_FACTOR);

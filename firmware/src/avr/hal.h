@@ -101,6 +101,10 @@ bool driver_fault_active(void);
 void supply_init(void);
 bool supply_take_mv(uint16_t *mv); /* false while the first conversion runs */
 
+/* spi.c: the SPI master and the IMU's chip select (a transfer for lsm6dso.c). */
+void spi_init(void);
+void spi_xfer(uint8_t *buf, uint8_t n);
+
 /* motors.c: Timer4 PWM, DIR and EN. */
 void motors_init(void);
 void motors_apply(const board_drive_t *drive);

@@ -7,9 +7,34 @@
 
 #include "board.h"
 #include "hal.h"
+#include "lsm6dso.h"
 #include "pins.h"
 
 static board_t board;
+#if IMU_SPI
+static lsm6dso_t imu;
+#endif
+
+/* The IMU at a control tick: read, and its z rate summed on the board (board_imu_input). A
+ * part absent at power-up is looked for once more after IMU_RETRY_TICKS (its own boot takes
+ * ~10 ms), unless a host has already been told there is none. */
+#define IMU_RETRY_TICKS 5u
+static void imu_tick(uint32_t tick_us)
+{
+#if IMU_SPI
+    if (!imu.present) {
+        if (board.diag.control_ticks == IMU_RETRY_TICKS && !board.configured &&
+            lsm6dso_probe(&imu, spi_xfer))
+            board_imu_present(&board, IMU_PART_LSM6DSO);
+        return;
+    }
+    int16_t gyro[3], accel[3];
+    bool ok = lsm6dso_read(&imu, gyro, accel);
+    board_imu_input(&board, ok, gyro, accel, tick_us);
+#else
+    (void)tick_us;
+#endif
+}
 
 /* Bytes handled per loop pass: a flood of input cannot starve the control tick. */
 #define RX_BYTES_PER_PASS 32u
@@ -66,6 +91,11 @@ int main(void)
     supply_init(); /* after the boot id: that borrowed the ADC */
 
     board_init(&board, boot_id, clock_us(), uart_send_frame, uart_tx_room, 0);
+#if IMU_SPI
+    spi_init();
+    if (lsm6dso_probe(&imu, spi_xfer))
+        board_imu_present(&board, IMU_PART_LSM6DSO);
+#endif
     sei();
 
     uint32_t blink_us = 0;
@@ -109,6 +139,7 @@ int main(void)
             uint32_t tick_start = clock_us();
             board_drive_t drive;
             board_driver_fault_input(&board, driver_fault_active());
+            imu_tick(tick_start);
             board_control_tick(&board, counts, &drive);
             motors_apply(&drive);
             supply_due = true; /* one supply reading per control tick (below) */
