@@ -171,11 +171,11 @@ void board_imu_present(board_t *b, uint8_t part);
  * survives any report lost on the link. */
 void board_imu_input(board_t *b, bool ok, const int16_t gyro[3], const int16_t accel[3],
                      uint32_t tick_us);
-/* Between board.c and board_imu.c: the IMU fields of a HELLO_ACK, the IMU_REPORT when due, and
- * a frame sent behind the replies (false: not sent, the line busy). */
+/* For board.c: the IMU fields of a HELLO_ACK, and the IMU_REPORT's payload when one is due
+ * (its length; 0: none due; the schedule moves on either way: a report the line has no room
+ * for is not sent, the next carries the sum). */
 void board_imu_ack(const board_t *b, msg_hello_ack_t *a);
-void board_imu_poll(board_t *b);
-bool board_send_background(board_t *b, uint8_t type, const uint8_t *payload, uint8_t length);
+uint8_t board_imu_report_due(board_t *b, uint8_t *payload);
 
 /* rx_error_count of §2 and §5 (all receive errors since boot, not saturated). */
 uint32_t board_rx_errors(const board_t *b);

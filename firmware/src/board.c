@@ -175,12 +175,6 @@ static void reply(board_t *b, uint8_t type, const uint8_t *payload, uint8_t leng
     flush_replies(b);
 }
 
-bool board_send_background(board_t *b, uint8_t type, const uint8_t *payload, uint8_t length)
-{
-    return background_may_send(b, (uint16_t)(length + FRAME_OVERHEAD)) &&
-           send(b, type, payload, length);
-}
-
 static void reply_status(board_t *b)
 {
     reply(b, MSG_STATUS, NULL, 0);
@@ -509,7 +503,11 @@ void board_poll(board_t *b, uint32_t now_us, const uint32_t counts[3])
         }
     }
 
-    board_imu_poll(b);
+    uint8_t imu_payload[IMU_REPORT_SIZE];
+    uint8_t imu_length = board_imu_report_due(b, imu_payload);
+    if (imu_length && background_may_send(b, (uint16_t)(imu_length + FRAME_OVERHEAD)) &&
+        send(b, MSG_IMU_REPORT, imu_payload, imu_length))
+        b->imu_flags = 0u; /* carried once */
 
     b->rx_errors_polled = board_rx_errors(b);
     if (b->rx_errors_polled > b->errors_reported)

@@ -44,12 +44,12 @@ void board_imu_ack(const board_t *b, msg_hello_ack_t *a)
     a->imu_tick_us = b->imu_part ? (uint16_t)CONTROL_TICK_US : 0u;
 }
 
-void board_imu_poll(board_t *b)
+uint8_t board_imu_report_due(board_t *b, uint8_t *payload)
 {
     if (!(b->configured && b->minor >= 3 && b->imu_part))
-        return;
+        return 0u;
     if ((int32_t)(b->now_us - b->next_imu_us) < 0)
-        return;
+        return 0u;
     msg_imu_report_t m;
     m.boot_id = b->boot_id;
     m.board_time_us = b->imu_has_data ? b->imu_time_us : b->now_us;
@@ -60,12 +60,8 @@ void board_imu_poll(board_t *b)
         m.accel[i] = b->accel[i];
     }
     m.flags = (uint8_t)(b->imu_flags | (b->imu_has_data ? 0u : IMU_FLAG_NO_DATA));
-    uint8_t payload[IMU_REPORT_SIZE];
-    msg_encode_imu_report(payload, &m);
-    /* A report the line has no room for is simply not sent: the next one carries the sum. */
-    if (board_send_background(b, MSG_IMU_REPORT, payload, IMU_REPORT_SIZE))
-        b->imu_flags = 0u;
     b->next_imu_us += (uint32_t)IMU_PERIOD_MS * US_PER_MS;
     if ((int32_t)(b->now_us - b->next_imu_us) >= 0) /* more than a period late */
         b->next_imu_us = b->now_us + (uint32_t)IMU_PERIOD_MS * US_PER_MS;
+    return msg_encode_imu_report(payload, &m);
 }
