@@ -48,6 +48,7 @@
 #include <sim_elf.h>
 #include <sim_irq.h>
 
+#include "sim_imu.h"
 #include "sim_inputs.h"
 
 #define F_CPU_HZ 16000000.0
@@ -201,6 +202,38 @@ static void quiet_logger(avr_t *a, const int level, const char *format, va_list 
 
 /* ------------------------------------------------------------------------------------------ */
 /* motor + encoder model                                                                      */
+
+static double angle_at(const wheel_t *wh, double t);
+static double speed_at(const wheel_t *wh, double t);
+
+/* The base's geometry for the IMU's body motion (--wheel-radius-m, --base-radius-m): the
+ * paper's three wheels at 0, 120 and 240 degrees, each rim speed R*w_i = -sin(a_i) vx +
+ * cos(a_i) vy + L*wz in the body frame (omni_base/kinematics.py), so wz = R*sum(w_i)/(3L) and
+ * the yaw is R*sum(theta_i)/(3L); the wheels do not slip here. */
+static double body_wheel_radius_m = 0.05, body_base_radius_m = 0.23;
+static void harness_body(double *yaw_rad, double *vx_m_s, double *vy_m_s)
+{
+    double sum_a = 0.0, vx = 0.0, vy = 0.0;
+    for (int i = 0; i < N_WHEELS; i++) {
+        const wheel_t *wh = &wheels[i];
+        double t = cycles_to_s(avr->cycle - wh->seg_start);
+        double alpha = 2.0 * M_PI / 3.0 * i;
+        double w = speed_at(wh, t);
+        sum_a += angle_at(wh, t);
+        vx += -sin(alpha) * w;
+        vy += cos(alpha) * w;
+    }
+    double r = body_wheel_radius_m;
+    *yaw_rad = r * sum_a / (3.0 * body_base_radius_m);
+    *vx_m_s = r * vx * 2.0 / 3.0;
+    *vy_m_s = r * vy * 2.0 / 3.0;
+}
+
+static int any_input_command(const char *line, char *answer, size_t n)
+{
+    int done = inputs_command(line, answer, n);
+    return done != 0 ? done : imu_command(line, answer, n);
+}
 
 static double angle_at(const wheel_t *wh, double t)
 {
@@ -470,6 +503,7 @@ static void start_model_timers(void)
         drive_pins(wh, true);
     }
     inputs_reset(); /* the e-stop loop, the drivers' fault output */
+    imu_reset();    /* the IMU's registers and its sampling */
     if (ext_plant)
         ext_model_tick(avr->cycle, false); /* no request here: it may precede the pty line */
     else
@@ -581,7 +615,7 @@ static void ext_request(avr_cycle_count_t now, const double u[N_WHEELS], int en)
         /* Input commands (estop, driver-fault, supply) may come before the answer: the twin's
          * battery voltage, or what its user typed. Done at once, without a reply line. */
         char ignored[160];
-        if (inputs_command(line, ignored, sizeof ignored) == 0)
+        if (any_input_command(line, ignored, sizeof ignored) == 0)
             break;
     }
     int n = sscanf(line, "angles %lf %lf %lf %lf %lf %lf %lf %lf %lf %lf %lf %lf", &a[0], &a[1],
@@ -998,7 +1032,7 @@ static void real_time_commands(void)
     while ((end = strchr(start, '\n')) != NULL) {
         *end = 0;
         char answer[160];
-        if (start[0] && inputs_command(start, answer, sizeof answer) == 0)
+        if (start[0] && any_input_command(start, answer, sizeof answer) == 0)
             snprintf(answer, sizeof answer, "error unknown command: %s", start);
         if (start[0])
             reply("%s", answer);
@@ -1102,6 +1136,8 @@ static void reply_state(void)
          (unsigned long long)tx_dropped);
     size_t used_inputs = strlen(buf);
     inputs_state(buf + used_inputs, sizeof buf - used_inputs);
+    used_inputs = strlen(buf);
+    imu_state(buf + used_inputs, sizeof buf - used_inputs);
     if (ext_plant) {
         size_t used = strlen(buf);
         snprintf(buf + used, sizeof buf - used, " plant_requests=%llu plant_cuts=%llu",
@@ -1209,7 +1245,7 @@ static void run_lockstep(void)
             break;
         } else {
             char answer[160];
-            if (inputs_command(line, answer, sizeof answer) != 0)
+            if (any_input_command(line, answer, sizeof answer) != 0)
                 reply("%s", answer);
             else
                 reply("error unknown command: %s", line);
@@ -1223,6 +1259,7 @@ static void usage(FILE *out)
           "                     [--reversed-motor I] [--swapped-encoder I] [--stall-wheel I]\n"
           "                     [--reset-on-open] [--profile PATH] [--eeprom FILE|-]\n"
           "                     [--encoder-ppr N] [--external-plant [--plant-step-us N]]\n"
+          "                     [--imu [--wheel-radius-m R] [--base-radius-m L]]\n"
           "                     FIRMWARE.elf\n"
           "Runs the omni_base motor-board firmware on a simulated ATmega2560 (16 MHz):\n"
           "USART0 on a pseudo-terminal (its path is printed on stdout), three modelled\n"
@@ -1250,6 +1287,9 @@ static void usage(FILE *out)
           "                     (signed duties, driver enable) and answers \"angles A1 A2 A3 B1 B2 B3\n"
           "                     [V1 V2 V3 W1 W2 W3]\" (wheel angles in rad at T_US and T_US + H_US,\n"
           "                     and their speeds in rad/s)\n"
+          "  --imu              an LSM6DSO on the SPI pins (CS D53), fed from the base's motion\n"
+          "                     (the wheels through the kinematics, R 0.05 m and L 0.23 m unless\n"
+          "                     --wheel-radius-m / --base-radius-m); without it no part answers\n"
           "  --plant-step-us N  its step, a multiple of 100 us in 100..100000 (default 4000); new\n"
           "                     duties reach it within 100 us whatever the step\n"
           "  --lockstep         simulated time moves only on commands, one line each on stdin:\n"
@@ -1257,7 +1297,7 @@ static void usage(FILE *out)
           "      feed HEX (to the firmware) | unplug | replug | reset [same-boot] | stall N 0|1\n"
           "      faults DROP_TX GARBLE_TX DROP_RX GARBLE_RX | deaf 0|1 | load-reset\n"
           "      profile PATH (with --profile) | estop open|closed | driver-fault 0|1\n"
-          "      supply VOLTS | quit\n"
+          "      supply VOLTS | imu-errors OFFSET SCALE WALK NOISE SEED | quit\n"
           "    each answered by one line on stdout (\"ok ...\", \"state ...\" or \"error ...\").\n"
           "  In real time the input commands (estop open|closed: the wired e-stop loop on D10,\n"
           "  driver-fault 0|1: the drivers' fault output on D11, supply VOLTS: the battery\n"
@@ -1292,6 +1332,7 @@ int main(int argc, char **argv)
     bool lockstep = false;
     bool eeprom_default = true;
     bool reverse[N_WHEELS] = {0}, swap[N_WHEELS] = {0}, stall[N_WHEELS] = {0};
+    bool imu_part = false;
     for (int i = 1; i < argc; i++) {
         if (!strcmp(argv[i], "--link") && i + 1 < argc)
             link_path = argv[++i];
@@ -1307,7 +1348,17 @@ int main(int argc, char **argv)
             eeprom_path = argv[++i];
             eeprom_default = false;
         }
-        else if (!strcmp(argv[i], "--reset-on-open"))
+        else if (!strcmp(argv[i], "--imu"))
+            imu_part = true;
+        else if ((!strcmp(argv[i], "--wheel-radius-m") || !strcmp(argv[i], "--base-radius-m")) &&
+                 i + 1 < argc) {
+            char *end;
+            double v = strtod(argv[i + 1], &end);
+            if (*end || !(v > 0.0 && v < 10.0))
+                die("%s must be a length in metres, got '%s'", argv[i], argv[i + 1]);
+            *(argv[i][2] == 'w' ? &body_wheel_radius_m : &body_base_radius_m) = v;
+            i++;
+        } else if (!strcmp(argv[i], "--reset-on-open"))
             reset_on_open = true;
         else if (!strcmp(argv[i], "--lockstep"))
             lockstep = true;
@@ -1383,6 +1434,7 @@ int main(int argc, char **argv)
         profile_cycles = calloc((size_t)avr->flashend / 2 + 1, sizeof *profile_cycles);
     wire_wheels();
     inputs_attach(avr);
+    imu_attach(avr, imu_part, harness_body);
     for (int i = 0; i < N_WHEELS; i++) {
         wheels[i].reverse_motor = reverse[i];
         wheels[i].swap_encoder = swap[i];

@@ -290,6 +290,12 @@ class ModelState:
     estop_cut_us: float | None = None  # last opening edge -> drive off; None: none measured
     supply_v: float = 12.0
     adc_conversions: int = 0
+    # the IMU breakout (firmware/sim/sim_imu.c): its samples, the bursts read, the true yaw
+    imu: bool = False
+    imu_samples: int = 0
+    imu_reads: int = 0
+    imu_true_yaw_rad: float = 0.0
+    imu_offset_rad_s: float = 0.0
 
     @classmethod
     def parse(cls, line: str) -> ModelState:
@@ -325,6 +331,11 @@ class ModelState:
             ),
             supply_v=float(fields.get("supply_v", "12")),
             adc_conversions=int(fields.get("adc_conversions", "0")),
+            imu=fields.get("imu", "0") == "1",
+            imu_samples=int(fields.get("imu_samples", "0")),
+            imu_reads=int(fields.get("imu_reads", "0")),
+            imu_true_yaw_rad=float(fields.get("imu_true_yaw", "0")),
+            imu_offset_rad_s=float(fields.get("imu_offset", "0")),
         )
 
 
@@ -490,8 +501,12 @@ class SimavrBoard:
         plant_config: DynamicPlantConfig | None = None,
         plant_step_us: int = DEFAULT_PLANT_STEP_US,
         battery: BatteryConfig | None = None,
+        imu: bool = False,
     ) -> None:
-        """``battery`` (with ``plant="dynamic"``): the twin's supply is this battery (its
+        """``imu``: the board carries the IMU breakout (the harness's LSM6DSO model on the SPI
+        pins, fed from the wheels' motion through ``geometry``); False: no part answers.
+
+        ``battery`` (with ``plant="dynamic"``): the twin's supply is this battery (its
         voltage sags under the motors' current and falls with the charge drawn), and the board's
         ADC measures it; None: the model's fixed ``supply_voltage_v``.
 
@@ -542,6 +557,14 @@ class SimavrBoard:
             args += ["--eeprom", str(eeprom_path)]
         if encoder_ppr is not None:
             args += ["--encoder-ppr", str(encoder_ppr)]
+        if imu:
+            args += [
+                "--imu",
+                "--wheel-radius-m",
+                repr(float(self.geometry.wheel_radius_m)),
+                "--base-radius-m",
+                repr(float(self.geometry.base_radius_m)),
+            ]
         self.encoder_ppr = encoder_ppr
         self.reset_on_open = reset_on_open
         self.eeprom_path = eeprom_path
@@ -776,6 +799,21 @@ class SimavrBoard:
     def set_supply_voltage(self, volts: float) -> None:
         """The supply the board's divider measures (A0), from the next ADC conversion on."""
         self._command(f"supply {float(volts):.6f}")
+
+    def set_imu_errors(
+        self,
+        offset_rad_s: float,
+        scale_error: float = 0.0,
+        walk_rad_s_rt_s: float = 0.0,
+        noise_rad_s_rt_hz: float = 0.0,
+        seed: int = 1,
+    ) -> None:
+        """The IMU model's zero-rate offset, scale error, offset random walk, rate noise density
+        and noise seed (with ``imu=True``), from its next sample on."""
+        self._command(
+            f"imu-errors {offset_rad_s!r} {scale_error!r} {walk_rad_s_rt_s!r} "
+            f"{noise_rad_s_rt_hz!r} {int(seed)}"
+        )
 
     @property
     def faults(self) -> ByteFaults:

@@ -1,0 +1,138 @@
+"""The board's IMU (protocol v1.3): the message, the host's decoding, and the firmware's LSM6DSO
+driver in simavr against the harness's model of the part on the SPI pins (firmware/sim/sim_imu.c),
+through the real host stack (SerialBackend + BaseDriver on the pty). A board without the part
+says so in HELLO_ACK and sends no IMU_REPORT."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from omni_base.drivers import protocol as p
+from omni_base.drivers.board_imu import BoardImu
+
+GYRO_LSB_NRAD_S = 305433  # 17.50 mdps
+ACK = p.HelloAck(
+    1, 1, 3, 3, 32, 1, 200, 10, 300, 0x12345678, 3, 4, 1000, 30000, 12000, 9900,
+    int(p.ImuPart.LSM6DSO), 0, 10, GYRO_LSB_NRAD_S, 1196, 4000,
+)  # fmt: skip
+
+
+def test_hello_ack_v1_3_and_imu_report_round_trip() -> None:
+    raw = ACK.pack()
+    assert len(raw) == 42
+    assert p.HelloAck.unpack(raw) == ACK and ACK.has_imu
+    none = p.HelloAck.unpack(raw[:28] + bytes(14))
+    assert none.imu_part == 0 and not none.has_imu
+    report = p.ImuReport(0x12345678, 1_000_000, -5, 65535, (1, -2, 3), (4, 5, 8196), 2)
+    frame = p.encode_message(report, 7)
+    assert len(frame) == p.IMU_REPORT_FRAME_BYTES == 36
+    (decoded,) = p.FrameParser().feed(frame)
+    assert p.decode_message(decoded, to_board=False) == report
+
+
+def test_the_link_budget_with_imu_reports() -> None:
+    # 115200 Bd: 3 ms without the IMU, 5 ms with its 36-byte reports every 10 ms (firmware/config.h)
+    assert p.min_report_period_ms(115200) == 3
+    assert p.min_report_period_ms(115200, imu=True) == 5
+
+
+@given(
+    start=st.integers(-(2**31), 2**31 - 1),
+    steps=st.lists(st.integers(-30000 * 40, 30000 * 40), min_size=1, max_size=30),
+)
+def test_the_yaw_is_the_sum_of_the_steps_across_any_wrap(start: int, steps: list[int]) -> None:
+    """However the u32 sum wraps, the host's yaw is the sum of the board's steps × LSB × tick."""
+    imu = BoardImu(ACK)
+    wrap = lambda v: ((v + 2**31) % 2**32) - 2**31  # noqa: E731
+    total, ticks = start, 0
+    imu.sample(p.ImuReport(1, 0, wrap(total), 0, (0, 0, 0), (0, 0, 0)), 0.0, 0, 0)
+    for k, step in enumerate(steps, 1):
+        total += step
+        ticks += 3
+        s = imu.sample(p.ImuReport(1, k, wrap(total), ticks, (0, 0, 0), (0, 0, 0)), k, k, 0)
+        assert s is not None
+    expected = (total - start) * GYRO_LSB_NRAD_S * 1e-9 * 4000e-6
+    got = s.yaw_rad - (start * GYRO_LSB_NRAD_S * 1e-9 * 4000e-6)
+    assert abs(math.remainder(got - expected, 2 * math.pi)) < 1e-9
+    assert s.yaw_rate_rad_s == pytest.approx(steps[-1] / 3 * GYRO_LSB_NRAD_S * 1e-9)
+
+
+def _simavr_or_skip() -> None:
+    from omni_base.drivers.simavr_board import SimavrUnavailableError, locate_firmware
+
+    try:
+        locate_firmware()
+    except SimavrUnavailableError as exc:
+        pytest.skip(str(exc))
+
+
+def _drive(tmp_path: Path, imu: bool, spin_rad_s: float, seconds: float, offset_rad_s: float):
+    """The firmware in simavr with (or without) the part; the host spins the base in place."""
+    from omni_base.drivers.base_driver import BaseDriver
+    from omni_base.drivers.serial_backend import SerialBackend, SerialConfig
+    from omni_base.drivers.simavr_board import SimavrBoard
+    from omni_base.kinematics import BaseGeometry
+
+    geometry = BaseGeometry()
+    link = str(tmp_path / "board")
+    board = SimavrBoard(link, geometry, imu=imu)
+    if imu:
+        board.set_imu_errors(offset_rad_s)
+    backend = SerialBackend(SerialConfig(port=link))
+    driver = BaseDriver(backend, geometry)
+    wheel = spin_rad_s * geometry.base_radius_m / geometry.wheel_radius_m
+    samples = []
+    dt, t = 0.005, 0.0
+    try:
+        for k in range(1, round(seconds / dt) + 1):
+            t = k * dt
+            if driver.connected:
+                driver.set_wheel_command((wheel, wheel, wheel), t)
+            board.step(t)
+            samples += backend.poll_imu(t)  # BaseDriver.update polls it itself: both
+            driver.update(t)
+        state = board.model
+        info = backend.board_info
+        diag = board.diag()
+    finally:
+        driver.close()
+        board.close()
+    return samples, state, info, diag
+
+
+def test_a_board_without_the_part_says_so_and_sends_no_imu(tmp_path: Path) -> None:
+    _simavr_or_skip()
+    samples, state, info, _ = _drive(tmp_path, False, 1.0, 0.5, 0.0)
+    assert info is not None and info.minor_version == 3 and info.imu_part == 0
+    assert not info.has_imu and info.report_period_ms == 10
+    assert samples == [] and not state.imu
+
+
+def test_the_firmware_reads_the_modelled_part_and_integrates_the_yaw(tmp_path: Path) -> None:
+    """Spinning at 1 rad/s for 2 s, no noise, a 0.01 rad/s zero-rate offset: the board's yaw
+    (summed over its 4 ms ticks from the part's 416 Hz samples) follows the model's true yaw
+    plus offset × time within a few LSB·tick per second, and the rate is the mean rate."""
+    _simavr_or_skip()
+    offset = 0.01
+    samples, state, info, _ = _drive(tmp_path, True, 1.0, 2.0, offset)
+    assert info is not None and info.has_imu and info.imu_part == p.ImuPart.LSM6DSO
+    assert info.gyro_lsb_nrad_s == GYRO_LSB_NRAD_S and info.imu_tick_us == 4000
+    assert state.imu and state.imu_reads > 300  # one burst per control tick once found
+    assert len(samples) > 100
+    first, last = samples[0], samples[-1]
+    span_s = (last.board_time_us - first.board_time_us) * 1e-6
+    board_yaw = math.remainder(last.yaw_rad - first.yaw_rad, 2 * math.pi)
+    # the true yaw over the same span: the model's rate is steady by then (τ = 50 ms)
+    assert 1.5 < span_s < 2.0
+    mean_rate = last.yaw_rate_rad_s
+    assert mean_rate == pytest.approx(1.0 + offset, abs=0.01)
+    assert board_yaw == pytest.approx(
+        math.remainder(1.0 * span_s + offset * span_s, 2 * math.pi), abs=0.06
+    )
+    # the accelerometer: gravity on z, the centripetal term small at the centre
+    assert last.linear_acceleration_m_s2[2] == pytest.approx(9.80665, abs=0.01)
