@@ -116,6 +116,7 @@ def full_speed_run(
     ppr: int = 300,
     plant: str = "first-order",
     plant_step_us: int = DEFAULT_PLANT_STEP_US,
+    imu: bool = False,
 ) -> dict[str, float]:
     geometry = BaseGeometry()
     with tempfile.TemporaryDirectory() as tmp:
@@ -131,6 +132,7 @@ def full_speed_run(
             encoder_ppr=ppr,
             plant=plant,
             plant_step_us=plant_step_us,
+            imu=imu,
         )
         if board.plant is not None:
             board._twin = TimedTwin(board.plant)
@@ -148,6 +150,16 @@ def full_speed_run(
             return samples
 
         backend.poll = counting_poll  # type: ignore[method-assign]
+        imu_samples = 0
+        on_imu = backend.poll_imu
+
+        def counting_poll_imu(now_s):
+            nonlocal imu_samples
+            samples = on_imu(now_s)
+            imu_samples += len(samples)
+            return samples
+
+        backend.poll_imu = counting_poll_imu  # type: ignore[method-assign]
         t_s = 0.0
         wall0 = time.perf_counter()
         try:
@@ -157,7 +169,7 @@ def full_speed_run(
                 driver.update(t_s)
             if backend.state is not LinkState.CONNECTED:
                 raise RuntimeError(f"no handshake: {backend.status().message}")
-            start_diag, reports = board.diag(), 0
+            start_diag, reports, imu_samples = board.diag(), 0, 0
             board.reset_load_figures()
             command = (SPEED_RAD_S,) * 3
             for _ in range(round(RUN_S / DT_S)):
@@ -166,7 +178,7 @@ def full_speed_run(
                 board.step(t_s)
                 driver.update(t_s)
             moving = board.model
-            end_diag, received = board.diag(), reports
+            end_diag, received, imu_received = board.diag(), reports, imu_samples
             hot = []
             if profiled:
                 board.write_profile(profile)
@@ -195,6 +207,7 @@ def full_speed_run(
         "control_ticks": end_diag["control_ticks"] - start_diag["control_ticks"],  # type: ignore[operator]
         "reports_dropped": end_diag["reports_dropped"] - start_diag["reports_dropped"],  # type: ignore[operator]
         "reports_received": received,
+        "imu_received": imu_received,
         "frames_lost_host": status.frames_lost,
         "load_worst": moving.load_worst,
         "load_mean": moving.load_mean,
@@ -242,6 +255,17 @@ def main() -> int:
         f"target, worst window <= {100 * TARGET_WORST_LOAD:.0f} % at this edge rate: "
         f"{'met' if met else 'NOT met'} ({100 * r['load_worst']:.1f} %)"
     )
+    try:
+        ri = full_speed_run(firmware, imu=True)
+    except SimavrUnavailableError as exc:
+        print(f"imu: cannot run: {exc}")
+        return 1
+    report(
+        ri,
+        "300 ppr with the IMU breakout (a burst read every tick, IMU_REPORT every 10 ms)",
+        profile=True,
+    )
+    print(f"IMU samples received:      {ri['imu_received']} (100 Hz x {RUN_S:g} s expected)")
     try:
         fine = locate_firmware_variant("ppr600", "-DENCODER_PPR=600")
         r2 = full_speed_run(fine, ppr=600)

@@ -24,6 +24,10 @@ enum {
 #define CTRL3_IF_INC 0x04
 #define CTRL3_SW_RESET 0x01
 #define CS_BIT 0 /* PB0 (D53) */
+/* ATmega2560 data-space addresses of the SPI (avr-libc iomxx0_1.h) */
+#define R_SPCR 0x4C
+#define R_SPSR 0x4D
+#define R_SPDR 0x4E
 
 static avr_t *avr;
 static bool present;
@@ -177,13 +181,11 @@ static bool writable(uint8_t reg)
     return reg >= 0x01 && reg <= 0x1D && reg != REG_WHO_AM_I;
 }
 
-/* A byte the master clocked out (simavr raises it at the end of the transfer): the byte the
- * part shifted back during it goes into SPDR. What the part shifts out is fixed before the byte
- * arrives, as on the wire: nothing during the address byte, then the addressed register. */
-static void mosi_byte(avr_irq_t *irq, uint32_t value, void *param)
+/* The byte the part shifts back while the master clocks `value` out. What it shifts out is fixed
+ * before the byte arrives, as on the wire: nothing during the address byte, then the addressed
+ * register. */
+static uint8_t exchange(uint8_t value)
 {
-    (void)irq;
-    (void)param;
     uint8_t miso = 0xFF; /* no part, or not selected: the pull-up */
     if (present && selected) {
         if (byte_index == 0) {
@@ -209,7 +211,38 @@ static void mosi_byte(avr_irq_t *irq, uint32_t value, void *param)
         }
         byte_index++;
     }
-    avr_raise_irq(irq_miso, miso);
+    return miso;
+}
+
+/* simavr 1.6 ends every SPI byte 100 us after SPDR is written, whatever the clock (silicon: 8
+ * SCK periods, 2 us at fosc/4), and its SPDR reads 0 unless a slave answered. So the harness
+ * times the byte itself: at the write it works out the part's answer, and 8 SCK periods later
+ * hands it to simavr's SPI input, which sets SPDR and SPIF, as silicon would then. simavr's own
+ * late completion of the last byte of a burst only sets SPIF again once chip select is high;
+ * the next write clears it (docs/firmware-sim.md). */
+static uint8_t answer;
+static avr_cycle_count_t byte_done(avr_t *a, avr_cycle_count_t when, void *param)
+{
+    (void)a;
+    (void)when;
+    (void)param;
+    avr_raise_irq(irq_miso, answer);
+    return 0;
+}
+
+static void spdr_write(avr_t *a, avr_io_addr_t addr, uint8_t v, void *param)
+{
+    (void)addr;
+    (void)param;
+    uint8_t spcr = a->data[R_SPCR];
+    if (!(spcr & 0x40) || !(spcr & 0x10)) /* SPE, MSTR: only the master's bytes */
+        return;
+    static const unsigned div[4] = {4, 16, 64, 128};
+    unsigned cycles = 8u * div[spcr & 3u];
+    if (a->data[R_SPSR] & 0x01) /* SPI2X */
+        cycles /= 2u;
+    answer = exchange(v);
+    avr_cycle_timer_register(a, cycles, byte_done, NULL);
 }
 
 void imu_attach(avr_t *a, bool part, imu_body_fn fn)
@@ -218,8 +251,7 @@ void imu_attach(avr_t *a, bool part, imu_body_fn fn)
     present = part;
     body = fn;
     irq_miso = avr_io_getirq(avr, AVR_IOCTL_SPI_GETIRQ(0), SPI_IRQ_INPUT);
-    avr_irq_register_notify(avr_io_getirq(avr, AVR_IOCTL_SPI_GETIRQ(0), SPI_IRQ_OUTPUT), mosi_byte,
-                            NULL);
+    avr_register_io_write(avr, R_SPDR, spdr_write, NULL);
     avr_irq_register_notify(avr_io_getirq(avr, AVR_IOCTL_IOPORT_GETIRQ('B'), CS_BIT), cs_changed,
                             NULL);
     reset_registers();

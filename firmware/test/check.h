@@ -86,7 +86,9 @@ void check_fail(const char *file, int line, const char *what);
     X(test_board_time_wrap)                   \
     X(test_board_estop)                       \
     X(test_board_driver_fault)                \
-    X(test_board_supply)
+    X(test_board_supply)                      \
+    X(test_lsm6dso_driver)                    \
+    X(test_board_imu)
 
 #define DECLARE_TEST(name) void name(void);
 TEST_LIST(DECLARE_TEST)

@@ -215,7 +215,24 @@ void test_board_to_host_frames_encode(void)
             a.max_wheel_speed_mrad_s = (int32_t)v->max_wheel_speed_mrad_s;
             a.supply_nominal_mv = (uint16_t)v->supply_nominal_mv;
             a.undervoltage_mv = (uint16_t)v->undervoltage_mv;
+            a.imu_part = (uint8_t)v->imu_part;
+            a.imu_period_ms = (uint16_t)v->imu_period_ms;
+            a.gyro_lsb_nrad_s = (uint32_t)v->gyro_lsb_nrad_s;
+            a.accel_lsb_um_s2 = (uint32_t)v->accel_lsb_um_s2;
+            a.imu_tick_us = (uint16_t)v->imu_tick_us;
             n = msg_encode_hello_ack(out, &a);
+        } else if (v->type == MSG_IMU_REPORT) {
+            msg_imu_report_t r;
+            r.boot_id = (uint32_t)v->boot_id;
+            r.board_time_us = (uint32_t)v->board_time_us;
+            r.yaw_sum = (int32_t)v->yaw_sum;
+            r.ticks = (uint16_t)v->ticks;
+            for (int k = 0; k < 3; k++) {
+                r.gyro[k] = (int16_t)v->gyro_raw[k];
+                r.accel[k] = (int16_t)v->accel_raw[k];
+            }
+            r.flags = (uint8_t)v->flags;
+            n = msg_encode_imu_report(out, &r);
         } else if (v->type == MSG_GAINS) {
             msg_gains_t g = {(uint16_t)v->kff_e4, (uint16_t)v->kp_e4, (uint16_t)v->ki_e4};
             n = msg_encode_gains(out, &g);
