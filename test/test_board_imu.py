@@ -136,3 +136,44 @@ def test_the_firmware_reads_the_modelled_part_and_integrates_the_yaw(tmp_path: P
     )
     # the accelerometer: gravity on z, the centripetal term small at the centre
     assert last.linear_acceleration_m_s2[2] == pytest.approx(9.80665, abs=0.01)
+
+
+def test_with_the_twin_the_gyro_follows_the_model_s_own_body(tmp_path: Path) -> None:
+    """Coupled to the dynamic model, the modelled part is fed the model's body motion (its
+    yaw and body-frame velocity per step, ``imu-body``): spinning in place, the board's yaw over
+    1.5 s equals the model's heading change within 10 mrad (no noise, no offset; the model's
+    heading is read when the host receives each sample, up to a 5 ms poll after it: 5 mrad at
+    1 rad/s at each end)."""
+    _simavr_or_skip()
+    from omni_base.drivers.serial_backend import SerialBackend, SerialConfig
+    from omni_base.drivers.simavr_board import SimavrBoard
+    from omni_base.kinematics import BaseGeometry
+
+    geometry = BaseGeometry()
+    link = str(tmp_path / "board")
+    board = SimavrBoard(link, geometry, plant="dynamic", imu=True)
+    board.set_imu_errors(0.0)
+    backend = SerialBackend(SerialConfig(port=link))
+    wheel = 1.0 * geometry.base_radius_m / geometry.wheel_radius_m
+    samples, headings = [], {}
+    try:
+        for k in range(1, 401):
+            t = k * 0.005
+            board.step(t)
+            backend.poll(t)
+            if backend.board_info is not None:
+                backend.write_wheel_speeds((wheel, wheel, wheel), t)
+            got = backend.poll_imu(t)
+            for s in got:
+                headings[s.board_time_us] = board.pose.theta
+            samples += got
+    finally:
+        backend.close()
+        board.close()
+    assert len(samples) > 100
+    mid, last = samples[len(samples) // 4], samples[-1]
+    board_yaw = math.remainder(last.yaw_rad - mid.yaw_rad, 2 * math.pi)
+    model_yaw = headings[last.board_time_us] - headings[mid.board_time_us]
+    assert model_yaw > 0.5
+    # (seen: 1.4686 rad against 1.4675 over 1.48 s)
+    assert board_yaw == pytest.approx(model_yaw, abs=0.01)

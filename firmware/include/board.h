@@ -89,7 +89,6 @@ typedef struct {
     uint32_t next_report_us;
     uint32_t next_status_us;
     bool status_pending; /* an unrequested STATUS (periodic, fault change) waiting for the line */
-    board_reply_t replies[REPLY_QUEUE_LEN];
     uint8_t reply_head, reply_count;
     bool not_configured_reply_sent;
     uint32_t not_configured_reply_us;
@@ -112,6 +111,10 @@ typedef struct {
     float tick_target_rad_s[3];
     int32_t stall_below_counts[3];
 
+    board_diag_t diag;
+#ifdef DEBUG_HANG_TYPE
+    bool debug_hang; /* test builds only: a frame of this type hangs the main loop (WDT test) */
+#endif
     /* IMU (board_imu.c, v1.3): the part found at power-up and the z rate summed per tick */
     uint8_t imu_part;      /* 0: none (no IMU_REPORT, HELLO_ACK says so) */
     bool imu_has_data;     /* a reading arrived since power-up */
@@ -122,10 +125,9 @@ typedef struct {
     uint8_t imu_flags;     /* IMU_FLAG_* since the last IMU_REPORT */
     uint32_t next_imu_us;
 
-    board_diag_t diag;
-#ifdef DEBUG_HANG_TYPE
-    bool debug_hang; /* test builds only: a frame of this type hangs the main loop (WDT test) */
-#endif
+    /* Last: the replies' buffers (42 bytes each since v1.3) behind the fields the loop reads
+     * every pass, whose offsets stay small (short AVR addressing). */
+    board_reply_t replies[REPLY_QUEUE_LEN];
 } board_t;
 
 void board_init(board_t *b, uint32_t boot_id, uint32_t now_us, board_tx_t tx,

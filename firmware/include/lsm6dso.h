@@ -37,9 +37,9 @@ typedef struct {
 /* At power-up: WHO_AM_I, then the configuration, read back. False (present = false) when no
  * part answers as an LSM6DSO: the board then has no IMU. */
 bool lsm6dso_probe(lsm6dso_t *imu, lsm6dso_xfer_t xfer);
-/* The latest gyro and accel outputs (raw LSB, part frame), one 13-byte burst from STATUS_REG
- * ... ; false when the part did not answer plausibly (no new data flag ever, or all ones: a
- * floating MISO) and the outputs are left alone. */
+/* The latest gyro and accel outputs (raw LSB, part frame), one 13-byte burst from OUTX_L_G;
+ * false when every byte read 0xFF (MISO pulled up: the part is gone) and the outputs are left
+ * alone. */
 bool lsm6dso_read(lsm6dso_t *imu, int16_t gyro[3], int16_t accel[3]);
 
 #endif

@@ -211,8 +211,21 @@ static double speed_at(const wheel_t *wh, double t);
  * cos(a_i) vy + L*wz in the body frame (omni_base/kinematics.py), so wz = R*sum(w_i)/(3L) and
  * the yaw is R*sum(theta_i)/(3L); the wheels do not slip here. */
 static double body_wheel_radius_m = 0.05, body_base_radius_m = 0.23;
+/* With the external plant the model may send the body's own motion over its step (the line
+ * "imu-body Y0 Y1 W0 W1 VX0 VY0 VX1 VY1" before its answer: yaw and yaw rate, body-frame
+ * velocity at both ends), slip included: the IMU then follows that (yaw as the cubic through
+ * both ends, the velocity a straight line). */
+static bool ext_have_body;
+static double ext_body[8], ext_body_next[8];
+static bool ext_body_pending;
+static bool ext_body_valid(void);
+static void ext_body_at(double *yaw_rad, double *vx_m_s, double *vy_m_s);
 static void harness_body(double *yaw_rad, double *vx_m_s, double *vy_m_s)
 {
+    if (ext_body_valid()) {
+        ext_body_at(yaw_rad, vx_m_s, vy_m_s);
+        return;
+    }
     double sum_a = 0.0, vx = 0.0, vy = 0.0;
     for (int i = 0; i < N_WHEELS; i++) {
         const wheel_t *wh = &wheels[i];
@@ -231,6 +244,23 @@ static void harness_body(double *yaw_rad, double *vx_m_s, double *vy_m_s)
 
 static int any_input_command(const char *line, char *answer, size_t n)
 {
+    double v[8];
+    if (!strncmp(line, "imu-body", 8)) {
+        if (sscanf(line, "imu-body %lf %lf %lf %lf %lf %lf %lf %lf", &v[0], &v[1], &v[2], &v[3],
+                   &v[4], &v[5], &v[6], &v[7]) != 8) {
+            snprintf(answer, n, "error imu-body Y0 Y1 W0 W1 VX0 VY0 VX1 VY1");
+            return -1;
+        }
+        for (int k = 0; k < 8; k++)
+            if (!isfinite(v[k])) {
+                snprintf(answer, n, "error imu-body: value %d is not finite", k);
+                return -1;
+            }
+        memcpy(ext_body_next, v, sizeof v);
+        ext_body_pending = true; /* for the step the next answer starts */
+        snprintf(answer, n, "ok");
+        return 1;
+    }
     int done = inputs_command(line, answer, n);
     return done != 0 ? done : imu_command(line, answer, n);
 }
@@ -579,6 +609,12 @@ static double ext_angle(int i, avr_cycle_count_t now)
 
 static void ext_hold(avr_cycle_count_t now)
 {
+    if (ext_have_body) { /* the body stays where it is, at rest */
+        double yaw, vx, vy;
+        ext_body_at(&yaw, &vx, &vy);
+        double still[8] = {yaw, yaw, 0, 0, 0, 0, 0, 0};
+        memcpy(ext_body, still, sizeof still);
+    }
     /* no model any more (its end of the channel closed): the wheels stay where they are */
     for (int i = 0; i < N_WHEELS; i++) {
         ext_a0[i] = ext_a1[i] = ext_angle(i, now);
@@ -639,6 +675,27 @@ static void ext_request(avr_cycle_count_t now, const double u[N_WHEELS], int en)
     ext_start = now;
     ext_end = now + ext_step_cycles;
     ext_have_step = true;
+    ext_have_body = ext_body_pending;
+    if (ext_body_pending)
+        memcpy(ext_body, ext_body_next, sizeof ext_body);
+    ext_body_pending = false;
+}
+
+static bool ext_body_valid(void)
+{
+    return ext_plant && ext_have_step && ext_have_body;
+}
+
+static void ext_body_at(double *yaw_rad, double *vx_m_s, double *vy_m_s)
+{
+    double f = (double)(avr->cycle - ext_start) / (double)(ext_end - ext_start);
+    if (f > 1.0)
+        f = 1.0;
+    double h = cycles_to_s(ext_end - ext_start), f2 = f * f, f3 = f2 * f;
+    *yaw_rad = (2 * f3 - 3 * f2 + 1) * ext_body[0] + (f3 - 2 * f2 + f) * h * ext_body[2] +
+               (-2 * f3 + 3 * f2) * ext_body[1] + (f3 - f2) * h * ext_body[3];
+    *vx_m_s = ext_body[4] + f * (ext_body[6] - ext_body[4]);
+    *vy_m_s = ext_body[5] + f * (ext_body[7] - ext_body[5]);
 }
 
 /* Every 100 us (and after a reset, without asking): inputs, maybe a new step, edge timers. */

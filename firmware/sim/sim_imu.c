@@ -18,7 +18,7 @@
 
 enum {
     REG_WHO_AM_I = 0x0F, REG_CTRL1_XL = 0x10, REG_CTRL2_G = 0x11, REG_CTRL3_C = 0x12,
-    REG_STATUS = 0x1E, REG_OUT_TEMP_L = 0x20, REG_OUTX_L_G = 0x22, REG_OUTX_L_A = 0x28,
+    REG_STATUS = 0x1E, REG_OUTX_L_G = 0x22,
 };
 #define WHO_AM_I_VALUE 0x6C
 #define CTRL3_IF_INC 0x04
@@ -196,7 +196,7 @@ static uint8_t exchange(uint8_t value)
             miso = regs[address & 0x7F];
             if (address == REG_STATUS)
                 regs[REG_STATUS] &= (uint8_t)~0x03; /* the flags clear once read */
-            if (address == REG_OUT_TEMP_L)
+            if (address == REG_OUTX_L_G)
                 reads++;
             if (regs[REG_CTRL3_C] & CTRL3_IF_INC)
                 address = (uint8_t)((address + 1) & 0x7F);

@@ -203,7 +203,8 @@ static void on_hello(board_t *b, const msg_hello_t *h)
         uint32_t latest = b->now_us + (uint32_t)b->report_period_ms * US_PER_MS;
         if (!due(latest, b->next_report_us))
             b->next_report_us = latest; /* a shorter period takes effect now */
-        b->next_imu_us = b->now_us;
+        /* Half a report period after the reports: the two never load one tick together. */
+        b->next_imu_us = b->next_report_us + (uint32_t)b->report_period_ms * (US_PER_MS / 2u);
         b->configured = true;
         stop_targets(b);
         b->motors_enabled = false; /* until the first velocity command after this HELLO */
@@ -503,11 +504,13 @@ void board_poll(board_t *b, uint32_t now_us, const uint32_t counts[3])
         }
     }
 
-    uint8_t imu_payload[IMU_REPORT_SIZE];
-    uint8_t imu_length = board_imu_report_due(b, imu_payload);
-    if (imu_length && background_may_send(b, (uint16_t)(imu_length + FRAME_OVERHEAD)) &&
-        send(b, MSG_IMU_REPORT, imu_payload, imu_length))
-        b->imu_flags = 0u; /* carried once */
+    if (b->imu_part && due(now_us, b->next_imu_us)) {
+        uint8_t imu_payload[IMU_REPORT_SIZE];
+        uint8_t imu_length = board_imu_report_due(b, imu_payload);
+        if (imu_length && background_may_send(b, (uint16_t)(imu_length + FRAME_OVERHEAD)) &&
+            send(b, MSG_IMU_REPORT, imu_payload, imu_length))
+            b->imu_flags = 0u; /* carried once */
+    }
 
     b->rx_errors_polled = board_rx_errors(b);
     if (b->rx_errors_polled > b->errors_reported)

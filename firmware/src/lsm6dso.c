@@ -34,15 +34,19 @@ bool lsm6dso_read(lsm6dso_t *imu, int16_t gyro[3], int16_t accel[3])
 {
     if (!imu->present)
         return false;
-    /* STATUS_REG (1Eh) through OUTZ_H_A (2Dh) in one burst: 1 address + 16 bytes. */
-    uint8_t buf[17];
-    buf[0] = (uint8_t)(LSM6DSO_SPI_READ | LSM6DSO_STATUS_REG);
+    /* OUTX_L_G (22h) through OUTZ_H_A (2Dh) in one burst: 1 address + 12 bytes. */
+    uint8_t buf[13];
+    buf[0] = (uint8_t)(LSM6DSO_SPI_READ | LSM6DSO_OUTX_L_G);
     for (uint8_t i = 1; i < sizeof buf; i++)
         buf[i] = 0u;
     imu->xfer(buf, sizeof buf);
-    if (buf[1] == 0xFFu) /* MISO high throughout: the part is gone */
+    /* MISO high throughout (the part is gone): every output would read -1 */
+    uint8_t all = 0xFFu;
+    for (uint8_t i = 1; i < sizeof buf; i++)
+        all &= buf[i];
+    if (all == 0xFFu)
         return false;
-    const uint8_t *out = buf + 1 + (LSM6DSO_OUTX_L_G - LSM6DSO_STATUS_REG);
+    const uint8_t *out = buf + 1;
     for (uint8_t i = 0; i < 3; i++) {
         gyro[i] = (int16_t)(uint16_t)(out[2u * i] | ((uint16_t)out[2u * i + 1u] << 8));
         accel[i] = (int16_t)(uint16_t)(out[6u + 2u * i] | ((uint16_t)out[7u + 2u * i] << 8));

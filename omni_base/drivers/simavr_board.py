@@ -389,10 +389,15 @@ class TwinPlant:
     ``stall_wheel`` stalls (or releases) a wheel of the model from the next request on: the
     model has already answered the current step, and the harness asks again at the latest at
     its end (one ``--plant-step-us``, 4 ms), sooner at the firmware's next duty change.
+
+    ``body``: each answer is preceded by the body's motion over the step (``imu-body``: yaw and
+    yaw rate, body-frame velocity at both ends) for the harness's IMU model (``--imu``), so the
+    modelled gyro sees the model's true motion, slip included.
     """
 
-    def __init__(self, base: TerminalDrivenBase) -> None:
+    def __init__(self, base: TerminalDrivenBase, body: bool = False) -> None:
         self.base = base
+        self.body = body
         self._stalls: dict[int, bool] = {}  # wheel index -> stalled, from the next request on
         self._snapshot: tuple | None = None
         self._step_start_ns = 0
@@ -458,6 +463,7 @@ class TwinPlant:
         self._stalls.clear()
         core = base.core
         start = core.wheel_angles[0].tolist() + core.wheel_speeds[0].tolist()  # (fast floats)
+        body0 = (float(core.pose[0][2]), *core.twist[0].tolist()) if self.body else None
         base.drive(duty, enabled, 0.0)
         self._step_supply_v = base.supply_v
         self._snapshot = base.save()
@@ -467,6 +473,11 @@ class TwinPlant:
         # angles at both ends, then speeds at both ends (the harness's cubic between them)
         values = start[:3] + end[:3] + start[3:] + end[3:]
         answer = "angles " + " ".join(map(repr, values))
+        if body0 is not None:
+            yaw1, (vx1, vy1, wz1) = float(core.pose[0][2]), core.twist[0].tolist()
+            yaw0, vx0, vy0, wz0 = body0
+            body = (yaw0, yaw1, wz0, wz1, vx0, vy0, vx1, vy1)
+            answer = "imu-body " + " ".join(map(repr, body)) + "\n" + answer
         # The model's supply (a battery's terminal voltage over this step) for the board's ADC,
         # as an input command before the answer, whenever it moved by a millivolt.
         supply_v = self._step_supply_v
@@ -576,7 +587,7 @@ class SimavrBoard:
             self.plant = TerminalDrivenBase(
                 self.geometry, plant_config, battery=None if battery is None else Battery(battery)
             )
-            self._twin = TwinPlant(self.plant)
+            self._twin = TwinPlant(self.plant, body=imu)
             args += ["--external-plant", "--plant-step-us", str(int(plant_step_us))]
         args.append(str(self.firmware))
         self._proc = subprocess.Popen(
@@ -1031,7 +1042,7 @@ def run_twin_real_time(
     )
     for index in stalled:
         base.stall_wheel(index)
-    twin = TwinPlant(base)
+    twin = TwinPlant(base, body="--imu" in harness_args)
     args = [str(harness), *harness_args, "--external-plant", "--plant-step-us", str(step_us)]
     proc = subprocess.Popen(
         [*args, str(firmware)], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, bufsize=1

@@ -10,7 +10,7 @@
 #include "lsm6dso.h"
 #include "pins.h"
 
-static board_t board;
+static board_t board __attribute__((section(".noinit"))); /* board_init clears it */
 #if IMU_SPI
 static lsm6dso_t imu;
 #endif
@@ -100,6 +100,8 @@ int main(void)
 
     uint32_t blink_us = 0;
     bool supply_due = false;
+    bool imu_due = false;
+    uint32_t imu_due_us = 0;
     /* The events that make a pass: received bytes only while the board takes them (replies
      * waiting for the line hold them in the ring: a request is taken only when its replies can
      * be queued, none is dropped). */
@@ -139,10 +141,11 @@ int main(void)
             uint32_t tick_start = clock_us();
             board_drive_t drive;
             board_driver_fault_input(&board, driver_fault_active());
-            imu_tick(tick_start);
             board_control_tick(&board, counts, &drive);
             motors_apply(&drive);
             supply_due = true; /* one supply reading per control tick (below) */
+            imu_due_us = tick_start; /* and one IMU reading */
+            imu_due = true;
             note_max(&omni_diag.max_tick_us, clock_us() - tick_start);
         }
         events = board_rx_ready(&board) ? EV_ALL : (uint8_t)(EV_ALL & ~EV_RX);
@@ -177,6 +180,11 @@ int main(void)
         if (supply_due && supply_take_mv(&supply_mv)) {
             supply_due = false;
             board_supply_input(&board, supply_mv); /* scales the next tick's duty */
+        }
+        /* The IMU likewise, once per tick (its sum does not care where in the tick). */
+        if (imu_due) {
+            imu_due = false;
+            imu_tick(imu_due_us);
         }
         debug_hang_check();
         events = board_rx_ready(&board) ? EV_ALL : (uint8_t)(EV_ALL & ~EV_RX);
