@@ -177,3 +177,52 @@ def test_with_the_twin_the_gyro_follows_the_model_s_own_body(tmp_path: Path) -> 
     assert model_yaw > 0.5
     # (seen: 1.4686 rad against 1.4675 over 1.48 s)
     assert board_yaw == pytest.approx(model_yaw, abs=0.01)
+
+
+def test_the_driver_s_gyro_heading_comes_from_the_board_s_integrated_yaw(tmp_path: Path) -> None:
+    """BaseDriver with the gyro as heading source on the firmware with the part: the heading it
+    publishes is the board's yaw, not the wheels'. The part is given a 5 % scale error (no
+    noise, no offset), so over a 1.5 s spin the gyro heading turns 5 % more than the wheels'
+    (the harness's plant does not slip: the wheels are right here); the readings the driver
+    node publishes as sensor_msgs/Imu are all taken (none rejected)."""
+    _simavr_or_skip()
+    from omni_base.drivers.base_driver import BaseDriver, DriverConfig
+    from omni_base.drivers.serial_backend import SerialBackend, SerialConfig
+    from omni_base.drivers.simavr_board import SimavrBoard
+    from omni_base.gyro_odometry import GYRO, GyroOdometryConfig
+    from omni_base.kinematics import BaseGeometry
+
+    geometry = BaseGeometry()
+    link = str(tmp_path / "board")
+    board = SimavrBoard(link, geometry, imu=True)
+    board.set_imu_errors(0.0, scale_error=0.05)
+    backend = SerialBackend(SerialConfig(port=link))
+    driver = BaseDriver(
+        backend,
+        geometry,
+        config=DriverConfig(max_wheel_speed_rad_s=20.0),
+        heading=GyroOdometryConfig(heading_source=GYRO),
+    )
+    wheel = 1.0 * geometry.base_radius_m / geometry.wheel_radius_m
+    readings = 0
+    try:
+        for k in range(1, 501):  # 2.5 s: connect and stand, spin 1.5 s, stop
+            t = k * 0.005
+            spin = 0.6 <= t < 2.1
+            driver.set_wheel_command((wheel,) * 3 if spin else (0.0,) * 3, t)
+            board.step(t)
+            driver.update(t)
+            readings += len(driver.take_imu_readings())
+        output = driver.odometry_output()
+        values = driver.diagnostics(t).values
+        true_yaw = board.model.imu_true_yaw_rad
+    finally:
+        driver.close()
+        board.close()
+    assert output is not None
+    estimate, aided = output
+    assert aided is not None and aided.heading_source == GYRO
+    wheels_theta = driver.estimate.pose.theta
+    assert wheels_theta == pytest.approx(true_yaw, abs=0.01)  # no slip: the wheels are right
+    assert estimate.pose.theta == pytest.approx(1.05 * wheels_theta, rel=0.01)
+    assert readings > 200 and values["rejected_imu_samples"] == "0"
