@@ -147,6 +147,10 @@ class TerminalDrivenBase:
             *state, drawn = state  # type: ignore[assignment]
             self.battery.drawn_c = float(drawn)  # type: ignore[arg-type]
         self.core.restore_state(tuple(state))
+        # The terminal voltage is a function of the state restored (duties, enable, speeds,
+        # charge): recompute it, or a view restored into a new object and read at once (the
+        # step's very start) reports that object's open-circuit voltage instead.
+        self._update_supply()
 
     @property
     def duty(self) -> tuple[float, ...]:
