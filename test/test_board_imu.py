@@ -6,7 +6,10 @@ says so in HELLO_ACK and sends no IMU_REPORT."""
 from __future__ import annotations
 
 import math
+import signal
+import subprocess
 from pathlib import Path
+from typing import Any
 
 import pytest
 from hypothesis import given
@@ -226,3 +229,49 @@ def test_the_driver_s_gyro_heading_comes_from_the_board_s_integrated_yaw(tmp_pat
     assert wheels_theta == pytest.approx(true_yaw, abs=0.01)  # no slip: the wheels are right
     assert estimate.pose.theta == pytest.approx(1.05 * wheels_theta, rel=0.01)
     assert readings > 200 and values["rejected_imu_samples"] == "0"
+
+
+def test_the_hardware_driver_publishes_the_board_s_gyro_as_imu(rclpy: Any, tmp_path: Path) -> None:
+    """The driver node on the firmware with the part, in the harness in real time: the board's
+    IMU_REPORT becomes sensor_msgs/Imu on ``imu`` (frame imu_link, gravity on z, the standing
+    base's rate near zero: the part's 0.5 °/s offset less what the driver has learnt of it)."""
+    _simavr_or_skip()
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+    from rclpy_support import spin_until
+    from sensor_msgs.msg import Imu
+
+    from omni_base.drivers.simavr_board import locate_firmware, locate_harness
+    from omni_base.nodes.driver import DriverNode
+
+    link = tmp_path / "board"
+    harness = [str(locate_harness()), "--imu", "--link", str(link), "--eeprom", "-"]
+    proc = subprocess.Popen(
+        [*harness, str(locate_firmware())],
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    got: list[Imu] = []
+    try:
+        assert proc.stdout is not None and proc.stdout.readline().strip()
+        node = DriverNode(parameter_overrides=[Parameter("serial.port", value=str(link))])
+        probe = rclpy.create_node("imu_probe")
+        probe.create_subscription(Imu, "imu", got.append, 50)
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        executor.add_node(probe)
+        try:
+            assert spin_until(executor, lambda: len(got) >= 50, 60.0), f"{len(got)} imu messages"
+        finally:
+            executor.shutdown()
+            node.destroy_node()
+            probe.destroy_node()
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        proc.communicate(timeout=20)
+    last = got[-1]
+    assert last.header.frame_id == "imu_link"
+    assert last.linear_acceleration.z == pytest.approx(9.80665, abs=0.05)
+    assert abs(last.angular_velocity.z) < 0.02
