@@ -69,6 +69,7 @@ typedef struct {
 
     /* motion */
     int32_t target_mrad_s[3]; /* applied: after clamping and the watchdog */
+    bool any_target;          /* a target_mrad_s is not 0 (kept with it: the polls ask often) */
     bool motors_enabled;      /* driver enable: first velocity command after HELLO on */
     uint8_t last_command_seq;
     uint32_t last_command_us;
@@ -141,7 +142,10 @@ void board_rx_byte(board_t *b, uint8_t byte, uint32_t arrival_us);
 uint8_t board_rx_bytes(board_t *b, const uint8_t *bytes, const uint32_t *arrival_us, uint8_t n);
 /* False while replies wait for room in the transmit queue: leave received bytes where they are
  * (the receive buffer) until then. */
-bool board_rx_ready(const board_t *b);
+static inline bool board_rx_ready(const board_t *b)
+{
+    return b->reply_count == 0; /* inline: asked per received byte */
+}
 /* `runs` runs of received bytes were lost before the next byte (receive buffer full): each is an
  * rx error (docs/serial-protocol.md §2.1). */
 void board_rx_lost(board_t *b, uint8_t runs);

@@ -151,6 +151,11 @@ static volatile sig_atomic_t stop_requested;
 /* --profile: cycles spent at each flash word address while awake */
 static uint64_t *profile_cycles;
 static const char *profile_path;
+/* the same for the current 4 ms load window and for the worst one so far (PATH.worst) */
+static uint64_t *window_cycles, *worst_cycles;
+static uint32_t *window_touched; /* word addresses with cycles in the current window */
+static uint32_t window_touched_n;
+static void window_profile_close(bool worst);
 
 static double rand01(void)
 {
@@ -479,8 +484,10 @@ static avr_cycle_count_t load_timer(avr_t *a, avr_cycle_count_t when, void *para
         double load = 1.0 - (double)slept / (double)total;
         if (load < 0.0)
             load = 0.0;
-        if (load > load_worst)
+        bool worst = load > load_worst;
+        if (worst)
             load_worst = load;
+        window_profile_close(worst);
         load_sum += load;
         load_windows++;
     }
@@ -950,24 +957,53 @@ static void run_until(avr_cycle_count_t target)
             avr_run(avr);
             /* what the instruction (and an interrupt entry) took, minus any sleep */
             avr_cycle_count_t spent = avr->cycle - before - (sleep_cycles - slept);
-            if (pc / 2 <= (avr_flashaddr_t)(avr->flashend / 2))
+            if (pc / 2 <= (avr_flashaddr_t)(avr->flashend / 2)) {
                 profile_cycles[pc / 2] += spent;
+                if (!window_cycles[pc / 2] && spent)
+                    window_touched[window_touched_n++] = pc / 2;
+                window_cycles[pc / 2] += spent;
+            }
         } else {
             avr_run(avr);
         }
     }
 }
 
-static int write_profile(const char *path)
+/* End of a load window: its profile becomes the worst window's when it is the worst so far. */
+static void window_profile_close(bool worst)
+{
+    if (!window_cycles)
+        return;
+    if (worst) {
+        memset(worst_cycles, 0, ((size_t)avr->flashend / 2 + 1) * sizeof *worst_cycles);
+        for (uint32_t i = 0; i < window_touched_n; i++)
+            worst_cycles[window_touched[i]] = window_cycles[window_touched[i]];
+    }
+    for (uint32_t i = 0; i < window_touched_n; i++)
+        window_cycles[window_touched[i]] = 0;
+    window_touched_n = 0;
+}
+
+static int write_profile_of(const char *path, const uint64_t *cycles)
 {
     FILE *f = fopen(path, "w");
     if (!f)
         return -1;
     /* byte address of the instruction, cycles spent there while awake */
     for (uint32_t w = 0; w <= (uint32_t)(avr->flashend / 2); w++)
-        if (profile_cycles[w])
-            fprintf(f, "%06x %llu\n", w * 2, (unsigned long long)profile_cycles[w]);
+        if (cycles[w])
+            fprintf(f, "%06x %llu\n", w * 2, (unsigned long long)cycles[w]);
     return fclose(f);
+}
+
+/* PATH: the whole run's; PATH.worst: the worst 4 ms load window's (since the last load-reset) */
+static int write_profile(const char *path)
+{
+    char worst_path[4096];
+    snprintf(worst_path, sizeof worst_path, "%s.worst", path);
+    if (write_profile_of(path, profile_cycles) != 0)
+        return -1;
+    return write_profile_of(worst_path, worst_cycles);
 }
 
 /* The EEPROM into its file when it changed since the last save (tmp + rename: a killed harness
@@ -1286,6 +1322,7 @@ static void run_lockstep(void)
         } else if (!strcmp(cmd, "load-reset")) {
             load_worst = load_sum = 0.0;
             load_windows = 0;
+            window_profile_close(false);
             win_start_cycle = avr->cycle;
             win_start_sleep = sleep_cycles;
             avr_cycle_timer_register(avr, LOAD_WINDOW_CYCLES, load_timer, NULL);
@@ -1488,7 +1525,13 @@ int main(int argc, char **argv)
     avr_register_io_write(avr, R_UBRR0H, uart_timing_write, NULL);
 
     if (profile_path)
-        profile_cycles = calloc((size_t)avr->flashend / 2 + 1, sizeof *profile_cycles);
+    {
+        size_t words = (size_t)avr->flashend / 2 + 1;
+        profile_cycles = calloc(words, sizeof *profile_cycles);
+        window_cycles = calloc(words, sizeof *window_cycles);
+        worst_cycles = calloc(words, sizeof *worst_cycles);
+        window_touched = calloc(words, sizeof *window_touched);
+    }
     wire_wheels();
     inputs_attach(avr);
     imu_attach(avr, imu_part, harness_body);

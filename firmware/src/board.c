@@ -35,15 +35,21 @@ static int32_t counter_delta(uint32_t now, uint32_t before)
 #endif
 }
 
+static bool speeds_nonzero(const int32_t v[3])
+{
+    return v[0] != 0 || v[1] != 0 || v[2] != 0;
+}
+
 static bool any_target(const board_t *b)
 {
-    return b->target_mrad_s[0] != 0 || b->target_mrad_s[1] != 0 || b->target_mrad_s[2] != 0;
+    return b->any_target;
 }
 
 static void stop_targets(board_t *b)
 {
     for (uint8_t i = 0; i < 3; i++)
         b->target_mrad_s[i] = 0;
+    b->any_target = false;
 }
 
 uint32_t board_rx_errors(const board_t *b)
@@ -270,6 +276,7 @@ static void on_set_wheel_velocities(board_t *b, const frame_t *f, const int32_t 
         }
         b->target_mrad_s[i] = v;
     }
+    b->any_target = speeds_nonzero(b->target_mrad_s);
     set_fault(b, FAULT_SPEED_CLAMPED, clamped);
     set_fault(b, FAULT_WATCHDOG, false);
     b->last_command_seq = f->seq;
@@ -431,11 +438,6 @@ void board_supply_input(board_t *b, uint16_t supply_mv)
         else
             fault_stop(b, FAULT_UNDERVOLTAGE);
     }
-}
-
-bool board_rx_ready(const board_t *b)
-{
-    return b->reply_count == 0;
 }
 
 void board_rx_lost(board_t *b, uint8_t runs)

@@ -34,13 +34,12 @@ bool lsm6dso_read(lsm6dso_t *imu, int16_t gyro[3], int16_t accel[3])
 {
     if (!imu->present)
         return false;
-    /* OUTX_L_G (22h) through OUTZ_H_A (2Dh) in one burst: 1 address + 12 bytes. */
-    uint8_t buf[13];
-    buf[0] = (uint8_t)(LSM6DSO_SPI_READ | LSM6DSO_OUTX_L_G);
-    for (uint8_t i = 1; i < sizeof buf; i++)
-        buf[i] = 0u;
+    /* OUTX_L_G (22h) through OUTZ_H_A (2Dh) in one burst: 1 address + 12 bytes (the part
+     * ignores what goes out after the address; zeros). */
+    uint8_t buf[13] = {(uint8_t)(LSM6DSO_SPI_READ | LSM6DSO_OUTX_L_G)};
     imu->xfer(buf, sizeof buf);
-    /* MISO high throughout (the part is gone): every output would read -1 */
+    /* MISO high throughout (the part is gone): every output would read -1; the outputs keep
+     * the last reading. */
     uint8_t all = 0xFFu;
     for (uint8_t i = 1; i < sizeof buf; i++)
         all &= buf[i];

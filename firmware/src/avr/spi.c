@@ -1,6 +1,6 @@
 /* SPI master for the IMU (docs/firmware.md "IMU"): SCK D52 (PB1), MOSI D51 (PB2), MISO D50 (PB3),
  * chip select D53 (PB0, the SS pin: an output, so the SPI stays master). Mode 3, fosc/2 = 8 MHz
- * (the part takes up to 10 MHz): a byte is 1 us, polled (a 13-byte burst ~25 us, in the tick). */
+ * (the part takes up to 10 MHz): a byte is 1 us, polled (a 13-byte burst ~17 us, after the tick). */
 #include <avr/io.h>
 
 #include "hal.h"
@@ -18,12 +18,19 @@ void spi_init(void)
 
 void spi_xfer(uint8_t *buf, uint8_t n)
 {
+    /* The next byte goes out as soon as the last one is in: the loop's own work (store, load,
+     * count) is the only gap between bytes; each byte shifts in 16 cycles. */
+    uint8_t *end = buf + n;
     PORTB &= (uint8_t)~_BV(IMU_CS_BIT);
-    for (uint8_t i = 0; i < n; i++) {
-        SPDR = buf[i];
+    SPDR = *buf;
+    for (;;) {
+        uint8_t next = buf + 1 < end ? buf[1] : 0u;
         while (!(SPSR & _BV(SPIF))) {
         }
-        buf[i] = SPDR;
+        *buf++ = SPDR;
+        if (buf == end)
+            break;
+        SPDR = next;
     }
     PORTB |= _BV(IMU_CS_BIT);
 }
