@@ -33,6 +33,7 @@ typedef struct {
     uint32_t bad_headers;  /* version != 1 or length > 64 after a sync pattern */
     uint32_t timeouts;     /* partial frames dropped by the inter-byte timeout */
     uint32_t skipped_runs; /* runs of bytes skipped while hunting for sync */
+    uint32_t errors;       /* the four above summed, kept as they grow (read every poll) */
 } frame_stats_t;
 
 typedef struct {

@@ -61,3 +61,13 @@ uint16_t crc16(const uint8_t *data, size_t n)
         crc = (uint16_t)((uint16_t)(crc << 8) ^ CRC_TABLE_READ((uint8_t)((crc >> 8) ^ *data++)));
     return crc;
 }
+
+uint16_t crc16_copy(uint16_t crc, uint8_t *dst, const uint8_t *src, uint8_t n)
+{
+    while (n--) {
+        uint8_t byte = *src++;
+        *dst++ = byte;
+        crc = (uint16_t)((uint16_t)(crc << 8) ^ CRC_TABLE_READ((uint8_t)((crc >> 8) ^ byte)));
+    }
+    return crc;
+}

@@ -11,8 +11,7 @@ void frame_parser_init(frame_parser_t *p)
 
 uint32_t frame_parser_errors(const frame_parser_t *p)
 {
-    const frame_stats_t *s = &p->stats;
-    return s->crc_errors + s->bad_headers + s->timeouts + s->skipped_runs;
+    return p->stats.errors;
 }
 
 static void skipped(frame_parser_t *p, uint8_t n)
@@ -21,6 +20,7 @@ static void skipped(frame_parser_t *p, uint8_t n)
         return;
     if (!p->in_error) {
         p->stats.skipped_runs++;
+        p->stats.errors++;
         p->in_error = true;
     }
 }
@@ -60,6 +60,7 @@ static void scan(frame_parser_t *p, uint8_t start, frame_handler_t handler, void
         uint8_t length = p->buf[idx + 3u];
         if (version != FRAME_VERSION || length > FRAME_MAX_PAYLOAD) {
             p->stats.bad_headers++;
+            p->stats.errors++;
             p->in_error = true;
             start = (uint8_t)(idx + 1u);
             continue;
@@ -75,6 +76,7 @@ static void scan(frame_parser_t *p, uint8_t start, frame_handler_t handler, void
             (uint16_t)((unsigned)p->buf[end - 2u] | ((unsigned)p->buf[end - 1u] << 8));
         if (crc != received) {
             p->stats.crc_errors++;
+            p->stats.errors++;
             p->in_error = true;
             start = (uint8_t)(idx + 1u);
             continue;
@@ -102,6 +104,7 @@ static NOINLINE void expire_held(frame_parser_t *p, uint32_t now_us, frame_handl
            (uint32_t)(now_us - p->last_byte_us) >= FRAME_INTER_BYTE_TIMEOUT_US) {
         if (p->n >= 2) { /* a partial frame: the buffer starts at its sync pattern */
             p->stats.timeouts++;
+            p->stats.errors++;
             p->in_error = true;
             scan(p, 1, handler, ctx);
         } else { /* a lone 0xA5 never followed by 0x5A */
@@ -148,9 +151,8 @@ uint8_t frame_encode(uint8_t *out, uint8_t type, uint8_t seq, const uint8_t *pay
     out[3] = length;
     out[4] = type;
     out[5] = seq;
-    if (length)
-        memcpy(out + FRAME_HEADER_SIZE, payload, length);
-    uint16_t crc = crc16(out + 2, (size_t)(FRAME_HEADER_SIZE - 2u + length));
+    uint16_t crc = crc16(out + 2, FRAME_HEADER_SIZE - 2u);
+    crc = crc16_copy(crc, out + FRAME_HEADER_SIZE, payload, length);
     out[FRAME_HEADER_SIZE + length] = (uint8_t)(crc & 0xFFu);
     out[FRAME_HEADER_SIZE + length + 1u] = (uint8_t)(crc >> 8);
     return (uint8_t)(FRAME_OVERHEAD + length);
