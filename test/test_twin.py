@@ -38,6 +38,7 @@ from omni_base.drivers.simavr_board import (
     SimavrUnavailableError,
     TwinPlant,
     locate_firmware,
+    locate_firmware_variant,
     locate_harness,
 )
 from omni_base.kinematics import BaseGeometry
@@ -328,9 +329,7 @@ def test_closed_loop_towards_a_goal_the_twin_equals_the_dynamic_plant() -> None:
     """The paper's controller on each side's own wheel odometry (their own counts), towards a
     goal: the same within the board's quantisation. The pose loop feeds a position difference
     back into the targets (kp = 5/s) and the base swings about the goal through the wheels'
-    stiction, so its bounds are wider: seen 0.17 rad/s, 34 mrad, 1.1 mm, 2.3 mrad with the
-    current firmware (0.085 rad/s and 14 mrad before its CPU work of issue 17.3; that change is
-    not traced yet, docs/firmware-sim.md)."""
+    stiction, so its bounds are wider: seen 0.14 rad/s, 33 mrad, 0.9 mm, 2.8 mrad."""
     _simavr_or_skip()
     result = twin_compare.compare_goal()
     assert result.max_speed_error_rad_s <= 0.5
@@ -341,6 +340,28 @@ def test_closed_loop_towards_a_goal_the_twin_equals_the_dynamic_plant() -> None:
     final = result.reference.pose[-1]
     assert math.hypot(final[0] - goal.x, final[1] - goal.y) < 0.1  # it did go there
     assert result.travel_m > 0.3
+
+
+@pytest.mark.parametrize("pad_bytes", [40, 88])
+def test_the_closed_loop_comparison_does_not_depend_on_the_firmware_s_start_up_phase(
+    pad_bytes: int,
+) -> None:
+    """A firmware with more zeroed RAM (BOOT_PAD_BYTES, a test build) clears it longer at
+    start-up: its 1 ms grid and ticks shift against power-up by microseconds (~5 cycles a
+    byte). The frames are placed against the firmware's own tick grid, so the comparison gives
+    the same figures (it failed at 40 and 88 bytes while they were placed on the host's grid:
+    0.23 ... 2 rad/s, 234 mrad)."""
+    _simavr_or_skip()
+    padded = locate_firmware_variant(f"pad{pad_bytes}", f"-DBOOT_PAD_BYTES={pad_bytes}")
+    base = twin_compare.compare_goal()
+    result = twin_compare.compare_goal(firmware=padded)
+    assert result.max_speed_error_rad_s <= 0.5
+    assert result.max_angle_error_rad <= 0.1
+    assert result.max_position_error_m <= 0.003
+    assert result.max_heading_error_rad <= HEADING_TOL_RAD
+    # and close to the default build's figures (seen within 0.02 rad/s and 1 mrad)
+    assert result.max_speed_error_rad_s == pytest.approx(base.max_speed_error_rad_s, abs=0.05)
+    assert result.max_angle_error_rad == pytest.approx(base.max_angle_error_rad, abs=0.005)
 
 
 def test_the_twin_s_board_surface_reports_the_model_and_a_reset_keeps_it(tmp_path: Path) -> None:

@@ -158,6 +158,11 @@
 #define IMU_SPI 1
 #endif
 #define IMU_PERIOD_MS 10 /* one IMU_REPORT per 10 ms (v1.3) */
+
+/* Test builds: BOOT_PAD_BYTES of zeroed RAM, which shift the start-up phase (src/avr/main.c). */
+#ifndef BOOT_PAD_BYTES
+#define BOOT_PAD_BYTES 0
+#endif
 #define IMU_PART_LSM6DSO 1
 /* 17.50 mdps = 305.433 urad/s; 0.122 mg = 1196.4 um/s^2 (datasheet sensitivities, typical) */
 #define GYRO_LSB_NRAD_S 305433uL

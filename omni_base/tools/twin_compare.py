@@ -11,11 +11,13 @@ counts (the firmware's live counters; ``DynamicPlant.encoder_counts``).
 
 Both start at rest and every target takes effect at the same control tick in both: the
 reference's tick 0 is put at the firmware's first drive (the first non-zero duty the model
-sees); the host-to-board latency of a frame is measured on the first one (the line, the
-firmware's handling), and each later frame is sent so that it arrives mid-way between two ticks,
-its counts read at that moment on both sides, and given to the reference between the same two
-ticks. The firmware opens its drivers (EN low) while every target is zero, where
-``DynamicPlant``'s board keeps them on (0 V across the motors: braking, docs/design.md
+sees); each later frame is placed against the firmware's own tick grid (its tick 0: the first
+drive less the drive's usual delay) so that its last byte arrives half-way between two of the
+firmware's 1 ms passes, between the two ticks, its counts read when it is sent on both sides,
+and it is given to the reference between the same two ticks. No microsecond phase of the
+firmware's grid against power-up (its start-up's length) moves a frame to another tick. The
+firmware opens its drivers (EN low) while every target is zero, where ``DynamicPlant``'s board
+keeps them on (0 V across the motors: braking, docs/design.md
 assumption 5); the reference here follows the firmware's rule through ``set_driver_enabled`` from
 the tick that takes the zero targets. What is left between the two is the board's own
 quantisation and timing (docs/firmware-sim.md, "The coupled twin"): OCR steps of 1/400 duty,
@@ -35,6 +37,7 @@ import math
 import sys
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field, replace
+from pathlib import Path
 from typing import Protocol
 
 import numpy as np
@@ -54,8 +57,16 @@ from omni_base.sim.plant_params import PlantParameterError, load_plant_config
 TICK_S = 0.004  # the board's control tick (250 Hz)
 REFERENCE_CHANGE_AFTER_TICK_S = 0.002  # any time between two ticks: the next one takes it
 DEFAULT_GOAL = Pose2D(0.3, 0.2, 0.5)  # m, m, rad: a short move with a turn
-FRAME_GRID_S = 0.001  # the firmware's main-loop schedule
-MID_TICK_S = 0.0016  # the firmware's tick is ~0.4 ms before its drive; + 2 ms is mid-way
+PASS_S = 0.001  # the firmware's 1 ms pass, on the tick's timer grid: a tick is every 4th
+# The drive of a tick comes 0.3 ... 0.8 ms after it (the loop's float work): the first drive
+# less this is the firmware's tick 0 to +-0.25 ms.
+DRIVE_AFTER_TICK_S = 0.00055
+# A frame's last byte arrives half-way between the passes 1 and 2 ms after a tick (taken by the
+# second, by the next tick): 0.5 ms from either, so the few microseconds by which the firmware's
+# start-up (its RAM clearing) shifts its grid against power-up, or the tick-0 estimate's
+# +-0.25 ms, never move a frame to another pass.
+ARRIVE_AFTER_TICK_S = 0.0015
+BYTE_S = 10 * 8 * 17 / 16e6  # 115200 Bd as the board makes it (UBRR0 = 16, U2X0): 85 us
 POLL_S = 1e-4
 SAMPLE_TICKS = 5  # compare every 20 ms
 
@@ -188,11 +199,12 @@ class _Host:
         self.seq = (self.seq + 1) % 256
 
 
-def _read_before(tick: int, latency_s: float) -> float:
-    """When tick's counts are read and its frame sent, from tick 0: it arrives mid-way between
-    ticks tick-1 and tick (the drive comes up to ~0.8 ms after its tick, the latency is known
-    to the 1 ms of the diag's refresh): ~1.5 ms of margin each side."""
-    return (tick - 1) * TICK_S + MID_TICK_S - latency_s
+def _read_before(tick: int, frame_bytes: int = 20) -> float:  # SET_WHEEL_VELOCITIES: 20 B
+    """When tick's counts are read and its frame (``frame_bytes`` long) sent, from the first
+    drive: its last byte arrives ``ARRIVE_AFTER_TICK_S`` after the firmware's tick tick-1, so
+    the frame is taken between ticks tick-1 and tick, 0.5 ms from either pass boundary."""
+    tick_before_s = (tick - 1) * TICK_S - DRIVE_AFTER_TICK_S
+    return tick_before_s + ARRIVE_AFTER_TICK_S - frame_bytes * BYTE_S
 
 
 def run_twin(
@@ -200,11 +212,17 @@ def run_twin(
     config: DynamicPlantConfig,
     geometry: BaseGeometry | None = None,
     plant_step_us: int = DEFAULT_PLANT_STEP_US,
+    firmware: Path | None = None,
 ) -> Trace:
-    """The commander through the firmware in simavr coupled to the dynamic model."""
+    """The commander through the firmware in simavr coupled to the dynamic model (``firmware``:
+    another ELF than the default build)."""
     geometry = geometry or BaseGeometry()
     with SimavrBoard(
-        geometry=geometry, plant="dynamic", plant_config=config, plant_step_us=plant_step_us
+        geometry=geometry,
+        plant="dynamic",
+        plant_config=config,
+        plant_step_us=plant_step_us,
+        firmware=firmware,
     ) as board:
         assert board.plant is not None
         host = _Host(board)
@@ -231,10 +249,9 @@ def run_twin(
         read_at: dict[int, float] = {}
         for k in commander.ticks():
             if k > 0:
-                # On the first frame's 1 ms grid: the firmware takes received bytes in its 1 ms
-                # pass, so frames sent at one phase of that grid take one latency.
-                when = t0_s + _read_before(k, latency_s)
-                when = first_sent_s + round((when - first_sent_s) / FRAME_GRID_S) * FRAME_GRID_S
+                # Placed against the firmware's own tick grid (from its first drive), not the
+                # host's: the firmware takes received bytes in its 1 ms pass.
+                when = t0_s + _read_before(k)
                 if when < t_s:
                     raise ValueError(f"tick {k} is too early for a frame after the first drive")
                 events.append((when, 0, k))
@@ -267,14 +284,14 @@ def run_reference(
 ) -> Trace:
     """The commander through ``DynamicPlant`` (the model with the board loop in Python), its
     counts read when the twin's were (``read_at_s``, from the twin's trace; default: as
-    ``run_twin`` would read them at a latency of 3.5 ms)."""
+    ``run_twin`` places them)."""
     plant = DynamicPlant(geometry or BaseGeometry(), config)
     targets = commander.command(0, plant.encoder_counts)
     plant.step(targets, 0.0)
     events = [(k * TICK_S, 3, k) for k in range(0, commander.end + 1, SAMPLE_TICKS)]
     for k in commander.ticks():
         if k > 0:
-            read = _read_before(k, 0.0035) if read_at_s is None else read_at_s[k]
+            read = _read_before(k) if read_at_s is None else read_at_s[k]
             events.append((max(read, 0.0), 0, k))
             events.append(((k - 1) * TICK_S + REFERENCE_CHANGE_AFTER_TICK_S, 1, k))
             events.append((k * TICK_S, 2, k))
@@ -321,6 +338,7 @@ def compare_goal(
     config: DynamicPlantConfig | None = None,
     geometry: BaseGeometry | None = None,
     plant_step_us: int = DEFAULT_PLANT_STEP_US,
+    firmware: Path | None = None,
 ) -> Comparison:
     """(a) the twin and (b) ``DynamicPlant`` under the paper's controller towards ``goal``."""
     config = DynamicPlantConfig() if config is None else config
@@ -329,7 +347,7 @@ def compare_goal(
     def commander() -> GoalCommander:
         return GoalCommander(geometry, config, goal, duration_s)
 
-    twin = run_twin(commander(), config, geometry, plant_step_us)
+    twin = run_twin(commander(), config, geometry, plant_step_us, firmware)
     return Comparison(twin, run_reference(commander(), config, geometry, twin.read_at_s))
 
 

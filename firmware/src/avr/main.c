@@ -11,6 +11,11 @@
 #include "pins.h"
 
 static board_t board __attribute__((section(".noinit"))); /* board_init clears it */
+#if BOOT_PAD_BYTES
+/* Test builds only: zeroed RAM that lengthens the C start-up's clearing, which shifts the phase
+ * of the firmware's clock against power-up (test/test_twin.py checks the twin does not care). */
+static volatile uint8_t boot_pad[BOOT_PAD_BYTES];
+#endif
 #if IMU_SPI
 static lsm6dso_t imu;
 #endif
@@ -74,6 +79,9 @@ int main(void)
 {
     /* A hung main loop resets the board after 60 ms (the loop runs in well under 5 ms). */
     wdt_enable(WDTO_60MS);
+#if BOOT_PAD_BYTES
+    (void)boot_pad[0]; /* kept by the link */
+#endif
 
     LED_DDR |= _BV(LED_BIT);
     motors_init(); /* PWM 0, DIR low, EN input: drivers held off by their pull-down */
