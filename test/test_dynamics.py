@@ -18,8 +18,12 @@ from omni_base.sim.simulation import IdealPlant, make_plant
 from omni_base.velocity_loop import VelocityLoopGains
 
 GEOMETRY = BaseGeometry(wheel_radius_m=0.05, base_radius_m=0.23)
+# The identities of the rigid contact (D1): the model with slip has its own, test_traction.py.
 FRICTIONLESS = DynamicPlantConfig(
-    viscous_friction_nm_s_per_rad=0.0, coulomb_friction_nm=0.0, static_friction_nm=0.0
+    viscous_friction_nm_s_per_rad=0.0,
+    coulomb_friction_nm=0.0,
+    static_friction_nm=0.0,
+    floor_friction_coefficient=math.inf,
 )
 
 
@@ -278,10 +282,11 @@ def test_a_stalled_wheel_is_held_at_rest_and_the_base_moves_on_under_it() -> Non
     """DynamicsCore.stall_wheel: the wheel's speed is exactly 0 whatever its motor does, the
     body's twist stays consistent with the wheels (ω = G·v, D1) and moves in what the constraint
     leaves (with three wheels: the motion that turns the other two); released, the wheel is at
-    rest and breaks away again when its torque exceeds the static friction."""
+    rest and breaks away again when its torque exceeds the static friction. (The rigid contact:
+    with slip, test_traction.py.)"""
     from omni_base.sim.terminal_driven import TerminalDrivenBase
 
-    base = TerminalDrivenBase(GEOMETRY)
+    base = TerminalDrivenBase(GEOMETRY, DynamicPlantConfig(floor_friction_coefficient=math.inf))
     base.drive((0.6, -0.6, 0.3), True, 0.3)
     assert min(map(abs, base.wheel_speeds_rad_s)) > 1.0
     base.stall_wheel(2)

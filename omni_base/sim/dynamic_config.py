@@ -132,6 +132,9 @@ class DynamicPlantConfig:
     substep_s: float = 1e-3  # integrator substep (the physics, not the board)
     encoder: EncoderConfig = field(default_factory=EncoderConfig)  # board default: gear 1
     initial_encoder_count: int = 0
+    # Traction (omni_base.sim.traction, docs/dynamics.md "Slip"); math.inf: rigid, no slip (D1).
+    floor_friction_coefficient: float = 0.7  # assumed: rubber rollers on a dry hard floor
+    traction_slip_speed_m_s: float = 1e-3  # assumed: rolling to sliding within 1 mm/s of slip
 
     def __post_init__(self) -> None:
         lengths: dict[str, int] = {}
@@ -164,6 +167,11 @@ class DynamicPlantConfig:
                     f"{s_name} ({s}) must be >= {c_name} ({c}): a wheel breaks away at the "
                     "higher torque"
                 )
+        mu = self.floor_friction_coefficient
+        if not (_real(mu) and mu > 0.0 and not math.isnan(mu)):  # type: ignore[operator]
+            raise ValueError(f"floor_friction_coefficient must be > 0 (inf: rigid), got {mu!r}")
+        object.__setattr__(self, "floor_friction_coefficient", float(mu))  # type: ignore[arg-type]
+        _checked("traction_slip_speed_m_s", self.traction_slip_speed_m_s, True)
         ticks = self.speed_window_ticks
         if isinstance(ticks, bool) or not isinstance(ticks, numbers.Integral) or ticks < 1:
             raise ValueError(f"speed_window_ticks must be an integer >= 1, got {ticks!r}")

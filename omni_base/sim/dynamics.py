@@ -42,6 +42,7 @@ from omni_base.sim.dynamic_config import (  # (its users may import the config f
     DynamicPlantConfig,
     wheel_label,
 )
+from omni_base.sim.traction import SlipContact, slip_substep
 from omni_base.velocity_loop import VelocityLoopGains, WheelVelocityLoop
 
 _ORIGIN = Pose2D(0.0, 0.0, 0.0)
@@ -190,6 +191,7 @@ class DynamicsCore:
         mb[:, 0, 0] = mb[:, 1, 1] = p["mass_kg"]
         mb[:, 2, 2] = p["yaw_inertia_kg_m2"]
         self.M = mb + _wheel_space(self.G, jw)  # (D6): reflected wheel inertias
+        self.body_mass, self.wheel_inertia = mb, jw  # the model with slip keeps them apart
         drive = p["gear_ratio"] * p["torque_constant_nm_per_a"] / p["armature_resistance_ohm"]
         emf_damping = drive * p["gear_ratio"] * p["back_emf_v_s_per_rad"]
         viscous = p["viscous_friction_nm_s_per_rad"]
@@ -197,11 +199,28 @@ class DynamicsCore:
         # terminals: viscous only), and the torque per unit duty N·k_t·V/R_a.
         self._damping_on = _wheel_space(self.G, emf_damping + viscous)
         self._damping_off = _wheel_space(self.G, viscous)
+        self.wheel_damping_on, self.wheel_damping_off = emf_damping + viscous, viscous
         self._drive_nm_per_v = drive
         self._supply_v = p["supply_voltage_v"]
         self._torque_per_duty = drive * self._supply_v[:, None]
-        self._coulomb = p["coulomb_friction_nm"]
-        self._static = p["static_friction_nm"]
+        self.coulomb = self._coulomb = p["coulomb_friction_nm"]
+        self.static = self._static = p["static_friction_nm"]
+        # Traction: rigid (D1) at μ = ∞, else the contact with slip (omni_base.sim.traction).
+        self.slip: SlipContact | None = None
+        if math.isfinite(config.floor_friction_coefficient):
+            if not np.all(jw > 0.0):
+                raise ValueError(
+                    "a wheel without inertia needs the rigid contact "
+                    "(floor_friction_coefficient = inf): with slip its rotation is a state"
+                )
+            self.slip = SlipContact(
+                runs,
+                n,
+                config.floor_friction_coefficient,
+                config.traction_slip_speed_m_s,
+                p["mass_kg"],
+                geometry.wheel_radius_m,
+            )
         # State.
         self.pose = poses.copy()
         self.twist = np.zeros((runs, 3))
@@ -241,6 +260,11 @@ class DynamicsCore:
     @property
     def supply_voltage_v(self) -> np.ndarray:
         return self._supply_v
+
+    @property
+    def torque_per_duty(self) -> np.ndarray:
+        """N·k_t·V_supply/R_a per run and wheel: the wheel-shaft torque at full duty."""
+        return self._torque_per_duty
 
     # --- encoder and board ---------------------------------------------------------------------
     def counts(self) -> np.ndarray:
@@ -312,11 +336,14 @@ class DynamicsCore:
         """Pose, twist, wheels, stiction, inputs, time (ns) and stalls, for ``restore_state``."""
         arrays = (self.pose, self.twist, self.wheel_speeds, self.wheel_angles, self.stuck)
         inputs = (self.enabled.copy(), self.duty.copy())
-        return (*(a.copy() for a in arrays), *inputs, self.t_ns, self.locked.copy())
+        traction = () if self.slip is None else (self.slip.slip_m_s.copy(),)
+        return (*(a.copy() for a in arrays), *inputs, self.t_ns, self.locked.copy(), *traction)
 
     def restore_state(self, state: tuple[np.ndarray | int, ...]) -> None:
         """Back to a ``save_state`` snapshot (the board-loop state is not part of it)."""
-        pose, twist, speeds, angles, stuck, enabled, duty, t_ns, locked = state
+        pose, twist, speeds, angles, stuck, enabled, duty, t_ns, locked, *traction = state
+        if self.slip is not None and traction:
+            self.slip.slip_m_s = np.array(traction[0])
         self.pose, self.twist = np.array(pose), np.array(twist)
         self.wheel_speeds, self.wheel_angles = np.array(speeds), np.array(angles)
         self.stuck, self.enabled, self.duty = np.array(stuck), np.array(enabled), np.array(duty)
@@ -335,6 +362,9 @@ class DynamicsCore:
 
     def _physics(self, h: float) -> None:
         """One substep of (D6)–(D8): trapezoidal linear terms, exact stick constraints."""
+        if self.slip is not None:
+            slip_substep(self, h)
+            return
         runs, n = self.runs, self.n
         v, w = self.twist, self.wheel_speeds
         locked = self.locked
@@ -386,8 +416,16 @@ class DynamicsCore:
         _advance_poses(self.pose, mean * h)
         self.twist, self.wheel_speeds = v_new, w_new
 
+    def advance_poses(self, displacement: np.ndarray) -> None:
+        """Move the poses along the exact arc of body displacements (B×3)."""
+        _advance_poses(self.pose, displacement)
+
     def kinetic_energy_j(self) -> np.ndarray:
-        """½·vᵀ·M·v per run: body plus reflected wheel and rotor inertias (J)."""
+        """½·vᵀ·M·v per run: body plus reflected wheel and rotor inertias (J); with slip the
+        wheels' own ½·J·ω²."""
+        if self.slip is not None:
+            body = 0.5 * np.einsum("bi,bij,bj->b", self.twist, self.body_mass, self.twist)
+            return body + 0.5 * np.sum(self.wheel_inertia * self.wheel_speeds**2, axis=1)
         return 0.5 * np.einsum("bi,bij,bj->b", self.twist, self.M, self.twist)
 
 
