@@ -23,4 +23,10 @@ wheel_inertia_kg_m2: 3.75e-4           # kg·m², one wheel about its axle; per 
 viscous_friction_nm_s_per_rad: 0.001   # N·m·s/rad at the wheel shaft; per wheel
 coulomb_friction_nm: 0.05              # N·m at the wheel shaft, while turning; per wheel
 static_friction_nm: 0.08               # N·m breakaway at rest (>= coulomb_friction_nm); per wheel
+floor_friction_coefficient: 1.5       # μ of the wheels on the floor (assumed: soft rubber rollers
+                                       # on a clean dry floor; hard rubber on tile ~0.7, plastic
+                                       # rollers 0.3-0.5, a dusty or wet floor 0.2-0.4);
+                                       # .inf: rigid traction, the model without slip
+traction_slip_speed_m_s: 0.001         # m/s of slip over which the contact goes from rolling to
+                                       # sliding (the tanh's width; assumed, docs/dynamics.md)
 substep_s: 0.001                       # s, the integrator's substep

@@ -133,7 +133,10 @@ class DynamicPlantConfig:
     encoder: EncoderConfig = field(default_factory=EncoderConfig)  # board default: gear 1
     initial_encoder_count: int = 0
     # Traction (omni_base.sim.traction, docs/dynamics.md "Slip"); math.inf: rigid, no slip (D1).
-    floor_friction_coefficient: float = 0.7  # assumed: rubber rollers on a dry hard floor
+    # Assumed: soft rubber rollers on a clean, dry hard floor (upper end of rubber's 0.6-1.5):
+    # grip enough for the paper's scenarios, whose full-duty starts and reversals need μ ≈ 1.2
+    # with these motors (docs/dynamics.md "Slip"), so they run as on the rigid contact.
+    floor_friction_coefficient: float = 1.5
     traction_slip_speed_m_s: float = 1e-3  # assumed: rolling to sliding within 1 mm/s of slip
 
     def __post_init__(self) -> None:

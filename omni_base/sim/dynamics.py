@@ -219,7 +219,7 @@ class DynamicsCore:
                 config.floor_friction_coefficient,
                 config.traction_slip_speed_m_s,
                 p["mass_kg"],
-                geometry.wheel_radius_m,
+                self.G,
             )
         # State.
         self.pose = poses.copy()

@@ -48,6 +48,8 @@ PLANT_PARAMETER_UNITS: dict[str, str] = {
     "viscous_friction_nm_s_per_rad": "N·m·s/rad at the wheel shaft",
     "coulomb_friction_nm": "N·m at the wheel shaft",
     "static_friction_nm": "N·m breakaway, >= coulomb_friction_nm",
+    "floor_friction_coefficient": "floor's friction coefficient μ (.inf: rigid, no slip)",
+    "traction_slip_speed_m_s": "m/s of slip from rolling to sliding",
     "substep_s": "s, the integrator's substep",
 }
 """Every key a parameter file or option may set, with its unit."""
@@ -100,7 +102,8 @@ def _number(key: str, value: object, where: str) -> float:
             raise PlantParameterError(
                 f"{where}{key}: expected a number (SI units), got {value!r}"
             ) from None
-    if not isinstance(value, int | float) or not math.isfinite(value):
+    rigid = key == "floor_friction_coefficient" and value == math.inf  # the rigid contact
+    if not isinstance(value, int | float) or not (math.isfinite(value) or rigid):
         raise PlantParameterError(f"{where}{key}: expected a finite number, got {value!r}")
     return float(value)
 

@@ -26,6 +26,8 @@ overshooting the tanh's knee).
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 GRAVITY_M_S2 = 9.80665
@@ -35,7 +37,9 @@ _SLIP_TOLERANCE_M_S = 1e-13  # the residual of (T2) at convergence, m/s
 _HELD_SLIP = 1e-6  # × v_s: below this creep under wheels that all stick, the base is at rest
 
 
-def traction_force_n(slip_m_s: np.ndarray, limit_n: np.ndarray, slip_speed_m_s: float) -> np.ndarray:
+def traction_force_n(
+    slip_m_s: np.ndarray, limit_n: np.ndarray, slip_speed_m_s: float
+) -> np.ndarray:
     """(T1): the contact force (N, on the base along the drive direction) at a slip speed."""
     return limit_n * np.tanh(slip_m_s / slip_speed_m_s)
 
@@ -94,11 +98,19 @@ class SlipContact:
         friction_coefficient: float,
         slip_speed_m_s: float,
         mass_kg: np.ndarray,
-        wheel_radius_m: float,
+        motor_rows: np.ndarray,
     ) -> None:
         self.limit_n = np.repeat((friction_coefficient * mass_kg * GRAVITY_M_S2 / n)[:, None], n, 1)
         self.slip_speed_m_s = slip_speed_m_s
-        self.radius_m = wheel_radius_m
+        # G = P(0)·diag(sign)/R row by row, P's drive direction a unit vector: R per run and
+        # wheel from G itself (a batch's runs may each have their own wheels).
+        self.radius_m = 1.0 / np.linalg.norm(motor_rows[:, :, :2], axis=2)
+        self.contact_rows = self.radius_m[:, :, None] * motor_rows  # contact speeds = this·v
+        m = 3 + 2 * n
+        self.c_mat = np.zeros((runs, n, m))  # s = C·x = R·ω' − R·G·v'
+        self.c_mat[:, :, :3] = -self.contact_rows
+        self.c_mat[:, :, 3 : 3 + n] = self.radius_m[:, :, None] * np.eye(n)
+        self.c_transposed = np.ascontiguousarray(np.transpose(self.c_mat, (0, 2, 1)))
         self.slip_m_s = np.zeros((runs, n))
         self.contact_travel_m = np.zeros((runs, n))  # ∫ R·(G·v) dt: what the floor saw
 
@@ -107,7 +119,7 @@ class SlipContact:
         return traction_force_n(self.slip_m_s, self.limit_n, self.slip_speed_m_s)
 
 
-def slip_substep(core, h: float) -> None:  # noqa: ANN001 (a DynamicsCore; no import circle)
+def slip_substep(core: Any, h: float) -> None:  # a DynamicsCore (it imports this module)
     """One substep of the model with slip: body and wheels their own states, joined by (T1).
 
     Body:  (M_b + ½h·C)·v' = (M_b − ½h·C)·v + h·R·Gᵀ·F
@@ -128,12 +140,9 @@ def slip_substep(core, h: float) -> None:  # noqa: ANN001 (a DynamicsCore; no im
     coriolis[:, 0, 1] = -mw
     coriolis[:, 1, 0] = mw
     half = 0.5 * h
-    radius = contact.radius_m
-    contact_rows = radius * core.G  # B×n×3: contact point speeds along the drive directions
-    # s = C·x: −R·G·v' + R·ω'
-    c_mat = np.zeros((runs, n, m))
-    c_mat[:, :, :3] = -contact_rows
-    c_mat[:, :, 3 : 3 + n] = radius * np.eye(n)
+    radius, contact_rows, c_mat = contact.radius_m, contact.contact_rows, contact.c_mat
+    rhs = np.empty((runs, m, 1 + n))
+    rhs[:, :, 1:] = -h * contact.c_transposed  # h·B = −h·Cᵀ (T2)
     inertia = core.wheel_inertia
     a = np.zeros((runs, m, m))
     a[:, :3, :3] = core.body_mass + half * coriolis
@@ -149,7 +158,7 @@ def slip_substep(core, h: float) -> None:  # noqa: ANN001 (a DynamicsCore; no im
         a[:, 3 + wheel, 3 + n + wheel] = h * stuck
         a[:, 3 + n + wheel, 3 + wheel] = stuck
         a[:, 3 + n + wheel, 3 + n + wheel] = free
-        rhs = np.concatenate([b[:, :, None], -h * np.transpose(c_mat, (0, 2, 1))], axis=2)
+        rhs[:, :, 0] = b
         z = np.linalg.solve(a, rhs)
         x0, y = z[:, :, 0], z[:, :, 1:]
         free_slip = np.einsum("bij,bj->bi", c_mat, x0)
