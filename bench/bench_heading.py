@@ -63,6 +63,7 @@ BURST_EXTRA = 0.3
 IMU = SimulatedImuConfig(scale_error=0.003, seed=7)
 CALIBRATED = "gyro, scale calibrated"
 SETTLE_S = 5.0  # the base stands after power-up before it moves: the offset is learnt then
+LOW_GRIP = 0.2  # the floor's friction coefficient of the model-made slip runs (a dusty floor)
 
 
 class SlippingEncoders:
@@ -109,12 +110,16 @@ class Result:
     true_end_vs_reference_m: float
 
 
-def run(trajectory: Trajectory, duration_s: float, control_on: str, seed: int = 1) -> dict:
-    """One closed loop, the controller fed ``control_on``'s pose; both estimators' errors."""
-    config = DynamicPlantConfig()
+def run(
+    trajectory: Trajectory, duration_s: float, control_on: str, seed: int = 1, injected=False
+) -> dict:
+    """One closed loop, the controller fed ``control_on``'s pose; both estimators' errors.
+    ``injected``: rigid traction, slip injected at the encoders; else the model's own slip on a
+    floor of friction coefficient ``LOW_GRIP``, the encoders counting the wheels' turn."""
+    config = DynamicPlantConfig(floor_friction_coefficient=math.inf if injected else LOW_GRIP)
     config = replace(config, velocity_gains=tuned_velocity_gains(GEOMETRY, config))
     plant = DynamicPlant(GEOMETRY, config)
-    encoders = SlippingEncoders(plant, seed)
+    encoders = SlippingEncoders(plant, seed) if injected else None
     imu = SimulatedImu(IMU)
     controller = PoseController(
         GEOMETRY, ControllerConfig(max_wheel_speed_rad_s=config.max_wheel_speed_rad_s)
@@ -140,7 +145,8 @@ def run(trajectory: Trajectory, duration_s: float, control_on: str, seed: int = 
             sample = imu.sample(t, plant.pose)
             aided.add_imu(sample)
             calibrated.add_imu(sample)
-        estimate = wheels.update(t, encoders.counts(t, dt))
+        counts = plant.encoder_counts if encoders is None else encoders.counts(t, dt)
+        estimate = wheels.update(t, counts)
         commanded = any(c != 0.0 for c in command)
         fused = aided.update(estimate, commanded)
         for episode in fused.ended:
@@ -166,9 +172,12 @@ def run(trajectory: Trajectory, duration_s: float, control_on: str, seed: int = 
             math.hypot(pose.x - truth.x, pose.y - truth.y),
             math.hypot(truth.x - reference.x, truth.y - reference.y),
         )
-    out["bursts_s"] = encoders.burst_s
-    out["bursts"] = encoders.bursts
+    out["bursts_s"] = 0.0 if encoders is None else encoders.burst_s
+    out["bursts"] = 0 if encoders is None else encoders.bursts
     out["kinds"] = kinds
+    if encoders is None:  # what the wheels turned beyond their contacts' travel (all wheels)
+        rim = np.array(plant.wheel_angles_rad) * GEOMETRY.wheel_radius_m
+        out["spin_m"] = float(np.abs(rim - plant.core.slip.contact_travel_m[0]).sum())
     return out
 
 
@@ -184,7 +193,7 @@ def square(laps: int) -> SampledPath:
     return SampledPath.timed_by_arc_length(poses, 0.2, 0.0, 1.0)
 
 
-def print_run(title: str, trajectory: Trajectory, duration_s: float) -> None:
+def print_run(title: str, trajectory: Trajectory, duration_s: float, injected: bool) -> None:
     print(f"\n{title} ({duration_s:.0f} s)")
     print(
         f"  {'controller on':<14} {'estimator':<22} {'heading end':>12} {'|heading| max':>14} "
@@ -192,7 +201,7 @@ def print_run(title: str, trajectory: Trajectory, duration_s: float) -> None:
     )
     for control_on in (WHEELS, GYRO):
         start = time.process_time()
-        out = run(trajectory, duration_s, control_on)
+        out = run(trajectory, duration_s, control_on, injected=injected)
         for name in (WHEELS, GYRO, CALIBRATED):
             r = out[name]
             print(
@@ -200,17 +209,29 @@ def print_run(title: str, trajectory: Trajectory, duration_s: float) -> None:
                 f"{r.heading_max_deg:>12.2f} ° {100 * r.position_end_m:>10.1f} cm "
                 f"{100 * r.true_end_vs_reference_m:>13.1f} cm"
             )
+        made = (
+            f"{out['bursts']} spin bursts injected, {out['bursts_s']:.1f} wheel-s"
+            if injected
+            else f"the wheels' rims turned {100 * out['spin_m']:.1f} cm more than their contacts"
+        )
+        w, gy = out[WHEELS], out[GYRO]
         print(
-            f"  ({out['bursts']} spin bursts injected, {out['bursts_s']:.1f} wheel-s; episodes "
-            f"detected: {out['kinds'][SPIN]} spin, {out['kinds'][SKID]} skid; "
+            f"  ({made}; episodes detected: {out['kinds'][SPIN]} spin, {out['kinds'][SKID]} "
+            f"skid; gyro/wheels: heading error {_ratio(w.heading_end_deg, gy.heading_end_deg)}"
+            f" smaller, position {_ratio(w.position_end_m, gy.position_end_m)}; "
             f"{time.process_time() - start:.0f} s CPU)"
         )
+
+
+def _ratio(wheels: float, gyro: float) -> str:
+    return f"{abs(wheels) / abs(gyro):.1f}×" if gyro else "∞×"
 
 
 def standing(duration_s: float) -> None:
     """Zero commands on the dynamic plant; three gyro-mode estimators on the same samples."""
     print(f"\nstanding still {duration_s / 60:.0f} min (zero commands), gyro offset 0.5 °/s")
-    plant = DynamicPlant(GEOMETRY)
+    # Rigid traction: at rest nothing slips, and the rigid model is the faster one.
+    plant = DynamicPlant(GEOMETRY, DynamicPlantConfig(floor_friction_coefficient=math.inf))
     imu = SimulatedImu(IMU)
     variants = {
         "no offset estimate": GyroOdometryConfig(
@@ -249,18 +270,25 @@ def standing(duration_s: float) -> None:
 
 def main() -> None:
     quick = "--quick" in sys.argv[1:]
+    injected = "--injected" in sys.argv[1:]
     circle = CircleTrajectory(0.0, 0.0, 0.2, 0.0, 0.6, heading_rad=math.pi / 2)
+    slip = (
+        f"slip injected at the encoders (creep {', '.join(f'{100 * c:.1f}' for c in CREEP)} %, "
+        f"bursts +{100 * BURST_EXTRA:.0f} % at {BURST_RATE_PER_S}/s per driven wheel)"
+        if injected
+        else f"slip made by the model on a low-grip floor (μ = {LOW_GRIP})"
+    )
     print(
-        "gyro-aided vs wheels-only odometry, dynamic plant (tuned board loop), 50 Hz; slip "
-        f"injected at the encoders (creep {', '.join(f'{100 * c:.1f}' for c in CREEP)} %, "
-        f"bursts +{100 * BURST_EXTRA:.0f} % at {BURST_RATE_PER_S}/s per driven wheel); gyro "
+        "gyro-aided vs wheels-only odometry, dynamic plant (tuned board loop), 50 Hz; "
+        f"{slip}; gyro "
         f"{math.degrees(IMU.spec.noise_density_rad_s_rt_hz):.3f} °/s/√Hz, offset "
         f"{math.degrees(IMU.offset_rad_s):.1f} °/s, scale error {100 * IMU.scale_error:.1f} %"
     )
-    print_run("exp-6.3 circle at twice the paper's speed (ω_r = 0.6 rad/s)", circle, 40.0)
+    print_run("exp-6.3 circle at twice the paper's speed (ω_r = 0.6 rad/s)", circle, 40.0, injected)
     laps = 1 if quick else 10
     path = square(laps)
-    print_run(f"1 m square, {laps} lap(s), turning at the corners", path, path.duration_s + 2.0)
+    title = f"1 m square, {laps} lap(s), turning at the corners"
+    print_run(title, path, path.duration_s + 2.0, injected)
     standing(60.0 if quick else 600.0)
 
 
