@@ -2,10 +2,13 @@
 wheel slip (no pass/fail here: figures).
 
 The plant is ``omni_base.sim.dynamics.DynamicPlant`` (the board's velocity loop tuned to the
-model, D10), closed through ``PoseController`` at 50 Hz, the rate of the nodes. Its traction is
-rigid (no slip model), so slip is injected at the measurement: each wheel's encoder counts
-what that wheel turned plus what a slipping wheel would have turned on top, while the body
-moves as the plant says:
+model, D10), closed through ``PoseController`` at 50 Hz, the rate of the nodes. By default the
+slip is the model's own: the floor's friction coefficient is ``LOW_GRIP`` (0.2, a dusty floor),
+the wheels spin and slide where the contact cannot carry what the motors ask (hard starts,
+reversals), and the encoders count the wheels' turn (omni_base.sim.traction). With
+``--injected`` the traction is rigid and slip is injected at the measurement instead: each
+wheel's encoder counts what that wheel turned plus what a slipping wheel would have turned on
+top, while the body moves as the plant says:
 
 * creep: wheel i's encoder reads (1 + c_i) × its true turn, c = 0.4, 0.8, 1.2 % (a wheel
   that turns a little more than its contact point travels, as the realistic plant's slip_std);
@@ -30,9 +33,11 @@ A third estimator, the same gyro with its scale error calibrated out (``gyro_sca
 = 1/1.003), is printed beside them (the controller is never fed it). Printed per run and
 estimator: heading error (estimate − truth) at the end and its largest
 |value|, position error |estimate − truth| at the end, and where the base really ended against
-the reference's end. Takes ~10 min of CPU (the dynamic plant: ~0.35 s per simulated s).
+the reference's end, and the ratios wheels/gyro of the heading and position errors. Takes ~10
+min of CPU with ``--injected`` (the rigid plant: ~0.35 s per simulated s), ~20 min with the
+model's slip (~1 s per simulated s); standing still runs on the rigid plant (nothing slips).
 
-Run: python bench/bench_heading.py [--quick]    (--quick: 1 square lap, 1 min still)
+Run: python bench/bench_heading.py [--quick] [--injected]    (--quick: 1 square lap, 1 min still)
 """
 
 from __future__ import annotations
