@@ -20,13 +20,14 @@ from omni_base.slip import SPIN
 
 GEOMETRY = BaseGeometry(wheel_radius_m=0.05, base_radius_m=PAPER_BASE_RADIUS_M)
 RATE_HZ = 50.0  # the nodes' rate
+ORIGIN = Pose2D(0.0, 0.0, 0.0)
 STAND_S = 2.0  # standing first, as after power-up: the gyro's offset is learnt then
 
 
 class _Observer:
     """A plant, a simulated gyro (0.5 °/s offset, noise) and the gyro-aided odometry on it."""
 
-    def __init__(self, plant: DynamicPlant, start: Pose2D = Pose2D(0.0, 0.0, 0.0)) -> None:
+    def __init__(self, plant: DynamicPlant, start: Pose2D = ORIGIN) -> None:
         self.plant = plant
         self.imu = SimulatedImu(SimulatedImuConfig(seed=3))
         encoder = plant.config.encoder
