@@ -156,6 +156,52 @@ def test_duty_compensation_holds_the_steady_speed_from_11_to_13_volts(tmp_path: 
     assert high - low > 0.05 * nominal
 
 
+# The wheel loop's plant gain as tune fits it and places the gains on: wheel speed per loop duty.
+# Feed-forward only (tune's open-loop setting), so the loop duty is exactly kff x the target.
+OPEN_LOOP = VelocityLoopGains(kff=0.05, kp=0.0, ki=0.0)
+LOOP_GAIN_TOLERANCE = 0.01  # of the gain on a 12 V battery
+
+
+def loop_gain(tmp_path: Path, open_circuit_v: float, firmware: Path | None) -> tuple[float, float]:
+    """(steady wheel speed per loop duty, the lowest terminal voltage while driving) on a battery
+    at ``open_circuit_v`` with the model's 80 mOhm: the supply sags under the start and the load."""
+    directory = tmp_path / f"{open_circuit_v}-{'plain' if firmware else 'compensated'}"
+    directory.mkdir()
+    battery = BatteryConfig(full_v=open_circuit_v, empty_v=open_circuit_v - 3.0)
+    lp = twin_loop(directory, battery=battery, gains=OPEN_LOOP, firmware=firmware)
+    lp.connect()
+    assert lp.backend.gains_confirmed
+    supply: list[float] = []
+    lp.run(1.2, COMMAND, lambda loop: supply.append(loop.board.supply_v))  # the start and settling
+    speeds: list[float] = []
+    lp.run(0.4, COMMAND, lambda loop: speeds.append(fmean(loop.board.wheel_speeds_rad_s)))
+    assert lp.board.fault_flags == 0  # no UNDERVOLTAGE
+    lp.close()
+    _OPEN_LOOPS.remove(lp)
+    return fmean(speeds) / (OPEN_LOOP.kff * COMMAND[0]), min(supply)
+
+
+def test_compensation_holds_the_wheel_loop_gain_on_a_sagging_battery_from_11_to_13_volts(
+    tmp_path: Path,
+) -> None:
+    """The gains tune places at 12 V stay right when the battery is at 11 or 13 V: the loop's
+    plant gain (speed per loop duty) is the 12 V one within 1 %; without the measurement it
+    follows the supply (about 10 % lower at 11 V)."""
+    (tmp_path / "c").mkdir()
+    nominal, _ = loop_gain(tmp_path / "c", 12.0, None)
+    for open_circuit_v in (11.0, 13.0):
+        gain, lowest_v = loop_gain(tmp_path / "c", open_circuit_v, None)
+        assert lowest_v < open_circuit_v - 0.1  # the battery did sag
+        assert abs(gain / nominal - 1.0) < LOOP_GAIN_TOLERANCE, (open_circuit_v, gain, nominal)
+    try:
+        plain = locate_firmware_variant("nosupply", "-DSUPPLY_SENSE=0")
+    except SimavrUnavailableError as exc:
+        pytest.skip(f"no firmware variant: {exc}")
+    (tmp_path / "u").mkdir()
+    gain, _ = loop_gain(tmp_path / "u", 11.0, plain)
+    assert gain / nominal - 1.0 < -0.05, (gain, nominal)
+
+
 def _frames_until(lp: Loop, port, frames: p.FrameParser, duration_s: float) -> list[p.Frame]:
     got = []
     for _ in range(round(duration_s / 0.005)):

@@ -11,6 +11,7 @@ motion over 5–10 s; a path's: the ground-truth tracking RMS over its second ha
 from __future__ import annotations
 
 import math
+import os
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,6 +26,7 @@ from omni_base.drivers.simavr_board import SimavrBoard
 from omni_base.drivers.tune_params import DEFAULT_MAX_WHEEL_SPEED_RAD_S
 from omni_base.kinematics import BaseGeometry, Pose2D
 from omni_base.odometry import EncoderConfig
+from omni_base.sim.battery import BatteryConfig
 from omni_base.sim.dynamics import DynamicPlantConfig
 from omni_base.sim.scenarios import SCENARIOS
 from omni_base.velocity_loop import VelocityLoopGains
@@ -44,11 +46,22 @@ class Twin:
         gains: VelocityLoopGains | None,
         max_wheel_speed_rad_s: float = DEFAULT_MAX_WHEEL_SPEED_RAD_S,
         geometry: BaseGeometry | None = None,
+        battery: BatteryConfig | None = None,
+        firmware: str | os.PathLike[str] | None = None,
     ) -> None:
+        """``battery``: the supply is this battery (None: the model's fixed supply);
+        ``firmware``: another ELF (None: the default build)."""
         self.geometry = geometry or BaseGeometry()
         self._dir = tempfile.TemporaryDirectory(prefix="omni_twin_")
         link = str(Path(self._dir.name) / "board")
-        self.board = SimavrBoard(link, self.geometry, plant="dynamic", plant_config=config)
+        self.board = SimavrBoard(
+            link,
+            self.geometry,
+            firmware=firmware,
+            plant="dynamic",
+            plant_config=config,
+            battery=battery,
+        )
         self.backend = SerialBackend(SerialConfig(port=self.board.port_path, velocity_gains=gains))
         driver_config = DriverConfig(max_wheel_speed_rad_s=max_wheel_speed_rad_s)
         self.driver = BaseDriver(self.backend, self.geometry, EncoderConfig(), driver_config)
@@ -85,6 +98,7 @@ class Run:
     t_s: np.ndarray
     pose: np.ndarray  # true, N×3
     reference: np.ndarray  # N×3
+    supply_v: np.ndarray  # the H-bridges' supply (a battery's terminal voltage), N
 
     @property
     def position_error_m(self) -> np.ndarray:
@@ -103,13 +117,16 @@ def pose_loop(
     scenario: str | None = None,
     max_wheel_speed_rad_s: float = DEFAULT_MAX_WHEEL_SPEED_RAD_S,
     geometry: BaseGeometry | None = None,
+    battery: BatteryConfig | None = None,
+    firmware: str | os.PathLike[str] | None = None,
 ) -> Run:
     """The pose loop (the paper's gains) towards ``goal`` or along ``scenario``'s path;
     ``max_wheel_speed_rad_s`` is the controller's and the driver's limit (the params file's two
-    ``max_wheel_speed_rad_s``); ``gains`` the driver sends (None: the firmware's own)."""
+    ``max_wheel_speed_rad_s``); ``gains`` the driver sends (None: the firmware's own);
+    ``battery`` and ``firmware`` as for ``Twin``. The run's supply is in ``Run.supply_v``."""
     if (goal is None) == (scenario is None):
         raise ValueError("a goal or a scenario")
-    twin = Twin(config, gains, max_wheel_speed_rad_s, geometry)
+    twin = Twin(config, gains, max_wheel_speed_rad_s, geometry, battery, firmware)
     try:
         twin.wait_ready()
         limit = ControllerConfig(max_wheel_speed_rad_s=max_wheel_speed_rad_s)
@@ -120,7 +137,7 @@ def pose_loop(
             controller.set_trajectory(SCENARIOS[scenario].trajectory)
         start = twin.t_s
         per_tick = round(1.0 / RATE_HZ / DT_S)
-        rows_t, rows_pose, rows_ref = [], [], []
+        rows_t, rows_pose, rows_ref, rows_v = [], [], [], []
         k = 0
         while twin.t_s - start < duration_s:
             if k % per_tick == 0:
@@ -130,12 +147,13 @@ def pose_loop(
                 rows_t.append(twin.t_s - start)
                 rows_pose.append(tuple(twin.board.pose))
                 rows_ref.append(tuple(out.reference))
+                rows_v.append(twin.board.supply_v)
             twin.sleep(DT_S)
             twin.driver.update(twin.t_s)
             k += 1
     finally:
         twin.close()
-    return Run(np.array(rows_t), np.array(rows_pose), np.array(rows_ref))
+    return Run(np.array(rows_t), np.array(rows_pose), np.array(rows_ref), np.array(rows_v))
 
 
 @dataclass(frozen=True)
