@@ -72,6 +72,17 @@ ROBOTS = {
     "geared": GEARED,
     # the reference base with a worn wheel 3: twice the Coulomb and static friction
     "worn": ("coulomb_friction_nm=0.05,0.05,0.1", "static_friction_nm=0.08,0.08,0.16"),
+    # robots tune was not developed on: a light base, a heavy one on other motors and 70:1
+    # gearboxes (top speed about 10 rad/s), a base whose wheel 1 has 1.5x the viscous friction
+    "light": ("mass_kg=8",),
+    "big": (
+        "mass_kg=25",
+        "gear_ratio=70",
+        "torque_constant_nm_per_a=0.015",
+        "back_emf_v_s_per_rad=0.015",
+        "armature_resistance_ohm=3",
+    ),
+    "viscous": ("viscous_friction_nm_s_per_rad=0.0015,0.001,0.001",),
 }
 
 
