@@ -16,7 +16,8 @@ base with a worn wheel 3, twice the Coulomb and static friction, per-wheel plant
 3. with the saved params (the tuned gains sent by the driver, the saved ``max_wheel_speed_rad_s``
    in the driver and the controller): the goal (time into 2 mm / 0.2° and staying, peak-to-peak
    over 5-10 s and over the 5 s after entering) and exp-6.3 (ground-truth tracking RMS, second
-   half); and the goal with the tuned gains but the limit left at 30 rad/s, for comparison;
+   half, at both phases of the pose loop against the board's 10 ms reports: twin_runs); and the
+   goal with the tuned gains but the limit left at 30 rad/s, for comparison;
 4. (reference robot) the same with nothing configured: the driver's default gains (item 5).
 
 Everything runs in lock-step simulated time. The pose loop is the package's own
@@ -202,8 +203,22 @@ def bench_robot(name: str, options: tuple[str, ...], workdir: Path) -> VelocityL
     run = pose_loop(config, gains, 10.0, goal=GOAL, max_wheel_speed_rad_s=limit)
     print(f"saved params, goal: {goal_figures(run).line()}", flush=True)
     duration = SCENARIOS["exp-6.3"].duration_s
-    run = pose_loop(config, gains, duration, scenario="exp-6.3", max_wheel_speed_rad_s=limit)
-    print(f"saved params, exp-6.3: ground-truth RMS {tracking_rms_m(run) * 1000:.3f} mm")
+    rms_mm = []
+    for phase in (0, 1):
+        run = pose_loop(
+            config,
+            gains,
+            duration,
+            scenario="exp-6.3",
+            max_wheel_speed_rad_s=limit,
+            report_phase=phase,
+        )
+        rms_mm.append(tracking_rms_m(run) * 1000)
+    print(
+        f"saved params, exp-6.3: ground-truth RMS {rms_mm[0]:.3f} mm ({rms_mm[1]:.3f} mm at the "
+        "other report phase: each report used 5 ms sooner)",
+        flush=True,
+    )
     run = pose_loop(config, gains, 15.0, goal=GOAL)
     print(f"tuned gains, limit left at 30 rad/s, goal: {goal_figures(run).line()}", flush=True)
     if name == "reference":

@@ -35,6 +35,11 @@ GOAL = Pose2D(1.0, 0.5, math.radians(90.0))
 DT_S = 0.005  # lock-step chunk: the board runs 5 ms, then the host polls
 RATE_HZ = 50.0  # the driver's (and so the controller's) rate
 INSIDE_M, INSIDE_RAD = 0.002, math.radians(0.2)  # "at the goal"
+# The board reports every 10 ms on a grid from its boot; the pose loop's 20 ms ticks meet it at
+# one of two phases of the 5 ms chunks, and at the later one the newest report a tick sees is
+# 5 ms older (16 ms against 11 ms from latch to use on the reference twin). The loop starts at a
+# chunk of the phase asked for, whatever the handshake took.
+REPORT_GRID_CHUNKS = 2  # 10 ms: the driver's report period over DT_S
 
 
 class Twin:
@@ -119,16 +124,24 @@ def pose_loop(
     geometry: BaseGeometry | None = None,
     battery: BatteryConfig | None = None,
     firmware: str | os.PathLike[str] | None = None,
+    report_phase: int = 0,
 ) -> Run:
     """The pose loop (the paper's gains) towards ``goal`` or along ``scenario``'s path;
     ``max_wheel_speed_rad_s`` is the controller's and the driver's limit (the params file's two
     ``max_wheel_speed_rad_s``); ``gains`` the driver sends (None: the firmware's own);
-    ``battery`` and ``firmware`` as for ``Twin``. The run's supply is in ``Run.supply_v``."""
+    ``battery`` and ``firmware`` as for ``Twin``. The run's supply is in ``Run.supply_v``.
+    ``report_phase`` 0 or 1: the loop's ticks at the first or the second 5 ms of the board's
+    10 ms report grid (``REPORT_GRID_CHUNKS``; 1 sees each report 5 ms sooner)."""
+    if report_phase not in range(REPORT_GRID_CHUNKS):
+        raise ValueError(f"report_phase must be 0 or 1, got {report_phase!r}")
     if (goal is None) == (scenario is None):
         raise ValueError("a goal or a scenario")
     twin = Twin(config, gains, max_wheel_speed_rad_s, geometry, battery, firmware)
     try:
         twin.wait_ready()
+        while round(twin.t_s / DT_S) % REPORT_GRID_CHUNKS != report_phase:
+            twin.sleep(DT_S)
+            twin.driver.update(twin.t_s)
         limit = ControllerConfig(max_wheel_speed_rad_s=max_wheel_speed_rad_s)
         controller = PoseController(twin.geometry, limit)
         if goal is not None:
