@@ -5,7 +5,9 @@
 
 For each robot (the reference base; a heavier one given by plant parameters only: mass × 2,
 friction × 2; a 16 kg base on 50:1 gearboxes, whose wheels top out at 12.5 rad/s; the reference
-base with a worn wheel 3, twice the Coulomb and static friction, per-wheel plant values):
+base with a worn wheel 3, twice the Coulomb and static friction, per-wheel plant values; three
+robots tune was not developed on: 8 kg, 25 kg on 70:1 gearboxes and other motors, wheel 1 at
+1.5× the viscous friction):
 
 1. the firmware's present default gains (the driver sends none) and the speed limit at its
    default 30 rad/s: the goal (1.0 m, 0.5 m, 90°) through the real firmware at the driver's 50 Hz;
