@@ -290,6 +290,12 @@ class ModelState:
     estop_cut_us: float | None = None  # last opening edge -> drive off; None: none measured
     supply_v: float = 12.0
     adc_conversions: int = 0
+    # the IMU breakout (firmware/sim/sim_imu.c): its samples, the bursts read, the true yaw
+    imu: bool = False
+    imu_samples: int = 0
+    imu_reads: int = 0
+    imu_true_yaw_rad: float = 0.0
+    imu_offset_rad_s: float = 0.0
 
     @classmethod
     def parse(cls, line: str) -> ModelState:
@@ -325,6 +331,11 @@ class ModelState:
             ),
             supply_v=float(fields.get("supply_v", "12")),
             adc_conversions=int(fields.get("adc_conversions", "0")),
+            imu=fields.get("imu", "0") == "1",
+            imu_samples=int(fields.get("imu_samples", "0")),
+            imu_reads=int(fields.get("imu_reads", "0")),
+            imu_true_yaw_rad=float(fields.get("imu_true_yaw", "0")),
+            imu_offset_rad_s=float(fields.get("imu_offset", "0")),
         )
 
 
@@ -378,10 +389,15 @@ class TwinPlant:
     ``stall_wheel`` stalls (or releases) a wheel of the model from the next request on: the
     model has already answered the current step, and the harness asks again at the latest at
     its end (one ``--plant-step-us``, 4 ms), sooner at the firmware's next duty change.
+
+    ``body``: each answer is preceded by the body's motion over the step (``imu-body``: yaw and
+    yaw rate, body-frame velocity at both ends) for the harness's IMU model (``--imu``), so the
+    modelled gyro sees the model's true motion, slip included.
     """
 
-    def __init__(self, base: TerminalDrivenBase) -> None:
+    def __init__(self, base: TerminalDrivenBase, body: bool = False) -> None:
         self.base = base
+        self.body = body
         self._stalls: dict[int, bool] = {}  # wheel index -> stalled, from the next request on
         self._snapshot: tuple | None = None
         self._step_start_ns = 0
@@ -447,6 +463,7 @@ class TwinPlant:
         self._stalls.clear()
         core = base.core
         start = core.wheel_angles[0].tolist() + core.wheel_speeds[0].tolist()  # (fast floats)
+        body0 = (float(core.pose[0][2]), *core.twist[0].tolist()) if self.body else None
         base.drive(duty, enabled, 0.0)
         self._step_supply_v = base.supply_v
         self._snapshot = base.save()
@@ -456,6 +473,11 @@ class TwinPlant:
         # angles at both ends, then speeds at both ends (the harness's cubic between them)
         values = start[:3] + end[:3] + start[3:] + end[3:]
         answer = "angles " + " ".join(map(repr, values))
+        if body0 is not None:
+            yaw1, (vx1, vy1, wz1) = float(core.pose[0][2]), core.twist[0].tolist()
+            yaw0, vx0, vy0, wz0 = body0
+            body = (yaw0, yaw1, wz0, wz1, vx0, vy0, vx1, vy1)
+            answer = "imu-body " + " ".join(map(repr, body)) + "\n" + answer
         # The model's supply (a battery's terminal voltage over this step) for the board's ADC,
         # as an input command before the answer, whenever it moved by a millivolt.
         supply_v = self._step_supply_v
@@ -490,8 +512,12 @@ class SimavrBoard:
         plant_config: DynamicPlantConfig | None = None,
         plant_step_us: int = DEFAULT_PLANT_STEP_US,
         battery: BatteryConfig | None = None,
+        imu: bool = False,
     ) -> None:
-        """``battery`` (with ``plant="dynamic"``): the twin's supply is this battery (its
+        """``imu``: the board carries the IMU breakout (the harness's LSM6DSO model on the SPI
+        pins, fed from the wheels' motion through ``geometry``); False: no part answers.
+
+        ``battery`` (with ``plant="dynamic"``): the twin's supply is this battery (its
         voltage sags under the motors' current and falls with the charge drawn), and the board's
         ADC measures it; None: the model's fixed ``supply_voltage_v``.
 
@@ -542,6 +568,14 @@ class SimavrBoard:
             args += ["--eeprom", str(eeprom_path)]
         if encoder_ppr is not None:
             args += ["--encoder-ppr", str(encoder_ppr)]
+        if imu:
+            args += [
+                "--imu",
+                "--wheel-radius-m",
+                repr(float(self.geometry.wheel_radius_m)),
+                "--base-radius-m",
+                repr(float(self.geometry.base_radius_m)),
+            ]
         self.encoder_ppr = encoder_ppr
         self.reset_on_open = reset_on_open
         self.eeprom_path = eeprom_path
@@ -553,7 +587,7 @@ class SimavrBoard:
             self.plant = TerminalDrivenBase(
                 self.geometry, plant_config, battery=None if battery is None else Battery(battery)
             )
-            self._twin = TwinPlant(self.plant)
+            self._twin = TwinPlant(self.plant, body=imu)
             args += ["--external-plant", "--plant-step-us", str(int(plant_step_us))]
         args.append(str(self.firmware))
         self._proc = subprocess.Popen(
@@ -777,6 +811,21 @@ class SimavrBoard:
         """The supply the board's divider measures (A0), from the next ADC conversion on."""
         self._command(f"supply {float(volts):.6f}")
 
+    def set_imu_errors(
+        self,
+        offset_rad_s: float,
+        scale_error: float = 0.0,
+        walk_rad_s_rt_s: float = 0.0,
+        noise_rad_s_rt_hz: float = 0.0,
+        seed: int = 1,
+    ) -> None:
+        """The IMU model's zero-rate offset, scale error, offset random walk, rate noise density
+        and noise seed (with ``imu=True``), from its next sample on."""
+        self._command(
+            f"imu-errors {offset_rad_s!r} {scale_error!r} {walk_rad_s_rt_s!r} "
+            f"{noise_rad_s_rt_hz!r} {int(seed)}"
+        )
+
     @property
     def faults(self) -> ByteFaults:
         """Byte faults on the line, per byte and direction (as ``BoardEmulator.faults``)."""
@@ -993,7 +1042,7 @@ def run_twin_real_time(
     )
     for index in stalled:
         base.stall_wheel(index)
-    twin = TwinPlant(base)
+    twin = TwinPlant(base, body="--imu" in harness_args)
     args = [str(harness), *harness_args, "--external-plant", "--plant-step-us", str(step_us)]
     proc = subprocess.Popen(
         [*args, str(firmware)], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, bufsize=1
