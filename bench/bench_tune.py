@@ -5,7 +5,9 @@
 
 For each robot (the reference base; a heavier one given by plant parameters only: mass × 2,
 friction × 2; a 16 kg base on 50:1 gearboxes, whose wheels top out at 12.5 rad/s; the reference
-base with a worn wheel 3, twice the Coulomb and static friction, per-wheel plant values):
+base with a worn wheel 3, twice the Coulomb and static friction, per-wheel plant values; three
+robots tune was not developed on: 8 kg, 25 kg on 70:1 gearboxes and other motors, wheel 1 at
+1.5× the viscous friction):
 
 1. the firmware's present default gains (the driver sends none) and the speed limit at its
    default 30 rad/s: the goal (1.0 m, 0.5 m, 90°) through the real firmware at the driver's 50 Hz;
@@ -16,7 +18,8 @@ base with a worn wheel 3, twice the Coulomb and static friction, per-wheel plant
 3. with the saved params (the tuned gains sent by the driver, the saved ``max_wheel_speed_rad_s``
    in the driver and the controller): the goal (time into 2 mm / 0.2° and staying, peak-to-peak
    over 5-10 s and over the 5 s after entering) and exp-6.3 (ground-truth tracking RMS, second
-   half); and the goal with the tuned gains but the limit left at 30 rad/s, for comparison;
+   half, at both phases of the pose loop against the board's 10 ms reports: twin_runs); and the
+   goal with the tuned gains but the limit left at 30 rad/s, for comparison;
 4. (reference robot) the same with nothing configured: the driver's default gains (item 5).
 
 Everything runs in lock-step simulated time. The pose loop is the package's own
@@ -72,6 +75,17 @@ ROBOTS = {
     "geared": GEARED,
     # the reference base with a worn wheel 3: twice the Coulomb and static friction
     "worn": ("coulomb_friction_nm=0.05,0.05,0.1", "static_friction_nm=0.08,0.08,0.16"),
+    # robots tune was not developed on: a light base, a heavy one on other motors and 70:1
+    # gearboxes (top speed about 10 rad/s), a base whose wheel 1 has 1.5x the viscous friction
+    "light": ("mass_kg=8",),
+    "big": (
+        "mass_kg=25",
+        "gear_ratio=70",
+        "torque_constant_nm_per_a=0.015",
+        "back_emf_v_s_per_rad=0.015",
+        "armature_resistance_ohm=3",
+    ),
+    "viscous": ("viscous_friction_nm_s_per_rad=0.0015,0.001,0.001",),
 }
 
 
@@ -191,8 +205,22 @@ def bench_robot(name: str, options: tuple[str, ...], workdir: Path) -> VelocityL
     run = pose_loop(config, gains, 10.0, goal=GOAL, max_wheel_speed_rad_s=limit)
     print(f"saved params, goal: {goal_figures(run).line()}", flush=True)
     duration = SCENARIOS["exp-6.3"].duration_s
-    run = pose_loop(config, gains, duration, scenario="exp-6.3", max_wheel_speed_rad_s=limit)
-    print(f"saved params, exp-6.3: ground-truth RMS {tracking_rms_m(run) * 1000:.3f} mm")
+    rms_mm = []
+    for phase in (0, 1):
+        run = pose_loop(
+            config,
+            gains,
+            duration,
+            scenario="exp-6.3",
+            max_wheel_speed_rad_s=limit,
+            report_phase=phase,
+        )
+        rms_mm.append(tracking_rms_m(run) * 1000)
+    print(
+        f"saved params, exp-6.3: ground-truth RMS {rms_mm[0]:.3f} mm ({rms_mm[1]:.3f} mm at the "
+        "other report phase: each report used 5 ms sooner)",
+        flush=True,
+    )
     run = pose_loop(config, gains, 15.0, goal=GOAL)
     print(f"tuned gains, limit left at 30 rad/s, goal: {goal_figures(run).line()}", flush=True)
     if name == "reference":

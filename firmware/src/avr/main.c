@@ -7,9 +7,34 @@
 
 #include "board.h"
 #include "hal.h"
+#include "lsm6dso.h"
 #include "pins.h"
 
-static board_t board;
+static board_t board __attribute__((section(".noinit"))); /* board_init clears it */
+#if IMU_SPI
+static lsm6dso_t imu;
+#endif
+
+/* The IMU at a control tick: read, and its z rate summed on the board (board_imu_input). A
+ * part absent at power-up is looked for once more after IMU_RETRY_TICKS (its own boot takes
+ * ~10 ms), unless a host has already been told there is none. */
+#define IMU_RETRY_TICKS 5u
+static void imu_tick(uint32_t tick_us)
+{
+#if IMU_SPI
+    if (!imu.present) {
+        if (board.diag.control_ticks == IMU_RETRY_TICKS && !board.configured &&
+            lsm6dso_probe(&imu, spi_xfer))
+            board_imu_present(&board, IMU_PART_LSM6DSO);
+        return;
+    }
+    int16_t gyro[3], accel[3];
+    bool ok = lsm6dso_read(&imu, gyro, accel);
+    board_imu_input(&board, ok, gyro, accel, tick_us);
+#else
+    (void)tick_us;
+#endif
+}
 
 /* Bytes handled per loop pass: a flood of input cannot starve the control tick. */
 #define RX_BYTES_PER_PASS 32u
@@ -66,10 +91,17 @@ int main(void)
     supply_init(); /* after the boot id: that borrowed the ADC */
 
     board_init(&board, boot_id, clock_us(), uart_send_frame, uart_tx_room, 0);
+#if IMU_SPI
+    spi_init();
+    if (lsm6dso_probe(&imu, spi_xfer))
+        board_imu_present(&board, IMU_PART_LSM6DSO);
+#endif
     sei();
 
     uint32_t blink_us = 0;
     bool supply_due = false;
+    bool imu_due = false;
+    uint32_t imu_due_us = 0;
     /* The events that make a pass: received bytes only while the board takes them (replies
      * waiting for the line hold them in the ring: a request is taken only when its replies can
      * be queued, none is dropped). */
@@ -112,6 +144,8 @@ int main(void)
             board_control_tick(&board, counts, &drive);
             motors_apply(&drive);
             supply_due = true; /* one supply reading per control tick (below) */
+            imu_due_us = tick_start; /* and one IMU reading */
+            imu_due = true;
             note_max(&omni_diag.max_tick_us, clock_us() - tick_start);
         }
         events = board_rx_ready(&board) ? EV_ALL : (uint8_t)(EV_ALL & ~EV_RX);
@@ -146,6 +180,11 @@ int main(void)
         if (supply_due && supply_take_mv(&supply_mv)) {
             supply_due = false;
             board_supply_input(&board, supply_mv); /* scales the next tick's duty */
+        }
+        /* The IMU likewise, once per tick (its sum does not care where in the tick). */
+        if (imu_due) {
+            imu_due = false;
+            imu_tick(imu_due_us);
         }
         debug_hang_check();
         events = board_rx_ready(&board) ? EV_ALL : (uint8_t)(EV_ALL & ~EV_RX);
