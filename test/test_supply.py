@@ -137,6 +137,7 @@ def steady_speed(tmp_path: Path, supply_v: float, firmware: Path | None) -> floa
     return fmean(speeds)
 
 
+@pytest.mark.slow
 def test_duty_compensation_holds_the_steady_speed_from_11_to_13_volts(tmp_path: Path) -> None:
     (tmp_path / "c").mkdir()
     nominal = steady_speed(tmp_path / "c", 12.0, None)
@@ -181,6 +182,7 @@ def loop_gain(tmp_path: Path, open_circuit_v: float, firmware: Path | None) -> t
     return fmean(speeds) / (OPEN_LOOP.kff * COMMAND[0]), min(supply)
 
 
+@pytest.mark.slow
 def test_compensation_holds_the_wheel_loop_gain_on_a_sagging_battery_from_11_to_13_volts(
     tmp_path: Path,
 ) -> None:

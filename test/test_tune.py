@@ -196,6 +196,7 @@ def test_cli_and_node_refuse_a_v1_0_board_in_real_time(tmp_path: Path) -> None:
         board.close()
 
 
+@pytest.mark.slow
 def test_tune_on_the_coupled_twin_finds_the_models_gain_and_time_constant(tmp_path: Path) -> None:
     """The firmware driving the dynamic model (10 kg base, on the floor): wheel 1's fitted K
     and τ within 10 % of the model's (K = N·k_t·V/R_a over the wheel's damping, τ = the
@@ -384,6 +385,7 @@ def test_the_defaults_tune_judges_are_the_parameters_defaults() -> None:
     assert defaults(CONTROLLER_PARAMS)["kp"] == (tune_params.DEFAULT_CONTROLLER_KP,) * 3
 
 
+@pytest.mark.slow
 def test_tune_on_a_16_kg_50_to_1_base_saves_a_limit_its_wheels_reach_and_meets_the_goal(
     tmp_path: Path,
 ) -> None:
@@ -442,6 +444,7 @@ def test_the_node_judges_the_driver_s_parameter_where_the_save_file_differs(tmp_
 WORN = ("coulomb_friction_nm=0.05,0.05,0.1", "static_friction_nm=0.08,0.08,0.16")
 
 
+@pytest.mark.slow
 def test_tune_names_a_worn_wheel_on_the_twin_and_its_saved_params_meet_the_goal(
     tmp_path: Path,
 ) -> None:
@@ -502,6 +505,7 @@ def test_tune_on_the_twin_refuses_naming_a_stalled_wheel(tmp_path: Path) -> None
     assert gains_after is not None and gains_after.gains == (0.0333, 0.02, 0.5)
 
 
+@pytest.mark.slow
 def test_the_top_speed_is_at_the_supply_the_board_measures(tmp_path: Path) -> None:
     """The twin on a battery at 60 % (11.4 V): the firmware scales its duty to 12 V, so the
     fitted K is the one at 12 V and the PWM is full at a loop duty of 11.4/12; tune's top speed
