@@ -145,6 +145,7 @@ def test_the_array_path_takes_per_run_and_per_wheel_values_alike() -> None:
     # and one run with a worn wheel 3 is that run of a batch
     worn = run({"coulomb_friction_nm": [[0.05, 0.05, 0.1]] * 4}, WORN)
     single = DynamicsCore(GEOMETRY, WORN, np.zeros((1, 3)), law)
+    single._scalar_slip = None  # the batch's substep (one run takes the float one by default)
     single.advance(0.5)
     assert np.array_equal(worn.wheel_angles[1], single.wheel_angles[0])
 

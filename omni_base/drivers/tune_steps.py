@@ -9,6 +9,7 @@ docs/calibration-and-tuning.md describes both.
 
 from __future__ import annotations
 
+import bisect
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -159,12 +160,13 @@ class Link:
 
     def speed_over(self, wheel: int, window_s: float, offset_s: float = 0.0) -> float | None:
         """Mean speed of a wheel over ``window_s``, ending ``offset_s`` before the newest sample."""
-        if not self._latch_times:
+        t = self._latch_times  # the host clock's offset is common: differences need none
+        if not t:
             return None
-        t = self.times
         end = t[-1] - offset_s
-        i1 = int(np.searchsorted(t, end, side="right")) - 1
-        i0 = int(np.searchsorted(t, end - window_s))
+        # Searched in the list itself: this runs every tick of a wait, over the whole record.
+        i1 = bisect.bisect_right(t, end) - 1
+        i0 = bisect.bisect_left(t, end - window_s)
         if i0 < 0 or i1 <= i0 or t[i1] - t[i0] < 0.5 * window_s:
             return None
         return (self.angles[i1][wheel] - self.angles[i0][wheel]) / (t[i1] - t[i0])

@@ -43,6 +43,7 @@ from omni_base.sim.dynamic_config import (  # (its users may import the config f
     wheel_label,
 )
 from omni_base.sim.traction import SlipContact, slip_substep
+from omni_base.sim.traction_scalar import ScalarSlipSubstep
 from omni_base.velocity_loop import VelocityLoopGains, WheelVelocityLoop
 
 _ORIGIN = Pose2D(0.0, 0.0, 0.0)
@@ -221,6 +222,8 @@ class DynamicsCore:
                 p["mass_kg"],
                 self.G,
             )
+        # One run (the twin, the scalar plant): the same substep in floats, several times faster.
+        self._scalar_slip = ScalarSlipSubstep(self) if self.slip and runs == 1 else None
         # State.
         self.pose = poses.copy()
         self.twist = np.zeros((runs, 3))
@@ -362,6 +365,9 @@ class DynamicsCore:
 
     def _physics(self, h: float) -> None:
         """One substep of (D6)–(D8): trapezoidal linear terms, exact stick constraints."""
+        if self._scalar_slip is not None:
+            self._scalar_slip.step(self, h)
+            return
         if self.slip is not None:
             slip_substep(self, h)
             return
