@@ -42,6 +42,7 @@ from omni_base.sim.dynamic_config import (  # (its users may import the config f
     DynamicPlantConfig,
     wheel_label,
 )
+from omni_base.sim.stiction import stick_events
 from omni_base.sim.traction import SlipContact, slip_substep
 from omni_base.sim.traction_scalar import ScalarSlipSubstep
 from omni_base.velocity_loop import VelocityLoopGains, WheelVelocityLoop
@@ -406,14 +407,11 @@ class DynamicsCore:
             v_new = x[:, :3]
             holding = x[:, 3:]
             w_new = np.einsum("bij,bj->bi", self.G, v_new)
-            # Stuck wheels whose holding torque exceeds breakaway start to turn that way; moving
-            # wheels that reach or cross zero in the substep stop and are checked for sticking.
-            breakaway = stuck & (np.abs(holding) > self._static) & ~locked
-            arrives = free & (w_new * friction_sign <= 0.0)
-            if not (breakaway.any() or arrives.any()):
+            changed, friction_sign, stuck = stick_events(
+                stuck, holding, w_new, friction_sign, self._static, locked
+            )
+            if not changed:
                 break
-            friction_sign = np.where(breakaway, np.sign(holding), friction_sign)
-            stuck = (stuck & ~breakaway) | arrives
         w_new = np.where(stuck, 0.0, w_new)
         v_new = np.where(stuck.all(axis=1)[:, None], 0.0, v_new)
         self.stuck = stuck

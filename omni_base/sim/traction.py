@@ -30,6 +30,8 @@ from typing import Any
 
 import numpy as np
 
+from omni_base.sim.stiction import stick_events
+
 GRAVITY_M_S2 = 9.80665
 _NEWTON_ITERATIONS = 40
 _BACKTRACKS = 30
@@ -169,12 +171,11 @@ def slip_substep(core: Any, h: float) -> None:  # a DynamicsCore (it imports thi
         force = traction_force_n(s, contact.limit_n, contact.slip_speed_m_s)
         x = x0 + np.einsum("bij,bj->bi", y, force)
         v_new, w_new, holding = x[:, :3], x[:, 3 : 3 + n], x[:, 3 + n :]
-        breakaway = stuck & (np.abs(holding) > core.static) & ~locked
-        arrives = free & (w_new * friction_sign <= 0.0)
-        if not (breakaway.any() or arrives.any()):
+        changed, friction_sign, stuck = stick_events(
+            stuck, holding, w_new, friction_sign, core.static, locked
+        )
+        if not changed:
             break
-        friction_sign = np.where(breakaway, np.sign(holding), friction_sign)
-        stuck = (stuck & ~breakaway) | arrives
     w_new = np.where(stuck, 0.0, w_new)
     # All wheels held and the floor's creep under them decayed to nothing: the floor holds the
     # base, exactly at rest (as the rigid model's, D8), so a base at rest stays bit-for-bit still.

@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from omni_base.sim.stiction import stick_events_one
 from omni_base.sim.traction import (
     _BACKTRACKS,
     _HELD_SLIP,
@@ -180,16 +181,8 @@ class ScalarSlipSubstep:
                 v_new[1] += push[1] * f
                 v_new[2] += push[2] * f
             w_new = [0.0 if stuck[i] else wheel_net[i] / wheel_lhs[i] for i in rng]
-            changed = False
-            for i in rng:
-                if stuck[i]:
-                    holding = wheel_net[i] / h
-                    if abs(holding) > self.static[i] and not locked[i]:  # breaks away
-                        friction_sign[i] = _sign(holding)
-                        stuck[i], changed = False, True
-                elif w_new[i] * friction_sign[i] <= 0.0:  # arrives at rest
-                    stuck[i], changed = True, True
-            if not changed:
+            holding = [wheel_net[i] / h if stuck[i] else 0.0 for i in rng]
+            if not stick_events_one(stuck, holding, w_new, friction_sign, self.static, locked):
                 break
         w_new = [0.0 if stuck[i] else w_new[i] for i in rng]
         s = [radius[i] * w_new[i] - _dot3(rows[i], v_new) for i in rng]
