@@ -25,7 +25,7 @@ from pathlib import Path
 
 from bench_tune import REPO, ROBOTS, saved, tune_and_save
 
-from omni_base.drivers.simavr_board import locate_firmware_variant
+from omni_base.drivers.firmware_files import locate_firmware_variant
 from omni_base.sim.battery import BatteryConfig
 from omni_base.sim.plant_params import load_plant_config
 from omni_base.sim.scenarios import SCENARIOS

@@ -38,16 +38,15 @@ from pathlib import Path
 
 from omni_base.drivers.backend import LinkState
 from omni_base.drivers.base_driver import BaseDriver, DriverConfig
-from omni_base.drivers.serial_backend import SerialBackend, SerialConfig
-from omni_base.drivers.simavr_board import (
-    DEFAULT_PLANT_STEP_US,
-    SimavrBoard,
+from omni_base.drivers.firmware_files import (
     SimavrUnavailableError,
-    TwinPlant,
     locate_firmware,
     locate_firmware_variant,
     profile_by_function,
 )
+from omni_base.drivers.serial_backend import SerialBackend, SerialConfig
+from omni_base.drivers.simavr_harness import SimavrBoard
+from omni_base.drivers.twin_plant import DEFAULT_PLANT_STEP_US, TwinPlant
 from omni_base.kinematics import BaseGeometry
 from omni_base.odometry import EncoderConfig
 

@@ -73,7 +73,8 @@ class FirmwareBoard:
     """The motor-board firmware in simavr, wired to the harness's motor model."""
 
     def __init__(self, wiring: Wiring, tmp_path: Path) -> None:
-        from omni_base.drivers.simavr_board import SimavrBoard, SimavrUnavailableError
+        from omni_base.drivers.firmware_files import SimavrUnavailableError
+        from omni_base.drivers.simavr_harness import SimavrBoard
 
         if wiring.gear_ratio != 1.0:
             pytest.skip("the firmware's gear ratio is compiled in (GEAR_RATIO_MILLI)")

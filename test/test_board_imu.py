@@ -66,7 +66,7 @@ def test_the_yaw_is_the_sum_of_the_steps_across_any_wrap(start: int, steps: list
 
 
 def _simavr_or_skip() -> None:
-    from omni_base.drivers.simavr_board import SimavrUnavailableError, locate_firmware
+    from omni_base.drivers.firmware_files import SimavrUnavailableError, locate_firmware
 
     try:
         locate_firmware()
@@ -78,7 +78,7 @@ def _drive(tmp_path: Path, imu: bool, spin_rad_s: float, seconds: float, offset_
     """The firmware in simavr with (or without) the part; the host spins the base in place."""
     from omni_base.drivers.base_driver import BaseDriver
     from omni_base.drivers.serial_backend import SerialBackend, SerialConfig
-    from omni_base.drivers.simavr_board import SimavrBoard
+    from omni_base.drivers.simavr_harness import SimavrBoard
     from omni_base.kinematics import BaseGeometry
 
     geometry = BaseGeometry()
@@ -149,7 +149,7 @@ def test_with_the_twin_the_gyro_follows_the_model_s_own_body(tmp_path: Path) -> 
     1 rad/s at each end)."""
     _simavr_or_skip()
     from omni_base.drivers.serial_backend import SerialBackend, SerialConfig
-    from omni_base.drivers.simavr_board import SimavrBoard
+    from omni_base.drivers.simavr_harness import SimavrBoard
     from omni_base.kinematics import BaseGeometry
 
     geometry = BaseGeometry()
@@ -191,7 +191,7 @@ def test_the_driver_s_gyro_heading_comes_from_the_board_s_integrated_yaw(tmp_pat
     _simavr_or_skip()
     from omni_base.drivers.base_driver import BaseDriver, DriverConfig
     from omni_base.drivers.serial_backend import SerialBackend, SerialConfig
-    from omni_base.drivers.simavr_board import SimavrBoard
+    from omni_base.drivers.simavr_harness import SimavrBoard
     from omni_base.gyro_odometry import GYRO, GyroOdometryConfig
     from omni_base.kinematics import BaseGeometry
 
@@ -241,7 +241,7 @@ def test_the_hardware_driver_publishes_the_board_s_gyro_as_imu(rclpy: Any, tmp_p
     from rclpy_support import spin_until
     from sensor_msgs.msg import Imu
 
-    from omni_base.drivers.simavr_board import locate_firmware, locate_harness
+    from omni_base.drivers.firmware_files import locate_firmware, locate_harness
     from omni_base.nodes.driver import DriverNode
 
     link = tmp_path / "board"

@@ -22,7 +22,8 @@ from pathlib import Path
 import pytest
 
 from omni_base.drivers import protocol as p
-from omni_base.drivers.simavr_board import SimavrBoard, SimavrUnavailableError
+from omni_base.drivers.firmware_files import SimavrUnavailableError
+from omni_base.drivers.simavr_harness import SimavrBoard
 
 STEP_S = 0.002
 # docs/firmware.md, "Replies first": a reply has left the board within REPLY_BOUND_S of its

@@ -21,15 +21,14 @@ from pathlib import Path
 
 import pytest
 
-from omni_base.drivers.simavr_board import (
+from omni_base.drivers.firmware_files import (
     REPO_ROOT,
-    ModelState,
-    SimavrBoard,
     SimavrUnavailableError,
     locate_harness,
     profile_by_function,
     read_data_symbols,
 )
+from omni_base.drivers.simavr_harness import ModelState, SimavrBoard
 
 TEST_PROGRAM = REPO_ROOT / "firmware" / "sim" / "build" / "test_board.elf"
 EDGES_PER_RAD = 1200 / (2 * math.pi)

@@ -40,7 +40,8 @@ class LockStep:
 
 
 def firmware_board(tmp_path: Path, **kwargs):
-    from omni_base.drivers.simavr_board import SimavrBoard, SimavrUnavailableError
+    from omni_base.drivers.firmware_files import SimavrUnavailableError
+    from omni_base.drivers.simavr_harness import SimavrBoard
 
     try:
         return SimavrBoard(str(tmp_path / "fw-board"), **kwargs)

@@ -32,15 +32,15 @@ from hypothesis import strategies as st
 from test_simavr_harness import LockStep
 
 from omni_base.drivers import protocol as p
-from omni_base.drivers.simavr_board import (
+from omni_base.drivers.firmware_files import (
     REPO_ROOT,
-    SimavrBoard,
     SimavrUnavailableError,
-    TwinPlant,
     locate_firmware,
     locate_firmware_variant,
     locate_harness,
 )
+from omni_base.drivers.simavr_harness import SimavrBoard
+from omni_base.drivers.twin_plant import TwinPlant
 from omni_base.kinematics import BaseGeometry
 from omni_base.sim.dynamics import DynamicPlant, DynamicPlantConfig
 from omni_base.sim.plant_params import (

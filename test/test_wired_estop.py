@@ -21,7 +21,7 @@ from test_serial_driver import _close_loops, make_loop  # noqa: F401 (an autouse
 
 from omni_base.drivers import protocol as p
 from omni_base.drivers.base_driver import WARN
-from omni_base.drivers.simavr_board import (
+from omni_base.drivers.firmware_files import (
     REPO_ROOT,
     SimavrUnavailableError,
     locate_firmware,

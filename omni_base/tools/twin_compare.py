@@ -44,11 +44,9 @@ import numpy as np
 
 from omni_base.control import ControllerConfig, PoseController
 from omni_base.drivers import protocol as p
-from omni_base.drivers.simavr_board import (
-    DEFAULT_PLANT_STEP_US,
-    SimavrBoard,
-    SimavrUnavailableError,
-)
+from omni_base.drivers.firmware_files import SimavrUnavailableError
+from omni_base.drivers.simavr_harness import SimavrBoard
+from omni_base.drivers.twin_plant import DEFAULT_PLANT_STEP_US
 from omni_base.kinematics import BaseGeometry, Pose2D
 from omni_base.odometry import WheelOdometry
 from omni_base.sim.dynamics import DynamicPlant, DynamicPlantConfig
