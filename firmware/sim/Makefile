@@ -12,8 +12,10 @@ AVR_CFLAGS ?= -mmcu=atmega2560 -DF_CPU=16000000UL -Os -Wall -Wextra -std=gnu11
 .PHONY: all clean
 all: $(BUILD)/omni_base_sim $(BUILD)/test_board.elf
 
-$(BUILD)/omni_base_sim: omni_base_sim.c sim_inputs.c sim_inputs.h sim_imu.c sim_imu.h | $(BUILD)
-	$(CC) $(CFLAGS) $(SIMAVR_CFLAGS) -o $@ omni_base_sim.c sim_inputs.c sim_imu.c $(SIMAVR_LIBS) \
+$(BUILD)/omni_base_sim: omni_base_sim.c sim_inputs.c sim_inputs.h sim_imu.c sim_imu.h sim_link.c \
+  sim_link.h | $(BUILD)
+	$(CC) $(CFLAGS) $(SIMAVR_CFLAGS) -o $@ omni_base_sim.c sim_inputs.c sim_imu.c sim_link.c \
+	  $(SIMAVR_LIBS) \
 	  -lutil -lm
 
 $(BUILD)/test_board.elf: test_board.c | $(BUILD)

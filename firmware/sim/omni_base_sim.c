@@ -50,6 +50,7 @@
 
 #include "sim_imu.h"
 #include "sim_inputs.h"
+#include "sim_link.h"
 
 #define F_CPU_HZ 16000000.0
 #define N_WHEELS 3
@@ -108,23 +109,7 @@ static avr_t *avr;
 static wheel_t wheels[N_WHEELS];
 static avr_cycle_count_t model_seg_start;
 
-/* pty and link */
-static int pty_master = -1;
-static char pty_name[256];
-static const char *link_path;
-static bool deaf;          /* the board stops reading its input (the host's queue fills) */
-static bool reset_on_open; /* an Arduino Mega's auto-reset: opening the port pulses DTR */
-static bool host_has_port; /* some process has the pty's slave side open */
-
-/* host -> firmware queue */
-static uint8_t rx_queue[8192];
-static size_t rx_head, rx_len;
-static bool rx_line_busy;  /* the line timer is delivering queued bytes, one per byte time */
-static avr_irq_t *uart_in_irq;
-static avr_uart_t *uart0;  /* simavr's USART0, for its byte time (uart_timing_write) */
-
-/* byte faults */
-static double drop_tx, garble_tx, drop_rx, garble_rx;
+/* the byte faults' generator (sim_link.c draws from it) */
 static uint64_t rng_state = 0x9E3779B97F4A7C15ull;
 
 /* accounting */
@@ -132,7 +117,6 @@ static avr_cycle_count_t sleep_cycles;
 static avr_cycle_count_t win_start_cycle, win_start_sleep;
 static double load_worst, load_sum;
 static uint64_t load_windows;
-static uint64_t tx_bytes, rx_bytes, tx_dropped;
 
 /* EEPROM and SRAM before the current boot (for a reboot that keeps the boot id) */
 static uint8_t eeprom_before_boot[4096];
@@ -156,6 +140,7 @@ static uint64_t *window_cycles, *worst_cycles;
 static uint32_t *window_touched; /* word addresses with cycles in the current window */
 static uint32_t window_touched_n;
 static void window_profile_close(bool worst);
+static void reply(const char *fmt, ...);
 
 static double rand01(void)
 {
@@ -179,8 +164,8 @@ static void die(const char *fmt, ...)
     vfprintf(stderr, fmt, ap);
     fputc('\n', stderr);
     va_end(ap);
-    if (link_path)
-        unlink(link_path);
+    if (sim_link.path)
+        unlink(sim_link.path);
     exit(2);
 }
 
@@ -734,181 +719,6 @@ static void ext_model_tick(avr_cycle_count_t now, bool may_request)
     }
 }
 
-/* ------------------------------------------------------------------------------------------ */
-/* UART <-> pty                                                                                */
-
-/* The byte time silicon has, written into simavr's USART0 after each write to a register it
- * depends on. simavr 1.6 computes it only when UBRR0L is written, from the U2X0 it sees then,
- * and always counts a parity bit: 11 bit periods for 8N1 instead of 10. A real USART sends
- * start + data + parity (if enabled) + stop bits, whatever order the registers were written in. */
-static void uart_timing_write(avr_t *a, avr_io_addr_t addr, uint8_t v, void *param)
-{
-    (void)param;
-    if (addr == R_UCSR0C || addr == R_UBRR0H)
-        avr_core_watch_write(a, addr, v); /* only this hook is on them: store the value */
-    if (!uart0)
-        return;
-    uint8_t ucsra = a->data[R_UCSR0A], ucsrb = a->data[R_UCSR0B], ucsrc = a->data[R_UCSR0C];
-    uint32_t ubrr = a->data[R_UBRR0L] | ((uint32_t)(a->data[R_UBRR0H] & 0x0F) << 8);
-    static const int data_bits[8] = {5, 6, 7, 8, 8, 8, 8, 9};
-    int bits = 1 + data_bits[((ucsrc >> 1) & 3) | ((ucsrb & (1 << 2)) ? 4 : 0)] +
-               ((ucsrc & 0x20) ? 1 : 0) /* UPM01: parity on */ + ((ucsrc & 0x08) ? 2 : 1);
-    uint32_t cycles_per_bit = (ubrr + 1) * ((ucsra & 0x02) ? 8u : 16u); /* U2X0 */
-    uart0->cycles_per_byte = (avr_cycle_count_t)cycles_per_bit * (avr_cycle_count_t)bits;
-}
-
-static avr_uart_t *find_uart0(void)
-{
-    for (avr_io_t *io = avr->io_port; io; io = io->next)
-        if (io->kind && !strcmp(io->kind, "uart") && ((avr_uart_t *)io)->name == '0')
-            return (avr_uart_t *)io;
-    return NULL;
-}
-
-static bool receiver_on(void)
-{
-    return (avr->data[R_UCSR0B] & 0x10) != 0; /* RXEN0 */
-}
-
-/* Host bytes reach the UART at the line's byte rate, one per byte time whatever the firmware
- * does, as on a wire (simavr's own receive FIFO holds them until the firmware reads). Bytes
- * written while the receiver is off wait for it (see docs/firmware-sim.md). */
-static avr_cycle_count_t rx_line_timer(avr_t *a, avr_cycle_count_t when, void *param)
-{
-    (void)a;
-    (void)param;
-    while (rx_len > 0 && receiver_on()) {
-        uint8_t byte = rx_queue[rx_head];
-        rx_head = (rx_head + 1) % sizeof rx_queue;
-        rx_len--;
-        if (drop_rx > 0.0 && rand01() < drop_rx)
-            continue; /* lost on the line: the next byte takes its place in time */
-        if (garble_rx > 0.0 && rand01() < garble_rx)
-            byte = (uint8_t)(rand01() * 256.0);
-        rx_bytes++;
-        avr_raise_irq(uart_in_irq, byte);
-        return when + (uart0 ? uart0->cycles_per_byte : 1360);
-    }
-    rx_line_busy = false;
-    return 0;
-}
-
-static void start_rx_line(void)
-{
-    if (rx_line_busy || rx_len == 0 || !receiver_on())
-        return;
-    rx_line_busy = true;
-    avr_cycle_timer_register(avr, 1, rx_line_timer, NULL);
-}
-
-static void queue_rx(const uint8_t *data, size_t n)
-{
-    for (size_t i = 0; i < n && rx_len < sizeof rx_queue; i++) {
-        rx_queue[(rx_head + rx_len) % sizeof rx_queue] = data[i];
-        rx_len++;
-    }
-    start_rx_line();
-}
-
-static void uart_xon(avr_irq_t *irq, uint32_t value, void *param)
-{
-    (void)irq;
-    (void)param;
-    if (value)
-        start_rx_line(); /* the receiver was (re)enabled */
-}
-
-static void write_host(const uint8_t *data, size_t n)
-{
-    if (pty_master < 0) {
-        tx_dropped += n;
-        return;
-    }
-    ssize_t w = write(pty_master, data, n);
-    /* EIO: nobody has the port open; EAGAIN: the host does not read. The USB bridge drops it. */
-    if (w < 0)
-        tx_dropped += n;
-    else if ((size_t)w < n)
-        tx_dropped += n - (size_t)w;
-}
-
-static void uart_out(avr_irq_t *irq, uint32_t value, void *param)
-{
-    (void)irq;
-    (void)param;
-    uint8_t byte = (uint8_t)value;
-    tx_bytes++;
-    if (drop_tx > 0.0 && rand01() < drop_tx)
-        return;
-    if (garble_tx > 0.0 && rand01() < garble_tx)
-        byte = (uint8_t)(rand01() * 256.0);
-    write_host(&byte, 1);
-}
-
-static void reset_board(bool same_boot);
-static void reply(const char *fmt, ...);
-
-static void watch_host_open(void)
-{
-    /* the master reads POLLHUP while no process has the slave open */
-    struct pollfd pfd = {.fd = pty_master, .events = POLLIN};
-    bool open_now = poll(&pfd, 1, 0) >= 0 && !(pfd.revents & POLLHUP);
-    if (open_now && !host_has_port && reset_on_open)
-        reset_board(false); /* DTR falls when the host opens the port: the board resets */
-    host_has_port = open_now;
-}
-
-static void read_host(void)
-{
-    if (pty_master < 0)
-        return;
-    watch_host_open();
-    if (deaf)
-        return;
-    uint8_t buf[512];
-    for (;;) {
-        size_t room = sizeof rx_queue - rx_len;
-        if (room == 0)
-            break;
-        ssize_t n = read(pty_master, buf, room < sizeof buf ? room : sizeof buf);
-        if (n <= 0)
-            break; /* EAGAIN: nothing; EIO: no host has the port open */
-        queue_rx(buf, (size_t)n);
-    }
-}
-
-static void open_pty(void)
-{
-    int master, slave;
-    if (openpty(&master, &slave, pty_name, NULL, NULL) < 0)
-        die("openpty: %s", strerror(errno));
-    struct termios tio;
-    tcgetattr(slave, &tio);
-    cfmakeraw(&tio); /* before any host opens it: no echo, no CR/LF mangling */
-    tcsetattr(slave, TCSANOW, &tio);
-    close(slave);
-    fcntl(master, F_SETFL, fcntl(master, F_GETFL) | O_NONBLOCK);
-    pty_master = master;
-    host_has_port = false;
-    if (link_path) {
-        char tmp[4096];
-        snprintf(tmp, sizeof tmp, "%s.tmp%d", link_path, (int)getpid());
-        unlink(tmp);
-        if (symlink(pty_name, tmp) < 0 || rename(tmp, link_path) < 0)
-            die("cannot link %s -> %s: %s", link_path, pty_name, strerror(errno));
-    }
-}
-
-static void close_pty(void)
-{
-    if (pty_master >= 0) {
-        close(pty_master);
-        pty_master = -1;
-    }
-    if (link_path)
-        unlink(link_path);
-    rx_head = rx_len = 0;
-}
 
 /* ------------------------------------------------------------------------------------------ */
 /* running                                                                                     */
@@ -939,15 +749,14 @@ static void run_until(avr_cycle_count_t target)
     static avr_cycle_count_t next_service;
     while (avr->cycle < target && cpu_alive()) {
         if (avr->cycle >= next_service) {
-            read_host();
+            link_read_host();
             next_service = avr->cycle + SERVICE_CYCLES;
             if (++eeprom_checks % 100 == 0) /* every 10 ms */
                 save_eeprom();
             /* a reset from inside (the watchdog) drops every cycle timer: the motors and
              * encoders must not freeze with it */
             if (!timer_scheduled(model_timer, NULL)) {
-                rx_line_busy = false;
-                rx_head = rx_len = 0;
+                link_drop_rx();
                 start_model_timers();
             }
         }
@@ -1080,11 +889,16 @@ static void reset_board(bool same_boot)
     }
     avr_reset(avr);
     avr->data[R_MCUSR] |= 0x02; /* EXTRF: what the reset button (or DTR auto-reset) leaves */
-    rx_line_busy = false; /* avr_reset dropped its timer */
-    rx_head = rx_len = 0; /* bytes arriving while the chip is held in reset are lost */
+    link_drop_rx(); /* avr_reset dropped its timer; bytes arriving in reset are lost */
     uint32_t flags = 0;
     avr_ioctl(avr, AVR_IOCTL_UART_SET_FLAGS('0'), &flags);
     start_model_timers();
+}
+
+/* A host opened the port of a board with the Mega's auto-reset: DTR falls, the board resets. */
+static void host_opened_port(void)
+{
+    reset_board(false);
 }
 
 static double now_real_s(void)
@@ -1225,8 +1039,8 @@ static void reply_state(void)
          : avr->state == cpu_Sleeping ? "sleeping"
                                       : "stopped",
          load_worst, load_windows ? load_sum / load_windows : 0.0,
-         (unsigned long long)tx_bytes, (unsigned long long)rx_bytes,
-         (unsigned long long)tx_dropped);
+         (unsigned long long)sim_link.tx_bytes, (unsigned long long)sim_link.rx_bytes,
+         (unsigned long long)sim_link.tx_dropped);
     size_t used_inputs = strlen(buf);
     inputs_state(buf + used_inputs, sizeof buf - used_inputs);
     used_inputs = strlen(buf);
@@ -1253,7 +1067,7 @@ static void run_lockstep(void)
             continue;
         if (!strcmp(cmd, "run") && sscanf(line, "run %lf", &x) == 1) {
             avr_cycle_count_t target = (avr_cycle_count_t)llround(x * F_CPU_HZ / 1e6);
-            read_host();
+            link_read_host();
             run_until(target);
             if (!cpu_alive())
                 reply("error cpu stopped (state %d) at t_us=%.3f", avr->state,
@@ -1285,21 +1099,21 @@ static void run_lockstep(void)
             uint8_t data[4096];
             int n = hex_decode(arg, data, sizeof data);
             if (n > 0)
-                write_host(data, (size_t)n);
+                link_write_host(data, (size_t)n);
             reply("ok");
         } else if (!strcmp(cmd, "feed") && sscanf(line, "feed %s", arg) == 1) {
             uint8_t data[4096];
             int n = hex_decode(arg, data, sizeof data);
             if (n > 0)
-                queue_rx(data, (size_t)n);
+                link_queue_rx(data, (size_t)n);
             reply("ok");
         } else if (!strcmp(cmd, "unplug")) {
-            close_pty();
+            link_close_pty();
             reply("ok");
         } else if (!strcmp(cmd, "replug")) {
-            if (pty_master < 0)
-                open_pty();
-            reply("ok %s", pty_name);
+            if (!link_is_open())
+                link_open_pty();
+            reply("ok %s", sim_link.pty_name);
         } else if (!strcmp(cmd, "reset")) {
             reset_board(strstr(line, "same-boot") != NULL);
             reply("ok");
@@ -1313,11 +1127,11 @@ static void run_lockstep(void)
             wheels[i - 1].stalled = on != 0;
             reply("ok");
         } else if (!strcmp(cmd, "faults") &&
-                   sscanf(line, "faults %lf %lf %lf %lf", &drop_tx, &garble_tx, &drop_rx,
-                          &garble_rx) == 4) {
+                   sscanf(line, "faults %lf %lf %lf %lf", &sim_link.drop_tx, &sim_link.garble_tx,
+                          &sim_link.drop_rx, &sim_link.garble_rx) == 4) {
             reply("ok");
         } else if (!strcmp(cmd, "deaf") && sscanf(line, "deaf %d", &on) == 1) {
-            deaf = on != 0;
+            sim_link.deaf = on != 0;
             reply("ok");
         } else if (!strcmp(cmd, "load-reset")) {
             load_worst = load_sum = 0.0;
@@ -1429,7 +1243,7 @@ int main(int argc, char **argv)
     bool imu_part = false;
     for (int i = 1; i < argc; i++) {
         if (!strcmp(argv[i], "--link") && i + 1 < argc)
-            link_path = argv[++i];
+            sim_link.path = argv[++i];
         else if (!strcmp(argv[i], "--profile") && i + 1 < argc)
             profile_path = argv[++i];
         else if (!strcmp(argv[i], "--encoder-ppr") && i + 1 < argc) {
@@ -1453,7 +1267,7 @@ int main(int argc, char **argv)
             *(argv[i][2] == 'w' ? &body_wheel_radius_m : &body_base_radius_m) = v;
             i++;
         } else if (!strcmp(argv[i], "--reset-on-open"))
-            reset_on_open = true;
+            sim_link.reset_on_open = true;
         else if (!strcmp(argv[i], "--lockstep"))
             lockstep = true;
         else if (!strcmp(argv[i], "--external-plant"))
@@ -1485,8 +1299,8 @@ int main(int argc, char **argv)
         return 2;
     }
     static char default_eeprom[4096];
-    if (eeprom_default && link_path) { /* the board at --link PATH keeps its EEPROM beside it */
-        snprintf(default_eeprom, sizeof default_eeprom, "%s.eeprom", link_path);
+    if (eeprom_default && sim_link.path) { /* the board at --link PATH keeps its EEPROM beside it */
+        snprintf(default_eeprom, sizeof default_eeprom, "%s.eeprom", sim_link.path);
         eeprom_path = default_eeprom;
     }
     if (eeprom_path && !strcmp(eeprom_path, "-"))
@@ -1512,17 +1326,8 @@ int main(int argc, char **argv)
 
     uint32_t flags = 0; /* no console echo, no sleeping in status polls: we keep time ourselves */
     avr_ioctl(avr, AVR_IOCTL_UART_SET_FLAGS('0'), &flags);
-    uint32_t uart_ioctl = AVR_IOCTL_UART_GETIRQ('0');
-    uart_in_irq = avr_io_getirq(avr, uart_ioctl, UART_IRQ_INPUT);
-    avr_irq_register_notify(avr_io_getirq(avr, uart_ioctl, UART_IRQ_OUTPUT), uart_out, NULL);
-    avr_irq_register_notify(avr_io_getirq(avr, uart_ioctl, UART_IRQ_OUT_XON), uart_xon, NULL);
-    uart0 = find_uart0();
-    if (!uart0)
+    if (!link_attach(avr, host_opened_port, rand01))
         die("simavr has no USART0 in this core");
-    avr_register_io_write(avr, R_UCSR0A, uart_timing_write, NULL);
-    avr_register_io_write(avr, R_UCSR0C, uart_timing_write, NULL);
-    avr_register_io_write(avr, R_UBRR0L, uart_timing_write, NULL);
-    avr_register_io_write(avr, R_UBRR0H, uart_timing_write, NULL);
 
     if (profile_path)
     {
@@ -1557,8 +1362,8 @@ int main(int argc, char **argv)
      * (SIGTTIN); ignored, the read fails instead and the commands wait for the foreground. */
     signal(SIGTTIN, SIG_IGN);
 
-    open_pty();
-    printf("%s\n", pty_name);
+    link_open_pty();
+    printf("%s\n", sim_link.pty_name);
     fflush(stdout);
 
     if (lockstep)
@@ -1571,7 +1376,7 @@ int main(int argc, char **argv)
         fprintf(stderr, "omni_base_sim: the CPU stopped (state %d) at %.6f s\n", avr->state,
             cycles_to_s(avr->cycle));
     save_eeprom();
-    close_pty();
+    link_close_pty();
     if (profile_path && write_profile(profile_path) != 0)
         fprintf(stderr, "omni_base_sim: cannot write %s: %s\n", profile_path, strerror(errno));
     return rc;
