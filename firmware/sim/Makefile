@@ -12,11 +12,11 @@ AVR_CFLAGS ?= -mmcu=atmega2560 -DF_CPU=16000000UL -Os -Wall -Wextra -std=gnu11
 .PHONY: all clean
 all: $(BUILD)/omni_base_sim $(BUILD)/test_board.elf
 
-$(BUILD)/omni_base_sim: omni_base_sim.c sim_inputs.c sim_inputs.h sim_imu.c sim_imu.h sim_link.c \
-  sim_link.h | $(BUILD)
-	$(CC) $(CFLAGS) $(SIMAVR_CFLAGS) -o $@ omni_base_sim.c sim_inputs.c sim_imu.c sim_link.c \
-	  $(SIMAVR_LIBS) \
-	  -lutil -lm
+HARNESS_SOURCES = omni_base_sim.c sim_wheels.c sim_plant.c sim_link.c sim_inputs.c sim_imu.c
+HARNESS_HEADERS = sim_harness.h sim_wheels.h sim_plant.h sim_link.h sim_inputs.h sim_imu.h
+
+$(BUILD)/omni_base_sim: $(HARNESS_SOURCES) $(HARNESS_HEADERS) | $(BUILD)
+	$(CC) $(CFLAGS) $(SIMAVR_CFLAGS) -o $@ $(HARNESS_SOURCES) $(SIMAVR_LIBS) -lutil -lm
 
 $(BUILD)/test_board.elf: test_board.c | $(BUILD)
 	$(AVR_CC) $(AVR_CFLAGS) -o $@ $<

@@ -20,14 +20,15 @@
  *     answered by one line on stdout (see usage()). Tests use this to stay deterministic.
  *
  * Not the firmware's logic: only the world around the chip. Everything the firmware decides is
- * read from pins and registers.
+ * read from pins and registers. This file runs the chip (real time, lock-step, the commands, the
+ * EEPROM kept across runs, the CPU load and profile); the parts around it are sim_wheels.c (the
+ * motors and encoders), sim_plant.c (the external plant), sim_link.c (USART0 and its pty),
+ * sim_inputs.c (e-stop, driver fault, supply) and sim_imu.c (the IMU on SPI).
  */
 #define _GNU_SOURCE
 #include <errno.h>
-#include <fcntl.h>
 #include <math.h>
 #include <poll.h>
-#include <pty.h>
 #include <signal.h>
 #include <stdarg.h>
 #include <stdbool.h>
@@ -35,35 +36,24 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-#include <termios.h>
 #include <time.h>
 #include <unistd.h>
 
 #include <avr_eeprom.h>
 #include <avr_extint.h>
-#include <avr_ioport.h>
 #include <avr_uart.h>
 #include <sim_avr.h>
 #include <sim_cycle_timers.h>
 #include <sim_elf.h>
 #include <sim_irq.h>
 
+#include "sim_harness.h"
 #include "sim_imu.h"
 #include "sim_inputs.h"
 #include "sim_link.h"
+#include "sim_plant.h"
+#include "sim_wheels.h"
 
-#define F_CPU_HZ 16000000.0
-#define N_WHEELS 3
-
-/* Reference motor and encoder (FIRMWARE-DESIGN.md). */
-#define MOTOR_MAX_SPEED_RAD_S 30.0
-#define MOTOR_TIME_CONSTANT_S 0.05
-#define ENCODER_PPR_DEFAULT 300 /* x4 decoding, gear 1: 1200 edges per revolution */
-static double edge_rad = 2.0 * M_PI / (4.0 * ENCODER_PPR_DEFAULT); /* --encoder-ppr */
-#define EDGE_RAD edge_rad
-
-/* The model samples its inputs every 100 us: 5 PWM periods, 1/500 of the motor's time constant. */
-#define MODEL_STEP_CYCLES 1600
 /* Host bytes are taken from the pty every 100 us of simulated time. */
 #define SERVICE_CYCLES 1600
 /* Load is measured per window of one control tick (250 Hz). */
@@ -79,34 +69,8 @@ enum {
     R_UCSR0A = 0xC0, R_UCSR0B = 0xC1, R_UCSR0C = 0xC2, R_UBRR0L = 0xC4, R_UBRR0H = 0xC5,
 };
 
-typedef struct wheel_t {
-    int index;
-    /* wiring */
-    char enc_port;            /* 'E' or 'D' */
-    int pin_a, pin_b;         /* bit numbers in enc_port */
-    int pwm_bit_h;            /* PH3..PH5 */
-    int com_shift;            /* COM4x1 bit in TCCR4A */
-    int ocr_addr;             /* OCR4xL */
-    int dir_bit;              /* PA0..PA2 */
-    bool reverse_motor;       /* motor leads swapped: it turns against DIR */
-    bool swap_encoder;        /* A and B swapped: the encoder counts the wrong way */
-    bool stalled;
-    /* state at seg_start */
-    double w;                 /* rad/s */
-    double theta;             /* rad */
-    double w_inf;             /* speed the input drives towards in this segment */
-    avr_cycle_count_t seg_start;
-    int64_t pos;              /* edges: floor(theta / EDGE_RAD) as last signalled on the pins */
-    double t_next;            /* time of the next scheduled edge, s; < 0: none */
-    /* latest sampled inputs */
-    double duty;
-    int dir;
-    int enabled;
-    avr_irq_t *irq_a, *irq_b;
-} wheel_t;
 
 static avr_t *avr;
-static wheel_t wheels[N_WHEELS];
 static avr_cycle_count_t model_seg_start;
 
 /* the byte faults' generator (sim_link.c draws from it) */
@@ -151,12 +115,7 @@ static double rand01(void)
     return (double)((rng_state * 0x2545F4914F6CDD1Dull) >> 11) / 9007199254740992.0;
 }
 
-static double cycles_to_s(avr_cycle_count_t c)
-{
-    return (double)c / F_CPU_HZ;
-}
-
-static void die(const char *fmt, ...)
+void harness_die(const char *fmt, ...)
 {
     va_list ap;
     va_start(ap, fmt);
@@ -191,25 +150,13 @@ static void quiet_logger(avr_t *a, const int level, const char *format, va_list 
 }
 
 /* ------------------------------------------------------------------------------------------ */
-/* motor + encoder model                                                                      */
-
-static double angle_at(const wheel_t *wh, double t);
-static double speed_at(const wheel_t *wh, double t);
+/* the body's motion for the IMU, the input commands, the model's timers                      */
 
 /* The base's geometry for the IMU's body motion (--wheel-radius-m, --base-radius-m): the
  * paper's three wheels at 0, 120 and 240 degrees, each rim speed R*w_i = -sin(a_i) vx +
  * cos(a_i) vy + L*wz in the body frame (omni_base/kinematics.py), so wz = R*sum(w_i)/(3L) and
  * the yaw is R*sum(theta_i)/(3L); the wheels do not slip here. */
 static double body_wheel_radius_m = 0.05, body_base_radius_m = 0.23;
-/* With the external plant the model may send the body's own motion over its step (the line
- * "imu-body Y0 Y1 W0 W1 VX0 VY0 VX1 VY1" before its answer: yaw and yaw rate, body-frame
- * velocity at both ends), slip included: the IMU then follows that (yaw as the cubic through
- * both ends, the velocity a straight line). */
-static bool ext_have_body;
-static double ext_body[8], ext_body_next[8];
-static bool ext_body_pending;
-static bool ext_body_valid(void);
-static void ext_body_at(double *yaw_rad, double *vx_m_s, double *vy_m_s);
 static void harness_body(double *yaw_rad, double *vx_m_s, double *vy_m_s)
 {
     if (ext_body_valid()) {
@@ -221,8 +168,8 @@ static void harness_body(double *yaw_rad, double *vx_m_s, double *vy_m_s)
         const wheel_t *wh = &wheels[i];
         double t = cycles_to_s(avr->cycle - wh->seg_start);
         double alpha = 2.0 * M_PI / 3.0 * i;
-        double w = speed_at(wh, t);
-        sum_a += angle_at(wh, t);
+        double w = wheel_speed_at(wh, t);
+        sum_a += wheel_angle_at(wh, t);
         vx += -sin(alpha) * w;
         vy += cos(alpha) * w;
     }
@@ -234,213 +181,12 @@ static void harness_body(double *yaw_rad, double *vx_m_s, double *vy_m_s)
 
 static int any_input_command(const char *line, char *answer, size_t n)
 {
-    double v[8];
-    if (!strncmp(line, "imu-body", 8)) {
-        if (sscanf(line, "imu-body %lf %lf %lf %lf %lf %lf %lf %lf", &v[0], &v[1], &v[2], &v[3],
-                   &v[4], &v[5], &v[6], &v[7]) != 8) {
-            snprintf(answer, n, "error imu-body Y0 Y1 W0 W1 VX0 VY0 VX1 VY1");
-            return -1;
-        }
-        for (int k = 0; k < 8; k++)
-            if (!isfinite(v[k])) {
-                snprintf(answer, n, "error imu-body: value %d is not finite", k);
-                return -1;
-            }
-        memcpy(ext_body_next, v, sizeof v);
-        ext_body_pending = true; /* for the step the next answer starts */
-        snprintf(answer, n, "ok");
-        return 1;
-    }
-    int done = inputs_command(line, answer, n);
+    int done = ext_body_command(line, answer, n);
+    if (done == 0)
+        done = inputs_command(line, answer, n);
     return done != 0 ? done : imu_command(line, answer, n);
 }
 
-static double angle_at(const wheel_t *wh, double t)
-{
-    /* closed form of the first-order motor over a segment with constant input */
-    double dw = wh->w - wh->w_inf;
-    double tau = MOTOR_TIME_CONSTANT_S;
-    return wh->theta + wh->w_inf * t + dw * tau * (1.0 - exp(-t / tau));
-}
-
-static double speed_at(const wheel_t *wh, double t)
-{
-    return wh->w_inf + (wh->w - wh->w_inf) * exp(-t / MOTOR_TIME_CONSTANT_S);
-}
-
-/* Is the angle at t (from seg start) outside the current edge cell [pos, pos+1) * EDGE_RAD? */
-static int cell_exit(const wheel_t *wh, double t)
-{
-    double a = angle_at(wh, t);
-    if (a >= (double)(wh->pos + 1) * EDGE_RAD)
-        return 1;
-    if (a < (double)wh->pos * EDGE_RAD)
-        return -1;
-    return 0;
-}
-
-/* First time in (t0, t1] (seconds from seg start) the angle leaves the current cell; < 0: none.
- * The angle is monotonic on each side of the speed's zero, so split there and bisect. */
-static double next_exit(const wheel_t *wh, double t0, double t1)
-{
-    double bounds[3] = {t0, t1, t1};
-    int n = 2;
-    double dw = wh->w - wh->w_inf;
-    if (wh->w_inf != 0.0 && dw != 0.0) {
-        double ratio = -wh->w_inf / dw; /* exp(-t/tau) at the zero of the speed */
-        if (ratio > 0.0 && ratio < 1.0) {
-            double tz = -MOTOR_TIME_CONSTANT_S * log(ratio);
-            if (tz > t0 && tz < t1) {
-                bounds[1] = tz;
-                bounds[2] = t1;
-                n = 3;
-            }
-        }
-    }
-    for (int k = 0; k + 1 < n; k++) {
-        double lo = bounds[k], hi = bounds[k + 1];
-        if (!cell_exit(wh, hi))
-            continue;
-        for (int it = 0; it < 40 && hi - lo > 1e-10; it++) {
-            double mid = 0.5 * (lo + hi);
-            if (cell_exit(wh, mid))
-                hi = mid;
-            else
-                lo = mid;
-        }
-        return hi;
-    }
-    return -1.0;
-}
-
-static void update_ext_pull(wheel_t *wh)
-{
-    /* The encoder drives its pins: make that the port's external level too, so a firmware write
-     * to PORTx/DDRx (pull-ups) does not override the model's levels in simavr. */
-    uint8_t mask = 0, value = 0;
-    for (int i = 0; i < N_WHEELS; i++) {
-        wheel_t *o = &wheels[i];
-        if (o->enc_port != wh->enc_port)
-            continue;
-        int st = (int)(o->pos & 3);
-        int a = (st == 1 || st == 2), b = (st >= 2);
-        if (o->swap_encoder) {
-            int t = a;
-            a = b;
-            b = t;
-        }
-        mask |= (1 << o->pin_a) | (1 << o->pin_b);
-        value |= (a << o->pin_a) | (b << o->pin_b);
-    }
-    avr_ioport_external_t ext = {.name = wh->enc_port, .mask = mask, .value = value};
-    avr_ioctl(avr, AVR_IOCTL_IOPORT_SET_EXTERNAL(wh->enc_port), &ext);
-}
-
-static void drive_pins(wheel_t *wh, bool force)
-{
-    /* quadrature: pos & 3 = 0,1,2,3 -> (A,B) = 00,10,11,01; counting up = A leads B */
-    int st = (int)(wh->pos & 3);
-    int a = (st == 1 || st == 2), b = (st >= 2);
-    if (wh->swap_encoder) {
-        int t = a;
-        a = b;
-        b = t;
-    }
-    update_ext_pull(wh);
-    if (force || wh->irq_a->value != (uint32_t)a)
-        avr_raise_irq(wh->irq_a, a);
-    if (force || wh->irq_b->value != (uint32_t)b)
-        avr_raise_irq(wh->irq_b, b);
-}
-
-static avr_cycle_count_t edge_timer(avr_t *a, avr_cycle_count_t when, void *param);
-
-static void schedule_next_edge(wheel_t *wh, double from_t, double seg_len)
-{
-    double t = next_exit(wh, from_t, seg_len);
-    wh->t_next = t;
-    if (t < 0.0) {
-        avr_cycle_timer_cancel(avr, edge_timer, wh);
-        return;
-    }
-    avr_cycle_count_t at = wh->seg_start + (avr_cycle_count_t)ceil(t * F_CPU_HZ);
-    if (at <= avr->cycle)
-        at = avr->cycle + 1;
-    avr_cycle_timer_register(avr, at - avr->cycle, edge_timer, wh);
-}
-
-static void apply_edge(wheel_t *wh, double t)
-{
-    wh->pos += cell_exit(wh, t);
-    drive_pins(wh, false);
-}
-
-static avr_cycle_count_t edge_timer(avr_t *a, avr_cycle_count_t when, void *param)
-{
-    (void)a;
-    (void)when;
-    wheel_t *wh = param;
-    if (wh->t_next < 0.0)
-        return 0;
-    double t = wh->t_next;
-    apply_edge(wh, t);
-    double seg_len = MODEL_STEP_CYCLES / F_CPU_HZ;
-    double nt = next_exit(wh, t, seg_len);
-    wh->t_next = nt;
-    if (nt < 0.0)
-        return 0;
-    avr_cycle_count_t at = wh->seg_start + (avr_cycle_count_t)ceil(nt * F_CPU_HZ);
-    return at <= avr->cycle ? avr->cycle + 1 : at;
-}
-
-static uint16_t rd16(int addr)
-{
-    return (uint16_t)(avr->data[addr] | (avr->data[addr + 1] << 8));
-}
-
-static void sample_inputs(wheel_t *wh)
-{
-    uint8_t porta = avr->data[R_PORTA], ddra = avr->data[R_DDRA];
-    /* EN is an input with an external pull-down at reset: enabled only when driven high */
-    wh->enabled = (ddra & (1 << 3)) && (porta & (1 << 3));
-    wh->dir = ((ddra & (1 << wh->dir_bit)) && (porta & (1 << wh->dir_bit))) ? 1 : -1;
-    uint16_t top = rd16(R_ICR4L);
-    uint16_t ocr = rd16(wh->ocr_addr);
-    bool connected = (avr->data[R_TCCR4A] & (1 << wh->com_shift)) &&
-             (avr->data[R_DDRH] & (1 << wh->pwm_bit_h)) &&
-             (avr->data[R_TCCR4B] & 0x07); /* the timer clock is on */
-    double duty = 0.0;
-    if (connected && top > 0)
-        duty = ocr >= top ? 1.0 : (double)ocr / (double)top;
-    wh->duty = duty;
-}
-
-static void advance_segment(wheel_t *wh, avr_cycle_count_t now)
-{
-    double t = cycles_to_s(now - wh->seg_start);
-    wh->theta = angle_at(wh, t);
-    wh->w = speed_at(wh, t);
-    wh->seg_start = now;
-}
-
-static void start_segment(wheel_t *wh)
-{
-    sample_inputs(wh);
-    double sign = wh->reverse_motor ? -1.0 : 1.0;
-    wh->w_inf = wh->enabled ? MOTOR_MAX_SPEED_RAD_S * wh->duty * wh->dir * sign : 0.0;
-    if (wh->stalled) {
-        wh->w = 0.0;
-        wh->w_inf = 0.0;
-    }
-    /* an edge due at (or numerically just before) the boundary is signalled now */
-    int guard = 0;
-    while (cell_exit(wh, 0.0) && guard++ < 4)
-        apply_edge(wh, 0.0);
-    schedule_next_edge(wh, 0.0, MODEL_STEP_CYCLES / F_CPU_HZ);
-}
-
-static bool ext_plant; /* --external-plant: the motors and the base are modelled outside */
-static void ext_model_tick(avr_cycle_count_t now, bool may_request);
 
 static avr_cycle_count_t model_timer(avr_t *a, avr_cycle_count_t when, void *param)
 {
@@ -452,8 +198,8 @@ static avr_cycle_count_t model_timer(avr_t *a, avr_cycle_count_t when, void *par
         return when + MODEL_STEP_CYCLES;
     }
     for (int i = 0; i < N_WHEELS; i++) {
-        advance_segment(&wheels[i], when);
-        start_segment(&wheels[i]);
+        wheel_advance_segment(&wheels[i], when);
+        wheel_start_segment(&wheels[i]);
     }
     model_seg_start = when;
     return when + MODEL_STEP_CYCLES;
@@ -481,37 +227,6 @@ static avr_cycle_count_t load_timer(avr_t *a, avr_cycle_count_t when, void *para
     return when + LOAD_WINDOW_CYCLES;
 }
 
-static void wire_wheels(void)
-{
-    static const struct {
-        char port;
-        int a, b, pwm_h, com, ocr, dir;
-    } map[N_WHEELS] = {
-        /* encoder A/B, PWM OC4x on PH3..5 (COM4A1/B1/C1 = bits 7/5/3), DIR PA0..2 */
-        {'E', 4, 5, 3, 7, R_OCR4AL, 0},
-        {'D', 0, 1, 4, 5, R_OCR4AL + 2, 1},
-        {'D', 2, 3, 5, 3, R_OCR4AL + 4, 2},
-    };
-    for (int i = 0; i < N_WHEELS; i++) {
-        wheel_t *wh = &wheels[i];
-        wh->index = i;
-        wh->enc_port = map[i].port;
-        wh->pin_a = map[i].a;
-        wh->pin_b = map[i].b;
-        wh->pwm_bit_h = map[i].pwm_h;
-        wh->com_shift = map[i].com;
-        wh->ocr_addr = map[i].ocr;
-        wh->dir_bit = map[i].dir;
-        wh->theta = 0.5 * EDGE_RAD; /* mid-cell: not sitting on an edge at power-up */
-        wh->pos = 0;
-        wh->t_next = -1.0;
-        wh->irq_a = avr_io_getirq(avr, AVR_IOCTL_IOPORT_GETIRQ(wh->enc_port), wh->pin_a);
-        wh->irq_b = avr_io_getirq(avr, AVR_IOCTL_IOPORT_GETIRQ(wh->enc_port), wh->pin_b);
-        if (!wh->irq_a || !wh->irq_b)
-            die("no IO port %c in this core", wh->enc_port);
-    }
-}
-
 /* After power-up or reset: pins at the model's levels, timers (avr_reset drops them) again. */
 static void start_model_timers(void)
 {
@@ -521,8 +236,8 @@ static void start_model_timers(void)
         avr_extint_set_strict_lvl_trig(avr, (uint8_t)n, 0);
     for (int i = 0; i < N_WHEELS; i++) {
         wheel_t *wh = &wheels[i];
-        advance_segment(wh, avr->cycle);
-        drive_pins(wh, true);
+        wheel_advance_segment(wh, avr->cycle);
+        wheel_drive_pins(wh, true);
     }
     inputs_reset(); /* the e-stop loop, the drivers' fault output */
     imu_reset();    /* the IMU's registers and its sampling */
@@ -530,7 +245,7 @@ static void start_model_timers(void)
         ext_model_tick(avr->cycle, false); /* no request here: it may precede the pty line */
     else
         for (int i = 0; i < N_WHEELS; i++)
-            start_segment(&wheels[i]);
+            wheel_start_segment(&wheels[i]);
     model_seg_start = avr->cycle;
     /* The external plant's samples (and so its requests) stay on the 100 us grid of simulated
      * time even after a reset at any cycle: every T_US is then a whole microsecond, which the
@@ -543,182 +258,6 @@ static void start_model_timers(void)
     win_start_sleep = sleep_cycles;
     avr_cycle_timer_register(avr, LOAD_WINDOW_CYCLES, load_timer, NULL);
 }
-
-/* ------------------------------------------------------------------------------------------ */
-/* external plant (--external-plant): the coupled twin of omni_base.sim.dynamics               */
-/*
- * The motors and the base are modelled outside the harness (the Python dynamic model,
- * omni_base/sim/dynamics.py); the harness only turns the firmware's pins into the model's inputs
- * and the model's wheel angles into encoder edges. One line each way, on stdout / stdin (in
- * lock-step mode interleaved with the command answers, before a command's own answer):
- *   harness: "plant T_US H_US U1 U2 U3 EN": from simulated time T_US on, the signed duty of each
- *            motor (OCR4x/ICR4 x DIR sign x motor polarity) and the driver enable; advance H_US;
- *   model:   "angles A1 A2 A3 B1 B2 B3 [V1 V2 V3 W1 W2 W3]": the wheel angles (rad) at T_US
- *            and at T_US + H_US, and optionally the wheel speeds (rad/s) at both.
- * The inputs are sampled every 100 us; when they change (the firmware's control tick wrote new
- * duties) before the current step ends, the harness asks again at once with a T_US inside the
- * step: the model goes back to the step's start, advances to T_US with the old inputs and takes
- * the new ones from there. So an input reaches the model within one 100 us sample, whatever
- * the step. Between the two ends of a step the wheel follows the cubic through both angles and
- * speeds (Hermite; without speeds, a straight line), taken as a straight line over each 100 us
- * sample (within 0.1 urad of the cubic), and each edge is a cycle timer at the exact cycle that
- * line crosses it (as for the built-in model). With the speeds a step of a whole control tick
- * places the edges as finely as a 1 ms one.
- */
-static avr_cycle_count_t ext_step_cycles = 64000; /* --plant-step-us, default 4 ms */
-static avr_cycle_count_t ext_start, ext_end;      /* the current step */
-static bool ext_have_step;
-static double ext_a0[N_WHEELS], ext_a1[N_WHEELS]; /* wheel angles at its start and end */
-static double ext_v0[N_WHEELS], ext_v1[N_WHEELS]; /* and speeds (= the chord without them) */
-static double ext_u[N_WHEELS];                    /* the inputs it was computed with */
-static int ext_en;
-static uint64_t ext_requests, ext_cuts;
-
-static void ext_inputs(double u[N_WHEELS], int *en)
-{
-    *en = 0;
-    for (int i = 0; i < N_WHEELS; i++) {
-        wheel_t *wh = &wheels[i];
-        sample_inputs(wh);
-        double sign = wh->reverse_motor ? -1.0 : 1.0;
-        u[i] = wh->duty * wh->dir * sign;
-        *en = wh->enabled; /* one EN pin drives the three drivers */
-    }
-}
-
-static double ext_angle(int i, avr_cycle_count_t now)
-{
-    if (!ext_have_step)
-        return wheels[i].theta;
-    double f = (double)(now - ext_start) / (double)(ext_end - ext_start);
-    if (f >= 1.0)
-        return ext_a1[i];
-    /* cubic Hermite on [0, 1] in f, the speeds scaled by the step's length */
-    double h = cycles_to_s(ext_end - ext_start), f2 = f * f, f3 = f2 * f;
-    return (2 * f3 - 3 * f2 + 1) * ext_a0[i] + (f3 - 2 * f2 + f) * h * ext_v0[i] +
-           (-2 * f3 + 3 * f2) * ext_a1[i] + (f3 - f2) * h * ext_v1[i];
-}
-
-static void ext_hold(avr_cycle_count_t now)
-{
-    if (ext_have_body) { /* the body stays where it is, at rest */
-        double yaw, vx, vy;
-        ext_body_at(&yaw, &vx, &vy);
-        double still[8] = {yaw, yaw, 0, 0, 0, 0, 0, 0};
-        memcpy(ext_body, still, sizeof still);
-    }
-    /* no model any more (its end of the channel closed): the wheels stay where they are */
-    for (int i = 0; i < N_WHEELS; i++) {
-        ext_a0[i] = ext_a1[i] = ext_angle(i, now);
-        ext_v0[i] = ext_v1[i] = 0.0;
-    }
-    ext_start = now;
-    ext_end = now + ext_step_cycles;
-    ext_have_step = true;
-}
-
-static void ext_request(avr_cycle_count_t now, const double u[N_WHEELS], int en)
-{
-    if (stop_requested) {
-        ext_hold(now);
-        return;
-    }
-    if (ext_have_step && now < ext_end)
-        ext_cuts++;
-    ext_requests++;
-    /* times in us to the cycle (1/16 us: four decimals are exact), so the model's step ends
-     * and the next request agree to the bit */
-    const double cycles_per_us = F_CPU_HZ / 1e6;
-    printf("plant %.4f %.4f %.9g %.9g %.9g %d\n", (double)now / cycles_per_us,
-           (double)ext_step_cycles / cycles_per_us, u[0], u[1], u[2], en);
-    fflush(stdout);
-    char line[512];
-    double a[4 * N_WHEELS];
-    for (;;) {
-        if (!fgets(line, sizeof line, stdin)) {
-            stop_requested = 1;
-            ext_hold(now);
-            return;
-        }
-        /* Input commands (estop, driver-fault, supply) may come before the answer: the twin's
-         * battery voltage, or what its user typed. Done at once, without a reply line. */
-        char ignored[160];
-        if (any_input_command(line, ignored, sizeof ignored) == 0)
-            break;
-    }
-    int n = sscanf(line, "angles %lf %lf %lf %lf %lf %lf %lf %lf %lf %lf %lf %lf", &a[0], &a[1],
-                   &a[2], &a[3], &a[4], &a[5], &a[6], &a[7], &a[8], &a[9], &a[10], &a[11]);
-    if (n != 2 * N_WHEELS && n != 4 * N_WHEELS)
-        die("external plant: expected \"angles A1 A2 A3 B1 B2 B3 [V1 V2 V3 W1 W2 W3]\", got: %s",
-            line);
-    for (int k = 0; k < n; k++)
-        if (!isfinite(a[k]))
-            die("external plant: value %d is not finite: %s", k, line);
-    double step_s = cycles_to_s(ext_step_cycles);
-    for (int i = 0; i < N_WHEELS; i++) {
-        ext_a0[i] = a[i];
-        ext_a1[i] = a[N_WHEELS + i];
-        double chord = (ext_a1[i] - ext_a0[i]) / step_s;
-        ext_v0[i] = n == 4 * N_WHEELS ? a[2 * N_WHEELS + i] : chord;
-        ext_v1[i] = n == 4 * N_WHEELS ? a[3 * N_WHEELS + i] : chord;
-        ext_u[i] = u[i];
-    }
-    ext_en = en;
-    ext_start = now;
-    ext_end = now + ext_step_cycles;
-    ext_have_step = true;
-    ext_have_body = ext_body_pending;
-    if (ext_body_pending)
-        memcpy(ext_body, ext_body_next, sizeof ext_body);
-    ext_body_pending = false;
-}
-
-static bool ext_body_valid(void)
-{
-    return ext_plant && ext_have_step && ext_have_body;
-}
-
-static void ext_body_at(double *yaw_rad, double *vx_m_s, double *vy_m_s)
-{
-    double f = (double)(avr->cycle - ext_start) / (double)(ext_end - ext_start);
-    if (f > 1.0)
-        f = 1.0;
-    double h = cycles_to_s(ext_end - ext_start), f2 = f * f, f3 = f2 * f;
-    *yaw_rad = (2 * f3 - 3 * f2 + 1) * ext_body[0] + (f3 - 2 * f2 + f) * h * ext_body[2] +
-               (-2 * f3 + 3 * f2) * ext_body[1] + (f3 - f2) * h * ext_body[3];
-    *vx_m_s = ext_body[4] + f * (ext_body[6] - ext_body[4]);
-    *vy_m_s = ext_body[5] + f * (ext_body[7] - ext_body[5]);
-}
-
-/* Every 100 us (and after a reset, without asking): inputs, maybe a new step, edge timers. */
-static void ext_model_tick(avr_cycle_count_t now, bool may_request)
-{
-    if (may_request) {
-        double u[N_WHEELS];
-        int en;
-        ext_inputs(u, &en);
-        bool due = !ext_have_step || now >= ext_end || en != ext_en;
-        for (int i = 0; i < N_WHEELS; i++)
-            due = due || u[i] != ext_u[i];
-        if (due)
-            ext_request(now, u, en);
-    }
-    const double seg_s = MODEL_STEP_CYCLES / F_CPU_HZ;
-    for (int i = 0; i < N_WHEELS; i++) {
-        wheel_t *wh = &wheels[i];
-        wh->seg_start = now;
-        wh->theta = ext_angle(i, now);
-        /* a straight line to the curve 100 us on: angle_at()/next_exit() with w = w_inf */
-        wh->w = wh->w_inf = ext_have_step && now < ext_end
-                                ? (ext_angle(i, now + MODEL_STEP_CYCLES) - wh->theta) / seg_s
-                                : 0.0;
-        int guard = 0;
-        while (cell_exit(wh, 0.0) && guard++ < 4)
-            apply_edge(wh, 0.0);
-        schedule_next_edge(wh, 0.0, MODEL_STEP_CYCLES / F_CPU_HZ);
-    }
-}
-
 
 /* ------------------------------------------------------------------------------------------ */
 /* running                                                                                     */
@@ -1017,10 +556,10 @@ static void reply_state(void)
             double t = cycles_to_s(avr->cycle - wh->seg_start);
             const char *sep = i ? "," : "";
             switch (k) {
-            case 0: n += snprintf(buf + n, sizeof buf - n, "%s%.9g", sep, speed_at(wh, t)); break;
+            case 0: n += snprintf(buf + n, sizeof buf - n, "%s%.9g", sep, wheel_speed_at(wh, t)); break;
             case 1: /* from the power-up angle (the cells start mid-edge) */
                 n += snprintf(buf + n, sizeof buf - n, "%s%.12g", sep,
-                              angle_at(wh, t) - (ext_plant ? 0.0 : 0.5 * EDGE_RAD));
+                              wheel_angle_at(wh, t) - (ext_plant ? 0.0 : 0.5 * edge_rad));
                 break;
             case 2:
                 n += snprintf(buf + n, sizeof buf - n, "%s%lld", sep, (long long)wh->pos);
@@ -1221,7 +760,7 @@ static int wheel_arg(const char *s, int first)
     char *end;
     long n = strtol(s, &end, 10);
     if (*s == 0 || *end != 0 || n < first || n >= first + N_WHEELS)
-        die("wheel must be %d..%d, got '%s'", first, first + N_WHEELS - 1, s);
+        harness_die("wheel must be %d..%d, got '%s'", first, first + N_WHEELS - 1, s);
     return (int)n - first;
 }
 
@@ -1230,7 +769,7 @@ static avr_cycle_count_t plant_step_arg(const char *s)
     char *end;
     long us = strtol(s, &end, 10);
     if (*s == 0 || *end != 0 || us < 100 || us > 100000 || us % 100 != 0)
-        die("--plant-step-us must be a multiple of 100 in 100..100000, got '%s'", s);
+        harness_die("--plant-step-us must be a multiple of 100 in 100..100000, got '%s'", s);
     return (avr_cycle_count_t)us * (avr_cycle_count_t)(F_CPU_HZ / 1e6);
 }
 
@@ -1250,7 +789,7 @@ int main(int argc, char **argv)
             char *end;
             long ppr = strtol(argv[++i], &end, 10);
             if (*end || ppr < 1 || ppr > 100000)
-                die("--encoder-ppr must be 1..100000, got '%s'", argv[i]);
+                harness_die("--encoder-ppr must be 1..100000, got '%s'", argv[i]);
             edge_rad = 2.0 * M_PI / (4.0 * (double)ppr);
         } else if (!strcmp(argv[i], "--eeprom") && i + 1 < argc) {
             eeprom_path = argv[++i];
@@ -1263,7 +802,7 @@ int main(int argc, char **argv)
             char *end;
             double v = strtod(argv[i + 1], &end);
             if (*end || !(v > 0.0 && v < 10.0))
-                die("%s must be a length in metres, got '%s'", argv[i], argv[i + 1]);
+                harness_die("%s must be a length in metres, got '%s'", argv[i], argv[i + 1]);
             *(argv[i][2] == 'w' ? &body_wheel_radius_m : &body_base_radius_m) = v;
             i++;
         } else if (!strcmp(argv[i], "--reset-on-open"))
@@ -1310,10 +849,10 @@ int main(int argc, char **argv)
     elf_firmware_t fw;
     memset(&fw, 0, sizeof fw);
     if (elf_read_firmware(elf, &fw) != 0)
-        die("cannot read firmware %s", elf);
+        harness_die("cannot read firmware %s", elf);
     avr = avr_make_mcu_by_name("atmega2560");
     if (!avr)
-        die("simavr has no atmega2560 core");
+        harness_die("simavr has no atmega2560 core");
     avr_init(avr);
     avr->frequency = (uint32_t)F_CPU_HZ;
     avr->log = LOG_WARNING;
@@ -1327,7 +866,7 @@ int main(int argc, char **argv)
     uint32_t flags = 0; /* no console echo, no sleeping in status polls: we keep time ourselves */
     avr_ioctl(avr, AVR_IOCTL_UART_SET_FLAGS('0'), &flags);
     if (!link_attach(avr, host_opened_port, rand01))
-        die("simavr has no USART0 in this core");
+        harness_die("simavr has no USART0 in this core");
 
     if (profile_path)
     {
@@ -1337,7 +876,8 @@ int main(int argc, char **argv)
         worst_cycles = calloc(words, sizeof *worst_cycles);
         window_touched = calloc(words, sizeof *window_touched);
     }
-    wire_wheels();
+    wheels_wire(avr);
+    ext_attach(avr, any_input_command, &stop_requested);
     inputs_attach(avr);
     imu_attach(avr, imu_part, harness_body);
     for (int i = 0; i < N_WHEELS; i++) {
@@ -1345,7 +885,7 @@ int main(int argc, char **argv)
         wheels[i].swap_encoder = swap[i];
         wheels[i].stalled = stall[i];
         if (ext_plant && stall[i])
-            die("--stall-wheel: the external plant models the wheels (not with --external-plant)");
+            harness_die("--stall-wheel: the external plant models the wheels (not with --external-plant)");
         if (ext_plant)
             wheels[i].theta = 0.0; /* the model's angle: its counts are floor(angle / edge) */
     }

@@ -6,7 +6,6 @@
 #include <fcntl.h>
 #include <poll.h>
 #include <pty.h>
-#include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -17,6 +16,8 @@
 #include <sim_cycle_timers.h>
 #include <sim_io.h>
 #include <sim_irq.h>
+
+#include "sim_harness.h"
 
 /* ATmega2560 data-space addresses (avr-libc iomxx0_1.h). */
 enum { R_UCSR0A = 0xC0, R_UCSR0B = 0xC1, R_UCSR0C = 0xC2, R_UBRR0L = 0xC4, R_UBRR0H = 0xC5 };
@@ -35,19 +36,6 @@ static size_t rx_head, rx_len;
 static bool rx_line_busy;  /* the line timer is delivering queued bytes, one per byte time */
 static avr_irq_t *uart_in_irq;
 static avr_uart_t *uart0;  /* simavr's USART0, for its byte time (uart_timing_write) */
-
-static void die(const char *fmt, ...)
-{
-    va_list ap;
-    va_start(ap, fmt);
-    fputs("omni_base_sim: ", stderr);
-    vfprintf(stderr, fmt, ap);
-    fputc('\n', stderr);
-    va_end(ap);
-    if (sim_link.path)
-        unlink(sim_link.path);
-    exit(2);
-}
 
 
 /* The byte time silicon has, written into simavr's USART0 after each write to a register it
@@ -191,7 +179,7 @@ void link_open_pty(void)
 {
     int master, slave;
     if (openpty(&master, &slave, sim_link.pty_name, NULL, NULL) < 0)
-        die("openpty: %s", strerror(errno));
+        harness_die("openpty: %s", strerror(errno));
     struct termios tio;
     tcgetattr(slave, &tio);
     cfmakeraw(&tio); /* before any host opens it: no echo, no CR/LF mangling */
@@ -205,7 +193,7 @@ void link_open_pty(void)
         snprintf(tmp, sizeof tmp, "%s.tmp%d", sim_link.path, (int)getpid());
         unlink(tmp);
         if (symlink(sim_link.pty_name, tmp) < 0 || rename(tmp, sim_link.path) < 0)
-            die("cannot link %s -> %s: %s", sim_link.path, sim_link.pty_name, strerror(errno));
+            harness_die("cannot link %s -> %s: %s", sim_link.path, sim_link.pty_name, strerror(errno));
     }
 }
 
