@@ -24,6 +24,7 @@ from omni_base.sim.traction import (
     traction_force_n,
     traction_stiffness_n_s_per_m,
 )
+from omni_base.sim.traction_scalar import solve_slip_one
 
 GEOMETRY = BaseGeometry(wheel_radius_m=0.05, base_radius_m=PAPER_BASE_RADIUS_M)
 RIGID = DynamicPlantConfig(floor_friction_coefficient=math.inf)
@@ -52,7 +53,8 @@ def test_the_traction_force_never_exceeds_mu_n_and_opposes_the_slip(slip, limit,
 def test_the_implicit_slip_solve_meets_its_equation_within_the_force_limit(
     free, entries, scale, width
 ) -> None:
-    """s = s_free − Mo·F(s) (T2) for any positive definite mobility, stiff or soft."""
+    """s = s_free − Mo·F(s) (T2) for any positive definite mobility, stiff or soft; the
+    one-run solve in floats (traction_scalar) gives the same slips within 1e-9 relative."""
     a = np.array(entries).reshape(3, 3)
     mobility = scale * (a @ a.T + 0.1 * np.eye(3))[None]
     free_slip = np.array([free])
@@ -62,6 +64,8 @@ def test_the_implicit_slip_solve_meets_its_equation_within_the_force_limit(
     residual = s - free_slip + np.einsum("bij,bj->bi", mobility, force)
     assert np.abs(residual).max() < 1e-9
     assert np.all(np.abs(force) <= limit)
+    one = solve_slip_one(free, mobility[0].tolist(), limit[0].tolist(), width, [0.0] * 3)
+    assert one == pytest.approx(s[0].tolist(), rel=1e-9, abs=1e-12)
 
 
 def _drive(config: DynamicPlantConfig, body_twist, seconds: float) -> DynamicPlant:

@@ -1,5 +1,6 @@
 """The one-run substep in floats (omni_base.sim.traction_scalar) against the batch substep it
-stands in for: the same state after one substep from any state, and the same closed loop."""
+stands in for: the same state after one substep from any state, and the same closed loop (the
+slip solve alone: test_traction.py)."""
 
 from __future__ import annotations
 
@@ -13,8 +14,8 @@ from hypothesis import strategies as st
 
 from omni_base.kinematics import BaseGeometry
 from omni_base.sim.dynamics import DynamicPlant, DynamicPlantConfig, DynamicsCore
-from omni_base.sim.traction import slip_substep, solve_slip
-from omni_base.sim.traction_scalar import ScalarSlipSubstep, solve_slip_one
+from omni_base.sim.traction import slip_substep
+from omni_base.sim.traction_scalar import ScalarSlipSubstep
 
 GEOMETRY = BaseGeometry()
 STATE = ("pose", "twist", "wheel_speeds", "wheel_angles", "stuck")
@@ -70,22 +71,6 @@ def test_one_substep_in_floats_is_the_batch_substep(
         assert np.allclose(a, b, rtol=1e-9, atol=1e-12), (name, a, b)
     assert np.allclose(batch.slip.slip_m_s, scalar.slip.slip_m_s, rtol=1e-9, atol=1e-12)
     assert np.allclose(batch.slip.contact_travel_m, scalar.slip.contact_travel_m, atol=1e-15)
-
-
-@settings(max_examples=60, deadline=None)
-@given(
-    st.lists(st.floats(-2.0, 2.0), min_size=3, max_size=3),
-    st.lists(st.floats(-1.0, 1.0), min_size=9, max_size=9),
-    st.floats(1e-5, 1e-1),
-    st.floats(1e-4, 1e-2),
-)
-def test_the_slip_solve_in_floats_is_the_batch_solve(free, entries, scale, width) -> None:
-    a = np.array(entries).reshape(3, 3)
-    mobility = scale * (a @ a.T + 0.1 * np.eye(3))
-    limit = [20.0, 20.0, 20.0]
-    batch = solve_slip(np.array([free]), mobility[None], np.array([limit]), width, np.zeros((1, 3)))
-    one = solve_slip_one(free, mobility.tolist(), limit, width, [0.0, 0.0, 0.0])
-    assert one == pytest.approx(batch[0].tolist(), rel=1e-9, abs=1e-12)
 
 
 @pytest.mark.parametrize("mu", [0.2, 1.5])
