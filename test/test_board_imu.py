@@ -16,6 +16,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from omni_base.drivers import protocol as p
+from omni_base.drivers import protocol_link as link
 from omni_base.drivers.board_imu import BoardImu
 
 GYRO_LSB_NRAD_S = 305433  # 17.50 mdps
@@ -33,15 +34,15 @@ def test_hello_ack_v1_3_and_imu_report_round_trip() -> None:
     assert none.imu_part == 0 and not none.has_imu
     report = p.ImuReport(0x12345678, 1_000_000, -5, 65535, (1, -2, 3), (4, 5, 8196), 2)
     frame = p.encode_message(report, 7)
-    assert len(frame) == p.IMU_REPORT_FRAME_BYTES == 36
+    assert len(frame) == link.IMU_REPORT_FRAME_BYTES == 36
     (decoded,) = p.FrameParser().feed(frame)
     assert p.decode_message(decoded, to_board=False) == report
 
 
 def test_the_link_budget_with_imu_reports() -> None:
     # 115200 Bd: 3 ms without the IMU, 5 ms with its 36-byte reports every 10 ms (firmware/config.h)
-    assert p.min_report_period_ms(115200) == 3
-    assert p.min_report_period_ms(115200, imu=True) == 5
+    assert link.min_report_period_ms(115200) == 3
+    assert link.min_report_period_ms(115200, imu=True) == 5
 
 
 @given(

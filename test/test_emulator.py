@@ -16,6 +16,7 @@ import pytest
 import serial
 
 from omni_base.drivers import protocol as p
+from omni_base.drivers import protocol_link as link
 from omni_base.drivers.emulator import BoardEmulator, EmulatorConfig
 from omni_base.odometry import EncoderConfig
 from omni_base.sim.simulation import PlantConfig
@@ -489,7 +490,7 @@ def test_report_period_is_clamped_to_what_the_baud_rate_carries(tmp_path: Path) 
         host = Host(em)
         try:
             (ack,) = host.of(p.HelloAck, _configure(host, p.Hello(1, 200, 2)))
-            assert ack.report_period_ms == 3 == p.min_report_period_ms(115200)
+            assert ack.report_period_ms == 3 == link.min_report_period_ms(115200)
         finally:
             host.port.close()
 

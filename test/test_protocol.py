@@ -16,6 +16,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from omni_base.drivers import protocol as p
+from omni_base.drivers import protocol_link as link
 
 ROOT = Path(__file__).resolve().parents[1]
 VECTORS = json.loads((ROOT / "test" / "vectors" / "protocol_v1.json").read_text(encoding="utf-8"))
@@ -233,14 +234,14 @@ def test_the_documents_link_budget_table_is_the_budget_functions() -> None:
         1_000_000,
     ]
     for baud, usable, period_ms, rate_hz in (map(int, r) for r in rows):
-        assert usable == round(p.link_bytes_per_s(baud))
-        assert period_ms == p.min_report_period_ms(baud)
-        assert rate_hz == p.max_command_rate_hz(baud)
+        assert usable == round(link.link_bytes_per_s(baud))
+        assert period_ms == link.min_report_period_ms(baud)
+        assert rate_hz == link.max_command_rate_hz(baud)
         # The period fits: reports + the STATUS budget within 90 % of the line.
-        load = p.ENCODER_REPORT_FRAME_BYTES * 1000 / period_ms + 15 * p.STATUS_FRAME_BYTES
-        assert load <= p.link_bytes_per_s(baud)
-    assert p.min_report_period_ms(115200) == 3  # 2 ms needs 14 kB/s: more than 115200 carries
-    assert p.min_report_period_ms(None) == p.MIN_REPORT_PERIOD_MS == 2
+        load = link.ENCODER_REPORT_FRAME_BYTES * 1000 / period_ms + 15 * link.STATUS_FRAME_BYTES
+        assert load <= link.link_bytes_per_s(baud)
+    assert link.min_report_period_ms(115200) == 3  # 2 ms needs 14 kB/s: more than 115200 carries
+    assert link.min_report_period_ms(None) == link.MIN_REPORT_PERIOD_MS == 2
 
 
 def test_decode_refuses_the_wrong_direction_when_asked() -> None:

@@ -32,6 +32,7 @@ from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 
 from omni_base.drivers import protocol as p
+from omni_base.drivers import protocol_link
 from omni_base.kinematics import BaseGeometry, Pose2D
 from omni_base.odometry import EncoderConfig
 from omni_base.sim.simulation import PlantConfig, RealisticPlant
@@ -89,7 +90,7 @@ class EmulatorConfig:
 
     @property
     def min_report_period_ms(self) -> int:
-        return p.min_report_period_ms(self.baudrate)
+        return protocol_link.min_report_period_ms(self.baudrate)
 
 
 @dataclass

@@ -10,38 +10,86 @@ The CRC is CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF, no reflection, no final
 The header version byte is 1 for every v1.x; the minor version (v1.0 … v1.3) is negotiated
 in HELLO: its length says whether the host names one, its last byte which (§4).
 
-This module is pure Python: message dataclasses with ``pack()``/``unpack()`` and a streaming
-:class:`FrameParser` that resynchronizes after garbage, drops a partial frame after the inter-byte
-timeout, counts receive errors by the spec's rules and never raises.
+This module is the protocol's public entry and holds the messages: dataclasses with
+``pack()``/``unpack()``, their type byte, fault bits and board states, and the message codec.
+The frame layer (CRC, :class:`FrameParser`) lives in :mod:`omni_base.drivers.protocol_framing`,
+re-exported here; the link budget is :mod:`omni_base.drivers.protocol_link`.
 """
 
 from __future__ import annotations
 
-import binascii
 import enum
 import math
 import struct
-from collections.abc import Iterator, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import ClassVar, NamedTuple
+from typing import ClassVar
 
-SYNC = b"\xa5\x5a"
-PROTOCOL_VERSION = 1  # the frame header's version byte, the same for every v1.x
+from omni_base.drivers.protocol_framing import (
+    CRC_INIT,
+    CRC_SIZE,
+    HEADER_SIZE,
+    INTER_BYTE_TIMEOUT_S,
+    MAX_PAYLOAD,
+    PROTOCOL_VERSION,
+    SYNC,
+    Frame,
+    FrameParser,
+    ParserStats,
+    ProtocolError,
+    crc16,
+    encode_frame,
+)
+
+__all__ = [  # noqa: RUF022 (grouped by home module)
+    # frame layer (protocol_framing)
+    "CRC_INIT",
+    "CRC_SIZE",
+    "HEADER_SIZE",
+    "INTER_BYTE_TIMEOUT_S",
+    "MAX_PAYLOAD",
+    "PROTOCOL_VERSION",
+    "SYNC",
+    "Frame",
+    "FrameParser",
+    "ParserStats",
+    "ProtocolError",
+    "crc16",
+    "encode_frame",
+    # messages (this module)
+    "GAIN_SCALE",
+    "MESSAGE_CLASSES",
+    "MRAD_PER_RAD",
+    "N_WHEELS",
+    "PROTOCOL_MINOR",
+    "US_PER_S",
+    "BoardState",
+    "EncoderReport",
+    "Fault",
+    "Gains",
+    "Heartbeat",
+    "Hello",
+    "HelloAck",
+    "ImuFlag",
+    "ImuPart",
+    "ImuReport",
+    "Message",
+    "MessageType",
+    "SetGains",
+    "SetWheelVelocities",
+    "Status",
+    "Stop",
+    "decode_message",
+    "encode_message",
+    "rad_s_to_mrad_s",
+]
+
 PROTOCOL_MINOR = 3  # the highest minor version this implementation speaks
-INTER_BYTE_TIMEOUT_S = 0.020  # a partial frame with no byte for this long is dropped (§2)
-HEADER_SIZE = 6  # sync(2) + version + length + type + seq
-CRC_SIZE = 2
-MAX_PAYLOAD = 64
-CRC_INIT = 0xFFFF
 N_WHEELS = 3
 MRAD_PER_RAD = 1000.0
 US_PER_S = 1_000_000
 
 _INT32_MIN, _INT32_MAX = -(2**31), 2**31 - 1
-
-
-class ProtocolError(ValueError):
-    """A message cannot be encoded or a payload does not decode to its message type."""
 
 
 class MessageType(enum.IntEnum):
@@ -85,72 +133,6 @@ class BoardState(enum.IntEnum):
     BOOTED = 0  # powered up, waiting for HELLO
     IDLE = 1  # configured, motors stopped (STOP, watchdog, or zero command)
     RUNNING = 2  # configured, executing a velocity command
-
-
-class Frame(NamedTuple):
-    """One CRC-checked frame as received."""
-
-    msg_type: int
-    seq: int
-    payload: bytes
-
-
-def crc16(data: bytes) -> int:
-    """CRC-16/CCITT-FALSE of ``data``."""
-    return binascii.crc_hqx(data, CRC_INIT)
-
-
-def encode_frame(msg_type: int, seq: int, payload: bytes = b"") -> bytes:
-    """Wrap a payload in a v1 frame."""
-    if len(payload) > MAX_PAYLOAD:
-        raise ProtocolError(f"payload of {len(payload)} bytes exceeds {MAX_PAYLOAD}")
-    if not 0 <= msg_type <= 0xFF:
-        raise ProtocolError(f"message type {msg_type} is not a byte")
-    body = struct.pack("<BBBB", PROTOCOL_VERSION, len(payload), msg_type, seq & 0xFF) + payload
-    return SYNC + body + struct.pack("<H", crc16(body))
-
-
-# Link budget (§1): frame sizes on the wire, the STATUS rate a board sends (10/s periodic + 5/s
-# in reply to the host's heartbeats) and the share of the line a direction may fill.
-ENCODER_REPORT_FRAME_BYTES = HEADER_SIZE + 20 + CRC_SIZE
-STATUS_FRAME_BYTES = HEADER_SIZE + 26 + CRC_SIZE
-IMU_REPORT_FRAME_BYTES = HEADER_SIZE + 28 + CRC_SIZE
-IMU_REPORTS_PER_S = 100  # v1.3: one IMU_REPORT every IMU_PERIOD_MS when the board has the part
-IMU_PERIOD_MS = 10
-SET_WHEEL_VELOCITIES_FRAME_BYTES = HEADER_SIZE + 12 + CRC_SIZE
-HEARTBEAT_FRAME_BYTES = HEADER_SIZE + 4 + CRC_SIZE
-BUDGET_STATUS_PER_S = 15
-BUDGET_HEARTBEATS_PER_S = 5
-LINK_UTILISATION = 0.9
-BITS_PER_BYTE_8N1 = 10
-MIN_REPORT_PERIOD_MS = 2
-
-
-def link_bytes_per_s(baudrate: int) -> float:
-    """Usable bytes/s of one direction at ``baudrate`` 8N1 (``LINK_UTILISATION`` of the line)."""
-    return LINK_UTILISATION * baudrate / BITS_PER_BYTE_8N1
-
-
-def min_report_period_ms(baudrate: int | None, imu: bool = False) -> int:
-    """The shortest report period (whole ms) whose board → host traffic fits ``baudrate`` 8N1;
-    None is a USB CDC-ACM board, limited only by ``MIN_REPORT_PERIOD_MS``. The board clamps
-    the period asked for in HELLO to this; ``imu``: with the v1.3 IMU reports beside (a board
-    with the part, minor 3 in effect)."""
-    if baudrate is None:
-        return MIN_REPORT_PERIOD_MS
-    spare = link_bytes_per_s(baudrate) - BUDGET_STATUS_PER_S * STATUS_FRAME_BYTES
-    if imu:
-        spare -= IMU_REPORTS_PER_S * IMU_REPORT_FRAME_BYTES
-    if spare <= ENCODER_REPORT_FRAME_BYTES * 1000 / 100:
-        raise ProtocolError(f"{baudrate} baud cannot carry reports every 100 ms")
-    return max(MIN_REPORT_PERIOD_MS, math.ceil(ENCODER_REPORT_FRAME_BYTES * 1000 / spare))
-
-
-def max_command_rate_hz(baudrate: int) -> int:
-    """The highest SET_WHEEL_VELOCITIES rate (whole Hz) that fits host → board at ``baudrate``
-    8N1 next to the heartbeats."""
-    spare = link_bytes_per_s(baudrate) - BUDGET_HEARTBEATS_PER_S * HEARTBEAT_FRAME_BYTES
-    return math.floor(spare / SET_WHEEL_VELOCITIES_FRAME_BYTES)
 
 
 def rad_s_to_mrad_s(speed_rad_s: float) -> int:
@@ -592,153 +574,3 @@ def decode_message(frame: Frame, to_board: bool | None = None) -> Message:
 def encode_message(message: Message, seq: int) -> bytes:
     """A message as one complete frame."""
     return encode_frame(message.TYPE, seq, message.pack())
-
-
-# --- receiving --------------------------------------------------------------------------------
-@dataclass
-class ParserStats:
-    """Counters for diagnostics (frame error rate) — monotonically increasing.
-
-    ``errors`` is the receive-error count of §2: one per rejected sync candidate (bad header or
-    CRC), one per partial frame dropped by the inter-byte timeout, and one per run of bytes
-    skipped while hunting for sync (bytes skipped just after a rejected candidate belong to that
-    rejection and are not counted again). Type and payload-length errors are the decoder's to
-    count: the parser only frames.
-    """
-
-    frames: int = 0
-    crc_errors: int = 0
-    bad_headers: int = 0  # wrong version or impossible length after a sync pattern
-    timeouts: int = 0  # partial frames dropped after INTER_BYTE_TIMEOUT_S without a byte
-    skipped_runs: int = 0  # runs of bytes skipped while hunting for sync
-    discarded_bytes: int = 0  # bytes skipped while hunting for sync
-
-    @property
-    def errors(self) -> int:
-        return self.crc_errors + self.bad_headers + self.timeouts + self.skipped_runs
-
-
-class FrameParser:
-    """Streaming frame decoder: ``feed(chunk, now_s) -> list[Frame]``.
-
-    Never raises on any input, never returns a frame whose CRC fails. After a bad header or CRC it
-    resumes the search one byte after the rejected sync pattern, so a real frame that starts inside
-    garbage (or inside a corrupted frame) is still found. A partial frame that has seen no byte for
-    ``inter_byte_timeout_s`` is dropped the same way (``expire``), so a truncated frame or a
-    corrupted length never holds the frames behind it for long, and a final one not forever.
-    """
-
-    def __init__(
-        self, max_buffer: int = 4096, inter_byte_timeout_s: float = INTER_BYTE_TIMEOUT_S
-    ) -> None:
-        self._buffer = bytearray()
-        self._max_buffer = max(max_buffer, HEADER_SIZE + MAX_PAYLOAD + CRC_SIZE)
-        self._timeout_s = inter_byte_timeout_s
-        self._last_byte_s: float | None = None
-        # True while skipped bytes belong to an error already counted (a rejected candidate or a
-        # run already counted); a good frame ends it.
-        self._in_error = False
-        self.stats = ParserStats()
-
-    @property
-    def holding(self) -> int:
-        """Bytes held: a partial frame (or a lone 0xA5) waiting for the rest."""
-        return len(self._buffer)
-
-    def reset(self) -> None:
-        """Forget any partial frame (e.g. after reconnecting); statistics are kept."""
-        self._buffer.clear()
-        self._last_byte_s = None
-        self._in_error = False
-
-    def feed(self, data: bytes, now_s: float | None = None, *, expire: bool = True) -> list[Frame]:
-        """Frames completed by ``data``, which arrived at ``now_s``.
-
-        With a time, a held partial frame whose last byte is ``inter_byte_timeout_s`` or more
-        older is dropped first (``expire=False`` skips that: for a receiver whose read time is
-        not the bytes' arrival time, see ``expire``). Without a time there is no timeout.
-        """
-        return list(self.iter_feed(data, now_s, expire=expire))
-
-    def iter_feed(
-        self, data: bytes, now_s: float | None = None, *, expire: bool = True
-    ) -> Iterator[Frame]:
-        """``feed`` as a generator: ``stats`` at each frame counts exactly the errors before it
-        in the stream (a board flags them before it answers that frame). Consume it fully."""
-        if expire and now_s is not None:
-            yield from self._expire(now_s)
-        if data:
-            if now_s is not None:
-                self._last_byte_s = now_s
-            self._buffer.extend(data)
-            yield from self._scan(0)
-
-    def expire(self, now_s: float) -> list[Frame]:
-        """Apply the inter-byte timeout at ``now_s``: drop a stale partial frame, resume the
-        search at the byte after its 0xA5, and return any frames found behind it.
-
-        A host that polls its port calls this only after a read returned nothing: bytes it read
-        together may have arrived far apart, but nothing arriving since its last read is a real
-        silence of at least ``now_s`` − that read's time.
-        """
-        return list(self._expire(now_s))
-
-    def _expire(self, now_s: float) -> Iterator[Frame]:
-        last = self._last_byte_s
-        # 1 µs of slack: times summed from float ticks land a hair short of the timeout.
-        while self._buffer and last is not None and now_s - last >= self._timeout_s - 1e-6:
-            if len(self._buffer) >= 2:  # a partial frame (the buffer starts at its sync)
-                self.stats.timeouts += 1
-                self._in_error = True
-                yield from self._scan(1)
-            else:  # a lone 0xA5 that was never followed by 0x5A
-                self._skipped(1)
-                self._buffer.clear()
-
-    def _skipped(self, n: int) -> None:
-        if n <= 0:
-            return
-        self.stats.discarded_bytes += n
-        if not self._in_error:
-            self.stats.skipped_runs += 1
-            self._in_error = True
-
-    def _scan(self, start: int) -> Iterator[Frame]:
-        buf = self._buffer
-        stats = self.stats
-        while True:
-            idx = buf.find(SYNC, start)
-            if idx < 0:
-                # Keep a trailing 0xA5: it may be the first half of the next sync.
-                keep = 1 if len(buf) > start and buf[-1] == SYNC[0] else 0
-                self._skipped(len(buf) - start - keep)
-                del buf[: len(buf) - keep]
-                break
-            self._skipped(idx - start)
-            if len(buf) - idx < HEADER_SIZE:
-                del buf[:idx]
-                break
-            version, length = buf[idx + 2], buf[idx + 3]
-            if version != PROTOCOL_VERSION or length > MAX_PAYLOAD:
-                stats.bad_headers += 1
-                self._in_error = True
-                start = idx + 1
-                continue
-            end = idx + HEADER_SIZE + length + CRC_SIZE
-            if len(buf) < end:
-                del buf[:idx]
-                break
-            body = bytes(buf[idx + 2 : end - CRC_SIZE])
-            received_crc = buf[end - 2] | (buf[end - 1] << 8)
-            if crc16(body) != received_crc:
-                stats.crc_errors += 1
-                self._in_error = True
-                start = idx + 1
-                continue
-            stats.frames += 1
-            self._in_error = False
-            start = end
-            yield Frame(body[2], body[3], body[4:])
-        if len(buf) > self._max_buffer:  # unreachable with MAX_PAYLOAD, kept as a guard
-            self._skipped(len(buf))
-            buf.clear()
