@@ -44,7 +44,8 @@ from omni_base.drivers.firmware_files import (
     locate_firmware_variant,
     profile_by_function,
 )
-from omni_base.drivers.serial_backend import SerialBackend, SerialConfig
+from omni_base.drivers.serial_backend import SerialBackend
+from omni_base.drivers.serial_config import SerialConfig
 from omni_base.drivers.simavr_harness import SimavrBoard
 from omni_base.drivers.twin_plant import DEFAULT_PLANT_STEP_US, TwinPlant
 from omni_base.kinematics import BaseGeometry

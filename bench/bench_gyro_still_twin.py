@@ -27,7 +27,8 @@ from pathlib import Path
 
 from omni_base.drivers.base_driver import BaseDriver
 from omni_base.drivers.firmware_files import SimavrUnavailableError
-from omni_base.drivers.serial_backend import SerialBackend, SerialConfig
+from omni_base.drivers.serial_backend import SerialBackend
+from omni_base.drivers.serial_config import SerialConfig
 from omni_base.drivers.simavr_harness import SimavrBoard
 from omni_base.gyro_odometry import GYRO, GyroOdometry, GyroOdometryConfig
 from omni_base.kinematics import BaseGeometry

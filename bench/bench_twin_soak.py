@@ -34,7 +34,8 @@ from omni_base.drivers import protocol as p
 from omni_base.drivers.backend import LinkState
 from omni_base.drivers.base_driver import BaseDriver
 from omni_base.drivers.firmware_files import US_PER_S, SimavrUnavailableError
-from omni_base.drivers.serial_backend import SerialBackend, SerialConfig
+from omni_base.drivers.serial_backend import SerialBackend
+from omni_base.drivers.serial_config import SerialConfig
 from omni_base.drivers.simavr_harness import SimavrBoard
 from omni_base.kinematics import BaseGeometry
 from omni_base.sim.dynamics import DynamicPlantConfig, tuned_velocity_gains

@@ -78,7 +78,8 @@ def _simavr_or_skip() -> None:
 def _drive(tmp_path: Path, imu: bool, spin_rad_s: float, seconds: float, offset_rad_s: float):
     """The firmware in simavr with (or without) the part; the host spins the base in place."""
     from omni_base.drivers.base_driver import BaseDriver
-    from omni_base.drivers.serial_backend import SerialBackend, SerialConfig
+    from omni_base.drivers.serial_backend import SerialBackend
+    from omni_base.drivers.serial_config import SerialConfig
     from omni_base.drivers.simavr_harness import SimavrBoard
     from omni_base.kinematics import BaseGeometry
 
@@ -149,7 +150,8 @@ def test_with_the_twin_the_gyro_follows_the_model_s_own_body(tmp_path: Path) -> 
     heading is read when the host receives each sample, up to a 5 ms poll after it: 5 mrad at
     1 rad/s at each end)."""
     _simavr_or_skip()
-    from omni_base.drivers.serial_backend import SerialBackend, SerialConfig
+    from omni_base.drivers.serial_backend import SerialBackend
+    from omni_base.drivers.serial_config import SerialConfig
     from omni_base.drivers.simavr_harness import SimavrBoard
     from omni_base.kinematics import BaseGeometry
 
@@ -191,7 +193,8 @@ def test_the_driver_s_gyro_heading_comes_from_the_board_s_integrated_yaw(tmp_pat
     node publishes as sensor_msgs/Imu are all taken (none rejected)."""
     _simavr_or_skip()
     from omni_base.drivers.base_driver import BaseDriver, DriverConfig
-    from omni_base.drivers.serial_backend import SerialBackend, SerialConfig
+    from omni_base.drivers.serial_backend import SerialBackend
+    from omni_base.drivers.serial_config import SerialConfig
     from omni_base.drivers.simavr_harness import SimavrBoard
     from omni_base.gyro_odometry import GYRO, GyroOdometryConfig
     from omni_base.kinematics import BaseGeometry

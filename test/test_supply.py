@@ -16,7 +16,8 @@ from test_serial_driver import _OPEN_LOOPS, GEOMETRY, Loop, _close_loops, make_l
 from omni_base.drivers import protocol as p
 from omni_base.drivers.base_driver import WARN, BaseDriver
 from omni_base.drivers.firmware_files import SimavrUnavailableError, locate_firmware_variant
-from omni_base.drivers.serial_backend import SerialBackend, SerialConfig
+from omni_base.drivers.serial_backend import SerialBackend
+from omni_base.drivers.serial_config import SerialConfig
 from omni_base.drivers.simavr_harness import SimavrBoard
 from omni_base.nodes.plumbing import conversions as cv
 from omni_base.sim.battery import Battery, BatteryConfig

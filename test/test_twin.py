@@ -406,7 +406,8 @@ def test_a_wheel_stalled_during_a_goal_raises_stall_in_the_documented_time_and_t
     _simavr_or_skip()
     from omni_base.control import ControllerConfig, PoseController
     from omni_base.drivers.base_driver import WARN, BaseDriver
-    from omni_base.drivers.serial_backend import SerialBackend, SerialConfig
+    from omni_base.drivers.serial_backend import SerialBackend
+    from omni_base.drivers.serial_config import SerialConfig
     from omni_base.kinematics import Pose2D
     from omni_base.sim.dynamics import tuned_velocity_gains
 

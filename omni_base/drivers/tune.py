@@ -47,7 +47,8 @@ from dataclasses import dataclass, field
 
 from omni_base.drivers import protocol as p
 from omni_base.drivers.backend import LinkState
-from omni_base.drivers.serial_backend import SerialBackend, SerialConfig
+from omni_base.drivers.serial_backend import SerialBackend
+from omni_base.drivers.serial_config import SerialConfig
 from omni_base.drivers.tune_params import (
     DEFAULT_CONTROLLER_KP,
     DEFAULT_MAX_WHEEL_SPEED_RAD_S,

@@ -21,7 +21,8 @@ import numpy as np
 from omni_base.angles import wrap_angles
 from omni_base.control import ControllerConfig, PoseController
 from omni_base.drivers.base_driver import BaseDriver, DriverConfig
-from omni_base.drivers.serial_backend import SerialBackend, SerialConfig
+from omni_base.drivers.serial_backend import SerialBackend
+from omni_base.drivers.serial_config import SerialConfig
 from omni_base.drivers.simavr_harness import SimavrBoard
 from omni_base.drivers.tune_params import DEFAULT_MAX_WHEEL_SPEED_RAD_S
 from omni_base.kinematics import BaseGeometry, Pose2D

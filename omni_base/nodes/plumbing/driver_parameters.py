@@ -13,7 +13,7 @@ from typing import Any
 
 from omni_base.drivers.base_driver import DriverConfig
 from omni_base.drivers.daq_backend import DaqConfig, DaqConfigError
-from omni_base.drivers.serial_backend import SerialConfig
+from omni_base.drivers.serial_config import SerialConfig
 from omni_base.nodes.plumbing.heading_parameters import HEADING_PARAMS
 from omni_base.nodes.plumbing.parameter_spec import (
     ODOMETRY_OUTPUT_PARAMS,
