@@ -15,7 +15,8 @@ from pathlib import Path
 import pytest
 
 from omni_base.drivers import board_check as cli
-from omni_base.drivers.emulator import BoardEmulator, EmulatorConfig
+from omni_base.drivers.emulator_board import BoardEmulator
+from omni_base.drivers.emulator_config import EmulatorConfig
 from omni_base.drivers.serial_backend import SerialBackend
 from omni_base.drivers.wiring_check import CheckConfig, CheckReport, Rim, WheelFinding, run_check
 from omni_base.kinematics import BaseGeometry

@@ -29,8 +29,11 @@ import pytest
 from omni_base.drivers import protocol as p
 from omni_base.drivers.backend import LinkState
 from omni_base.drivers.base_driver import BaseDriver, DriverConfig
-from omni_base.drivers.emulator import BoardEmulator, EmulatorConfig
-from omni_base.drivers.serial_backend import BoardClock, SerialBackend, SerialConfig
+from omni_base.drivers.board_clock import BoardClock
+from omni_base.drivers.emulator_board import BoardEmulator
+from omni_base.drivers.emulator_config import EmulatorConfig
+from omni_base.drivers.serial_backend import SerialBackend
+from omni_base.drivers.serial_config import SerialConfig
 from omni_base.kinematics import BaseGeometry
 from omni_base.odometry import EncoderConfig, OdometryEstimate, WheelOdometry
 from omni_base.sim.simulation import PlantConfig

@@ -7,7 +7,7 @@ from typing import Any
 
 from rclpy_support import spin_for, spin_until
 
-from omni_base.drivers.emulator import BoardEmulator
+from omni_base.drivers.emulator_board import BoardEmulator
 
 
 def test_driver_node_drives_the_emulated_board(rclpy: Any, tmp_path: Path) -> None:

@@ -17,7 +17,8 @@ import serial
 
 from omni_base.drivers import protocol as p
 from omni_base.drivers import protocol_link as link
-from omni_base.drivers.emulator import BoardEmulator, EmulatorConfig
+from omni_base.drivers.emulator_board import BoardEmulator
+from omni_base.drivers.emulator_config import EmulatorConfig
 from omni_base.odometry import EncoderConfig
 from omni_base.sim.simulation import PlantConfig
 

@@ -23,7 +23,7 @@ from pathlib import Path
 import pytest
 
 from omni_base.drivers import protocol as p
-from omni_base.drivers.emulator import BoardEmulator
+from omni_base.drivers.emulator_board import BoardEmulator
 from omni_base.nodes.plumbing import entry
 
 ROOT = Path(__file__).resolve().parents[1]

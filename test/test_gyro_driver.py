@@ -13,8 +13,10 @@ import pytest
 from omni_base.angles import wrap_angle
 from omni_base.drivers.backend import ImuSource
 from omni_base.drivers.base_driver import BaseDriver, DriverConfig
-from omni_base.drivers.emulator import BoardEmulator, EmulatorConfig
-from omni_base.drivers.serial_backend import SerialBackend, SerialConfig
+from omni_base.drivers.emulator_board import BoardEmulator
+from omni_base.drivers.emulator_config import EmulatorConfig
+from omni_base.drivers.serial_backend import SerialBackend
+from omni_base.drivers.serial_config import SerialConfig
 from omni_base.gyro import ImuSample
 from omni_base.gyro_odometry import GYRO, WHEELS, GyroOdometryConfig
 from omni_base.kinematics import BaseGeometry

@@ -26,9 +26,11 @@ import pytest
 from omni_base.drivers import protocol as p
 from omni_base.drivers.backend import LinkState
 from omni_base.drivers.base_driver import ERROR, OK, WARN, BaseDriver, DriverConfig
-from omni_base.drivers.emulator import BoardEmulator, ByteFaults, EmulatorConfig
+from omni_base.drivers.emulator_board import BoardEmulator
+from omni_base.drivers.emulator_config import ByteFaults, EmulatorConfig
 from omni_base.drivers.firmware_files import SimavrUnavailableError, locate_firmware, locate_harness
-from omni_base.drivers.serial_backend import SerialBackend, SerialConfig
+from omni_base.drivers.serial_backend import SerialBackend
+from omni_base.drivers.serial_config import SerialConfig
 from omni_base.drivers.simavr_harness import SimavrBoard
 from omni_base.kinematics import BaseGeometry, Pose2D
 from omni_base.odometry import EncoderConfig

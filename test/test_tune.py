@@ -13,8 +13,10 @@ import pytest
 import yaml
 
 from omni_base.drivers import tune, tune_params, tune_steps
-from omni_base.drivers.emulator import BoardEmulator, EmulatorConfig
-from omni_base.drivers.serial_backend import SerialBackend, SerialConfig
+from omni_base.drivers.emulator_board import BoardEmulator
+from omni_base.drivers.emulator_config import EmulatorConfig
+from omni_base.drivers.serial_backend import SerialBackend
+from omni_base.drivers.serial_config import SerialConfig
 from omni_base.kinematics import BaseGeometry
 from omni_base.odometry import EncoderConfig
 from omni_base.velocity_loop import VelocityLoopGains

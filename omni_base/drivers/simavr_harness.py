@@ -19,7 +19,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from omni_base.drivers import protocol as p
-from omni_base.drivers.emulator import ByteFaults
+from omni_base.drivers.emulator_config import ByteFaults
 from omni_base.drivers.firmware_files import (
     COUNTS_SYMBOL,
     DIAG_FORMAT,

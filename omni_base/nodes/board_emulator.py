@@ -15,7 +15,8 @@ from typing import Any
 from rclpy.node import Node
 from std_srvs.srv import SetBool, Trigger
 
-from omni_base.drivers.emulator import BoardEmulator, ByteFaults, EmulatorConfig
+from omni_base.drivers.emulator_board import BoardEmulator
+from omni_base.drivers.emulator_config import ByteFaults, EmulatorConfig
 from omni_base.nodes.plumbing.parameter_spec import (
     SHARED_PARAMS,
     ParamSpec,
