@@ -9,6 +9,9 @@ than ``_MAX_QUEUED_BYTES`` already waiting, is dropped and counted, and output b
 → link lost → back-off → reconnect. The handshake asks for v1.3 (6-byte HELLO, minor 3; an older
 board answers its own minor) and falls back to v1.0 when the board answers in v1.0 or not at all
 (§9). A v1.3 board with an IMU sends IMU_REPORT: ``poll_imu`` hands its samples to ``BaseDriver``.
+What the board says (decoding, reboot detection, the handshake's checks, the gains exchange) is
+:class:`~omni_base.drivers.serial_session.BoardSession`'s, a mixin of this class; the
+configuration is :mod:`omni_base.drivers.serial_config`.
 """
 
 from __future__ import annotations
