@@ -16,6 +16,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from omni_base.drivers import protocol as p
+from omni_base.drivers import protocol_link as link
 from omni_base.drivers.board_imu import BoardImu
 
 GYRO_LSB_NRAD_S = 305433  # 17.50 mdps
@@ -33,15 +34,15 @@ def test_hello_ack_v1_3_and_imu_report_round_trip() -> None:
     assert none.imu_part == 0 and not none.has_imu
     report = p.ImuReport(0x12345678, 1_000_000, -5, 65535, (1, -2, 3), (4, 5, 8196), 2)
     frame = p.encode_message(report, 7)
-    assert len(frame) == p.IMU_REPORT_FRAME_BYTES == 36
+    assert len(frame) == link.IMU_REPORT_FRAME_BYTES == 36
     (decoded,) = p.FrameParser().feed(frame)
     assert p.decode_message(decoded, to_board=False) == report
 
 
 def test_the_link_budget_with_imu_reports() -> None:
     # 115200 Bd: 3 ms without the IMU, 5 ms with its 36-byte reports every 10 ms (firmware/config.h)
-    assert p.min_report_period_ms(115200) == 3
-    assert p.min_report_period_ms(115200, imu=True) == 5
+    assert link.min_report_period_ms(115200) == 3
+    assert link.min_report_period_ms(115200, imu=True) == 5
 
 
 @given(
@@ -77,7 +78,8 @@ def _simavr_or_skip() -> None:
 def _drive(tmp_path: Path, imu: bool, spin_rad_s: float, seconds: float, offset_rad_s: float):
     """The firmware in simavr with (or without) the part; the host spins the base in place."""
     from omni_base.drivers.base_driver import BaseDriver
-    from omni_base.drivers.serial_backend import SerialBackend, SerialConfig
+    from omni_base.drivers.serial_backend import SerialBackend
+    from omni_base.drivers.serial_config import SerialConfig
     from omni_base.drivers.simavr_harness import SimavrBoard
     from omni_base.kinematics import BaseGeometry
 
@@ -148,7 +150,8 @@ def test_with_the_twin_the_gyro_follows_the_model_s_own_body(tmp_path: Path) -> 
     heading is read when the host receives each sample, up to a 5 ms poll after it: 5 mrad at
     1 rad/s at each end)."""
     _simavr_or_skip()
-    from omni_base.drivers.serial_backend import SerialBackend, SerialConfig
+    from omni_base.drivers.serial_backend import SerialBackend
+    from omni_base.drivers.serial_config import SerialConfig
     from omni_base.drivers.simavr_harness import SimavrBoard
     from omni_base.kinematics import BaseGeometry
 
@@ -190,7 +193,8 @@ def test_the_driver_s_gyro_heading_comes_from_the_board_s_integrated_yaw(tmp_pat
     node publishes as sensor_msgs/Imu are all taken (none rejected)."""
     _simavr_or_skip()
     from omni_base.drivers.base_driver import BaseDriver, DriverConfig
-    from omni_base.drivers.serial_backend import SerialBackend, SerialConfig
+    from omni_base.drivers.serial_backend import SerialBackend
+    from omni_base.drivers.serial_config import SerialConfig
     from omni_base.drivers.simavr_harness import SimavrBoard
     from omni_base.gyro_odometry import GYRO, GyroOdometryConfig
     from omni_base.kinematics import BaseGeometry
