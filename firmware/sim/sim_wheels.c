@@ -79,6 +79,20 @@ static double next_exit(const wheel_t *wh, double t0, double t1)
     return -1.0;
 }
 
+/* The encoder's A and B levels at its edge count: pos & 3 = 0,1,2,3 -> (A,B) = 00,10,11,01
+ * (counting up = A leads B), swapped for an encoder wired the wrong way round. */
+static void quadrature_levels(const wheel_t *wh, int *a, int *b)
+{
+    int st = (int)(wh->pos & 3);
+    *a = (st == 1 || st == 2);
+    *b = (st >= 2);
+    if (wh->swap_encoder) {
+        int t = *a;
+        *a = *b;
+        *b = t;
+    }
+}
+
 static void update_ext_pull(wheel_t *wh)
 {
     /* The encoder drives its pins: make that the port's external level too, so a firmware write
@@ -88,13 +102,8 @@ static void update_ext_pull(wheel_t *wh)
         wheel_t *o = &wheels[i];
         if (o->enc_port != wh->enc_port)
             continue;
-        int st = (int)(o->pos & 3);
-        int a = (st == 1 || st == 2), b = (st >= 2);
-        if (o->swap_encoder) {
-            int t = a;
-            a = b;
-            b = t;
-        }
+        int a, b;
+        quadrature_levels(o, &a, &b);
         mask |= (1 << o->pin_a) | (1 << o->pin_b);
         value |= (a << o->pin_a) | (b << o->pin_b);
     }
@@ -104,14 +113,8 @@ static void update_ext_pull(wheel_t *wh)
 
 void wheel_drive_pins(wheel_t *wh, bool force)
 {
-    /* quadrature: pos & 3 = 0,1,2,3 -> (A,B) = 00,10,11,01; counting up = A leads B */
-    int st = (int)(wh->pos & 3);
-    int a = (st == 1 || st == 2), b = (st >= 2);
-    if (wh->swap_encoder) {
-        int t = a;
-        a = b;
-        b = t;
-    }
+    int a, b;
+    quadrature_levels(wh, &a, &b);
     update_ext_pull(wh);
     if (force || wh->irq_a->value != (uint32_t)a)
         avr_raise_irq(wh->irq_a, a);
