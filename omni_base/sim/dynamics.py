@@ -42,14 +42,13 @@ from omni_base.sim.dynamic_config import (  # (its users may import the config f
     DynamicPlantConfig,
     wheel_label,
 )
-from omni_base.sim.stiction import stick_events
+from omni_base.sim.stiction import MAX_STICK_ITERATIONS, stick_events
 from omni_base.sim.traction import SlipContact, slip_substep
 from omni_base.sim.traction_scalar import ScalarSlipSubstep
 from omni_base.velocity_loop import VelocityLoopGains, WheelVelocityLoop
 
 _ORIGIN = Pose2D(0.0, 0.0, 0.0)
 NS_PER_S = 1_000_000_000
-_MAX_STICK_ITERATIONS = 5
 WIRE_SPEED_STEP_RAD_S = 1e-3  # the board receives int32 mrad/s (docs/serial-protocol.md)
 
 
@@ -396,7 +395,7 @@ class DynamicsCore:
         eye = np.eye(n, dtype=bool)
         friction_sign = np.sign(w)
         rhs = np.zeros((runs, 3 + n))
-        for _ in range(_MAX_STICK_ITERATIONS):
+        for _ in range(MAX_STICK_ITERATIONS):
             free = ~stuck
             coulomb = np.where(free, self._coulomb * friction_sign, 0.0)
             rhs[:, :3] = base_rhs + h * np.einsum("bij,bj->bi", self.GT, torque - coulomb)

@@ -7,6 +7,9 @@ from __future__ import annotations
 
 import numpy as np
 
+# Stick/slip passes per substep: each solve re-run with the stuck set its events changed.
+MAX_STICK_ITERATIONS = 5
+
 
 def stick_events(
     stuck: np.ndarray,

@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from omni_base.sim.stiction import stick_events
+from omni_base.sim.stiction import MAX_STICK_ITERATIONS, stick_events
 
 GRAVITY_M_S2 = 9.80665
 _NEWTON_ITERATIONS = 40
@@ -153,7 +153,7 @@ def slip_substep(core: Any, h: float) -> None:  # a DynamicsCore (it imports thi
     b = np.zeros((runs, m))
     b[:, :3] = np.einsum("bij,bj->bi", core.body_mass - half * coriolis, v)
     friction_sign = np.sign(w)
-    for _ in range(5):
+    for _ in range(MAX_STICK_ITERATIONS):
         free = ~stuck
         coulomb = np.where(free, core.coulomb * friction_sign, 0.0)
         b[:, 3 : 3 + n] = (inertia - half * damping) * w + h * (torque - coulomb)

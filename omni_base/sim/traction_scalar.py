@@ -16,15 +16,13 @@ from typing import Any
 
 import numpy as np
 
-from omni_base.sim.stiction import stick_events_one
+from omni_base.sim.stiction import MAX_STICK_ITERATIONS, stick_events_one
 from omni_base.sim.traction import (
     _BACKTRACKS,
     _HELD_SLIP,
     _NEWTON_ITERATIONS,
     _SLIP_TOLERANCE_M_S,
 )
-
-_STICK_ITERATIONS = 5  # as the batch substep's
 
 
 def _dot3(a: list[float] | tuple[float, ...], b: list[float] | tuple[float, ...]) -> float:
@@ -161,7 +159,7 @@ class ScalarSlipSubstep:
         contact_free = [_dot3(r, v_free) for r in rows]
         friction_sign = [_sign(x) for x in w]
         guess = contact.slip_m_s[0].tolist()
-        for _ in range(_STICK_ITERATIONS):
+        for _ in range(MAX_STICK_ITERATIONS):
             wheel_rhs = [
                 wheel_known[i]
                 + h * (torque[i] - (0.0 if stuck[i] else self.coulomb[i] * friction_sign[i]))
