@@ -32,8 +32,10 @@ printed with and without the offset estimate (and with the heading held while st
 A third estimator, the same gyro with its scale error calibrated out (``gyro_scale_correction``
 = 1/1.003), is printed beside them (the controller is never fed it). Printed per run and
 estimator: heading error (estimate − truth) at the end and its largest
-|value|, position error |estimate − truth| at the end, and where the base really ended against
-the reference's end, and the ratios wheels/gyro of the heading and position errors. Takes ~10
+|value|, position error |estimate − truth| at the end and its rms over the run, and where the
+base really ended against the reference's end, and the ratios wheels/gyro of the heading and
+position errors. The gyro estimators bridge translation slips with the accelerometer
+(``omni_base.accel_bridge``); the part has a zero-g offset, learnt while the base stands. Takes ~10
 min of CPU with ``--injected`` (the rigid plant: ~0.35 s per simulated s), ~20 min with the
 model's slip (~1 s per simulated s); standing still runs on the rigid plant (nothing slips).
 
@@ -112,6 +114,7 @@ class Result:
     heading_end_deg: float
     heading_max_deg: float
     position_end_m: float
+    position_rms_m: float
     true_end_vs_reference_m: float
 
 
@@ -141,13 +144,14 @@ def run(
     dt = 1.0 / RATE_HZ
     imu.sample(0.0, plant.pose)
     worst = {WHEELS: 0.0, GYRO: 0.0, CALIBRATED: 0.0}
+    squares = {WHEELS: 0.0, GYRO: 0.0, CALIBRATED: 0.0}
     kinds = {SPIN: 0, SKID: 0}
     command = (0.0, 0.0, 0.0)
     for k in range(round((SETTLE_S + duration_s) * RATE_HZ) + 1):
         t = k * dt
         if k:
             plant.step(command, dt)
-            sample = imu.sample(t, plant.pose)
+            sample = imu.sample(t, plant.pose, plant.body_twist)
             aided.add_imu(sample)
             calibrated.add_imu(sample)
         counts = plant.encoder_counts if encoders is None else encoders.counts(t, dt)
@@ -164,17 +168,20 @@ def run(
         truth = plant.pose
         for name, pose in poses.items():
             worst[name] = max(worst[name], abs(wrap_angle(pose.theta - truth.theta)))
+            squares[name] += (pose.x - truth.x) ** 2 + (pose.y - truth.y) ** 2
         if t >= SETTLE_S - 1e-9:  # the path's clock starts when the base has stood SETTLE_S
             out = controller.step(poses[control_on], t - SETTLE_S, dt)
             command = tuple(out.wheel_speeds_rad_s)
     truth = plant.pose
     reference = trajectory.sample(duration_s).pose
     out = {}
+    steps = round((SETTLE_S + duration_s) * RATE_HZ) + 1
     for name, pose in poses.items():
         out[name] = Result(
             math.degrees(wrap_angle(pose.theta - truth.theta)),
             math.degrees(worst[name]),
             math.hypot(pose.x - truth.x, pose.y - truth.y),
+            math.sqrt(squares[name] / steps),
             math.hypot(truth.x - reference.x, truth.y - reference.y),
         )
     out["bursts_s"] = 0.0 if encoders is None else encoders.burst_s
@@ -202,7 +209,7 @@ def print_run(title: str, trajectory: Trajectory, duration_s: float, injected: b
     print(f"\n{title} ({duration_s:.0f} s)")
     print(
         f"  {'controller on':<14} {'estimator':<22} {'heading end':>12} {'|heading| max':>14} "
-        f"{'position end':>13} {'true end vs ref':>16}"
+        f"{'position end':>13} {'(rms)':>9} {'true end vs ref':>16}"
     )
     for control_on in (WHEELS, GYRO):
         start = time.process_time()
@@ -212,6 +219,7 @@ def print_run(title: str, trajectory: Trajectory, duration_s: float, injected: b
             print(
                 f"  {control_on:<14} {name:<22} {r.heading_end_deg:>10.2f} ° "
                 f"{r.heading_max_deg:>12.2f} ° {100 * r.position_end_m:>10.1f} cm "
+                f"{100 * r.position_rms_m:>6.1f} cm "
                 f"{100 * r.true_end_vs_reference_m:>13.1f} cm"
             )
         made = (
@@ -223,7 +231,8 @@ def print_run(title: str, trajectory: Trajectory, duration_s: float, injected: b
         print(
             f"  ({made}; episodes detected: {out['kinds'][SPIN]} spin, {out['kinds'][SKID]} "
             f"skid; gyro/wheels: heading error {_ratio(w.heading_end_deg, gy.heading_end_deg)}"
-            f" smaller, position {_ratio(w.position_end_m, gy.position_end_m)}; "
+            f" smaller, position {_ratio(w.position_end_m, gy.position_end_m)} (rms "
+            f"{_ratio(w.position_rms_m, gy.position_rms_m)}); "
             f"{time.process_time() - start:.0f} s CPU)"
         )
 

@@ -49,6 +49,7 @@ import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
+from omni_base.accel_bridge import AccelBridge, AccelBridgeConfig
 from omni_base.angles import wrap_angle
 from omni_base.gyro import GyroIntegrator, GyroReading, GyroSpec, ImuSample
 from omni_base.kinematics import BaseGeometry, Pose2D, Velocity2D, integrate_body_twist
@@ -58,6 +59,7 @@ from omni_base.slip import SlipDetector, SlipEpisode
 WHEELS, GYRO = "wheels", "gyro"
 HEADING_SOURCES = (WHEELS, GYRO)
 DEFAULT_GYRO = GyroSpec()
+DEFAULT_ACCEL_BRIDGE = AccelBridgeConfig()
 _ORIGIN = Pose2D(0.0, 0.0, 0.0)
 _TOLERANCE_S = 1e-9
 
@@ -82,6 +84,7 @@ class GyroOdometryConfig:
     wheel_turn_variance_rad2_per_rad: float = 0.0025
     wheel_travel_heading_variance_rad2_per_m: float = 1.6e-4
     travel_variance_m2_per_m: float = 4e-4
+    accel_bridge: AccelBridgeConfig = DEFAULT_ACCEL_BRIDGE
 
     def __post_init__(self) -> None:
         if self.heading_source not in HEADING_SOURCES:
@@ -90,6 +93,8 @@ class GyroOdometryConfig:
             )
         if not isinstance(self.gyro, GyroSpec):
             raise TypeError(f"gyro must be a GyroSpec, got {self.gyro!r}")
+        if not isinstance(self.accel_bridge, AccelBridgeConfig):
+            raise TypeError(f"accel_bridge must be an AccelBridgeConfig, got {self.accel_bridge!r}")
         positive = ("scale_correction", "still_window_s", "rate_window_s", "slip_sigmas")
         for name in (*positive, "max_gyro_gap_s"):
             value = float(getattr(self, name))
@@ -132,6 +137,7 @@ class AidedEstimate(NamedTuple):
     still: bool
     slip: SlipEpisode | None
     ended: tuple[SlipEpisode, ...]
+    bridged: bool = False
 
 
 class GyroOdometry:
@@ -158,6 +164,11 @@ class GyroOdometry:
         units = [[1.0 if i == j else 0.0 for i in range(n)] for j in range(n)]
         self._columns = tuple(tuple(geometry.body_twist_from_wheels(u)) for u in units)
         yaw_per_count = sum(abs(c[2]) for c in self._columns) * encoder.radians_per_count
+        # A wheel angle difference is off by up to a count at either end: count²/6 per wheel.
+        quantization = 0.5 * sum(c[0] ** 2 + c[1] ** 2 for c in self._columns)
+        self.bridge = AccelBridge(
+            cfg.accel_bridge, quantization * encoder.radians_per_count**2 / 6.0
+        )
         self.gyro = GyroIntegrator(
             cfg.gyro,
             scale_correction=cfg.scale_correction,
@@ -245,6 +256,7 @@ class GyroOdometry:
             self._last_t = float(t_s)
             self._window = [(float(t_s), self._wheel_yaw, None)]
         self.gyro.restart()
+        self.bridge.restart()
         self.slip.end()
         self._anchor = None
         self._still_since = None
@@ -254,7 +266,9 @@ class GyroOdometry:
     def add_imu(self, sample: ImuSample) -> GyroReading:
         """Take one IMU sample: the call a driver makes per board IMU sample (ValueError on a
         bad one, see ``GyroIntegrator.add``)."""
-        return self.gyro.add(sample, self._still)
+        reading = self.gyro.add(sample, self._still)
+        self.bridge.add(reading, self._still)
+        return reading
 
     def update(self, estimate: OdometryEstimate, commanded: bool = False) -> AidedEstimate:
         """Take one wheel-odometry estimate (``WheelOdometry.update``'s output).
@@ -277,6 +291,7 @@ class GyroOdometry:
         cfg = self._config
         source = WHEELS
         dtheta_w = dt = 0.0
+        bridged = False
         if last_t is not None:
             dx = dy = 0.0
             for (cx, cy, cw), a, p in zip(self._columns, angles, self._last_angles):
@@ -297,7 +312,19 @@ class GyroOdometry:
             else:
                 source = GYRO
             # A displacement is a twist held for 1 s: the exact arc, as WheelOdometry does.
-            self._pose = integrate_body_twist(self._pose, dx, dy, dtheta, 1.0)
+            start = self._pose
+            self._pose = integrate_body_twist(start, dx, dy, dtheta, 1.0)
+            wdx, wdy = self._pose.x - start.x, self._pose.y - start.y
+            if source == GYRO:
+                step = self.bridge.step(
+                    last_t, t, start.theta, dtheta, wdx, wdy, False, self._still
+                )
+                if step.bridged:
+                    bridged = True
+                    self._pose = self._pose._replace(x=start.x + step.dx_m, y=start.y + step.dy_m)
+                    self._slip_distance += step.std_m
+            else:
+                self.bridge.follow_wheels(t, wdx / dt, wdy / dt, self._still)
             self._xy_var += cfg.travel_variance_m2_per_m * distance
         self._last_t, self._last_angles = t, angles
         self._wheel_yaw += dtheta_w
@@ -314,6 +341,10 @@ class GyroOdometry:
             span > 0.0 and now is not None and free_k is not None and self.gyro.covered(t_k, t)
         )
         twist, rate_var = estimate.body_twist, None
+        if bridged:  # the body's velocity from the bridge, turned into base_link
+            vx, vy = self.bridge.velocity_m_s
+            c, s = math.cos(self._pose.theta), math.sin(self._pose.theta)
+            twist = Velocity2D(c * vx + s * vy, -s * vx + c * vy, twist.theta_dot)
         if source == GYRO and covered:
             old = self.gyro.at(t_k)
             if old is not None:
@@ -343,7 +374,8 @@ class GyroOdometry:
                 difference = wz_w - wz_g
                 lever = self._geometry.base_radius_m * difference
                 slip_twist = (lever**2, lever**2, 0.0 if source == GYRO else difference**2)
-                self._slip_distance += abs(lever) * dt
+                if not bridged:
+                    self._slip_distance += abs(lever) * dt
         else:
             ended = self.slip.end()
         xy = self._xy_var + self._slip_distance**2
@@ -366,6 +398,7 @@ class GyroOdometry:
             self._still,
             self.slip.current(now.free, self._wheel_yaw) if covered else None,
             ended,
+            bridged,
         )
         self._estimate = out
         return out

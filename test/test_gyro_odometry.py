@@ -198,9 +198,10 @@ def test_the_offset_filter_is_a_running_mean_then_a_first_order_lag():
     assert spec.offset_time_constant_s == pytest.approx(11.8, abs=0.1)
 
 
-def spinning_wheel_run(source: str, seconds_spinning: float = 0.5):
+def spinning_wheel_run(source: str, seconds_spinning: float = 0.5, accel: bool = True):
     """The base stands; from 1 s on wheel 1's encoder reads 6 rad/s for ``seconds_spinning``
-    (a wheel spinning in place: the ground does not move, the gyro reads nothing but noise)."""
+    (a wheel spinning in place: the ground does not move, the gyro reads nothing but noise;
+    ``accel``: the samples have the accelerometer's, which reads gravity and its offset)."""
     aided = GyroOdometry(GEOMETRY, config=GyroOdometryConfig(heading_source=source))
     part = SimulatedImu(SimulatedImuConfig(seed=5))
     odometry = WheelOdometry(GEOMETRY)
@@ -213,7 +214,8 @@ def spinning_wheel_run(source: str, seconds_spinning: float = 0.5):
         if 1.0 <= t < 1.0 + seconds_spinning:
             angle += 6.0 * DT
         if k:
-            aided.add_imu(part.sample(t, pose))
+            sample = part.sample(t, pose)
+            aided.add_imu(sample if accel else sample._replace(linear_acceleration_m_s2=None))
         log.append(aided.update(odometry.update_wheel_angles(t, (angle, 0.0, 0.0))))
     return log
 
@@ -235,8 +237,15 @@ def test_a_wheel_spinning_in_place_is_a_spin_episode_and_the_gyro_keeps_the_head
     assert during and all(out.slip_twist_variance[0] > 0.0 for out in during)
     # (L·Δω)² at the peak, Δω = 6 rad/s × R/(3L) = 0.43 rad/s: (0.23 m × 0.43 rad/s)² = 0.01.
     assert max(out.slip_twist_variance[0] for out in during) > 5e-3
-    # The translation is the wheels' all the same: 3 rad of wheel 1 is 0.1 m along y (eq. 12).
-    assert log[-1].odometry.pose.y == pytest.approx(0.1, rel=1e-3)
+    # The accelerometer says the base did not move: the translation is bridged, within its
+    # noise (400 µg/√Hz integrated twice over 0.5 s: 0.8 mm; the offset learnt from 0.75 s
+    # standing: 0.4 mm; 1σ) ...
+    assert math.hypot(log[-1].odometry.pose.x, log[-1].odometry.pose.y) < 5e-3
+    assert sum(out.bridged for out in log) == pytest.approx(30, abs=3)  # 0.5 s + rejoin_s
+    # ... and without one it is the wheels': 3 rad of wheel 1 is 0.1 m along y (eq. 12).
+    blind = spinning_wheel_run(GYRO, accel=False)
+    assert blind[-1].odometry.pose.y == pytest.approx(0.1, rel=1e-3)
+    assert not any(out.bridged for out in blind)
     assert all(out.slip_twist_variance == (0.0, 0.0, 0.0) for out in log[-20:])
     wheels_only = spinning_wheel_run(WHEELS)
     assert wheels_only[-1].odometry.pose.theta == pytest.approx(6.0 * 0.5 * YAW_ROW[0], rel=1e-9)

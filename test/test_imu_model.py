@@ -62,12 +62,15 @@ def test_a_noise_free_part_is_scale_and_offset_exactly_and_clips_at_full_scale()
 def test_the_accelerometer_reads_gravity_at_rest_and_the_centripetal_term_off_centre():
     still, _ = run(SimulatedImuConfig(seed=2), [Pose2D(0, 0, 0)] * 2001)
     accel = np.array([s.linear_acceleration_m_s2 for s in still])
-    assert accel.mean(axis=0) == pytest.approx([0.0, 0.0, GRAVITY_M_S2], abs=1e-3)
+    offset = SimulatedImuConfig().accel_offset_m_s2  # the part's zero-g offset
+    assert accel.mean(axis=0) == pytest.approx(np.add(offset, [0, 0, GRAVITY_M_S2]), abs=1e-3)
     # 400 µg/√Hz over the 25 Hz of a 50 Hz sample: 0.02 m/s².
     assert accel[:, 0].std() == pytest.approx(400e-6 * GRAVITY_M_S2 * 5.0, rel=0.1)
     rate = 2.0
     mounting = ImuMounting((0.1, 0.0, 0.03), math.radians(90.0))
-    config = SimulatedImuConfig(noise=False, offset_rad_s=0.0, mounting=mounting)
+    config = SimulatedImuConfig(
+        noise=False, offset_rad_s=0.0, accel_offset_m_s2=(0.0, 0.0, 0.0), mounting=mounting
+    )
     turning, _ = run(config, [Pose2D(1.0, 2.0, rate * k * DT) for k in range(50)])
     ax, ay, az = turning[-1].linear_acceleration_m_s2
     # −ω²·r along base_link's x, which is the IMU's −y when it is yawed by 90°.

@@ -426,6 +426,8 @@ class BaseDriver:
                     "rejected_imu_samples": str(self._rejected_imu),
                     "slip_episodes": str(self._slip_episodes),
                     "slipping": str(aided is not None and aided.slip is not None).lower(),
+                    "accel_bridged_s": f"{self.heading.bridge.bridged_s:.2f}",
+                    "accel_bridge_timeouts": str(self.heading.bridge.timeouts),
                 }
             )
         values.update(status.details)

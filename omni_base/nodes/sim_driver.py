@@ -187,7 +187,7 @@ class SimDriverNode(Node):
         if last is not None:
             # A late timer integrates the real elapsed time, capped so a long stall is no jump.
             self._plant.step(speeds, min(now_s - last, 5.0 * self._period_s))
-        sample = self._imu.sample(now_s, self._plant.pose)
+        sample = self._imu.sample(now_s, self._plant.pose, self._plant.body_twist)
         if sample is not None:
             self._output.publish_imu(self._heading.add_imu(sample), now_s)
         estimate = self._odometry.update(now_s, self._plant.encoder_counts)

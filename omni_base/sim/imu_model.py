@@ -10,12 +10,16 @@ Per sample (every ``sample`` call, at the simulation's rate) from the plant's tr
 (n₁, n₂ standard normal, N the rate noise density, K the offset random walk, b starting at
 ``offset_rad_s``). The board integrates the reported rate into ``yaw_rad``; its clock
 (``board_time_us``) is the plant's. The accelerometer reports the specific force at the IMU's
-mounting point in its frame: the base's acceleration (second difference of the true position)
-plus the lever-arm terms α×r + ω×(ω×r), plus +g on z, plus white noise of
-``accel_noise_density_m_s2_rt_hz`` (400 µg/√Hz by default, a consumer part's figure).
+mounting point in its frame: the base's mean acceleration over the interval (the change of
+its true velocity when the caller passes the plant's twist, else the second difference of the
+true position, which lags by half an interval) plus the lever-arm terms α×r + ω×(ω×r), plus +g
+on z, plus the part's zero-g offset ``accel_offset_m_s2`` (fixed: a level floor puts no other
+share of gravity on x, y), plus white noise of ``accel_noise_density_m_s2_rt_hz`` (400 µg/√Hz by
+default, a consumer part's figure).
 
 Defaults: the part of ``omni_base.gyro.GyroSpec`` with a 0.5 °/s power-up offset and no scale
-error; a seed makes a run repeatable.
+error, and a zero-g offset of 15 mg and −10 mg on x and y (an assumption within the few tens of
+mg consumer parts are trimmed to); a seed makes a run repeatable.
 """
 
 from __future__ import annotations
@@ -33,7 +37,7 @@ from omni_base.gyro import (
     ImuMounting,
     ImuSample,
 )
-from omni_base.kinematics import Pose2D
+from omni_base.kinematics import Pose2D, Velocity2D
 
 _NOISE_BLOCK = 4096
 
@@ -46,6 +50,7 @@ class SimulatedImuConfig:
     offset_rad_s: float = math.radians(0.5)
     scale_error: float = 0.0
     accel_noise_density_m_s2_rt_hz: float = ACCEL_NOISE_DENSITY_M_S2_RT_HZ
+    accel_offset_m_s2: tuple[float, float, float] = (0.15 * 0.980665, -0.1 * 0.980665, 0.0)
     mounting: ImuMounting = field(default_factory=ImuMounting)
     noise: bool = (
         True  # False: a perfect gyro (no noise, walk, quantization), offset and scale kept
@@ -60,6 +65,10 @@ class SimulatedImuConfig:
             raise ValueError(f"scale_error must be > -1, got {self.scale_error!r}")
         if self.accel_noise_density_m_s2_rt_hz < 0.0:
             raise ValueError("accel_noise_density_m_s2_rt_hz must be >= 0")
+        offset = tuple(float(v) for v in self.accel_offset_m_s2)
+        if len(offset) != 3 or not all(math.isfinite(v) for v in offset):
+            raise ValueError(f"accel_offset_m_s2 needs 3 finite values, got {offset!r}")
+        object.__setattr__(self, "accel_offset_m_s2", offset)
 
 
 class SimulatedImu:
@@ -89,13 +98,15 @@ class SimulatedImu:
         self._row += 1
         return row
 
-    def sample(self, t_s: float, pose: Pose2D) -> ImuSample | None:
-        """The sample at ``t_s`` for the true pose then; None for the first call (it only sets
-        the reference) and for a time not after the last one."""
+    def sample(self, t_s: float, pose: Pose2D, twist: Velocity2D | None = None) -> ImuSample | None:
+        """The sample at ``t_s`` for the true pose then (and the true body twist in base_link,
+        if the plant has one); None for the first call (it only sets the reference) and for a
+        time not after the last one."""
         last = self._last
         if last is None or t_s <= last[0]:
             if last is None:
                 self._last = (t_s, pose)
+                self._velocity = None if twist is None else _world(pose, twist)
             return None
         dt = t_s - last[0]
         prev = last[1]
@@ -112,7 +123,7 @@ class SimulatedImu:
             rate = round(rate / lsb) * lsb
         rate = min(max(rate, -spec.range_rad_s), spec.range_rad_s)
         self._yaw = wrap_angle(self._yaw + rate * dt)
-        accel = self._acceleration(dt, prev, pose, rate_true, n[2:] if cfg.noise else None)
+        accel = self._acceleration(dt, prev, pose, rate_true, twist, n[2:] if cfg.noise else None)
         return ImuSample(
             t_s=t_s,
             yaw_rate_rad_s=rate,
@@ -127,13 +138,18 @@ class SimulatedImu:
         prev: Pose2D,
         pose: Pose2D,
         rate: float,
+        twist: Velocity2D | None,
         normals: np.ndarray | None,
     ) -> tuple[float, float, float]:
-        velocity = ((pose.x - prev.x) / dt, (pose.y - prev.y) / dt)
+        if twist is None:
+            velocity = ((pose.x - prev.x) / dt, (pose.y - prev.y) / dt)
+        else:
+            velocity = _world(pose, twist)
         ax = ay = alpha = 0.0
         if self._velocity is not None:
             ax = (velocity[0] - self._velocity[0]) / dt
             ay = (velocity[1] - self._velocity[1]) / dt
+        if self._rate is not None:
             alpha = (rate - self._rate) / dt
         self._velocity, self._rate = velocity, rate
         c, s = math.cos(pose.theta), math.sin(pose.theta)
@@ -143,8 +159,14 @@ class SimulatedImu:
         by += alpha * rx - rate * rate * ry
         yaw = self.config.mounting.yaw_rad
         cm, sm = math.cos(yaw), math.sin(yaw)
-        out = [cm * bx + sm * by, -sm * bx + cm * by, GRAVITY_M_S2]  # into the IMU frame
+        ox, oy, oz = self.config.accel_offset_m_s2
+        out = [cm * bx + sm * by + ox, -sm * bx + cm * by + oy, GRAVITY_M_S2 + oz]  # IMU frame
         if normals is not None:
             sigma = self.config.accel_noise_density_m_s2_rt_hz / math.sqrt(2.0 * dt)
             out = [v + sigma * float(k) for v, k in zip(out, normals)]
         return (out[0], out[1], out[2])
+
+
+def _world(pose: Pose2D, twist: Velocity2D) -> tuple[float, float]:
+    c, s = math.cos(pose.theta), math.sin(pose.theta)
+    return (c * twist.x_dot - s * twist.y_dot, s * twist.x_dot + c * twist.y_dot)

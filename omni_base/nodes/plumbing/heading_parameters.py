@@ -14,6 +14,7 @@ from collections.abc import Mapping
 from dataclasses import replace
 from typing import Any
 
+from omni_base.accel_bridge import AccelBridgeConfig
 from omni_base.gyro import IMU_FRAME_ID, GyroSpec, ImuMounting
 from omni_base.gyro_odometry import HEADING_SOURCES, WHEELS, GyroOdometryConfig
 from omni_base.nodes.plumbing.parameter_types import ParamSpec
@@ -21,6 +22,7 @@ from omni_base.sim.imu_model import SimulatedImuConfig
 
 _PART = GyroSpec()
 _MOUNTING = ImuMounting()
+_BRIDGE = AccelBridgeConfig()
 
 HEADING_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec(
@@ -31,6 +33,16 @@ HEADING_PARAMS: tuple[ParamSpec, ...] = (
         constraints=" or ".join(HEADING_SOURCES),
     ),
     ParamSpec(
+        "odometry_accel_bridge_max_s",
+        _BRIDGE.max_bridge_s,
+        "Heading source gyro: while the wheels' translation disagrees with what the "
+        "accelerometer predicts (a slip), the odometry takes the prediction, for at most this "
+        "long (s); 0 turns it off. Needs a level floor and a few still seconds after start.",
+        0.0,
+        10.0,
+        read_only=True,
+    ),
+    ParamSpec(
         "imu_frame_id",
         IMU_FRAME_ID,
         "Frame of the imu topic (frame_prefix is prepended), a URDF link fixed on base_link.",
@@ -39,8 +51,8 @@ HEADING_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec(
         "imu_xyz_m",
         _MOUNTING.xyz_m,
-        "Position of imu_frame_id in base_link (m), for the URDF (and the simulated "
-        "accelerometer's lever arm); the board lies flat.",
+        "Position of imu_frame_id in base_link (m), for the URDF and the accelerometer's "
+        "lever arm; the board lies flat.",
         read_only=True,
         constraints="3 finite values",
     ),
@@ -128,8 +140,15 @@ def heading_config_from_values(values: Mapping[str, Any]) -> GyroOdometryConfig:
     scale = float(values["gyro_scale_correction"])
     if not (math.isfinite(scale) and scale > 0.0):
         raise ValueError(f"parameter 'gyro_scale_correction' must be > 0, got {scale!r}")
+    bridge_s = float(values["odometry_accel_bridge_max_s"])
+    if not (math.isfinite(bridge_s) and bridge_s >= 0.0):
+        raise ValueError(f"parameter 'odometry_accel_bridge_max_s' must be >= 0, got {bridge_s!r}")
+    bridge = replace(_BRIDGE, max_bridge_s=bridge_s, mounting=imu_mounting_from_values(values))
     return GyroOdometryConfig(
-        heading_source=source, gyro=gyro_spec_from_values(values), scale_correction=scale
+        heading_source=source,
+        gyro=gyro_spec_from_values(values),
+        scale_correction=scale,
+        accel_bridge=bridge,
     )
 
 
