@@ -122,6 +122,8 @@ typedef struct {
     int32_t yaw_sum;       /* z-rate readings summed, raw LSB, one per tick (wraps) */
     uint16_t imu_ticks;    /* ticks summed (wraps) */
     int16_t gyro[3], accel[3]; /* the latest reading */
+    int32_t accel_sum[3];  /* the readings since the last IMU_REPORT, summed ... */
+    uint8_t accel_count;   /* ... and counted */
     uint32_t imu_time_us;  /* the tick of the latest reading */
     uint8_t imu_flags;     /* IMU_FLAG_* since the last IMU_REPORT */
     uint32_t next_imu_us;

@@ -47,6 +47,9 @@ static double scale_error;
 static double walk_rad_s_rt_s = 3e-4 * DEG;
 static double noise_rad_s_rt_hz = 3.8e-3 * DEG; /* 3.8 mdps/sqrt(Hz) */
 static double accel_noise_m_s2_rt_hz = 70e-6 * GRAVITY_M_S2; /* 70 ug/sqrt(Hz) */
+/* zero-g offset, x and y: an assumption within the few tens of mg such parts are trimmed to
+ * (as omni_base.sim.imu_model); on while the part's noise is */
+static const double accel_offset_m_s2[2] = {15e-3 * GRAVITY_M_S2, -10e-3 * GRAVITY_M_S2};
 static uint64_t rng = 0x2545F4914F6CDD1Dull;
 
 static unsigned long samples_taken, reads;
@@ -139,8 +142,8 @@ static avr_cycle_count_t sample_timer(avr_t *a, avr_cycle_count_t when, void *pa
         quantize(noise_rad_s_rt_hz * bw * normal(), glsb), /* x, y: the base does not roll */
         quantize(noise_rad_s_rt_hz * bw * normal(), glsb),
         quantize(rate, glsb),
-        quantize(ax + an * normal(), alsb),
-        quantize(ay + an * normal(), alsb),
+        quantize(ax + (an > 0.0 ? accel_offset_m_s2[0] : 0.0) + an * normal(), alsb),
+        quantize(ay + (an > 0.0 ? accel_offset_m_s2[1] : 0.0) + an * normal(), alsb),
         quantize(GRAVITY_M_S2 + an * normal(), alsb),
     };
     samples_taken++;

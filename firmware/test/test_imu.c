@@ -71,7 +71,7 @@ void test_lsm6dso_driver(void)
 /* --- the board's side ----------------------------------------------------------------------- */
 static uint8_t last_type, last_payload[FRAME_MAX_PAYLOAD], last_len;
 static unsigned imu_reports;
-static uint8_t ack_len, ack_part;
+static uint8_t ack_len, ack_part, imu_payload[IMU_REPORT_SIZE];
 static bool tx(void *ctx, const uint8_t *frame, uint8_t length)
 {
     (void)ctx;
@@ -79,13 +79,20 @@ static bool tx(void *ctx, const uint8_t *frame, uint8_t length)
     last_type = frame[4];
     last_len = frame[3];
     memcpy(last_payload, frame + 6, frame[3]);
-    if (last_type == MSG_IMU_REPORT)
+    if (last_type == MSG_IMU_REPORT) {
         imu_reports++;
+        memcpy(imu_payload, frame + 6, IMU_REPORT_SIZE);
+    }
     if (last_type == MSG_HELLO_ACK) {
         ack_len = last_len;
         ack_part = last_len >= HELLO_ACK_V1_3_SIZE ? last_payload[28] : 0u;
     }
     return true;
+}
+
+static int16_t accel_of(uint8_t offset)
+{
+    return (int16_t)(uint16_t)(imu_payload[offset] | (uint16_t)(imu_payload[offset + 1u] << 8));
 }
 
 static uint16_t room(void *ctx)
@@ -134,6 +141,24 @@ void test_board_imu(void)
     b.yaw_sum = INT32_MAX - 10;
     board_imu_input(&b, true, g, a, t);
     CHECK_EQ((uint32_t)b.yaw_sum, (uint32_t)INT32_MAX + 990u);
+    /* the acceleration: the mean of the readings since the previous report, to the nearest */
+    board_poll(&b, t += 20000u, counts); /* a report: the sums start again */
+    int16_t a1[3] = {100, -100, 8196}, a2[3] = {301, -301, 8195};
+    board_imu_input(&b, true, g, a1, t += 4000u);
+    board_imu_input(&b, true, g, a2, t += 4000u);
+    imu_reports = 0;
+    board_poll(&b, t += 20000u, counts);
+    CHECK_EQ(imu_reports, 1);
+    CHECK_EQ(accel_of(20), 201); /* 200.5 */
+    CHECK_EQ(accel_of(22), -201);
+    CHECK_EQ(accel_of(24), 8196); /* 8195.5 */
+    board_poll(&b, t += 20000u, counts); /* no reading since: the latest */
+    CHECK_EQ(imu_reports, 2);
+    CHECK_EQ(accel_of(20), 301);
+    for (unsigned k = 0; k < 300u; k++) /* no report for 300 ticks: the sums do not overflow */
+        board_imu_input(&b, true, g, a2, t);
+    board_poll(&b, t += 20000u, counts);
+    CHECK_EQ(accel_of(22), -301);
     /* a v1.2 host: no IMU_REPORT, and the 28-byte HELLO_ACK */
     hello(&b, t, 2);
     CHECK_EQ(ack_len, HELLO_ACK_V1_2_SIZE);

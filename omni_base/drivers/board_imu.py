@@ -5,7 +5,8 @@ so the yaw between any two reports is their difference × LSB × tick whatever w
 them. This module unwraps that sum and the tick count, scales with what the HELLO_ACK said
 (LSB sizes, tick), and gives ``BaseDriver`` one ``ImuSample`` per report: ``yaw_rad`` the board's
 integrated yaw (any origin, wrapped to ±π), ``yaw_rate_rad_s`` the mean rate since the previous
-report (Δyaw_sum / Δticks · LSB, exact over any gap), the accelerometer's specific force in m/s².
+report (Δyaw_sum / Δticks · LSB, exact over any gap), the accelerometer's specific force in m/s²
+(the mean of the board's readings since the previous report).
 """
 
 from __future__ import annotations
