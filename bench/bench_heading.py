@@ -35,9 +35,10 @@ estimator: heading error (estimate − truth) at the end and its largest
 |value|, position error |estimate − truth| at the end and its rms over the run, and where the
 base really ended against the reference's end, and the ratios wheels/gyro of the heading and
 position errors. The gyro estimators bridge translation slips with the accelerometer
-(``omni_base.accel_bridge``); the part has a zero-g offset, learnt while the base stands. Takes ~10
-min of CPU with ``--injected`` (the rigid plant: ~0.35 s per simulated s), ~20 min with the
-model's slip (~1 s per simulated s); standing still runs on the rigid plant (nothing slips).
+(``omni_base.accel_bridge``); the part has a zero-g offset, learnt while the base stands. The
+moving runs cost ~0.35 s of CPU per simulated s with ``--injected`` (the rigid plant) and ~0.25
+s with the model's slip (the one-run substep); standing still runs on the rigid plant (nothing
+slips).
 
 Run: python bench/bench_heading.py [--quick] [--injected]    (--quick: 1 square lap, 1 min still)
 """

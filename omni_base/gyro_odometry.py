@@ -239,6 +239,7 @@ class GyroOdometry:
         self._anchor = None
         self._heading_var = self._xy_var = self._slip_distance = self._turned = 0.0
         self._heading_var_still = 0.0
+        self.bridge.restart()  # its velocity was in the old odom frame
         if self._estimate is not None:
             odometry = self._estimate.odometry._replace(
                 pose=Pose2D(self._pose.x, self._pose.y, wrap_angle(self._pose.theta))
