@@ -17,15 +17,20 @@ increments, turned by the heading) is compared with the predicted d̂:
                                      Kalman gain (P the velocity variance, growing by q per
                                      second of prediction; σ_w² the counts' quantization and
                                      a relative share of d_w)
-    otherwise, or while the gyro reports a slip episode: bridged, the pose takes d̂.
+    otherwise                        bridged: the pose takes d̂, until the wheels agree again
+                                     for ``rejoin_s``.
+
+The gate alone decides: a slip the gyro reports as a turn (a spin in place at a corner) often
+leaves the translation right, and a translation made up by all wheels at once leaves no yaw
+residual for the gyro to see.
 
 b, the accelerometer's zero-g offset in base_link with the floor's tilt in it (gravity's
 share), is the mean of the samples taken while the base stands (a first-order lag of
 ``offset_time_constant_s`` after the first ones), and v is 0 then. Until
 ``min_still_samples`` were taken the bridge stays off: a zero-g offset of 20 mg unmeasured is
 0.2 m/s after a second. A bridge lasts at most ``max_bridge_s``; then the wheels are taken
-again (v reset to theirs) and the slip going on opens no new bridge until the wheels and the
-prediction agree again. ``max_bridge_s`` = 0 turns the bridge off.
+again (v reset to theirs) and the disagreement going on opens no new bridge until the wheels and
+the prediction agree again. ``max_bridge_s`` = 0 turns the bridge off.
 """
 
 from __future__ import annotations
@@ -171,12 +176,10 @@ class AccelBridge:
         dtheta_rad: float,
         wheels_dx_m: float,
         wheels_dy_m: float,
-        slipping: bool,
         still: bool,
     ) -> BridgeStep:
         """The translation over (t0, t1]: the wheels' (``wheels_d*``, odom frame) or the
-        prediction's (module docstring). ``slipping``: a slip episode is going on; ``still``:
-        the base stands (v is 0)."""
+        prediction's (module docstring). ``still``: the base stood until t0 (v is 0)."""
         cfg = self.config
         dt = t1_s - t0_s
         wheels = BridgeStep(wheels_dx_m, wheels_dy_m, False, 0.0)
@@ -196,11 +199,11 @@ class AccelBridge:
         ex, ey = wheels_dx_m - dx, wheels_dy_m - dy
         s = variance * dt * dt + r_w
         agree = ex * ex + ey * ey < cfg.gate_sigmas**2 * s
-        if self._hold_off and not (agree and not slipping):
+        if self._hold_off and not agree:
             self._take_wheels(wheels_dx_m / dt, wheels_dy_m / dt, r_w / (dt * dt), False)
             return wheels
         rejoin = self._since is None or self._agreeing_s + dt >= cfg.rejoin_s - 1e-9
-        if agree and not slipping and rejoin:
+        if agree and rejoin:
             self._hold_off = False
             self._agreeing_s = 0.0
             gain = variance * dt / s
@@ -210,7 +213,7 @@ class AccelBridge:
             return wheels
         if self._since is None:
             self._since = t0_s
-        self._agreeing_s = self._agreeing_s + dt if agree and not slipping else 0.0
+        self._agreeing_s = self._agreeing_s + dt if agree else 0.0
         if t1_s - self._since > cfg.max_bridge_s:
             self.timeouts += 1
             self._hold_off = True

@@ -317,9 +317,7 @@ class GyroOdometry:
             self._pose = integrate_body_twist(start, dx, dy, dtheta, 1.0)
             wdx, wdy = self._pose.x - start.x, self._pose.y - start.y
             if source == GYRO:
-                step = self.bridge.step(
-                    last_t, t, start.theta, dtheta, wdx, wdy, False, self._still
-                )
+                step = self.bridge.step(last_t, t, start.theta, dtheta, wdx, wdy, self._still)
                 if step.bridged:
                     bridged = True
                     self._pose = self._pose._replace(x=start.x + step.dx_m, y=start.y + step.dy_m)

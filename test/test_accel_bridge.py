@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 from omni_base.accel_bridge import AccelBridge, AccelBridgeConfig
 from omni_base.gyro import GRAVITY_M_S2, GyroReading, ImuMounting, ImuSample
 from omni_base.gyro_odometry import GYRO, GyroOdometry, GyroOdometryConfig
-from omni_base.kinematics import BaseGeometry, Pose2D
+from omni_base.kinematics import BaseGeometry, Pose2D, Velocity2D
 from omni_base.odometry import WheelOdometry
 from omni_base.sim.imu_model import SimulatedImu, SimulatedImuConfig
 
@@ -30,8 +30,9 @@ def odometry(bridge: AccelBridgeConfig | None = None) -> GyroOdometry:
 
 
 def run(body_velocity, wheel_velocity, seconds: float, bridge=None, accel=True, noise=True):
-    """The base stands STAND_S, then moves at ``body_velocity(t)`` (world x, y in m/s, no turn)
-    while its wheels report ``wheel_velocity(t)``; the part of the simulators measures the body.
+    """The base stands STAND_S, then moves at ``body_velocity(t)`` (world x, y in m/s, no turn,
+    linear within each step) while its wheels report ``wheel_velocity(t)``; the part of the
+    simulators measures the body.
     Returns (log of AidedEstimate, true positions)."""
     aided = odometry(bridge)
     wheels = WheelOdometry(GEOMETRY)
@@ -40,15 +41,26 @@ def run(body_velocity, wheel_velocity, seconds: float, bridge=None, accel=True, 
     angles = [0.0, 0.0, 0.0]
     part.sample(0.0, Pose2D(0.0, 0.0, 0.0))
     log, truth = [], []
+
+    def after_stand(f, t: float) -> tuple[float, float]:
+        return f(t) if t >= STAND_S else (0.0, 0.0)
+
     for k in range(round((STAND_S + seconds) / DT) + 1):
         t = k * DT
         if k:
-            vx, vy = body_velocity(t - DT) if t - DT >= STAND_S else (0.0, 0.0)
-            wx, wy = wheel_velocity(t - DT) if t - DT >= STAND_S else (0.0, 0.0)
-            x, y = x + vx * DT, y + vy * DT
-            speeds = GEOMETRY.wheel_speeds_from_body(wx, wy, 0.0)
+            # The velocities are lines over each step: the trapezoid is the exact travel.
+            (v0x, v0y), (v1x, v1y) = (
+                after_stand(body_velocity, t - DT),
+                after_stand(body_velocity, t),
+            )
+            (w0x, w0y), (w1x, w1y) = (
+                after_stand(wheel_velocity, t - DT),
+                after_stand(wheel_velocity, t),
+            )
+            x, y = x + 0.5 * (v0x + v1x) * DT, y + 0.5 * (v0y + v1y) * DT
+            speeds = GEOMETRY.wheel_speeds_from_body(0.5 * (w0x + w1x), 0.5 * (w0y + w1y), 0.0)
             angles = [a + w * DT for a, w in zip(angles, speeds)]
-            sample = part.sample(t, Pose2D(x, y, 0.0))
+            sample = part.sample(t, Pose2D(x, y, 0.0), Velocity2D(v1x, v1y, 0.0))
             aided.add_imu(sample if accel else sample._replace(linear_acceleration_m_s2=None))
         moving = t - DT >= STAND_S and k > 0
         log.append(aided.update(wheels.update_wheel_angles(t, angles), commanded=moving))
@@ -72,6 +84,26 @@ def test_while_the_wheels_tell_the_truth_the_translation_is_theirs():
     plain, _ = run(ramp, ramp, 3.0, bridge=AccelBridgeConfig(max_bridge_s=0.0), noise=False)
     assert not any(out.bridged for out in exact)
     assert [o.odometry.pose for o in exact] == [o.odometry.pose for o in plain]
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    accel=st.tuples(st.floats(-2.0, 2.0), st.floats(-2.0, 2.0)),
+    turn_at_s=st.floats(0.2, 1.2),
+)
+def test_a_perfect_part_on_wheels_that_do_not_slip_never_opens_a_bridge(accel, turn_at_s):
+    """Any hard start along any direction, reversed at any moment (up to 2 m/s² per axis, the
+    wheels' counts quantized as the encoders count them): the gate never rejects the wheels."""
+
+    def velocity(t: float) -> tuple[float, float]:
+        s = t - STAND_S
+        ramp = s if s < turn_at_s else 2.0 * turn_at_s - s  # up, then back down through zero
+        return (accel[0] * ramp, accel[1] * ramp)
+
+    log, truth = run(velocity, velocity, 1.5, noise=False)
+    assert not any(out.bridged for out in log)
+    end = log[-1].odometry.pose
+    assert math.hypot(end.x - truth[-1][0], end.y - truth[-1][1]) < 2e-3
 
 
 def test_a_translation_the_wheels_make_up_is_bridged_by_the_accelerometer():

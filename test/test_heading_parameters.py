@@ -43,10 +43,28 @@ def test_both_drivers_declare_the_gyro_parameters_and_their_defaults_are_the_cor
     assert hp.imu_frame_from_values({**values, "frame_prefix": "robot1/"}) == "robot1/imu_link"
 
 
+def test_the_accel_bridge_parameters_reach_the_core_and_sim_driver_keeps_it_to_the_dynamic_plant():
+    values = {
+        **ps.defaults(ps.SIM_DRIVER_NODE_PARAMS),
+        "odometry_accel_bridge_max_s": 0.75,
+        "imu_xyz_m": [0.1, -0.05, 0.03],
+        "imu_yaw_deg": 90.0,
+    }
+    bridge = hp.heading_config_from_values(values).accel_bridge
+    assert bridge.max_bridge_s == 0.75
+    assert bridge.mounting.xyz_m == (0.1, -0.05, 0.03)
+    assert bridge.mounting.yaw_rad == pytest.approx(math.pi / 2)
+    # The ideal and realistic plants step their velocity: no bridge on them.
+    for plant, expected in (("ideal", 0.0), ("realistic", 0.0), ("dynamic", 0.75)):
+        config = hp.sim_heading_config_from_values({**values, "plant": plant})
+        assert config.accel_bridge.max_bridge_s == expected
+
+
 @pytest.mark.parametrize(
     ("name", "value", "build"),
     [
         ("odometry_heading_source", "compass", hp.heading_config_from_values),
+        ("odometry_accel_bridge_max_s", -1.0, hp.heading_config_from_values),
         ("gyro_scale_correction", 0.0, hp.heading_config_from_values),
         ("imu_xyz_m", [0.0, 0.0], hp.imu_mounting_from_values),
         ("imu_frame_id", "imu link", hp.imu_frame_from_values),

@@ -128,8 +128,9 @@ static avr_cycle_count_t sample_timer(avr_t *a, avr_cycle_count_t when, void *pa
         return when + (avr_cycle_count_t)llround(F_CPU_HZ * dt);
     }
     double rate_true = (yaw - last_yaw) / dt;
-    double ax = (vx - last_vx) / dt - rate_true * vy; /* body frame: dv/dt + w x v */
-    double ay = (vy - last_vy) / dt + rate_true * vx;
+    /* body frame: dv/dt + w x v, v the interval's mean (the part averages over it) */
+    double ax = (vx - last_vx) / dt - rate_true * 0.5 * (vy + last_vy);
+    double ay = (vy - last_vy) / dt + rate_true * 0.5 * (vx + last_vx);
     last_yaw = yaw, last_vx = vx, last_vy = vy;
     have_rate = true;
     last_rate = rate_true;

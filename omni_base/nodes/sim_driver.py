@@ -30,7 +30,7 @@ from omni_base.kinematics import Pose2D
 from omni_base.nodes.plumbing import conversions as cv
 from omni_base.nodes.plumbing import topics
 from omni_base.nodes.plumbing.heading_parameters import (
-    heading_config_from_values,
+    sim_heading_config_from_values,
     sim_imu_config_from_values,
 )
 from omni_base.nodes.plumbing.odometry_output import OdometryOutput
@@ -60,7 +60,7 @@ def validate_sim_driver_values(values: Mapping[str, Any]) -> None:
     encoder_from_values(values)
     plant_config_from_values(values)
     initial_pose_from_values(values)
-    heading_config_from_values(values)
+    sim_heading_config_from_values(values)
     sim_imu_config_from_values(values)
     OdometryOutput.validate(values, geometry.n_wheels)
 
@@ -84,7 +84,7 @@ class SimDriverNode(Node):
             geometry, encoder_from_values(values), float(values["velocity_window_s"]), pose
         )
         self._heading = GyroOdometry(
-            geometry, encoder_from_values(values), heading_config_from_values(values), pose
+            geometry, encoder_from_values(values), sim_heading_config_from_values(values), pose
         )
         self._imu = SimulatedImu(sim_imu_config_from_values(values))
         self._watchdog = CommandWatchdog(self._n, float(values["command_timeout_s"]))

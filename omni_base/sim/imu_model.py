@@ -152,8 +152,10 @@ class SimulatedImu:
         if self._rate is not None:
             alpha = (rate - self._rate) / dt
         self._velocity, self._rate = velocity, rate
-        c, s = math.cos(pose.theta), math.sin(pose.theta)
-        bx, by = c * ax + s * ay, -s * ax + c * ay  # into base_link
+        # Into base_link at the interval's middle: the part averages in its own turning frame.
+        middle = prev.theta + 0.5 * wrap_angle(pose.theta - prev.theta)
+        c, s = math.cos(middle), math.sin(middle)
+        bx, by = c * ax + s * ay, -s * ax + c * ay
         rx, ry, _ = self.config.mounting.xyz_m
         bx += -alpha * ry - rate * rate * rx  # α×r + ω×(ω×r), planar
         by += alpha * rx - rate * rate * ry

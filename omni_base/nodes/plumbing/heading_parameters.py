@@ -37,7 +37,8 @@ HEADING_PARAMS: tuple[ParamSpec, ...] = (
         _BRIDGE.max_bridge_s,
         "Heading source gyro: while the wheels' translation disagrees with what the "
         "accelerometer predicts (a slip), the odometry takes the prediction, for at most this "
-        "long (s); 0 turns it off. Needs a level floor and a few still seconds after start.",
+        "long (s); 0 turns it off. Needs a level floor and a few still seconds after start "
+        "(sim_driver: on the dynamic plant only).",
         0.0,
         10.0,
         read_only=True,
@@ -150,6 +151,17 @@ def heading_config_from_values(values: Mapping[str, Any]) -> GyroOdometryConfig:
         scale_correction=scale,
         accel_bridge=bridge,
     )
+
+
+def sim_heading_config_from_values(values: Mapping[str, Any]) -> GyroOdometryConfig:
+    """``sim_driver``'s config: the driver's, with the accelerometer bridge off unless the plant
+    is ``dynamic``. The ideal and realistic plants change velocity in steps, which no
+    accelerometer sample can describe (a base's velocity is continuous, the dynamic plant's too),
+    so the bridge would take those steps for slips."""
+    config = heading_config_from_values(values)
+    if str(values["plant"]) != "dynamic":
+        config = replace(config, accel_bridge=replace(config.accel_bridge, max_bridge_s=0.0))
+    return config
 
 
 def imu_mounting_from_values(values: Mapping[str, Any]) -> ImuMounting:
