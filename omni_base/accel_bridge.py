@@ -59,6 +59,7 @@ class AccelBridgeConfig:
     min_still_samples: int = 25
     offset_time_constant_s: float = 10.0
     max_gap_s: float = 0.1  # IMU samples further apart: the interval has no prediction
+    max_extrapolation_s: float = 0.05  # the newest acceleration held over a part not covered
     mounting: ImuMounting = _CENTRED
 
     def __post_init__(self) -> None:
@@ -72,7 +73,7 @@ class AccelBridgeConfig:
             value = float(getattr(self, name))
             if not (math.isfinite(value) and value >= 0.0):
                 raise ValueError(f"{name} must be finite and >= 0, got {value!r}")
-        for name in ("gate_sigmas", "offset_time_constant_s", "max_gap_s"):
+        for name in ("gate_sigmas", "offset_time_constant_s", "max_gap_s", "max_extrapolation_s"):
             value = float(getattr(self, name))
             if not (math.isfinite(value) and value > 0.0):
                 raise ValueError(f"{name} must be finite and > 0, got {value!r}")
@@ -112,6 +113,7 @@ class AccelBridge:
         self.config = config
         self._quantization_m2 = float(wheel_quantization_m2)
         self._samples: list[_Accel] = []
+        self._newest: _Accel | None = None  # the newest sample already spent
         self._last: tuple[float, float] | None = None  # (t, corrected yaw rate)
         self._offset = (0.0, 0.0)
         self.still_samples = 0
@@ -142,6 +144,7 @@ class AccelBridge:
     def restart(self) -> None:
         """The clock restarted: the next sample is a new reference, v is taken from the wheels."""
         self._samples.clear()
+        self._newest = None
         self._last = None
         self._variance = math.inf
         self._since = None
@@ -233,7 +236,7 @@ class AccelBridge:
     def _drop_until(self, t_s: float) -> None:
         samples = self._samples
         while samples and samples[0].t_s <= t_s:
-            del samples[0]
+            self._newest = samples.pop(0)
 
     def _take_wheels(self, vx: float, vy: float, variance: float, still: bool) -> None:
         self._vx, self._vy = (0.0, 0.0) if still else (vx, vy)
@@ -244,29 +247,47 @@ class AccelBridge:
     def _predict(
         self, t0: float, t1: float, heading0: float, dtheta: float
     ) -> tuple[float, float, float, float] | None:
-        """(d̂x, d̂y, vx, vy) over (t0, t1] from the samples in it; None if they cover less
-        than half of it. Samples up to t0 are dropped, later ones kept."""
+        """(d̂x, d̂y, vx, vy) over (t0, t1] from the samples that cover it; a part no sample
+        covers yet (IMU reports may arrive after the wheels') takes the newest acceleration
+        for up to ``max_extrapolation_s``, later ones hold v. None if less than half of the
+        interval was covered so. Samples ending by t0 are dropped, later ones kept."""
         self._drop_until(t0)
-        samples = self._samples
+        cfg = self.config
         ox, oy = self._offset
-        vx, vy, dx, dy = self._vx, self._vy, 0.0, 0.0
-        t, covered = t0, 0.0
         rate = dtheta / (t1 - t0)
-        for sample in samples:
-            if sample.t_s > t1:
+        state = [self._vx, self._vy, 0.0, 0.0]  # vx, vy, dx, dy
+        t, covered = t0, 0.0
+        newest = self._newest
+
+        def advance(until: float, accel: _Accel | None) -> None:
+            nonlocal t, covered
+            h = until - t
+            if accel is not None and until - accel.t_s <= cfg.max_extrapolation_s:
+                theta = heading0 + rate * (0.5 * (t + until) - t0)
+                c, s = math.cos(theta), math.sin(theta)
+                ax, ay = accel.ax - ox, accel.ay - oy
+                wx, wy = c * ax - s * ay, s * ax + c * ay
+                covered += h
+            else:
+                wx = wy = 0.0  # nothing to go by: v held
+            state[2] += state[0] * h + 0.5 * wx * h * h
+            state[3] += state[1] * h + 0.5 * wy * h * h
+            state[0] += wx * h
+            state[1] += wy * h
+            t = until
+
+        for sample in self._samples:
+            begin = sample.t_s - sample.h_s
+            if begin > t:
+                advance(min(begin, t1), newest)  # a gap before this sample
+            if t < t1:
+                advance(min(sample.t_s, t1), sample)
+            newest = sample
+            if sample.t_s >= t1:
                 break
-            start = max(sample.t_s - sample.h_s, t)
-            dx, dy = dx + vx * (start - t), dy + vy * (start - t)  # before it: v held
-            h = sample.t_s - start
-            theta = heading0 + rate * (0.5 * (start + sample.t_s) - t0)
-            c, s = math.cos(theta), math.sin(theta)
-            ax, ay = sample.ax - ox, sample.ay - oy
-            wx, wy = c * ax - s * ay, s * ax + c * ay
-            dx += vx * h + 0.5 * wx * h * h
-            dy += vy * h + 0.5 * wy * h * h
-            vx, vy = vx + wx * h, vy + wy * h
-            t, covered = sample.t_s, covered + h
+        if t < t1:
+            advance(t1, newest)
         if covered < 0.5 * (t1 - t0):
             return None
-        dx, dy = dx + vx * (t1 - t), dy + vy * (t1 - t)
+        vx, vy, dx, dy = state
         return dx, dy, vx, vy
