@@ -29,10 +29,19 @@ def odometry(bridge: AccelBridgeConfig | None = None) -> GyroOdometry:
     return GyroOdometry(GEOMETRY, config=config)
 
 
-def run(body_velocity, wheel_velocity, seconds: float, bridge=None, accel=True, noise=True):
+def run(
+    body_velocity,
+    wheel_velocity,
+    seconds: float,
+    bridge=None,
+    accel=True,
+    noise=True,
+    imu_late=False,
+):
     """The base stands STAND_S, then moves at ``body_velocity(t)`` (world x, y in m/s, no turn,
     linear within each step) while its wheels report ``wheel_velocity(t)``; the part of the
-    simulators measures the body.
+    simulators measures the body. ``imu_late``: each IMU sample reaches the odometry after the
+    wheel update of its instant (as a board's IMU report can follow its encoder report).
     Returns (log of AidedEstimate, true positions)."""
     aided = odometry(bridge)
     wheels = WheelOdometry(GEOMETRY)
@@ -61,9 +70,13 @@ def run(body_velocity, wheel_velocity, seconds: float, bridge=None, accel=True, 
             speeds = GEOMETRY.wheel_speeds_from_body(0.5 * (w0x + w1x), 0.5 * (w0y + w1y), 0.0)
             angles = [a + w * DT for a, w in zip(angles, speeds)]
             sample = part.sample(t, Pose2D(x, y, 0.0), Velocity2D(v1x, v1y, 0.0))
-            aided.add_imu(sample if accel else sample._replace(linear_acceleration_m_s2=None))
+            sample = sample if accel else sample._replace(linear_acceleration_m_s2=None)
+            if not imu_late:
+                aided.add_imu(sample)
         moving = t - DT >= STAND_S and k > 0
         log.append(aided.update(wheels.update_wheel_angles(t, angles), commanded=moving))
+        if imu_late and k:
+            aided.add_imu(sample)
         truth.append((x, y))
     return log, truth
 
@@ -119,6 +132,11 @@ def test_a_translation_the_wheels_make_up_is_bridged_by_the_accelerometer():
     # 400 µg/√Hz integrated twice over the bridge's 0.6 s, the offset learnt in 0.75 s: ~1 mm.
     assert math.hypot(end.x, end.y) < 5e-3
     assert sum(out.bridged for out in log) == pytest.approx(30, abs=3)  # 0.5 s + rejoin_s
+    # The same when each IMU sample arrives after its wheel update: the newest acceleration is
+    # held over the part not covered yet.
+    late, _ = run(lambda t: (0.0, 0.0), skid, 2.0, imu_late=True)
+    assert math.hypot(late[-1].odometry.pose.x, late[-1].odometry.pose.y) < 5e-3
+    assert sum(out.bridged for out in late) == pytest.approx(30, abs=3)
     blind, _ = run(lambda t: (0.0, 0.0), skid, 2.0, accel=False)
     assert blind[-1].odometry.pose.y == pytest.approx(0.15, abs=1e-3)  # 0.3 m/s × 0.5 s
     off, _ = run(lambda t: (0.0, 0.0), skid, 2.0, bridge=AccelBridgeConfig(max_bridge_s=0.0))
