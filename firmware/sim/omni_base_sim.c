@@ -20,15 +20,16 @@
  *     answered by one line on stdout (see usage()). Tests use this to stay deterministic.
  *
  * Not the firmware's logic: only the world around the chip. Everything the firmware decides is
- * read from pins and registers. This file runs the chip (real time, lock-step, the commands, the
- * EEPROM kept across runs, the CPU load and profile); the parts around it are sim_wheels.c (the
- * motors and encoders), sim_plant.c (the external plant), sim_link.c (USART0 and its pty),
- * sim_inputs.c (e-stop, driver fault, supply) and sim_imu.c (the IMU on SPI).
+ * read from pins and registers. This file takes the options, wires the parts together and runs
+ * real time; around it are sim_run.c (simulated time), sim_commands.c (the commands on stdin),
+ * sim_reset.c (power-up, resets, the EEPROM kept across runs), sim_profile.c (the CPU load and
+ * profile), sim_wheels.c (the motors and encoders), sim_plant.c (the external plant), sim_link.c
+ * (USART0 and its pty), sim_inputs.c (e-stop, driver fault, supply) and sim_imu.c (the IMU on
+ * SPI).
  */
 #define _GNU_SOURCE
 #include <errno.h>
 #include <math.h>
-#include <poll.h>
 #include <signal.h>
 #include <stdarg.h>
 #include <stdbool.h>
@@ -39,72 +40,30 @@
 #include <time.h>
 #include <unistd.h>
 
-#include <avr_eeprom.h>
-#include <avr_extint.h>
 #include <avr_uart.h>
 #include <sim_avr.h>
-#include <sim_cycle_timers.h>
 #include <sim_elf.h>
-#include <sim_irq.h>
 
+#include "sim_commands.h"
 #include "sim_harness.h"
 #include "sim_imu.h"
 #include "sim_inputs.h"
 #include "sim_link.h"
 #include "sim_plant.h"
+#include "sim_profile.h"
+#include "sim_reset.h"
+#include "sim_run.h"
 #include "sim_wheels.h"
 
-/* Host bytes are taken from the pty every 100 us of simulated time. */
-#define SERVICE_CYCLES 1600
-/* Load is measured per window of one control tick (250 Hz). */
-#define LOAD_WINDOW_CYCLES 64000
 /* Real-time mode simulates in slices of 0.5 ms. */
 #define SLICE_CYCLES 8000
 
-/* ATmega2560 data-space addresses (avr-libc iomxx0_1.h). */
-enum {
-    R_PINA = 0x20, R_DDRA = 0x21, R_PORTA = 0x22,
-    R_TCCR4A = 0xA0, R_TCCR4B = 0xA1, R_ICR4L = 0xA6, R_OCR4AL = 0xA8,
-    R_DDRH = 0x101, R_MCUSR = 0x54,
-    R_UCSR0A = 0xC0, R_UCSR0B = 0xC1, R_UCSR0C = 0xC2, R_UBRR0L = 0xC4, R_UBRR0H = 0xC5,
-};
-
-
 static avr_t *avr;
-static avr_cycle_count_t model_seg_start;
 
 /* the byte faults' generator (sim_link.c draws from it) */
 static uint64_t rng_state = 0x9E3779B97F4A7C15ull;
 
-/* accounting */
-static avr_cycle_count_t sleep_cycles;
-static avr_cycle_count_t win_start_cycle, win_start_sleep;
-static double load_worst, load_sum;
-static uint64_t load_windows;
-
-/* EEPROM and SRAM before the current boot (for a reboot that keeps the boot id) */
-static uint8_t eeprom_before_boot[4096];
-static uint32_t eeprom_size;
-static uint8_t *sram_before_boot;
-
-/* --eeprom FILE: the chip's EEPROM kept across runs, so a restart of the harness is a power cycle
- * of the same board (its reset counter goes on) */
-static const char *eeprom_path;
-static uint8_t eeprom_saved[4096];
-static unsigned eeprom_checks;
-static void save_eeprom(void);
-
 static volatile sig_atomic_t stop_requested;
-
-/* --profile: cycles spent at each flash word address while awake */
-static uint64_t *profile_cycles;
-static const char *profile_path;
-/* the same for the current 4 ms load window and for the worst one so far (PATH.worst) */
-static uint64_t *window_cycles, *worst_cycles;
-static uint32_t *window_touched; /* word addresses with cycles in the current window */
-static uint32_t window_touched_n;
-static void window_profile_close(bool worst);
-static void reply(const char *fmt, ...);
 
 static double rand01(void)
 {
@@ -150,7 +109,7 @@ static void quiet_logger(avr_t *a, const int level, const char *format, va_list 
 }
 
 /* ------------------------------------------------------------------------------------------ */
-/* the body's motion for the IMU, the input commands, the model's timers                      */
+/* the body's motion for the IMU                                                              */
 
 /* The base's geometry for the IMU's body motion (--wheel-radius-m, --base-radius-m): the
  * paper's three wheels at 0, 120 and 240 degrees, each rim speed R*w_i = -sin(a_i) vx +
@@ -179,266 +138,8 @@ static void harness_body(double *yaw_rad, double *vx_m_s, double *vy_m_s)
     *vy_m_s = r * vy * 2.0 / 3.0;
 }
 
-static int any_input_command(const char *line, char *answer, size_t n)
-{
-    int done = ext_body_command(line, answer, n);
-    if (done == 0)
-        done = inputs_command(line, answer, n);
-    return done != 0 ? done : imu_command(line, answer, n);
-}
-
-
-static avr_cycle_count_t model_timer(avr_t *a, avr_cycle_count_t when, void *param)
-{
-    (void)a;
-    (void)param;
-    if (ext_plant) {
-        ext_model_tick(when, true);
-        model_seg_start = when;
-        return when + MODEL_STEP_CYCLES;
-    }
-    for (int i = 0; i < N_WHEELS; i++) {
-        wheel_advance_segment(&wheels[i], when);
-        wheel_start_segment(&wheels[i]);
-    }
-    model_seg_start = when;
-    return when + MODEL_STEP_CYCLES;
-}
-
-static avr_cycle_count_t load_timer(avr_t *a, avr_cycle_count_t when, void *param)
-{
-    (void)a;
-    (void)param;
-    avr_cycle_count_t total = when - win_start_cycle;
-    avr_cycle_count_t slept = sleep_cycles - win_start_sleep;
-    if (total > 0) {
-        double load = 1.0 - (double)slept / (double)total;
-        if (load < 0.0)
-            load = 0.0;
-        bool worst = load > load_worst;
-        if (worst)
-            load_worst = load;
-        window_profile_close(worst);
-        load_sum += load;
-        load_windows++;
-    }
-    win_start_cycle = when;
-    win_start_sleep = sleep_cycles;
-    return when + LOAD_WINDOW_CYCLES;
-}
-
-/* After power-up or reset: pins at the model's levels, timers (avr_reset drops them) again. */
-static void start_model_timers(void)
-{
-    /* simavr polls a low pin every cycle in level mode (the reset default) and keeps raising the
-     * interrupt even after the firmware selected "any edge": the encoders are edge sources */
-    for (int n = 0; n < 8; n++)
-        avr_extint_set_strict_lvl_trig(avr, (uint8_t)n, 0);
-    for (int i = 0; i < N_WHEELS; i++) {
-        wheel_t *wh = &wheels[i];
-        wheel_advance_segment(wh, avr->cycle);
-        wheel_drive_pins(wh, true);
-    }
-    inputs_reset(); /* the e-stop loop, the drivers' fault output */
-    imu_reset();    /* the IMU's registers and its sampling */
-    if (ext_plant)
-        ext_model_tick(avr->cycle, false); /* no request here: it may precede the pty line */
-    else
-        for (int i = 0; i < N_WHEELS; i++)
-            wheel_start_segment(&wheels[i]);
-    model_seg_start = avr->cycle;
-    /* The external plant's samples (and so its requests) stay on the 100 us grid of simulated
-     * time even after a reset at any cycle: every T_US is then a whole microsecond, which the
-     * model's integer-nanosecond clock takes exactly (docs/firmware-sim.md). */
-    avr_cycle_count_t first = MODEL_STEP_CYCLES;
-    if (ext_plant)
-        first -= avr->cycle % MODEL_STEP_CYCLES;
-    avr_cycle_timer_register(avr, first, model_timer, NULL);
-    win_start_cycle = avr->cycle;
-    win_start_sleep = sleep_cycles;
-    avr_cycle_timer_register(avr, LOAD_WINDOW_CYCLES, load_timer, NULL);
-}
-
 /* ------------------------------------------------------------------------------------------ */
-/* running                                                                                     */
-
-static void count_sleep(avr_t *a, avr_cycle_count_t how_long)
-{
-    (void)a;
-    /* simavr's default sleeps the process; we throttle ourselves and only count idle cycles */
-    sleep_cycles += how_long + 1;
-}
-
-static bool cpu_alive(void)
-{
-    return avr->state == cpu_Running || avr->state == cpu_Sleeping;
-}
-
-/* avr_cycle_timer_status() reads 0 for a timer that is due but not yet run: walk the list. */
-static bool timer_scheduled(avr_cycle_timer_t timer, void *param)
-{
-    for (avr_cycle_timer_slot_p t = avr->cycle_timers.timer; t; t = t->next)
-        if (t->timer == timer && t->param == param)
-            return true;
-    return false;
-}
-
-static void run_until(avr_cycle_count_t target)
-{
-    static avr_cycle_count_t next_service;
-    while (avr->cycle < target && cpu_alive()) {
-        if (avr->cycle >= next_service) {
-            link_read_host();
-            next_service = avr->cycle + SERVICE_CYCLES;
-            if (++eeprom_checks % 100 == 0) /* every 10 ms */
-                save_eeprom();
-            /* a reset from inside (the watchdog) drops every cycle timer: the motors and
-             * encoders must not freeze with it */
-            if (!timer_scheduled(model_timer, NULL)) {
-                link_drop_rx();
-                start_model_timers();
-            }
-        }
-        if (profile_cycles && avr->state == cpu_Running) {
-            avr_flashaddr_t pc = avr->pc;
-            avr_cycle_count_t before = avr->cycle, slept = sleep_cycles;
-            avr_run(avr);
-            /* what the instruction (and an interrupt entry) took, minus any sleep */
-            avr_cycle_count_t spent = avr->cycle - before - (sleep_cycles - slept);
-            if (pc / 2 <= (avr_flashaddr_t)(avr->flashend / 2)) {
-                profile_cycles[pc / 2] += spent;
-                if (!window_cycles[pc / 2] && spent)
-                    window_touched[window_touched_n++] = pc / 2;
-                window_cycles[pc / 2] += spent;
-            }
-        } else {
-            avr_run(avr);
-        }
-    }
-}
-
-/* End of a load window: its profile becomes the worst window's when it is the worst so far. */
-static void window_profile_close(bool worst)
-{
-    if (!window_cycles)
-        return;
-    if (worst) {
-        memset(worst_cycles, 0, ((size_t)avr->flashend / 2 + 1) * sizeof *worst_cycles);
-        for (uint32_t i = 0; i < window_touched_n; i++)
-            worst_cycles[window_touched[i]] = window_cycles[window_touched[i]];
-    }
-    for (uint32_t i = 0; i < window_touched_n; i++)
-        window_cycles[window_touched[i]] = 0;
-    window_touched_n = 0;
-}
-
-static int write_profile_of(const char *path, const uint64_t *cycles)
-{
-    FILE *f = fopen(path, "w");
-    if (!f)
-        return -1;
-    /* byte address of the instruction, cycles spent there while awake */
-    for (uint32_t w = 0; w <= (uint32_t)(avr->flashend / 2); w++)
-        if (cycles[w])
-            fprintf(f, "%06x %llu\n", w * 2, (unsigned long long)cycles[w]);
-    return fclose(f);
-}
-
-/* PATH: the whole run's; PATH.worst: the worst 4 ms load window's (since the last load-reset) */
-static int write_profile(const char *path)
-{
-    char worst_path[4096];
-    snprintf(worst_path, sizeof worst_path, "%s.worst", path);
-    if (write_profile_of(path, profile_cycles) != 0)
-        return -1;
-    return write_profile_of(worst_path, worst_cycles);
-}
-
-/* The EEPROM into its file when it changed since the last save (tmp + rename: a killed harness
- * leaves the old or the new content, never half of it). */
-static void save_eeprom(void)
-{
-    if (!eeprom_path || !eeprom_size)
-        return;
-    uint8_t now[sizeof eeprom_saved];
-    avr_eeprom_desc_t d = {.ee = now, .offset = 0, .size = eeprom_size};
-    avr_ioctl(avr, AVR_IOCTL_EEPROM_GET, &d);
-    if (!memcmp(now, eeprom_saved, eeprom_size))
-        return;
-    char tmp[4096];
-    snprintf(tmp, sizeof tmp, "%s.tmp%d", eeprom_path, (int)getpid());
-    FILE *f = fopen(tmp, "wb");
-    if (!f || fwrite(now, 1, eeprom_size, f) != eeprom_size || fclose(f) != 0 ||
-        rename(tmp, eeprom_path) != 0) {
-        fprintf(stderr, "omni_base_sim: cannot write %s: %s\n", eeprom_path, strerror(errno));
-        unlink(tmp);
-        eeprom_path = NULL; /* say it once */
-        return;
-    }
-    memcpy(eeprom_saved, now, eeprom_size);
-}
-
-/* The EEPROM from its file, if there is one of the chip's size; else it stays as the ELF left it
- * (blank: a new board). */
-static void load_eeprom(void)
-{
-    avr_eeprom_desc_t d = {.ee = eeprom_saved, .offset = 0, .size = eeprom_size};
-    if (eeprom_size)
-        avr_ioctl(avr, AVR_IOCTL_EEPROM_GET, &d);
-    if (!eeprom_path || !eeprom_size)
-        return;
-    FILE *f = fopen(eeprom_path, "rb");
-    if (!f)
-        return;
-    uint8_t buf[sizeof eeprom_saved];
-    size_t n = fread(buf, 1, sizeof buf, f);
-    fclose(f);
-    if (n != eeprom_size) {
-        fprintf(stderr, "omni_base_sim: %s is %zu bytes, not this chip's %u: ignored\n",
-                eeprom_path, n, eeprom_size);
-        return;
-    }
-    memcpy(eeprom_saved, buf, n);
-    avr_ioctl(avr, AVR_IOCTL_EEPROM_SET, &d);
-}
-
-static void snapshot_before_boot(void)
-{
-    avr_eeprom_desc_t d = {.ee = eeprom_before_boot, .offset = 0, .size = eeprom_size};
-    if (eeprom_size)
-        avr_ioctl(avr, AVR_IOCTL_EEPROM_GET, &d);
-    if (!sram_before_boot)
-        sram_before_boot = malloc((size_t)avr->ramend + 1);
-    memcpy(sram_before_boot, avr->data, (size_t)avr->ramend + 1);
-}
-
-static void reset_board(bool same_boot)
-{
-    if (same_boot) {
-        /* EEPROM and RAM as they were before the current boot: the firmware meets exactly the
-         * state it booted from last time and derives the same boot id again (a board whose
-         * boot-counter write was lost, with no entropy source) */
-        avr_eeprom_desc_t d = {.ee = eeprom_before_boot, .offset = 0, .size = eeprom_size};
-        if (eeprom_size)
-            avr_ioctl(avr, AVR_IOCTL_EEPROM_SET, &d);
-        size_t io_end = (size_t)avr->ioend + 1;
-        memcpy(avr->data + io_end, sram_before_boot + io_end, (size_t)avr->ramend + 1 - io_end);
-    } else {
-        snapshot_before_boot();
-    }
-    avr_reset(avr);
-    avr->data[R_MCUSR] |= 0x02; /* EXTRF: what the reset button (or DTR auto-reset) leaves */
-    link_drop_rx(); /* avr_reset dropped its timer; bytes arriving in reset are lost */
-    uint32_t flags = 0;
-    avr_ioctl(avr, AVR_IOCTL_UART_SET_FLAGS('0'), &flags);
-    start_model_timers();
-}
-
-/* A host opened the port of a board with the Mega's auto-reset: DTR falls, the board resets. */
-static void host_opened_port(void)
-{
-    reset_board(false);
-}
+/* real time                                                                                   */
 
 static double now_real_s(void)
 {
@@ -453,49 +154,12 @@ static void on_signal(int sig)
     stop_requested = 1;
 }
 
-/* Real time with the built-in motors: input commands (estop open|closed, driver-fault 0|1,
- * supply VOLTS) typed on stdin, each answered on stdout. Never waits: a look per slice. */
-static void real_time_commands(void)
-{
-    static bool stdin_closed;
-    static char pending[512];
-    static size_t used;
-    if (stdin_closed)
-        return;
-    struct pollfd pfd = {.fd = 0, .events = POLLIN};
-    if (poll(&pfd, 1, 0) <= 0 || !(pfd.revents & (POLLIN | POLLHUP)))
-        return;
-    ssize_t n = read(0, pending + used, sizeof pending - 1 - used);
-    if (n < 0 && (errno == EIO || errno == EAGAIN || errno == EINTR))
-        return; /* a background job reading its terminal (SIGTTIN ignored): later, maybe */
-    if (n <= 0) {
-        stdin_closed = true; /* /dev/null, or the end of a pipe: no commands */
-        return;
-    }
-    used += (size_t)n;
-    pending[used] = 0;
-    char *start = pending, *end;
-    while ((end = strchr(start, '\n')) != NULL) {
-        *end = 0;
-        char answer[160];
-        if (start[0] && any_input_command(start, answer, sizeof answer) == 0)
-            snprintf(answer, sizeof answer, "error unknown command: %s", start);
-        if (start[0])
-            reply("%s", answer);
-        start = end + 1;
-    }
-    used = strlen(start);
-    memmove(pending, start, used + 1);
-    if (used == sizeof pending - 1)
-        used = 0; /* a line longer than the buffer: dropped */
-}
-
 static void run_real_time(void)
 {
     double real0 = now_real_s();
     avr_cycle_count_t cycle0 = avr->cycle;
     double last_warning = -1e9, worst_lag = 0.0;
-    while (!stop_requested && cpu_alive()) {
+    while (!stop_requested && run_cpu_alive()) {
         avr_cycle_count_t target = avr->cycle + SLICE_CYCLES;
         double target_s = cycles_to_s(target - cycle0);
         double now = now_real_s() - real0;
@@ -514,189 +178,8 @@ static void run_real_time(void)
             last_warning = now;
         }
         if (!ext_plant)
-            real_time_commands(); /* with the twin, its commands come on the plant channel */
+            commands_real_time(); /* with the twin, its commands come on the plant channel */
         run_until(target);
-    }
-}
-
-static void reply(const char *fmt, ...)
-{
-    va_list ap;
-    va_start(ap, fmt);
-    vfprintf(stdout, fmt, ap);
-    va_end(ap);
-    fputc('\n', stdout);
-    fflush(stdout);
-}
-
-static int hex_decode(const char *s, uint8_t *out, size_t cap)
-{
-    size_t n = 0;
-    while (s[0] && s[1] && n < cap) {
-        unsigned v;
-        if (sscanf(s, "%2x", &v) != 1)
-            return -1;
-        out[n++] = (uint8_t)v;
-        s += 2;
-    }
-    return (int)n;
-}
-
-static void reply_state(void)
-{
-    char buf[2048];
-    int n = snprintf(buf, sizeof buf, "state t_us=%.3f cycles=%llu slept=%llu",
-             cycles_to_s(avr->cycle) * 1e6, (unsigned long long)avr->cycle,
-             (unsigned long long)sleep_cycles);
-    const char *keys[] = {"speed", "angle", "edges", "duty", "dir", "enabled"};
-    for (int k = 0; k < 6; k++) {
-        n += snprintf(buf + n, sizeof buf - n, " %s=", keys[k]);
-        for (int i = 0; i < N_WHEELS; i++) {
-            wheel_t *wh = &wheels[i];
-            double t = cycles_to_s(avr->cycle - wh->seg_start);
-            const char *sep = i ? "," : "";
-            switch (k) {
-            case 0: n += snprintf(buf + n, sizeof buf - n, "%s%.9g", sep, wheel_speed_at(wh, t)); break;
-            case 1: /* from the power-up angle (the cells start mid-edge) */
-                n += snprintf(buf + n, sizeof buf - n, "%s%.12g", sep,
-                              wheel_angle_at(wh, t) - (ext_plant ? 0.0 : 0.5 * edge_rad));
-                break;
-            case 2:
-                n += snprintf(buf + n, sizeof buf - n, "%s%lld", sep, (long long)wh->pos);
-                break;
-            case 3: n += snprintf(buf + n, sizeof buf - n, "%s%.6f", sep, wh->duty); break;
-            case 4: n += snprintf(buf + n, sizeof buf - n, "%s%d", sep, wh->dir); break;
-            case 5: n += snprintf(buf + n, sizeof buf - n, "%s%d", sep, wh->enabled); break;
-            }
-        }
-    }
-    snprintf(buf + n, sizeof buf - n,
-         " pc=0x%05x cpu=%s load_worst=%.6f load_mean=%.6f tx_bytes=%llu rx_bytes=%llu"
-         " tx_dropped=%llu",
-         (unsigned)avr->pc,
-         avr->state == cpu_Running    ? "running"
-         : avr->state == cpu_Sleeping ? "sleeping"
-                                      : "stopped",
-         load_worst, load_windows ? load_sum / load_windows : 0.0,
-         (unsigned long long)sim_link.tx_bytes, (unsigned long long)sim_link.rx_bytes,
-         (unsigned long long)sim_link.tx_dropped);
-    size_t used_inputs = strlen(buf);
-    inputs_state(buf + used_inputs, sizeof buf - used_inputs);
-    used_inputs = strlen(buf);
-    imu_state(buf + used_inputs, sizeof buf - used_inputs);
-    if (ext_plant) {
-        size_t used = strlen(buf);
-        snprintf(buf + used, sizeof buf - used, " plant_requests=%llu plant_cuts=%llu",
-                 (unsigned long long)ext_requests, (unsigned long long)ext_cuts);
-    }
-    reply("%s", buf);
-}
-
-static void run_lockstep(void)
-{
-    char line[1 << 16];
-    while (!stop_requested && fgets(line, sizeof line, stdin)) {
-        char cmd[32] = "";
-        char arg[sizeof line] = "";
-        double x = 0;
-        unsigned addr = 0, len = 0;
-        int i = 0, on = 0;
-        line[strcspn(line, "\r\n")] = 0;
-        if (sscanf(line, "%31s", cmd) != 1)
-            continue;
-        if (!strcmp(cmd, "run") && sscanf(line, "run %lf", &x) == 1) {
-            avr_cycle_count_t target = (avr_cycle_count_t)llround(x * F_CPU_HZ / 1e6);
-            link_read_host();
-            run_until(target);
-            if (!cpu_alive())
-                reply("error cpu stopped (state %d) at t_us=%.3f", avr->state,
-                      cycles_to_s(avr->cycle) * 1e6);
-            else
-                reply("ok %.3f", cycles_to_s(avr->cycle) * 1e6);
-        } else if (!strcmp(cmd, "state")) {
-            reply_state();
-        } else if (!strcmp(cmd, "peek") && sscanf(line, "peek %x %u", &addr, &len) == 2) {
-            if (addr + len > (unsigned)avr->ramend + 1 || len > 1024) {
-                reply("error peek out of range");
-                continue;
-            }
-            char out[2100];
-            for (unsigned k = 0; k < len; k++)
-                sprintf(out + 2 * k, "%02x", avr->data[addr + k]);
-            out[2 * len] = 0;
-            reply("ok %s", out);
-        } else if (!strcmp(cmd, "poke") && sscanf(line, "poke %x %s", &addr, arg) == 2) {
-            uint8_t data[1024];
-            int n = hex_decode(arg, data, sizeof data);
-            if (n < 0 || addr + (unsigned)n > (unsigned)avr->ramend + 1) {
-                reply("error poke");
-                continue;
-            }
-            memcpy(avr->data + addr, data, (size_t)n);
-            reply("ok");
-        } else if (!strcmp(cmd, "inject") && sscanf(line, "inject %s", arg) == 1) {
-            uint8_t data[4096];
-            int n = hex_decode(arg, data, sizeof data);
-            if (n > 0)
-                link_write_host(data, (size_t)n);
-            reply("ok");
-        } else if (!strcmp(cmd, "feed") && sscanf(line, "feed %s", arg) == 1) {
-            uint8_t data[4096];
-            int n = hex_decode(arg, data, sizeof data);
-            if (n > 0)
-                link_queue_rx(data, (size_t)n);
-            reply("ok");
-        } else if (!strcmp(cmd, "unplug")) {
-            link_close_pty();
-            reply("ok");
-        } else if (!strcmp(cmd, "replug")) {
-            if (!link_is_open())
-                link_open_pty();
-            reply("ok %s", sim_link.pty_name);
-        } else if (!strcmp(cmd, "reset")) {
-            reset_board(strstr(line, "same-boot") != NULL);
-            reply("ok");
-        } else if (!strcmp(cmd, "stall") && sscanf(line, "stall %d %d", &i, &on) == 2 &&
-                   i >= 1 && i <= N_WHEELS) {
-            if (ext_plant) {
-                reply("error stall: the external plant models the wheels (not with "
-                      "--external-plant)");
-                continue;
-            }
-            wheels[i - 1].stalled = on != 0;
-            reply("ok");
-        } else if (!strcmp(cmd, "faults") &&
-                   sscanf(line, "faults %lf %lf %lf %lf", &sim_link.drop_tx, &sim_link.garble_tx,
-                          &sim_link.drop_rx, &sim_link.garble_rx) == 4) {
-            reply("ok");
-        } else if (!strcmp(cmd, "deaf") && sscanf(line, "deaf %d", &on) == 1) {
-            sim_link.deaf = on != 0;
-            reply("ok");
-        } else if (!strcmp(cmd, "load-reset")) {
-            load_worst = load_sum = 0.0;
-            load_windows = 0;
-            window_profile_close(false);
-            win_start_cycle = avr->cycle;
-            win_start_sleep = sleep_cycles;
-            avr_cycle_timer_register(avr, LOAD_WINDOW_CYCLES, load_timer, NULL);
-            reply("ok");
-        } else if (!strcmp(cmd, "profile") && sscanf(line, "profile %s", arg) == 1) {
-            if (!profile_cycles)
-                reply("error profile: start the harness with --profile PATH");
-            else if (write_profile(arg) != 0)
-                reply("error profile: cannot write %s: %s", arg, strerror(errno));
-            else
-                reply("ok");
-        } else if (!strcmp(cmd, "quit")) {
-            reply("ok");
-            break;
-        } else {
-            char answer[160];
-            if (any_input_command(line, answer, sizeof answer) != 0)
-                reply("%s", answer);
-            else
-                reply("error unknown command: %s", line);
-        }
     }
 }
 
@@ -778,6 +261,7 @@ int main(int argc, char **argv)
     const char *elf = NULL;
     bool lockstep = false;
     bool eeprom_default = true;
+    const char *eeprom_path = NULL, *profile_path = NULL;
     bool reverse[N_WHEELS] = {0}, swap[N_WHEELS] = {0}, stall[N_WHEELS] = {0};
     bool imu_part = false;
     for (int i = 1; i < argc; i++) {
@@ -856,28 +340,21 @@ int main(int argc, char **argv)
     avr_init(avr);
     avr->frequency = (uint32_t)F_CPU_HZ;
     avr->log = LOG_WARNING;
-    avr->sleep = count_sleep;
+    avr->sleep = load_count_sleep;
     avr_load_firmware(avr, &fw);
     avr->frequency = (uint32_t)F_CPU_HZ; /* the board's crystal, whatever the ELF says */
     avr->vcc = avr->avcc = avr->aref = 5000; /* mV: the Mega's 5 V rail (the ADC needs them) */
-    eeprom_size = avr->e2end + 1 <= sizeof eeprom_before_boot ? avr->e2end + 1 : 0;
-    load_eeprom();
+    reset_attach(avr, eeprom_path);
 
     uint32_t flags = 0; /* no console echo, no sleeping in status polls: we keep time ourselves */
     avr_ioctl(avr, AVR_IOCTL_UART_SET_FLAGS('0'), &flags);
-    if (!link_attach(avr, host_opened_port, rand01))
+    if (!link_attach(avr, reset_host_opened_port, rand01))
         harness_die("simavr has no USART0 in this core");
 
-    if (profile_path)
-    {
-        size_t words = (size_t)avr->flashend / 2 + 1;
-        profile_cycles = calloc(words, sizeof *profile_cycles);
-        window_cycles = calloc(words, sizeof *window_cycles);
-        worst_cycles = calloc(words, sizeof *worst_cycles);
-        window_touched = calloc(words, sizeof *window_touched);
-    }
+    profile_attach(avr, profile_path != NULL);
+    run_attach(avr);
     wheels_wire(avr);
-    ext_attach(avr, any_input_command, &stop_requested);
+    ext_attach(avr, commands_input, &stop_requested);
     inputs_attach(avr);
     imu_attach(avr, imu_part, harness_body);
     for (int i = 0; i < N_WHEELS; i++) {
@@ -889,8 +366,7 @@ int main(int argc, char **argv)
         if (ext_plant)
             wheels[i].theta = 0.0; /* the model's angle: its counts are floor(angle / edge) */
     }
-    snapshot_before_boot();
-    start_model_timers();
+    reset_power_up();
 
     struct sigaction sa;
     memset(&sa, 0, sizeof sa);
@@ -907,17 +383,17 @@ int main(int argc, char **argv)
     fflush(stdout);
 
     if (lockstep)
-        run_lockstep();
+        commands_lockstep(avr, &stop_requested);
     else
         run_real_time();
 
-    int rc = cpu_alive() ? 0 : 1;
-    if (!cpu_alive())
+    int rc = run_cpu_alive() ? 0 : 1;
+    if (!run_cpu_alive())
         fprintf(stderr, "omni_base_sim: the CPU stopped (state %d) at %.6f s\n", avr->state,
             cycles_to_s(avr->cycle));
-    save_eeprom();
+    reset_save_eeprom();
     link_close_pty();
-    if (profile_path && write_profile(profile_path) != 0)
+    if (profile_path && profile_write(profile_path) != 0)
         fprintf(stderr, "omni_base_sim: cannot write %s: %s\n", profile_path, strerror(errno));
     return rc;
 }
