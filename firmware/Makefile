@@ -27,7 +27,7 @@ PYTHON      ?= python3
 BUILD    ?= build
 PORTABLE := src/crc16.c src/frame.c src/messages.c src/quadrature.c src/velocity_loop.c \
             src/lsm6dso.c src/board_imu.c \
-            src/board.c src/boot_id.c
+            src/board.c src/board_control.c src/boot_id.c
 AVR_SRC  := $(PORTABLE) src/avr/main.c src/avr/clock.c src/avr/uart.c \
             src/avr/encoders.c src/avr/motors.c src/avr/estop.c src/avr/supply.c src/avr/boot.c src/avr/diag.c \
             src/avr/spi.c

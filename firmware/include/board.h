@@ -154,8 +154,8 @@ void board_rx_lost(board_t *b, uint8_t runs);
 /* Main-loop work at now_us: inter-byte timeout, command watchdog, encoder report (counts latched
  * at now_us), periodic and pending STATUS. */
 void board_poll(board_t *b, uint32_t now_us, const uint32_t counts[3]);
-/* The 250 Hz control tick with the counters latched at the tick: speeds, loops, saturation and
- * stall faults. Writes what the motor drivers get. */
+/* The 250 Hz control tick with the counters latched at the tick (board_control.c): speeds, loops,
+ * saturation and stall faults. Writes what the motor drivers get. */
 void board_control_tick(board_t *b, const uint32_t counts[3], board_drive_t *out);
 
 /* The wired e-stop: `tripped` when the loop opened since the last call (the pin-change ISR has
@@ -188,6 +188,11 @@ uint8_t board_imu_report_due(board_t *b, uint8_t *payload);
 /* rx_error_count of §2 and §5 (all receive errors since boot, not saturated). */
 uint32_t board_rx_errors(const board_t *b);
 uint8_t board_state(const board_t *b);
+/* For board.c and board_control.c: a fault flag set (on) or cleared. */
+static inline void board_set_fault(board_t *b, uint16_t mask, bool on)
+{
+    b->faults = on ? (uint16_t)(b->faults | mask) : (uint16_t)(b->faults & ~mask);
+}
 
 /* Counts per wheel revolution and the speed conversion the loops use. */
 #define COUNTS_PER_WHEEL_REV \

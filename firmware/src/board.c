@@ -1,6 +1,5 @@
 #include "board.h"
 
-#include <math.h>
 #include <string.h>
 
 /* 32-bit on purpose: on the AVR an int (and an unsigned) is 16 bits, and 100 ms in us is not. */
@@ -10,7 +9,6 @@
 typedef char check_status_period_fits[(STATUS_PERIOD_MS * US_PER_MS == 100000uL) ? 1 : -1];
 typedef char check_interval_fits[(NOT_CONFIGURED_STATUS_INTERVAL_MS * US_PER_MS == 100000uL) ? 1
                                                                                               : -1];
-#define TWO_PI_F 6.28318530717958647692f
 
 /* --- small helpers ------------------------------------------------------------------------ */
 static bool due(uint32_t now_us, uint32_t at_us)
@@ -22,17 +20,6 @@ static bool due(uint32_t now_us, uint32_t at_us)
 static uint16_t clamp_u16(uint16_t v, uint16_t lo, uint16_t hi)
 {
     return v < lo ? lo : (v > hi ? hi : v);
-}
-
-static int32_t counter_delta(uint32_t now, uint32_t before)
-{
-    uint32_t d = now - before;
-#if COUNTER_BITS == 16
-    d &= 0xFFFFu;
-    return (d & 0x8000u) ? (int32_t)d - 0x10000 : (int32_t)d;
-#else
-    return (d & 0x80000000u) ? -(int32_t)(~d) - 1 : (int32_t)d;
-#endif
 }
 
 static bool speeds_nonzero(const int32_t v[3])
@@ -64,16 +51,11 @@ uint8_t board_state(const board_t *b)
     return any_target(b) ? STATE_RUNNING : STATE_IDLE;
 }
 
-static void set_fault(board_t *b, uint16_t mask, bool on)
-{
-    b->faults = on ? (uint16_t)(b->faults | mask) : (uint16_t)(b->faults & ~mask);
-}
-
 /* A stopping fault (e-stop, driver, supply): targets zero and the drivers off now; the targets
  * stay zero after it clears, so nothing moves until the host commands again. */
 static void fault_stop(board_t *b, uint16_t mask)
 {
-    set_fault(b, mask, true);
+    board_set_fault(b, mask, true);
     stop_targets(b);
     b->motors_enabled = false;
 }
@@ -116,7 +98,7 @@ static bool status_now(board_t *b)
 {
     uint32_t errors = board_rx_errors(b);
     if (errors > b->errors_reported)
-        set_fault(b, FAULT_RX_ERRORS, true);
+        board_set_fault(b, FAULT_RX_ERRORS, true);
     msg_status_t m;
     m.boot_id = b->boot_id;
     m.board_time_us = b->now_us;
@@ -135,7 +117,7 @@ static bool status_now(board_t *b)
     b->diag.status_sent++;
     b->status_pending = false; /* any STATUS carries what an unrequested one would have */
     b->errors_reported = errors;
-    set_fault(b, FAULT_RX_ERRORS, false); /* carried once: cleared after this STATUS */
+    board_set_fault(b, FAULT_RX_ERRORS, false); /* carried once: cleared after this STATUS */
     b->faults_sent = b->faults;
     b->next_status_us = b->now_us + STATUS_PERIOD_MS * US_PER_MS;
     return true;
@@ -216,10 +198,10 @@ static void on_hello(board_t *b, const msg_hello_t *h)
         b->motors_enabled = false; /* until the first velocity command after this HELLO */
         for (uint8_t i = 0; i < 3; i++)
             vl_reset(&b->loop[i]);
-        set_fault(b, FAULT_NOT_CONFIGURED | FAULT_WATCHDOG | FAULT_SPEED_CLAMPED, false);
+        board_set_fault(b, FAULT_NOT_CONFIGURED | FAULT_WATCHDOG | FAULT_SPEED_CLAMPED, false);
         /* The host's clear of a wired e-stop: only with the loop closed (§6.10). */
         if (!b->estop_open)
-            set_fault(b, FAULT_ESTOP, false);
+            board_set_fault(b, FAULT_ESTOP, false);
     }
     msg_hello_ack_t a;
     a.protocol_version = PROTOCOL_VERSION;
@@ -277,8 +259,8 @@ static void on_set_wheel_velocities(board_t *b, const frame_t *f, const int32_t 
         b->target_mrad_s[i] = v;
     }
     b->any_target = speeds_nonzero(b->target_mrad_s);
-    set_fault(b, FAULT_SPEED_CLAMPED, clamped);
-    set_fault(b, FAULT_WATCHDOG, false);
+    board_set_fault(b, FAULT_SPEED_CLAMPED, clamped);
+    board_set_fault(b, FAULT_WATCHDOG, false);
     b->last_command_seq = f->seq;
     b->last_command_us = b->now_us;
     b->motors_enabled = true;
@@ -377,7 +359,7 @@ void board_init(board_t *b, uint32_t boot_id, uint32_t now_us, board_tx_t tx,
 void board_estop_input(board_t *b, bool tripped, bool loop_open)
 {
     b->estop_open = loop_open;
-    set_fault(b, FAULT_ESTOP_OPEN, loop_open);
+    board_set_fault(b, FAULT_ESTOP_OPEN, loop_open);
     if (tripped || loop_open)
         fault_stop(b, FAULT_ESTOP);
 }
@@ -389,7 +371,7 @@ void board_driver_fault_input(board_t *b, bool fault)
         fault_stop(b, FAULT_DRIVER);
     } else if (b->faults & FAULT_DRIVER) {
         if (++b->driver_ok_ticks >= DRIVER_RECOVER_TICKS)
-            set_fault(b, FAULT_DRIVER, false);
+            board_set_fault(b, FAULT_DRIVER, false);
     }
 }
 
@@ -434,7 +416,7 @@ void board_supply_input(board_t *b, uint16_t supply_mv)
     } else if (++b->undervoltage_ticks >= UNDERVOLTAGE_TICKS) {
         b->undervoltage_ticks = 0;
         if (low)
-            set_fault(b, FAULT_UNDERVOLTAGE, false);
+            board_set_fault(b, FAULT_UNDERVOLTAGE, false);
         else
             fault_stop(b, FAULT_UNDERVOLTAGE);
     }
@@ -478,7 +460,7 @@ void board_poll(board_t *b, uint32_t now_us, const uint32_t counts[3])
         (uint32_t)(now_us - b->last_command_us) > (uint32_t)b->watchdog_ms * US_PER_MS) {
         stop_targets(b);
         b->motors_enabled = false;
-        set_fault(b, FAULT_WATCHDOG, true);
+        board_set_fault(b, FAULT_WATCHDOG, true);
         send_status(b);
     }
 
@@ -516,91 +498,10 @@ void board_poll(board_t *b, uint32_t now_us, const uint32_t counts[3])
 
     b->rx_errors_polled = board_rx_errors(b);
     if (b->rx_errors_polled > b->errors_reported)
-        set_fault(b, FAULT_RX_ERRORS, true);
+        board_set_fault(b, FAULT_RX_ERRORS, true);
     /* A fault change sends STATUS at once, except RX_ERRORS alone (it rides on the next one:
      * line noise must not multiply the board's own traffic). */
     uint16_t changed = (uint16_t)((b->faults ^ b->faults_sent) & ~FAULT_RX_ERRORS);
     if (b->status_pending || changed || due(now_us, b->next_status_us))
         send_status(b);
-}
-
-void board_control_tick(board_t *b, const uint32_t counts[3], board_drive_t *out)
-{
-    /* One constant, folded at compile time: a float division costs the AVR ~30 us. */
-    const float counts_to_rad_s =
-        TWO_PI_F / (COUNTS_PER_WHEEL_REV * (float)SPEED_WINDOW_TICKS * CONTROL_DT_S);
-    uint8_t slot = b->history_index;
-    bool any_saturated = false;
-    bool any_stalled = false;
-    b->diag.control_ticks++;
-    for (uint8_t i = 0; i < 3; i++) {
-        /* The slot holds the counts of SPEED_WINDOW_TICKS ticks ago (once the window is full). */
-        int32_t delta = 0;
-        if (b->history_fill >= SPEED_WINDOW_TICKS) {
-            delta = counter_delta(counts[i], b->count_history[slot][i]);
-            b->measured_rad_s[i] = (float)delta * counts_to_rad_s;
-        } else {
-            b->measured_rad_s[i] = 0.0f;
-        }
-        b->count_history[slot][i] = counts[i];
-
-        int32_t target = b->target_mrad_s[i];
-        int32_t abs_target = target < 0 ? -target : target;
-        if (target != b->tick_target_mrad_s[i]) {
-            /* What the tick needs of a target, computed when it changes rather than every
-             * tick: its rad/s (the same expression, so the same value) and the stall threshold,
-             * 10 % of it, in counts per speed window (an integer compare each tick; for an
-             * integer count, below x is below ceil(x)). */
-            b->tick_target_mrad_s[i] = target;
-            b->tick_target_rad_s[i] = (float)target * 0.001f;
-            b->stall_below_counts[i] =
-                (int32_t)ceilf(0.1f * (float)abs_target / (1000.0f * counts_to_rad_s));
-        }
-        float duty = 0.0f;
-        bool saturated = false;
-        if (b->motors_enabled) {
-            duty = vl_step(&b->loop[i], &b->gains, b->tick_target_rad_s[i], b->measured_rad_s[i],
-                           CONTROL_DT_S, &saturated);
-        } else {
-            vl_reset(&b->loop[i]);
-        }
-        b->saturated[i] = saturated;
-        out->duty[i] = duty;
-        any_saturated = any_saturated || saturated;
-
-        bool stall_candidate = b->motors_enabled && abs_target > STALL_MIN_TARGET_MRAD_S;
-        if (stall_candidate) /* |measured| < 10 % of |target| */
-            stall_candidate = (delta < 0 ? -delta : delta) < b->stall_below_counts[i];
-        if (stall_candidate) {
-            if (b->stall_ticks[i] < STALL_TICKS)
-                b->stall_ticks[i]++;
-        } else {
-            b->stall_ticks[i] = 0;
-        }
-        any_stalled = any_stalled || b->stall_ticks[i] >= STALL_TICKS;
-    }
-    b->history_index = (uint8_t)((slot + 1u) % SPEED_WINDOW_TICKS);
-    if (b->history_fill < SPEED_WINDOW_TICKS)
-        b->history_fill++;
-
-    /* PWM_SATURATED with the same 0.1 s on both edges, so a wheel at the edge does not flood
-     * the link with fault-change STATUS frames. */
-    if (any_saturated) {
-        b->unsaturated_ticks = 0;
-        if (b->saturated_ticks < SATURATION_FAULT_TICKS)
-            b->saturated_ticks++;
-        if (b->saturated_ticks >= SATURATION_FAULT_TICKS)
-            set_fault(b, FAULT_PWM_SATURATED, true);
-    } else {
-        b->saturated_ticks = 0;
-        if (b->unsaturated_ticks < SATURATION_FAULT_TICKS)
-            b->unsaturated_ticks++;
-        if (b->unsaturated_ticks >= SATURATION_FAULT_TICKS)
-            set_fault(b, FAULT_PWM_SATURATED, false);
-    }
-    set_fault(b, FAULT_STALL, any_stalled);
-    /* Stopped motors coast (docs/serial-protocol.md §6.5): with all targets zero the driver is
-     * disabled, so a driver that brakes at PWM 0 (TB6612) does not brake the base. */
-    out->enable = b->motors_enabled && any_target(b) && !(b->faults & FAULTS_STOPPING);
-    out->duty_scale = b->duty_scale;
 }
