@@ -22,7 +22,7 @@ from omni_base.odometry import EncoderConfig
 from omni_base.velocity_loop import VelocityLoopGains
 
 FAST = tune.TuneConfig(amplitudes=(0.2, 0.4), min_step_s=0.3, verify_s=0.8)
-HARNESS_GAIN, HARNESS_TAU_S = 30.0, 0.05  # firmware/sim/omni_base_sim.c's motor model
+HARNESS_GAIN, HARNESS_TAU_S = 30.0, 0.05  # firmware/sim/sim_wheels.c's motor model
 REPO = Path(__file__).resolve().parents[1]
 
 
