@@ -41,6 +41,8 @@ s with the model's slip (the one-run substep); standing still runs on the rigid 
 slips).
 
 Run: python bench/bench_heading.py [--quick] [--injected]    (--quick: 1 square lap, 1 min still)
+     python bench/bench_heading.py --spread N    (the square's calibrated heading over N more
+                                                 draws of the part: ~1 min of CPU each)
 """
 
 from __future__ import annotations
@@ -120,7 +122,12 @@ class Result:
 
 
 def run(
-    trajectory: Trajectory, duration_s: float, control_on: str, seed: int = 1, injected=False
+    trajectory: Trajectory,
+    duration_s: float,
+    control_on: str,
+    seed: int = 1,
+    injected=False,
+    imu_seed: int = IMU.seed,
 ) -> dict:
     """One closed loop, the controller fed ``control_on``'s pose; both estimators' errors.
     ``injected``: rigid traction, slip injected at the encoders; else the model's own slip on a
@@ -129,7 +136,7 @@ def run(
     config = replace(config, velocity_gains=tuned_velocity_gains(GEOMETRY, config))
     plant = DynamicPlant(GEOMETRY, config)
     encoders = SlippingEncoders(plant, seed) if injected else None
-    imu = SimulatedImu(IMU)
+    imu = SimulatedImu(replace(IMU, seed=imu_seed))
     controller = PoseController(
         GEOMETRY, ControllerConfig(max_wheel_speed_rad_s=config.max_wheel_speed_rad_s)
     )
@@ -283,7 +290,31 @@ def standing(duration_s: float) -> None:
         )
 
 
+def heading_spread(seeds: int) -> None:
+    """The square's calibrated heading error over other draws of the part's noise and offset
+    walk (the plant, and so the wheels' error, the same each time)."""
+    path = square(10)
+    errors, wheels = [], 0.0
+    for k in range(seeds):
+        out = run(path, path.duration_s + 2.0, WHEELS, imu_seed=IMU.seed + 1 + k)
+        errors.append(out[CALIBRATED].heading_end_deg)
+        wheels = out[WHEELS].heading_end_deg
+    spread = np.array(errors)
+    ratios = np.abs(wheels) / np.abs(spread)
+    rms = math.sqrt(float(np.mean(spread**2)))
+    print(
+        f"\nsquare, 10 laps, {seeds} more draws of the part (seeds {IMU.seed + 1}.."
+        f"{IMU.seed + seeds}), gyro scale calibrated: heading error at the end "
+        f"{', '.join(f'{e:.2f}' for e in errors)} °; rms {rms:.2f}°; wheels {wheels:.2f}° -> "
+        f"ratio median {float(np.median(ratios)):.1f}×, ≥ 10× in {int(np.sum(ratios >= 10.0))} "
+        f"of {seeds}"
+    )
+
+
 def main() -> None:
+    if "--spread" in sys.argv[1:]:
+        heading_spread(int(sys.argv[sys.argv.index("--spread") + 1]))
+        return
     quick = "--quick" in sys.argv[1:]
     injected = "--injected" in sys.argv[1:]
     circle = CircleTrajectory(0.0, 0.0, 0.2, 0.0, 0.6, heading_rad=math.pi / 2)
