@@ -3,7 +3,7 @@
 The gyro removes a slipping wheel's error from the heading, not from x, y: three wheel speeds
 and a known yaw rate are still one residual short of telling which wheel slid. The
 accelerometer measures the translation's change directly, well enough for the second or so a
-slip lasts. Per IMU sample (interval h, ending at t):
+slip lasts. Per IMU sample (interval h, ending at t)::
 
     a = R(ψ)·f_xy − (−α·r_y − ω²·r_x,  α·r_x − ω²·r_y) − b      base_link: the mounting yaw ψ
                                                                  turned out, the lever arm r's
@@ -11,7 +11,7 @@ slip lasts. Per IMU sample (interval h, ending at t):
     v ← v + R(θ(t))·a·h,   d̂ ← d̂ + v·h                          odom frame
 
 and per wheel update (interval Δt) the wheels' displacement d_w (eq. 12 on the wheel
-increments, turned by the heading) is compared with the predicted d̂:
+increments, turned by the heading) is compared with the predicted d̂::
 
     |d_w − d̂|² < g²·(P·Δt² + σ_w²)   agree: the pose takes d_w; v is corrected by a scalar
                                      Kalman gain (P the velocity variance, growing by q per

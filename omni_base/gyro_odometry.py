@@ -117,14 +117,23 @@ class GyroOdometryConfig:
 class AidedEstimate(NamedTuple):
     """One output of ``GyroOdometry.update``.
 
-    odometry: pose (heading from ``heading_source``), twist (ωz from the gyro when it gave the
-        heading), the wheels' angles and speeds: an ``OdometryEstimate`` like the wheels' own.
-    heading_source: where this update's heading came from: ``gyro``, or ``wheels`` (by choice,
-        or because the gyro was absent, stale or saturated over the interval).
-    pose_variance: the model's x, y (m²) and yaw (rad²) variance since the start or reset.
-    yaw_rate_variance: the gyro's ωz variance when ωz came from it, else None.
-    slip_twist_variance: what an ongoing slip episode adds to vx, vy (m²/s²) and ωz (rad²/s²).
-    slip: the episode going on (None if none); ended: the episodes this update ended.
+    odometry
+        pose (heading from ``heading_source``), twist (ωz from the gyro when it gave the
+        heading; vx, vy from the accelerometer bridge where it bridged), the wheels' angles and
+        speeds: an ``OdometryEstimate`` like the wheels' own.
+    heading_source
+        where this update's heading came from: ``gyro``, or ``wheels`` (by choice, or because
+        the gyro was absent, stale or saturated over the interval).
+    pose_variance
+        the model's x, y (m²) and yaw (rad²) variance since the start or reset.
+    yaw_rate_variance
+        the gyro's ωz variance when ωz came from it, else None.
+    slip_twist_variance
+        what an ongoing slip episode adds to vx, vy (m²/s²) and ωz (rad²/s²).
+    slip, ended
+        the episode going on (None if none); the episodes this update ended.
+    bridged
+        this update's x, y came from the accelerometer bridge (``omni_base.accel_bridge``).
     """
 
     odometry: OdometryEstimate
