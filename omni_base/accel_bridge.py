@@ -148,6 +148,8 @@ class AccelBridge:
         self._last = None
         self._variance = math.inf
         self._since = None
+        self._agreeing_s = 0.0
+        self._hold_off = False
 
     def add(self, reading: GyroReading, base_still: bool) -> None:
         """Take one corrected IMU reading (its acceleration, if it has one)."""
@@ -192,8 +194,9 @@ class AccelBridge:
         r_w = self._quantization_m2 + (cfg.wheel_relative_std**2) * (
             wheels_dx_m * wheels_dx_m + wheels_dy_m * wheels_dy_m
         )
+        wheels_v = (wheels_dx_m / dt, wheels_dy_m / dt, r_w / (dt * dt))  # as a velocity
         if predicted is None or not self.ready or not math.isfinite(self._variance):
-            self._take_wheels(wheels_dx_m / dt, wheels_dy_m / dt, r_w / (dt * dt), still)
+            self._take_wheels(*wheels_v, still)
             return wheels
         dx, dy, vx, vy = predicted
         variance = (
@@ -203,7 +206,7 @@ class AccelBridge:
         s = variance * dt * dt + r_w
         agree = ex * ex + ey * ey < cfg.gate_sigmas**2 * s
         if self._hold_off and not agree:
-            self._take_wheels(wheels_dx_m / dt, wheels_dy_m / dt, r_w / (dt * dt), False)
+            self._take_wheels(*wheels_v, False)
             return wheels
         rejoin = self._since is None or self._agreeing_s + dt >= cfg.rejoin_s - 1e-9
         if agree and rejoin:
@@ -221,7 +224,7 @@ class AccelBridge:
             self.timeouts += 1
             self._hold_off = True
             self._since = None
-            self._take_wheels(wheels_dx_m / dt, wheels_dy_m / dt, r_w / (dt * dt), False)
+            self._take_wheels(*wheels_v, False)
             return wheels
         self._vx, self._vy, self._variance = vx, vy, variance
         self.bridged_s += dt
