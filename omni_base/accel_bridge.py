@@ -160,12 +160,9 @@ class AccelBridge:
             return
         h = t - last[0]
         mounting = self.config.mounting
-        c, s = math.cos(mounting.yaw_rad), math.sin(mounting.yaw_rad)
-        fx, fy = c * accel[0] - s * accel[1], s * accel[0] + c * accel[1]
-        rx, ry, _ = mounting.xyz_m
-        alpha = (rate - last[1]) / h
-        ax = fx + alpha * ry + rate * rate * rx
-        ay = fy - alpha * rx + rate * rate * ry
+        fx, fy = mounting.to_base(accel[0], accel[1])
+        lx, ly = mounting.lever_arm_m_s2(rate, (rate - last[1]) / h)
+        ax, ay = fx - lx, fy - ly
         if base_still:
             self.still_samples += 1
             gain = max(1.0 / self.still_samples, h / self.config.offset_time_constant_s)

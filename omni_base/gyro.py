@@ -73,6 +73,23 @@ class ImuMounting:
         object.__setattr__(self, "xyz_m", xyz)
         object.__setattr__(self, "yaw_rad", float(self.yaw_rad))
 
+    def lever_arm_m_s2(self, rate_rad_s: float, alpha_rad_s2: float) -> tuple[float, float]:
+        """α×r + ω×(ω×r) in base_link, planar: what the IMU's offset r from base_link adds to
+        the base's acceleration at the part, turning at ω with angular acceleration α."""
+        rx, ry, _ = self.xyz_m
+        w2 = rate_rad_s * rate_rad_s
+        return (-alpha_rad_s2 * ry - w2 * rx, alpha_rad_s2 * rx - w2 * ry)
+
+    def to_imu(self, x: float, y: float) -> tuple[float, float]:
+        """A planar vector in base_link, in the IMU's frame (yawed by ``yaw_rad``)."""
+        c, s = math.cos(self.yaw_rad), math.sin(self.yaw_rad)
+        return (c * x + s * y, -s * x + c * y)
+
+    def to_base(self, x: float, y: float) -> tuple[float, float]:
+        """A planar vector in the IMU's frame, in base_link (``to_imu`` undone)."""
+        c, s = math.cos(self.yaw_rad), math.sin(self.yaw_rad)
+        return (c * x - s * y, s * x + c * y)
+
 
 class ImuSample(NamedTuple):
     """One IMU sample as the driver hands it to ``GyroOdometry.add_imu``.

@@ -156,13 +156,11 @@ class SimulatedImu:
         middle = prev.theta + 0.5 * wrap_angle(pose.theta - prev.theta)
         c, s = math.cos(middle), math.sin(middle)
         bx, by = c * ax + s * ay, -s * ax + c * ay
-        rx, ry, _ = self.config.mounting.xyz_m
-        bx += -alpha * ry - rate * rate * rx  # α×r + ω×(ω×r), planar
-        by += alpha * rx - rate * rate * ry
-        yaw = self.config.mounting.yaw_rad
-        cm, sm = math.cos(yaw), math.sin(yaw)
+        mounting = self.config.mounting
+        lx, ly = mounting.lever_arm_m_s2(rate, alpha)
+        ix, iy = mounting.to_imu(bx + lx, by + ly)
         ox, oy, oz = self.config.accel_offset_m_s2
-        out = [cm * bx + sm * by + ox, -sm * bx + cm * by + oy, GRAVITY_M_S2 + oz]  # IMU frame
+        out = [ix + ox, iy + oy, GRAVITY_M_S2 + oz]
         if normals is not None:
             sigma = self.config.accel_noise_density_m_s2_rt_hz / math.sqrt(2.0 * dt)
             out = [v + sigma * float(k) for v, k in zip(out, normals)]

@@ -14,15 +14,18 @@ from collections.abc import Mapping
 from dataclasses import replace
 from typing import Any
 
-from omni_base.accel_bridge import AccelBridgeConfig
 from omni_base.gyro import IMU_FRAME_ID, GyroSpec, ImuMounting
-from omni_base.gyro_odometry import HEADING_SOURCES, WHEELS, GyroOdometryConfig
+from omni_base.gyro_odometry import (
+    DEFAULT_ACCEL_BRIDGE,
+    HEADING_SOURCES,
+    WHEELS,
+    GyroOdometryConfig,
+)
 from omni_base.nodes.plumbing.parameter_types import ParamSpec
 from omni_base.sim.imu_model import SimulatedImuConfig
 
 _PART = GyroSpec()
 _MOUNTING = ImuMounting()
-_BRIDGE = AccelBridgeConfig()
 
 HEADING_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec(
@@ -34,7 +37,7 @@ HEADING_PARAMS: tuple[ParamSpec, ...] = (
     ),
     ParamSpec(
         "odometry_accel_bridge_max_s",
-        _BRIDGE.max_bridge_s,
+        DEFAULT_ACCEL_BRIDGE.max_bridge_s,
         "Heading source gyro: while the wheels' translation disagrees with what the "
         "accelerometer predicts (a slip), the odometry takes the prediction, for at most this "
         "long (s); 0 turns it off. Needs a level floor and a few still seconds after start "
@@ -144,7 +147,9 @@ def heading_config_from_values(values: Mapping[str, Any]) -> GyroOdometryConfig:
     bridge_s = float(values["odometry_accel_bridge_max_s"])
     if not (math.isfinite(bridge_s) and bridge_s >= 0.0):
         raise ValueError(f"parameter 'odometry_accel_bridge_max_s' must be >= 0, got {bridge_s!r}")
-    bridge = replace(_BRIDGE, max_bridge_s=bridge_s, mounting=imu_mounting_from_values(values))
+    bridge = replace(
+        DEFAULT_ACCEL_BRIDGE, max_bridge_s=bridge_s, mounting=imu_mounting_from_values(values)
+    )
     return GyroOdometryConfig(
         heading_source=source,
         gyro=gyro_spec_from_values(values),
